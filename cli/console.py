@@ -1,0 +1,30 @@
+"""How every seg2reg command reports failure: a message on stderr and a non-zero exit."""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from typing import Iterator
+
+import typer
+
+from seg2reg.service.errors import Seg2RegError
+
+EXIT_BAD_INPUT = 2
+
+
+def fail(message: str, code: int = EXIT_BAD_INPUT) -> "typer.Exit":
+    """Print ``error: message`` on stderr and return the ``typer.Exit`` to raise."""
+    print(f"error: {message}", file=sys.stderr)
+    return typer.Exit(code)
+
+
+@contextlib.contextmanager
+def exit_on_error() -> Iterator[None]:
+    """Turn seg2reg errors (and unreadable files) into a stderr message and exit code 2."""
+    try:
+        yield
+    except Seg2RegError as exc:
+        raise fail(exc.message) from exc
+    except OSError as exc:
+        raise fail(f"{exc.filename or ''}: {exc.strerror or exc}") from exc

@@ -1,0 +1,54 @@
+"""The ``seg2reg`` console script.
+
+Each command lives in its own module of this package exposing ``register(app)``;
+``COMMAND_MODULES`` lists them in help order.
+"""
+
+from __future__ import annotations
+
+import importlib
+from importlib.metadata import PackageNotFoundError, version
+from typing import Optional
+
+import typer
+
+COMMAND_MODULES: tuple[str, ...] = ()
+
+app = typer.Typer(
+    name="seg2reg",
+    help="360° room layout from one equirectangular panorama (Seg2Reg).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _package_version() -> str:
+    try:
+        return version("seg2reg")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        typer.echo(f"seg2reg {_package_version()}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    show_version: Optional[bool] = typer.Option(
+        None, "--version", callback=_print_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
+    """360° room layout from one equirectangular panorama (Seg2Reg)."""
+
+
+for _name in COMMAND_MODULES:
+    importlib.import_module(f"seg2reg.cli.{_name}").register(app)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()

@@ -1,0 +1,1 @@
+"""Datasets, the synthetic room generator and augmentations; all yield ``LayoutSample``."""

@@ -1,0 +1,1 @@
+"""Pure NumPy geometry: conventions (``equirect``), ray marching and polygon merging."""

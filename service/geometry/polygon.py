@@ -1,0 +1,82 @@
+"""Vectorised 2D polygon primitives on the floor plan (paper frame, any length unit).
+
+Polygons are (K, 2) float arrays of (x, y) vertices, implicitly closed (vertex K−1
+connects back to vertex 0), with no repeated closing vertex.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+_PARALLEL_EPS = 1e-12
+
+
+def polygon_edges(polygon: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(K, 2) polygon → (starts (K, 2), vectors (K, 2)) of its closed edges."""
+    starts = np.asarray(polygon, dtype=np.float64)
+    return starts, np.roll(starts, -1, axis=0) - starts
+
+
+def signed_area(polygon: ArrayLike) -> float:
+    """Shoelace area of a (K, 2) polygon; positive when counter-clockwise in (x, y)."""
+    p = np.asarray(polygon, dtype=np.float64)
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def orient_counterclockwise(polygon: ArrayLike) -> NDArray[np.float64]:
+    """Return the (K, 2) polygon with counter-clockwise vertex order (x right, y up)."""
+    p = np.asarray(polygon, dtype=np.float64)
+    return p[::-1].copy() if signed_area(p) < 0 else p.copy()
+
+
+def points_in_polygon(points: ArrayLike, polygon: ArrayLike) -> NDArray[np.bool_]:
+    """Even-odd point-in-polygon test.
+
+    Args:
+        points: (..., 2) query points.
+        polygon: (K, 2) vertices.
+
+    Returns:
+        (...) bool, True strictly inside (points exactly on an edge may go either way).
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    px, py = pts[..., 0], pts[..., 1]
+    inside = np.zeros(px.shape, dtype=bool)
+    starts, vectors = polygon_edges(polygon)
+    for (x0, y0), (dx, dy) in zip(starts, vectors):
+        if dy == 0.0:
+            continue
+        straddles = (y0 > py) != (y0 + dy > py)
+        x_cross = x0 + (py - y0) * (dx / dy)
+        inside ^= straddles & (px < x_cross)
+    return inside
+
+
+def ray_polygon_intersection(
+    directions: ArrayLike, polygon: ArrayLike, origin: ArrayLike = (0.0, 0.0)
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Nearest intersection of rays from ``origin`` with the polygon's edges.
+
+    Args:
+        directions: (R, 2) ray directions (unit length for the distance to be metric).
+        polygon: (K, 2) vertices.
+        origin: (2,) shared ray origin.
+
+    Returns:
+        distance: (R,) ray parameter t ≥ 0 of the nearest hit (``inf`` where none).
+        edge: (R,) index k of the hit edge (vertex k → k+1), −1 where none.
+    """
+    d = np.asarray(directions, dtype=np.float64)
+    starts, vectors = polygon_edges(polygon)
+    rel = starts - np.asarray(origin, dtype=np.float64)  # (K, 2)
+    denom = d[:, None, 0] * vectors[None, :, 1] - d[:, None, 1] * vectors[None, :, 0]  # (R, K)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (rel[None, :, 0] * vectors[None, :, 1] - rel[None, :, 1] * vectors[None, :, 0]) / denom
+        s = (rel[None, :, 0] * d[:, None, 1] - rel[None, :, 1] * d[:, None, 0]) / denom
+    valid = (np.abs(denom) > _PARALLEL_EPS) & (t >= 0.0) & (s >= 0.0) & (s < 1.0)
+    t = np.where(valid, t, np.inf)
+    edge = np.argmin(t, axis=1)
+    distance = t[np.arange(len(d)), edge]
+    return distance, np.where(np.isfinite(distance), edge, -1)
