@@ -1,0 +1,1 @@
+"""Training augmentation: LayoutWarp geometric transforms and photometric RandAugment."""
