@@ -1,0 +1,147 @@
+"""Load user-supplied pretrained weights saved with torchvision/timm parameter names.
+
+The seg2reg backbones use the reference implementations' parameter names verbatim, so a
+reference ``state_dict`` loads after dropping the classifier and a few non-parameter
+buffers. The mapping, per backbone family:
+
+=============== ========== ===================================== ======================================
+backbones       names of   example kept keys                     dropped keys (classifier / buffers)
+=============== ========== ===================================== ======================================
+resnet18/34/50  torchvision ``conv1.weight``,                    ``fc.*``
+                            ``layer1.0.conv1.weight``,
+                            ``layer2.0.downsample.0.weight``
+hrnet_w18/w32   timm       ``conv1.weight``, ``layer1.0.conv3.weight``, ``incre_modules.*``, ``downsamp_modules.*``,
+                           ``transition1.1.0.0.weight``,         ``final_layer.*``, ``classifier.*``
+                           ``stage2.0.branches.0.0.conv1.weight``,
+                           ``stage4.2.fuse_layers.0.3.0.weight``
+convnext_tiny   timm       ``stem.0.weight``,                    ``head.*``
+                           ``stages.0.blocks.0.conv_dw.weight``,
+                           ``stages.1.downsample.1.weight``,
+                           ``stages.0.blocks.0.gamma``
+swin_tiny       timm       ``patch_embed.proj.weight``,          ``head.*``, ``norm.*`` (the final norm
+                           ``layers.0.blocks.0.attn.qkv.weight``, is not used by a feature pyramid),
+                           ``layers.0.blocks.0.attn.relative_position_bias_table``, ``*.relative_position_index``,
+                           ``layers.1.downsample.reduction.weight`` ``*.attn_mask`` (recomputed buffers)
+=============== ========== ===================================== ======================================
+
+Also accepted: a checkpoint wrapping the weights under ``"state_dict"`` or ``"model"``, a
+``"module."`` prefix (DataParallel), and Swin files from timm < 0.9, whose patch merging
+sits at the *end* of a stage (``layers.0.downsample.*`` is renamed ``layers.1.downsample.*``,
+as timm's own ``checkpoint_filter_fn`` does).
+
+Loading is strict: every backbone key (except BatchNorm ``num_batches_tracked``) must be present with the right shape, and any
+key that is neither a backbone key nor in the dropped list is an error. Files are read
+with ``torch.load(weights_only=True)``, so a file holding pickled code is refused.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Mapping
+
+import torch
+from torch import nn
+
+from seg2reg.service.errors import InvalidModelError
+
+_DROPPED_PATTERNS: dict[str, tuple[str, ...]] = {
+    "resnet": (r"fc\.",),
+    "hrnet": (r"incre_modules\.", r"downsamp_modules\.", r"final_layer\.", r"classifier\."),
+    "convnext": (r"head\.",),
+    "swin": (r"head\.", r"norm\.", r".*\.relative_position_index$", r".*\.attn_mask$"),
+}
+_WRAPPER_KEYS = ("state_dict", "model")
+_MAX_LISTED_KEYS = 8
+_OPTIONAL_SUFFIX = "num_batches_tracked"
+"""Absent from pre-2018 torchvision files; BatchNorm fills it in when loading."""
+
+
+class BackboneWeightsError(InvalidModelError):
+    """A pretrained-weights file is unreadable or does not match the backbone."""
+
+    code = "invalid_weights"
+
+
+def _family(name: str) -> str:
+    for family in _DROPPED_PATTERNS:
+        if name.startswith(family):
+            return family
+    raise ValueError(f"no weight mapping for backbone {name!r}")
+
+
+def _listed(keys: list[str]) -> str:
+    shown = ", ".join(keys[:_MAX_LISTED_KEYS])
+    more = len(keys) - _MAX_LISTED_KEYS
+    return shown + (f" … and {more} more" if more > 0 else "")
+
+
+def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
+    """Read a tensor ``state_dict`` (optionally wrapped, see module docstring) from ``path``."""
+    try:
+        loaded = torch.load(Path(path), map_location="cpu", weights_only=True)
+    except FileNotFoundError as exc:
+        raise BackboneWeightsError(f"{path}: weights file not found") from exc
+    except Exception as exc:  # torch raises UnpicklingError, RuntimeError, EOFError … for bad files
+        raise BackboneWeightsError(f"{path}: not a readable weights-only state_dict: {exc}") from exc
+    for key in _WRAPPER_KEYS:
+        if isinstance(loaded, Mapping) and isinstance(loaded.get(key), Mapping):
+            loaded = loaded[key]
+    if not isinstance(loaded, Mapping) or not all(isinstance(v, torch.Tensor) for v in loaded.values()):
+        raise BackboneWeightsError(f"{path}: expected a mapping of parameter names to tensors")
+    return {str(k).removeprefix("module."): v for k, v in loaded.items()}
+
+
+def _rename_legacy_swin(state_dict: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """timm < 0.9 Swin: ``layers.i.downsample`` → ``layers.(i+1).downsample``."""
+    if not any(k.startswith("layers.3.downsample.") for k in state_dict) and "layers.0.downsample.reduction.weight" not in state_dict:
+        return state_dict
+    pattern = re.compile(r"^layers\.(\d+)\.downsample\.")
+    return {pattern.sub(lambda m: f"layers.{int(m.group(1)) + 1}.downsample.", k): v for k, v in state_dict.items()}
+
+
+def map_reference_state_dict(name: str, state_dict: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Reference (torchvision/timm) keys → seg2reg backbone keys: drop classifier and buffers.
+
+    Args:
+        name: backbone registry name.
+        state_dict: the reference ``state_dict``.
+
+    Returns:
+        The entries the seg2reg backbone should hold, plus any unknown keys (left for
+        ``load_backbone_weights`` to report).
+    """
+    family = _family(name)
+    mapped = dict(state_dict)
+    if family == "swin":
+        mapped = _rename_legacy_swin(mapped)
+    dropped = re.compile("|".join(f"(?:{p})" for p in _DROPPED_PATTERNS[family]))
+    return {k: v for k, v in mapped.items() if not dropped.match(k)}
+
+
+def load_backbone_weights(backbone: nn.Module, name: str, path: str | Path) -> None:
+    """Load a reference-named weights file into ``backbone`` strictly.
+
+    Raises:
+        BackboneWeightsError: unreadable file, missing or unexpected keys, or shape
+            mismatches; the message names the offending keys.
+    """
+    mapped = map_reference_state_dict(name, read_state_dict(path))
+    expected = backbone.state_dict()
+    missing = [k for k in expected if k not in mapped and not k.endswith(_OPTIONAL_SUFFIX)]
+    unexpected = [k for k in mapped if k not in expected]
+    mismatched = [
+        f"{k} {tuple(mapped[k].shape)} (expected {tuple(v.shape)})"
+        for k, v in expected.items()
+        if k in mapped and mapped[k].shape != v.shape
+    ]
+    problems = []
+    if missing:
+        problems.append(f"missing {len(missing)} backbone keys: {_listed(missing)}")
+    if unexpected:
+        problems.append(f"{len(unexpected)} unexpected keys: {_listed(unexpected)}")
+    if mismatched:
+        problems.append(f"{len(mismatched)} shape mismatches: {_listed(mismatched)}")
+    if problems:
+        raise BackboneWeightsError(f"{path}: does not match backbone {name!r}: " + "; ".join(problems))
+    backbone.load_state_dict(mapped, strict=True)

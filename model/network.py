@@ -1,0 +1,116 @@
+"""``DensityNet``: backbone + Seg2Reg head, normalised image → density logits (paper §3.2).
+
+Example:
+    >>> net = build_network(DensityNetConfig(backbone="resnet18", input_height=64, input_width=128))
+    >>> net(torch.zeros(1, 3, 64, 128)).shape
+    torch.Size([1, 1, 64, 128])
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any, Mapping, Optional
+
+import torch
+from torch import nn
+
+from seg2reg.model.backbones import create_backbone, list_backbones
+from seg2reg.model.backbones.weights import load_backbone_weights
+from seg2reg.model.head import HEAD_STRIDES, Seg2RegHead
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+SIZE_MULTIPLE = 32
+"""H and W must be multiples of the coarsest pyramid stride."""
+
+
+@dataclass(frozen=True)
+class DensityNetConfig:
+    """Everything needed to rebuild a ``DensityNet`` (stored in every checkpoint).
+
+    Attributes:
+        backbone: registry name (``seg2reg.model.backbones.list_backbones()``).
+        head_dim: latent width D of the head.
+        head_stride: resolution of the head's D-channel computation, 1, 2 or 4
+            (``seg2reg.model.head``); the logits are always at the input resolution.
+        input_height: H of the training/export input, pixels (multiple of 32).
+        input_width: W = 2H, pixels.
+        mean: RGB mean on the 0–1 scale used to normalise the input.
+        std: RGB std on the 0–1 scale.
+    """
+
+    backbone: str = "resnet34"
+    head_dim: int = 64
+    head_stride: int = 4
+    input_height: int = 256
+    input_width: int = 512
+    mean: tuple[float, float, float] = IMAGENET_MEAN
+    std: tuple[float, float, float] = IMAGENET_STD
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mean", tuple(float(m) for m in self.mean))
+        object.__setattr__(self, "std", tuple(float(s) for s in self.std))
+        if self.backbone not in list_backbones():
+            raise ValueError(f"unknown backbone {self.backbone!r}; valid names: {', '.join(list_backbones())}")
+        if self.head_stride not in HEAD_STRIDES:
+            raise ValueError(f"head_stride must be one of {HEAD_STRIDES}, got {self.head_stride}")
+        if self.head_dim <= 0:
+            raise ValueError(f"head_dim must be positive, got {self.head_dim}")
+        check_input_size(self.input_height, self.input_width)
+        if len(self.mean) != 3 or len(self.std) != 3 or min(self.std) <= 0:
+            raise ValueError(f"mean/std must be 3 values with std > 0, got {self.mean}, {self.std}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-type dict (lists for mean/std) for checkpoints and YAML."""
+        data = asdict(self)
+        data["mean"], data["std"] = list(self.mean), list(self.std)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "DensityNetConfig":
+        """Inverse of ``to_dict``; unknown keys are an error."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown DensityNetConfig keys: {', '.join(unknown)}")
+        return cls(**data)
+
+
+def check_input_size(height: int, width: int) -> None:
+    """Raise ``ValueError`` unless (height, width) is H×2H with H a positive multiple of 32."""
+    if height <= 0 or height % SIZE_MULTIPLE or width != 2 * height:
+        raise ValueError(f"input must be H×2H with H a positive multiple of {SIZE_MULTIPLE}, got {height}×{width}")
+
+
+class DensityNet(nn.Module):
+    """Backbone pyramid → ``Seg2RegHead`` → density logits.
+
+    Any H×2H input with H a multiple of 32 works, not only the configured size.
+    """
+
+    def __init__(self, config: DensityNetConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.backbone = create_backbone(config.backbone)
+        self.head = Seg2RegHead(self.backbone.feature_info, dim=config.head_dim, out_stride=config.head_stride)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 3, H, W) float32 normalised RGB → (B, 1, H, W) float32 logits (pre-softplus)."""
+        height, width = int(x.shape[-2]), int(x.shape[-1])
+        return self.head(self.backbone(x), (height, width))
+
+    def normalize(self, images_uint8: torch.Tensor) -> torch.Tensor:
+        """(B, H, W, 3) uint8 RGB → (B, 3, H, W) float32 normalised with the config's mean/std."""
+        mean = torch.tensor(self.config.mean, dtype=torch.float32).view(1, 3, 1, 1)
+        std = torch.tensor(self.config.std, dtype=torch.float32).view(1, 3, 1, 1)
+        x = images_uint8.permute(0, 3, 1, 2).to(torch.float32) / 255.0
+        return (x - mean) / std
+
+
+def build_network(config: DensityNetConfig, weights_path: Optional[str | Path] = None) -> DensityNet:
+    """A fresh ``DensityNet``; ``weights_path`` loads pretrained backbone weights (timm/torchvision names)."""
+    network = DensityNet(config)
+    if weights_path is not None:
+        load_backbone_weights(network.backbone, config.backbone, weights_path)
+    return network
