@@ -1,0 +1,152 @@
+"""Merging the primary and secondary layout polygons (paper supplementary E).
+
+``merge_mst`` — the paper's noise-robust merge: connect every rendered vertex by the
+Euclidean minimum spanning tree and take the tree's diameter path (the longest path, found
+by two shortest-path searches) as the polygon. Instead of the paper's dense distance matrix
+(O(n²)), the MST is built on the Delaunay triangulation, which contains the exact Euclidean
+MST (O(n log n)). Vertices are first merged on a fine grid (each occupied cell becomes the
+mean of its vertices), which removes duplicates and thins oversampled walls.
+
+``merge_union`` — the simple alternative: the union of the polygons' areas.
+
+Both return a simple, counter-clockwise polygon. The diameter path can cross itself where
+the tree folds back on itself; such a path is repaired deterministically with
+``shapely.make_valid`` and the largest resulting polygon is kept (its outer ring).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra, minimum_spanning_tree
+from scipy.spatial import Delaunay, QhullError
+
+from seg2reg.service.errors import NoValidLayoutError
+from seg2reg.service.geometry.polygon import orient_counterclockwise
+
+DEFAULT_DEDUP_GRID = 2e-3
+"""Cell size of the vertex grid merge (canonical units: 2 mm for a 1.6 m camera height)."""
+
+
+def deduplicate_on_grid(vertices: ArrayLike, cell: float) -> NDArray[np.float64]:
+    """Replace the vertices in each occupied grid cell by their mean.
+
+    Args:
+        vertices: (P, 2) points.
+        cell: grid cell size (same units); ≤ 0 only removes exact duplicates.
+
+    Returns:
+        (Q, 2) float64 cell means, Q ≤ P, ordered by cell.
+    """
+    points = np.asarray(vertices, dtype=np.float64)
+    keys = np.floor(points / cell).astype(np.int64) if cell > 0 else points
+    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    sums = np.zeros((len(counts), 2))
+    np.add.at(sums, inverse, points)
+    return sums / counts[:, None]
+
+
+def _delaunay_mst(points: NDArray[np.float64]) -> coo_matrix:
+    """Euclidean MST of (n, 2) points as a sparse (n, n) matrix of edge lengths."""
+    try:
+        triangulation = Delaunay(points)
+    except QhullError as error:
+        raise NoValidLayoutError("the rendered layout vertices are degenerate (collinear)") from error
+    indptr, neighbours = triangulation.vertex_neighbor_vertices
+    sources = np.repeat(np.arange(len(points)), np.diff(indptr))
+    upper = sources < neighbours
+    sources, targets = sources[upper], neighbours[upper]
+    lengths = np.hypot(*(points[sources] - points[targets]).T)
+    graph = coo_matrix((lengths, (sources, targets)), shape=(len(points), len(points))).tocsr()
+    return minimum_spanning_tree(graph)
+
+
+def tree_diameter_path(tree: coo_matrix) -> NDArray[np.int64]:
+    """Vertex indices of the longest path of a weighted tree (two shortest-path searches).
+
+    Args:
+        tree: (n, n) sparse matrix of edge lengths of a spanning tree (either triangle).
+
+    Returns:
+        (L,) vertex indices from one end of the diameter to the other.
+    """
+    from_first = dijkstra(tree, directed=False, indices=0)
+    end_a = int(np.argmax(np.where(np.isfinite(from_first), from_first, -1.0)))
+    from_a, predecessors = dijkstra(tree, directed=False, indices=end_a, return_predecessors=True)
+    end_b = int(np.argmax(np.where(np.isfinite(from_a), from_a, -1.0)))
+    path = [end_b]
+    while path[-1] != end_a:
+        path.append(int(predecessors[path[-1]]))
+    return np.asarray(path, dtype=np.int64)
+
+
+def simple_polygon(ring: ArrayLike) -> NDArray[np.float64]:
+    """The (K, 2) ring itself if it is a simple polygon, else its deterministic repair.
+
+    Repair: ``shapely.make_valid`` splits a self-crossing ring into valid pieces; the
+    largest polygon's exterior is kept. Always returned counter-clockwise, without the
+    closing vertex.
+
+    Raises:
+        NoValidLayoutError: nothing with positive area remains.
+    """
+    ring = np.asarray(ring, dtype=np.float64)
+    polygon = shapely.Polygon(ring) if len(ring) >= 3 else shapely.Polygon()
+    if not polygon.is_valid:
+        polygon = _largest_polygon(shapely.make_valid(polygon))
+    if polygon.is_empty or polygon.area <= 0.0:
+        raise NoValidLayoutError("the merged layout polygon has no area")
+    return orient_counterclockwise(np.asarray(polygon.exterior.coords)[:-1])
+
+
+def _largest_polygon(geometry: shapely.Geometry) -> shapely.Polygon:
+    """The polygon of largest area among a geometry's parts (empty polygon if none).
+
+    Two ``get_parts`` passes flatten a GeometryCollection of (Multi)Polygons and lines.
+    """
+    parts = [g for g in shapely.get_parts(shapely.get_parts(geometry)) if isinstance(g, shapely.Polygon)]
+    return max(parts, key=lambda p: p.area) if parts else shapely.Polygon()
+
+
+def merge_mst(vertices: ArrayLike, dedup_grid: float = DEFAULT_DEDUP_GRID) -> NDArray[np.float64]:
+    """Merge rendered layout vertices by MST + tree diameter (supplementary E).
+
+    Args:
+        vertices: (P, 2) all rendered vertices (primary and secondary), any order.
+        dedup_grid: cell size of the grid merge done first (0 keeps all distinct vertices).
+
+    Returns:
+        (K, 2) float64 simple counter-clockwise polygon, units of the input.
+
+    Raises:
+        NoValidLayoutError: fewer than 3 distinct vertices, or they are collinear.
+    """
+    points = deduplicate_on_grid(vertices, dedup_grid)
+    if len(points) < 3:
+        raise NoValidLayoutError("fewer than 3 distinct layout vertices were rendered")
+    path = tree_diameter_path(_delaunay_mst(points))
+    return simple_polygon(points[path])
+
+
+def merge_union(polygons: Sequence[ArrayLike]) -> NDArray[np.float64]:
+    """Merge layout polygons by the union of their areas (outer ring of the largest part).
+
+    Args:
+        polygons: sequence of (K_i, 2) polygons (each simple, e.g. star-shaped renders).
+
+    Returns:
+        (K, 2) float64 simple counter-clockwise polygon.
+
+    Raises:
+        NoValidLayoutError: the union has no area.
+    """
+    shapes = [shapely.make_valid(shapely.Polygon(np.asarray(p, dtype=np.float64))) for p in polygons]
+    union = _largest_polygon(shapely.union_all(shapes))
+    if union.is_empty:
+        raise NoValidLayoutError("the union of the layout polygons has no area")
+    return simple_polygon(np.asarray(union.exterior.coords)[:-1])

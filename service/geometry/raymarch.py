@@ -1,0 +1,292 @@
+"""Seg2Reg's "flattened" volume rendering on the floor plan (paper §3.1, eq. 2–5).
+
+A density **logit** map (H, W), W = 2H, holds the floor plane in its lower half and the
+ceiling plane in its upper half (conventions: ``equirect``). A ray from a floor-plan point
+o along a unit direction d is sampled at distances t_1 < … < t_K. For each sample k::
+
+    ρ_k = softplus(bilinear logit at the sample's image position)   (softplus AFTER interpolation)
+    Δ_k = angle on the unit sphere between the 3D points of samples k−1 and k, × H/π
+    α_k = 1 − exp(−ρ_k Δ_k),   T_k = Π_{j<k} (1 − α_j)
+
+    depth = Σ_k T_k α_k t_k + T_{K+1} · t_K
+
+The remainder T_{K+1} (the probability that the ray passes every sample) is put at the last,
+farthest sample distance t_K, so a ray that meets no wall renders depth t_K. Summation by
+parts turns this into the identical, cheaper form used here::
+
+    depth = t_1 + Σ_{k=2}^{K} T_k (t_k − t_{k−1})
+
+Scaling Δ by H/π makes one pixel of image height a segment of length 1, so the primary pass
+(camera at the origin, samples = the rows of one image column) has Δ_k = 1 exactly and
+α = sigmoid(logit) (paper, "relation to binary segmentation").
+
+For a ray o + t·d on the plane z = c the sample points are 3D points (o + t·d, c) on a line
+at distance q = √(c² + (o × d)²) from the camera, whose foot is at t = −o·d. The angle of a
+sample seen from the camera, measured in the plane through the camera and that line, is
+θ(t) = arctan((t + o·d) / q), so the spherical length of segment k is exactly
+θ(t_k) − θ(t_{k−1}); the first segment starts at t_0 = 0, the point below (or above) o.
+
+Every function accepts float32 (the fast path: OpenCV bilinear remap) and float64 (an exact
+NumPy gather, for parity tests against the torch twin ``seg2reg.model.render``); results keep
+the input's floating dtype.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from seg2reg.service.geometry import equirect
+
+FloatArray = NDArray[np.floating]
+
+DEFAULT_STOP_TRANSMITTANCE = 1e-4
+"""Secondary rays are dropped once their transmittance falls below this (see ``render_rays``)."""
+
+DEFAULT_CHUNK_SAMPLES = 64
+"""Samples marched per step of ``render_rays``; rays are dropped between steps."""
+
+_RAY_BLOCK = 8192
+"""Rays marched together (keeps the per-chunk arrays cache-sized and OpenCV maps < 32767 wide)."""
+
+
+def _float_array(x: ArrayLike) -> FloatArray:
+    """``x`` as a float32 or float64 array (other inputs become float64)."""
+    array = np.asarray(x)
+    if array.dtype in (np.float32, np.float64):
+        return array
+    return array.astype(np.float64)
+
+
+def softplus(x: ArrayLike) -> FloatArray:
+    """Numerically stable softplus log(1 + eˣ) = max(x, 0) + log1p(exp(−|x|)); keeps float dtype."""
+    x = _float_array(x)
+    return np.maximum(x, 0) + np.log1p(np.exp(-np.abs(x)))
+
+
+def ray_directions(n_rays: int) -> NDArray[np.float64]:
+    """Unit floor-plan directions of ``n_rays`` rays at the column azimuths of an n-wide image.
+
+    Ray i has azimuth u_i = ((i + 0.5)/n − 0.5)·2π, so with n = W ray i is image column i.
+
+    Returns:
+        (n_rays, 2) float64 (sin u, cos u).
+    """
+    return equirect.u_to_direction(equirect.col_to_u(np.arange(n_rays), n_rays))
+
+
+def primary_sample_distances(height: int, plane_z: float) -> NDArray[np.float64]:
+    """Horizontal distances of one column's H/2 samples on the plane z = plane_z.
+
+    Floor (plane_z > 0): rows H−1 down to H/2; ceiling (plane_z < 0): rows 0 up to H/2−1.
+    Either way ordered nearest → farthest; t = |plane_z / tan v|.
+
+    Returns:
+        (H/2,) float64, canonical units, increasing.
+    """
+    half = height // 2
+    rows = np.arange(height - 1, half - 1, -1) if plane_z > 0 else np.arange(half)
+    return np.abs(equirect.v_to_plane_distance(equirect.row_to_v(rows, height), plane_z))
+
+
+def uniform_sample_distances(n_samples: int, far: float) -> NDArray[np.float64]:
+    """t_k = far·k/K for k = 1..K (secondary rays).
+
+    Returns:
+        (K,) float64.
+    """
+    return far * np.arange(1, n_samples + 1, dtype=np.float64) / n_samples
+
+
+def _primary_half(logits: FloatArray, plane_z: float) -> FloatArray:
+    """The (H/2, W) rows of the plane's half, nearest sample first."""
+    half = logits.shape[0] // 2
+    return logits[::-1][:half] if plane_z > 0 else logits[:half]
+
+
+def render_primary(logits: ArrayLike, plane_z: float) -> tuple[FloatArray, FloatArray]:
+    """Primary depths and the residual transmittance T_{K+1} of every column.
+
+    Args:
+        logits: (H, W) density logits.
+        plane_z: > 0 renders the floor half, < 0 the ceiling half.
+
+    Returns:
+        depth (W,) canonical units and residual (W,) ∈ [0, 1] (≈ 1 where the ray meets no wall).
+    """
+    logits = _float_array(logits)
+    tau = softplus(_primary_half(logits, plane_z))  # Δ = 1 pixel per sample
+    t = primary_sample_distances(logits.shape[0], plane_z).astype(logits.dtype)
+    optical = np.cumsum(tau, axis=0)  # row k: Σ_{j≤k} ρ_j
+    depth = t[0] + np.diff(t) @ np.exp(-optical[:-1])
+    return depth, np.exp(-optical[-1])
+
+
+def render_floor_primary(logits: ArrayLike) -> FloatArray:
+    """Primary floor depths: camera at (0, 0), one ray per column, samples = its floor rows.
+
+    Args:
+        logits: (H, W) density logits.
+
+    Returns:
+        (W,) horizontal distance to the wall per column, canonical units (floor z = 1.6).
+    """
+    return render_primary(logits, equirect.CANONICAL_CAMERA_HEIGHT)[0]
+
+
+def render_ceiling_primary(logits: ArrayLike) -> FloatArray:
+    """Primary ceiling depths on the temporary plane z = −1 (upper-half rows).
+
+    Args:
+        logits: (H, W) density logits.
+
+    Returns:
+        (W,) horizontal distances on z = −1, canonical units.
+    """
+    return render_primary(logits, equirect.TEMPORARY_CEILING_Z)[0]
+
+
+def layout_height_from_depths(
+    floor_depths: ArrayLike,
+    ceiling_depths: ArrayLike,
+    floor_z: float = equirect.CANONICAL_CAMERA_HEIGHT,
+    ceiling_z: float = equirect.TEMPORARY_CEILING_Z,
+) -> float:
+    """Floor-to-ceiling height by the least-squares scale of paper eq. 7.
+
+    h = z_floor − z_ceil · Σ‖p_i‖‖c_i‖ / Σ‖c_i‖², p floor and c ceiling depths (same rays).
+
+    Returns:
+        Layout height in the units of the depths (canonical).
+    """
+    p = np.asarray(floor_depths, dtype=np.float64)
+    c = np.asarray(ceiling_depths, dtype=np.float64)
+    return float(floor_z - ceiling_z * np.dot(p, c) / np.dot(c, c))
+
+
+class _PlaneLookup:
+    """Bilinear lookup of one half of a logit map; columns wrap circularly, rows clamp."""
+
+    def __init__(self, logits: FloatArray, plane_z: float) -> None:
+        height, width = logits.shape
+        half = height // 2
+        rows = logits[half:] if plane_z > 0 else logits[:half]
+        # One wrapped column on each side: padded column j + 1 is image column j.
+        self.table = np.ascontiguousarray(np.concatenate([rows[:, -1:], rows, rows[:, :1]], axis=1))
+        self.row_offset = half if plane_z > 0 else 0
+        self.col_scale = width / (2.0 * np.pi)
+        self.col_offset = width / 2.0 - 0.5 + 1.0
+        self.row_scale = height / np.pi
+        self.row_shift = height / 2.0 - 0.5 - self.row_offset
+
+    def __call__(self, u: FloatArray, v: FloatArray) -> FloatArray:
+        """Interpolated logits at azimuths u and elevations v (same shape, radians)."""
+        cols = u * self.col_scale + self.col_offset
+        rows = v * self.row_scale + self.row_shift
+        if self.table.dtype == np.float32:
+            return cv2.remap(self.table, cols, rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return self._exact(rows, cols)
+
+    def _exact(self, rows: FloatArray, cols: FloatArray) -> FloatArray:
+        n_rows = self.table.shape[0]
+        rows = np.clip(rows, 0.0, n_rows - 1.0)
+        r0 = np.minimum(rows.astype(np.intp), n_rows - 2)
+        c0 = np.minimum(cols.astype(np.intp), self.table.shape[1] - 2)
+        fr, fc = rows - r0, cols - c0
+        top = self.table[r0, c0] + fc * (self.table[r0, c0 + 1] - self.table[r0, c0])
+        bottom = self.table[r0 + 1, c0] + fc * (self.table[r0 + 1, c0 + 1] - self.table[r0 + 1, c0])
+        return top + fr * (bottom - top)
+
+
+def render_rays(
+    logits: ArrayLike,
+    origins: ArrayLike,
+    directions: ArrayLike,
+    n_samples: int = 1024,
+    far: float = 16.0,
+    plane_z: float = equirect.CANONICAL_CAMERA_HEIGHT,
+    *,
+    stop_transmittance: float = DEFAULT_STOP_TRANSMITTANCE,
+    chunk_samples: int = DEFAULT_CHUNK_SAMPLES,
+) -> FloatArray:
+    """Depths of every direction from every origin on the plane z = plane_z (secondary cameras).
+
+    Samples t_k = far·k/K (``uniform_sample_distances``), bilinear logits of the plane's half
+    of the map, Δ from the exact segment angles (module docstring). Rays are marched in
+    chunks of ``chunk_samples``; a ray whose transmittance has fallen below
+    ``stop_transmittance`` is dropped and its remaining transmittance (< ε) is put at the
+    sample after its last marched one, which changes its depth by less than ε·far. ``stop_transmittance``
+    = 0 marches every ray to the end (exact).
+
+    Args:
+        logits: (H, W) density logits (float32 fast path, float64 exact path).
+        origins: (N, 2) camera positions on the plan, canonical units.
+        directions: (M, 2) unit ray directions.
+        n_samples: K samples per ray.
+        far: distance of the last sample.
+        plane_z: the plane (> 0 floor half of the map, < 0 ceiling half).
+
+    Returns:
+        (N, M) depths along each direction, canonical units, logits' dtype.
+    """
+    logits = _float_array(logits)
+    dtype = logits.dtype
+    origins = np.asarray(origins, dtype=np.float64).reshape(-1, 2)
+    directions = np.asarray(directions, dtype=np.float64).reshape(-1, 2)
+    lookup = _PlaneLookup(logits, plane_z)
+    ray_o = np.repeat(origins, len(directions), axis=0)
+    ray_d = np.tile(directions, (len(origins), 1))
+    depth = np.empty(len(ray_o), dtype=dtype)
+    for start in range(0, len(ray_o), _RAY_BLOCK):
+        block = slice(start, start + _RAY_BLOCK)
+        depth[block] = _march_block(
+            lookup, ray_o[block], ray_d[block], n_samples, far, plane_z, stop_transmittance, chunk_samples, dtype
+        )
+    return depth.reshape(len(origins), len(directions))
+
+
+def _march_block(
+    lookup: _PlaneLookup,
+    ray_o: NDArray[np.float64],
+    ray_d: NDArray[np.float64],
+    n_samples: int,
+    far: float,
+    plane_z: float,
+    stop_transmittance: float,
+    chunk_samples: int,
+    dtype: np.dtype,
+) -> FloatArray:
+    """Depths (R,) of R rays; see ``render_rays``."""
+    t_all = uniform_sample_distances(n_samples, far).astype(dtype)
+    step = dtype.type(far / n_samples)
+    along = np.einsum("ij,ij->i", ray_o, ray_d)  # o·d: the line's foot is at t = −o·d
+    offset = np.sqrt(plane_z**2 + (ray_o[:, 0] * ray_d[:, 1] - ray_o[:, 1] * ray_d[:, 0]) ** 2)
+    ox, oy, dx, dy = (a.astype(dtype)[:, None] for a in (ray_o[:, 0], ray_o[:, 1], ray_d[:, 0], ray_d[:, 1]))
+    along, inv_offset = along.astype(dtype)[:, None], (1.0 / offset).astype(dtype)[:, None]
+    theta_prev = np.arctan(along * inv_offset)  # the point below the origin, t = 0
+    z = dtype.type(plane_z)
+    pixels_per_radian = dtype.type(lookup.row_scale)
+    depth = np.full(len(ray_o), t_all[0], dtype=dtype)
+    transmittance = np.ones((len(ray_o), 1), dtype=dtype)
+    active = np.arange(len(ray_o))
+    upper_ones = np.triu(np.ones((chunk_samples, chunk_samples), dtype=dtype))  # x @ U = prefix sums
+    for first in range(0, n_samples, chunk_samples):
+        t = t_all[first : first + chunk_samples]
+        x, y = ox + dx * t, oy + dy * t  # (A, C)
+        rho = softplus(lookup(np.arctan2(x, y), np.arctan2(z, np.sqrt(x * x + y * y))))
+        theta = np.arctan((t + along) * inv_offset)
+        delta = np.diff(theta, axis=1, prepend=theta_prev)
+        # after[:, i] = T_{k+1} for the chunk's i-th sample k.
+        after = transmittance * np.exp(-((rho * delta * pixels_per_radian) @ upper_ones[: len(t), : len(t)]))
+        is_last_chunk = first + chunk_samples >= n_samples
+        counted = after[:, :-1] if is_last_chunk else after
+        depth[active] += step * counted.sum(axis=1)
+        transmittance, theta_prev = after[:, -1:], theta[:, -1:]
+        keep = transmittance[:, 0] >= stop_transmittance
+        if not keep.all():
+            active, transmittance, theta_prev = active[keep], transmittance[keep], theta_prev[keep]
+            ox, oy, dx, dy, along, inv_offset = (a[keep] for a in (ox, oy, dx, dy, along, inv_offset))
+        if len(active) == 0:
+            break
+    return depth

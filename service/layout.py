@@ -1,0 +1,229 @@
+"""The Seg2Reg layout engine: density logit map → floor-plan polygon and height (paper §3.1).
+
+Stages (each timed in ``Layout.timings_ms``):
+
+1. **primary** — floor and ceiling depths from the camera, one ray per image column
+   (``raymarch.render_primary``); the primary polygon has one vertex per column.
+2. **height** — floor-to-ceiling height from the least-squares scale of eq. 7.
+3. **secondary** — N cameras drawn inside the primary polygon (seeded), each rendering
+   ``secondary_rays`` rays of ``secondary_samples`` samples up to ``far`` on the floor.
+4. **merge** — primary and secondary vertices merged into one simple polygon by MST + tree
+   diameter (``merge="mst"``, supplementary E) or by polygon union (``merge="union"``).
+
+All geometry is computed in canonical units (camera 1.6 above the floor) and converted to
+metres at the end by the exact factor ``camera_height / 1.6``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from seg2reg.service.errors import InvalidDensityError, InvalidParameterError, NoValidLayoutError
+from seg2reg.service.geometry import equirect, raymarch
+from seg2reg.service.geometry.merge import DEFAULT_DEDUP_GRID, merge_mst, merge_union
+from seg2reg.service.geometry.polygon import orient_counterclockwise, signed_area
+from seg2reg.service.geometry.secondary import DEFAULT_SHRINK, sample_secondary_cameras
+
+MIN_HEIGHT = 16
+"""Smallest accepted logit map height H (rows); the width must be 2H."""
+
+MERGE_METHODS = ("mst", "union")
+
+_MAX_OPEN_FRACTION = 0.5
+"""The room is rejected when more columns than this see no wall (residual transmittance > ½)."""
+
+_MIN_MEDIAN_DEPTH = 0.05
+"""The room is rejected when its median primary depth is below this (canonical units)."""
+
+_FAR_HIT_FRACTION = 0.999
+"""Secondary rays rendering ≥ this × far met no wall; their vertices are not merged."""
+
+
+@dataclass(frozen=True)
+class Layout:
+    """A reconstructed room layout (paper axes: x = r·sin u, y = r·cos u; camera at the origin).
+
+    Attributes:
+        floor_polygon: (K, 2) float64 metres, counter-clockwise, the merged floor plan.
+        layout_height: floor-to-ceiling height, metres.
+        camera_height: camera-to-floor height the caller gave, metres.
+        primary_polygon: (W, 2) float64 metres, one vertex per image column (camera rays only),
+            in column order (clockwise seen from above).
+        ceiling_polygon: (W, 2) float64 **canonical units** on the temporary plane z = −1,
+            column order; its scale to the floor polygon gives the height (eq. 7).
+        secondary_cameras: (N, 2) float64 metres; (0, 2) without secondary cameras.
+        timings_ms: per-stage wall time, ms: "primary", "height", "secondary", "merge", "total".
+    """
+
+    floor_polygon: NDArray[np.float64]
+    layout_height: float
+    camera_height: float
+    primary_polygon: NDArray[np.float64]
+    ceiling_polygon: NDArray[np.float64]
+    secondary_cameras: NDArray[np.float64]
+    timings_ms: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def area_m2(self) -> float:
+        """Floor area of ``floor_polygon``, m²."""
+        return abs(signed_area(self.floor_polygon))
+
+    @property
+    def n_vertices(self) -> int:
+        """Number of vertices of ``floor_polygon``."""
+        return int(len(self.floor_polygon))
+
+
+def validate_logits(logits: ArrayLike) -> NDArray[np.floating]:
+    """Check a density logit map and return it as float32/float64.
+
+    Raises:
+        InvalidDensityError: not a finite floating (H, W) array with W = 2H, H even, H ≥ 16.
+    """
+    array = np.asarray(logits)
+    if array.dtype.kind != "f":
+        raise InvalidDensityError(f"density logits must be a floating-point array, got dtype {array.dtype}")
+    if array.ndim != 2:
+        raise InvalidDensityError(f"density logits must be a 2-D (H, W) array, got shape {array.shape}")
+    height, width = array.shape
+    if width != 2 * height or height % 2 or height < MIN_HEIGHT:
+        raise InvalidDensityError(
+            f"density logits must be (H, 2H) with even H ≥ {MIN_HEIGHT}, got shape {array.shape}"
+        )
+    if not np.isfinite(array).all():
+        raise InvalidDensityError("density logits contain NaN or infinite values")
+    return array if array.dtype in (np.float32, np.float64) else array.astype(np.float32)
+
+
+def _check_parameters(
+    camera_height: float, n_secondary: int, secondary_rays: int, secondary_samples: int, far: float, merge: str
+) -> None:
+    if not (np.isfinite(camera_height) and camera_height > 0):
+        raise InvalidParameterError(f"camera_height must be a positive finite number of metres, got {camera_height}")
+    if not (np.isfinite(far) and far > 0):
+        raise InvalidParameterError(f"far must be positive and finite, got {far}")
+    if n_secondary < 0 or secondary_rays < 3 or secondary_samples < 2:
+        raise InvalidParameterError(
+            "need n_secondary ≥ 0, secondary_rays ≥ 3 and secondary_samples ≥ 2, got "
+            f"{n_secondary}, {secondary_rays}, {secondary_samples}"
+        )
+    if merge not in MERGE_METHODS:
+        raise InvalidParameterError(f"merge must be one of {MERGE_METHODS}, got {merge!r}")
+
+
+def _primary_polygon(logits: NDArray[np.floating]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Primary floor depths (W,) and polygon (W, 2), canonical; rejects non-rooms."""
+    depth, residual = raymarch.render_primary(logits, equirect.CANONICAL_CAMERA_HEIGHT)
+    depth = depth.astype(np.float64)
+    if np.mean(residual > 0.5) > _MAX_OPEN_FRACTION:
+        raise NoValidLayoutError("the density map does not enclose the camera (most columns see no wall)")
+    if np.median(depth) < _MIN_MEDIAN_DEPTH:
+        raise NoValidLayoutError("the density map puts the camera outside the room (no floor around it)")
+    return depth, raymarch.ray_directions(logits.shape[1]) * depth[:, None]
+
+
+def _secondary_vertices(
+    logits: NDArray[np.floating], cameras: NDArray[np.float64], n_rays: int, n_samples: int, far: float
+) -> list[NDArray[np.float64]]:
+    """Per-camera rendered polygons (M, 2) canonical, minus rays that met no wall."""
+    directions = raymarch.ray_directions(n_rays)
+    depths = raymarch.render_rays(logits, cameras, directions, n_samples=n_samples, far=far).astype(np.float64)
+    polygons = []
+    for origin, depth in zip(cameras, depths):
+        hit = depth < _FAR_HIT_FRACTION * far
+        polygons.append(origin + directions[hit] * depth[hit, None])
+    return polygons
+
+
+def density_to_layout(
+    logits: ArrayLike,
+    camera_height: float = equirect.CANONICAL_CAMERA_HEIGHT,
+    *,
+    secondary: bool = True,
+    n_secondary: int = 32,
+    secondary_rays: int = 256,
+    secondary_samples: int = 1024,
+    far: float = 16.0,
+    merge: str = "mst",
+    seed: int = 0,
+    camera_shrink: float = DEFAULT_SHRINK,
+    dedup_grid: float = DEFAULT_DEDUP_GRID,
+) -> Layout:
+    """Reconstruct the layout from a density logit map (see the module docstring).
+
+    Args:
+        logits: (H, W) float density logits, W = 2H (upper half ceiling, lower half floor).
+        camera_height: camera-to-floor distance, metres; scales every output length.
+        secondary: render secondary cameras and merge them (else the floor polygon is the
+            primary polygon).
+        n_secondary: number of secondary cameras N.
+        secondary_rays: rays per secondary camera (M; ``W`` gives full resolution).
+        secondary_samples: samples per secondary ray (K).
+        far: distance of the last secondary sample, canonical units.
+        merge: "mst" (MST + tree diameter) or "union".
+        seed: seed of the secondary camera sampler (same seed → same layout).
+        camera_shrink: secondary cameras are drawn inside the primary polygon scaled by this.
+        dedup_grid: grid cell (canonical units) of the vertex merge before the MST.
+
+    Returns:
+        The ``Layout`` in metres.
+
+    Raises:
+        InvalidDensityError: malformed logits.
+        InvalidParameterError: out-of-range parameters.
+        NoValidLayoutError: the density does not describe a room around the camera.
+    """
+    start = time.perf_counter()
+    logits = validate_logits(logits)
+    _check_parameters(camera_height, n_secondary, secondary_rays, secondary_samples, far, merge)
+    timings: dict[str, float] = {}
+
+    depth, primary = _primary_polygon(logits)
+    ceiling_depth = raymarch.render_ceiling_primary(logits).astype(np.float64)
+    ceiling = raymarch.ray_directions(logits.shape[1]) * ceiling_depth[:, None]
+    timings["primary"] = _elapsed_ms(start)
+
+    mark = time.perf_counter()
+    height = raymarch.layout_height_from_depths(depth, ceiling_depth)
+    timings["height"] = _elapsed_ms(mark)
+
+    mark = time.perf_counter()
+    cameras = np.empty((0, 2))
+    polygons = [primary]
+    if secondary and n_secondary > 0:
+        cameras = sample_secondary_cameras(primary, n_secondary, np.random.default_rng(seed), camera_shrink)
+        polygons += _secondary_vertices(logits, cameras, secondary_rays, secondary_samples, far)
+    timings["secondary"] = _elapsed_ms(mark)
+
+    mark = time.perf_counter()
+    if len(polygons) == 1:
+        floor = orient_counterclockwise(primary)
+    elif merge == "mst":
+        floor = merge_mst(np.concatenate(polygons), dedup_grid)
+    else:
+        floor = merge_union(polygons)
+    timings["merge"] = _elapsed_ms(mark)
+    timings["total"] = _elapsed_ms(start)
+
+    def to_m(x: ArrayLike) -> NDArray[np.float64]:
+        return equirect.canonical_to_metres(x, camera_height)
+
+    return Layout(
+        floor_polygon=to_m(floor),
+        layout_height=float(to_m(height)),
+        camera_height=float(camera_height),
+        primary_polygon=to_m(primary),
+        ceiling_polygon=ceiling,
+        secondary_cameras=to_m(cameras),
+        timings_ms=MappingProxyType(timings),
+    )
+
+
+def _elapsed_ms(since: float) -> float:
+    return (time.perf_counter() - since) * 1e3
