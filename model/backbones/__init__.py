@@ -21,14 +21,21 @@ from typing import Callable, Optional
 
 from torch import nn
 
+from seg2reg.model.backbones.convnext import convnext_tiny
 from seg2reg.model.backbones.features import FeatureInfo, FeatureLevel
+from seg2reg.model.backbones.hrnet import hrnet_w18, hrnet_w32
 from seg2reg.model.backbones.resnet import resnet18, resnet34, resnet50
+from seg2reg.model.backbones.swin import swin_tiny
 from seg2reg.model.backbones.weights import load_backbone_weights
 
 _FACTORIES: dict[str, Callable[[], nn.Module]] = {
     "resnet18": resnet18,
     "resnet34": resnet34,
     "resnet50": resnet50,
+    "hrnet_w18": hrnet_w18,
+    "hrnet_w32": hrnet_w32,
+    "convnext_tiny": convnext_tiny,
+    "swin_tiny": swin_tiny,
 }
 
 __all__ = ["FeatureInfo", "FeatureLevel", "create_backbone", "list_backbones"]
