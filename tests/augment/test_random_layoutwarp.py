@@ -1,0 +1,89 @@
+"""RandomLayoutWarp: deterministic, valid layouts, and warped labels that match them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+
+from seg2reg.model.augment.random_warp import RandomLayoutWarp, RandomLayoutWarpConfig
+from seg2reg.model.data.sample import LayoutSample
+from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.geometry.layout_maps import surface_labels
+from seg2reg.service.geometry.polygon import signed_area
+
+H, W = 64, 128
+EVERYTHING = RandomLayoutWarpConfig(
+    flip_probability=0.5, stretch_probability=1.0, camera_height_probability=1.0, perturbation_probability=1.0
+)
+
+
+def _label_sample(polygon: np.ndarray, layout_height: float) -> LayoutSample:
+    labels = surface_labels(polygon, layout_height, H, W) * np.uint8(100)
+    return LayoutSample(np.repeat(labels[..., None], 3, axis=2), polygon, layout_height, camera_height_m=1.6, name="r")
+
+
+def test_random_warps_are_valid_and_match_their_layout(rooms):
+    augment = RandomLayoutWarp(EVERYTHING, interpolation="nearest")
+    rng = np.random.default_rng(11)
+    for name, (polygon, layout_height) in rooms.items():
+        for _ in range(3):
+            out = augment(_label_sample(polygon, layout_height), rng)
+            assert signed_area(out.floor_polygon) > 0 and shapely.Polygon(out.floor_polygon).is_valid
+            assert shapely.Polygon(out.floor_polygon).contains(shapely.Point(0.0, 0.0))
+            assert out.layout_height >= 1.6 + EVERYTHING.min_ceiling_clearance - 1e-12
+            assert out.layout_height * out.camera_height_m == pytest.approx(layout_height * 1.6)
+            expected = surface_labels(out.floor_polygon, out.layout_height, H, W) * np.uint8(100)
+            assert (out.image[..., 0] == expected).mean() >= 0.98, name
+
+
+def test_same_seed_same_sample(rooms):
+    polygon, layout_height = rooms["bay_window"]
+    image = np.random.default_rng(0).integers(0, 256, (H, W, 3), dtype=np.uint8)
+    sample = LayoutSample(image, polygon, layout_height)
+    augment = RandomLayoutWarp(EVERYTHING)
+    first = augment(sample, np.random.default_rng(5))
+    second = augment(sample, np.random.default_rng(5))
+    other = augment(sample, np.random.default_rng(6))
+    np.testing.assert_array_equal(first.image, second.image)
+    np.testing.assert_array_equal(first.floor_polygon, second.floor_polygon)
+    assert not np.array_equal(first.floor_polygon, other.floor_polygon)
+
+
+def test_rotation_only_is_a_circular_shift(rooms):
+    polygon, layout_height = rooms["cuboid"]
+    image = np.random.default_rng(2).integers(0, 256, (H, W, 3), dtype=np.uint8)
+    rotate_only = RandomLayoutWarpConfig(
+        flip_probability=0.0, stretch_probability=0.0, camera_height_probability=0.0, perturbation_probability=0.0
+    )
+    out = RandomLayoutWarp(rotate_only)(LayoutSample(image, polygon, layout_height), np.random.default_rng(4))
+    shifts = [k for k in range(W) if np.array_equal(out.image, np.roll(image, -k, axis=1))]
+    assert len(shifts) == 1
+
+
+def test_nothing_enabled_returns_the_sample(rooms):
+    polygon, layout_height = rooms["cuboid"]
+    sample = LayoutSample(np.zeros((H, W, 3), np.uint8), polygon, layout_height)
+    off = RandomLayoutWarpConfig(
+        flip_probability=0.0, rotation_probability=0.0, stretch_probability=0.0,
+        camera_height_probability=0.0, perturbation_probability=0.0,
+    )
+    assert RandomLayoutWarp(off)(sample, np.random.default_rng(0)) is sample
+
+
+def test_low_ceiling_limits_camera_height_scale():
+    polygon = np.array([[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]])
+    config = RandomLayoutWarpConfig(camera_height_probability=1.0, camera_height_scale_range=(0.5, 0.9))
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        transform = RandomLayoutWarp(config).sample_transform(polygon, 2.0, W, rng)
+        assert transform.transform_height(2.0) >= 1.8 - 1e-12
+
+
+def test_bad_config_raises():
+    with pytest.raises(InvalidParameterError):
+        RandomLayoutWarpConfig(flip_probability=1.5)
+    with pytest.raises(InvalidParameterError):
+        RandomLayoutWarpConfig(stretch_range=(1.5, 0.7))
+    with pytest.raises(InvalidParameterError):
+        RandomLayoutWarpConfig(perturbation_attempts=0)
