@@ -8,9 +8,9 @@ chooses where the sum, GELU and last linear run:
 * ``out_stride=1`` is eq. 9 exactly: the D-channel features are bilinearly upsampled to
   the full H×W.
 * ``out_stride=2`` or ``4`` runs them at H/s × W/s and bilinearly upsamples the
-  *1-channel* logits to H×W. Upsampling commutes with the final linear map, so the only
-  difference from eq. 9 is GELU applied before rather than after the interpolation.
-  At stride 4 the finest level needs no interpolation at all. On CPU this roughly halves
+  *1-channel* logits to H×W. It departs from eq. 9 in two ways: GELU acts before the
+  last interpolation rather than after it, and the logits are interpolated from the
+  coarser grid. At stride 4 the finest level needs no interpolation at all. On CPU this roughly halves
   the network's latency (``shared/notes/perf.md`` §1: upsampling D-channel features to
   H×W is the costly step; the logit upsample is free).
 
