@@ -1,0 +1,100 @@
+"""Every random range of the synthetic room generator, in one frozen dataclass.
+
+Lengths are metres, angles radians, probabilities in [0, 1]. A sample is a pure function of
+``(seed, height, width, SynthConfig, GENERATOR_VERSION)``; the config is stored next to each
+written sample so it can be re-rendered.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from seg2reg.service.errors import InvalidParameterError
+
+GENERATOR_VERSION = "1"
+"""Bumped whenever the same (seed, size, config) would render a different sample."""
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    """Ranges of the room, camera, appearance and photo effects.
+
+    Attributes:
+        ceiling_height_m: floor-to-ceiling height range.
+        camera_height_m: camera-above-floor range.
+        room_scale_m: log-uniform range of the room's longer side.
+        shape_weights: relative frequency of (cuboid, L/T/U, general Manhattan, non-Manhattan).
+        max_corners: most polygon corners a room may have (≥ 4).
+        camera_wall_margin_m: the camera is at least this far from every wall.
+        doors_per_room, windows_per_room, lights_per_room, furniture_per_room: count ranges.
+        open_doorway_probability: a door is an open doorway showing the space beyond.
+        night_probability: windows are dark and only the ceiling lights shine.
+        sun_probability: a daylight scene has sunlight patches below its windows.
+        nadir_blob_probability: a dark blurred tripod blob covers the bottom rows.
+        black_band_probability: the pano is cropped, with black bands at the top or bottom.
+        exposure_ev: exposure error range around auto-exposure, in stops.
+        white_balance_jitter: per-channel gain jitter (fraction).
+        noise_sigma: range of the sensor noise standard deviation (fraction of full scale).
+        blur_sigma_px: range of the Gaussian blur sigma at 512 rows (scaled with the height).
+        jpeg_quality: JPEG quality range applied to the rendered photo.
+        vignetting: strength range of the brightness fall-off toward the image's top and bottom.
+        furniture: render furniture boxes and cylinders.
+        camera_effects: apply exposure error, white balance, noise, blur, JPEG, vignetting.
+        include_surface_labels: put the rendered (H, W) uint8 surface labels
+            (``layout_maps`` CEILING/WALL/FLOOR) in ``LayoutSample.extra["surface_labels"]``.
+    """
+
+    ceiling_height_m: Range = (2.2, 3.6)
+    camera_height_m: Range = (1.0, 1.8)
+    room_scale_m: Range = (1.4, 11.0)
+    shape_weights: tuple[float, float, float, float] = (0.25, 0.25, 0.25, 0.25)
+    max_corners: int = 20
+    camera_wall_margin_m: float = 0.3
+    doors_per_room: tuple[int, int] = (0, 4)
+    windows_per_room: tuple[int, int] = (0, 4)
+    lights_per_room: tuple[int, int] = (0, 4)
+    furniture_per_room: tuple[int, int] = (0, 9)
+    open_doorway_probability: float = 0.45
+    night_probability: float = 0.12
+    sun_probability: float = 0.45
+    nadir_blob_probability: float = 0.6
+    black_band_probability: float = 0.06
+    exposure_ev: Range = (-0.7, 0.5)
+    white_balance_jitter: float = 0.08
+    noise_sigma: Range = (0.003, 0.025)
+    blur_sigma_px: Range = (0.0, 1.2)
+    jpeg_quality: tuple[int, int] = (45, 95)
+    vignetting: Range = (0.0, 0.25)
+    furniture: bool = True
+    camera_effects: bool = True
+    include_surface_labels: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("ceiling_height_m", "camera_height_m", "room_scale_m"):
+            low, high = getattr(self, name)
+            if not 0 < low <= high:
+                raise InvalidParameterError(f"SynthConfig.{name} must be 0 < low ≤ high, got {(low, high)}")
+        if self.camera_height_m[1] >= self.ceiling_height_m[0]:
+            raise InvalidParameterError("SynthConfig: the camera must stay below the lowest ceiling")
+        if self.max_corners < 4:
+            raise InvalidParameterError(f"SynthConfig.max_corners must be ≥ 4, got {self.max_corners}")
+        if len(self.shape_weights) != 4 or min(self.shape_weights) < 0 or sum(self.shape_weights) <= 0:
+            raise InvalidParameterError("SynthConfig.shape_weights must be 4 non-negative weights, not all 0")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (tuples become lists)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> "SynthConfig":
+        """Inverse of ``to_dict``; unknown keys raise ``InvalidParameterError``."""
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise InvalidParameterError(f"SynthConfig: unknown keys {unknown}")
+        converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+        return cls(**converted)

@@ -1,0 +1,82 @@
+"""``generate_sample``: one synthetic room panorama with its exact layout, from a seed."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from seg2reg.model.data.sample import LayoutSample
+from seg2reg.model.data.synth import photo
+from seg2reg.model.data.synth.config import GENERATOR_VERSION, SynthConfig
+from seg2reg.model.data.synth.lighting import sample_lighting
+from seg2reg.model.data.synth.openings import sample_openings
+from seg2reg.model.data.synth.planes import build_ceiling, build_floor
+from seg2reg.model.data.synth.render import ViewRays, render_room, sample_exterior
+from seg2reg.model.data.synth.rooms import sample_room
+from seg2reg.model.data.synth.walls import build_walls
+from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.geometry.equirect import metres_to_canonical
+
+_MIN_HEIGHT = 8
+
+
+def _check_size(seed: int, height: int, width: int) -> None:
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidParameterError(f"seed must be a non-negative integer, got {seed!r}")
+    if height < _MIN_HEIGHT or width != 2 * height:
+        raise InvalidParameterError(f"image size must be H × 2H with H ≥ {_MIN_HEIGHT}, got {height}×{width}")
+
+
+def generate_sample(seed: int, height: int = 512, width: int = 1024, config: Optional[SynthConfig] = None) -> LayoutSample:
+    """Render the synthetic room of ``seed``; the same arguments always give the same sample.
+
+    Args:
+        seed: non-negative integer; selects the room, its appearance and the photo effects.
+        height, width: image size in pixels, width = 2 · height.
+        config: ranges of everything random (defaults to ``SynthConfig()``).
+
+    Returns:
+        A ``LayoutSample`` whose polygon (the walls, camera at the origin) and layout height are
+        in canonical units (camera 1.6 above the floor), with ``camera_height_m`` in metres and
+        ``extra`` holding the seed, generator version, room kind and materials (and, with
+        ``config.include_surface_labels``, the rendered (H, W) uint8 surface labels).
+    """
+    _check_size(seed, height, width)
+    config = config or SynthConfig()
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(GENERATOR_VERSION)]))
+    room = sample_room(rng, config)
+    local = room.local_polygon_m
+    openings = sample_openings(rng, local, room.ceiling_height_m, config.doors_per_room, config.windows_per_room,
+                               config.open_doorway_probability)
+    lighting, fixtures = sample_lighting(rng, local, room.ceiling_height_m, openings, config.lights_per_room,
+                                         config.night_probability, config.sun_probability)
+    walls = build_walls(rng, local, room.ceiling_height_m, openings, lighting)
+    floor = build_floor(rng, local, openings, lighting, ())
+    ceiling = build_ceiling(rng, local, room.ceiling_height_m, lighting, fixtures)
+    rendered = render_room(room, ViewRays.create(height, width), walls, floor, ceiling, sample_exterior(rng, lighting.night))
+    image = photo.develop(rng, rendered.radiance, config)
+    if config.camera_effects and rng.random() < config.nadir_blob_probability:
+        photo.add_nadir_blob(rng, image)
+    if config.camera_effects and rng.random() < config.black_band_probability:
+        photo.add_black_band(rng, image)
+    if config.camera_effects:
+        image = photo.jpeg_round_trip(rng, image, config.jpeg_quality)
+    extra = {
+        "seed": int(seed),
+        "generator_version": GENERATOR_VERSION,
+        "room_kind": room.kind,
+        "wall_material": walls.material,
+        "floor_material": floor.material,
+        "night": lighting.night,
+    }
+    if config.include_surface_labels:
+        extra["surface_labels"] = rendered.labels
+    return LayoutSample(
+        image=image,
+        floor_polygon=metres_to_canonical(room.polygon_m, room.camera_height_m),
+        layout_height=float(metres_to_canonical(room.ceiling_height_m, room.camera_height_m)),
+        camera_height_m=room.camera_height_m,
+        name=f"synth-{int(seed)}",
+        extra=extra,
+    )

@@ -1,0 +1,83 @@
+"""From linear radiance to a photo: exposure, white balance, tone curve and camera defects."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from seg2reg.model.data.synth.config import SynthConfig
+
+_LUMA = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
+
+
+def develop(rng: np.random.Generator, radiance: NDArray[np.float32], config: SynthConfig) -> NDArray[np.uint8]:
+    """Expose, white-balance, tone-map and degrade a linear (H, W, 3) float32 render.
+
+    Returns:
+        (H, W, 3) uint8 sRGB-like photo.
+    """
+    height = radiance.shape[0]
+    effects = config.camera_effects
+    key = float(np.percentile(radiance[::4, ::4] @ _LUMA, 55)) + 1e-6
+    target = rng.uniform(0.2, 0.34) * (2.0 ** rng.uniform(*config.exposure_ev) if effects else 1.0)
+    grey_world = radiance[::8, ::8].reshape(-1, 3).mean(axis=0) + 1e-6
+    balance = (grey_world.mean() / grey_world) ** rng.uniform(0.3, 0.8)
+    if effects:
+        balance = balance * (1.0 + rng.normal(0.0, config.white_balance_jitter, 3))
+    gain = (balance * (target / key)).astype(np.float32)
+    exposed = radiance * gain[None, None, :]
+    if effects:
+        strength = rng.uniform(*config.vignetting)
+        rows = np.linspace(-1.0, 1.0, height, dtype=np.float32)[:, None, None]
+        exposed *= 1.0 - strength * rows**4
+    white = np.float32(rng.uniform(2.5, 8.0))
+    tone = exposed * (1.0 + exposed / white**2) / (1.0 + exposed)
+    image = np.clip(tone, 0.0, 1.0) ** np.float32(1 / 2.2)
+    if effects:
+        image = _degrade(rng, image.astype(np.float32), config, height)
+    return np.clip(image * 255.0 + 0.5, 0, 255).astype(np.uint8)
+
+
+def _degrade(rng: np.random.Generator, image: NDArray[np.float32], config: SynthConfig, height: int) -> NDArray[np.float32]:
+    sigma = rng.uniform(*config.blur_sigma_px) * height / 512.0
+    if sigma > 0.3:
+        image = cv2.GaussianBlur(image, (0, 0), sigma)
+    noise_sigma = rng.uniform(*config.noise_sigma)
+    noise = rng.standard_normal(image.shape[:2], dtype=np.float32)[..., None] * 0.7
+    noise = noise + rng.standard_normal(image.shape, dtype=np.float32) * 0.3
+    return image + noise * noise_sigma * (0.5 + 0.5 * np.sqrt(np.clip(image, 0, 1)))
+
+
+def add_nadir_blob(rng: np.random.Generator, image: NDArray[np.uint8]) -> None:
+    """In place: a dark, blurred, wavy band at the bottom rows, like the tripod mask of ZInD."""
+    height, width = image.shape[:2]
+    cols = np.arange(width, dtype=np.float32)
+    phase = rng.uniform(0, 2 * np.pi, 3)
+    reach = rng.uniform(0.03, 0.1) * height
+    top = height - reach * (1 + 0.25 * np.sin(2 * np.pi * cols / width * 2 + phase[0])
+                            + 0.15 * np.sin(2 * np.pi * cols / width * 5 + phase[1]))
+    rows = np.arange(height, dtype=np.float32)[:, None]
+    softness = rng.uniform(0.005, 0.02) * height + 1.0
+    start = int(max(0, top.min() - 4 * softness))
+    alpha = 1.0 / (1.0 + np.exp(-(rows[start:] - top[None, :]) / softness))
+    colour = rng.uniform(8, 55) * (1 + 0.15 * rng.standard_normal((height - start, width), dtype=np.float32))
+    band = image[start:].astype(np.float32)
+    image[start:] = np.clip(band * (1 - alpha[..., None]) + (colour * alpha)[..., None], 0, 255).astype(np.uint8)
+
+
+def add_black_band(rng: np.random.Generator, image: NDArray[np.uint8]) -> None:
+    """In place: a cropped-capture black band at the top or the bottom (2–12 % of the rows)."""
+    rows = int(rng.uniform(0.02, 0.12) * image.shape[0])
+    if rng.random() < 0.5:
+        image[:rows] = 0
+    else:
+        image[image.shape[0] - rows:] = 0
+
+
+def jpeg_round_trip(rng: np.random.Generator, image: NDArray[np.uint8], quality: tuple[int, int]) -> NDArray[np.uint8]:
+    """Encode and decode as JPEG at a random quality (RGB in, RGB out)."""
+    ok, encoded = cv2.imencode(".jpg", image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(quality[0], quality[1] + 1))])
+    if not ok:
+        raise RuntimeError("OpenCV could not JPEG-encode the synthetic image")
+    return cv2.imdecode(encoded, cv2.IMREAD_COLOR)[..., ::-1].copy()

@@ -1,0 +1,158 @@
+"""Floor and ceiling rasters in the room's local frame: texture, rugs, light, sun, occlusion.
+
+Texel (r, c) covers local x = x0 + (c + 0.5) · texel_m, y = y0 + (r + 0.5) · texel_m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from seg2reg.model.data.synth import textures
+from seg2reg.model.data.synth.lighting import Lighting, irradiance
+from seg2reg.model.data.synth.openings import Opening
+
+_MARGIN_M = 0.3
+_SHADING_STEP_M = 0.1
+_SUN_STEP_M = 0.03
+
+
+@dataclass(frozen=True)
+class PlaneRaster:
+    """A lit horizontal surface (floor or ceiling).
+
+    Attributes:
+        radiance: (h, w, 3) float32 linear RGB.
+        origin_m: (2,) local (x0, y0) of the raster's corner.
+        texel_m: texel size, metres.
+        material: material name.
+    """
+
+    radiance: NDArray[np.float32]
+    origin_m: NDArray[np.float64]
+    texel_m: float
+    material: str
+
+
+def _frame(polygon_m: NDArray[np.float64], max_texels: int, min_texel_m: float) -> tuple[NDArray, float, tuple[int, int]]:
+    low = polygon_m.min(axis=0) - _MARGIN_M
+    size = polygon_m.max(axis=0) + _MARGIN_M - low
+    texel = max(min_texel_m, float(np.sqrt(size[0] * size[1] / max_texels)))
+    return low, texel, (int(np.ceil(size[1] / texel)), int(np.ceil(size[0] / texel)))
+
+
+def _plane_points(origin: NDArray, step: float, shape: tuple[int, int], height_m: float) -> NDArray[np.float32]:
+    ys = origin[1] + (np.arange(shape[0]) + 0.5) * step
+    xs = origin[0] + (np.arange(shape[1]) + 0.5) * step
+    grid = np.stack(np.meshgrid(xs, ys), axis=-1)
+    return np.concatenate([grid, np.full(shape + (1,), height_m)], axis=-1).astype(np.float32)
+
+
+def _coarse_irradiance(lighting: Lighting, origin: NDArray, shape: tuple[int, int], texel: float,
+                       height_m: float, normal_up: float) -> NDArray[np.float32]:
+    coarse_shape = (max(2, int(shape[0] * texel / _SHADING_STEP_M)), max(2, int(shape[1] * texel / _SHADING_STEP_M)))
+    step = shape[0] * texel / coarse_shape[0]
+    points = _plane_points(origin, step, coarse_shape, height_m).reshape(-1, 3)
+    light = irradiance(lighting, points, np.array([0.0, 0.0, normal_up], dtype=np.float32))
+    return cv2.resize(light.reshape(coarse_shape + (3,)), (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+
+
+def _polygon_mask(polygon_m: NDArray, origin: NDArray, texel: float, shape: tuple[int, int]) -> NDArray[np.uint8]:
+    mask = np.zeros(shape, dtype=np.uint8)
+    cv2.fillPoly(mask, [np.round((polygon_m - origin) / texel * 8).astype(np.int32)], 255, shift=3)
+    return mask
+
+
+def _occlusion(polygon_m: NDArray, origin: NDArray, texel: float, shape: tuple[int, int], footprints: Sequence[NDArray],
+               strength: float, sigma_m: float) -> NDArray[np.float32]:
+    """Darkening toward the walls (distance transform) and under furniture footprints."""
+    mask = _polygon_mask(polygon_m, origin, texel, shape)
+    distance = cv2.distanceTransform(mask, cv2.DIST_L2, 3) * texel
+    factor = 1.0 - strength * np.exp(-distance / sigma_m)
+    if footprints:
+        shadow = np.zeros(shape, dtype=np.uint8)
+        for footprint in footprints:
+            cv2.fillPoly(shadow, [np.round((footprint - origin) / texel * 8).astype(np.int32)], 255, shift=3)
+        blur = max(3, int(0.12 / texel)) | 1
+        soft = cv2.GaussianBlur(shadow, (blur * 2 + 1, blur * 2 + 1), 0).astype(np.float32) / 255.0
+        factor *= 1.0 - 0.55 * soft
+    return factor.astype(np.float32)
+
+
+def _sun_patches(lighting: Lighting, openings: Sequence[Opening], origin: NDArray, texel: float,
+                 shape: tuple[int, int]) -> NDArray[np.float32]:
+    """(h, w) fraction of sunlight reaching the floor through the windows."""
+    coarse_shape = (max(2, int(shape[0] * texel / _SUN_STEP_M)), max(2, int(shape[1] * texel / _SUN_STEP_M)))
+    step = shape[0] * texel / coarse_shape[0]
+    points = _plane_points(origin, step, coarse_shape, 0.0)[..., :2]
+    lit = np.zeros(coarse_shape, dtype=np.float32)
+    sun = lighting.sun_direction
+    for window in (o for o in openings if o.kind == "window"):
+        toward_sun = -sun
+        along = np.array([window.inward_normal[1], -window.inward_normal[0]])
+        # Walk from the floor point toward the sun until the window's wall line.
+        facing = -float(np.dot(toward_sun[:2], window.inward_normal))
+        if facing <= 1e-3:
+            continue
+        depth = (points - window.centre_xy) @ window.inward_normal
+        t = depth / facing
+        hit = points + t[..., None] * toward_sun[:2]
+        height = t * toward_sun[2]
+        offset = (hit - window.centre_xy) @ along
+        half = (window.end_m - window.start_m) / 2
+        inside = (depth > 0) & (np.abs(offset) < half) & (height > window.bottom_m) & (height < window.top_m)
+        lit = np.maximum(lit, inside.astype(np.float32))
+    return cv2.resize(lit, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+
+
+def _rug(rng: np.random.Generator, albedo: NDArray[np.float32], polygon_m: NDArray, origin: NDArray, texel: float) -> None:
+    centre = polygon_m.mean(axis=0) + rng.normal(0, 0.3, 2)
+    half = rng.uniform(0.5, 1.5, 2)
+    c0, r0 = np.floor((centre - half - origin) / texel).astype(int)
+    c1, r1 = np.ceil((centre + half - origin) / texel).astype(int)
+    region = albedo[max(r0, 0): max(r1, 0), max(c0, 0): max(c1, 0)]
+    if region.size == 0:
+        return
+    pattern = textures.carpet(rng, region.shape[:2], texel)
+    border = max(1, int(rng.uniform(0.04, 0.15) / texel))
+    pattern[:border] *= 0.6
+    pattern[-border:] *= 0.6
+    pattern[:, :border] *= 0.6
+    pattern[:, -border:] *= 0.6
+    region[:] = pattern * textures.pick_colour(rng, textures.WALL_PAINTS, jitter=0.3) * 1.8
+
+
+def build_floor(rng: np.random.Generator, polygon_m: NDArray[np.float64], openings: Sequence[Opening],
+                lighting: Lighting, footprints: Sequence[NDArray[np.float64]]) -> PlaneRaster:
+    """Floor radiance: material, maybe a rug, direct light, sun patches, occlusion."""
+    origin, texel, shape = _frame(polygon_m, 600_000, 0.015)
+    material, make = textures.floor_material(rng)
+    albedo = make(rng, shape, texel)
+    if rng.random() < 0.3:
+        _rug(rng, albedo, polygon_m, origin, texel)
+    light = _coarse_irradiance(lighting, origin, shape, texel, 0.0, 1.0)
+    light *= _occlusion(polygon_m, origin, texel, shape, footprints, rng.uniform(0.2, 0.45), rng.uniform(0.1, 0.35))[..., None]
+    if lighting.sun_direction is not None:
+        light += _sun_patches(lighting, openings, origin, texel, shape)[..., None] * lighting.sun_colour
+    return PlaneRaster(albedo * light, origin, texel, material)
+
+
+def build_ceiling(rng: np.random.Generator, polygon_m: NDArray[np.float64], ceiling_m: float, lighting: Lighting,
+                  fixtures: Sequence[NDArray[np.float64]]) -> PlaneRaster:
+    """Ceiling radiance with glowing fixtures (emissive discs, overexposed like in real photos)."""
+    origin, texel, shape = _frame(polygon_m, 200_000, 0.025)
+    albedo = textures.ceiling_material(rng, shape, texel)
+    light = _coarse_irradiance(lighting, origin, shape, texel, ceiling_m, -1.0)
+    light *= _occlusion(polygon_m, origin, texel, shape, (), rng.uniform(0.15, 0.35), rng.uniform(0.1, 0.3))[..., None]
+    radiance = albedo * light
+    for position in fixtures:
+        centre = np.round((position[:2] - origin) / texel * 8).astype(np.int32)
+        radius_m = rng.uniform(0.05, 0.28)
+        glow = float(rng.uniform(6.0, 20.0))
+        cv2.circle(radiance, tuple(int(c) for c in centre), int(radius_m / texel * 8), (glow, glow * 0.95, glow * 0.85), -1,
+                   lineType=cv2.LINE_AA, shift=3)
+    return PlaneRaster(radiance, origin, texel, "ceiling")
