@@ -1,0 +1,112 @@
+"""``seg2reg predict``: the layout JSON of one or more panoramas.
+
+One image: ``--out`` is the JSON file (or an existing directory to write ``<stem>.json``
+into). Several images: ``--out`` is a directory receiving one ``<stem>.json`` per image.
+The JSON is ``seg2reg.service.schemas.LayoutResponse``, the document ``POST /layout``
+returns. Every file is written atomically (temporary file in the same directory, then
+``os.replace``); an image that fails gets an ``error: ...`` line on stderr and no file,
+the others are still processed, and the exit status is non-zero.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from seg2reg.cli.console import EXIT_BAD_INPUT, exit_on_error, fail
+from seg2reg.service.errors import Seg2RegError
+from seg2reg.service.predictor import DEFAULT_CAMERA_HEIGHT_M, LayoutPredictor
+from seg2reg.service.schemas import LayoutResponse, ModelInfo
+
+NO_MODEL_MESSAGE = "no model given: pass --model PATH.onnx (seg2reg does not ship a default model yet)"
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``predict`` command to the root app."""
+    app.command("predict")(predict)
+
+
+def predict(
+    images: Annotated[list[Path], typer.Argument(metavar="IMAGE...", help="Equirectangular panoramas (2:1).")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="JSON file (one image) or directory (several).")],
+    model: Annotated[Optional[Path], typer.Option("--model", "-m", help="Seg2Reg ONNX model.")] = None,
+    camera_height: Annotated[
+        float, typer.Option(help="Camera-to-floor distance, metres; sets the scale.")
+    ] = DEFAULT_CAMERA_HEIGHT_M,
+    secondary: Annotated[
+        bool, typer.Option("--secondary/--no-secondary", help="Render secondary cameras (hidden walls).")
+    ] = True,
+    threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
+    include_primary: Annotated[bool, typer.Option(help="Add the primary-camera polygon to the JSON.")] = False,
+) -> None:
+    """Write the room layout (floor polygon and height, metres) of each panorama as JSON."""
+    if model is None:
+        raise fail(NO_MODEL_MESSAGE)
+    if not (math.isfinite(camera_height) and camera_height > 0):
+        raise fail(f"--camera-height must be positive, got {camera_height}")
+    targets = _output_paths(images, out)
+    with exit_on_error():
+        predictor = LayoutPredictor(model, intra_op_threads=threads)
+    model_info = ModelInfo.from_metadata(predictor.metadata)
+    failures = 0
+    for image, target in zip(images, targets):
+        try:
+            layout = predictor.predict(image, camera_height, secondary=secondary)
+            document = LayoutResponse.from_layout(layout, model_info, include_primary=include_primary)
+            _write_atomically(target, document.model_dump_json(indent=2) + "\n")
+        except Seg2RegError as exc:
+            failures += _report_failure(image, exc.message)
+            continue
+        except OSError as exc:
+            failures += _report_failure(image, f"cannot write {target}: {exc.strerror or exc}")
+            continue
+        typer.echo(
+            f"{image} -> {target}: {document.num_corners} corners, {document.area_m2:.2f} m², "
+            f"height {document.layout_height:.2f} m"
+        )
+    if failures:
+        raise typer.Exit(EXIT_BAD_INPUT)
+
+
+def _output_paths(images: list[Path], out: Path) -> list[Path]:
+    """The JSON path of each image; raises ``typer.Exit`` on an ambiguous ``--out``."""
+    if len(images) == 1:
+        return [out / f"{images[0].stem}.json" if out.is_dir() else out]
+    if out.exists() and not out.is_dir():
+        raise fail(f"--out {out} must be a directory when predicting {len(images)} images")
+    stems = [image.stem for image in images]
+    duplicates = sorted({stem for stem in stems if stems.count(stem) > 1})
+    if duplicates:
+        raise fail(f"several images would write the same file in {out}: {', '.join(duplicates)}")
+    return [out / f"{stem}.json" for stem in stems]
+
+
+def _report_failure(image: Path, message: str) -> int:
+    """Print ``error: <image>: <message>`` on stderr; returns 1 (one more failure)."""
+    prefix = f"{image}: "
+    print(f"error: {message if message.startswith(prefix) else prefix + message}", file=sys.stderr)
+    return 1
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file in the same directory and ``os.replace``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(descriptor, "w", encoding="utf-8") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise

@@ -1,0 +1,58 @@
+"""``seg2reg serve``: the REST service (``seg2reg.service.app``) under uvicorn.
+
+Options reach the app, and every worker process, through the ``SEG2REG_*`` environment
+variables of ``seg2reg.service.settings``; ``--model`` and ``--threads`` set
+``SEG2REG_MODEL_PATH`` and ``SEG2REG_INTRA_OP_THREADS``. Without a model the service still
+starts and answers 503 (see ``seg2reg.service.app``).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from pydantic import ValidationError
+
+from seg2reg.cli.console import fail
+from seg2reg.service.settings import ENV_PREFIX, ServiceSettings
+
+APP_FACTORY = "seg2reg.service.app:app_from_environment"
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``serve`` command to the root app."""
+    app.command("serve")(serve)
+
+
+def serve(
+    host: Annotated[str, typer.Option(help="Interface to bind (0.0.0.0 for all).")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(min=0, max=65535, help="TCP port.")] = 8000,
+    model: Annotated[
+        Optional[Path], typer.Option("--model", "-m", help=f"Seg2Reg ONNX model (else ${ENV_PREFIX}MODEL_PATH).")
+    ] = None,
+    workers: Annotated[int, typer.Option(min=1, help="Worker processes, each with its own model.")] = 1,
+    threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads per worker.")] = None,
+    log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "info",
+) -> None:
+    """Serve POST /layout and GET /healthz over HTTP."""
+    import uvicorn
+
+    if model is not None:
+        if not model.is_file():
+            raise fail(f"{model}: model file not found")
+        os.environ[f"{ENV_PREFIX}MODEL_PATH"] = str(model.resolve())
+    if threads is not None:
+        os.environ[f"{ENV_PREFIX}INTRA_OP_THREADS"] = str(threads)
+    try:
+        settings = ServiceSettings()
+    except ValidationError as exc:
+        raise fail(f"invalid {ENV_PREFIX}* environment: {exc}") from exc
+    if settings.model_path is None:
+        print(
+            f"warning: no model (--model or {ENV_PREFIX}MODEL_PATH); POST /layout will answer 503",
+            file=sys.stderr,
+        )
+    uvicorn.run(APP_FACTORY, factory=True, host=host, port=port, workers=workers, log_level=log_level)

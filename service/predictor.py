@@ -1,0 +1,236 @@
+"""``LayoutPredictor``: panorama → ONNX density logits → ``Layout``, with onnxruntime.
+
+The model is any ONNX graph honouring ``seg2reg.service.model_metadata``: input ``image``,
+output ``logits`` (1, 1, h, 2h) and a ``seg2reg`` metadata entry. The predictor refuses a
+model without that metadata, or whose graph contradicts it, with ``InvalidModelError``.
+
+Example::
+
+    predictor = LayoutPredictor("seg2reg.onnx", intra_op_threads=2)
+    layout = predictor.predict("pano.jpg", camera_height=1.6)
+    layout.floor_polygon, layout.layout_height, layout.timings_ms
+
+A predictor is safe to share between threads: ``onnxruntime.InferenceSession.run`` is.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from types import MappingProxyType
+from pathlib import Path
+from typing import Optional, Sequence, Union
+
+import cv2
+import numpy as np
+import onnxruntime as ort
+from numpy.typing import NDArray
+
+from seg2reg.service.errors import InvalidImageError, InvalidModelError, InvalidParameterError
+from seg2reg.service.image_io import (
+    DEFAULT_ASPECT_TOLERANCE,
+    DEFAULT_MAX_BYTES,
+    DEFAULT_MAX_PIXELS,
+    ImageLimits,
+    ImageSource,
+    check_aspect,
+    read_image,
+)
+from seg2reg.service.layout import Layout, density_to_layout
+from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
+
+PredictorInput = Union[ImageSource, NDArray[np.uint8]]
+"""An image path, encoded image bytes, or a decoded (H, W, 3) uint8 RGB array."""
+
+DEFAULT_CAMERA_HEIGHT_M = 1.6
+"""Camera-to-floor distance assumed when the caller does not know it, metres."""
+
+_ORT_ELEMENT_TYPES = {"uint8_rgb_nhwc": "tensor(uint8)", "float32_rgb_nchw": "tensor(float)"}
+
+
+@dataclasses.dataclass(frozen=True)
+class DensityPrediction:
+    """The network output for one panorama.
+
+    Attributes:
+        logits: (h, w) float32 density logits (pre-softplus), w = 2h.
+        timings_ms: wall time per stage (``decode``, ``preprocess``, ``network``), ms.
+    """
+
+    logits: NDArray[np.float32]
+    timings_ms: dict[str, float]
+
+
+class LayoutPredictor:
+    """Room layout from a panorama with an ONNX Seg2Reg density model.
+
+    Args:
+        model_path: the ``.onnx`` file (exported by ``seg2reg export-onnx``).
+        intra_op_threads: onnxruntime intra-op threads; ``None`` lets onnxruntime decide
+            (one per physical core).
+        aspect_tolerance: accepted |W − 2H| / 2H of input images.
+        max_pixels: largest accepted input image H·W, checked before decoding.
+        max_bytes: largest accepted encoded image, bytes.
+
+    Raises:
+        InvalidModelError: missing or unreadable file, missing or malformed seg2reg
+            metadata, or a graph whose input/output contradicts the metadata.
+    """
+
+    def __init__(
+        self,
+        model_path: Union[str, "os.PathLike[str]"],
+        *,
+        intra_op_threads: Optional[int] = None,
+        aspect_tolerance: float = DEFAULT_ASPECT_TOLERANCE,
+        max_pixels: int = DEFAULT_MAX_PIXELS,
+        max_bytes: int = DEFAULT_MAX_BYTES,
+    ) -> None:
+        self.model_path = Path(model_path)
+        self.limits = ImageLimits(max_bytes=max_bytes, max_pixels=max_pixels, aspect_tolerance=aspect_tolerance)
+        self._session = _open_session(self.model_path, intra_op_threads)
+        source = str(self.model_path)
+        self.metadata = ModelMetadata.from_metadata_props(
+            self._session.get_modelmeta().custom_metadata_map, source=source
+        )
+        _check_graph(self._session, self.metadata, source)
+
+    @property
+    def input_size(self) -> tuple[int, int]:
+        """(H, W) of the network input, pixels."""
+        return self.metadata.input_height, self.metadata.input_width
+
+    def predict_logits(self, image: PredictorInput) -> DensityPrediction:
+        """Decode, resize, normalise and run the network.
+
+        Args:
+            image: path, encoded bytes, or (H, W, 3) uint8 RGB array (W ≈ 2H).
+
+        Returns:
+            The (h, 2h) float32 logit map and the stage timings.
+
+        Raises:
+            InvalidImageError, ImageTooLargeError: bad input image.
+            InvalidModelError: the network returned an unexpected output.
+        """
+        start = time.perf_counter()
+        rgb = self._decode(image)
+        decoded = time.perf_counter()
+        tensor = self._preprocess(rgb)
+        preprocessed = time.perf_counter()
+        (raw,) = self._session.run([OUTPUT_NAME], {INPUT_NAME: tensor})
+        finished = time.perf_counter()
+        logits = _check_logits(raw, str(self.model_path))
+        timings = {
+            "decode": 1e3 * (decoded - start),
+            "preprocess": 1e3 * (preprocessed - decoded),
+            "network": 1e3 * (finished - preprocessed),
+        }
+        return DensityPrediction(logits=logits, timings_ms=timings)
+
+    def predict(
+        self, image: PredictorInput, camera_height: float = DEFAULT_CAMERA_HEIGHT_M, *, secondary: bool = True
+    ) -> Layout:
+        """Room layout of one panorama.
+
+        Args:
+            image: path, encoded bytes, or (H, W, 3) uint8 RGB array (W ≈ 2H).
+            camera_height: camera-to-floor distance, metres (> 0); sets the scale.
+            secondary: render secondary cameras to recover walls hidden from the camera.
+
+        Returns:
+            The ``Layout``; its ``timings_ms`` (ms) holds ``decode``, ``preprocess`` and
+            ``network``, then the layout engine's stages, then ``total`` for the whole call.
+
+        Raises:
+            InvalidParameterError: non-positive or non-finite ``camera_height``.
+            InvalidImageError, ImageTooLargeError: bad input image.
+            NoValidLayoutError: the density map describes no room around the camera.
+        """
+        start = time.perf_counter()
+        if not (math.isfinite(camera_height) and camera_height > 0):
+            raise InvalidParameterError(f"camera_height must be a positive number of metres, got {camera_height}")
+        density = self.predict_logits(image)
+        layout = density_to_layout(density.logits, camera_height, secondary=secondary)
+        engine_stages = {stage: ms for stage, ms in layout.timings_ms.items() if stage != "total"}
+        timings = {**density.timings_ms, **engine_stages, "total": 1e3 * (time.perf_counter() - start)}
+        return dataclasses.replace(layout, timings_ms=MappingProxyType(timings))
+
+    def _decode(self, image: PredictorInput) -> NDArray[np.uint8]:
+        if not isinstance(image, np.ndarray):
+            return read_image(image, self.limits, min_height=self.metadata.input_height)
+        if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+            raise InvalidImageError(f"image array must be (H, W, 3) uint8 RGB, got {image.shape} {image.dtype}")
+        check_aspect(image.shape[1], image.shape[0], self.limits.aspect_tolerance, "image array")
+        return image
+
+    def _preprocess(self, rgb: NDArray[np.uint8]) -> NDArray[np.generic]:
+        """Resize (INTER_AREA) to the network size and lay out as ``input_format`` says."""
+        height, width = self.input_size
+        if rgb.shape[:2] != (height, width):
+            rgb = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
+        if self.metadata.input_format == "uint8_rgb_nhwc":
+            return np.ascontiguousarray(rgb[None])
+        mean = np.asarray(self.metadata.mean, dtype=np.float32)
+        scale = np.asarray(1.0 / (255.0 * np.asarray(self.metadata.std)), dtype=np.float32)
+        normalised = (rgb.astype(np.float32) * scale) - mean * (255.0 * scale)
+        return np.ascontiguousarray(normalised.transpose(2, 0, 1)[None])
+
+
+def _open_session(path: Path, intra_op_threads: Optional[int]) -> ort.InferenceSession:
+    if not path.is_file():
+        raise InvalidModelError(f"{path}: model file not found")
+    if intra_op_threads is not None and intra_op_threads < 1:
+        raise InvalidParameterError(f"intra_op_threads must be ≥ 1, got {intra_op_threads}")
+    options = ort.SessionOptions()
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.inter_op_num_threads = 1
+    if intra_op_threads is not None:
+        options.intra_op_num_threads = intra_op_threads
+    try:
+        return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own non-hierarchical exception types
+        raise InvalidModelError(f"{path}: not a loadable ONNX model: {exc}") from exc
+
+
+def _dims_match(actual: Sequence[object], expected: Sequence[int]) -> bool:
+    """True when ranks agree and every static dim equals the expected one."""
+    return len(actual) == len(expected) and all(
+        not isinstance(a, int) or a == e for a, e in zip(actual, expected)
+    )
+
+
+def _check_graph(session: ort.InferenceSession, meta: ModelMetadata, source: str) -> None:
+    """The graph's ``image``/``logits`` names, types and static dims must honour ``meta``."""
+    inputs, outputs = session.get_inputs(), session.get_outputs()
+    if [i.name for i in inputs] != [INPUT_NAME] or OUTPUT_NAME not in [o.name for o in outputs]:
+        raise InvalidModelError(
+            f"{source}: graph must have the single input '{INPUT_NAME}' and an output '{OUTPUT_NAME}', "
+            f"has inputs {[i.name for i in inputs]} and outputs {[o.name for o in outputs]}"
+        )
+    height, width = meta.input_height, meta.input_width
+    expected_shape = (1, height, width, 3) if meta.input_format == "uint8_rgb_nhwc" else (1, 3, height, width)
+    image = inputs[0]
+    if image.type != _ORT_ELEMENT_TYPES[meta.input_format] or not _dims_match(image.shape, expected_shape):
+        raise InvalidModelError(
+            f"{source}: input '{INPUT_NAME}' is {image.type} {image.shape}, metadata declares "
+            f"{meta.input_format} {list(expected_shape)}"
+        )
+    logits = next(o for o in outputs if o.name == OUTPUT_NAME)
+    shape = logits.shape
+    static_hw = len(shape) == 4 and all(isinstance(d, int) for d in shape[2:])
+    if logits.type != "tensor(float)" or not _dims_match(shape[:2], (1, 1)) or len(shape) != 4 or (
+        static_hw and (shape[3] != 2 * shape[2] or shape[2] > height)
+    ):
+        raise InvalidModelError(
+            f"{source}: output '{OUTPUT_NAME}' must be float32 (1, 1, h, 2h) with h ≤ {height}, "
+            f"is {logits.type} {shape}"
+        )
+
+
+def _check_logits(raw: np.ndarray, source: str) -> NDArray[np.float32]:
+    if raw.dtype != np.float32 or raw.ndim != 4 or raw.shape[:2] != (1, 1) or raw.shape[3] != 2 * raw.shape[2]:
+        raise InvalidModelError(f"{source}: network returned {raw.dtype} {raw.shape}, expected float32 (1, 1, h, 2h)")
+    return raw[0, 0]

@@ -1,0 +1,118 @@
+"""The JSON documents of seg2reg: one layout result (REST and ``seg2reg predict``) and errors.
+
+Layout JSON, ``schema_version`` 1 (lengths in metres, the paper's floor-plan axes with the
+camera at the origin: x = r·sin u, y = r·cos u, see ``seg2reg.service.geometry.equirect``)::
+
+    {
+      "schema_version": "1",
+      "units": "m",
+      "floor_polygon": [[x, y], ...],     # K ≥ 3 corners, counter-clockwise, no closing repeat
+      "layout_height": 2.8,               # floor-to-ceiling
+      "camera_height": 1.6,               # camera-to-floor (the scale the caller gave)
+      "area_m2": 17.5,
+      "num_corners": 4,
+      "primary_polygon": null | [[x, y], ...],   # one vertex per image column, on request
+      "model": {"name": ..., "input_height": 512, "input_width": 1024},
+      "timing_ms": {"decode": ..., "preprocess": ..., "network": ..., <layout stages>...}
+    }
+
+Coordinates are rounded to 0.1 mm and timings to 1 µs.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, Optional
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field
+
+from seg2reg.service.layout import Layout
+from seg2reg.service.model_metadata import ModelMetadata
+
+SCHEMA_VERSION = "1"
+_COORDINATE_DECIMALS = 4
+_TIMING_DECIMALS = 3
+
+Point = tuple[float, float]
+
+
+class ModelInfo(BaseModel):
+    """Which network produced the layout."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str
+    input_height: int = Field(description="network input height, pixels")
+    input_width: int = Field(description="network input width, pixels")
+
+    @classmethod
+    def from_metadata(cls, metadata: ModelMetadata) -> "ModelInfo":
+        """The public part of a model's metadata."""
+        return cls(name=metadata.name, input_height=metadata.input_height, input_width=metadata.input_width)
+
+
+class LayoutResponse(BaseModel):
+    """One room layout (see the module docstring for the document)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    schema_version: Literal["1"] = SCHEMA_VERSION
+    units: Literal["m"] = "m"
+    floor_polygon: list[Point] = Field(description="floor corners [x, y], metres, counter-clockwise")
+    layout_height: float = Field(description="floor-to-ceiling height, metres")
+    camera_height: float = Field(description="camera-to-floor height, metres")
+    area_m2: float = Field(description="floor area, square metres")
+    num_corners: int
+    primary_polygon: Optional[list[Point]] = Field(
+        default=None, description="primary-camera polygon [x, y], metres (one vertex per image column)"
+    )
+    model: ModelInfo
+    timing_ms: dict[str, float] = Field(description="wall time per pipeline stage, milliseconds")
+
+    @classmethod
+    def from_layout(
+        cls, layout: Layout, model: ModelInfo, *, include_primary: bool = False
+    ) -> "LayoutResponse":
+        """Build the document of ``layout`` produced by ``model``."""
+        return cls(
+            floor_polygon=_points(layout.floor_polygon),
+            layout_height=round(float(layout.layout_height), _COORDINATE_DECIMALS),
+            camera_height=float(layout.camera_height),
+            area_m2=round(layout.area_m2, _COORDINATE_DECIMALS),
+            num_corners=layout.n_vertices,
+            primary_polygon=_points(layout.primary_polygon) if include_primary else None,
+            model=model,
+            timing_ms={stage: round(float(ms), _TIMING_DECIMALS) for stage, ms in layout.timings_ms.items()},
+        )
+
+
+def _points(polygon: NDArray[np.float64]) -> list[Point]:
+    """(K, 2) array → [(x, y), ...] rounded to ``_COORDINATE_DECIMALS``."""
+    return [(x, y) for x, y in np.round(np.asarray(polygon, dtype=np.float64), _COORDINATE_DECIMALS).tolist()]
+
+
+class ErrorDetail(BaseModel):
+    """A machine-readable ``code`` (snake_case) and a human ``message``."""
+
+    code: str
+    message: str
+
+
+class ErrorResponse(BaseModel):
+    """Every error of the REST API: ``{"error": {"code", "message"}}``."""
+
+    error: ErrorDetail
+
+    @classmethod
+    def of(cls, code: str, message: str) -> "ErrorResponse":
+        """Shorthand for ``ErrorResponse(error=ErrorDetail(code=code, message=message))``."""
+        return cls(error=ErrorDetail(code=code, message=message))
+
+
+class HealthResponse(BaseModel):
+    """``GET /healthz``: ``ok`` with the loaded model, or ``model_not_ready`` with the reason."""
+
+    status: Literal["ok", "model_not_ready"]
+    model: Optional[ModelInfo] = None
+    message: Optional[str] = None
