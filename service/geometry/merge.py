@@ -28,8 +28,8 @@ from scipy.spatial import Delaunay, QhullError
 from seg2reg.service.errors import NoValidLayoutError
 from seg2reg.service.geometry.polygon import orient_counterclockwise
 
-DEFAULT_DEDUP_GRID = 2e-3
-"""Cell size of the vertex grid merge (canonical units: 2 mm for a 1.6 m camera height)."""
+DEFAULT_DEDUP_GRID = 1e-2
+"""Cell size of the vertex grid merge (canonical units: 1 cm for a 1.6 m camera height)."""
 
 
 def deduplicate_on_grid(vertices: ArrayLike, cell: float) -> NDArray[np.float64]:
@@ -37,17 +37,17 @@ def deduplicate_on_grid(vertices: ArrayLike, cell: float) -> NDArray[np.float64]
 
     Args:
         vertices: (P, 2) points.
-        cell: grid cell size (same units); ≤ 0 only removes exact duplicates.
+        cell: grid cell size > 0 (same units).
 
     Returns:
         (Q, 2) float64 cell means, Q ≤ P, ordered by cell.
     """
     points = np.asarray(vertices, dtype=np.float64)
-    keys = np.floor(points / cell).astype(np.int64) if cell > 0 else points
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    inverse = inverse.reshape(-1)
-    sums = np.zeros((len(counts), 2))
-    np.add.at(sums, inverse, points)
+    cells = np.floor(points / cell).astype(np.int64)
+    cells -= cells.min(axis=0)
+    keys = cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]
+    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    sums = np.stack([np.bincount(inverse, weights=points[:, axis], minlength=len(counts)) for axis in (0, 1)], axis=1)
     return sums / counts[:, None]
 
 
@@ -118,7 +118,7 @@ def merge_mst(vertices: ArrayLike, dedup_grid: float = DEFAULT_DEDUP_GRID) -> ND
 
     Args:
         vertices: (P, 2) all rendered vertices (primary and secondary), any order.
-        dedup_grid: cell size of the grid merge done first (0 keeps all distinct vertices).
+        dedup_grid: cell size > 0 of the grid merge done first.
 
     Returns:
         (K, 2) float64 simple counter-clockwise polygon, units of the input.
