@@ -24,19 +24,20 @@ def default_thickness(width: int) -> int:
     return max(1, round(width / 512))
 
 
-def _wrapped_polyline(rows: NDArray[np.float64], height: int) -> list[NDArray[np.int32]]:
-    """Per-column boundary rows (W,) → polylines in fixed-point pixel coordinates.
+def _wrapped_polyline(rows: NDArray[np.float64], height: int, pad: int) -> list[NDArray[np.int32]]:
+    """Per-column boundary rows (W,) → polylines in fixed-point pixels of a canvas padded by ``pad``.
 
-    Column j's point sits at x = j; one extra point on each side (x = −1 and x = W) carries
-    the line across the seam at column 0 / W, which the drawing clips. Columns without a
-    finite row (no wall seen) break the line.
+    Column j's point sits at x = j + pad; ``pad`` columns repeated from the other side of the
+    seam extend the line past both image borders, so cropping the padded canvas keeps the
+    line continuous across column 0 / W. Columns without a finite row (no wall) break it.
     """
     width = len(rows)
-    xs = np.arange(-1, width + 1, dtype=np.float64)
-    ys = np.concatenate([rows[-1:], rows, rows[:1]])
+    cols = np.arange(-pad, width + pad)
+    xs = (cols + pad).astype(np.float64)
+    ys = rows[cols % width]
     finite = np.isfinite(ys) & (ys > -height) & (ys < 2 * height)
     scale = 1 << _SUBPIXEL_BITS
-    points = np.round(np.stack([xs, ys], axis=1) * scale)
+    points = np.round(np.stack([xs, np.where(finite, ys, 0.0)], axis=1) * scale)
     breaks = np.flatnonzero(np.diff(finite.astype(np.int8)) != 0) + 1
     pieces = np.split(np.arange(len(xs)), breaks)
     return [points[p].astype(np.int32) for p in pieces if finite[p[0]] and len(p) > 1]
@@ -50,19 +51,26 @@ def _visible_corners(polygon: NDArray[np.float64]) -> NDArray[np.float64]:
     return polygon[hit >= distance * (1.0 - 1e-4)]
 
 
-def _corner_segments(polygon: NDArray[np.float64], layout_height: float, height: int, width: int) -> list:
-    """Vertical wall–wall edges: ((x, y_ceiling), (x, y_floor)) in fixed-point pixels per visible corner."""
+def _corner_segments(polygon: NDArray[np.float64], layout_height: float, height: int, width: int,
+                     pad: int) -> list:
+    """Vertical wall–wall edges ((x, y_ceiling), (x, y_floor)), fixed-point pixels of the padded canvas.
+
+    Each visible corner is drawn at x = col + pad and at its copies one width to either side,
+    which the drawing clips unless the corner sits next to the seam.
+    """
     corners = _visible_corners(polygon)
     u = equirect.xy_to_u(corners)
     r = np.hypot(corners[:, 0], corners[:, 1])
-    cols = equirect.u_to_col(u, width)
+    cols = equirect.u_to_col(u, width) + pad
     top = equirect.v_to_row(equirect.plane_distance_to_v(r, equirect.CANONICAL_CAMERA_HEIGHT - layout_height), height)
     bottom = equirect.v_to_row(equirect.plane_distance_to_v(r, equirect.CANONICAL_CAMERA_HEIGHT), height)
     scale = 1 << _SUBPIXEL_BITS
-    return [
-        (tuple(int(round(c * scale)) for c in (x, y0)), tuple(int(round(c * scale)) for c in (x, y1)))
-        for x, y0, y1 in zip(cols, top, bottom)
-    ]
+    segments = []
+    for x, y0, y1 in zip(cols, top, bottom):
+        for copy in (x - width, x, x + width):
+            segments.append(((int(round(copy * scale)), int(round(y0 * scale))),
+                             (int(round(copy * scale)), int(round(y1 * scale)))))
+    return segments
 
 
 def draw_layout(
@@ -93,11 +101,12 @@ def draw_layout(
     height, width = image.shape[:2]
     polygon = np.asarray(polygon, dtype=np.float64)
     thickness = default_thickness(width) if thickness is None else thickness
-    canvas = np.ascontiguousarray(image.copy())
+    pad = thickness + 2
+    canvas = np.ascontiguousarray(np.concatenate([image[:, width - pad:], image, image[:, :pad]], axis=1))
     for rows in boundary_rows(polygon, layout_height, height, width):
-        lines = _wrapped_polyline(rows, height)
+        lines = _wrapped_polyline(rows, height, pad)
         cv2.polylines(canvas, lines, False, color, thickness, cv2.LINE_AA, _SUBPIXEL_BITS)
     if draw_corners:
-        for start, end in _corner_segments(polygon, layout_height, height, width):
+        for start, end in _corner_segments(polygon, layout_height, height, width, pad):
             cv2.line(canvas, start, end, color, thickness, cv2.LINE_AA, _SUBPIXEL_BITS)
-    return canvas
+    return np.ascontiguousarray(canvas[:, pad:pad + width])
