@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -40,10 +41,13 @@ _MASK_VALUE = -100.0
 
 
 @lru_cache(maxsize=32)
-def relative_position_index(window: tuple[int, int], table_window: int) -> torch.Tensor:
-    """(N, N) int64 index into a (2·table_window − 1)² bias table for a window of ``window``."""
-    rows, cols = torch.meshgrid(torch.arange(window[0]), torch.arange(window[1]), indexing="ij")
-    coords = torch.stack((rows.flatten(), cols.flatten()))
+def relative_position_index(window: tuple[int, int], table_window: int) -> np.ndarray:
+    """(N, N) int64 index into a (2·table_window − 1)² bias table for a window of ``window``.
+
+    Cached as NumPy (not torch) so that tracing/export never caches a traced tensor.
+    """
+    rows, cols = np.meshgrid(np.arange(window[0]), np.arange(window[1]), indexing="ij")
+    coords = np.stack((rows.ravel(), cols.ravel()))
     relative = coords[:, :, None] - coords[:, None, :] + (table_window - 1)
     return relative[0] * (2 * table_window - 1) + relative[1]
 
@@ -51,8 +55,8 @@ def relative_position_index(window: tuple[int, int], table_window: int) -> torch
 @lru_cache(maxsize=64)
 def window_attention_mask(
     size: tuple[int, int], padded: tuple[int, int], window: tuple[int, int], shift: tuple[int, int]
-) -> torch.Tensor:
-    """(num_windows, N, N) additive mask: 0 where a query may attend a key, −100 elsewhere.
+) -> np.ndarray:
+    """(num_windows, N, N) float32 additive mask: 0 where a query may attend a key, −100 elsewhere.
 
     Works in the rolled frame (the map after ``roll(-shift)``): keys are masked when
     they are padding, or (with a shift) when they lie in another region — the last
@@ -60,19 +64,25 @@ def window_attention_mask(
     """
     labels = []
     for axis in range(2):
-        label = torch.zeros(padded[axis], dtype=torch.int64)
+        label = np.zeros(padded[axis], dtype=np.int64)
         if shift[axis]:
             label[padded[axis] - window[axis] :] = 1
             label[padded[axis] - shift[axis] :] = 2
         labels.append(label)
     regions = labels[0][:, None] * 3 + labels[1][None, :]
-    valid = torch.zeros(padded, dtype=torch.bool)
+    valid = np.zeros(padded, dtype=bool)
     valid[: size[0], : size[1]] = True
-    valid = torch.roll(valid, shifts=(-shift[0], -shift[1]), dims=(0, 1))
-    regions = _partition(regions[None, :, :, None], window).squeeze(-1)
-    valid = _partition(valid[None, :, :, None], window).squeeze(-1)
+    valid = np.roll(valid, shift=(-shift[0], -shift[1]), axis=(0, 1))
+    regions, valid = (_partition_grid(grid, window) for grid in (regions, valid))
     allowed = (regions[:, None, :] == regions[:, :, None]) & valid[:, None, :]
-    return torch.where(allowed, 0.0, _MASK_VALUE)
+    return np.where(allowed, 0.0, _MASK_VALUE).astype(np.float32)
+
+
+def _partition_grid(grid: np.ndarray, window: tuple[int, int]) -> np.ndarray:
+    """(H, W) → (nW, wh·ww) windows in row-major order (NumPy twin of ``_partition``)."""
+    h, w = grid.shape
+    blocks = grid.reshape(h // window[0], window[0], w // window[1], window[1]).transpose(0, 2, 1, 3)
+    return blocks.reshape(-1, window[0] * window[1])
 
 
 def _partition(x: torch.Tensor, window: tuple[int, int]) -> torch.Tensor:
@@ -108,7 +118,7 @@ class WindowAttention(nn.Module):
         qkv = self.qkv(x).reshape(windows, tokens, 3, self.heads, channels // self.heads).permute(2, 0, 3, 1, 4)
         q, k, v = qkv.unbind(0)
         attention = (q * self.scale) @ k.transpose(-2, -1)
-        index = relative_position_index(window, self.window).to(x.device)
+        index = torch.as_tensor(relative_position_index(window, self.window), device=x.device)
         bias = self.relative_position_bias_table[index.reshape(-1)].reshape(tokens, tokens, self.heads)
         attention = attention + bias.permute(2, 0, 1).unsqueeze(0)
         num_windows = mask.shape[0]
@@ -143,7 +153,7 @@ class SwinBlock(nn.Module):
         y = F.pad(self.norm1(x), (0, 0, 0, padded[1] - w, 0, padded[0] - h))
         if any(shift):
             y = torch.roll(y, shifts=(-shift[0], -shift[1]), dims=(1, 2))
-        mask = window_attention_mask((h, w), padded, window, shift).to(dtype=x.dtype, device=x.device)
+        mask = torch.as_tensor(window_attention_mask((h, w), padded, window, shift), dtype=x.dtype, device=x.device)
         y = _reverse(self.attn(_partition(y, window), window, mask), window, *padded)
         if any(shift):
             y = torch.roll(y, shifts=shift, dims=(1, 2))

@@ -231,7 +231,7 @@ def test_swin_mask_counts_for_a_shifted_padded_map() -> None:
     assert mask.shape == (4, 49, 49)
     allowed_keys = (mask == 0).sum(-1)
     # window (0, 0): rows 0–5 × cols 0–6 real, one region → 42 real keys for every query.
-    assert set(np.unique(allowed_keys[0].numpy())) == {42}
+    assert set(np.unique(allowed_keys[0])) == {42}
     # window (1, 1): rows 7–13 (regions: 7–10 padded, 11–13 real) × cols 7–13 (7–10 padded, 11–13 real):
     # queries see only the 3×3 real block of their own region → 9 keys, or 0 for padding-only regions.
-    assert set(np.unique(allowed_keys[3].numpy())) == {0, 9}
+    assert set(np.unique(allowed_keys[3])) == {0, 9}
