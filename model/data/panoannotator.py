@@ -45,13 +45,16 @@ def _wall_order(walls: Any, n_points: int, path: Path) -> list[int]:
     pairs = []
     for k, wall in enumerate(walls):
         pair = require_key(wall, "pointsIdx", path, f"layoutWalls.walls[{k}]")
-        if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(i, int) and 0 <= i < n_points for i in pair)):
-            raise DatasetError(path, f"layoutWalls.walls[{k}].pointsIdx must be two point indices < {n_points}, got {pair!r}")
+        indices_ok = isinstance(pair, list) and all(isinstance(i, int) and 0 <= i < n_points for i in pair)
+        if not (indices_ok and len(pair) == 2):
+            problem = f"pointsIdx must be two point indices < {n_points}, got {pair!r}"
+            raise DatasetError(path, f"layoutWalls.walls[{k}].{problem}")
         pairs.append(pair)
     order = [pairs[0][0]]
     for k, (start, end) in enumerate(pairs):
         if start != order[-1]:
-            raise DatasetError(path, f"layoutWalls.walls[{k}] starts at point {start}, the previous wall ended at {order[-1]}")
+            problem = f"starts at point {start}, the previous wall ended at {order[-1]}"
+            raise DatasetError(path, f"layoutWalls.walls[{k}] {problem}")
         order.append(end)
     if order[-1] != order[0] or len(set(order[:-1])) != len(pairs):
         raise DatasetError(path, "layoutWalls do not form one closed loop through distinct points")

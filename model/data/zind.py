@@ -103,7 +103,7 @@ def _partition_homes(root: Path, partition: str, partition_file: Optional[Path])
     """(partition file, {home id: split}) of the official split file."""
     if partition not in ZIND_PARTITIONS:
         raise ValueError(f"unknown ZInD partition {partition!r}; choose one of {ZIND_PARTITIONS}")
-    candidates = [partition_file] if partition_file is not None else [root / PARTITION_FILE, root.parent / PARTITION_FILE]
+    candidates = [root / PARTITION_FILE, root.parent / PARTITION_FILE] if partition_file is None else [partition_file]
     path = next((Path(c) for c in candidates if Path(c).is_file()), None)
     if path is None:
         raise DatasetError(candidates[0], "partition file not found")
@@ -117,14 +117,14 @@ def _partition_homes(root: Path, partition: str, partition_file: Optional[Path])
     return path, homes
 
 
-def _annotated_panos(data: Any, path: Path) -> Iterator[tuple[str, str, str, str, dict]]:
-    """(floor, complete room, partial room, pano, annotation) in file order."""
+def _annotated_panos(data: Any, path: Path) -> Iterator[tuple[tuple[str, str, str, str], dict]]:
+    """((floor, complete room, partial room, pano), annotation) in file order."""
     merger = require_key(data, "merger", path, "top level")
     for floor, rooms in _items(merger, path, "merger"):
         for complete, partials in _items(rooms, path, floor):
             for partial, panos in _items(partials, path, f"{floor}/{complete}"):
                 for pano, annotation in _items(panos, path, f"{floor}/{complete}/{partial}"):
-                    yield floor, complete, partial, pano, annotation
+                    yield (floor, complete, partial, pano), annotation
 
 
 def _items(mapping: Any, path: Path, where: str) -> list[tuple[str, Any]]:
@@ -160,6 +160,10 @@ def _layout_polygon(annotation: dict, layout: str, camera_height: float, path: P
     return polygon
 
 
+def _positive_field(annotation: dict, key: str, path: Path, where: str) -> float:
+    return positive_number(require_key(annotation, key, path, where), path, f"{where} {key}")
+
+
 def _metres_per_unit(data: dict, floor: str, annotation: dict, path: Path, where: str) -> Optional[float]:
     per_coordinate = data.get("scale_meters_per_coordinate", {}).get(floor)
     if per_coordinate is None:
@@ -173,8 +177,8 @@ def _pano_record(data: dict, keys: tuple[str, str, str, str], annotation: dict, 
                  chosen: ZindFilter, name: str, home: str) -> SampleRecord:
     floor, complete, partial, pano = keys
     where = "/".join(keys)
-    camera_height = positive_number(require_key(annotation, "camera_height", path, where), path, f"{where} camera_height")
-    ceiling = positive_number(require_key(annotation, "ceiling_height", path, where), path, f"{where} ceiling_height")
+    camera_height = _positive_field(annotation, "camera_height", path, where)
+    ceiling = _positive_field(annotation, "ceiling_height", path, where)
     inside = chosen.inside_only
     polygon = _layout_polygon(annotation, chosen.layout, camera_height, path, where, inside)
     visible = None
@@ -184,8 +188,8 @@ def _pano_record(data: dict, keys: tuple[str, str, str, str], annotation: dict, 
     check_equirectangular(image_path)
     metres_per_unit = _metres_per_unit(data, floor, annotation, path, where)
     extra = {
-        "source": "zind", "home_id": home, "floor": floor, "complete_room": complete, "partial_room": partial, "pano": pano,
-        "layout": chosen.layout, "label": annotation.get("label"),
+        "source": "zind", "home_id": home, "floor": floor, "complete_room": complete, "partial_room": partial,
+        "pano": pano, "layout": chosen.layout, "label": annotation.get("label"),
         "is_primary": annotation.get("is_primary"), "is_inside": annotation.get("is_inside"),
         "is_ceiling_flat": annotation.get("is_ceiling_flat"),
         "n_internal": len(annotation.get("layout_complete", {}).get("internal", [])),
@@ -228,7 +232,7 @@ def zind_records(
     for home, tour, is_single in tours:
         path = tour / ANNOTATION_FILE
         data = _read_json(path)
-        for keys, annotation in ((k[:4], k[4]) for k in _annotated_panos(data, path)):
+        for keys, annotation in _annotated_panos(data, path):
             if not _keep(annotation, chosen, path, "/".join(keys)):
                 continue
             stem = f"{keys[0]}/{keys[2]}/{keys[3]}"
