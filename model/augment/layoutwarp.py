@@ -32,6 +32,7 @@ from typing import Literal, NamedTuple
 
 import cv2
 import numpy as np
+import shapely
 from numpy.typing import ArrayLike, NDArray
 
 from seg2reg.model.augment.transforms import LayoutTransform
@@ -229,6 +230,8 @@ def _checked_layouts(
             f"layout heights must exceed the canonical camera height {z_floor}: "
             f"source {layout_height}, transformed {target_height}"
         )
+    if not (shapely.LinearRing(source).is_simple and shapely.LinearRing(target).is_simple):
+        raise InvalidParameterError("the source and the transformed floor polygons must not self-intersect")
     origin = np.zeros((1, 2))
     if not (points_in_polygon(origin, source)[0] and points_in_polygon(origin, target)[0]):
         raise InvalidParameterError("the camera must lie inside the source and the transformed floor polygons")

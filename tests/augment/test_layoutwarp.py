@@ -127,6 +127,20 @@ def test_degenerate_edges_get_finite_transforms_and_warp_correctly():
     assert _agreement_off_boundaries(warped.image, expected) >= 0.99
 
 
+def test_odd_height_images_warp_their_horizon_row(rooms):
+    polygon, layout_height = rooms["cuboid"]
+    height, width = 63, 126  # row 31 lies exactly on the horizon (v = 0, a wall pixel)
+    labels = surface_labels(polygon, layout_height, height, width)
+    for transform in (T.pano_stretch(1.3, 0.8), T.camera_height_adjustment(1.2)):
+        map_x, map_y = backward_maps(polygon, layout_height, transform, height, width)
+        assert np.all(np.isfinite(map_x)) and np.all(np.isfinite(map_y))
+        warped = layout_warp(labels, polygon, layout_height, transform, "nearest")
+        expected = surface_labels(warped.floor_polygon, warped.layout_height, height, width)
+        assert (warped.image == expected).mean() >= 0.98
+    stretched_rows = backward_maps(polygon, layout_height, T.pano_stretch(1.3, 0.8), height, width)[1]
+    np.testing.assert_allclose(stretched_rows[31], 31.0, atol=1e-4)  # without a height change the horizon stays
+
+
 def test_warp_sample_keeps_metric_height_and_transforms_visible_polygon(rooms):
     polygon, layout_height = rooms["cuboid"]
     sample = LayoutSample(
@@ -153,6 +167,9 @@ def test_invalid_inputs_raise_typed_errors(rooms):
         layout_warp(image, polygon + [2.5, 0.0], layout_height, T.identity())
     with pytest.raises(InvalidParameterError, match="height"):  # the ceiling drops below the camera
         layout_warp(image, polygon, layout_height, T.camera_height_adjustment(0.5))
+    arm_end = rooms["l_shape"][0] - [4.0, 0.0]  # camera at the end of the L's long arm
+    with pytest.raises(InvalidParameterError, match="self-intersect"):  # the inner corner pushed through a wall
+        layout_warp(image, arm_end, layout_height, T.vertex_perturbation([1.0, 1.0, 1.0, 3.0, 1.0, 1.0]))
     with pytest.raises(InvalidParameterError, match="vertex scales"):
         layout_warp(image, polygon, layout_height, T.vertex_perturbation([1.0, 1.0]))
     with pytest.raises(InvalidParameterError, match="interpolation"):
