@@ -64,7 +64,6 @@ def oracle_model(
     input_format: str = "uint8_rgb_nhwc",
     input_name: str = INPUT_NAME,
     input_shape: Optional[Sequence[int]] = None,
-    output_shape: Optional[Sequence[object]] = None,
 ) -> onnx.ModelProto:
     """An ONNX model whose ``logits`` output is ``logits`` (H, W) as (1, 1, H, W).
 
@@ -75,7 +74,6 @@ def oracle_model(
         input_name: graph input name (``"image"`` honours the contract).
         input_shape: graph input shape; default (1, H, W, 3) or (1, 3, H, W) of the metadata
             (or of the oracle input size).
-        output_shape: declared output shape (ints or symbolic names); default (1, 1, H, W).
     """
     uint8 = input_format == "uint8_rgb_nhwc"
     if input_shape is None:
@@ -96,7 +94,7 @@ def oracle_model(
         nodes,
         "seg2reg_oracle",
         [helper.make_tensor_value_info(input_name, TensorProto.UINT8 if uint8 else TensorProto.FLOAT, input_shape)],
-        [helper.make_tensor_value_info(OUTPUT_NAME, TensorProto.FLOAT, output_shape or (1, 1, *logits.shape))],
+        [helper.make_tensor_value_info(OUTPUT_NAME, TensorProto.FLOAT, (1, 1, *logits.shape))],
         initializer=[constant, zero],
     )
     return _finish(graph, metadata)
@@ -149,7 +147,6 @@ def write_oracle_model(
     with_metadata: bool = True,
     input_name: str = INPUT_NAME,
     input_shape: Optional[Sequence[int]] = None,
-    output_shape: Optional[Sequence[object]] = None,
 ) -> Path:
     """Save an oracle model to ``path`` (defaults: the room's map, ``oracle_metadata``)."""
     if with_metadata and metadata is None:
@@ -160,7 +157,6 @@ def write_oracle_model(
         input_format=input_format,
         input_name=input_name,
         input_shape=input_shape,
-        output_shape=output_shape,
     )
     onnx.save(model, str(path))
     return path

@@ -1,0 +1,183 @@
+"""The REST service through ``TestClient``: the happy path and every error path."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Iterator
+
+import anyio
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from seg2reg.service.app import MULTIPART_OVERHEAD_BYTES, _BodySizeLimit, create_app
+from seg2reg.service.layout import density_to_layout
+from seg2reg.service.schemas import SCHEMA_VERSION, LayoutResponse
+from seg2reg.service.settings import ServiceSettings
+from tests.service.oracle_model import encode_image, oracle_logits, write_oracle_model
+
+
+def _client(**settings: object) -> TestClient:
+    return TestClient(create_app(ServiceSettings(**settings)))  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def client(oracle_model_path: Path) -> Iterator[TestClient]:
+    with _client(model_path=oracle_model_path, intra_op_threads=1) as test_client:
+        yield test_client
+
+
+def _post(client: TestClient, image: bytes, **form: str):  # type: ignore[no-untyped-def]
+    return client.post("/layout", files={"image": ("pano.png", image, "image/png")}, data=form)
+
+
+def _assert_error(response, status: int, code: str, message: str = "") -> None:  # type: ignore[no-untyped-def]
+    assert response.status_code == status, response.text
+    body = response.json()
+    assert set(body) == {"error"} and body["error"]["code"] == code
+    assert message in body["error"]["message"]
+
+
+def test_layout_of_an_upload(client: TestClient, panorama_png: bytes) -> None:
+    response = _post(client, panorama_png)
+    assert response.status_code == 200, response.text
+    document = LayoutResponse.model_validate(response.json())
+    expected = density_to_layout(oracle_logits(), 1.6)
+    np.testing.assert_allclose(document.floor_polygon, expected.floor_polygon, atol=5e-5)
+    assert document.num_corners == len(expected.floor_polygon)
+    assert document.area_m2 == pytest.approx(expected.area_m2, abs=1e-4)
+    assert document.layout_height == pytest.approx(expected.layout_height, abs=1e-4)
+    assert (document.schema_version, document.units, document.camera_height) == (SCHEMA_VERSION, "m", 1.6)
+    assert document.model.model_dump() == {"name": "oracle-uint8_rgb_nhwc", "input_height": 256, "input_width": 512}
+    assert document.primary_polygon is None
+    assert {"decode", "network", "secondary", "merge", "total"} <= set(document.timing_ms)
+
+
+def test_form_fields_reach_the_predictor(client: TestClient, panorama_png: bytes) -> None:
+    response = _post(client, panorama_png, camera_height="2.0", secondary="false", include_primary="true")
+    assert response.status_code == 200, response.text
+    document = LayoutResponse.model_validate(response.json())
+    expected = density_to_layout(oracle_logits(), 2.0, secondary=False)
+    np.testing.assert_allclose(document.floor_polygon, expected.floor_polygon, atol=5e-5)
+    assert document.camera_height == 2.0 and document.num_corners == 256
+    assert document.primary_polygon is not None and len(document.primary_polygon) == 256
+
+
+def test_healthz_reports_the_model(client: TestClient) -> None:
+    response = client.get("/healthz")
+    assert response.status_code == 200
+    assert response.json() == {
+        "status": "ok",
+        "model": {"name": "oracle-uint8_rgb_nhwc", "input_height": 256, "input_width": 512},
+        "message": None,
+    }
+
+
+@pytest.mark.parametrize(
+    ("form", "message"),
+    [
+        ({"camera_height": "0"}, "camera_height: Input should be greater than 0"),
+        ({"camera_height": "-1.5"}, "camera_height"),
+        ({"camera_height": "tall"}, "camera_height: Input should be a valid number"),
+        ({"camera_height": "nan"}, "camera_height"),
+        ({"secondary": "maybe"}, "secondary: Input should be a valid boolean"),
+    ],
+)
+def test_bad_form_fields_are_422(client: TestClient, panorama_png: bytes, form: dict, message: str) -> None:
+    _assert_error(_post(client, panorama_png, **form), 422, "invalid_request", message)
+
+
+def test_missing_image_is_422(client: TestClient) -> None:
+    _assert_error(client.post("/layout", data={"camera_height": "1.6"}), 422, "invalid_request", "image: Field required")
+
+
+def test_a_non_image_is_422(client: TestClient) -> None:
+    _assert_error(_post(client, b"definitely not a picture"), 422, "invalid_image", "unsupported image format")
+
+
+def test_a_non_panorama_is_422(client: TestClient) -> None:
+    _assert_error(_post(client, encode_image(np.zeros((64, 64, 3), np.uint8))), 422, "invalid_image", "not a 2:1")
+
+
+def test_too_many_pixels_is_413(oracle_model_path: Path, panorama_png: bytes) -> None:
+    with _client(model_path=oracle_model_path, max_pixels=1000) as small:
+        _assert_error(_post(small, panorama_png), 413, "payload_too_large", "pixels exceeds the limit of 1000")
+
+
+def test_an_upload_over_the_byte_limit_is_413(oracle_model_path: Path, panorama_png: bytes) -> None:
+    with _client(model_path=oracle_model_path, max_upload_bytes=len(panorama_png) - 1) as small:
+        _assert_error(_post(small, panorama_png), 413, "payload_too_large", f"limit of {len(panorama_png) - 1}")
+
+
+def test_a_large_body_is_413_from_its_content_length(oracle_model_path: Path) -> None:
+    with _client(model_path=oracle_model_path, max_upload_bytes=1000) as small:
+        body = bytes(2000 + MULTIPART_OVERHEAD_BYTES)
+        _assert_error(_post(small, body), 413, "payload_too_large", "request body of")
+
+
+def test_a_streamed_body_is_refused_once_it_crosses_the_limit() -> None:
+    # TestClient sends a body in one message, so drive the middleware with a chunked one.
+    chunks = [{"type": "http.request", "body": bytes(1000), "more_body": True} for _ in range(10)]
+    consumed: list[dict] = []
+
+    async def receive() -> dict:
+        consumed.append(chunks[len(consumed)])
+        return consumed[-1]
+
+    async def read_everything(scope: dict, receive, send) -> None:  # type: ignore[no-untyped-def]
+        while (await receive())["more_body"]:
+            pass
+
+    async def send(message: dict) -> None:
+        raise AssertionError("nothing may be sent")
+
+    middleware = _BodySizeLimit(read_everything, max_body_bytes=2500)
+    scope = {"type": "http", "method": "POST", "path": "/layout", "headers": []}
+    with pytest.raises(StarletteHTTPException) as refused:
+        anyio.run(middleware, scope, receive, send)
+    assert refused.value.status_code == 413
+    assert len(consumed) == 3  # refused at the chunk that crosses 2500 bytes
+
+
+@pytest.mark.parametrize("model_path", [None, "absent.onnx", "garbage.onnx"])
+def test_without_a_model_the_service_answers_503(
+    tmp_path: Path, panorama_png: bytes, model_path: "str | None"
+) -> None:
+    (tmp_path / "garbage.onnx").write_bytes(b"garbage")
+    with _client(model_path=tmp_path / model_path if model_path else None) as no_model:
+        health = no_model.get("/healthz")
+        assert health.status_code == 503
+        assert health.json()["status"] == "model_not_ready" and health.json()["model"] is None
+        reason = health.json()["message"]
+        assert (model_path or "SEG2REG_MODEL_PATH") in reason
+        _assert_error(_post(no_model, panorama_png), 503, "model_not_ready", reason)
+
+
+def test_a_density_without_a_room_is_422(tmp_path: Path, panorama_png: bytes) -> None:
+    path = write_oracle_model(tmp_path / "outside.onnx", np.full((128, 256), 12.0, np.float32))
+    with _client(model_path=path) as outside:
+        _assert_error(_post(outside, panorama_png), 422, "no_valid_layout")
+
+
+def test_unknown_routes_and_methods_use_the_error_schema(client: TestClient) -> None:
+    _assert_error(client.get("/nowhere"), 404, "not_found", "Not Found")
+    response = client.get("/layout")
+    _assert_error(response, 405, "method_not_allowed", "Method Not Allowed")
+    assert response.headers["allow"] == "POST"
+
+
+def test_unexpected_failures_are_500_in_the_error_schema(oracle_model_path: Path, panorama_png: bytes) -> None:
+    app = create_app(ServiceSettings(model_path=oracle_model_path))
+    with TestClient(app, raise_server_exceptions=False) as failing:
+
+        def explode(*args: object, **kwargs: object) -> None:
+            raise RuntimeError("boom")
+
+        app.state.predictor.predict = explode
+        _assert_error(_post(failing, panorama_png), 500, "internal_error", "internal server error")
+
+
+def test_the_openapi_schema_documents_the_errors(client: TestClient) -> None:
+    layout = client.get("/openapi.json").json()["paths"]["/layout"]["post"]
+    assert {"200", "413", "422", "503"} <= set(layout["responses"])

@@ -1,0 +1,202 @@
+"""``LayoutPredictor`` against oracle ONNX models with known outputs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+
+from seg2reg.service.errors import (
+    ImageTooLargeError,
+    InvalidImageError,
+    InvalidModelError,
+    InvalidParameterError,
+    NoValidLayoutError,
+)
+from seg2reg.service.layout import density_to_layout
+from seg2reg.service.predictor import LayoutPredictor, _check_logits
+from tests.service.oracle_model import (
+    INPUT_HEIGHT,
+    INPUT_WIDTH,
+    ORACLE_LAYOUT_HEIGHT,
+    ORACLE_ROOM,
+    echo_model,
+    encode_image,
+    oracle_logits,
+    oracle_metadata,
+    random_panorama,
+    write_oracle_model,
+)
+
+ORACLE_STAGES = ["decode", "preprocess", "network", "primary", "height", "secondary", "merge", "total"]
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    pa, pb = shapely.Polygon(a), shapely.Polygon(b)
+    return pa.intersection(pb).area / pa.union(pb).area
+
+
+@pytest.fixture(scope="module")
+def predictor(oracle_model_path: Path) -> LayoutPredictor:
+    return LayoutPredictor(oracle_model_path, intra_op_threads=1)
+
+
+@pytest.mark.parametrize("secondary", [False, True])
+def test_prediction_is_the_engine_on_the_oracle_map(
+    predictor: LayoutPredictor, panorama_png: bytes, secondary: bool
+) -> None:
+    layout = predictor.predict(panorama_png, secondary=secondary)
+    expected = density_to_layout(oracle_logits(), 1.6, secondary=secondary)
+    np.testing.assert_array_equal(layout.floor_polygon, expected.floor_polygon)
+    assert layout.layout_height == expected.layout_height
+    # and the room itself: camera 1.6 m high, so canonical units are metres.
+    assert _iou(layout.floor_polygon, ORACLE_ROOM) > (0.96 if secondary else 0.94)
+    assert layout.layout_height == pytest.approx(ORACLE_LAYOUT_HEIGHT, rel=0.01)
+
+
+def test_camera_height_sets_the_scale(predictor: LayoutPredictor, panorama_png: bytes) -> None:
+    scale = 2.0 / 1.6
+    layout = predictor.predict(panorama_png, camera_height=2.0, secondary=False)
+    assert layout.camera_height == 2.0
+    assert _iou(layout.floor_polygon / scale, ORACLE_ROOM) > 0.94
+    assert layout.layout_height == pytest.approx(ORACLE_LAYOUT_HEIGHT * scale, rel=0.01)
+
+
+def test_all_input_kinds_give_the_same_layout(
+    predictor: LayoutPredictor, panorama_png: bytes, tmp_path: Path
+) -> None:
+    path = tmp_path / "pano.png"
+    path.write_bytes(panorama_png)
+    layouts = [
+        predictor.predict(source, secondary=False)
+        for source in (panorama_png, path, str(path), random_panorama(64), random_panorama(40))
+    ]
+    for layout in layouts[1:]:
+        np.testing.assert_array_equal(layout.floor_polygon, layouts[0].floor_polygon)
+
+
+def test_timings_cover_every_stage(predictor: LayoutPredictor, panorama_png: bytes) -> None:
+    timings = predictor.predict(panorama_png).timings_ms
+    assert list(timings) == ORACLE_STAGES
+    assert all(ms >= 0 for ms in timings.values())
+    assert sum(ms for stage, ms in timings.items() if stage != "total") <= timings["total"]
+
+
+def test_predict_logits_returns_the_oracle_map(predictor: LayoutPredictor, panorama_png: bytes) -> None:
+    density = predictor.predict_logits(panorama_png)
+    np.testing.assert_array_equal(density.logits, oracle_logits())
+    assert list(density.timings_ms) == ["decode", "preprocess", "network"]
+
+
+def test_float_input_models_work_too(tmp_path: Path, panorama_png: bytes) -> None:
+    path = write_oracle_model(tmp_path / "float.onnx", input_format="float32_rgb_nchw")
+    predictor = LayoutPredictor(path)
+    assert predictor.metadata.input_format == "float32_rgb_nchw"
+    np.testing.assert_array_equal(predictor.predict_logits(panorama_png).logits, oracle_logits())
+
+
+def _echo_predictor(tmp_path: Path, input_format: str) -> LayoutPredictor:
+    import onnx
+
+    path = tmp_path / f"echo-{input_format}.onnx"
+    onnx.save(echo_model(oracle_metadata(input_format)), str(path))
+    return LayoutPredictor(path)
+
+
+def test_network_input_is_resized_rgb(tmp_path: Path) -> None:
+    rgb = random_panorama(INPUT_HEIGHT // 2)
+    echo = _echo_predictor(tmp_path, "uint8_rgb_nhwc")
+    # every source pixel becomes a 2×2 block: INTER_AREA upscaling by 2 replicates exactly.
+    doubled = np.repeat(np.repeat(rgb, 2, axis=0), 2, axis=1)
+    np.testing.assert_array_equal(echo.predict_logits(doubled).logits, doubled[..., 0])
+    # 2×2 blocks averaged: INTER_AREA downscaling by 2 of the doubled image gives rgb back.
+    quadrupled = np.repeat(np.repeat(doubled, 2, axis=0), 2, axis=1)
+    np.testing.assert_array_equal(echo.predict_logits(quadrupled).logits, doubled[..., 0])
+
+
+def test_float_input_is_normalised_with_the_recorded_mean_and_std(tmp_path: Path) -> None:
+    rgb = random_panorama(INPUT_HEIGHT)
+    echo = _echo_predictor(tmp_path, "float32_rgb_nchw")
+    expected = (rgb[..., 0] / 255.0 - 0.485) / 0.229
+    np.testing.assert_allclose(echo.predict_logits(rgb).logits, expected, atol=1e-5)
+
+
+def test_models_without_metadata_are_refused(tmp_path: Path) -> None:
+    path = write_oracle_model(tmp_path / "plain.onnx", with_metadata=False)
+    with pytest.raises(InvalidModelError, match="not a seg2reg model"):
+        LayoutPredictor(path)
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"input_name": "pixels"}, "single input 'image'"),
+        ({"input_shape": (1, 128, 256, 3)}, "metadata declares"),
+        ({"metadata": oracle_metadata("float32_rgb_nchw")}, "metadata declares"),
+        ({"logits": np.zeros((128, 128), np.float32)}, "must be float32 \\(1, 1, h, 2h\\)"),
+        ({"logits": np.zeros((512, 1024), np.float32)}, "with h ≤ 256"),
+        ({"metadata": oracle_metadata(convention_version="0")}, "coordinate convention"),
+    ],
+)
+def test_graphs_contradicting_their_metadata_are_refused(tmp_path: Path, options: dict, message: str) -> None:
+    path = write_oracle_model(tmp_path / "bad.onnx", **options)
+    with pytest.raises(InvalidModelError, match=message):
+        LayoutPredictor(path)
+
+
+def test_a_wrong_runtime_output_is_an_invalid_model() -> None:
+    # A graph with symbolic output dims passes the load-time check; its actual output is checked.
+    good = np.zeros((1, 1, 16, 32), np.float32)
+    np.testing.assert_array_equal(_check_logits(good, "m.onnx"), good[0, 0])
+    for bad in (np.zeros((1, 1, 16, 16), np.float32), np.zeros((1, 1, 16, 32)), np.zeros((1, 16, 32), np.float32)):
+        with pytest.raises(InvalidModelError, match="m.onnx: network returned"):
+            _check_logits(bad, "m.onnx")
+
+
+def test_missing_and_unreadable_files_are_invalid_models(tmp_path: Path) -> None:
+    with pytest.raises(InvalidModelError, match="model file not found"):
+        LayoutPredictor(tmp_path / "absent.onnx")
+    garbage = tmp_path / "garbage.onnx"
+    garbage.write_bytes(b"this is not a protobuf")
+    with pytest.raises(InvalidModelError, match="not a loadable ONNX model"):
+        LayoutPredictor(garbage)
+
+
+def test_a_map_without_a_room_is_no_valid_layout(tmp_path: Path, panorama_png: bytes) -> None:
+    path = write_oracle_model(tmp_path / "outside.onnx", np.full((128, 256), 12.0, np.float32))
+    with pytest.raises(NoValidLayoutError):
+        LayoutPredictor(path).predict(panorama_png)
+
+
+def test_bad_images_are_refused(oracle_model_path: Path) -> None:
+    predictor = LayoutPredictor(oracle_model_path, max_pixels=64 * 128, aspect_tolerance=0.0)
+    with pytest.raises(InvalidImageError, match="not a 2:1"):
+        predictor.predict(encode_image(np.zeros((64, 127, 3), np.uint8)))
+    with pytest.raises(ImageTooLargeError):
+        predictor.predict(encode_image(random_panorama(65)))
+    with pytest.raises(InvalidImageError, match="uint8 RGB"):
+        predictor.predict(np.zeros((64, 128), np.uint8))
+    with pytest.raises(InvalidImageError, match="uint8 RGB"):
+        predictor.predict(np.zeros((64, 128, 3), np.float32))
+    with pytest.raises(InvalidImageError, match="not a 2:1"):
+        predictor.predict(np.zeros((64, 100, 3), np.uint8))
+
+
+@pytest.mark.parametrize("camera_height", [0.0, -1.6, float("nan"), float("inf")])
+def test_camera_height_must_be_positive_and_finite(
+    predictor: LayoutPredictor, panorama_png: bytes, camera_height: float
+) -> None:
+    with pytest.raises(InvalidParameterError, match="camera_height"):
+        predictor.predict(panorama_png, camera_height=camera_height)
+
+
+def test_thread_count_must_be_positive(oracle_model_path: Path) -> None:
+    with pytest.raises(InvalidParameterError, match="intra_op_threads"):
+        LayoutPredictor(oracle_model_path, intra_op_threads=0)
+
+
+def test_input_size_comes_from_the_metadata(predictor: LayoutPredictor) -> None:
+    assert predictor.input_size == (INPUT_HEIGHT, INPUT_WIDTH)
+    assert predictor.metadata.name == "oracle-uint8_rgb_nhwc"
