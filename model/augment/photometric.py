@@ -26,6 +26,7 @@ Image = NDArray[np.uint8]
 ImageOrSample = TypeVar("ImageOrSample", bound=Union[LayoutSample, np.ndarray])
 
 _LUMA_WEIGHTS = np.array([0.299, 0.587, 0.114], dtype=np.float32)  # ITU-R 601, RGB order
+_LEVELS = np.arange(256, dtype=np.float64)  # every uint8 value, for lookup tables
 _SMOOTH_KERNEL = np.array([[1, 1, 1], [1, 5, 1], [1, 1, 1]], dtype=np.float32) / 13.0  # PIL's SMOOTH
 
 
@@ -55,7 +56,7 @@ def adjust_contrast(image: Image, factor: float) -> Image:
 
 def adjust_brightness(image: Image, factor: float) -> Image:
     """Brightness: scale every value by ``factor`` (0 → black)."""
-    return _to_uint8(image.astype(np.float32) * np.float32(factor))
+    return cv2.LUT(image, _to_uint8(_LEVELS * factor))
 
 
 def adjust_sharpness(image: Image, factor: float) -> Image:
@@ -73,7 +74,7 @@ def posterize(image: Image, bits: int) -> Image:
 
 def solarize(image: Image, threshold: int) -> Image:
     """Invert (255 − value) every value ≥ ``threshold``."""
-    return np.where(image >= threshold, 255 - image, image).astype(np.uint8)
+    return cv2.LUT(image, np.where(_LEVELS >= threshold, 255 - _LEVELS, _LEVELS).astype(np.uint8))
 
 
 def equalize(image: Image) -> Image:
@@ -83,11 +84,13 @@ def equalize(image: Image) -> Image:
 
 def autocontrast(image: Image) -> Image:
     """Stretch each channel linearly so its minimum becomes 0 and its maximum 255."""
-    low = image.min(axis=(0, 1)).astype(np.float32)
-    high = image.max(axis=(0, 1)).astype(np.float32)
+    channels = cv2.split(image)  # contiguous planes: much faster reductions than strided axes
+    low = np.array([channel.min() for channel in channels], dtype=np.float64)
+    high = np.array([channel.max() for channel in channels], dtype=np.float64)
     span = np.where(high > low, high - low, 1.0)
-    stretched = (image.astype(np.float32) - low) * (255.0 / span)
-    return np.where(high > low, _to_uint8(stretched), image)
+    stretched = _to_uint8((_LEVELS[:, None] - low) * (255.0 / span))  # (256, 3): one table per channel
+    tables = np.where(high > low, stretched, _LEVELS[:, None].astype(np.uint8))
+    return cv2.LUT(image, np.ascontiguousarray(tables.reshape(1, 256, 3)))
 
 
 def add_noise(image: Image, sigma: float, rng: np.random.Generator) -> Image:
@@ -113,9 +116,7 @@ def jpeg_compress(image: Image, quality: int) -> Image:
 
 def gamma_gain(image: Image, gamma: float, gain: float) -> Image:
     """Tone curve 255 · gain · (value / 255)^gamma applied to every channel alike."""
-    levels = np.arange(256, dtype=np.float64) / 255.0
-    table = _to_uint8(255.0 * gain * levels**gamma)
-    return cv2.LUT(image, table)
+    return cv2.LUT(image, _to_uint8(255.0 * gain * (_LEVELS / 255.0) ** gamma))
 
 
 def _signed_factor(level: float, rng: np.random.Generator) -> float:
