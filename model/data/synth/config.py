@@ -51,7 +51,7 @@ class SynthConfig:
     ceiling_height_m: Range = (2.2, 3.6)
     camera_height_m: Range = (1.0, 1.8)
     room_scale_m: Range = (1.4, 11.0)
-    shape_weights: tuple[float, float, float, float] = (0.25, 0.25, 0.25, 0.25)
+    shape_weights: tuple[float, float, float, float] = (0.22, 0.22, 0.34, 0.22)
     max_corners: int = 20
     camera_wall_margin_m: float = 0.3
     doors_per_room: tuple[int, int] = (0, 4)

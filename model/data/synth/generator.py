@@ -9,6 +9,8 @@ import numpy as np
 from seg2reg.model.data.sample import LayoutSample
 from seg2reg.model.data.synth import photo
 from seg2reg.model.data.synth.config import GENERATOR_VERSION, SynthConfig
+from seg2reg.model.data.synth.furniture import sample_furniture
+from seg2reg.model.data.synth.furniture_render import trace_furniture
 from seg2reg.model.data.synth.lighting import sample_lighting
 from seg2reg.model.data.synth.openings import sample_openings
 from seg2reg.model.data.synth.planes import build_ceiling, build_floor
@@ -51,10 +53,13 @@ def generate_sample(seed: int, height: int = 512, width: int = 1024, config: Opt
                                config.open_doorway_probability)
     lighting, fixtures = sample_lighting(rng, local, room.ceiling_height_m, openings, config.lights_per_room,
                                          config.night_probability, config.sun_probability)
+    solids = sample_furniture(rng, local, room.camera_local_m, openings, config.furniture_per_room) if config.furniture else ()
     walls = build_walls(rng, local, room.ceiling_height_m, openings, lighting)
-    floor = build_floor(rng, local, openings, lighting, ())
+    floor = build_floor(rng, local, openings, lighting, [s.footprint() for s in solids])
     ceiling = build_ceiling(rng, local, room.ceiling_height_m, lighting, fixtures)
-    rendered = render_room(room, ViewRays.create(height, width), walls, floor, ceiling, sample_exterior(rng, lighting.night))
+    rays = ViewRays.create(height, width)
+    rendered = render_room(room, rays, walls, floor, ceiling, sample_exterior(rng, lighting.night))
+    trace_furniture(solids, room, rays, lighting, rendered)
     image = photo.develop(rng, rendered.radiance, config)
     if config.camera_effects and rng.random() < config.nadir_blob_probability:
         photo.add_nadir_blob(rng, image)

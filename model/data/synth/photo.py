@@ -43,10 +43,13 @@ def _degrade(rng: np.random.Generator, image: NDArray[np.float32], config: Synth
     sigma = rng.uniform(*config.blur_sigma_px) * height / 512.0
     if sigma > 0.3:
         image = cv2.GaussianBlur(image, (0, 0), sigma)
-    noise_sigma = rng.uniform(*config.noise_sigma)
-    noise = rng.standard_normal(image.shape[:2], dtype=np.float32)[..., None] * 0.7
-    noise = noise + rng.standard_normal(image.shape, dtype=np.float32) * 0.3
-    return image + noise * noise_sigma * (0.5 + 0.5 * np.sqrt(np.clip(image, 0, 1)))
+    noise_sigma = np.float32(rng.uniform(*config.noise_sigma))
+    h, w = image.shape[:2]
+    luma_noise = rng.standard_normal((h, w), dtype=np.float32) * np.float32(0.8)
+    chroma = rng.standard_normal((h // 2 + 1, w // 2 + 1, 3), dtype=np.float32) * np.float32(0.4)
+    chroma = cv2.resize(chroma, (w, h), interpolation=cv2.INTER_LINEAR)
+    noise = (chroma + luma_noise[..., None]) * noise_sigma
+    return image + noise * (np.float32(0.5) + np.float32(0.5) * image)
 
 
 def add_nadir_blob(rng: np.random.Generator, image: NDArray[np.uint8]) -> None:

@@ -71,6 +71,18 @@ def _remap(raster: NDArray, map_x: NDArray[np.float32], map_y: NDArray[np.float3
     return cv2.remap(raster, map_x, map_y, interpolation, borderMode=border)
 
 
+def _gather(raster: NDArray, x: NDArray, y: NDArray, border: int) -> NDArray:
+    """Bilinear samples of ``raster`` at N scattered points (N,) → (N, C); remap needs < 32767 rows."""
+    n = len(x)
+    cols = 1024
+    rows = -(-n // cols)
+    map_x = np.zeros(rows * cols, dtype=np.float32)
+    map_y = np.zeros(rows * cols, dtype=np.float32)
+    map_x[:n], map_y[:n] = x, y
+    samples = _remap(raster, map_x.reshape(rows, cols), map_y.reshape(rows, cols), border)
+    return samples.reshape(rows * cols, -1)[:n]
+
+
 def _plane_maps(room: RoomGeometry, raster: PlaneRaster, distance: NDArray[np.float32],
                 local_directions: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """Raster coordinates of plane points at horizontal ``distance`` (rows, 1|W) along local directions."""
@@ -158,9 +170,9 @@ def _fill_doorways(radiance: NDArray[np.float32], mask: NDArray[np.bool_], room:
         if select.any():
             scale = 1.0 / raster.texel_m
             pos = room.camera_local_m[None, :] + plane_r[select, None] * dirs[select]
-            map_x = ((pos[:, 0] - raster.origin_m[0]) * scale - 0.5).astype(np.float32)[:, None]
-            map_y = ((pos[:, 1] - raster.origin_m[1]) * scale - 0.5).astype(np.float32)[:, None]
-            result[select] = _remap(raster.radiance, map_x, map_y, cv2.BORDER_REFLECT).reshape(-1, 3)
+            map_x = (pos[:, 0] - raster.origin_m[0]) * scale - 0.5
+            map_y = (pos[:, 1] - raster.origin_m[1]) * scale - 0.5
+            result[select] = _gather(raster.radiance, map_x, map_y, cv2.BORDER_REFLECT)
     mean_wall = walls.radiance.reshape(-1, 3)[::97].mean(axis=0)
     falloff = np.clip(1.2 - 0.15 * back, 0.4, 1.0)[:, None]
     result[~on_plane] = mean_wall * falloff[~on_plane] * 0.8

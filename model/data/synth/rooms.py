@@ -66,11 +66,12 @@ class RoomGeometry:
 def sample_room(rng: np.random.Generator, config: SynthConfig) -> RoomGeometry:
     """Draw a room footprint, heights, a camera position inside it and a yaw."""
     weights = np.asarray(config.shape_weights, dtype=np.float64)
-    for _ in range(_MAX_TRIES):
-        kind = SHAPE_KINDS[rng.choice(len(SHAPE_KINDS), p=weights / weights.sum())]
+    kind = SHAPE_KINDS[rng.choice(len(SHAPE_KINDS), p=weights / weights.sum())]
+    for attempt in range(_MAX_TRIES):
+        if attempt == _MAX_TRIES // 2:
+            kind = "cuboid"
         scale = float(np.exp(rng.uniform(*np.log(config.room_scale_m))))
-        footprint = _FOOTPRINTS[kind](rng, scale)
-        vertices = _clean_vertices(footprint)
+        vertices = _clean_vertices(_FOOTPRINTS[kind](rng, scale))
         if vertices is None or not 4 <= len(vertices) <= config.max_corners:
             continue
         camera = _camera_position(rng, Polygon(vertices), config.camera_wall_margin_m)
@@ -129,7 +130,7 @@ def _ltu(rng: np.random.Generator, scale: float) -> Polygon:
 
 def _manhattan(rng: np.random.Generator, scale: float) -> Polygon:
     shape = _cuboid(rng, scale)
-    for _ in range(int(rng.integers(2, 11))):
+    for _ in range(int(rng.integers(2, 13))):
         minx, miny, maxx, maxy = shape.bounds
         w, d = maxx - minx, maxy - miny
         if rng.random() < 0.5:
@@ -180,11 +181,11 @@ def _bay(rng: np.random.Generator, shape: Polygon) -> Polygon:
     edges = coords[1:] - coords[:-1]
     lengths = np.hypot(edges[:, 0], edges[:, 1])
     k = int(np.argmax(lengths * rng.uniform(0.5, 1.0, len(lengths))))
-    if lengths[k] < 1.6:
+    if lengths[k] < 1.8:
         return shape
     along = edges[k] / lengths[k]
     outward = np.array([along[1], -along[0]]) * (1.0 if shape.exterior.is_ccw else -1.0)
-    width = rng.uniform(1.2, min(3.0, lengths[k] - 0.4))
+    width = rng.uniform(1.2, min(3.0, lengths[k] - 0.5))
     depth = rng.uniform(0.35, 0.9)
     splay = min(depth * np.tan(rng.uniform(np.deg2rad(30), np.deg2rad(50))), 0.4 * width)
     start = coords[k] + along * rng.uniform(0.2, lengths[k] - width - 0.2) - outward * 0.01

@@ -1,0 +1,169 @@
+"""Synthetic room generator: determinism, exact ground truth, storage, CLI and Dataset."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+
+import cv2
+import numpy as np
+import pytest
+from shapely.geometry import Point, Polygon
+from typer.testing import CliRunner
+
+from seg2reg.model.data.synth import GENERATOR_VERSION, SynthConfig, generate_sample, load_synthetic_dir, rerender, write_sample
+from seg2reg.model.data.synth.batch import contact_sheet, parse_size
+from seg2reg.model.data.synth.rooms import sample_room
+from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.geometry.layout_maps import FLOOR, WALL, surface_labels
+from seg2reg.service.geometry.polygon import points_in_polygon, signed_area
+
+H, W = 64, 128
+PLAIN = SynthConfig(furniture=False, camera_effects=False, include_surface_labels=True)
+
+
+def test_same_seed_same_sample_and_different_seeds_differ() -> None:
+    a, b, c = generate_sample(11, H, W), generate_sample(11, H, W), generate_sample(12, H, W)
+    assert np.array_equal(a.image, b.image)
+    assert np.array_equal(a.floor_polygon, b.floor_polygon)
+    assert a.layout_height == b.layout_height and a.camera_height_m == b.camera_height_m
+    assert not np.array_equal(a.image, c.image)
+    assert a.extra["seed"] == 11 and a.extra["generator_version"] == GENERATOR_VERSION and a.name == "synth-11"
+
+
+def test_image_shape_and_dtype_at_two_sizes() -> None:
+    for height in (32, 96):
+        sample = generate_sample(5, height, 2 * height)
+        assert sample.image.shape == (height, 2 * height, 3) and sample.image.dtype == np.uint8
+        assert sample.floor_polygon.dtype == np.float64 and sample.floor_polygon.shape[1] == 2
+        assert sample.image.std() > 5  # a real picture, not a flat fill
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_rendered_surfaces_equal_the_layout_labels_of_the_stored_polygon(seed: int) -> None:
+    sample = generate_sample(seed, H, W, PLAIN)
+    expected = surface_labels(sample.floor_polygon, sample.layout_height, H, W)
+    assert np.array_equal(sample.extra["surface_labels"], expected)
+
+
+def test_floor_is_darker_or_lighter_than_walls_where_labels_say() -> None:
+    """The image itself follows the labels: per column, the floor–wall label change is an image edge."""
+    sample = generate_sample(2, 128, 256, PLAIN)
+    labels = sample.extra["surface_labels"]
+    grey = cv2.cvtColor(sample.image, cv2.COLOR_RGB2GRAY).astype(np.float64)
+    gradient = np.abs(np.diff(cv2.GaussianBlur(grey, (3, 3), 0), axis=0))
+    boundary = (labels[:-1] == WALL) & (labels[1:] == FLOOR)
+    rows_near = np.zeros_like(boundary)
+    for shift in (-1, 0, 1):
+        rows_near |= np.roll(boundary, shift, axis=0)
+    assert gradient[rows_near].mean() > 2.0 * gradient[labels[:-1] == WALL].mean()
+
+
+def test_camera_inside_polygon_which_is_simple_and_counterclockwise() -> None:
+    config = SynthConfig()
+    for seed in range(60):
+        room = sample_room(np.random.default_rng(seed), config)
+        polygon = room.polygon_m
+        shape = Polygon(polygon)
+        assert shape.is_valid and shape.exterior.is_simple
+        assert signed_area(polygon) > 0
+        assert points_in_polygon(np.zeros((1, 2)), polygon)[0]
+        assert shape.exterior.distance(Point(0.0, 0.0)) >= config.camera_wall_margin_m - 1e-9
+
+
+def test_polygon_and_height_are_canonical_camera_height_units() -> None:
+    config = SynthConfig()
+    for seed in range(20):
+        room = sample_room(np.random.default_rng(np.random.SeedSequence([seed, int(GENERATOR_VERSION)])), config)
+        sample = generate_sample(seed, 16, 32, SynthConfig(furniture=False, camera_effects=False))
+        scale = 1.6 / room.camera_height_m
+        assert sample.camera_height_m == pytest.approx(room.camera_height_m)
+        assert np.allclose(sample.floor_polygon, room.polygon_m * scale)
+        assert sample.layout_height == pytest.approx(room.ceiling_height_m * scale)
+        assert 1.0 <= sample.camera_height_m <= 1.8
+        assert 2.2 <= sample.layout_height * sample.camera_height_m / 1.6 <= 3.6
+
+
+def test_corner_counts_cover_4_to_20_and_all_shape_kinds_occur() -> None:
+    counts, kinds, manhattan = Counter(), Counter(), 0
+    for seed in range(400):
+        room = sample_room(np.random.default_rng(seed), SynthConfig())
+        counts[len(room.local_polygon_m)] += 1
+        kinds[room.kind] += 1
+        edges = np.roll(room.local_polygon_m, -1, axis=0) - room.local_polygon_m
+        manhattan += bool(np.all(np.isclose(edges, 0, atol=1e-9).any(axis=1)))
+    assert min(counts) == 4 and max(counts) == 20
+    assert all(c in counts for c in (4, 6, 8, 10, 12, 14, 16, 18, 20))
+    assert set(kinds) == {"cuboid", "ltu", "manhattan", "non_manhattan"}
+    assert 0 < manhattan < 400  # both axis-aligned and angled rooms
+
+
+def test_write_load_round_trip_and_rerender(tmp_path) -> None:
+    config = SynthConfig(furniture=False)
+    samples = [generate_sample(s, H, W, config) for s in (3, 4)]
+    for sample in samples:
+        write_sample(sample, tmp_path, config, image_format="png")
+    loaded = list(load_synthetic_dir(tmp_path))
+    assert [s.name for s in loaded] == ["synth-3", "synth-4"]
+    for original, back in zip(samples, loaded):
+        assert np.array_equal(original.image, back.image)
+        assert np.array_equal(original.floor_polygon, back.floor_polygon)
+        assert back.layout_height == original.layout_height and back.camera_height_m == original.camera_height_m
+        assert back.extra["seed"] == original.extra["seed"]
+    again = rerender(tmp_path / "synth-4.json")
+    assert np.array_equal(again.image, samples[1].image)
+
+
+def test_malformed_label_names_the_file(tmp_path) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps({"format": "seg2reg-synth-label/1", "image": "x.png"}))
+    with pytest.raises(InvalidParameterError, match="bad.json"):
+        list(load_synthetic_dir(tmp_path))
+
+
+def test_bad_sizes_and_configs_raise_clear_errors() -> None:
+    assert parse_size("256x512") == (256, 512)
+    for text in ("512", "512x1000", "axb", "4x8"):
+        with pytest.raises(InvalidParameterError):
+            parse_size(text)
+    with pytest.raises(InvalidParameterError):
+        generate_sample(0, 64, 100)
+    with pytest.raises(InvalidParameterError):
+        SynthConfig(camera_height_m=(1.0, 2.5), ceiling_height_m=(2.2, 3.6))
+    with pytest.raises(InvalidParameterError, match="unknown"):
+        SynthConfig.from_dict({"nonsense": 1})
+    config = SynthConfig(jpeg_quality=(70, 80))
+    assert SynthConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+
+
+def test_contact_sheet_grid_shape() -> None:
+    samples = [generate_sample(s, 32, 64) for s in range(5)]
+    sheet = contact_sheet(samples, columns=4, tile_height=16, draw_layout=True)
+    assert sheet.shape == (2 * 16, 4 * 32, 3)
+
+
+def test_cli_writes_samples_with_two_workers(tmp_path) -> None:
+    from seg2reg.cli.main import app
+
+    out, sheet = tmp_path / "out", tmp_path / "sheet.png"
+    result = CliRunner().invoke(app, ["synth", "--out", str(out), "--n", "3", "--size", "32x64", "--workers", "2",
+                                      "--seed", "7", "--contact-sheet", str(sheet)])
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in out.glob("*.json")) == ["synth-7.json", "synth-8.json", "synth-9.json"]
+    assert cv2.imread(str(sheet)).shape == (256, 4 * 512, 3)
+    loaded = list(load_synthetic_dir(out))
+    assert np.array_equal(loaded[0].floor_polygon, generate_sample(7, 32, 64).floor_polygon)
+    bad = CliRunner().invoke(app, ["synth", "--out", str(out), "--n", "1", "--size", "32x60"])
+    assert bad.exit_code == 2 and "H×2H" in bad.output
+
+
+@pytest.mark.torch
+def test_torch_dataset_serves_generated_samples() -> None:
+    pytest.importorskip("torch")
+    from seg2reg.model.data.synth.dataset import SyntheticRoomDataset
+
+    dataset = SyntheticRoomDataset(4, 32, 64, seed_offset=100)
+    assert len(dataset) == 4
+    assert np.array_equal(dataset[2].image, generate_sample(102, 32, 64).image)
+    with pytest.raises(IndexError):
+        dataset[4]
