@@ -107,7 +107,8 @@ def warp_sample(
     camera_height_m = None if sample.camera_height_m is None else sample.camera_height_m / transform.height_scale
     visible = sample.visible_polygon
     if visible is not None:
-        visible = None if transform.vertex_scales is not None else LayoutTransform(transform.matrix).transform_polygon(visible)
+        shared_matrix_only = LayoutTransform(transform.matrix)
+        visible = None if transform.vertex_scales is not None else shared_matrix_only.transform_polygon(visible)
     return dataclasses.replace(
         sample,
         image=warped.image,

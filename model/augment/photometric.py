@@ -200,7 +200,9 @@ class RandAugment:
             raise InvalidParameterError(f"magnitude must be in [0, {MAX_MAGNITUDE}], got {self.magnitude}")
         unknown = sorted(set(self.ops) - set(RANDAUGMENT_OPS))
         if unknown or not self.ops:
-            raise InvalidParameterError(f"unknown or empty RandAugment ops {unknown}; choose from {sorted(RANDAUGMENT_OPS)}")
+            raise InvalidParameterError(
+                f"unknown or empty RandAugment ops {unknown}; choose from {sorted(RANDAUGMENT_OPS)}"
+            )
         object.__setattr__(self, "ops", tuple(self.ops))
 
     def __call__(self, target: ImageOrSample, rng: np.random.Generator) -> ImageOrSample:

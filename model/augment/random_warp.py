@@ -77,7 +77,9 @@ class RandomLayoutWarpConfig:
 class RandomLayoutWarp:
     """Callable augmentation ``(LayoutSample, rng) -> LayoutSample``; deterministic given the rng."""
 
-    def __init__(self, config: RandomLayoutWarpConfig = RandomLayoutWarpConfig(), interpolation: Interpolation = "bilinear") -> None:
+    def __init__(
+        self, config: RandomLayoutWarpConfig = RandomLayoutWarpConfig(), interpolation: Interpolation = "bilinear"
+    ) -> None:
         self.config = config
         self.interpolation: Interpolation = interpolation
 

@@ -35,12 +35,19 @@ def test_stretch_camera_height_and_perturbation_follow_table_8():
     assert camera.transform_height(2.8) == pytest.approx(3.5)
     assert T.pano_stretch(2.0, 0.5).transform_height(2.8) == 2.8
     scales = np.array([1.0, 1.1, 0.9, 1.2])
-    np.testing.assert_allclose(T.vertex_perturbation(scales).transform_vertices(SQUARE_ISH), SQUARE_ISH * scales[:, None])
+    perturbed = T.vertex_perturbation(scales).transform_vertices(SQUARE_ISH)
+    np.testing.assert_allclose(perturbed, SQUARE_ISH * scales[:, None])
 
 
 def test_compose_applies_left_to_right():
     scales = np.array([1.0, 1.1, 0.9, 1.2])
-    steps = [T.vertex_perturbation(scales), T.pano_stretch(1.5, 0.8), T.flip(), T.rotation(1.1), T.camera_height_adjustment(0.9)]
+    steps = [
+        T.vertex_perturbation(scales),
+        T.pano_stretch(1.5, 0.8),
+        T.flip(),
+        T.rotation(1.1),
+        T.camera_height_adjustment(0.9),
+    ]
     sequential = SQUARE_ISH
     for step in steps:
         sequential = step.transform_vertices(sequential)

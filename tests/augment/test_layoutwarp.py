@@ -96,7 +96,8 @@ def test_corners_map_to_their_source_corners(rooms):
     for plane_target, plane_source in ((1.6, 1.6), (1.6 - target_height, 1.6 - layout_height)):
         u_t, v_t = equirect.plane_xy_to_uv(target, plane_target)
         u_s, v_s = equirect.plane_xy_to_uv(polygon, plane_source)
-        rows, cols = np.rint(equirect.v_to_row(v_t, height)).astype(int), np.rint(equirect.u_to_col(u_t, width)).astype(int) % width
+        rows = np.rint(equirect.v_to_row(v_t, height)).astype(int)
+        cols = np.rint(equirect.u_to_col(u_t, width)).astype(int) % width
         source_cols = equirect.u_to_col(u_s, width)
         col_error = (map_x[rows, cols] - source_cols + width / 2) % width - width / 2
         np.testing.assert_array_less(np.abs(col_error), 1.5)

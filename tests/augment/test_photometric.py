@@ -39,7 +39,8 @@ def test_brightness_and_contrast(image):
 def test_saturation_zero_is_grey_and_two_is_more_colourful(image):
     grey = P.adjust_saturation(image, 0.0)
     assert np.abs(grey[..., 0].astype(int) - grey[..., 2]).max() <= 1
-    np.testing.assert_allclose(grey[..., 0], 0.299 * image[..., 0] + 0.587 * image[..., 1] + 0.114 * image[..., 2], atol=1)
+    by_hand = 0.299 * image[..., 0] + 0.587 * image[..., 1] + 0.114 * image[..., 2]
+    np.testing.assert_allclose(grey[..., 0], by_hand, atol=1)
     spread = lambda im: (im.max(axis=2).astype(float) - im.min(axis=2)).mean()  # noqa: E731
     assert spread(P.adjust_saturation(image, 2.0)) > 1.5 * spread(image)
 
@@ -67,7 +68,8 @@ def test_equalize_and_autocontrast_stretch_the_range(image):
     np.testing.assert_allclose(stretched[..., 0], (image[..., 0].astype(float) - low) * 255 / (high - low), atol=0.51)
     equalized = P.equalize(image)
     histogram = np.bincount(equalized[..., 1].ravel(), minlength=256)
-    assert equalized[..., 1].max() == 255 and np.cumsum(histogram)[127] / histogram.sum() == pytest.approx(0.5, abs=0.06)
+    assert equalized[..., 1].max() == 255
+    assert np.cumsum(histogram)[127] / histogram.sum() == pytest.approx(0.5, abs=0.06)  # half the pixels below mid-grey
 
 
 def test_noise_blur_jpeg(image):
