@@ -1,0 +1,96 @@
+"""``seg2reg evaluate``: mean 2D/3D IoU and height error of a model on a labelled dataset."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any, Callable, Optional
+
+import typer
+
+from seg2reg.cli.console import exit_on_error, fail
+
+if TYPE_CHECKING:
+    from seg2reg.model.data.sample import LayoutSample
+    from seg2reg.model.evaluation import SampleResult
+
+DATASET_HELP = "synthetic (seg2reg synth output), zind, horizonnet (img/ + label_cor/) or mp3d-json."
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``evaluate`` command to the root app."""
+    app.command("evaluate")(evaluate)
+
+
+def evaluate(
+    dataset: Annotated[str, typer.Option(help=DATASET_HELP)],
+    root: Annotated[Path, typer.Option(help="Dataset folder (mp3d-json: also a single .json label).")],
+    model: Annotated[Optional[Path], typer.Option("--model", "-m", help="Seg2Reg ONNX model.")] = None,
+    json_out: Annotated[Optional[Path], typer.Option("--json", help="Write the full report here.")] = None,
+    viz: Annotated[Optional[Path], typer.Option(help="Write per-image pictures into this folder.")] = None,
+    zind_layout: Annotated[str, typer.Option(help="ZInD polygon: raw, complete or visible.")] = "raw",
+    zind_all_panos: Annotated[bool, typer.Option(help="ZInD: secondary panos too (not only primary).")] = False,
+    limit: Annotated[Optional[int], typer.Option(min=1, help="Score at most this many images.")] = None,
+    threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
+) -> None:
+    """Score a model: overall and per corner count, with and without secondary cameras."""
+    from seg2reg.model import evaluation
+    from seg2reg.service.predictor import LayoutPredictor
+
+    if dataset not in evaluation.DATASET_KINDS:
+        raise fail(f"--dataset must be one of {', '.join(evaluation.DATASET_KINDS)}, got {dataset!r}")
+    if model is None:
+        raise fail("no model given: pass --model PATH.onnx")
+    if not root.exists():
+        raise fail(f"{root}: no such file or directory")
+    with exit_on_error():
+        predictor = LayoutPredictor(model, intra_op_threads=threads)
+        samples = evaluation.load_dataset(dataset, root, zind_layout=zind_layout, zind_all_panos=zind_all_panos)
+        results = evaluation.evaluate(predictor, samples, _visualiser(viz), limit=limit)
+    if not results:
+        raise fail(f"{root}: the dataset holds no samples")
+    header = {"dataset": dataset, "root": str(root), "model": predictor.metadata.name}
+    report = evaluation.summarise(results, header)
+    _print_report(report)
+    if json_out is not None:
+        _write_json(json_out, report)
+
+
+def _visualiser(viz: Optional[Path]) -> Callable[["LayoutSample", "SampleResult"], None]:
+    from seg2reg.model.visualization import write_visualisation
+
+    def write(sample: "LayoutSample", result: "SampleResult") -> None:
+        if viz is not None:
+            write_visualisation(viz, sample, result.layouts)
+
+    return write
+
+
+def _print_report(report: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"{report['dataset']}: {report['n']} images, model {report['model']}")
+    for column in ("mode", "corners", "n", "2D IoU", "3D IoU", "height err", "invalid"):
+        table.add_column(column, justify="right")
+    for mode, summary in report["modes"].items():
+        rows = [("all", summary)] + list(summary["by_corners"].items())
+        for bucket, stats in rows:
+            table.add_row(mode, bucket, str(stats["n"]), _fmt(stats["iou_2d"]), _fmt(stats["iou_3d"]),
+                          _fmt(stats["height_abs_error"]), str(stats["n_invalid"]))
+    Console().print(table)
+
+
+def _fmt(value: Optional[float]) -> str:
+    return "-" if value is None else f"{value:.4f}"
+
+
+def _write_json(path: Path, report: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(handle, "w") as stream:
+        json.dump(report, stream, indent=2)
+        stream.write("\n")
+    os.replace(temporary, path)

@@ -1,0 +1,196 @@
+"""``seg2reg evaluate``: score an ONNX model on a labelled dataset (2D/3D IoU, height error).
+
+Every prediction is made at the canonical camera height 1.6, so predicted and
+ground-truth layouts share units. Each image is scored twice from one network pass:
+primary polygon only, and merged with secondary cameras (the default pipeline).
+
+A prediction the engine cannot turn into a valid polygon is **reported** (``n_invalid``
+and the per-sample ``invalid_reason``) and scores 0 in the means — never silently.
+Buckets follow HorizonNet's evaluation: ground-truth corner count 4, 6, 8, 10+, odd.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable, Iterable, Optional, Sequence
+
+import numpy as np
+
+from seg2reg.model.data.sample import LayoutSample
+from seg2reg.service.errors import InvalidParameterError, NoValidLayoutError
+from seg2reg.service.geometry.equirect import CANONICAL_CAMERA_HEIGHT
+from seg2reg.service.layout import Layout, density_to_layout
+from seg2reg.service.metrics import corner_count, score_layout
+from seg2reg.service.predictor import LayoutPredictor
+
+DATASET_KINDS = ("synthetic", "zind", "horizonnet", "mp3d-json")
+MODES = ("primary", "secondary")
+"""Scoring modes: the primary polygon alone, and merged with secondary cameras."""
+
+
+@dataclass(frozen=True)
+class ModeResult:
+    """One layout of one image, scored.
+
+    Attributes:
+        iou_2d, iou_3d: in [0, 1]; 0 when the prediction is invalid.
+        height_abs_error: |h_pred − h_true|, canonical units (metres at a 1.6 m camera).
+        height_rel_error: |h_pred − h_true| / h_true.
+        invalid_reason: why no valid polygon came out, else None.
+    """
+
+    iou_2d: float
+    iou_3d: float
+    height_abs_error: Optional[float]
+    height_rel_error: Optional[float]
+    invalid_reason: Optional[str] = None
+
+
+@dataclass(frozen=True)
+class SampleResult:
+    """The scores of one image in both modes, and its predicted layouts (canonical units)."""
+
+    name: str
+    true_corners: int
+    primary: ModeResult
+    secondary: ModeResult
+    layouts: dict[str, Optional[Layout]]
+
+
+def corner_bucket(n_corners: int) -> str:
+    """HorizonNet's corner-count bucket: "4", "6", "8", "10+" or "odd"."""
+    if n_corners % 2:
+        return "odd"
+    return "10+" if n_corners >= 10 else str(n_corners)
+
+
+def load_dataset(kind: str, root: Path, *, zind_layout: str = "raw", zind_all_panos: bool = False,
+                 image_height: Optional[int] = None) -> Sequence[LayoutSample] | Iterable[LayoutSample]:
+    """Samples of a dataset folder (or one MatterportLayout JSON file for ``mp3d-json``).
+
+    Args:
+        kind: one of ``DATASET_KINDS``.
+        root: dataset folder (``synthetic``: a ``seg2reg synth`` output; ``zind``: a tour or
+            dataset folder; ``horizonnet``: ``img/`` + ``label_cor/``; ``mp3d-json``: a
+            ``.json`` label, a folder of labels with images beside them, or ``image/`` +
+            ``label/``).
+        zind_layout: ZInD polygon: "raw", "complete" or "visible".
+        zind_all_panos: ZInD: secondary panos too (default: primary panos only); always
+            panos inside their room.
+        image_height: resize images to ``image_height`` × 2·``image_height`` on load.
+    """
+    if kind == "synthetic":
+        from seg2reg.model.data.synth import load_synthetic_dir
+
+        return load_synthetic_dir(root)
+    if kind == "zind":
+        from seg2reg.model.data.zind import load_zind
+
+        return load_zind(root, layout=zind_layout, primary_only=not zind_all_panos, inside_only=True,
+                         image_height=image_height)
+    if kind == "horizonnet":
+        from seg2reg.model.data.horizonnet import load_horizonnet_dir
+
+        return load_horizonnet_dir(root, image_height=image_height)
+    if kind == "mp3d-json":
+        return _load_panoannotator(root, image_height)
+    raise InvalidParameterError(f"unknown dataset kind {kind!r}; choose one of {', '.join(DATASET_KINDS)}")
+
+
+def _load_panoannotator(root: Path, image_height: Optional[int]) -> Sequence[LayoutSample]:
+    from seg2reg.model.data.panoannotator import load_panoannotator_dir, load_panoannotator_file
+
+    if root.is_file():
+        return [load_panoannotator_file(root, image_height=image_height)]
+    if (root / "image").is_dir() and (root / "label").is_dir():
+        return load_panoannotator_dir(root, image_height=image_height)
+    labels = sorted(root.glob("*.json"))
+    if not labels:
+        raise InvalidParameterError(f"{root}: no MatterportLayout .json labels found")
+    return [load_panoannotator_file(label, image_height=image_height) for label in labels]
+
+
+def score_mode(layout: Optional[Layout], sample: LayoutSample, invalid: Optional[str]) -> ModeResult:
+    """Score one predicted layout (None when the engine found no room) against ``sample``."""
+    if layout is None:
+        return ModeResult(0.0, 0.0, None, None, invalid)
+    score = score_layout(layout.floor_polygon, layout.layout_height, sample.floor_polygon, sample.layout_height)
+    error = abs(layout.layout_height - sample.layout_height)
+    if not score.valid:
+        return ModeResult(0.0, 0.0, error, error / sample.layout_height, score.invalid_reason)
+    return ModeResult(float(score.iou_2d), float(score.iou_3d), error, error / sample.layout_height)
+
+
+def evaluate_sample(predictor: LayoutPredictor, sample: LayoutSample) -> SampleResult:
+    """Run the network once and score the primary-only and secondary-camera layouts."""
+    logits = predictor.predict_logits(sample.image).logits
+    results: dict[str, ModeResult] = {}
+    layouts: dict[str, Optional[Layout]] = {}
+    for mode in MODES:
+        try:
+            layout: Optional[Layout] = density_to_layout(logits, CANONICAL_CAMERA_HEIGHT,
+                                                         secondary=mode == "secondary")
+            reason = None
+        except NoValidLayoutError as exc:
+            layout, reason = None, f"no_valid_layout: {exc.message}"
+        layouts[mode] = layout
+        results[mode] = score_mode(layout, sample, reason)
+    return SampleResult(sample.name, corner_count(sample.floor_polygon), results["primary"],
+                        results["secondary"], layouts)
+
+
+def _means(results: Sequence[ModeResult]) -> dict[str, object]:
+    heights = [r.height_abs_error for r in results if r.height_abs_error is not None]
+    relative = [r.height_rel_error for r in results if r.height_rel_error is not None]
+    return {
+        "n": len(results),
+        "n_invalid": sum(r.invalid_reason is not None for r in results),
+        "iou_2d": float(np.mean([r.iou_2d for r in results])) if results else None,
+        "iou_3d": float(np.mean([r.iou_3d for r in results])) if results else None,
+        "height_abs_error": float(np.mean(heights)) if heights else None,
+        "height_rel_error": float(np.mean(relative)) if relative else None,
+    }
+
+
+def _mode_summary(samples: Sequence[SampleResult], mode: str) -> dict[str, object]:
+    buckets = sorted({corner_bucket(s.true_corners) for s in samples})
+    return {
+        **_means([getattr(s, mode) for s in samples]),
+        "by_corners": {
+            bucket: _means([getattr(s, mode) for s in samples if corner_bucket(s.true_corners) == bucket])
+            for bucket in buckets
+        },
+    }
+
+
+def summarise(samples: Sequence[SampleResult], header: dict[str, object]) -> dict[str, object]:
+    """The report: top-level ``n``, ``iou_2d``, ``iou_3d`` (secondary mode) plus breakdowns."""
+    primary, secondary = _mode_summary(samples, "primary"), _mode_summary(samples, "secondary")
+    return {
+        **header,
+        "n": len(samples),
+        "iou_2d": secondary["iou_2d"],
+        "iou_3d": secondary["iou_3d"],
+        "height_abs_error": secondary["height_abs_error"],
+        "modes": {"primary": primary, "secondary": secondary},
+        "samples": [
+            {"name": s.name, "true_corners": s.true_corners, "primary": asdict(s.primary),
+             "secondary": asdict(s.secondary)}
+            for s in samples
+        ],
+    }
+
+
+def evaluate(predictor: LayoutPredictor, samples: Iterable[LayoutSample],
+             on_sample: Callable[[LayoutSample, SampleResult], None] = lambda sample, result: None,
+             limit: Optional[int] = None) -> list[SampleResult]:
+    """Score every sample (at most ``limit``); ``on_sample`` sees each result (visualisation, progress)."""
+    results = []
+    for index, sample in enumerate(samples):
+        if limit is not None and index >= limit:
+            break
+        result = evaluate_sample(predictor, sample)
+        on_sample(sample, result)
+        results.append(result)
+    return results

@@ -1,0 +1,89 @@
+"""``seg2reg evaluate`` against the oracle model, whose prediction is known exactly."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+from typer.testing import CliRunner
+
+from seg2reg.cli.main import app
+from seg2reg.model.data.sample import LayoutSample
+from seg2reg.model.data.synth import write_sample
+from seg2reg.model.evaluation import corner_bucket
+from tests.service.oracle_model import (
+    ORACLE_LAYOUT_HEIGHT,
+    ORACLE_ROOM,
+    oracle_logits,
+    random_panorama,
+    write_oracle_model,
+)
+
+SHRINK = 0.8
+"""The second ground truth is the oracle room shrunk about the camera, with 0.8² of its area.
+
+The rendered prediction P slightly overshoots the room R (the first exterior sample lies
+just past each wall), so P ⊇ R ⊇ 0.8·R and IoU(P, 0.8·R) = 0.64·|R|/|P| = 0.64·IoU(P, R).
+"""
+
+
+@pytest.fixture(scope="module")
+def oracle_model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The oracle room at a 256×512 logit resolution (fine enough for IoU ≥ 0.97)."""
+    return write_oracle_model(tmp_path_factory.mktemp("oracle256") / "oracle.onnx", oracle_logits(256))
+
+
+@pytest.fixture()
+def synthetic_dir(tmp_path: Path) -> Path:
+    root = tmp_path / "synthetic"
+    for index, (polygon, height) in enumerate([(ORACLE_ROOM, ORACLE_LAYOUT_HEIGHT),
+                                               (ORACLE_ROOM * SHRINK, ORACLE_LAYOUT_HEIGHT)]):
+        sample = LayoutSample(image=random_panorama(64, seed=index), floor_polygon=polygon,
+                              layout_height=height, camera_height_m=1.5, name=f"room{index}")
+        write_sample(sample, root, image_format="png")
+    return root
+
+
+def test_corner_buckets_follow_horizonnet() -> None:
+    assert [corner_bucket(n) for n in (4, 5, 6, 8, 10, 14)] == ["4", "odd", "6", "8", "10+", "10+"]
+
+
+def test_evaluate_reports_known_ious(synthetic_dir: Path, oracle_model_path: Path, tmp_path: Path) -> None:
+    report_path, viz = tmp_path / "report.json", tmp_path / "viz"
+    result = CliRunner().invoke(app, ["evaluate", "--dataset", "synthetic", "--root", str(synthetic_dir),
+                                      "--model", str(oracle_model_path), "--json", str(report_path),
+                                      "--viz", str(viz)])
+    assert result.exit_code == 0, result.output
+    report = json.loads(report_path.read_text())
+    assert report["n"] == 2
+    exact = shapely.Polygon(ORACLE_ROOM * SHRINK).area / shapely.Polygon(ORACLE_ROOM).area
+    assert exact == pytest.approx(0.64)
+    first, second = report["samples"]
+    for mode in ("primary", "secondary"):
+        assert first[mode]["iou_2d"] >= 0.97
+        assert second[mode]["iou_2d"] == pytest.approx(exact * first[mode]["iou_2d"], abs=0.005)
+        # Equal heights: the 3D IoU of the nested prisms equals the 2D IoU.
+        assert second[mode]["iou_3d"] == pytest.approx(second[mode]["iou_2d"], abs=0.01)
+        assert first[mode]["height_rel_error"] < 0.01
+    headline = report["modes"]["secondary"]
+    assert report["iou_2d"] == pytest.approx(np.mean([first["secondary"]["iou_2d"], second["secondary"]["iou_2d"]]))
+    assert headline["by_corners"]["odd"]["n"] == 2 and headline["n_invalid"] == 0
+    assert sorted(p.name for p in viz.iterdir()) == ["room0_pano.jpg", "room0_top.png",
+                                                    "room1_pano.jpg", "room1_top.png"]
+
+
+def test_evaluate_rejects_unknown_dataset(oracle_model_path: Path, tmp_path: Path) -> None:
+    result = CliRunner().invoke(app, ["evaluate", "--dataset", "coco", "--root", str(tmp_path),
+                                      "--model", str(oracle_model_path)])
+    assert result.exit_code == 2
+    assert "--dataset must be one of" in result.output
+
+
+def test_evaluate_reports_missing_root(oracle_model_path: Path, tmp_path: Path) -> None:
+    result = CliRunner().invoke(app, ["evaluate", "--dataset", "synthetic", "--root", str(tmp_path / "nope"),
+                                      "--model", str(oracle_model_path)])
+    assert result.exit_code == 2
+    assert "no such file" in result.output
