@@ -44,7 +44,7 @@ FloatArray = NDArray[np.floating]
 DEFAULT_STOP_TRANSMITTANCE = 1e-4
 """Secondary rays are dropped once their transmittance falls below this (see ``render_rays``)."""
 
-DEFAULT_CHUNK_SAMPLES = 64
+DEFAULT_CHUNK_SAMPLES = 32
 """Samples marched per step of ``render_rays``; rays are dropped between steps."""
 
 _RAY_BLOCK = 8192
@@ -62,7 +62,12 @@ def _float_array(x: ArrayLike) -> FloatArray:
 def softplus(x: ArrayLike) -> FloatArray:
     """Numerically stable softplus log(1 + eˣ) = max(x, 0) + log1p(exp(−|x|)); keeps float dtype."""
     x = _float_array(x)
-    return np.maximum(x, 0) + np.log1p(np.exp(-np.abs(x)))
+    out = np.abs(x)
+    np.negative(out, out=out)
+    np.exp(out, out=out)
+    np.log1p(out, out=out)
+    out += np.maximum(x, 0)
+    return out
 
 
 def ray_directions(n_rays: int) -> NDArray[np.float64]:
@@ -116,11 +121,12 @@ def render_primary(logits: ArrayLike, plane_z: float) -> tuple[FloatArray, Float
         depth (W,) canonical units and residual (W,) ∈ [0, 1] (≈ 1 where the ray meets no wall).
     """
     logits = _float_array(logits)
-    tau = softplus(_primary_half(logits, plane_z))  # Δ = 1 pixel per sample
+    optical = _prefix_sum_rows(softplus(_primary_half(logits, plane_z)))  # row k: Σ_{j≤k} ρ_j (Δ = 1)
     t = primary_sample_distances(logits.shape[0], plane_z).astype(logits.dtype)
-    optical = np.cumsum(tau, axis=0)  # row k: Σ_{j≤k} ρ_j
-    depth = t[0] + np.diff(t) @ np.exp(-optical[:-1])
-    return depth, np.exp(-optical[-1])
+    residual = np.exp(-optical[-1])
+    transmittance = np.exp(-optical[:-1], out=optical[:-1])  # row k: T_{k+2}
+    transmittance *= np.diff(t)[:, None]
+    return t[0] + transmittance.sum(axis=0), residual
 
 
 def render_floor_primary(logits: ArrayLike) -> FloatArray:
@@ -235,14 +241,13 @@ def render_rays(
     origins = np.asarray(origins, dtype=np.float64).reshape(-1, 2)
     directions = np.asarray(directions, dtype=np.float64).reshape(-1, 2)
     lookup = _PlaneLookup(logits, plane_z)
+    t_all = uniform_sample_distances(n_samples, far).astype(dtype)
     ray_o = np.repeat(origins, len(directions), axis=0)
     ray_d = np.tile(directions, (len(origins), 1))
     depth = np.empty(len(ray_o), dtype=dtype)
     for start in range(0, len(ray_o), _RAY_BLOCK):
         block = slice(start, start + _RAY_BLOCK)
-        depth[block] = _march_block(
-            lookup, ray_o[block], ray_d[block], n_samples, far, plane_z, stop_transmittance, chunk_samples, dtype
-        )
+        depth[block] = _march_block(lookup, ray_o[block], ray_d[block], t_all, plane_z, stop_transmittance, chunk_samples)
     return depth.reshape(len(origins), len(directions))
 
 
@@ -250,43 +255,72 @@ def _march_block(
     lookup: _PlaneLookup,
     ray_o: NDArray[np.float64],
     ray_d: NDArray[np.float64],
-    n_samples: int,
-    far: float,
+    t_all: FloatArray,
     plane_z: float,
     stop_transmittance: float,
     chunk_samples: int,
-    dtype: np.dtype,
 ) -> FloatArray:
-    """Depths (R,) of R rays; see ``render_rays``."""
-    t_all = uniform_sample_distances(n_samples, far).astype(dtype)
-    step = dtype.type(far / n_samples)
-    along = np.einsum("ij,ij->i", ray_o, ray_d)  # o·d: the line's foot is at t = −o·d
-    offset = np.sqrt(plane_z**2 + (ray_o[:, 0] * ray_d[:, 1] - ray_o[:, 1] * ray_d[:, 0]) ** 2)
-    ox, oy, dx, dy = (a.astype(dtype)[:, None] for a in (ray_o[:, 0], ray_o[:, 1], ray_d[:, 0], ray_d[:, 1]))
-    along, inv_offset = along.astype(dtype)[:, None], (1.0 / offset).astype(dtype)[:, None]
-    theta_prev = np.arctan(along * inv_offset)  # the point below the origin, t = 0
-    z = dtype.type(plane_z)
-    pixels_per_radian = dtype.type(lookup.row_scale)
-    depth = np.full(len(ray_o), t_all[0], dtype=dtype)
-    transmittance = np.ones((len(ray_o), 1), dtype=dtype)
+    """Depths (R,) of R rays; see ``render_rays``. Arrays are (samples, rays) inside."""
+    dtype = t_all.dtype
+    rays = _RayBlock(ray_o, ray_d, plane_z, dtype)
+    step = t_all[-1] / len(t_all)  # far / K
+    depth = np.full(len(ray_o), t_all[0], dtype=dtype)  # t_1 + Σ_{k≥2} T_k·step
+    transmittance = np.ones(len(ray_o), dtype=dtype)
     active = np.arange(len(ray_o))
-    upper_ones = np.triu(np.ones((chunk_samples, chunk_samples), dtype=dtype))  # x @ U = prefix sums
-    for first in range(0, n_samples, chunk_samples):
+    for first in range(0, len(t_all), chunk_samples):
         t = t_all[first : first + chunk_samples]
-        x, y = ox + dx * t, oy + dy * t  # (A, C)
-        rho = softplus(lookup(np.arctan2(x, y), np.arctan2(z, np.sqrt(x * x + y * y))))
-        theta = np.arctan((t + along) * inv_offset)
-        delta = np.diff(theta, axis=1, prepend=theta_prev)
-        # after[:, i] = T_{k+1} for the chunk's i-th sample k.
-        after = transmittance * np.exp(-((rho * delta * pixels_per_radian) @ upper_ones[: len(t), : len(t)]))
-        is_last_chunk = first + chunk_samples >= n_samples
-        counted = after[:, :-1] if is_last_chunk else after
-        depth[active] += step * counted.sum(axis=1)
-        transmittance, theta_prev = after[:, -1:], theta[:, -1:]
-        keep = transmittance[:, 0] >= stop_transmittance
+        t_before = t_all[first - 1] if first else dtype.type(0.0)
+        decay = np.exp(-rays.optical_depth(lookup, t, t_before))  # (C, A): T_{k+1} / T at chunk start
+        counted = decay[:-1] if first + chunk_samples >= len(t_all) else decay
+        depth[active] += step * transmittance * counted.sum(axis=0)
+        transmittance *= decay[-1]
+        keep = transmittance >= stop_transmittance
         if not keep.all():
-            active, transmittance, theta_prev = active[keep], transmittance[keep], theta_prev[keep]
-            ox, oy, dx, dy, along, inv_offset = (a[keep] for a in (ox, oy, dx, dy, along, inv_offset))
+            active, transmittance = active[keep], transmittance[keep]
+            rays = rays.subset(keep)
         if len(active) == 0:
             break
     return depth
+
+
+class _RayBlock:
+    """Per-ray constants of a block of rays o + t·d on the plane z = plane_z, as (1, A) rows."""
+
+    def __init__(self, ray_o: NDArray[np.float64], ray_d: NDArray[np.float64], plane_z: float, dtype: np.dtype) -> None:
+        along = np.einsum("ij,ij->i", ray_o, ray_d)  # the line's foot is at t = −o·d
+        offset = np.sqrt(plane_z**2 + (ray_o[:, 0] * ray_d[:, 1] - ray_o[:, 1] * ray_d[:, 0]) ** 2)
+        columns = (ray_o[:, 0], ray_o[:, 1], ray_d[:, 0], ray_d[:, 1], along, 1.0 / offset)
+        self.constants = np.stack(columns).astype(dtype)  # (6, A)
+        self.plane_z = dtype.type(plane_z)
+
+    def subset(self, keep: NDArray[np.bool_]) -> _RayBlock:
+        block = object.__new__(_RayBlock)
+        block.constants, block.plane_z = self.constants[:, keep], self.plane_z
+        return block
+
+    def optical_depth(self, lookup: _PlaneLookup, t: FloatArray, t_before: float) -> FloatArray:
+        """(C, A) running sums Σ_{j≤k} ρ_j Δ_j over the chunk's samples t (C,).
+
+        ``t_before`` is the distance of the sample before the chunk (0 for the first).
+        """
+        ox, oy, dx, dy, along, inv_offset = self.constants[:, None, :]
+        x = dx * t[:, None]
+        x += ox
+        y = dy * t[:, None]
+        y += oy
+        radius = np.sqrt(x * x + y * y)
+        rho = softplus(lookup(np.arctan2(x, y), np.arctan2(self.plane_z, radius)))
+        t_ext = np.concatenate([[t_before], t]).astype(t.dtype)[:, None]
+        theta = np.arctan((t_ext + along) * inv_offset)  # (C + 1, A) angles seen from the camera
+        rho *= np.diff(theta, axis=0)
+        rho *= lookup.row_scale  # Δ in pixels: H/π per radian
+        return _prefix_sum_rows(rho)
+
+
+def _prefix_sum_rows(x: FloatArray) -> FloatArray:
+    """In-place inclusive prefix sum along axis 0 (Hillis–Steele: log₂(C) vectorised passes)."""
+    shift = 1
+    while shift < len(x):
+        x[shift:] += x[:-shift]
+        shift *= 2
+    return x
