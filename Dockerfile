@@ -1,0 +1,33 @@
+# seg2reg REST service: POST /layout, GET /healthz on port 8000.
+#
+#   docker build -t seg2reg .
+#   docker run -p 8000:8000 -v "$PWD/model.onnx:/models/seg2reg.onnx:ro" seg2reg
+#
+# The runtime is torch-free, so the image installs the base package only: the same
+# `pip install .` as .ci/run, without the train/test extras. Without a model mounted at
+# $SEG2REG_MODEL_PATH the service starts, answers 503 and Docker reports it unhealthy.
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1 \
+    PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1
+
+WORKDIR /src
+COPY pyproject.toml README.md ./
+COPY service ./service
+COPY model ./model
+COPY cli ./cli
+RUN python -m pip install . && rm -rf /src
+
+RUN useradd --create-home --uid 10001 seg2reg
+USER seg2reg
+WORKDIR /home/seg2reg
+
+ENV SEG2REG_MODEL_PATH=/models/seg2reg.onnx
+EXPOSE 8000
+
+HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
+    CMD ["python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=4)"]
+
+CMD ["seg2reg", "serve", "--host", "0.0.0.0", "--port", "8000"]

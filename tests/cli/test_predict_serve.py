@@ -1,0 +1,237 @@
+"""``seg2reg predict``, ``seg2reg serve`` and ``seg2reg --version`` through typer's runner."""
+
+from __future__ import annotations
+
+import os
+from importlib.metadata import version
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from seg2reg.cli import predict as predict_command
+from seg2reg.cli.main import app
+from seg2reg.service.layout import density_to_layout
+from seg2reg.service.schemas import LayoutResponse
+from tests.service.oracle_model import encode_image, oracle_logits
+
+runner = CliRunner()
+
+
+@pytest.fixture()
+def images(tmp_path: Path, panorama_png: bytes) -> dict[str, Path]:
+    """A good panorama, a second one, a square (not 2:1) image and a non-image."""
+    files = {
+        "good": ("good.png", panorama_png),
+        "other": ("other.png", panorama_png),
+        "square": ("square.png", encode_image(np.zeros((32, 32, 3), np.uint8))),
+        "text": ("notes.jpg", b"not a jpeg"),
+    }
+    paths = {}
+    for key, (name, data) in files.items():
+        paths[key] = tmp_path / "in" / name
+        paths[key].parent.mkdir(exist_ok=True)
+        paths[key].write_bytes(data)
+    return paths
+
+
+def _predict(*args: object):  # type: ignore[no-untyped-def]
+    return runner.invoke(app, ["predict", *map(str, args)])
+
+
+def _files(directory: Path) -> list[str]:
+    return sorted(path.name for path in directory.iterdir())
+
+
+def test_one_image_writes_the_json_file(oracle_model_path: Path, images: dict[str, Path], tmp_path: Path) -> None:
+    out = tmp_path / "results" / "layout.json"
+    result = _predict(images["good"], "--out", out, "--model", oracle_model_path, "--no-secondary")
+    assert result.exit_code == 0, result.output
+    document = LayoutResponse.model_validate_json(out.read_text())
+    expected = density_to_layout(oracle_logits(), 1.6, secondary=False)
+    np.testing.assert_allclose(document.floor_polygon, expected.floor_polygon, atol=5e-5)
+    assert document.layout_height == pytest.approx(expected.layout_height, abs=1e-4)
+    assert _files(out.parent) == ["layout.json"]
+    assert f"-> {out}" in result.stdout
+
+
+def test_camera_height_and_primary_options(oracle_model_path: Path, images: dict[str, Path], tmp_path: Path) -> None:
+    out = tmp_path / "layout.json"
+    result = _predict(
+        images["good"], "-o", out, "-m", oracle_model_path, "--camera-height", "2.4", "--include-primary",
+        "--threads", "1",
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    document = LayoutResponse.model_validate_json(out.read_text())
+    expected = density_to_layout(oracle_logits(), 2.4)
+    assert document.camera_height == 2.4
+    np.testing.assert_allclose(document.floor_polygon, expected.floor_polygon, atol=5e-5)
+    assert document.primary_polygon is not None and len(document.primary_polygon) == 256
+
+
+def test_one_image_into_an_existing_directory(oracle_model_path: Path, images: dict[str, Path], tmp_path: Path) -> None:
+    result = _predict(images["good"], "--out", tmp_path, "--model", oracle_model_path, "--no-secondary")
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "good.json").is_file()
+
+
+def test_several_images_write_one_file_each(oracle_model_path: Path, images: dict[str, Path], tmp_path: Path) -> None:
+    out = tmp_path / "layouts"
+    result = _predict(images["good"], images["other"], "--out", out, "--model", oracle_model_path, "--no-secondary")
+    assert result.exit_code == 0, result.output
+    assert _files(out) == ["good.json", "other.json"]
+    assert (out / "good.json").read_text() != ""
+
+
+def test_bad_images_fail_alone_and_leave_no_file(
+    oracle_model_path: Path, images: dict[str, Path], tmp_path: Path
+) -> None:
+    out = tmp_path / "layouts"
+    missing = tmp_path / "in" / "missing.png"
+    result = _predict(
+        images["square"], images["good"], images["text"], missing, "--out", out, "--model", oracle_model_path,
+        "--no-secondary",
+    )  # fmt: skip
+    assert result.exit_code == 2
+    assert _files(out) == ["good.json"]  # no partial or temporary files either
+    assert f"error: {images['square']}: " in result.stderr and "not a 2:1" in result.stderr
+    assert f"error: {images['text']}: unsupported image format" in result.stderr
+    assert f"error: {missing}: no such file" in result.stderr
+
+
+def test_a_failed_prediction_keeps_the_previous_file(
+    oracle_model_path: Path, images: dict[str, Path], tmp_path: Path
+) -> None:
+    out = tmp_path / "layout.json"
+    out.write_text("previous")
+    result = _predict(images["square"], "--out", out, "--model", oracle_model_path)
+    assert result.exit_code == 2 and out.read_text() == "previous"
+    assert _files(tmp_path) == ["in", "layout.json"]
+
+
+def test_a_failed_write_leaves_nothing_behind(
+    oracle_model_path: Path, images: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def refuse(source: str, target: str) -> None:
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(predict_command.os, "replace", refuse)
+    out = tmp_path / "results" / "layout.json"
+    result = _predict(images["good"], "--out", out, "--model", oracle_model_path, "--no-secondary")
+    assert result.exit_code == 2
+    assert f"cannot write {out}: Permission denied" in result.stderr
+    assert _files(out.parent) == []
+
+
+def test_without_a_model_the_message_says_what_to_do(images: dict[str, Path], tmp_path: Path) -> None:
+    result = _predict(images["good"], "--out", tmp_path / "x.json")
+    assert result.exit_code == 2
+    assert result.stderr.strip() == f"error: {predict_command.NO_MODEL_MESSAGE}"
+
+
+@pytest.mark.parametrize("model", ["absent.onnx", "garbage.onnx"])
+def test_a_bad_model_fails_before_any_output(images: dict[str, Path], tmp_path: Path, model: str) -> None:
+    (tmp_path / "garbage.onnx").write_bytes(b"garbage")
+    out = tmp_path / "out"
+    result = _predict(images["good"], images["other"], "--out", out, "--model", tmp_path / model)
+    assert result.exit_code == 2
+    assert result.stderr.startswith(f"error: {tmp_path / model}: ")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        (["--camera-height", "0"], "--camera-height must be positive"),
+        (["--camera-height", "nan"], "--camera-height must be positive"),
+    ],
+)
+def test_bad_options_are_refused(
+    oracle_model_path: Path, images: dict[str, Path], tmp_path: Path, arguments: list[str], message: str
+) -> None:
+    result = _predict(images["good"], "--out", tmp_path / "x.json", "--model", oracle_model_path, *arguments)
+    assert result.exit_code == 2 and message in result.stderr
+    assert not (tmp_path / "x.json").exists()
+
+
+def test_several_images_need_a_directory(oracle_model_path: Path, images: dict[str, Path], tmp_path: Path) -> None:
+    out = tmp_path / "file.json"
+    out.write_text("keep")
+    result = _predict(images["good"], images["other"], "--out", out, "--model", oracle_model_path)
+    assert result.exit_code == 2 and "must be a directory" in result.stderr
+    assert out.read_text() == "keep"
+
+
+def test_images_with_the_same_stem_are_refused(
+    oracle_model_path: Path, images: dict[str, Path], tmp_path: Path, panorama_png: bytes
+) -> None:
+    twin = tmp_path / "elsewhere" / "good.jpg"
+    twin.parent.mkdir()
+    twin.write_bytes(panorama_png)
+    result = _predict(images["good"], twin, "--out", tmp_path / "out", "--model", oracle_model_path)
+    assert result.exit_code == 2 and "same file" in result.stderr and "good" in result.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_version() -> None:
+    result = runner.invoke(app, ["--version"])
+    assert result.exit_code == 0
+    assert result.stdout.strip() == f"seg2reg {version('seg2reg')}"
+
+
+def test_serve_help_lists_its_options() -> None:
+    result = runner.invoke(app, ["serve", "--help"])
+    assert result.exit_code == 0
+    for option in ("--host", "--port", "--model", "--workers", "--threads"):
+        assert option in result.stdout
+
+
+@pytest.fixture()
+def service_environment(monkeypatch: pytest.MonkeyPatch) -> pytest.MonkeyPatch:
+    """No ``SEG2REG_*`` variables, and whatever ``serve`` sets is undone afterwards."""
+    for name in [name for name in os.environ if name.startswith("SEG2REG_")] + [
+        "SEG2REG_MODEL_PATH",
+        "SEG2REG_INTRA_OP_THREADS",
+    ]:
+        monkeypatch.setenv(name, "")
+        monkeypatch.delenv(name)
+    return monkeypatch
+
+
+def test_serve_passes_its_options_to_uvicorn(oracle_model_path: Path, service_environment: pytest.MonkeyPatch) -> None:
+    import uvicorn
+
+    calls: list[tuple[tuple, dict]] = []
+    service_environment.setattr(uvicorn, "run", lambda *args, **kwargs: calls.append((args, kwargs)))
+    result = runner.invoke(
+        app, ["serve", "--model", str(oracle_model_path), "--port", "8123", "--workers", "2", "--threads", "3"]
+    )
+    assert result.exit_code == 0, result.output
+    assert calls == [
+        (
+            ("seg2reg.service.app:app_from_environment",),
+            {"factory": True, "host": "127.0.0.1", "port": 8123, "workers": 2, "log_level": "info"},
+        )
+    ]
+    assert os.environ["SEG2REG_MODEL_PATH"] == str(oracle_model_path.resolve())
+    assert os.environ["SEG2REG_INTRA_OP_THREADS"] == "3"
+
+
+def test_serve_refuses_a_missing_model(tmp_path: Path, service_environment: pytest.MonkeyPatch) -> None:
+    result = runner.invoke(app, ["serve", "--model", str(tmp_path / "absent.onnx")])
+    assert result.exit_code == 2 and "model file not found" in result.stderr
+
+
+def test_serve_warns_without_a_model(service_environment: pytest.MonkeyPatch) -> None:
+    import uvicorn
+
+    service_environment.setattr(uvicorn, "run", lambda *args, **kwargs: None)
+    result = runner.invoke(app, ["serve"])
+    assert result.exit_code == 0 and "POST /layout will answer 503" in result.stderr
+
+
+def test_serve_reports_a_bad_environment(service_environment: pytest.MonkeyPatch) -> None:
+    service_environment.setenv("SEG2REG_MAX_PIXELS", "lots")
+    result = runner.invoke(app, ["serve"])
+    assert result.exit_code == 2 and "invalid SEG2REG_* environment" in result.stderr

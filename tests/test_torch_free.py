@@ -1,0 +1,45 @@
+"""The runtime never needs torch: with ``import torch`` made impossible, prediction still works."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import shapely
+
+from tests.service.oracle_model import ORACLE_ROOM, encode_image, random_panorama, write_oracle_model
+
+TORCH_FREE_RUN = textwrap.dedent(
+    """
+    import json, sys
+    sys.modules["torch"] = None  # any `import torch` now raises ImportError
+    import seg2reg.service
+    import seg2reg.service.app
+    import seg2reg.service.predictor
+    import seg2reg.cli.main
+    from seg2reg.service import LayoutPredictor
+
+    layout = LayoutPredictor(sys.argv[1], intra_op_threads=1).predict(sys.argv[2])
+    leaked = sorted(name for name in sys.modules if name.startswith("seg2reg.model"))
+    print(json.dumps({"corners": len(layout.floor_polygon), "area": layout.area_m2, "leaked": leaked}))
+    """
+)
+
+
+def test_service_and_cli_import_and_predict_without_torch(tmp_path: Path) -> None:
+    model = write_oracle_model(tmp_path / "oracle.onnx")
+    image = tmp_path / "pano.png"
+    image.write_bytes(encode_image(random_panorama(32)))
+    result = subprocess.run(
+        [sys.executable, "-c", TORCH_FREE_RUN, str(model), str(image)],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["leaked"] == []
+    assert report["corners"] >= 3
+    room_area = shapely.Polygon(ORACLE_ROOM).area  # camera 1.6 m high: canonical units are metres
+    assert abs(report["area"] - room_area) < 0.08 * room_area
