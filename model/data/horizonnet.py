@@ -91,8 +91,8 @@ def read_label_cor(path: Union[str, Path], width: int, height: int) -> CornerLab
     horizon = height / 2.0 - 0.5
     if np.any(ceiling[:, 1] >= horizon) or np.any(floor[:, 1] <= horizon):
         raise DatasetError(path, "a ceiling corner is not above the horizon or a floor corner is not below it")
-    if np.any(points[:, 0] < -0.5) or np.any(points[:, 0] > width - 0.5) or np.any(points[:, 1] < -0.5) \
-            or np.any(points[:, 1] > height - 0.5):
+    inside_image = (points >= -0.5) & (points <= np.array([width, height]) - 0.5)
+    if not inside_image.all():
         raise DatasetError(path, f"corner outside the {width}x{height} image")
     return CornerLabel(ceiling=ceiling, floor=floor)
 

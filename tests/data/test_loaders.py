@@ -116,9 +116,10 @@ GOOD_LINES = "10 20\n10 44\n50 20\n50 44\n90 20\n90 44\n"
         ("10 40\n10 44\n50 20\n50 44\n90 20\n90 44\n", "horizon"),
         ("10 20\n10 44\n90 20\n90 44\n50 20\n50 44\n80 20\n80 44\n", "not simple"),
         ("10 20\n10 44\n20 20\n20 44\n30 20\n30 44\n", "outside the polygon"),
+        ("10 20\n10 44\n50 20\n50 44\n190 20\n190 44\n", "corner outside the 128x64 image"),
     ],
     ids=["odd", "two-pairs", "nan", "one-value", "pair-x", "ceiling-below-horizon", "self-intersection",
-         "camera-outside"],
+         "camera-outside", "off-image"],
 )
 def test_malformed_label_cor_names_file_and_problem(tmp_path: Path, text: str, problem: str) -> None:
     write_horizonnet_dir(tmp_path, {"room": make_sample(L_ROOM, 2.8)})
