@@ -59,6 +59,8 @@ class Layout:
             column order; its scale to the floor polygon gives the height (eq. 7).
         secondary_cameras: (N, 2) float64 metres; (0, 2) without secondary cameras.
         timings_ms: per-stage wall time, ms: "primary", "height", "secondary", "merge", "total".
+
+    The arrays are stored as read-only float64 copies, so a ``Layout`` is immutable.
     """
 
     floor_polygon: NDArray[np.float64]
@@ -68,6 +70,12 @@ class Layout:
     ceiling_polygon: NDArray[np.float64]
     secondary_cameras: NDArray[np.float64]
     timings_ms: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("floor_polygon", "primary_polygon", "ceiling_polygon", "secondary_cameras"):
+            array = np.array(getattr(self, name), dtype=np.float64)
+            array.flags.writeable = False
+            object.__setattr__(self, name, array)
 
     @property
     def area_m2(self) -> float:
@@ -101,20 +109,44 @@ def validate_logits(logits: ArrayLike) -> NDArray[np.floating]:
     return array if array.dtype in (np.float32, np.float64) else array.astype(np.float32)
 
 
-def _check_parameters(
-    camera_height: float, n_secondary: int, secondary_rays: int, secondary_samples: int, far: float, merge: str
-) -> None:
-    if not (np.isfinite(camera_height) and camera_height > 0):
-        raise InvalidParameterError(f"camera_height must be a positive finite number of metres, got {camera_height}")
-    if not (np.isfinite(far) and far > 0):
-        raise InvalidParameterError(f"far must be positive and finite, got {far}")
-    if n_secondary < 0 or secondary_rays < 3 or secondary_samples < 2:
+@dataclass(frozen=True)
+class _Options:
+    """The secondary-camera and merge options of ``density_to_layout``."""
+
+    secondary: bool
+    n_secondary: int
+    secondary_rays: int
+    secondary_samples: int
+    far: float
+    merge: str
+    seed: int
+    camera_shrink: float
+    dedup_grid: float
+
+
+def _check_parameters(camera_height: float, options: _Options) -> None:
+    """Raise ``InvalidParameterError`` for out-of-range arguments of ``density_to_layout``."""
+    if not (_is_finite_number(camera_height) and camera_height > 0):
+        raise InvalidParameterError(
+            f"camera_height must be a positive finite number of metres, got {camera_height!r}"
+        )
+    if not (_is_finite_number(options.far) and options.far > 0):
+        raise InvalidParameterError(f"far must be positive and finite, got {options.far!r}")
+    if options.n_secondary < 0 or options.secondary_rays < 3 or options.secondary_samples < 2:
         raise InvalidParameterError(
             "need n_secondary ≥ 0, secondary_rays ≥ 3 and secondary_samples ≥ 2, got "
-            f"{n_secondary}, {secondary_rays}, {secondary_samples}"
+            f"{options.n_secondary}, {options.secondary_rays}, {options.secondary_samples}"
         )
-    if merge not in MERGE_METHODS:
-        raise InvalidParameterError(f"merge must be one of {MERGE_METHODS}, got {merge!r}")
+    if options.merge not in MERGE_METHODS:
+        raise InvalidParameterError(f"merge must be one of {MERGE_METHODS}, got {options.merge!r}")
+    if not (_is_finite_number(options.camera_shrink) and 0 < options.camera_shrink <= 1):
+        raise InvalidParameterError(f"camera_shrink must be in (0, 1], got {options.camera_shrink!r}")
+    if not (_is_finite_number(options.dedup_grid) and options.dedup_grid > 0):
+        raise InvalidParameterError(f"dedup_grid must be positive, got {options.dedup_grid!r}")
+
+
+def _is_finite_number(value: object) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and bool(np.isfinite(value))
 
 
 def _primary_polygon(logits: NDArray[np.floating]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -128,17 +160,36 @@ def _primary_polygon(logits: NDArray[np.floating]) -> tuple[NDArray[np.float64],
     return depth, raymarch.ray_directions(logits.shape[1]) * depth[:, None]
 
 
-def _secondary_vertices(
-    logits: NDArray[np.floating], cameras: NDArray[np.float64], n_rays: int, n_samples: int, far: float
-) -> list[NDArray[np.float64]]:
-    """Per-camera rendered polygons (M, 2) canonical, minus rays that met no wall."""
-    directions = raymarch.ray_directions(n_rays)
-    depths = raymarch.render_rays(logits, cameras, directions, n_samples=n_samples, far=far).astype(np.float64)
+def _secondary_polygons(
+    logits: NDArray[np.floating], primary: NDArray[np.float64], options: _Options
+) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]]:
+    """Secondary cameras (N, 2) and their rendered polygons (≤ M, 2), canonical units.
+
+    Rays that met no wall before ``far`` are left out of their polygon.
+    """
+    if not options.secondary or options.n_secondary == 0:
+        return np.empty((0, 2)), []
+    rng = np.random.default_rng(options.seed)
+    cameras = sample_secondary_cameras(primary, options.n_secondary, rng, options.camera_shrink)
+    directions = raymarch.ray_directions(options.secondary_rays)
+    depths = raymarch.render_rays(logits, cameras, directions, options.secondary_samples, options.far)
+    depths = depths.astype(np.float64)
     polygons = []
     for origin, depth in zip(cameras, depths):
-        hit = depth < _FAR_HIT_FRACTION * far
+        hit = depth < _FAR_HIT_FRACTION * options.far
         polygons.append(origin + directions[hit] * depth[hit, None])
-    return polygons
+    return cameras, polygons
+
+
+def _merge(
+    primary: NDArray[np.float64], secondary: list[NDArray[np.float64]], options: _Options
+) -> NDArray[np.float64]:
+    """The floor polygon (K, 2) canonical, counter-clockwise."""
+    if not secondary:
+        return orient_counterclockwise(primary)
+    if options.merge == "mst":
+        return merge_mst(np.concatenate([primary, *secondary]), options.dedup_grid)
+    return merge_union([primary, *secondary])
 
 
 def density_to_layout(
@@ -180,47 +231,37 @@ def density_to_layout(
         NoValidLayoutError: the density does not describe a room around the camera.
     """
     start = time.perf_counter()
+    options = _Options(
+        secondary, n_secondary, secondary_rays, secondary_samples, far, merge, seed, camera_shrink, dedup_grid
+    )
     logits = validate_logits(logits)
-    _check_parameters(camera_height, n_secondary, secondary_rays, secondary_samples, far, merge)
+    _check_parameters(camera_height, options)
     timings: dict[str, float] = {}
 
     depth, primary = _primary_polygon(logits)
     ceiling_depth = raymarch.render_ceiling_primary(logits).astype(np.float64)
-    ceiling = raymarch.ray_directions(logits.shape[1]) * ceiling_depth[:, None]
     timings["primary"] = _elapsed_ms(start)
-
     mark = time.perf_counter()
     height = raymarch.layout_height_from_depths(depth, ceiling_depth)
     timings["height"] = _elapsed_ms(mark)
-
     mark = time.perf_counter()
-    cameras = np.empty((0, 2))
-    polygons = [primary]
-    if secondary and n_secondary > 0:
-        cameras = sample_secondary_cameras(primary, n_secondary, np.random.default_rng(seed), camera_shrink)
-        polygons += _secondary_vertices(logits, cameras, secondary_rays, secondary_samples, far)
+    cameras, polygons = _secondary_polygons(logits, primary, options)
     timings["secondary"] = _elapsed_ms(mark)
-
     mark = time.perf_counter()
-    if len(polygons) == 1:
-        floor = orient_counterclockwise(primary)
-    elif merge == "mst":
-        floor = merge_mst(np.concatenate(polygons), dedup_grid)
-    else:
-        floor = merge_union(polygons)
+    floor = _merge(primary, polygons, options)
     timings["merge"] = _elapsed_ms(mark)
     timings["total"] = _elapsed_ms(start)
 
-    def to_m(x: ArrayLike) -> NDArray[np.float64]:
-        return equirect.canonical_to_metres(x, camera_height)
+    def to_metres(lengths: ArrayLike) -> NDArray[np.float64]:
+        return equirect.canonical_to_metres(lengths, camera_height)
 
     return Layout(
-        floor_polygon=to_m(floor),
-        layout_height=float(to_m(height)),
+        floor_polygon=to_metres(floor),
+        layout_height=float(to_metres(height)),
         camera_height=float(camera_height),
-        primary_polygon=to_m(primary),
-        ceiling_polygon=ceiling,
-        secondary_cameras=to_m(cameras),
+        primary_polygon=to_metres(primary),
+        ceiling_polygon=raymarch.ray_directions(logits.shape[1]) * ceiling_depth[:, None],
+        secondary_cameras=to_metres(cameras),
         timings_ms=MappingProxyType(timings),
     )
 

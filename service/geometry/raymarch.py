@@ -26,9 +26,19 @@ sample seen from the camera, measured in the plane through the camera and that l
 θ(t) = arctan((t + o·d) / q), so the spherical length of segment k is exactly
 θ(t_k) − θ(t_{k−1}); the first segment starts at t_0 = 0, the point below (or above) o.
 
-Every function accepts float32 (the fast path: OpenCV bilinear remap) and float64 (an exact
-NumPy gather, for parity tests against the torch twin ``seg2reg.model.render``); results keep
-the input's floating dtype.
+Bilinear interpolation (secondary rays) works in pixel coordinates of the plane's half of
+the map: column ``u_to_col(u, W)``, row ``v_to_row(v, H)`` minus H/2 for the floor half.
+Columns wrap circularly (column −0.5 lies halfway between columns W−1 and 0); rows clamp to
+the half's first and last row.
+
+Every function accepts float32 (the fast path: ``cv2.remap``, exact in OpenCV 5; OpenCV 4
+quantises bilinear weights to 1/32 pixel) and float64 (an exact NumPy gather, for parity tests
+against the torch twin ``seg2reg.model.render``); results keep the input's floating dtype.
+
+Speed: secondary rays are marched in chunks of samples held as (samples, rays) arrays, and
+rays whose transmittance has fallen below ε are dropped between chunks (``render_rays``).
+Running sums use log₂-step vectorised passes rather than ``np.cumsum`` (slow along either
+axis) or a BLAS product (which stalls when OpenBLAS threads compete for busy cores).
 """
 
 from __future__ import annotations
@@ -222,8 +232,8 @@ def render_rays(
     of the map, Δ from the exact segment angles (module docstring). Rays are marched in
     chunks of ``chunk_samples``; a ray whose transmittance has fallen below
     ``stop_transmittance`` is dropped and its remaining transmittance (< ε) is put at the
-    sample after its last marched one, which changes its depth by less than ε·far. ``stop_transmittance``
-    = 0 marches every ray to the end (exact).
+    sample after its last marched one, which changes its depth by less than ε·far;
+    ``stop_transmittance=0`` marches every ray to the end (exact).
 
     Args:
         logits: (H, W) density logits (float32 fast path, float64 exact path).
@@ -247,7 +257,9 @@ def render_rays(
     depth = np.empty(len(ray_o), dtype=dtype)
     for start in range(0, len(ray_o), _RAY_BLOCK):
         block = slice(start, start + _RAY_BLOCK)
-        depth[block] = _march_block(lookup, ray_o[block], ray_d[block], t_all, plane_z, stop_transmittance, chunk_samples)
+        depth[block] = _march_block(
+            lookup, ray_o[block], ray_d[block], t_all, plane_z, stop_transmittance, chunk_samples
+        )
     return depth.reshape(len(origins), len(directions))
 
 

@@ -30,7 +30,9 @@ CONVEX = {
 # The camera stands in the lower arm; the other arm is hidden behind the inner corner.
 OCCLUDED = {
     "L": np.array([[-1.5, -1.5], [1.5, -1.5], [1.5, 1.0], [5.0, 1.0], [5.0, 3.5], [-1.5, 3.5]]),
-    "T": np.array([[-1.2, -4.0], [1.2, -4.0], [1.2, 1.0], [4.0, 1.0], [4.0, 3.0], [-4.0, 3.0], [-4.0, 1.0], [-1.2, 1.0]]),
+    "T": np.array(
+        [[-1.2, -4.0], [1.2, -4.0], [1.2, 1.0], [4.0, 1.0], [4.0, 3.0], [-4.0, 3.0], [-4.0, 1.0], [-1.2, 1.0]]
+    ),
 }
 
 
@@ -79,6 +81,8 @@ def test_output_is_a_simple_ccw_polygon_with_inside_cameras(maps: dict[str, np.n
     assert layout.area_m2 == pytest.approx(abs(signed_area(layout.floor_polygon)))
     with pytest.raises(dataclasses.FrozenInstanceError):
         layout.layout_height = 1.0  # type: ignore[misc]
+    with pytest.raises(ValueError):
+        layout.floor_polygon[0, 0] = 1.0
 
 
 def test_primary_only_layout(maps: dict[str, np.ndarray]) -> None:

@@ -165,5 +165,6 @@ def test_height_formula_recovers_a_known_ceiling() -> None:
 def test_height_from_rendered_box() -> None:
     height = 256
     logits = layout_maps.density_logits_from_layout(BOX, 2.8, height, 2 * height)
-    h = raymarch.layout_height_from_depths(raymarch.render_floor_primary(logits), raymarch.render_ceiling_primary(logits))
+    floor, ceiling = raymarch.render_floor_primary(logits), raymarch.render_ceiling_primary(logits)
+    h = raymarch.layout_height_from_depths(floor, ceiling)
     assert h == pytest.approx(2.8, rel=0.01)
