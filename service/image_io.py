@@ -9,7 +9,10 @@ without decoding it:
     JPEG (SOFn marker), PNG (IHDR), WebP (VP8 / VP8L / VP8X), BMP (DIB header),
     TIFF (first IFD, classic TIFF only) and Netpbm (P1–P6, PF/Pf).
 
-After decoding, the decoded shape is checked again (it must match the header).
+After decoding, the decoded shape is checked again (it must match the header). OpenCV's
+own limit (environment variable ``OPENCV_IO_MAX_IMAGE_PIXELS``, read when cv2 is first
+imported, default 2³⁰ pixels) stays in force as a backstop; an image it refuses is an
+``InvalidImageError``.
 EXIF orientation is ignored: a panorama is used as stored, so that the header's size is
 the decoded size.
 """
@@ -89,7 +92,10 @@ def read_image(
     width, height = _header_size(data, name)
     _check_size(width, height, limits, name)
     scale, flags = _jpeg_reduction(data, height, min_height)
-    bgr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags | _DECODE_FLAGS)
+    try:
+        bgr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags | _DECODE_FLAGS)
+    except cv2.error as exc:  # e.g. OpenCV's own OPENCV_IO_MAX_IMAGE_PIXELS limit
+        raise InvalidImageError(f"{name}: OpenCV refused to decode the image: {exc.msg}") from exc
     if bgr is None:
         raise InvalidImageError(f"{name}: could not decode the image (corrupt or truncated file)")
     expected = (-(-height // scale), -(-width // scale))

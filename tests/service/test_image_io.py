@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import struct
+import subprocess
+import sys
 from pathlib import Path
 
 import cv2
@@ -158,3 +161,20 @@ def test_invalid_limits_are_refused() -> None:
         ImageLimits(max_pixels=0)
     with pytest.raises(InvalidParameterError):
         ImageLimits(aspect_tolerance=1.5)
+
+
+def test_opencvs_own_pixel_limit_is_an_invalid_image() -> None:
+    # OpenCV reads OPENCV_IO_MAX_IMAGE_PIXELS once, at import: check it in a fresh process.
+    script = (
+        "import numpy as np, cv2\n"
+        "from seg2reg.service.errors import InvalidImageError\n"
+        "from seg2reg.service.image_io import read_image\n"
+        "ok, png = cv2.imencode('.png', np.zeros((20, 40, 3), np.uint8))\n"
+        "try:\n"
+        "    read_image(png.tobytes())\n"
+        "except InvalidImageError as exc:\n"
+        "    print(exc.code, 'OpenCV refused' in exc.message)\n"
+    )
+    env = {**os.environ, "OPENCV_IO_MAX_IMAGE_PIXELS": "100"}
+    result = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=60)
+    assert result.stdout.strip() == "invalid_image True", result.stderr
