@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
 import pytest
 import shapely
@@ -148,3 +149,14 @@ def test_bad_parameters_raise(kwargs: dict) -> None:
 def test_maps_without_a_room_raise(value: float) -> None:
     with pytest.raises(NoValidLayoutError):
         density_to_layout(np.full((64, 128), value, dtype=np.float32))
+
+
+def test_blurred_noisy_density_still_gives_a_valid_room() -> None:
+    logits = density_logits_from_layout(OCCLUDED["L"], LAYOUT_HEIGHT, 256, 512)
+    noise = np.random.default_rng(0).normal(0.0, 2.0, logits.shape).astype(np.float32)
+    noisy = cv2.GaussianBlur(logits, (0, 0), 2.0) + noise
+    for merge in ("mst", "union"):
+        layout = density_to_layout(noisy, merge=merge)
+        assert shapely.Polygon(layout.floor_polygon).is_valid
+        assert _canonical_iou(layout, OCCLUDED["L"]) >= 0.94
+        assert layout.layout_height == pytest.approx(LAYOUT_HEIGHT, rel=0.01)
