@@ -47,6 +47,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from seg2reg.service.errors import InvalidDensityError, InvalidParameterError
 from seg2reg.service.geometry import equirect
 
 FloatArray = NDArray[np.floating]
@@ -245,8 +246,13 @@ def render_rays(
 
     Returns:
         (N, M) depths along each direction, canonical units, logits' dtype.
+
+    Raises:
+        InvalidDensityError: ``logits`` is not a 2-D map.
+        InvalidParameterError: non-positive counts or ``far``, ``plane_z`` = 0, negative ε.
     """
     logits = _float_array(logits)
+    _check_ray_arguments(logits, n_samples, far, plane_z, stop_transmittance, chunk_samples)
     dtype = logits.dtype
     origins = np.asarray(origins, dtype=np.float64).reshape(-1, 2)
     directions = np.asarray(directions, dtype=np.float64).reshape(-1, 2)
@@ -261,6 +267,19 @@ def render_rays(
             lookup, ray_o[block], ray_d[block], t_all, plane_z, stop_transmittance, chunk_samples
         )
     return depth.reshape(len(origins), len(directions))
+
+
+def _check_ray_arguments(
+    logits: FloatArray, n_samples: int, far: float, plane_z: float, stop_transmittance: float, chunk_samples: int
+) -> None:
+    """Raise typed errors for arguments ``render_rays`` cannot march."""
+    if logits.ndim != 2 or logits.shape[0] < 4:
+        raise InvalidDensityError(f"density logits must be a 2-D (H ≥ 4, W) array, got shape {logits.shape}")
+    if n_samples < 1 or chunk_samples < 1 or not far > 0 or plane_z == 0 or not stop_transmittance >= 0:
+        raise InvalidParameterError(
+            "render_rays needs n_samples ≥ 1, chunk_samples ≥ 1, far > 0, plane_z ≠ 0 and "
+            f"stop_transmittance ≥ 0; got {n_samples}, {chunk_samples}, {far}, {plane_z}, {stop_transmittance}"
+        )
 
 
 def _march_block(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from seg2reg.service.errors import InvalidDensityError, InvalidParameterError
 from seg2reg.service.geometry import equirect, layout_maps, raymarch
 from seg2reg.service.geometry.polygon import ray_polygon_intersection
 
@@ -168,3 +169,16 @@ def test_height_from_rendered_box() -> None:
     floor, ceiling = raymarch.render_floor_primary(logits), raymarch.render_ceiling_primary(logits)
     h = raymarch.layout_height_from_depths(floor, ceiling)
     assert h == pytest.approx(2.8, rel=0.01)
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{"n_samples": 0}, {"far": 0.0}, {"plane_z": 0.0}, {"stop_transmittance": -1.0}, {"chunk_samples": 0}]
+)
+def test_render_rays_rejects_bad_arguments(kwargs: dict) -> None:
+    with pytest.raises(InvalidParameterError):
+        raymarch.render_rays(np.zeros((16, 32)), [[0.0, 0.0]], [[1.0, 0.0]], **kwargs)
+
+
+def test_render_rays_rejects_a_non_map() -> None:
+    with pytest.raises(InvalidDensityError):
+        raymarch.render_rays(np.zeros(32), [[0.0, 0.0]], [[1.0, 0.0]])
