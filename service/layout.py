@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from seg2reg.service.errors import InvalidDensityError, InvalidParameterError, NoValidLayoutError
 from seg2reg.service.geometry import equirect, raymarch
-from seg2reg.service.geometry.merge import DEFAULT_DEDUP_GRID, merge_mst, merge_union
+from seg2reg.service.geometry.merge import DEFAULT_DEDUP_GRID, merge_mst, merge_union, simplify_polygon
 from seg2reg.service.geometry.polygon import orient_counterclockwise, signed_area
 from seg2reg.service.geometry.secondary import DEFAULT_SHRINK, sample_secondary_cameras
 
@@ -122,6 +122,7 @@ class _Options:
     seed: int
     camera_shrink: float
     dedup_grid: float
+    simplify_tolerance: float
 
 
 def _check_parameters(camera_height: float, options: _Options) -> None:
@@ -143,6 +144,8 @@ def _check_parameters(camera_height: float, options: _Options) -> None:
         raise InvalidParameterError(f"camera_shrink must be in (0, 1], got {options.camera_shrink!r}")
     if not (_is_finite_number(options.dedup_grid) and options.dedup_grid > 0):
         raise InvalidParameterError(f"dedup_grid must be positive, got {options.dedup_grid!r}")
+    if not (_is_finite_number(options.simplify_tolerance) and options.simplify_tolerance >= 0):
+        raise InvalidParameterError(f"simplify_tolerance must be ≥ 0, got {options.simplify_tolerance!r}")
 
 
 def _is_finite_number(value: object) -> bool:
@@ -184,12 +187,14 @@ def _secondary_polygons(
 def _merge(
     primary: NDArray[np.float64], secondary: list[NDArray[np.float64]], options: _Options
 ) -> NDArray[np.float64]:
-    """The floor polygon (K, 2) canonical, counter-clockwise."""
+    """The floor polygon (K, 2) canonical, counter-clockwise, simplified if asked."""
     if not secondary:
-        return orient_counterclockwise(primary)
-    if options.merge == "mst":
-        return merge_mst(np.concatenate([primary, *secondary]), options.dedup_grid)
-    return merge_union([primary, *secondary])
+        merged = orient_counterclockwise(primary)
+    elif options.merge == "mst":
+        merged = merge_mst(np.concatenate([primary, *secondary]), options.dedup_grid)
+    else:
+        merged = merge_union([primary, *secondary])
+    return simplify_polygon(merged, options.simplify_tolerance)
 
 
 def density_to_layout(
@@ -205,6 +210,7 @@ def density_to_layout(
     seed: int = 0,
     camera_shrink: float = DEFAULT_SHRINK,
     dedup_grid: float = DEFAULT_DEDUP_GRID,
+    simplify_tolerance: float = 0.0,
 ) -> Layout:
     """Reconstruct the layout from a density logit map (see the module docstring).
 
@@ -221,6 +227,9 @@ def density_to_layout(
         seed: seed of the secondary camera sampler (same seed → same layout).
         camera_shrink: secondary cameras are drawn inside the primary polygon scaled by this.
         dedup_grid: grid cell (canonical units) of the vertex merge before the MST.
+        simplify_tolerance: if > 0, the floor polygon is simplified (Douglas–Peucker, kept
+            simple) with this tolerance in canonical units; 0 keeps every merged vertex, as
+            the paper evaluates.
 
     Returns:
         The ``Layout`` in metres.
@@ -232,7 +241,8 @@ def density_to_layout(
     """
     start = time.perf_counter()
     options = _Options(
-        secondary, n_secondary, secondary_rays, secondary_samples, far, merge, seed, camera_shrink, dedup_grid
+        secondary, n_secondary, secondary_rays, secondary_samples, far, merge, seed, camera_shrink, dedup_grid,
+        simplify_tolerance,
     )
     logits = validate_logits(logits)
     _check_parameters(camera_height, options)

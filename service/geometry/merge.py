@@ -133,6 +133,22 @@ def merge_mst(vertices: ArrayLike, dedup_grid: float = DEFAULT_DEDUP_GRID) -> ND
     return simple_polygon(points[path])
 
 
+def simplify_polygon(polygon: ArrayLike, tolerance: float) -> NDArray[np.float64]:
+    """Douglas–Peucker simplification that keeps the polygon simple (``shapely.simplify``).
+
+    Args:
+        polygon: (K, 2) simple polygon.
+        tolerance: largest allowed deviation, units of the polygon; ≤ 0 returns it unchanged.
+
+    Returns:
+        (K', 2) float64 simple counter-clockwise polygon, K' ≤ K.
+    """
+    if tolerance <= 0:
+        return orient_counterclockwise(polygon)
+    shape = shapely.simplify(shapely.Polygon(np.asarray(polygon, dtype=np.float64)), tolerance, preserve_topology=True)
+    return simple_polygon(np.asarray(shape.exterior.coords)[:-1])
+
+
 def merge_union(polygons: Sequence[ArrayLike]) -> NDArray[np.float64]:
     """Merge layout polygons by the union of their areas (outer ring of the largest part).
 

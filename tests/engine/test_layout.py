@@ -18,7 +18,7 @@ from seg2reg.service.errors import InvalidDensityError, InvalidParameterError, N
 from seg2reg.service.geometry.layout_maps import density_logits_from_layout
 from seg2reg.service.geometry.polygon import points_in_polygon, signed_area
 from seg2reg.service.layout import Layout, density_to_layout
-from seg2reg.service.metrics import iou_2d
+from seg2reg.service.metrics import corner_count, iou_2d
 
 H, W = 512, 1024
 LAYOUT_HEIGHT = 2.8  # canonical units, camera 1.6 above the floor
@@ -137,7 +137,8 @@ def test_malformed_logits_raise(logits: np.ndarray) -> None:
 @pytest.mark.parametrize(
     "kwargs",
     [{"camera_height": 0.0}, {"camera_height": -1.6}, {"camera_height": float("nan")},
-     {"camera_height": float("inf")}, {"merge": "hull"}, {"n_secondary": -1}, {"far": 0.0}],
+     {"camera_height": float("inf")}, {"merge": "hull"}, {"n_secondary": -1}, {"far": 0.0},
+     {"camera_shrink": 0.0}, {"dedup_grid": 0.0}, {"simplify_tolerance": -1.0}],
 )
 def test_bad_parameters_raise(kwargs: dict) -> None:
     logits = density_logits_from_layout(CONVEX["cuboid"], LAYOUT_HEIGHT, 64, 128)
@@ -160,3 +161,10 @@ def test_blurred_noisy_density_still_gives_a_valid_room() -> None:
         assert shapely.Polygon(layout.floor_polygon).is_valid
         assert _canonical_iou(layout, OCCLUDED["L"]) >= 0.94
         assert layout.layout_height == pytest.approx(LAYOUT_HEIGHT, rel=0.01)
+
+
+def test_simplification_keeps_the_room_with_few_corners(maps: dict[str, np.ndarray]) -> None:
+    layout = density_to_layout(maps["cuboid"], simplify_tolerance=0.05)
+    assert corner_count(layout.floor_polygon) <= 8
+    assert shapely.Polygon(layout.floor_polygon).is_valid and signed_area(layout.floor_polygon) > 0
+    assert _canonical_iou(layout, CONVEX["cuboid"]) >= 0.98
