@@ -1,0 +1,275 @@
+"""Export a ``DensityNet`` to the ONNX contract of ``seg2reg.service.model_metadata``.
+
+The graph takes ``image``: uint8 (1, H, W, 3) RGB and returns ``logits``: float32
+(1, 1, H, W); the conversion to float, the NHWC→NCHW transpose and the mean/std
+normalisation run inside the graph (``shared/notes/perf.md`` §1: doing them in NumPy costs
+~10 ms at 512×1024). The exporter is torch's ``dynamo=True`` path (opset 18), which gives a
+static, shape-free graph (no ``Shape``/``Slice`` chains) with the weights embedded in the
+one ``.onnx`` file.
+
+After writing, the export is checked automatically (``ExportReport``): torch against
+onnxruntime on a random, a smooth and a rendered-room panorama must agree to
+|Δlogit| ≤ 1e-4 + 1e-6·max|logit| (the relative term only matters for untrained
+networks whose logits reach 10⁶+), and the layouts from both must agree to 2D IoU ≥ 0.999.
+A failing export is not written. ``--int8`` adds a static QDQ model (``seg2reg.model.quantize``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import os
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Optional, Union
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import torch
+from numpy.typing import NDArray
+from torch import nn
+
+from seg2reg.model.checkpoint import Checkpoint, load_checkpoint
+from seg2reg.model.network import DensityNet, check_input_size
+from seg2reg.model.parity import ParityCase, compare_models, synthetic_inputs
+from seg2reg.service.errors import InvalidModelError, InvalidParameterError
+from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
+
+EXPORT_OPSET = 18
+PARITY_ATOL = 1e-4
+PARITY_RTOL = 1e-6
+LAYOUT_IOU_MIN = 0.999
+_FILE_MODE = 0o644
+
+if TYPE_CHECKING:
+    from seg2reg.model.quantize import Int8Report
+
+ModelSource = Union[Checkpoint, DensityNet, str, "os.PathLike[str]"]
+
+
+class ExportError(InvalidModelError):
+    """The exported graph is unusable: it failed to export, or failed the parity check."""
+
+    code = "export_failed"
+
+
+class UInt8DensityModel(nn.Module):
+    """The exported computation: uint8 (B, H, W, 3) RGB → float32 (B, 1, H, W) logits."""
+
+    def __init__(self, network: DensityNet) -> None:
+        super().__init__()
+        self.network = network
+        mean = torch.tensor(network.config.mean, dtype=torch.float32).view(1, 3, 1, 1)
+        std = torch.tensor(network.config.std, dtype=torch.float32).view(1, 3, 1, 1)
+        self.register_buffer("scale", 1.0 / (255.0 * std))
+        self.register_buffer("offset", -mean / std)
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        x = image.permute(0, 3, 1, 2).to(torch.float32) * self.scale + self.offset
+        return self.network(x)
+
+
+@dataclass(frozen=True)
+class ExportReport:
+    """What ``export_onnx`` wrote and how it checked.
+
+    Attributes:
+        path: the fp32 ``.onnx`` file.
+        metadata: the ``ModelMetadata`` written into it.
+        size_bytes: its size.
+        export_seconds: time spent in the torch exporter.
+        parity: torch vs onnxruntime per input.
+        int8: the int8 model's report, when ``--int8`` was asked for.
+    """
+
+    path: Path
+    metadata: ModelMetadata
+    size_bytes: int
+    export_seconds: float
+    parity: tuple[ParityCase, ...]
+    int8: Optional["Int8Report"] = None
+
+    @property
+    def passed(self) -> bool:
+        """Every parity case within tolerance (logits and, where defined, layout)."""
+        return all(parity_case_passes(case) for case in self.parity)
+
+    def format(self) -> str:
+        """Human-readable report printed by ``seg2reg export-onnx``."""
+        meta = self.metadata
+        lines = [
+            f"wrote {self.path} ({self.size_bytes / 1e6:.1f} MB, opset {EXPORT_OPSET}, exported in {self.export_seconds:.1f} s)",
+            f"  model {meta.name}: backbone {meta.backbone}, head {meta.head}, input uint8 1×{meta.input_height}×{meta.input_width}×3",
+            f"parity torch vs onnxruntime fp32 (tolerance |Δ| ≤ {PARITY_ATOL:g} + {PARITY_RTOL:g}·max|logit|, "
+            f"layout 2D IoU ≥ {LAYOUT_IOU_MIN}): {'PASS' if self.passed else 'FAIL'}",
+        ]
+        lines += ["  " + case.describe() for case in self.parity]
+        if self.int8 is not None:
+            lines.append(self.int8.format())
+        return "\n".join(lines)
+
+
+def parity_case_passes(case: ParityCase) -> bool:
+    """The fp32 acceptance rule of the module docstring."""
+    logits_ok = case.max_abs_diff <= PARITY_ATOL + PARITY_RTOL * case.max_abs_logit
+    layout_ok = case.layout_iou_2d is None or case.layout_iou_2d >= LAYOUT_IOU_MIN
+    return logits_ok and layout_ok
+
+
+def _plain(value: Any) -> Any:
+    """JSON-safe copy (tensors and NumPy scalars become lists/floats, the rest strings)."""
+    return json.loads(json.dumps(value, default=lambda v: v.tolist() if hasattr(v, "tolist") else str(v)))
+
+
+def _resolve_model(source: ModelSource, prefer_swa: bool) -> tuple[DensityNet, dict[str, Any]]:
+    """The network in eval mode and the training summary recorded in the metadata."""
+    if isinstance(source, DensityNet):
+        return source.eval(), {"source": "in-memory DensityNet (no checkpoint)"}
+    checkpoint = source if isinstance(source, Checkpoint) else load_checkpoint(source)
+    used_swa = prefer_swa and checkpoint.swa_state_dict is not None
+    summary = {
+        "checkpoint": Path(checkpoint.source).name if checkpoint.source else "",
+        "epoch": checkpoint.epoch,
+        "step": checkpoint.step,
+        "weights": "swa" if used_swa else "final",
+        "metrics": _plain(dict(checkpoint.metrics)),
+        "train_config": _plain(dict(checkpoint.train_config)),
+    }
+    return checkpoint.build_model(prefer_swa=prefer_swa), summary
+
+
+def _export_graph(wrapper: UInt8DensityModel, path: Path, height: int, width: int) -> None:
+    example = torch.zeros(1, height, width, 3, dtype=torch.uint8)
+    registration_log = logging.getLogger("torch.onnx._internal.exporter._registration")
+    level = registration_log.level
+    registration_log.setLevel(logging.ERROR)  # "torchvision is not installed" notices
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            torch.onnx.export(
+                wrapper, (example,), str(path), input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
+                opset_version=EXPORT_OPSET, dynamo=True, external_data=False, optimize=True, verbose=False,
+            )
+    except Exception as exc:  # the exporter raises many internal error types
+        raise ExportError(f"torch.onnx.export failed: {type(exc).__name__}: {exc}") from exc
+    finally:
+        registration_log.setLevel(level)
+
+
+def write_metadata(path: Path, metadata: ModelMetadata) -> None:
+    """Set the seg2reg ``metadata_props`` of the model at ``path`` (in place) and check it is one file."""
+    model = onnx.load(str(path))
+    external = [t.name for t in model.graph.initializer if t.data_location == onnx.TensorProto.EXTERNAL]
+    if external:
+        raise ExportError(f"{path}: weights were written as external data ({len(external)} tensors)")
+    props = metadata.to_metadata_props()
+    kept = [p for p in model.metadata_props if p.key not in props]
+    del model.metadata_props[:]
+    model.metadata_props.extend(kept)
+    onnx.helper.set_model_props(model, {**{p.key: p.value for p in kept}, **props})
+    onnx.save(model, str(path))
+
+
+def ort_logit_function(path: Path, threads: Optional[int] = None):
+    """(H, W, 3) uint8 → (H, W) float32 logits with an onnxruntime CPU session on ``path``."""
+    options = ort.SessionOptions()
+    if threads:
+        options.intra_op_num_threads = threads
+    session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+    def run(image: NDArray[np.uint8]) -> NDArray[np.float32]:
+        return session.run([OUTPUT_NAME], {INPUT_NAME: image[None]})[0][0, 0]
+
+    return run
+
+
+def _torch_logit_function(wrapper: UInt8DensityModel):
+    def run(image: NDArray[np.uint8]) -> NDArray[np.float32]:
+        with torch.no_grad():
+            return wrapper(torch.from_numpy(np.ascontiguousarray(image))[None])[0, 0].numpy()
+
+    return run
+
+
+def _input_size(network: DensityNet, height: Optional[int], width: Optional[int]) -> tuple[int, int]:
+    height = network.config.input_height if height is None else height
+    width = 2 * height if width is None else width
+    try:
+        check_input_size(height, width)
+    except ValueError as exc:
+        raise InvalidParameterError(str(exc)) from exc
+    return height, width
+
+
+def export_onnx(
+    checkpoint_or_model: ModelSource,
+    out_path: Union[str, "os.PathLike[str]"],
+    height: Optional[int] = None,
+    width: Optional[int] = None,
+    int8_calibration_dir: Optional[Union[str, "os.PathLike[str]"]] = None,
+    *,
+    int8_out_path: Optional[Union[str, "os.PathLike[str]"]] = None,
+    name: Optional[str] = None,
+    prefer_swa: bool = True,
+) -> ExportReport:
+    """Export, check parity, and write ``out_path`` atomically (only if the check passes).
+
+    Args:
+        checkpoint_or_model: a checkpoint path, a loaded ``Checkpoint``, or a ``DensityNet``.
+        out_path: the fp32 ``.onnx`` file to write.
+        height: input H in pixels (default: the training size); W defaults to 2H.
+        width: input W in pixels; must equal 2H.
+        int8_calibration_dir: folder of 2:1 panoramas for static int8 quantisation (read
+            before exporting, so a bad folder fails fast).
+        int8_out_path: where the int8 model goes (default ``<out stem>.int8.onnx``).
+        name: model name in the metadata (default ``seg2reg-<backbone>-<H>x<W>``).
+        prefer_swa: export the SWA weights when the checkpoint has them.
+
+    Raises:
+        InvalidCheckpointError, InvalidParameterError: bad checkpoint or size.
+        ExportError: export failed or the parity check failed (nothing is written).
+    """
+    network, training = _resolve_model(checkpoint_or_model, prefer_swa)
+    height, width = _input_size(network, height, width)
+    out_path = Path(out_path)
+    config = network.config
+    metadata = ModelMetadata(
+        name=name or f"seg2reg-{config.backbone}-{height}x{width}", input_height=height, input_width=width,
+        input_format="uint8_rgb_nhwc", mean=config.mean, std=config.std, backbone=config.backbone,
+        head=network.head.describe(), training=training,
+    )
+    calibration = None
+    if int8_calibration_dir is not None:
+        from seg2reg.model.quantize import load_calibration_images, quantize_int8
+
+        calibration = load_calibration_images(Path(int8_calibration_dir), height, width)
+    wrapper = UInt8DensityModel(network).eval()
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary_name = tempfile.mkstemp(prefix=f".{out_path.name}.", suffix=".tmp", dir=out_path.parent)
+    os.close(handle)
+    temporary = Path(temporary_name)
+    try:
+        start = time.perf_counter()
+        _export_graph(wrapper, temporary, height, width)
+        export_seconds = time.perf_counter() - start
+        write_metadata(temporary, metadata)
+        parity = compare_models(
+            _torch_logit_function(wrapper), ort_logit_function(temporary), synthetic_inputs(height, width)
+        )
+        report = ExportReport(out_path, metadata, temporary.stat().st_size, export_seconds, parity)
+        if not report.passed:
+            raise ExportError("parity check failed, nothing written:\n" + report.format())
+        os.chmod(temporary, _FILE_MODE)
+        os.replace(temporary, out_path)
+    finally:
+        temporary.unlink(missing_ok=True)
+    if calibration is None:
+        return report
+    int8_path = Path(int8_out_path) if int8_out_path else out_path.with_suffix(".int8.onnx")
+    int8 = quantize_int8(out_path, int8_path, calibration, metadata)
+    return dataclasses.replace(report, int8=int8)

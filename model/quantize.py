@@ -1,0 +1,149 @@
+"""Static int8 quantisation (QDQ, per-channel) of an exported seg2reg model.
+
+``shared/notes/perf.md`` §1: static QDQ int8 runs 2–3× faster than fp32 on CPUs with
+VNNI/AMX; dynamic int8 (ConvInteger) is several times *slower*, so it is never used.
+Activations are calibrated (min/max) on real panoramas from a folder, resized to the
+model input with area interpolation exactly as the runtime does; activations are uint8,
+weights int8 per output channel. The report compares int8 with fp32 logits (Pearson
+correlation) and layouts (2D IoU) on the calibration images and the synthetic inputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quant_pre_process, quantize_static
+
+from seg2reg.model.parity import ParityCase, compare_models, synthetic_inputs
+from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.model_metadata import INPUT_NAME, ModelMetadata
+
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff")
+MAX_CALIBRATION_IMAGES = 64
+ASPECT_TOLERANCE = 0.02
+"""Calibration images must be 2:1 within this relative tolerance (the runtime's default rule)."""
+_COMPARED_CALIBRATION_IMAGES = 8
+
+
+@dataclass(frozen=True)
+class CalibrationSet:
+    """Calibration panoramas resized to the model input.
+
+    Attributes:
+        images: (H, W, 3) uint8 RGB arrays.
+        names: file names, same order.
+        skipped: ``"name (reason)"`` for each file not used.
+    """
+
+    images: tuple[NDArray[np.uint8], ...]
+    names: tuple[str, ...]
+    skipped: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Int8Report:
+    """The int8 model and how it compares with fp32."""
+
+    path: Path
+    size_bytes: int
+    calibration: CalibrationSet
+    cases: tuple[ParityCase, ...]
+
+    @property
+    def min_correlation(self) -> float:
+        return min(case.correlation for case in self.cases)
+
+    @property
+    def min_layout_iou(self) -> Optional[float]:
+        ious = [case.layout_iou_2d for case in self.cases if case.layout_iou_2d is not None]
+        return min(ious) if ious else None
+
+    def format(self) -> str:
+        lines = [
+            f"int8 static QDQ: wrote {self.path} ({self.size_bytes / 1e6:.1f} MB), calibrated on "
+            f"{len(self.calibration.images)} images ({len(self.calibration.skipped)} skipped)",
+            f"  vs fp32: min logit correlation {self.min_correlation:.5f}, min layout 2D IoU "
+            + (f"{self.min_layout_iou:.4f}" if self.min_layout_iou is not None else "n/a"),
+        ]
+        lines += ["  " + case.describe() for case in self.cases]
+        lines += [f"  skipped {entry}" for entry in self.calibration.skipped]
+        return "\n".join(lines)
+
+
+def load_calibration_images(
+    directory: Path, height: int, width: int, limit: int = MAX_CALIBRATION_IMAGES
+) -> CalibrationSet:
+    """Read up to ``limit`` 2:1 panoramas from ``directory`` (sorted by name), resized to H×W.
+
+    Raises:
+        InvalidParameterError: not a folder, or no usable image in it.
+    """
+    if not directory.is_dir():
+        raise InvalidParameterError(f"{directory}: calibration folder not found")
+    images, names, skipped = [], [], []
+    for path in sorted(p for p in directory.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES):
+        if len(images) >= limit:
+            skipped.append(f"{path.name} (beyond the first {limit})")
+            continue
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            skipped.append(f"{path.name} (not decodable)")
+            continue
+        rows, cols = bgr.shape[:2]
+        if abs(cols - 2 * rows) > ASPECT_TOLERANCE * 2 * rows:
+            skipped.append(f"{path.name} (not 2:1: {cols}×{rows})")
+            continue
+        resized = cv2.resize(bgr, (width, height), interpolation=cv2.INTER_AREA)
+        images.append(np.ascontiguousarray(cv2.cvtColor(resized, cv2.COLOR_BGR2RGB)))
+        names.append(path.name)
+    if not images:
+        raise InvalidParameterError(f"{directory}: no usable 2:1 panorama ({', '.join(skipped) or 'empty folder'})")
+    return CalibrationSet(tuple(images), tuple(names), tuple(skipped))
+
+
+class _ImageReader(CalibrationDataReader):
+    """Feeds each calibration image as the model's uint8 (1, H, W, 3) input."""
+
+    def __init__(self, images: tuple[NDArray[np.uint8], ...]) -> None:
+        self._images = iter(images)
+
+    def get_next(self) -> Optional[dict[str, NDArray[np.uint8]]]:
+        image = next(self._images, None)
+        return None if image is None else {INPUT_NAME: image[None]}
+
+
+def quantize_int8(fp32_path: Path, out_path: Path, calibration: CalibrationSet, metadata: ModelMetadata) -> Int8Report:
+    """Write the static int8 QDQ twin of ``fp32_path`` to ``out_path`` (atomically) and compare.
+
+    Args:
+        fp32_path: the exported fp32 model.
+        out_path: the int8 ``.onnx`` to write.
+        calibration: images from ``load_calibration_images`` at the model's input size.
+        metadata: the fp32 model's metadata (the int8 copy gets ``-int8`` and a note).
+    """
+    from seg2reg.model.export import ort_logit_function, write_metadata
+
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out_path.parent, prefix=".int8-") as scratch:
+        prepared, quantized = Path(scratch) / "prepared.onnx", Path(scratch) / "int8.onnx"
+        quant_pre_process(str(fp32_path), str(prepared), skip_symbolic_shape=True)
+        quantize_static(
+            str(prepared), str(quantized), _ImageReader(calibration.images), quant_format=QuantFormat.QDQ,
+            per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+        )
+        training = {**metadata.training, "quantization": f"int8 static QDQ per-channel, {len(calibration.images)} calibration images"}
+        write_metadata(quantized, dataclasses.replace(metadata, name=f"{metadata.name}-int8", training=training))
+        os.chmod(quantized, 0o644)
+        os.replace(quantized, out_path)
+    compared = dict(zip(calibration.names[:_COMPARED_CALIBRATION_IMAGES], calibration.images))
+    compared.update(synthetic_inputs(metadata.input_height, metadata.input_width))
+    cases = compare_models(ort_logit_function(fp32_path), ort_logit_function(out_path), compared)
+    return Int8Report(out_path, out_path.stat().st_size, calibration, cases)

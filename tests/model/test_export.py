@@ -1,0 +1,154 @@
+"""ONNX export: the CLI end to end (fp32 + int8), the graph contract, independent parity,
+the runtime predictor on the exported file, and the refusal paths."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+onnx = pytest.importorskip("onnx")
+import cv2  # noqa: E402
+import onnxruntime as ort  # noqa: E402
+from typer.testing import CliRunner  # noqa: E402
+
+from seg2reg.cli.main import app  # noqa: E402
+from seg2reg.model import export as export_module  # noqa: E402
+from seg2reg.model.checkpoint import load_checkpoint, save_checkpoint  # noqa: E402
+from seg2reg.model.data.synth import generate_sample  # noqa: E402
+from seg2reg.model.export import ExportError, export_onnx, parity_case_passes  # noqa: E402
+from seg2reg.model.network import DensityNet, DensityNetConfig  # noqa: E402
+from seg2reg.model.parity import ParityCase  # noqa: E402
+from seg2reg.service.model_metadata import ModelMetadata  # noqa: E402
+
+pytestmark = pytest.mark.torch
+
+CONFIG = DensityNetConfig(backbone="resnet18", head_dim=16, head_stride=4, input_height=64, input_width=128)
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """A checkpoint of a tiny resnet18 net (BatchNorm statistics from a few batches), exported by the CLI."""
+    root = tmp_path_factory.mktemp("export")
+    torch.manual_seed(0)
+    model = DensityNet(CONFIG).train()
+    with torch.no_grad():
+        for _ in range(3):
+            model(torch.randn(2, 3, 64, 128))
+    checkpoint = save_checkpoint(
+        root / "last.pt", model_config=CONFIG, state_dict=model.state_dict(), train_config={"epochs": 1},
+        epoch=1, step=10, metrics={"val_iou_2d": 0.42},
+    )
+    calibration = root / "calibration"
+    calibration.mkdir()
+    for seed in range(3):
+        image = generate_sample(seed + 5, 96, 192).image
+        cv2.imwrite(str(calibration / f"room{seed}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    (calibration / "notes.txt").write_text("ignored: not an image")
+    out = root / "models" / "tiny.onnx"
+    result = CliRunner().invoke(app, ["export-onnx", str(checkpoint), "--out", str(out), "--int8", str(calibration)])
+    return {"root": root, "checkpoint": checkpoint, "out": out, "result": result}
+
+
+def test_cli_exports_both_models_and_prints_a_passing_report(exported: dict) -> None:
+    result = exported["result"]
+    assert result.exit_code == 0, result.output
+    assert "PASS" in result.output and "synthetic_room" in result.output and "int8 static QDQ" in result.output
+    assert sorted(p.name for p in exported["out"].parent.iterdir()) == ["tiny.int8.onnx", "tiny.onnx"]
+
+
+def test_graph_contract_metadata_and_single_file(exported: dict) -> None:
+    model = onnx.load(str(exported["out"]))
+    assert all(t.data_location != onnx.TensorProto.EXTERNAL for t in model.graph.initializer)
+    assert model.opset_import[0].version >= 17
+    (graph_input,), (graph_output,) = model.graph.input, model.graph.output
+    assert graph_input.name == "image" and graph_input.type.tensor_type.elem_type == onnx.TensorProto.UINT8
+    assert [d.dim_value for d in graph_input.type.tensor_type.shape.dim] == [1, 64, 128, 3]
+    assert graph_output.name == "logits" and graph_output.type.tensor_type.elem_type == onnx.TensorProto.FLOAT
+    assert [d.dim_value for d in graph_output.type.tensor_type.shape.dim] == [1, 1, 64, 128]
+    meta = ModelMetadata.from_metadata_props({p.key: p.value for p in model.metadata_props}, "test")
+    assert (meta.name, meta.backbone, meta.head) == ("seg2reg-resnet18-64x128", "resnet18", "seg2reg_mlp_d16_s4")
+    assert meta.input_format == "uint8_rgb_nhwc" and meta.mean == CONFIG.mean and meta.std == CONFIG.std
+    assert meta.training["epoch"] == 1 and meta.training["metrics"] == {"val_iou_2d": 0.42}
+    assert meta.training["weights"] == "final"
+
+
+def test_onnx_matches_the_checkpoint_network_on_its_own_normalisation(exported: dict) -> None:
+    """Independent of the export wrapper: NumPy normalisation + the rebuilt torch network."""
+    network = load_checkpoint(exported["checkpoint"]).build_model()
+    session = ort.InferenceSession(str(exported["out"]), providers=["CPUExecutionProvider"])
+    image = generate_sample(11, 64, 128).image
+    normalised = (image.astype(np.float32) / 255 - np.array(CONFIG.mean, np.float32)) / np.array(CONFIG.std, np.float32)
+    with torch.no_grad():
+        expected = network(torch.from_numpy(normalised.transpose(2, 0, 1)[None].copy()))[0, 0].numpy()
+    (logits,) = session.run(["logits"], {"image": image[None]})
+    assert np.abs(logits[0, 0] - expected).max() <= 1e-4
+
+
+def test_int8_model_is_static_qdq_and_tracks_fp32(exported: dict) -> None:
+    int8_path = exported["out"].with_suffix(".int8.onnx")
+    ops = {node.op_type for node in onnx.load(str(int8_path)).graph.node}
+    assert {"QuantizeLinear", "DequantizeLinear"} <= ops and "ConvInteger" not in ops
+    assert int8_path.stat().st_size < 0.4 * exported["out"].stat().st_size
+    fp32 = ort.InferenceSession(str(exported["out"]), providers=["CPUExecutionProvider"])
+    int8 = ort.InferenceSession(str(int8_path), providers=["CPUExecutionProvider"])
+    image = generate_sample(6, 64, 128).image[None]
+    a, b = (s.run(["logits"], {"image": image})[0].ravel() for s in (fp32, int8))
+    assert np.corrcoef(a, b)[0, 1] > 0.95
+
+
+def test_layout_predictor_runs_the_exported_model(exported: dict) -> None:
+    predictor_module = pytest.importorskip("seg2reg.service.predictor")
+    predictor = predictor_module.LayoutPredictor(exported["out"], intra_op_threads=1)
+    assert predictor.input_size == (64, 128)
+    image = generate_sample(3, 128, 256).image
+    prediction = predictor.predict_logits(image)
+    session = ort.InferenceSession(str(exported["out"]), providers=["CPUExecutionProvider"])
+    resized = cv2.resize(image, (128, 64), interpolation=cv2.INTER_AREA)
+    (direct,) = session.run(["logits"], {"image": resized[None]})
+    assert prediction.logits.shape == (64, 128)
+    assert np.abs(prediction.logits - direct[0, 0]).max() <= 1e-3
+    layout = predictor.predict(image, camera_height=1.5)
+    assert layout.floor_polygon.shape[1] == 2 and layout.layout_height > 0
+
+
+def test_failed_parity_writes_nothing(exported: dict, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    def copy_graph(wrapper, path: Path, height: int, width: int) -> None:
+        shutil.copyfile(exported["out"], path)
+
+    bad = ParityCase("random", max_abs_diff=1e-2, max_abs_logit=1.0, correlation=0.99, layout_iou_2d=1.0)
+    monkeypatch.setattr(export_module, "_export_graph", copy_graph)
+    monkeypatch.setattr(export_module, "compare_models", lambda *args: (bad,))
+    with pytest.raises(ExportError, match="parity check failed"):
+        export_onnx(load_checkpoint(exported["checkpoint"]), tmp_path / "bad.onnx")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_parity_rule() -> None:
+    def case(diff: float, scale: float, iou) -> ParityCase:
+        return ParityCase("x", max_abs_diff=diff, max_abs_logit=scale, correlation=1.0, layout_iou_2d=iou)
+
+    assert parity_case_passes(case(9e-5, 10.0, 0.9995))
+    assert not parity_case_passes(case(2e-4, 10.0, 1.0))
+    assert parity_case_passes(case(2e-4, 1e3, None))  # relative term: 1e-4 + 1e-6·1000 = 1.1e-3
+    assert not parity_case_passes(case(1e-5, 10.0, 0.998))
+
+
+def test_cli_errors_go_to_stderr_with_non_zero_exit(exported: dict, tmp_path: Path) -> None:
+    runner = CliRunner()
+    missing = runner.invoke(app, ["export-onnx", str(tmp_path / "none.pt"), "--out", str(tmp_path / "m.onnx")])
+    assert missing.exit_code == 2 and "checkpoint not found" in missing.stderr
+    size = runner.invoke(app, ["export-onnx", str(exported["checkpoint"]), "--out", str(tmp_path / "m.onnx"), "--height", "50"])
+    assert size.exit_code == 2 and "multiple of 32" in size.stderr
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    calib = runner.invoke(app, ["export-onnx", str(exported["checkpoint"]), "--out", str(tmp_path / "m.onnx"), "--int8", str(empty)])
+    assert calib.exit_code == 2 and "no usable 2:1 panorama" in calib.stderr
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a checkpoint")
+    bad = runner.invoke(app, ["export-onnx", str(garbage), "--out", str(tmp_path / "m.onnx")])
+    assert bad.exit_code == 2 and "weights-only" in bad.stderr
+    assert not (tmp_path / "m.onnx").exists()
