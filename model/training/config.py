@@ -1,0 +1,238 @@
+"""The training configuration: typed frozen dataclasses read from YAML and saved beside every checkpoint.
+
+Example ``configs/tiny.yaml``::
+
+    model: {backbone: resnet18, input_height: 64, input_width: 128}
+    data:
+      train: {kind: painted, options: {n: 8, seed: 0}}
+      val: {kind: painted, options: {n: 2, seed: 1000}}
+    schedule: {epochs: 2, iterations_per_epoch: 4, batch_size: 2}
+    rendering: {n_secondary: 4, secondary_rays: 64, n_samples: 256}
+
+Every section and key is optional (defaults follow the paper: Adam 1e-4, SWA over the last
+20 % of the epochs, loss weights 1.0 / 0.1 / 1.0, 32 secondary cameras, 1024 samples to
+far = 16). An unknown key is an error naming it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Optional, Union
+
+import yaml
+
+from seg2reg.model.losses import LossWeights
+from seg2reg.model.network import DensityNetConfig
+from seg2reg.service.errors import InvalidParameterError
+
+
+@dataclass(frozen=True)
+class SourceConfig:
+    """One data source: a registered kind (``seg2reg.model.training.sources``) and its options."""
+
+    kind: str = "synthetic"
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """Training and (optional) validation sources."""
+
+    train: SourceConfig = field(default_factory=SourceConfig)
+    val: Optional[SourceConfig] = None
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """Training augmentation.
+
+    Attributes:
+        layout_warp: keyword arguments of ``RandomLayoutWarpConfig`` (flip, rotation,
+            PanoStretch, camera height, perturbation); None disables LayoutWarp.
+    """
+
+    layout_warp: Optional[Mapping[str, Any]] = None
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    """Adam (paper §4.2)."""
+
+    lr: float = 1e-4
+    betas: tuple[float, float] = (0.9, 0.999)
+    weight_decay: float = 0.0
+
+
+@dataclass(frozen=True)
+class ScheduleConfig:
+    """Epochs, batches and SWA.
+
+    Attributes:
+        epochs: training epochs.
+        iterations_per_epoch: batches per epoch (per process); None: one pass over the data.
+        batch_size: images per batch per process.
+        swa_fraction: stochastic weight averaging over this final fraction of the epochs
+            (0 disables); the BatchNorm statistics of the average are recomputed at the end.
+        log_every: steps between two ``train`` lines of the JSONL log.
+        keep_checkpoints: epoch checkpoints kept (older ones are deleted); ``last.pt`` stays.
+    """
+
+    epochs: int = 1000
+    iterations_per_epoch: Optional[int] = None
+    batch_size: int = 6
+    swa_fraction: float = 0.2
+    log_every: int = 10
+    keep_checkpoints: int = 3
+
+
+@dataclass(frozen=True)
+class RenderingConfig:
+    """Secondary-ray rendering of L_2nd (supplementary E).
+
+    Attributes:
+        n_secondary: cameras sampled inside the ground-truth floor polygon per image.
+        secondary_rays: rays per secondary camera; None: the image width W (a W-gon, eq. 6).
+        n_samples: samples per secondary ray.
+        far: distance of the last sample, canonical units.
+    """
+
+    n_secondary: int = 32
+    secondary_rays: Optional[int] = None
+    n_samples: int = 1024
+    far: float = 16.0
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything ``seg2reg train`` needs; ``to_dict`` is stored in every checkpoint.
+
+    Attributes:
+        device: ``auto`` (CUDA when available), ``cpu``, ``cuda`` or ``cuda:N``.
+        workers: DataLoader worker processes (0: load in the training process).
+        backbone_weights: optional pretrained backbone file (torchvision/timm names).
+    """
+
+    model: DensityNetConfig = field(default_factory=DensityNetConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+    loss: LossWeights = field(default_factory=LossWeights)
+    rendering: RenderingConfig = field(default_factory=RenderingConfig)
+    seed: int = 0
+    device: str = "auto"
+    workers: int = 0
+    backbone_weights: Optional[str] = None
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain types only (lists for tuples), YAML- and checkpoint-safe."""
+        return _plain(dataclasses.asdict(self))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "TrainConfig":
+        """Build from nested mappings; raises ``InvalidParameterError`` on unknown keys or bad values."""
+        return _build(cls, data, "config")
+
+
+def load_config(path: Union[str, Path]) -> TrainConfig:
+    """Read a YAML training config.
+
+    Raises:
+        InvalidParameterError: unreadable YAML, unknown keys or invalid values.
+        OSError: the file cannot be read.
+    """
+    text = Path(path).read_text()
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise InvalidParameterError(f"{path}: not valid YAML: {exc}") from exc
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise InvalidParameterError(f"{path}: a training config must be a mapping, got {type(data).__name__}")
+    return TrainConfig.from_dict(data)
+
+
+def save_config(config: TrainConfig, path: Union[str, Path]) -> Path:
+    """Write ``config`` as YAML (readable by ``load_config``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
+    return path
+
+
+def _validate(config: TrainConfig) -> None:
+    checks = {
+        "optim.lr must be > 0": config.optim.lr > 0,
+        "schedule.epochs must be ≥ 1": config.schedule.epochs >= 1,
+        "schedule.batch_size must be ≥ 1": config.schedule.batch_size >= 1,
+        "schedule.iterations_per_epoch must be ≥ 1": (config.schedule.iterations_per_epoch or 1) >= 1,
+        "schedule.swa_fraction must be in [0, 1)": 0 <= config.schedule.swa_fraction < 1,
+        "schedule.log_every must be ≥ 1": config.schedule.log_every >= 1,
+        "schedule.keep_checkpoints must be ≥ 1": config.schedule.keep_checkpoints >= 1,
+        "rendering.n_secondary must be ≥ 0": config.rendering.n_secondary >= 0,
+        "rendering.secondary_rays must be ≥ 1": (config.rendering.secondary_rays or 1) >= 1,
+        "rendering.n_samples must be ≥ 2": config.rendering.n_samples >= 2,
+        "rendering.far must be > 0": config.rendering.far > 0,
+        "loss weights must be ≥ 0": min(dataclasses.astuple(config.loss)) >= 0,
+        "workers must be ≥ 0": config.workers >= 0,
+        "device must be auto, cpu, cuda or cuda:N": config.device in ("auto", "cpu", "cuda")
+        or config.device.startswith("cuda:"),
+    }
+    failed = [message for message, ok in checks.items() if not ok]
+    if failed:
+        raise InvalidParameterError("invalid training config: " + "; ".join(failed))
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _build(cls: type, data: Any, where: str) -> Any:
+    if isinstance(data, cls):
+        return data
+    if not isinstance(data, Mapping):
+        raise InvalidParameterError(f"{where} must be a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise InvalidParameterError(f"{where}: unknown keys {', '.join(map(str, unknown))}; valid: {', '.join(sorted(known))}")
+    values = {name: _convert(hints[name], value, f"{where}.{name}") for name, value in data.items()}
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(f"{where}: {exc}") from exc
+
+
+def _convert(hint: Any, value: Any, where: str) -> Any:
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        (hint,) = [a for a in args if a is not type(None)]
+        origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if dataclasses.is_dataclass(hint):
+        return _build(hint, value, where)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise InvalidParameterError(f"{where} must be a list, got {value!r}")
+        return tuple(_convert(args[0], v, where) for v in value)
+    if hint is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if hint in (int, float, str, bool) and not isinstance(value, hint) or (hint is int and isinstance(value, bool)):
+        raise InvalidParameterError(f"{where} must be {hint.__name__}, got {value!r}")
+    if origin is not None and issubclass(origin, Mapping) and not isinstance(value, Mapping):
+        raise InvalidParameterError(f"{where} must be a mapping, got {value!r}")
+    return value

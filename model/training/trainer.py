@@ -1,0 +1,292 @@
+"""The Seg2Reg training loop (paper §4.2): Adam, SWA over the last epochs, per-epoch validation.
+
+``train(config, run_dir)`` runs on CPU or CUDA, as one process or under ``torchrun``
+(``seg2reg.model.training.distributed``). Rank 0 writes ``config.yaml``, checkpoints and the
+JSONL log (``seg2reg.model.training.state``); every epoch ends with a checkpoint and, when a
+validation source is configured, the 2D/3D IoU of the NumPy layout engine. SIGINT/SIGTERM
+stop training after the current step with a checkpoint; ``resume=True`` continues from
+``last.pt`` exactly where it stopped (weights, optimizer, SWA average, step, RNG states, and
+the position in the epoch's deterministic batch order).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from itertools import islice
+from pathlib import Path
+from typing import Any, Mapping, Optional
+
+import torch
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from torch.nn.parallel import DistributedDataParallel
+from torch.optim.swa_utils import AveragedModel, update_bn
+from torch.utils.data import BatchSampler, DataLoader, DistributedSampler, Sampler
+
+from seg2reg.model import losses
+from seg2reg.model.augment.random_warp import RandomLayoutWarp, RandomLayoutWarpConfig
+from seg2reg.model.checkpoint import load_checkpoint
+from seg2reg.model.network import build_network
+from seg2reg.model.training import distributed, state
+from seg2reg.model.training.config import TrainConfig, save_config
+from seg2reg.model.training.data import Batch, LayoutTrainingSet, collate
+from seg2reg.model.training.sources import build_source
+from seg2reg.model.training.validation import validate
+from seg2reg.service.errors import InvalidParameterError, Seg2RegError
+
+
+class TrainingInterrupted(Seg2RegError):
+    """Training stopped on SIGINT/SIGTERM after writing a resumable checkpoint."""
+
+    code = "training_interrupted"
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """The outcome of ``train``.
+
+    Attributes:
+        run_dir: the run folder.
+        epochs: epochs completed.
+        step: optimizer steps taken in total.
+        metrics: the last validation metrics (``swa_``-prefixed for the SWA average).
+        checkpoint: ``last.pt`` (None on non-zero ranks).
+    """
+
+    run_dir: Path
+    epochs: int
+    step: int
+    metrics: Mapping[str, float]
+    checkpoint: Optional[Path]
+
+
+class _SkipFirst(Sampler[int]):
+    """The indices of ``sampler`` after the first ``count`` (resuming mid-epoch)."""
+
+    def __init__(self, sampler: Sampler[int], count: int) -> None:
+        self.sampler, self.count = sampler, count
+
+    def __iter__(self) -> Iterator[int]:
+        return islice(iter(self.sampler), self.count, None)
+
+    def __len__(self) -> int:
+        return max(0, len(self.sampler) - self.count)  # type: ignore[arg-type]
+
+
+def train(config: TrainConfig, run_dir: str | Path, *, resume: bool = False, show_progress: bool = True) -> TrainResult:
+    """Train a ``DensityNet`` as ``config`` says, writing into ``run_dir``.
+
+    Raises:
+        InvalidParameterError: bad config or data, an existing run without ``resume``, or a
+            resume that does not match the run.
+        TrainingInterrupted: SIGINT/SIGTERM (a checkpoint was written first).
+    """
+    context = distributed.setup(config.device)
+    try:
+        return _Trainer(config, Path(run_dir), context, show_progress).fit(resume)
+    finally:
+        context.close()
+
+
+class _Trainer:
+    def __init__(self, config: TrainConfig, run_dir: Path, context: distributed.DistributedContext,
+                 show_progress: bool) -> None:
+        self.config, self.run_dir, self.context = config, run_dir, context
+        self.device = context.device
+        torch.manual_seed(config.seed)
+        self.model = build_network(config.model, config.backbone_weights).to(self.device)
+        self.network: torch.nn.Module = self.model
+        if context.distributed:
+            device_ids = [self.device] if self.device.type == "cuda" else None
+            self.network = DistributedDataParallel(self.model, device_ids=device_ids)
+        optim = config.optim
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=optim.lr, betas=optim.betas,
+                                          weight_decay=optim.weight_decay)
+        schedule = config.schedule
+        swa_epochs = math.ceil(schedule.swa_fraction * schedule.epochs) if schedule.swa_fraction > 0 else 0
+        self.swa_start = schedule.epochs - swa_epochs
+        self.state = state.TrainingState(self.model, self.optimizer, AveragedModel(self.model) if swa_epochs else None)
+        self.settings = losses.RenderingSettings(config.rendering.n_samples, config.rendering.far)
+        self.train_set, self.val_set = self._datasets()
+        self.sampler = DistributedSampler(self.train_set, num_replicas=context.world_size, rank=context.rank,
+                                          shuffle=True, seed=config.seed, drop_last=True)
+        self.batches_per_epoch = len(self.sampler) // schedule.batch_size
+        if self.batches_per_epoch == 0:
+            raise InvalidParameterError(
+                f"{len(self.train_set)} training samples cannot fill one batch of {schedule.batch_size} "
+                f"on each of {context.world_size} processes"
+            )
+        self.log = state.RunLog(run_dir / state.LOG_FILE, context.is_main)
+        self.show_progress = show_progress and context.is_main
+        self.stop_requested = False
+
+    def _datasets(self) -> tuple[LayoutTrainingSet, Optional[LayoutTrainingSet]]:
+        config, height = self.config, self.config.model.input_height
+        rays = config.rendering.secondary_rays or config.model.input_width
+        cameras = config.rendering.n_secondary
+        warp = config.augment.layout_warp
+        try:
+            augment = None if warp is None else RandomLayoutWarp(RandomLayoutWarpConfig(**_tuples(warp)))
+        except TypeError as exc:
+            raise InvalidParameterError(f"augment.layout_warp: {exc}") from exc
+        samples = build_source(config.data.train, height)
+        iterations = config.schedule.iterations_per_epoch
+        length = None if iterations is None else iterations * config.schedule.batch_size * self.context.world_size
+        train_set = LayoutTrainingSet(samples, height, cameras, rays, config.seed, augment, length)
+        val_set = None
+        if config.data.val is not None:
+            val_set = LayoutTrainingSet(build_source(config.data.val, height), height, cameras, rays, config.seed + 1)
+        return train_set, val_set
+
+    def fit(self, resume: bool) -> TrainResult:
+        point = self._start(resume)
+        metrics: dict[str, float] = {}
+        epochs = self.config.schedule.epochs
+        with self._stop_signals():
+            for epoch in range(point.epoch, epochs):
+                step = self._train_epoch(epoch, point.batch if epoch == point.epoch else 0, point.step)
+                point = state.ResumePoint(epoch + 1, 0, step)
+                metrics = self._end_epoch(epoch, point)
+        checkpoint = self.run_dir / state.LAST_CHECKPOINT if self.context.is_main else None
+        return TrainResult(self.run_dir, point.epoch, point.step, metrics, checkpoint)
+
+    def _start(self, resume: bool) -> state.ResumePoint:
+        last = self.run_dir / state.LAST_CHECKPOINT
+        if not resume:
+            if last.exists():
+                raise InvalidParameterError(f"{self.run_dir} already holds a run; pass --resume or choose another --out")
+            if self.context.is_main:
+                save_config(self.config, self.run_dir / state.CONFIG_FILE)
+            self.log.write("start", world_size=self.context.world_size, device=str(self.device),
+                           batches_per_epoch=self.batches_per_epoch)
+            return state.ResumePoint()
+        if not last.exists():
+            raise InvalidParameterError(f"{self.run_dir}: nothing to resume ({state.LAST_CHECKPOINT} not found)")
+        checkpoint = load_checkpoint(last)
+        state.check_resumable(checkpoint, self.config, self.context.world_size)
+        point = state.restore(checkpoint, self.state)
+        self.log.write("resume", epoch=point.epoch, batch=point.batch, step=point.step)
+        return point
+
+    def _loader(self, epoch: int, skip_batches: int) -> DataLoader:
+        self.train_set.set_epoch(epoch)
+        self.sampler.set_epoch(epoch)
+        batch_size = self.config.schedule.batch_size
+        batches = BatchSampler(_SkipFirst(self.sampler, skip_batches * batch_size), batch_size, drop_last=True)
+        return DataLoader(self.train_set, batch_sampler=batches, collate_fn=collate, num_workers=self.config.workers)
+
+    def _train_epoch(self, epoch: int, skip_batches: int, step: int) -> int:
+        self.network.train()
+        schedule = self.config.schedule
+        with self._progress() as progress:
+            task = progress.add_task(f"epoch {epoch + 1}/{schedule.epochs}", total=self.batches_per_epoch,
+                                     completed=skip_batches, loss="")
+            window_start, window_images = time.perf_counter(), 0
+            batches = iter(self._loader(epoch, skip_batches))
+            for index in range(skip_batches, self.batches_per_epoch):
+                batch = self._next_batch(batches, state.ResumePoint(epoch, index, step))
+                result = self._step(batch)
+                step += 1
+                window_images += len(batch.samples) * self.context.world_size
+                progress.update(task, advance=1, loss=f"loss {result['loss']:.4f}")
+                if step % schedule.log_every == 0:
+                    rate = window_images / max(time.perf_counter() - window_start, 1e-9)
+                    self.log.write("train", epoch=epoch, batch=index, step=step, images_per_s=round(rate, 3), **result)
+                    window_start, window_images = time.perf_counter(), 0
+                if self.context.any_true(self.stop_requested):
+                    self._interrupt(state.ResumePoint(epoch, index + 1, step))
+        return step
+
+    def _next_batch(self, batches: Iterator[Batch], point: state.ResumePoint) -> Batch:
+        """The next batch; a loader worker killed by the same Ctrl-C becomes a clean interruption."""
+        try:
+            return next(batches)
+        except RuntimeError:
+            if self.stop_requested:
+                self._interrupt(point)
+            raise
+
+    def _step(self, batch: Batch) -> dict[str, float]:
+        images = self.model.normalize(batch.images.to(self.device))
+        logits = self.network(images)
+        result = losses.seg2reg_losses(logits, batch.targets.to(self.device), self.config.loss, self.settings)
+        self.optimizer.zero_grad(set_to_none=True)
+        result.total.backward()
+        self.optimizer.step()
+        return result.as_floats()
+
+    def _end_epoch(self, epoch: int, point: state.ResumePoint) -> dict[str, float]:
+        swa = self.state.swa
+        if swa is not None and epoch >= self.swa_start:
+            swa.update_parameters(self.model)
+        final = epoch == self.config.schedule.epochs - 1
+        swa_final = final and swa is not None
+        if swa_final:
+            self._update_swa_batchnorm(swa)
+        metrics: dict[str, float] = {}
+        if self.context.is_main and self.val_set is not None:
+            metrics = self._validate(self.model, self.val_set)
+            if swa_final:
+                metrics.update({f"swa_{k}": v for k, v in self._validate(swa.module, self.val_set).items()})
+            self.log.write("val", epoch=epoch, step=point.step, **metrics)
+        if self.context.is_main:
+            path = state.write_checkpoint(self.run_dir, self.config, self.state, point, metrics,
+                                          world_size=self.context.world_size, swa_final=swa_final)
+            self.log.write("checkpoint", epoch=epoch, step=point.step, path=str(path))
+        self.context.barrier()
+        return metrics
+
+    def _validate(self, model: torch.nn.Module, val_set: LayoutTrainingSet) -> dict[str, float]:
+        loader = DataLoader(val_set, batch_size=self.config.schedule.batch_size, shuffle=False,
+                            collate_fn=collate, num_workers=self.config.workers)
+        metrics = validate(model, self.model.normalize, loader, self.config.loss, self.settings, self.device)
+        self.network.train()
+        return metrics
+
+    def _update_swa_batchnorm(self, swa: AveragedModel) -> None:
+        """Recompute the SWA model's BatchNorm statistics on one epoch of training batches."""
+        loader = self._loader(self.config.schedule.epochs, 0)
+        update_bn((self.model.normalize(batch.images) for batch in loader), swa, self.device)
+        self.log.write("swa_batchnorm", batches=self.batches_per_epoch)
+
+    def _interrupt(self, point: state.ResumePoint) -> None:
+        if self.context.is_main:
+            state.write_checkpoint(self.run_dir, self.config, self.state, point, {},
+                                   world_size=self.context.world_size)
+            self.log.write("interrupted", epoch=point.epoch, batch=point.batch, step=point.step)
+        self.context.barrier()
+        raise TrainingInterrupted(
+            f"training stopped at step {point.step}; continue with --resume (checkpoint {self.run_dir / state.LAST_CHECKPOINT})"
+        )
+
+    @contextmanager
+    def _stop_signals(self) -> Iterator[None]:
+        """SIGINT/SIGTERM set a flag checked after every step (main thread only)."""
+
+        def request_stop(signum: int, frame: Any) -> None:
+            self.stop_requested = True
+
+        try:
+            previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+        except ValueError:  # not the main thread: signals cannot be caught here
+            previous = {}
+        try:
+            yield
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+
+    def _progress(self) -> Progress:
+        return Progress(
+            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[loss]}"),
+            TimeRemainingColumn(), disable=not self.show_progress, transient=False,
+        )
+
+
+def _tuples(options: Mapping[str, Any]) -> dict[str, Any]:
+    """YAML lists → tuples for dataclass range fields."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in options.items()}
