@@ -21,7 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra, minimum_spanning_tree
 from scipy.spatial import Delaunay, QhullError
 
@@ -51,7 +51,7 @@ def deduplicate_on_grid(vertices: ArrayLike, cell: float) -> NDArray[np.float64]
     return sums / counts[:, None]
 
 
-def _delaunay_mst(points: NDArray[np.float64]) -> coo_matrix:
+def _delaunay_mst(points: NDArray[np.float64]) -> csr_matrix:
     """Euclidean MST of (n, 2) points as a sparse (n, n) matrix of edge lengths."""
     try:
         triangulation = Delaunay(points)
@@ -66,7 +66,7 @@ def _delaunay_mst(points: NDArray[np.float64]) -> coo_matrix:
     return minimum_spanning_tree(graph)
 
 
-def tree_diameter_path(tree: coo_matrix) -> NDArray[np.int64]:
+def tree_diameter_path(tree: csr_matrix) -> NDArray[np.int64]:
     """Vertex indices of the longest path of a weighted tree (two shortest-path searches).
 
     Args:
