@@ -61,7 +61,10 @@ def main() -> None:
         f"threads: onnxruntime intra-op {args.threads}, cv2 {cv2.getNumThreads()}, "
         f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, cores {os.cpu_count()}"
     )
-    print(f"image {args.image_height}×{2 * args.image_height} JPEG ({len(image)} B), network {args.height}×{2 * args.height}")
+    print(
+        f"image {args.image_height}×{2 * args.image_height} JPEG ({len(image)} B), "
+        f"network {args.height}×{2 * args.height}"
+    )
     print(f"median (min) ms over {args.runs} runs")
     for secondary in (False, True):
         samples = _run(predictor, image, secondary, args.runs)

@@ -89,7 +89,8 @@ def test_bad_form_fields_are_422(client: TestClient, panorama_png: bytes, form: 
 
 
 def test_missing_image_is_422(client: TestClient) -> None:
-    _assert_error(client.post("/layout", data={"camera_height": "1.6"}), 422, "invalid_request", "image: Field required")
+    response = client.post("/layout", data={"camera_height": "1.6"})
+    _assert_error(response, 422, "invalid_request", "image: Field required")
 
 
 def test_a_non_image_is_422(client: TestClient) -> None:

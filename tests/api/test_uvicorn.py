@@ -23,11 +23,12 @@ def _free_port() -> int:
         return int(probe.getsockname()[1])
 
 
-def _wait_until_healthy(url: str, server: subprocess.Popen) -> httpx.Response:
+def _wait_until_healthy(url: str, server: "subprocess.Popen[bytes]") -> httpx.Response:
     deadline = time.monotonic() + STARTUP_TIMEOUT_S
     while time.monotonic() < deadline:
         if server.poll() is not None:
-            pytest.fail(f"server exited with {server.returncode}: {server.stderr.read().decode()}")  # type: ignore[union-attr]
+            _, stderr = server.communicate()
+            pytest.fail(f"server exited with {server.returncode}: {stderr.decode()}")
         try:
             return httpx.get(f"{url}/healthz", timeout=2.0)
         except httpx.TransportError:
