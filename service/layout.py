@@ -8,7 +8,13 @@ Stages (each timed in ``Layout.timings_ms``):
 3. **secondary** — N cameras drawn inside the primary polygon (seeded), each rendering
    ``secondary_rays`` rays of ``secondary_samples`` samples up to ``far`` on the floor.
 4. **merge** — primary and secondary vertices merged into one simple polygon by MST + tree
-   diameter (``merge="mst"``, supplementary E) or by polygon union (``merge="union"``).
+   diameter (``merge="mst"``, supplementary E) or by polygon union (``merge="union"``);
+   secondary rays that reach ``far`` without meeting a wall contribute no vertex. An
+   optional Douglas–Peucker pass (``simplify_tolerance``) reduces the vertex count.
+
+A map is rejected with ``NoValidLayoutError`` when it does not describe a room around the
+camera: more than half of the primary rays cross the whole floor half without meeting a
+wall, or the median primary depth is below 0.05 (the camera stands on "exterior" floor).
 
 All geometry is computed in canonical units (camera 1.6 above the floor) and converted to
 metres at the end by the exact factor ``camera_height / 1.6``.
