@@ -61,6 +61,7 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
 
     app = FastAPI(title="seg2reg", summary="360° room layout from one panorama (Seg2Reg)", lifespan=lifespan)
     app.state.settings = settings
+    app.state.predictor, app.state.model_problem = None, "the service has not started (lifespan not run)"
     app.add_middleware(_BodySizeLimit, max_body_bytes=settings.max_upload_bytes + MULTIPART_OVERHEAD_BYTES)
     _add_exception_handlers(app)
     _add_routes(app)

@@ -182,3 +182,8 @@ def test_unexpected_failures_are_500_in_the_error_schema(oracle_model_path: Path
 def test_the_openapi_schema_documents_the_errors(client: TestClient) -> None:
     layout = client.get("/openapi.json").json()["paths"]["/layout"]["post"]
     assert {"200", "413", "422", "503"} <= set(layout["responses"])
+
+
+def test_before_start_up_the_service_is_not_ready(panorama_png: bytes) -> None:
+    not_started = TestClient(create_app(ServiceSettings()))  # no `with`: the lifespan never runs
+    _assert_error(_post(not_started, panorama_png), 503, "model_not_ready", "has not started")
