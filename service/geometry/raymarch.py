@@ -73,12 +73,18 @@ def _float_array(x: ArrayLike) -> FloatArray:
 def softplus(x: ArrayLike) -> FloatArray:
     """Numerically stable softplus log(1 + eˣ) = max(x, 0) + log1p(exp(−|x|)); keeps float dtype."""
     x = _float_array(x)
-    out = np.abs(x)
-    np.negative(out, out=out)
-    np.exp(out, out=out)
-    np.log1p(out, out=out)
-    out += np.maximum(x, 0)
-    return out
+    return np.maximum(x, 0) + np.log1p(np.exp(-np.abs(x)))
+
+
+def _softplus_in_place(x: FloatArray) -> FloatArray:
+    """``softplus`` of an (n ≥ 1)-D float array, computed in its own memory (returned)."""
+    tail = np.abs(x)
+    np.negative(tail, out=tail)
+    np.exp(tail, out=tail)
+    np.log1p(tail, out=tail)
+    np.maximum(x, 0, out=x)
+    x += tail
+    return x
 
 
 def ray_directions(n_rays: int) -> NDArray[np.float64]:
@@ -199,8 +205,15 @@ class _PlaneLookup:
 
     def __call__(self, u: FloatArray, v: FloatArray) -> FloatArray:
         """Interpolated logits at azimuths u and elevations v (same shape, radians)."""
-        cols = u * self.col_scale + self.col_offset
-        rows = v * self.row_scale + self.row_shift
+        return self.sample_in_place(np.array(u), np.array(v))
+
+    def sample_in_place(self, u: FloatArray, v: FloatArray) -> FloatArray:
+        """Like calling the lookup, but overwrites ``u`` and ``v`` with pixel coordinates."""
+        cols, rows = u, v
+        cols *= self.col_scale
+        cols += self.col_offset
+        rows *= self.row_scale
+        rows += self.row_shift
         if self.table.dtype == np.float32:
             return cv2.remap(self.table, cols, rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         return self._exact(rows, cols)
@@ -339,11 +352,16 @@ class _RayBlock:
         x += ox
         y = dy * t[:, None]
         y += oy
-        radius = np.sqrt(x * x + y * y)
-        rho = softplus(lookup(np.arctan2(x, y), np.arctan2(self.plane_z, radius)))
-        t_ext = np.concatenate([[t_before], t]).astype(t.dtype)[:, None]
-        theta = np.arctan((t_ext + along) * inv_offset)  # (C + 1, A) angles seen from the camera
-        rho *= np.diff(theta, axis=0)
+        azimuth = np.arctan2(x, y)
+        radius = np.multiply(x, x, out=x)
+        radius += np.multiply(y, y, out=y)
+        np.sqrt(radius, out=radius)
+        elevation = np.arctan2(self.plane_z, radius, out=radius)
+        rho = _softplus_in_place(lookup.sample_in_place(azimuth, elevation))
+        theta = np.concatenate([[t_before], t]).astype(t.dtype)[:, None] + along
+        theta *= inv_offset
+        np.arctan(theta, out=theta)  # (C + 1, A) angles seen from the camera
+        rho *= np.subtract(theta[1:], theta[:-1], out=y)
         rho *= lookup.row_scale  # Δ in pixels: H/π per radian
         return _prefix_sum_rows(rho)
 

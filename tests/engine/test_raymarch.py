@@ -35,6 +35,7 @@ def test_softplus_matches_definition_and_keeps_dtype() -> None:
     np.testing.assert_allclose(raymarch.softplus(x)[:-1], np.log1p(np.exp(x[:-1])), rtol=1e-12)
     assert raymarch.softplus(x)[-1] == 800.0
     assert raymarch.softplus(x.astype(np.float32)).dtype == np.float32
+    assert float(raymarch.softplus(0.0)) == pytest.approx(np.log(2.0))
 
 
 def test_ray_directions_are_image_columns() -> None:
