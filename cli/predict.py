@@ -59,7 +59,7 @@ def predict(
         try:
             layout = predictor.predict(image, camera_height, secondary=secondary)
             document = LayoutResponse.from_layout(layout, model_info, include_primary=include_primary)
-            _write_atomically(target, document.model_dump_json(indent=2) + "\n")
+            _write_atomically(target, document.model_dump_json() + "\n")
         except Seg2RegError as exc:
             failures += _report_failure(image, exc.message)
             continue
