@@ -3,7 +3,8 @@
 Runs the layout engine on the oracle logit map of a synthetic L-shaped room (6 × 5 m,
 camera 1.6 m high in one arm) at 256×512 and 512×1024, with and without secondary cameras,
 and prints the median and minimum wall time of each stage over ``--runs`` runs after one
-warm-up, with the thread settings in effect.
+warm-up, with the thread settings in effect. "cpu" is the process CPU time of the call
+(all threads): on a shared, busy VM it shows what the engine itself needs.
 
     python bench/bench_layout.py [--runs 15]
 """
@@ -24,6 +25,7 @@ ROOM = np.array([[-1.5, -1.5], [1.5, -1.5], [1.5, 1.0], [4.5, 1.0], [4.5, 3.5], 
 """Floor polygon, canonical units (= metres for a 1.6 m camera)."""
 LAYOUT_HEIGHT = 2.8
 STAGES = ("primary", "height", "secondary", "merge", "total")
+COLUMNS = (*STAGES, "wall", "cpu")
 
 
 def _thread_report() -> str:
@@ -33,14 +35,15 @@ def _thread_report() -> str:
 
 
 def bench(height: int, secondary: bool, runs: int) -> dict[str, tuple[float, float]]:
-    """Median and minimum ms per stage, plus the end-to-end wall time as "wall"."""
+    """Median and minimum ms per stage, the end-to-end wall time ("wall") and CPU time ("cpu")."""
     logits = density_logits_from_layout(ROOM, LAYOUT_HEIGHT, height, 2 * height)
     density_to_layout(logits, secondary=secondary)
-    samples: dict[str, list[float]] = {stage: [] for stage in (*STAGES, "wall")}
+    samples: dict[str, list[float]] = {stage: [] for stage in COLUMNS}
     for _ in range(runs):
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         layout = density_to_layout(logits, secondary=secondary)
         samples["wall"].append((time.perf_counter() - start) * 1e3)
+        samples["cpu"].append((time.process_time() - cpu_start) * 1e3)
         for stage in STAGES:
             samples[stage].append(layout.timings_ms[stage])
     return {stage: (float(np.median(v)), float(np.min(v))) for stage, v in samples.items()}
@@ -52,12 +55,12 @@ def main() -> None:
     args = parser.parse_args()
     print(_thread_report())
     print("defaults: 32 secondary cameras × 256 rays × 1024 samples, far 16, MST merge")
-    header = "size       secondary " + " ".join(f"{s:>16}" for s in (*STAGES, "wall"))
+    header = "size       secondary " + " ".join(f"{s:>16}" for s in COLUMNS)
     print(header + "   [median (min) ms]")
     for height in (256, 512):
         for secondary in (False, True):
             result = bench(height, secondary, max(args.runs, 7))
-            cells = " ".join(f"{m:8.1f} ({n:5.1f})" for m, n in (result[s] for s in (*STAGES, "wall")))
+            cells = " ".join(f"{m:8.1f} ({n:5.1f})" for m, n in (result[s] for s in COLUMNS))
             print(f"{height}x{2 * height:<6} {str(secondary):>9} {cells}")
 
 

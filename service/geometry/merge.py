@@ -28,8 +28,8 @@ from scipy.spatial import Delaunay, QhullError
 from seg2reg.service.errors import NoValidLayoutError
 from seg2reg.service.geometry.polygon import orient_counterclockwise
 
-DEFAULT_DEDUP_GRID = 1e-2
-"""Cell size of the vertex grid merge (canonical units: 1 cm for a 1.6 m camera height)."""
+DEFAULT_DEDUP_GRID = 2e-2
+"""Cell size of the vertex grid merge (canonical units: 2 cm for a 1.6 m camera height)."""
 
 
 def deduplicate_on_grid(vertices: ArrayLike, cell: float) -> NDArray[np.float64]:
