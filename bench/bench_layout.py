@@ -31,7 +31,8 @@ COLUMNS = (*STAGES, "wall", "cpu")
 def _thread_report() -> str:
     env = {name: os.environ.get(name, "unset") for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
     env_text = " ".join(f"{k}={v}" for k, v in env.items())
-    return f"cpus={os.cpu_count()} cv2.getNumThreads()={cv2.getNumThreads()} {env_text}"
+    load = " ".join(f"{x:.1f}" for x in os.getloadavg())
+    return f"cpus={os.cpu_count()} cv2.getNumThreads()={cv2.getNumThreads()} {env_text} loadavg={load}"
 
 
 def bench(height: int, secondary: bool, runs: int) -> dict[str, tuple[float, float]]:
