@@ -219,14 +219,28 @@ class _PlaneLookup:
         return self._exact(rows, cols)
 
     def _exact(self, rows: FloatArray, cols: FloatArray) -> FloatArray:
-        n_rows = self.table.shape[0]
-        rows = np.clip(rows, 0.0, n_rows - 1.0)
-        r0 = np.minimum(rows.astype(np.intp), n_rows - 2)
-        c0 = np.minimum(cols.astype(np.intp), self.table.shape[1] - 2)
-        fr, fc = rows - r0, cols - c0
-        top = self.table[r0, c0] + fc * (self.table[r0, c0 + 1] - self.table[r0, c0])
-        bottom = self.table[r0 + 1, c0] + fc * (self.table[r0 + 1, c0 + 1] - self.table[r0 + 1, c0])
-        return top + fr * (bottom - top)
+        """Bilinear gather in NumPy (float64); overwrites ``rows`` and ``cols``."""
+        n_rows, n_cols = self.table.shape
+        np.clip(rows, 0.0, n_rows - 1.0, out=rows)
+        index = np.minimum(rows.astype(np.intp), n_rows - 2)
+        col0 = np.minimum(cols.astype(np.intp), n_cols - 2)
+        rows -= index  # fractional parts
+        cols -= col0
+        index *= n_cols
+        index += col0
+        flat = self.table.ravel()
+        top, top_right = flat.take(index), flat.take(index + 1)
+        bottom, bottom_right = flat.take(index + n_cols), flat.take(index + n_cols + 1)
+        top_right -= top
+        top_right *= cols
+        top += top_right
+        bottom_right -= bottom
+        bottom_right *= cols
+        bottom += bottom_right
+        bottom -= top
+        bottom *= rows
+        top += bottom
+        return top
 
 
 def render_rays(
