@@ -2,35 +2,39 @@
 
 The seg2reg backbones use the reference implementations' parameter names verbatim, so a
 reference ``state_dict`` loads after dropping the classifier and a few non-parameter
-buffers. The mapping, per backbone family:
+buffers. The mapping, per backbone family (kept keys are identical on both sides):
 
-=============== ========== ===================================== ======================================
-backbones       names of   example kept keys                     dropped keys (classifier / buffers)
-=============== ========== ===================================== ======================================
-resnet18/34/50  torchvision ``conv1.weight``,                    ``fc.*``
-                            ``layer1.0.conv1.weight``,
-                            ``layer2.0.downsample.0.weight``
-hrnet_w18/w32   timm       ``conv1.weight``, ``layer1.0.conv3.weight``, ``incre_modules.*``, ``downsamp_modules.*``,
-                           ``transition1.1.0.0.weight``,         ``final_layer.*``, ``classifier.*``
-                           ``stage2.0.branches.0.0.conv1.weight``,
-                           ``stage4.2.fuse_layers.0.3.0.weight``
-convnext_tiny   timm       ``stem.0.weight``,                    ``head.*``
-                           ``stages.0.blocks.0.conv_dw.weight``,
-                           ``stages.1.downsample.1.weight``,
-                           ``stages.0.blocks.0.gamma``
-swin_tiny       timm       ``patch_embed.proj.weight``,          ``head.*``, ``norm.*`` (the final norm
-                           ``layers.0.blocks.0.attn.qkv.weight``, is not used by a feature pyramid),
-                           ``layers.0.blocks.0.attn.relative_position_bias_table``, ``*.relative_position_index``,
-                           ``layers.1.downsample.reduction.weight`` ``*.attn_mask`` (recomputed buffers)
-=============== ========== ===================================== ======================================
++----------------+-------------+-----------------------------------------------+-----------------------------------+
+| backbones      | names of    | kept (examples)                               | dropped                           |
++================+=============+===============================================+===================================+
+| resnet18/34/50 | torchvision | ``conv1.weight``, ``layer1.0.conv1.weight``,  | ``fc.*``                          |
+|                |             | ``layer2.0.downsample.0.weight``              |                                   |
++----------------+-------------+-----------------------------------------------+-----------------------------------+
+| hrnet_w18/w32  | timm        | ``layer1.0.conv3.weight``,                    | ``incre_modules.*``,              |
+|                |             | ``transition1.1.0.0.weight``,                 | ``downsamp_modules.*``,           |
+|                |             | ``stage2.0.branches.0.0.conv1.weight``,       | ``final_layer.*``,                |
+|                |             | ``stage4.2.fuse_layers.0.3.0.weight``         | ``classifier.*``                  |
++----------------+-------------+-----------------------------------------------+-----------------------------------+
+| convnext_tiny  | timm        | ``stem.0.weight``,                            | ``head.*``                        |
+|                |             | ``stages.0.blocks.0.gamma``,                  |                                   |
+|                |             | ``stages.0.blocks.0.conv_dw.weight``,         |                                   |
+|                |             | ``stages.1.downsample.1.weight``              |                                   |
++----------------+-------------+-----------------------------------------------+-----------------------------------+
+| swin_tiny      | timm        | ``patch_embed.proj.weight``,                  | ``head.*``; ``norm.*`` (the final |
+|                |             | ``layers.0.blocks.0.attn.qkv.weight``,        | norm, unused by a pyramid);       |
+|                |             | ``layers.0.blocks.0.attn.relative_position_`` | ``*.relative_position_index``,    |
+|                |             | ``bias_table``,                               | ``*.attn_mask`` (buffers that     |
+|                |             | ``layers.1.downsample.reduction.weight``      | seg2reg recomputes)               |
++----------------+-------------+-----------------------------------------------+-----------------------------------+
 
 Also accepted: a checkpoint wrapping the weights under ``"state_dict"`` or ``"model"``, a
 ``"module."`` prefix (DataParallel), and Swin files from timm < 0.9, whose patch merging
 sits at the *end* of a stage (``layers.0.downsample.*`` is renamed ``layers.1.downsample.*``,
 as timm's own ``checkpoint_filter_fn`` does).
 
-Loading is strict: every backbone key (except BatchNorm ``num_batches_tracked``) must be present with the right shape, and any
-key that is neither a backbone key nor in the dropped list is an error. Files are read
+Loading is strict: every backbone key (except BatchNorm ``num_batches_tracked``, absent
+from old torchvision files) must be present with the right shape, and any key that is
+neither a backbone key nor in the dropped list is an error. Files are read
 with ``torch.load(weights_only=True)``, so a file holding pickled code is refused.
 """
 
@@ -93,8 +97,8 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
 
 
 def _rename_legacy_swin(state_dict: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """timm < 0.9 Swin: ``layers.i.downsample`` → ``layers.(i+1).downsample``."""
-    if not any(k.startswith("layers.3.downsample.") for k in state_dict) and "layers.0.downsample.reduction.weight" not in state_dict:
+    """timm < 0.9 Swin (merging at the end of stages 0–2): ``layers.i.downsample`` → ``layers.(i+1)``."""
+    if not any(k.startswith("layers.0.downsample.") for k in state_dict):
         return state_dict
     pattern = re.compile(r"^layers\.(\d+)\.downsample\.")
     return {pattern.sub(lambda m: f"layers.{int(m.group(1)) + 1}.downsample.", k): v for k, v in state_dict.items()}
