@@ -367,10 +367,7 @@ class _RayBlock:
         y = dy * t[:, None]
         y += oy
         azimuth = np.arctan2(x, y)
-        radius = np.multiply(x, x, out=x)
-        radius += np.multiply(y, y, out=y)
-        np.sqrt(radius, out=radius)
-        elevation = np.arctan2(self.plane_z, radius, out=radius)
+        elevation = np.arctan2(self.plane_z, cv2.magnitude(x, y, magnitude=x), out=x)
         rho = _softplus_in_place(lookup.sample_in_place(azimuth, elevation))
         theta = np.concatenate([[t_before], t]).astype(t.dtype)[:, None] + along
         theta *= inv_offset
