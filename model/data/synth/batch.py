@@ -32,6 +32,10 @@ def parse_size(text: str) -> tuple[int, int]:
     return height, width
 
 
+def _single_threaded_worker() -> None:
+    cv2.setNumThreads(1)
+
+
 def _write_one(job: tuple[int, int, int, SynthConfig, str, str]) -> str:
     seed, height, width, config, out_dir, image_format = job
     sample = generate_sample(seed, height, width, config)
@@ -62,7 +66,7 @@ def write_dataset(out_dir: Union[str, Path], seeds: Sequence[int], height: int, 
             if on_done:
                 on_done(len(done))
         return done
-    with multiprocessing.get_context("fork").Pool(workers) as pool:
+    with multiprocessing.get_context("fork").Pool(workers, initializer=_single_threaded_worker) as pool:
         for name in pool.imap_unordered(_write_one, jobs, chunksize=1):
             done.append(name)
             if on_done:

@@ -61,16 +61,16 @@ _WALL_PIECES = (  # (width, depth, height) ranges in metres: beds, sofas, cabine
 )
 
 
-def sample_furniture(rng: np.random.Generator, polygon_m: NDArray[np.float64], camera_m: NDArray[np.float64],
-                     openings: Sequence[Opening], count: tuple[int, int]) -> tuple[Solid, ...]:
-    """Up to ``count`` non-overlapping pieces inside the room, clear of the camera and of doors."""
+def sample_furniture(rng: np.random.Generator, polygon_m: NDArray[np.float64], ceiling_m: float,
+                     camera_m: NDArray[np.float64], openings: Sequence[Opening], count: tuple[int, int]) -> tuple[Solid, ...]:
+    """Up to ``count`` non-overlapping pieces inside the room, below the ceiling, clear of the camera and doors."""
     room = Polygon(polygon_m).buffer(-0.02)
     blocked = [shapely.Point(camera_m).buffer(0.45)] + [_door_zone(o) for o in openings if o.kind != "window"]
     pieces: list[Solid] = []
     for _ in range(int(rng.integers(count[0], count[1] + 1)) * 3):
         if len(pieces) >= count[1]:
             break
-        group = _against_wall(rng, polygon_m) if rng.random() < 0.6 else _free_standing(rng, polygon_m)
+        group = _against_wall(rng, polygon_m, ceiling_m) if rng.random() < 0.6 else _free_standing(rng, polygon_m)
         shapes = [Polygon(s.footprint()) for s in group]
         union = shapely.union_all(shapes)
         if room.contains(union) and not any(union.intersects(b) for b in blocked):
@@ -86,11 +86,12 @@ def _door_zone(opening: Opening) -> Polygon:
     return Polygon(corners)
 
 
-def _against_wall(rng: np.random.Generator, polygon_m: NDArray) -> list[Solid]:
+def _against_wall(rng: np.random.Generator, polygon_m: NDArray, ceiling_m: float) -> list[Solid]:
     starts, directions, lengths, inward = wall_frames(polygon_m)
     k = int(rng.integers(len(lengths)))
     width_r, depth_r, height_r = _WALL_PIECES[int(rng.integers(len(_WALL_PIECES)))]
-    width, depth, height = rng.uniform(*width_r), rng.uniform(*depth_r), rng.uniform(*height_r)
+    width, depth = rng.uniform(*width_r), rng.uniform(*depth_r)
+    height = min(rng.uniform(*height_r), ceiling_m - rng.uniform(0.15, 0.5))
     if lengths[k] < width + 0.1:
         return []
     along = rng.uniform(width / 2 + 0.05, lengths[k] - width / 2 - 0.05)

@@ -53,7 +53,9 @@ def generate_sample(seed: int, height: int = 512, width: int = 1024, config: Opt
                                config.open_doorway_probability)
     lighting, fixtures = sample_lighting(rng, local, room.ceiling_height_m, openings, config.lights_per_room,
                                          config.night_probability, config.sun_probability)
-    solids = sample_furniture(rng, local, room.camera_local_m, openings, config.furniture_per_room) if config.furniture else ()
+    solids = ()
+    if config.furniture:
+        solids = sample_furniture(rng, local, room.ceiling_height_m, room.camera_local_m, openings, config.furniture_per_room)
     walls = build_walls(rng, local, room.ceiling_height_m, openings, lighting)
     floor = build_floor(rng, local, openings, lighting, [s.footprint() for s in solids])
     ceiling = build_ceiling(rng, local, room.ceiling_height_m, lighting, fixtures)

@@ -80,9 +80,9 @@ def sample_lighting(rng: np.random.Generator, polygon_m: NDArray[np.float64], ce
         power = rng.uniform(1.2, 3.0) * area
         position = np.append(window.centre_xy - window.inward_normal * 0.15, (window.bottom_m + window.top_m) / 2)
         axis = np.append(window.inward_normal, -0.25)
-        lights.append(Light(position, (daylight * power).astype(np.float32), axis / np.linalg.norm(axis), 0.8))
+        lights.append(Light(position, (daylight * power).astype(np.float32), axis / np.linalg.norm(axis), 0.9))
     total = sum(float(light.colour.mean()) for light in lights)
-    ambient = (0.08 + 0.05 * total / max(1.0, len(lights))) * (warm if night else 0.5 * (warm + daylight))
+    ambient = (0.05 + 0.04 * total / max(1.0, len(lights))) * (warm if night else 0.5 * (warm + daylight))
     sun = None
     if windows and not night and rng.random() < sun_probability:
         elevation = rng.uniform(np.deg2rad(20), np.deg2rad(55))
@@ -121,3 +121,27 @@ def irradiance(lighting: Lighting, points: NDArray[np.float32], normals: NDArray
         lobe = (1.0 - light.directivity) + light.directivity * cos_light
         total += (cos_surface * lobe / dist2)[:, None] * light.colour[None, :]
     return total
+
+
+def sunlit(lighting: Lighting, openings: Sequence[Opening], points: NDArray, normal: NDArray) -> NDArray[np.float32]:
+    """Sun irradiance factor (N,) at points (N, 3) with a shared normal (3,): cos term where the
+    straight path toward the sun leaves the room through a window, 0 elsewhere (or with no sun)."""
+    sun = lighting.sun_direction
+    lit = np.zeros(len(points), dtype=np.float32)
+    cos_term = float(-np.dot(sun, normal)) if sun is not None else 0.0
+    if sun is None or cos_term <= 0:
+        return lit
+    toward_sun = -sun
+    for window in (o for o in openings if o.kind == "window"):
+        facing = -float(np.dot(toward_sun[:2], window.inward_normal))
+        if facing <= 1e-3:
+            continue
+        depth = (points[:, :2] - window.centre_xy) @ window.inward_normal
+        t = depth / facing
+        along = np.array([window.inward_normal[1], -window.inward_normal[0]])
+        offset = (points[:, :2] + t[:, None] * toward_sun[:2] - window.centre_xy) @ along
+        height = points[:, 2] + t * toward_sun[2]
+        inside = (depth > 0.01) & (np.abs(offset) < (window.end_m - window.start_m) / 2)
+        inside &= (height > window.bottom_m) & (height < window.top_m)
+        lit[inside] = cos_term
+    return lit

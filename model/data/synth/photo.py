@@ -20,13 +20,14 @@ def develop(rng: np.random.Generator, radiance: NDArray[np.float32], config: Syn
     height = radiance.shape[0]
     effects = config.camera_effects
     key = float(np.percentile(radiance[::4, ::4] @ _LUMA, 55)) + 1e-6
-    target = rng.uniform(0.2, 0.34) * (2.0 ** rng.uniform(*config.exposure_ev) if effects else 1.0)
+    target = rng.uniform(0.24, 0.42) * (2.0 ** rng.uniform(*config.exposure_ev) if effects else 1.0)
     grey_world = radiance[::8, ::8].reshape(-1, 3).mean(axis=0) + 1e-6
     balance = (grey_world.mean() / grey_world) ** rng.uniform(0.3, 0.8)
     if effects:
         balance = balance * (1.0 + rng.normal(0.0, config.white_balance_jitter, 3))
     gain = (balance * (target / key)).astype(np.float32)
     exposed = radiance * gain[None, None, :]
+    exposed += _bloom(exposed, rng.uniform(0.05, 0.25))
     if effects:
         strength = rng.uniform(*config.vignetting)
         rows = np.linspace(-1.0, 1.0, height, dtype=np.float32)[:, None, None]
@@ -37,6 +38,15 @@ def develop(rng: np.random.Generator, radiance: NDArray[np.float32], config: Syn
     if effects:
         image = _degrade(rng, image.astype(np.float32), config, height)
     return np.clip(image * 255.0 + 0.5, 0, 255).astype(np.uint8)
+
+
+def _bloom(exposed: NDArray[np.float32], strength: float) -> NDArray[np.float32]:
+    """Glare around over-exposed windows and lamps: the clipped excess, blurred at 1/8 scale."""
+    h, w = exposed.shape[:2]
+    small = cv2.resize(exposed, (max(w // 8, 1), max(h // 8, 1)), interpolation=cv2.INTER_AREA)
+    excess = np.clip(small - 1.0, 0.0, 8.0)
+    glow = cv2.GaussianBlur(excess, (0, 0), max(h / 256.0, 0.8))
+    return cv2.resize(glow, (w, h), interpolation=cv2.INTER_LINEAR) * np.float32(strength)
 
 
 def _degrade(rng: np.random.Generator, image: NDArray[np.float32], config: SynthConfig, height: int) -> NDArray[np.float32]:

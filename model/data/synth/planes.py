@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.model.data.synth import textures
-from seg2reg.model.data.synth.lighting import Lighting, irradiance
+from seg2reg.model.data.synth.lighting import Lighting, irradiance, sunlit
 from seg2reg.model.data.synth.openings import Opening
 
 _MARGIN_M = 0.3
@@ -85,27 +85,11 @@ def _occlusion(polygon_m: NDArray, origin: NDArray, texel: float, shape: tuple[i
 
 def _sun_patches(lighting: Lighting, openings: Sequence[Opening], origin: NDArray, texel: float,
                  shape: tuple[int, int]) -> NDArray[np.float32]:
-    """(h, w) fraction of sunlight reaching the floor through the windows."""
+    """(h, w) sun irradiance factor on the floor (evaluated every 3 cm, then upsampled)."""
     coarse_shape = (max(2, int(shape[0] * texel / _SUN_STEP_M)), max(2, int(shape[1] * texel / _SUN_STEP_M)))
     step = shape[0] * texel / coarse_shape[0]
-    points = _plane_points(origin, step, coarse_shape, 0.0)[..., :2]
-    lit = np.zeros(coarse_shape, dtype=np.float32)
-    sun = lighting.sun_direction
-    for window in (o for o in openings if o.kind == "window"):
-        toward_sun = -sun
-        along = np.array([window.inward_normal[1], -window.inward_normal[0]])
-        # Walk from the floor point toward the sun until the window's wall line.
-        facing = -float(np.dot(toward_sun[:2], window.inward_normal))
-        if facing <= 1e-3:
-            continue
-        depth = (points - window.centre_xy) @ window.inward_normal
-        t = depth / facing
-        hit = points + t[..., None] * toward_sun[:2]
-        height = t * toward_sun[2]
-        offset = (hit - window.centre_xy) @ along
-        half = (window.end_m - window.start_m) / 2
-        inside = (depth > 0) & (np.abs(offset) < half) & (height > window.bottom_m) & (height < window.top_m)
-        lit = np.maximum(lit, inside.astype(np.float32))
+    points = _plane_points(origin, step, coarse_shape, 0.0).reshape(-1, 3)
+    lit = sunlit(lighting, openings, points, np.array([0.0, 0.0, 1.0])).reshape(coarse_shape)
     return cv2.resize(lit, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
 
 
@@ -123,7 +107,7 @@ def _rug(rng: np.random.Generator, albedo: NDArray[np.float32], polygon_m: NDArr
     pattern[-border:] *= 0.6
     pattern[:, :border] *= 0.6
     pattern[:, -border:] *= 0.6
-    region[:] = pattern * textures.pick_colour(rng, textures.WALL_PAINTS, jitter=0.3) * 1.8
+    region[:] = pattern
 
 
 def build_floor(rng: np.random.Generator, polygon_m: NDArray[np.float64], openings: Sequence[Opening],
@@ -141,6 +125,23 @@ def build_floor(rng: np.random.Generator, polygon_m: NDArray[np.float64], openin
     return PlaneRaster(albedo * light, origin, texel, material)
 
 
+def _draw_fixture(rng: np.random.Generator, radiance: NDArray[np.float32], centre_px: NDArray, texel: float) -> None:
+    """In place: a glowing disc (flush light, 5–25 cm radius) with a soft rim, or a small recessed spot."""
+    radius = rng.uniform(0.05, 0.25) / texel
+    reach = int(np.ceil(radius * 1.6)) + 2
+    c0, r0 = int(centre_px[0]) - reach, int(centre_px[1]) - reach
+    rows = np.arange(max(r0, 0), min(r0 + 2 * reach + 1, radiance.shape[0]))
+    cols = np.arange(max(c0, 0), min(c0 + 2 * reach + 1, radiance.shape[1]))
+    if len(rows) == 0 or len(cols) == 0:
+        return
+    distance = np.hypot(rows[:, None] + 0.5 - centre_px[1], cols[None, :] + 0.5 - centre_px[0])
+    disc = np.clip(radius + 0.5 - distance, 0.0, 1.0)
+    halo = np.exp(-np.maximum(distance - radius, 0.0) / max(radius * 0.25, 1.0)) * (1 - disc)
+    glow = np.float32(rng.uniform(8.0, 30.0)) * np.array([1.0, 0.95, 0.85], dtype=np.float32)
+    block = radiance[rows[0]: rows[-1] + 1, cols[0]: cols[-1] + 1]
+    block[:] = block * (1 - disc[..., None]) + glow * disc[..., None] + 0.15 * glow * halo[..., None]
+
+
 def build_ceiling(rng: np.random.Generator, polygon_m: NDArray[np.float64], ceiling_m: float, lighting: Lighting,
                   fixtures: Sequence[NDArray[np.float64]]) -> PlaneRaster:
     """Ceiling radiance with glowing fixtures (emissive discs, overexposed like in real photos)."""
@@ -150,9 +151,5 @@ def build_ceiling(rng: np.random.Generator, polygon_m: NDArray[np.float64], ceil
     light *= _occlusion(polygon_m, origin, texel, shape, (), rng.uniform(0.15, 0.35), rng.uniform(0.1, 0.3))[..., None]
     radiance = albedo * light
     for position in fixtures:
-        centre = np.round((position[:2] - origin) / texel * 8).astype(np.int32)
-        radius_m = rng.uniform(0.05, 0.28)
-        glow = float(rng.uniform(6.0, 20.0))
-        cv2.circle(radiance, tuple(int(c) for c in centre), int(radius_m / texel * 8), (glow, glow * 0.95, glow * 0.85), -1,
-                   lineType=cv2.LINE_AA, shift=3)
+        _draw_fixture(rng, radiance, (position[:2] - origin) / texel, texel)
     return PlaneRaster(radiance, origin, texel, "ceiling")

@@ -237,13 +237,24 @@ def _clean_vertices(shape: object) -> NDArray[np.float64] | None:
 
 
 def _camera_position(rng: np.random.Generator, footprint: Polygon, margin_m: float) -> NDArray[np.float64] | None:
-    """Uniform random point at least ``margin_m`` inside the footprint, or None."""
+    """A random point at least ``margin_m`` inside the footprint, or None.
+
+    Half of the time the best of three uniform candidates (farthest from the walls) is kept,
+    which biases toward the open middle of the room as photographers do, without excluding
+    positions near walls or behind corners.
+    """
     inner = footprint.buffer(-margin_m)
     if inner.is_empty or inner.area < 0.05:
         return None
     minx, miny, maxx, maxy = inner.bounds
-    for _ in range(100):
+    wanted = 3 if rng.random() < 0.5 else 1
+    candidates: list[NDArray[np.float64]] = []
+    for _ in range(200):
         point = np.array([rng.uniform(minx, maxx), rng.uniform(miny, maxy)])
         if inner.contains(shapely.Point(point)):
-            return point
-    return None
+            candidates.append(point)
+            if len(candidates) == wanted:
+                break
+    if not candidates:
+        return None
+    return max(candidates, key=lambda p: footprint.exterior.distance(shapely.Point(p)))

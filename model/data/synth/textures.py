@@ -142,7 +142,7 @@ def wood_planks(rng: np.random.Generator, shape: tuple[int, int], texel_m: float
     """Wood boards 8–22 cm wide, 0.5–2 m long, staggered, with grain and dark seams."""
     rows, cols = _grid_coords(shape, texel_m)
     across, along = (cols, rows) if along_rows else (rows, cols)
-    width, length = rng.uniform(0.08, 0.22), rng.uniform(0.5, 2.0)
+    width, length = rng.uniform(0.08, 0.22), rng.uniform(0.9, 2.4)
     board = across // width
     offsets = rng.uniform(0, length, 4096).astype(np.float32)
     shifted = along + offsets[board.astype(np.int64) % 4096]
@@ -150,10 +150,13 @@ def wood_planks(rng: np.random.Generator, shape: tuple[int, int], texel_m: float
     base = pick_colour(rng, WOODS, jitter=0.1)
     grain_shape = (0.3, 0.004) if along_rows else (0.004, 0.3)
     grain = value_noise(rng, shape, (grain_shape[0] / texel_m, grain_shape[1] / texel_m))
-    tone = _cells(rng, board + 0 * segment, segment, rng.uniform(0.06, 0.16))
-    albedo = _modulate(base, tone + grain * rng.uniform(0.05, 0.14))
-    seams = _grout((across / width) % 1.0, (shifted / length) % 1.0, 0.006 / width)
-    albedo[np.broadcast_to(seams, shape)] *= 0.55
+    tone = _cells(rng, board, segment, rng.uniform(0.03, 0.1))
+    streaks = value_noise(rng, shape, (grain_shape[0] * 4 / texel_m, grain_shape[1] * 6 / texel_m))
+    albedo = _modulate(base, tone + grain * rng.uniform(0.04, 0.1) + streaks * rng.uniform(0.04, 0.1))
+    seam_across = (across / width) % 1.0 < max(0.004, 0.7 * texel_m) / width
+    seam_along = (shifted / length) % 1.0 < max(0.004, 0.7 * texel_m) / length
+    albedo[np.broadcast_to(seam_across, shape)] *= 0.7
+    albedo[np.broadcast_to(seam_along, shape)] *= 0.8
     return albedo
 
 

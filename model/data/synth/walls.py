@@ -15,11 +15,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.model.data.synth import textures
-from seg2reg.model.data.synth.lighting import Lighting, irradiance
+from seg2reg.model.data.synth.lighting import Lighting, irradiance, sunlit
 from seg2reg.model.data.synth.openings import Opening, wall_frames
 
 PORTAL_NONE, PORTAL_WINDOW, PORTAL_DOORWAY = 0, 1, 2
 _SHADING_STEP_M = 0.12
+_SUN_STEP_M = 0.04
 _MAX_TEXELS = 700_000
 TRIM = ((248, 248, 246), (240, 238, 232), (150, 100, 60), (196, 150, 104), (90, 60, 40))
 
@@ -63,6 +64,8 @@ def build_walls(rng: np.random.Generator, polygon_m: NDArray[np.float64], ceilin
     _decorations(rng, albedo, offsets, lengths, texel, ceiling_m, openings)
     light = _wall_irradiance(lighting, starts, directions, lengths, inward, offsets, texel, shape, ceiling_m)
     light *= _wall_occlusion(rng, polygon_m, offsets, texel, shape, ceiling_m)[..., None]
+    if lighting.sun_direction is not None:
+        light += _wall_sun(lighting, openings, starts, directions, lengths, inward, offsets, texel, shape, ceiling_m)
     return WallRaster(albedo * light, portal, texel, offsets, ceiling_m, material)
 
 
@@ -187,6 +190,25 @@ def _wall_irradiance(lighting: Lighting, starts: NDArray, directions: NDArray, l
         if width > 0:
             out[:, cols.start: cols.start + width] = cv2.resize(coarse, (width, shape[0]), interpolation=cv2.INTER_LINEAR)
     out[:, min(int(round(offsets[-1] / texel)), shape[1] - 1):] = out[:, :1]
+    return out
+
+
+def _wall_sun(lighting: Lighting, openings: Sequence[Opening], starts: NDArray, directions: NDArray, lengths: NDArray,
+              inward: NDArray, offsets: NDArray, texel: float, shape: tuple[int, int], ceiling_m: float) -> NDArray[np.float32]:
+    """(h, w, 3) sunlight on the walls through the windows, evaluated every 4 cm per wall."""
+    out = np.zeros(shape + (3,), dtype=np.float32)
+    heights = np.linspace(ceiling_m, 0.0, max(2, int(ceiling_m / _SUN_STEP_M) + 1))
+    for k in range(len(lengths)):
+        along = np.linspace(0.0, lengths[k], max(2, int(lengths[k] / _SUN_STEP_M) + 1))
+        xy = starts[k] + along[:, None] * directions[k]
+        points = np.concatenate([np.broadcast_to(xy[None], (len(heights), len(along), 2)),
+                                 np.broadcast_to(heights[:, None, None], (len(heights), len(along), 1))], axis=-1)
+        lit = sunlit(lighting, openings, points.reshape(-1, 3), np.append(inward[k], 0.0)).reshape(len(heights), len(along))
+        cols = _span(offsets[k], 0.0, lengths[k], texel)
+        width = min(cols.stop, shape[1]) - cols.start
+        if width > 0 and lit.any():
+            patch = cv2.resize(lit, (width, shape[0]), interpolation=cv2.INTER_LINEAR)
+            out[:, cols.start: cols.start + width] = patch[..., None] * lighting.sun_colour
     return out
 
 
