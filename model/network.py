@@ -96,14 +96,22 @@ class DensityNet(nn.Module):
         self.head = Seg2RegHead(self.backbone.feature_info, dim=config.head_dim, out_stride=config.head_stride)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, 3, H, W) float32 normalised RGB → (B, 1, H, W) float32 logits (pre-softplus)."""
+        """(B, 3, H, W) float32 normalised RGB → (B, 1, H, W) float32 logits (pre-softplus).
+
+        Raises:
+            ValueError: not (B, 3, H, 2H) with H a multiple of 32.
+        """
+        if x.ndim != 4 or x.shape[1] != 3:
+            raise ValueError(f"expected a (B, 3, H, W) image batch, got shape {tuple(x.shape)}")
         height, width = int(x.shape[-2]), int(x.shape[-1])
+        check_input_size(height, width)
         return self.head(self.backbone(x), (height, width))
 
     def normalize(self, images_uint8: torch.Tensor) -> torch.Tensor:
-        """(B, H, W, 3) uint8 RGB → (B, 3, H, W) float32 normalised with the config's mean/std."""
-        mean = torch.tensor(self.config.mean, dtype=torch.float32).view(1, 3, 1, 1)
-        std = torch.tensor(self.config.std, dtype=torch.float32).view(1, 3, 1, 1)
+        """(B, H, W, 3) uint8 RGB → (B, 3, H, W) float32 normalised with the config's mean/std, same device."""
+        device = images_uint8.device
+        mean = torch.tensor(self.config.mean, dtype=torch.float32, device=device).view(1, 3, 1, 1)
+        std = torch.tensor(self.config.std, dtype=torch.float32, device=device).view(1, 3, 1, 1)
         x = images_uint8.permute(0, 3, 1, 2).to(torch.float32) / 255.0
         return (x - mean) / std
 

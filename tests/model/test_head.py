@@ -70,6 +70,10 @@ def test_network_maps_normalised_images_to_full_resolution_logits() -> None:
         logits = network(torch.randn(1, 3, 64, 128))
         larger = network(torch.randn(1, 3, 96, 192))
     assert logits.shape == (1, 1, 64, 128) and larger.shape == (1, 1, 96, 192)
+    with pytest.raises(ValueError, match="multiple of 32"):
+        network(torch.randn(1, 3, 48, 96))
+    with pytest.raises(ValueError, match=r"\(B, 3, H, W\)"):
+        network(torch.randn(3, 64, 128))
     assert count_parameters(network.head) == 17_601
     image = torch.tensor([[[[255, 0, 124]]]], dtype=torch.uint8)
     normalised = network.normalize(image)[0, :, 0, 0]
