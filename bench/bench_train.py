@@ -1,0 +1,100 @@
+"""Benchmark of Seg2Reg training throughput (issue 3 §5): images/s of full training steps.
+
+A step is: normalise → DensityNet forward → L_pri + L_2nd + L_seg (32 secondary cameras ×
+W rays × 1024 samples to far 16, the paper's settings) → backward → Adam step. Batches are
+synthetic rooms (``seg2reg.model.data.synth``) prepared once, so the step time excludes data
+loading; the NumPy target preparation per image (``prepare_targets``) is timed separately
+("targets"). Prints the median and minimum over ``--runs`` steps after ``--warmup`` steps, the
+per-phase medians, the process CPU time per step (on a busy shared VM it shows what the step
+itself needs), and the thread settings.
+
+    python bench/bench_train.py [--backbones resnet18 resnet34] [--height 256] [--batch 2] [--runs 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import time
+
+import numpy as np
+import torch
+
+from seg2reg.model import losses
+from seg2reg.model.data.synth import generate_sample
+from seg2reg.model.network import DensityNetConfig, build_network
+from seg2reg.model.training.data import TrainingItem, collate, prepare_targets
+
+
+def _thread_report() -> str:
+    env = " ".join(f"{k}={os.environ.get(k, 'unset')}" for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"))
+    load = " ".join(f"{x:.1f}" for x in os.getloadavg())
+    return f"cpus={os.cpu_count()} torch.get_num_threads()={torch.get_num_threads()} {env} loadavg={load}"
+
+
+def _batch(height: int, batch_size: int, n_cameras: int) -> tuple[object, float]:
+    """A collated batch of synthetic rooms and the median ms of ``prepare_targets`` per image."""
+    items, target_ms = [], []
+    for seed in range(batch_size):
+        sample = generate_sample(seed, height, 2 * height)
+        start = time.perf_counter()
+        targets = prepare_targets(sample, n_cameras, 2 * height, np.random.default_rng(seed))
+        target_ms.append((time.perf_counter() - start) * 1e3)
+        items.append(TrainingItem(sample, targets))
+    return collate(items), float(np.median(target_ms))
+
+
+def bench(backbone: str, height: int, batch_size: int, n_cameras: int, warmup: int, runs: int) -> dict[str, float]:
+    """Median/min step seconds, per-phase medians (s), CPU s per step and images/s."""
+    torch.manual_seed(0)
+    network = build_network(DensityNetConfig(backbone=backbone, input_height=height, input_width=2 * height))
+    optimizer = torch.optim.Adam(network.parameters(), lr=1e-4)
+    batch, target_ms = _batch(height, batch_size, n_cameras)
+    phases: dict[str, list[float]] = {"forward": [], "loss": [], "backward": [], "step": [], "cpu": []}
+    for run in range(warmup + runs):
+        cpu_start, t0 = time.process_time(), time.perf_counter()
+        logits = network(network.normalize(batch.images))
+        t1 = time.perf_counter()
+        result = losses.seg2reg_losses(logits, batch.targets)
+        t2 = time.perf_counter()
+        optimizer.zero_grad(set_to_none=True)
+        result.total.backward()
+        t3 = time.perf_counter()
+        optimizer.step()
+        t4 = time.perf_counter()
+        if run >= warmup:
+            for name, seconds in zip(("forward", "loss", "backward", "step"), (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
+                phases[name].append(seconds)
+            phases["cpu"].append(time.process_time() - cpu_start)
+    totals = np.sum([phases[n] for n in ("forward", "loss", "backward", "step")], axis=0)
+    report = {name: float(np.median(values)) for name, values in phases.items()}
+    report.update(median=float(np.median(totals)), min=float(np.min(totals)), targets_ms=target_ms)
+    report["images_per_s"] = batch_size / report["median"]
+    return report
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--backbones", nargs="+", default=["resnet18", "resnet34"])
+    parser.add_argument("--height", type=int, default=256, help="input height H (width 2H)")
+    parser.add_argument("--batch", type=int, default=2, help="images per step")
+    parser.add_argument("--cameras", type=int, default=32, help="secondary cameras per image")
+    parser.add_argument("--warmup", type=int, default=2)
+    parser.add_argument("--runs", type=int, default=5, help="timed steps (median reported)")
+    args = parser.parse_args()
+    print(_thread_report())
+    print(f"{args.height}×{2 * args.height}, batch {args.batch}, {args.cameras} secondary cameras × "
+          f"{2 * args.height} rays × 1024 samples, far 16; {args.runs} timed steps after {args.warmup} warm-up")
+    print(f"{'backbone':<10} {'img/s':>7} {'step s median (min)':>20} {'fwd':>6} {'loss':>6} {'bwd':>6} "
+          f"{'adam':>6} {'cpu s':>6} {'targets ms/img':>15}")
+    for backbone in args.backbones:
+        r = bench(backbone, args.height, args.batch, args.cameras, args.warmup, args.runs)
+        print(f"{backbone:<10} {r['images_per_s']:>7.3f} {r['median']:>12.2f} ({r['min']:.2f}) {r['forward']:>6.2f} "
+              f"{r['loss']:>6.2f} {r['backward']:>6.2f} {r['step']:>6.2f} {r['cpu']:>6.2f} {r['targets_ms']:>15.1f}")
+    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak RSS {peak_mib:.0f} MiB; loadavg after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,202 @@
+"""Training: config files, data targets, overfitting two rooms, resume, DDP (gloo, world size 1), CLI."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from seg2reg.cli.main import app
+from seg2reg.model import losses
+from seg2reg.model.checkpoint import load_checkpoint
+from seg2reg.model.network import build_network
+from seg2reg.model.training import sources, state, trainer
+from seg2reg.model.training.config import TrainConfig, load_config, save_config
+from seg2reg.model.training.data import LayoutTrainingSet, collate, prepare_targets
+from seg2reg.model.training.painted import PaintedRooms
+from seg2reg.model.training.validation import layout_scores
+from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.geometry.polygon import points_in_polygon
+
+pytestmark = pytest.mark.torch
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _config(**overrides: Any) -> TrainConfig:
+    data: dict[str, Any] = {
+        "model": {"backbone": "resnet18", "head_dim": 16, "input_height": 64, "input_width": 128},
+        "data": {"train": {"kind": "painted", "options": {"n": 4, "seed": 0}}},
+        "optim": {"lr": 1e-3},
+        "schedule": {"epochs": 2, "iterations_per_epoch": 2, "batch_size": 2, "swa_fraction": 0.5, "log_every": 1},
+        "rendering": {"n_secondary": 4, "secondary_rays": 32, "n_samples": 128},
+        "device": "cpu",
+    }
+    data.update(overrides)
+    return TrainConfig.from_dict(data)
+
+
+def test_tiny_config_round_trips_through_yaml(tmp_path: Path) -> None:
+    config = load_config(REPO / "configs" / "tiny.yaml")
+    assert config.model.backbone == "resnet18" and config.rendering.secondary_rays == 64
+    assert config.loss == losses.LossWeights(1.0, 0.1, 1.0) and config.optim.lr == 1e-3
+    assert load_config(save_config(config, tmp_path / "again.yaml")) == config
+    assert TrainConfig.from_dict({}) == TrainConfig()
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("schedule: {epoch: 3}", "unknown keys epoch"),
+        ("optim: {lr: fast}", "optim.lr must be float"),
+        ("schedule: {swa_fraction: 1.5}", "swa_fraction"),
+        ("model: {backbone: vgg}", "unknown backbone"),
+        ("- a list", "must be a mapping"),
+    ],
+)
+def test_bad_configs_raise_invalid_parameter(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(InvalidParameterError, match=message):
+        load_config(path)
+
+
+def test_unknown_source_kind_lists_the_valid_ones() -> None:
+    with pytest.raises(InvalidParameterError, match="painted, panoannotator, synthetic, zind"):
+        sources.build_source(_config(data={"train": {"kind": "nope"}}).data.train, 64)
+    with pytest.raises(InvalidParameterError, match="unknown options"):
+        sources.build_source(_config(data={"train": {"kind": "painted", "options": {"m": 1}}}).data.train, 64)
+
+
+def test_targets_of_a_sample() -> None:
+    sample = PaintedRooms(1, seed=5, height=32)[0]
+    targets = prepare_targets(sample, 16, 8, np.random.default_rng(1))
+    assert points_in_polygon(targets.camera_origins, sample.floor_polygon).all()
+    assert targets.exterior_mask.shape == (32, 64) and targets.secondary_depth.shape == (16, 8)
+    # Every secondary ray ends on the polygon boundary: the point just before is inside, just after outside.
+    directions = np.stack([np.sin((np.arange(8) + 0.5) / 8 * 2 * np.pi - np.pi),
+                           np.cos((np.arange(8) + 0.5) / 8 * 2 * np.pi - np.pi)], axis=-1)
+    for scale, inside in ((0.999, True), (1.001, False)):
+        ends = targets.camera_origins[:, None] + directions[None] * (targets.secondary_depth[..., None] * scale)
+        assert (points_in_polygon(ends, sample.floor_polygon) == inside).mean() > 0.97
+    again = prepare_targets(sample, 16, 8, np.random.default_rng(1))
+    np.testing.assert_array_equal(again.camera_origins, targets.camera_origins)
+
+
+def test_overfitting_two_rooms_halves_the_loss_and_raises_the_iou() -> None:
+    """16 Adam steps on two painted rooms (64×128, ResNet-18)."""
+    torch.manual_seed(0)
+    config = _config()
+    network = build_network(config.model)
+    optimizer = torch.optim.Adam(network.parameters(), lr=2e-3)
+    dataset = LayoutTrainingSet(PaintedRooms(2, seed=11, height=64), 64, 4, 64, seed=0)
+    batch = collate([dataset[0], dataset[1]])
+    settings = losses.RenderingSettings(n_samples=256)
+    images = network.normalize(batch.images)
+
+    def mean_iou() -> float:
+        # Batch-statistics BatchNorm: the function the loss optimised (16 steps leave running stats unsettled).
+        with torch.no_grad():
+            logits = network(images)[:, 0].double().numpy()
+        return float(np.mean([layout_scores(lg, s)[0] for lg, s in zip(logits, batch.samples)]))
+
+    iou_before = mean_iou()
+    history = []
+    for _ in range(16):
+        result = losses.seg2reg_losses(network(images), batch.targets, settings=settings)
+        optimizer.zero_grad()
+        result.total.backward()
+        optimizer.step()
+        history.append(float(result.total.detach()))
+    assert history[-1] <= 0.5 * history[0]
+    assert mean_iou() > iou_before + 0.3
+
+
+def _interrupt_at_step(monkeypatch: pytest.MonkeyPatch, at_step: int) -> None:
+    """Make the trainer receive SIGTERM during step ``at_step`` (1-based)."""
+    original, calls = trainer._Trainer._step, []
+
+    def step(self: Any, batch: Any) -> dict[str, float]:
+        calls.append(1)
+        if len(calls) == at_step:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return original(self, batch)
+
+    monkeypatch.setattr(trainer._Trainer, "_step", step)
+
+
+def test_interrupted_and_resumed_training_equals_an_uninterrupted_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    config = _config()
+    straight = trainer.train(config, tmp_path / "straight", show_progress=False)
+    assert straight.epochs == 2 and straight.step == 4
+
+    with monkeypatch.context() as patch:
+        _interrupt_at_step(patch, 3)
+        with pytest.raises(trainer.TrainingInterrupted, match="--resume"):
+            trainer.train(config, tmp_path / "resumed", show_progress=False)
+    interrupted = load_checkpoint(tmp_path / "resumed" / state.LAST_CHECKPOINT)
+    assert (interrupted.step, interrupted.extra["next_epoch"], interrupted.extra["next_batch"]) == (3, 1, 1)
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+    with pytest.raises(InvalidParameterError, match="already holds a run"):
+        trainer.train(config, tmp_path / "resumed", show_progress=False)
+    with pytest.raises(InvalidParameterError, match="optim"):
+        trainer.train(_config(optim={"lr": 5e-4}), tmp_path / "resumed", resume=True, show_progress=False)
+    resumed = trainer.train(config, tmp_path / "resumed", resume=True, show_progress=False)
+    assert resumed.step == 4
+
+    a, b = load_checkpoint(straight.checkpoint), load_checkpoint(resumed.checkpoint)
+    assert a.swa_state_dict is not None and b.swa_state_dict is not None
+    for name, tensor in a.state_dict.items():
+        torch.testing.assert_close(b.state_dict[name], tensor, rtol=0, atol=1e-6, msg=name)
+    for name, tensor in a.swa_state_dict.items():
+        torch.testing.assert_close(b.swa_state_dict[name], tensor, rtol=0, atol=1e-6, msg=name)
+    events = [json.loads(line)["event"] for line in (tmp_path / "resumed" / state.LOG_FILE).read_text().splitlines()]
+    assert events.count("interrupted") == 1 and events.count("resume") == 1 and events.count("swa_batchnorm") == 1
+    assert sorted(p.name for p in (tmp_path / "straight").glob("epoch-*.pt")) == ["epoch-0001.pt", "epoch-0002.pt"]
+    assert load_config(tmp_path / "straight" / state.CONFIG_FILE) == config
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_ddp_world_size_one_on_gloo(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    for key, value in {"RANK": "0", "WORLD_SIZE": "1", "LOCAL_RANK": "0", "MASTER_ADDR": "127.0.0.1",
+                       "MASTER_PORT": str(_free_port())}.items():
+        monkeypatch.setenv(key, value)
+    config = _config(schedule={"epochs": 1, "iterations_per_epoch": 1, "batch_size": 2, "swa_fraction": 0.0},
+                     data={"train": {"kind": "painted", "options": {"n": 2}},
+                           "val": {"kind": "painted", "options": {"n": 1, "seed": 9}}})
+    result = trainer.train(config, tmp_path / "ddp", show_progress=False)
+    assert not torch.distributed.is_initialized()
+    checkpoint = load_checkpoint(result.checkpoint)
+    assert not any(k.startswith("module.") for k in checkpoint.state_dict)
+    checkpoint.build_model()
+    assert checkpoint.swa_state_dict is None and 0.0 <= result.metrics["val_iou_2d"] <= 1.0
+    start = json.loads((tmp_path / "ddp" / state.LOG_FILE).read_text().splitlines()[0])
+    assert start["event"] == "start" and start["world_size"] == 1
+
+
+def test_cli_trains_and_refuses_to_overwrite(tmp_path: Path) -> None:
+    config_path = save_config(_config(schedule={"epochs": 1, "iterations_per_epoch": 1, "batch_size": 1}),
+                              tmp_path / "c.yaml")
+    runner = CliRunner()
+    arguments = ["train", "--config", str(config_path), "--out", str(tmp_path / "run"), "--no-progress"]
+    first = runner.invoke(app, arguments)
+    assert first.exit_code == 0, first.output
+    assert "trained 1 epochs (1 steps)" in first.output
+    second = runner.invoke(app, arguments)
+    assert second.exit_code == 2 and "already holds a run" in second.output
