@@ -9,8 +9,10 @@ one ``.onnx`` file.
 
 After writing, the export is checked automatically (``ExportReport``): torch against
 onnxruntime on a random, a smooth and a rendered-room panorama must agree to
-|Δlogit| ≤ 1e-4 + 1e-6·max|logit| (the relative term only matters for untrained
-networks whose logits reach 10⁶+), and the layouts from both must agree to 2D IoU ≥ 0.999.
+|Δlogit| ≤ 1e-4 + 1e-5·max|logit|, and the layouts from both must agree to 2D IoU ≥ 0.999.
+The relative term is float32 round-off accumulated over ~100 layers (ORT folds BatchNorm
+into convolutions and sums in another order): ResNets differ by ~3e-6, a 64×128 HRNet-W18
+with logits up to ±20 by ~1.5e-4 (7e-6 relative).
 A failing export is not written. ``--int8`` adds a static QDQ model (``seg2reg.model.quantize``).
 """
 
@@ -42,7 +44,7 @@ from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadat
 
 EXPORT_OPSET = 18
 PARITY_ATOL = 1e-4
-PARITY_RTOL = 1e-6
+PARITY_RTOL = 1e-5
 LAYOUT_IOU_MIN = 0.999
 _FILE_MODE = 0o644
 

@@ -131,9 +131,9 @@ def test_parity_rule() -> None:
     def case(diff: float, scale: float, iou) -> ParityCase:
         return ParityCase("x", max_abs_diff=diff, max_abs_logit=scale, correlation=1.0, layout_iou_2d=iou)
 
-    assert parity_case_passes(case(9e-5, 10.0, 0.9995))
-    assert not parity_case_passes(case(2e-4, 10.0, 1.0))
-    assert parity_case_passes(case(2e-4, 1e3, None))  # relative term: 1e-4 + 1e-6·1000 = 1.1e-3
+    assert parity_case_passes(case(9e-5, 0.5, 0.9995))
+    assert not parity_case_passes(case(2.5e-4, 10.0, 1.0))  # bound 1e-4 + 1e-5·10 = 2e-4
+    assert parity_case_passes(case(1e-3, 1e3, None))  # bound 1e-4 + 1e-5·1000 = 1.01e-2
     assert not parity_case_passes(case(1e-5, 10.0, 0.998))
 
 
