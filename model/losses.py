@@ -123,10 +123,13 @@ class RenderingSettings:
     Attributes:
         n_samples: K samples per secondary ray.
         far: t_K, canonical units (the camera is 1.6 above the floor).
+        ray_groups: rays of an image are rendered in this many groups of similar length
+            (a speed setting only; the loss does not depend on it).
     """
 
     n_samples: int = 1024
     far: float = 16.0
+    ray_groups: int = 8
 
 
 @dataclass(frozen=True)
@@ -184,18 +187,28 @@ def primary_loss(logits: torch.Tensor, targets: LayoutTargets) -> torch.Tensor:
 def secondary_loss(logits: torch.Tensor, targets: LayoutTargets, settings: RenderingSettings) -> torch.Tensor:
     """L_2nd: mean cross-entropy over every ray of every secondary camera. logits: (B, H, W).
 
-    Samples past the farthest bin any target uses cannot change those bins' weights
-    (samples are ordered nearest first), so the rays are rendered only that far.
+    A ray whose target lies in bins k, k+1 needs only its first k+2 samples: samples are
+    ordered nearest first, so later ones cannot change those weights (a ray with the target
+    in the extra bin needs all K). Each image's rays are sorted by that need and rendered in
+    ``settings.ray_groups`` equal-count groups, each only as far as its longest member — the
+    same loss as rendering every ray to t_K, at a fraction of the cost.
     """
-    n_rays = targets.secondary_depth.shape[-1]
+    batch, n_cameras, n_rays = targets.secondary_depth.shape
     distances = render.uniform_sample_distances(settings.n_samples, settings.far, dtype=logits.dtype,
                                                 device=logits.device)
     target = compact_weights(distances, targets.secondary_depth)
-    needed = min(settings.n_samples, int(target.lower.max()) + 2)
+    needed = (target.lower + 2).clamp_max(settings.n_samples).reshape(batch, -1)
+    lower, lower_weight = target.lower.reshape(batch, -1), target.lower_weight.reshape(batch, -1)
     directions = render.ray_directions(n_rays, dtype=logits.dtype, device=logits.device)
-    rays = render.render_rays(logits, targets.camera_origins, directions, n_samples=settings.n_samples,
-                              far=settings.far, max_samples=needed)
-    return ray_cross_entropy(rays, target).mean()
+    total = logits.new_zeros(())
+    for b in range(batch):
+        order = torch.argsort(needed[b])
+        for group in torch.chunk(order, min(settings.ray_groups, len(order))):
+            length = int(needed[b, group].max())
+            rays = render.render_ray_set(logits[b], targets.camera_origins[b, group // n_rays],
+                                         directions[group % n_rays], distances[:length])
+            total = total + ray_cross_entropy(rays, CompactWeights(lower[b, group], lower_weight[b, group])).sum()
+    return total / (batch * n_cameras * n_rays)
 
 
 def segmentation_loss(logits: torch.Tensor, targets: LayoutTargets) -> torch.Tensor:

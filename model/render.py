@@ -151,15 +151,8 @@ def render_rays(
     n_samples: int = 1024,
     far: float = 16.0,
     plane_z: float = FLOOR_Z,
-    max_samples: int | None = None,
 ) -> RenderedRays:
-    """Render rays from floor-plan cameras through the density map projected on a plane.
-
-    Sample k of a ray is the 3D point (o + t_k d, plane_z); its logit is the bilinear
-    interpolation of the plane's half of the logit map at that point's equirectangular pixel
-    (columns wrap, rows clamp to the half), softplus is applied after interpolation, and Δ_k is the angle (at the
-    panorama's camera) between samples k−1 and k — sample 0 is the camera o itself —
-    scaled by H/π so one pixel height has Δ = 1.
+    """Render every direction from every camera of each image (``render_ray_set`` per image).
 
     Args:
         logits: (B, H, W) density logits, W = 2H.
@@ -168,28 +161,53 @@ def render_rays(
         n_samples: K, samples per ray.
         far: t_K, canonical units.
         plane_z: the plane the map is projected on (floor 1.6, temporary ceiling −1).
-        max_samples: evaluate only the first K' ≤ K samples t_1…t_K' (same t_k as the full
-            ray, so their weights are unchanged; ``remainder`` and ``depth`` then describe the
-            truncated ray). None: all K.
 
     Returns:
-        ``RenderedRays`` with optical_depth (B, N, M, K'); ``depth`` is (B, N, M).
+        ``RenderedRays`` with optical_depth (B, N, M, K); ``depth`` is (B, N, M).
     """
-    batch, height, width = _check_logits(logits)
+    batch, _, _ = _check_logits(logits)
     if origins.ndim != 3 or origins.shape[0] != batch or origins.shape[2] != 2:
         raise InvalidParameterError(f"origins must be ({batch}, N, 2), got {tuple(origins.shape)}")
     if directions.ndim != 2 or directions.shape[1] != 2:
         raise InvalidParameterError(f"directions must be (M, 2), got {tuple(directions.shape)}")
-    dtype, device = logits.dtype, logits.device
-    t = uniform_sample_distances(n_samples, far, dtype=dtype, device=device)
-    if max_samples is not None:
-        if not 1 <= max_samples <= n_samples:
-            raise InvalidParameterError(f"max_samples must be in [1, {n_samples}], got {max_samples}")
-        t = t[:max_samples]
-    origins = origins.to(dtype=dtype, device=device)
-    directions = directions.to(dtype=dtype, device=device)
+    t = uniform_sample_distances(n_samples, far, dtype=logits.dtype, device=logits.device)
+    n_cameras, n_rays = origins.shape[1], directions.shape[0]
+    ray_origins = origins.to(logits)[:, :, None, :].expand(-1, -1, n_rays, -1).reshape(batch, -1, 2)
+    ray_directions_ = directions.to(logits)[None].expand(n_cameras, -1, -1).reshape(-1, 2)
+    tau = torch.stack([render_ray_set(logits[b], ray_origins[b], ray_directions_, t, plane_z).optical_depth
+                       for b in range(batch)])
+    return RenderedRays(t, tau.reshape(batch, n_cameras, n_rays, n_samples))
+
+
+def render_ray_set(
+    logits: torch.Tensor, origins: torch.Tensor, directions: torch.Tensor, distances: torch.Tensor,
+    plane_z: float = FLOOR_Z,
+) -> RenderedRays:
+    """Render R rays, each with its own origin and direction, through one image's density map.
+
+    Sample k of a ray is the 3D point (o + t_k d, plane_z); its logit is the bilinear
+    interpolation of the plane's half of the logit map at that point's equirectangular pixel
+    (columns wrap, rows clamp to the half), softplus is applied after interpolation, and Δ_k
+    is the angle (at the panorama's camera) between samples k−1 and k — sample 0 is the
+    point below o itself — scaled by H/π so one pixel height has Δ = 1.
+
+    Args:
+        logits: (H, W) density logits of one image, W = 2H.
+        origins: (R, 2) ray origins on the floor plan, canonical units.
+        directions: (R, 2) ray directions (unit length for t to be a distance).
+        distances: (K,) increasing sample distances t_k (e.g. a prefix of
+            ``uniform_sample_distances``: samples are nearest first, so a prefix has the same
+            weights as the full ray).
+        plane_z: the plane the map is projected on.
+
+    Returns:
+        ``RenderedRays`` with optical_depth (R, K).
+    """
+    _check_logits(logits[None])
+    height, width = logits.shape
+    origins, directions, t = origins.to(logits), directions.to(logits), distances.to(logits)
     with torch.no_grad():
-        points = origins[:, :, None, None, :] + t[:, None] * directions[None, None, :, None, :]
+        points = origins[:, None, :] + t[:, None] * directions[:, None, :]  # (R, K, 2)
         rows, cols = _plane_points_to_pixels(points, plane_z, height, width)
         delta = _segment_angles(origins, directions, t, plane_z) * (height / math.pi)
     logit = _bilinear_circular(logits, rows, cols, plane_z)
@@ -266,36 +284,37 @@ def _segment_angles(origins: torch.Tensor, directions: torch.Tensor, t: torch.Te
     parameter t_f and perpendicular distance ρ, the angle to a sample is atan2((t − t_f)|d|, ρ)
     and the segment angles are differences of consecutive ones.
 
+    Args:
+        origins, directions: (R, 2).
+        t: (K,).
+
     Returns:
-        (B, N, M, K) radians.
+        (R, K) radians.
     """
-    speed_sq = (directions**2).sum(dim=-1)  # (M,)
-    along = origins @ directions.T  # (B, N, M)
-    t_foot = -along / speed_sq
-    cross = origins[..., None, 0] * directions[:, 1] - origins[..., None, 1] * directions[:, 0]
+    speed_sq = (directions**2).sum(dim=-1)  # (R,)
+    t_foot = -(origins * directions).sum(dim=-1) / speed_sq
+    cross = origins[:, 0] * directions[:, 1] - origins[:, 1] * directions[:, 0]
     rho = torch.sqrt(cross**2 / speed_sq + plane_z**2)
-    zero = torch.zeros(1, dtype=t.dtype, device=t.device)
-    t_all = torch.cat([zero, t])  # (K+1,)
-    angle = torch.atan2((t_all - t_foot[..., None]) * torch.sqrt(speed_sq)[:, None], rho[..., None])
-    return angle[..., 1:] - angle[..., :-1]
+    t_all = torch.cat([t.new_zeros(1), t])  # (K+1,)
+    angle = torch.atan2((t_all - t_foot[:, None]) * torch.sqrt(speed_sq)[:, None], rho[:, None])
+    return angle[:, 1:] - angle[:, :-1]
 
 
 def _bilinear_circular(logits: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor, plane_z: float) -> torch.Tensor:
-    """Bilinear samples of the plane's half of (B, H, W) logits at fractional image (rows, cols) (B, ...).
+    """Bilinear samples of the plane's half of (H, W) logits at fractional image (rows, cols) (R, K).
 
     Like the NumPy engine, only the plane's half of the map is read (floor: rows H/2…H−1,
     ceiling: rows 0…H/2−1); columns wrap and rows clamp to that half.
     """
-    batch, height, width = logits.shape
+    height, width = logits.shape
     half = height // 2
-    plane = logits[:, half:] if plane_z > 0 else logits[:, :half]
+    plane = logits[half:] if plane_z > 0 else logits[:half]
     rows = rows - half if plane_z > 0 else rows
-    sample_shape = rows.shape
-    padded = torch.cat([plane[..., -1:], plane, plane[..., :1]], dim=-1)[:, None]  # (B, 1, H/2, W+2)
+    padded = torch.cat([plane[:, -1:], plane, plane[:, :1]], dim=-1)[None, None]  # (1, 1, H/2, W+2)
     grid_x = (cols + 1.0) * (2.0 / (width + 1)) - 1.0
     grid_y = rows * (2.0 / (half - 1)) - 1.0
-    grid = torch.stack([grid_x, grid_y], dim=-1).reshape(batch, -1, sample_shape[-1], 2)
+    grid = torch.stack([grid_x, grid_y], dim=-1)[None]  # (1, R, K, 2)
     sampled = torch.nn.functional.grid_sample(
         padded, grid, mode="bilinear", padding_mode="border", align_corners=True
     )
-    return sampled.reshape(sample_shape)
+    return sampled[0, 0]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -127,13 +128,17 @@ def test_primary_loss_is_the_target_entropy_at_the_exact_column_density() -> Non
         assert float(losses.primary_loss(perturbed, targets)) > float(expected) + 1e-3
 
 
-def test_truncated_secondary_rendering_gives_the_full_loss() -> None:
+@pytest.mark.parametrize("groups", [1, 3, 8])
+def test_grouped_secondary_rendering_gives_the_full_loss(groups: int) -> None:
     batch, targets = _batch()
     logits = _oracle_logits(batch.samples) * 0.3
-    settings = losses.RenderingSettings(n_samples=256, far=16.0)
+    settings = losses.RenderingSettings(n_samples=256, far=16.0, ray_groups=groups)
     rays = render.render_rays(logits, targets.camera_origins, render.ray_directions(128, dtype=torch.float64), 256, 16.0)
     full = losses.ray_cross_entropy(rays, losses.compact_weights(rays.distances, targets.secondary_depth)).mean()
     assert float(losses.secondary_loss(logits, targets, settings)) == pytest.approx(float(full), rel=1e-12)
+    far_targets = dataclasses.replace(targets, secondary_depth=targets.secondary_depth * 20.0)  # all in the extra bin
+    full_far = losses.ray_cross_entropy(rays, losses.compact_weights(rays.distances, far_targets.secondary_depth))
+    assert float(losses.secondary_loss(logits, far_targets, settings)) == pytest.approx(float(full_far.mean()), rel=1e-12)
 
 
 def test_ceiling_targets_recover_the_layout_height_by_eq7() -> None:

@@ -114,12 +114,18 @@ def test_segment_angles_sum_to_the_angle_of_the_last_sample() -> None:
     assert float(rays.optical_depth.sum()) == pytest.approx(sigma * angle * 16 / math.pi, rel=1e-10)
 
 
-def test_truncated_rays_keep_the_weights_of_their_samples() -> None:
+def test_ray_sets_and_prefixes_match_the_camera_grid() -> None:
+    """``render_ray_set`` with per-ray origins/directions and a prefix of t equals ``render_rays``."""
     logits = _random_logits(1, 16, seed=3)
-    args = (torch.tensor([[[0.1, 0.1]]], dtype=torch.float64), render.ray_directions(4, dtype=torch.float64), 40, 4.0)
-    full, cut = render.render_rays(logits, *args), render.render_rays(logits, *args, max_samples=10)
-    assert cut.optical_depth.shape[-1] == 10
-    np.testing.assert_allclose(cut.weights.numpy(), full.weights[..., :10].numpy(), atol=1e-14)
+    origins = torch.tensor([[[0.1, 0.1], [-0.4, 0.6]]], dtype=torch.float64)
+    directions = render.ray_directions(4, dtype=torch.float64)
+    full = render.render_rays(logits, origins, directions, 40, 4.0)
+    t = render.uniform_sample_distances(40, 4.0)[:10]
+    pick = torch.tensor([5, 0, 3])  # ray index = camera · 4 + direction
+    rays = render.render_ray_set(logits[0], origins[0][pick // 4], directions[pick % 4], t)
+    assert rays.optical_depth.shape == (3, 10)
+    expected = full.weights.reshape(8, 40)[pick, :10]
+    np.testing.assert_allclose(rays.weights.numpy(), expected.numpy(), atol=1e-14)
 
 
 def test_renderer_gradients_pass_gradcheck() -> None:
@@ -153,6 +159,3 @@ def test_bad_inputs_raise_typed_errors() -> None:
         render.render_rays(torch.zeros(1, 8, 16), torch.zeros(2, 1, 2), render.ray_directions(4))
     with pytest.raises(InvalidParameterError):
         render.uniform_sample_distances(0, 1.0)
-    with pytest.raises(InvalidParameterError):
-        render.render_rays(torch.zeros(1, 8, 16), torch.zeros(1, 1, 2), render.ray_directions(4), 8, 1.0,
-                           max_samples=9)
