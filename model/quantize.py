@@ -4,7 +4,8 @@
 VNNI/AMX; dynamic int8 (ConvInteger) is several times *slower*, so it is never used.
 Activations are calibrated (min/max) on real panoramas from a folder, resized to the
 model input with area interpolation exactly as the runtime does; activations are uint8,
-weights int8 per output channel. The report compares int8 with fp32 logits (Pearson
+weights int8 per output channel; the head's last convolution and the logit upsample stay
+float (``logit_tail_nodes``). The report compares int8 with fp32 logits (Pearson
 correlation) and layouts (2D IoU) on the calibration images and the synthetic inputs.
 """
 
@@ -19,12 +20,13 @@ from typing import Optional
 
 import cv2
 import numpy as np
+import onnx
 from numpy.typing import NDArray
 from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quant_pre_process, quantize_static
 
 from seg2reg.model.parity import ParityCase, compare_models, synthetic_inputs
 from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.model_metadata import INPUT_NAME, ModelMetadata
+from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff")
 MAX_CALIBRATION_IMAGES = 64
@@ -109,6 +111,23 @@ def load_calibration_images(
     return CalibrationSet(tuple(images), tuple(names), tuple(skipped))
 
 
+def logit_tail_nodes(model: onnx.ModelProto) -> list[str]:
+    """Names of the nodes from the head's last convolution (D→1) to the ``logits`` output.
+
+    They stay float: quantising the 1-channel logit map to 256 levels would coarsen the
+    density the layout engine integrates, and these nodes cost almost nothing.
+    """
+    producers = {output: node for node in model.graph.node for output in node.output}
+    names, tensor = [], OUTPUT_NAME
+    while tensor in producers:
+        node = producers[tensor]
+        names.append(node.name)
+        if node.op_type == "Conv":
+            return names
+        tensor = node.input[0]
+    raise ValueError(f"no Conv node leads to {OUTPUT_NAME!r}")
+
+
 class _ImageReader(CalibrationDataReader):
     """Feeds each calibration image as the model's uint8 (1, H, W, 3) input."""
 
@@ -138,6 +157,7 @@ def quantize_int8(fp32_path: Path, out_path: Path, calibration: CalibrationSet, 
         quantize_static(
             str(prepared), str(quantized), _ImageReader(calibration.images), quant_format=QuantFormat.QDQ,
             per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+            nodes_to_exclude=logit_tail_nodes(onnx.load(str(prepared))),
         )
         training = {**metadata.training, "quantization": f"int8 static QDQ per-channel, {len(calibration.images)} calibration images"}
         write_metadata(quantized, dataclasses.replace(metadata, name=f"{metadata.name}-int8", training=training))

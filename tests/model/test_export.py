@@ -92,6 +92,13 @@ def test_int8_model_is_static_qdq_and_tracks_fp32(exported: dict) -> None:
     int8_path = exported["out"].with_suffix(".int8.onnx")
     ops = {node.op_type for node in onnx.load(str(int8_path)).graph.node}
     assert {"QuantizeLinear", "DequantizeLinear"} <= ops and "ConvInteger" not in ops
+    graph = onnx.load(str(int8_path)).graph
+    producers = {output: node for node in graph.node for output in node.output}
+    upsample = producers["logits"]
+    classifier = producers[upsample.input[0]]
+    assert (upsample.op_type, classifier.op_type) == ("Resize", "Conv")  # float, not QDQ-wrapped
+    float_weights = {t.name for t in graph.initializer if t.data_type == onnx.TensorProto.FLOAT}
+    assert classifier.input[1] in float_weights and classifier.input[1] not in producers
     assert int8_path.stat().st_size < 0.4 * exported["out"].stat().st_size
     fp32 = ort.InferenceSession(str(exported["out"]), providers=["CPUExecutionProvider"])
     int8 = ort.InferenceSession(str(int8_path), providers=["CPUExecutionProvider"])
