@@ -105,7 +105,7 @@ class ExportReport:
         """Human-readable report printed by ``seg2reg export-onnx``."""
         meta = self.metadata
         lines = [
-            f"wrote {self.path} ({self.size_bytes / 1e6:.1f} MB, opset {EXPORT_OPSET}, exported in {self.export_seconds:.1f} s)",
+            f"{self.path} ({self.size_bytes / 1e6:.1f} MB, opset {EXPORT_OPSET}, exported in {self.export_seconds:.1f} s)",
             f"  model {meta.name}: backbone {meta.backbone}, head {meta.head}, input uint8 1×{meta.input_height}×{meta.input_width}×3",
             f"parity torch vs onnxruntime fp32 (tolerance |Δ| ≤ {PARITY_ATOL:g} + {PARITY_RTOL:g}·max|logit|, "
             f"layout 2D IoU ≥ {LAYOUT_IOU_MIN}): {'PASS' if self.passed else 'FAIL'}",
@@ -208,6 +208,31 @@ def _input_size(network: DensityNet, height: Optional[int], width: Optional[int]
     return height, width
 
 
+def _write_checked(wrapper: UInt8DensityModel, out_path: Path, metadata: ModelMetadata) -> ExportReport:
+    """Export to a temporary file beside ``out_path``, check parity, then rename into place."""
+    height, width = metadata.input_height, metadata.input_width
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary_name = tempfile.mkstemp(prefix=f".{out_path.name}.", suffix=".tmp", dir=out_path.parent)
+    os.close(handle)
+    temporary = Path(temporary_name)
+    try:
+        start = time.perf_counter()
+        _export_graph(wrapper, temporary, height, width)
+        export_seconds = time.perf_counter() - start
+        write_metadata(temporary, metadata)
+        parity = compare_models(
+            _torch_logit_function(wrapper), ort_logit_function(temporary), synthetic_inputs(height, width)
+        )
+        report = ExportReport(out_path, metadata, temporary.stat().st_size, export_seconds, parity)
+        if not report.passed:
+            raise ExportError("parity check failed, nothing written:\n" + report.format())
+        os.chmod(temporary, _FILE_MODE)
+        os.replace(temporary, out_path)
+    finally:
+        temporary.unlink(missing_ok=True)
+    return report
+
+
 def export_onnx(
     checkpoint_or_model: ModelSource,
     out_path: Union[str, "os.PathLike[str]"],
@@ -250,26 +275,7 @@ def export_onnx(
         from seg2reg.model.quantize import load_calibration_images, quantize_int8
 
         calibration = load_calibration_images(Path(int8_calibration_dir), height, width)
-    wrapper = UInt8DensityModel(network).eval()
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary_name = tempfile.mkstemp(prefix=f".{out_path.name}.", suffix=".tmp", dir=out_path.parent)
-    os.close(handle)
-    temporary = Path(temporary_name)
-    try:
-        start = time.perf_counter()
-        _export_graph(wrapper, temporary, height, width)
-        export_seconds = time.perf_counter() - start
-        write_metadata(temporary, metadata)
-        parity = compare_models(
-            _torch_logit_function(wrapper), ort_logit_function(temporary), synthetic_inputs(height, width)
-        )
-        report = ExportReport(out_path, metadata, temporary.stat().st_size, export_seconds, parity)
-        if not report.passed:
-            raise ExportError("parity check failed, nothing written:\n" + report.format())
-        os.chmod(temporary, _FILE_MODE)
-        os.replace(temporary, out_path)
-    finally:
-        temporary.unlink(missing_ok=True)
+    report = _write_checked(UInt8DensityModel(network).eval(), out_path, metadata)
     if calibration is None:
         return report
     int8_path = Path(int8_out_path) if int8_out_path else out_path.with_suffix(".int8.onnx")
