@@ -25,19 +25,33 @@ def develop(rng: np.random.Generator, radiance: NDArray[np.float32], config: Syn
     balance = (grey_world.mean() / grey_world) ** rng.uniform(0.3, 0.8)
     if effects:
         balance = balance * (1.0 + rng.normal(0.0, config.white_balance_jitter, 3))
-    gain = (balance * (target / key)).astype(np.float32)
-    exposed = radiance * gain[None, None, :]
-    exposed += _bloom(exposed, rng.uniform(0.05, 0.25))
+    gain = (balance * (target / key)).astype(np.float32)[None, None, :]
     if effects:
-        strength = rng.uniform(*config.vignetting)
         rows = np.linspace(-1.0, 1.0, height, dtype=np.float32)[:, None, None]
-        exposed *= 1.0 - strength * rows**4
-    white = np.float32(rng.uniform(2.5, 8.0))
-    tone = exposed * (1.0 + exposed / white**2) / (1.0 + exposed)
-    image = np.clip(tone, 0.0, 1.0) ** np.float32(1 / 2.2)
+        gain = gain * (np.float32(1.0) - np.float32(rng.uniform(*config.vignetting)) * rows**4)
+    exposed = radiance * gain
+    exposed += _bloom(exposed, rng.uniform(0.05, 0.25))
+    image = _tone_curve(exposed, rng.uniform(2.5, 8.0), rng.uniform(0.0, 0.6))
     if effects:
-        image = _degrade(rng, image.astype(np.float32), config, height)
-    return np.clip(image * 255.0 + 0.5, 0, 255).astype(np.uint8)
+        image = _degrade(rng, image, config, height)
+    return np.clip(image * np.float32(255.0) + np.float32(0.5), 0, 255).astype(np.uint8)
+
+
+_TONE_LEVELS = 65536
+
+
+def _tone_curve(exposed: NDArray[np.float32], white: float, contrast: float) -> NDArray[np.float32]:
+    """Extended Reinhard (white point ``white``), gamma 1/2.2, then an S-curve blend of ``contrast``.
+
+    Evaluated through a 16-bit table indexed by y = x / (1 + x), which maps [0, ∞) to [0, 1).
+    """
+    y = np.linspace(0.0, 1.0 - 1.0 / _TONE_LEVELS, _TONE_LEVELS)
+    x = y / (1.0 - y)
+    display = np.clip(x * (1.0 + x / white**2) / (1.0 + x), 0.0, 1.0) ** (1 / 2.2)
+    display = display + contrast * (display * display * (3.0 - 2.0 * display) - display)
+    table = display.astype(np.float32)
+    index = (exposed / (np.float32(1.0) + exposed) * np.float32(_TONE_LEVELS - 1)).astype(np.uint16)
+    return table[index]
 
 
 def _bloom(exposed: NDArray[np.float32], strength: float) -> NDArray[np.float32]:

@@ -5,6 +5,7 @@ Texel (r, c) covers local x = x0 + (c + 0.5) · texel_m, y = y0 + (r + 0.5) · t
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -137,17 +138,22 @@ def _draw_fixture(rng: np.random.Generator, radiance: NDArray[np.float32], centr
     distance = np.hypot(rows[:, None] + 0.5 - centre_px[1], cols[None, :] + 0.5 - centre_px[0])
     disc = np.clip(radius + 0.5 - distance, 0.0, 1.0)
     halo = np.exp(-np.maximum(distance - radius, 0.0) / max(radius * 0.25, 1.0)) * (1 - disc)
-    glow = np.float32(rng.uniform(8.0, 30.0)) * np.array([1.0, 0.95, 0.85], dtype=np.float32)
+    glow = np.float32(rng.uniform(20.0, 60.0)) * np.array([1.0, 0.95, 0.85], dtype=np.float32)
     block = radiance[rows[0]: rows[-1] + 1, cols[0]: cols[-1] + 1]
     block[:] = block * (1 - disc[..., None]) + glow * disc[..., None] + 0.15 * glow * halo[..., None]
 
 
 def build_ceiling(rng: np.random.Generator, polygon_m: NDArray[np.float64], ceiling_m: float, lighting: Lighting,
                   fixtures: Sequence[NDArray[np.float64]]) -> PlaneRaster:
-    """Ceiling radiance with glowing fixtures (emissive discs, overexposed like in real photos)."""
+    """Ceiling radiance with glowing fixtures (emissive discs, overexposed like in real photos).
+
+    The ceiling sees the fixtures edge-on, so most of its light is bounced from the floor and
+    walls: its ambient term is raised accordingly.
+    """
     origin, texel, shape = _frame(polygon_m, 200_000, 0.025)
     albedo = textures.ceiling_material(rng, shape, texel)
-    light = _coarse_irradiance(lighting, origin, shape, texel, ceiling_m, -1.0)
+    bounce = dataclasses.replace(lighting, ambient=lighting.ambient * np.float32(rng.uniform(1.8, 3.5)))
+    light = _coarse_irradiance(bounce, origin, shape, texel, ceiling_m, -1.0)
     light *= _occlusion(polygon_m, origin, texel, shape, (), rng.uniform(0.15, 0.35), rng.uniform(0.1, 0.3))[..., None]
     radiance = albedo * light
     for position in fixtures:

@@ -55,6 +55,7 @@ class Exterior:
     sky: NDArray[np.float32]
     ground: NDArray[np.float32]
     blinds: bool
+    slat_period_m: float
 
 
 @dataclass(frozen=True)
@@ -146,8 +147,9 @@ def _fill_windows(radiance: NDArray[np.float32], mask: NDArray[np.bool_], rays: 
     wobble = 1.0 + 0.25 * np.sin(cols * 0.05 + rows * 0.01)[:, None]
     colour = exterior.sky[None, :] * (1 - horizon) + exterior.ground[None, :] * horizon * wobble
     if exterior.blinds:
-        slat = np.sin((camera_h - z[rows, cols]) * (2 * np.pi / 0.025)) > -0.2
-        colour = np.where(slat[:, None], exterior.sky[None, :] * 0.35, colour)
+        phase = np.sin((camera_h - z[rows, cols]) * np.float32(2 * np.pi / exterior.slat_period_m))
+        slat = np.clip(phase * 2.0 + 0.6, 0.0, 1.0)[:, None]
+        colour = colour * (1 - slat) + exterior.sky[None, :] * np.float32(0.3) * slat
     radiance[rows, cols] = colour.astype(np.float32)
 
 
@@ -185,7 +187,7 @@ def sample_exterior(rng: np.random.Generator, night: bool) -> Exterior:
         sky = textures.srgb_to_linear((20, 24, 38)) * 0.3
         ground = textures.srgb_to_linear((12, 12, 14)) * 0.3
     else:
-        sky = textures.srgb_to_linear((235, 242, 250)) * rng.uniform(4.0, 14.0)
+        sky = textures.srgb_to_linear((235, 242, 250)) * rng.uniform(6.0, 20.0)
         ground = textures.srgb_to_linear((120, 140, 100) if rng.random() < 0.6 else (160, 160, 160)) * rng.uniform(1.0, 4.0)
     return Exterior(float(rng.uniform(1.0, 4.5)), float(rng.uniform(0.3, 0.8)), sky.astype(np.float32),
-                    ground.astype(np.float32), bool(rng.random() < 0.3))
+                    ground.astype(np.float32), bool(rng.random() < 0.3), float(rng.uniform(0.04, 0.09)))
