@@ -66,7 +66,7 @@ def write_dataset(out_dir: Union[str, Path], seeds: Sequence[int], height: int, 
             if on_done:
                 on_done(len(done))
         return done
-    with multiprocessing.get_context("fork").Pool(workers, initializer=_single_threaded_worker) as pool:
+    with multiprocessing.get_context("spawn").Pool(workers, initializer=_single_threaded_worker) as pool:
         for name in pool.imap_unordered(_write_one, jobs, chunksize=1):
             done.append(name)
             if on_done:
