@@ -46,7 +46,7 @@ def test_rendered_surfaces_equal_the_layout_labels_of_the_stored_polygon(seed: i
     assert np.array_equal(sample.extra["surface_labels"], expected)
 
 
-def test_floor_is_darker_or_lighter_than_walls_where_labels_say() -> None:
+def test_floor_wall_label_change_is_an_image_edge() -> None:
     """The image itself follows the labels: per column, the floor–wall label change is an image edge."""
     sample = generate_sample(2, 128, 256, PLAIN)
     labels = sample.extra["surface_labels"]

@@ -14,8 +14,8 @@ from seg2reg.model.data.synth.furniture_render import trace_furniture
 from seg2reg.model.data.synth.lighting import sample_lighting
 from seg2reg.model.data.synth.openings import sample_openings
 from seg2reg.model.data.synth.planes import build_ceiling, build_floor
-from seg2reg.model.data.synth.render import ViewRays, render_room, sample_exterior
-from seg2reg.model.data.synth.rooms import sample_room
+from seg2reg.model.data.synth.render import RoomRender, ViewRays, render_room, sample_exterior
+from seg2reg.model.data.synth.rooms import RoomGeometry, sample_room
 from seg2reg.model.data.synth.walls import build_walls
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.equirect import metres_to_canonical
@@ -48,6 +48,24 @@ def generate_sample(seed: int, height: int = 512, width: int = 1024, config: Opt
     config = config or SynthConfig()
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(GENERATOR_VERSION)]))
     room = sample_room(rng, config)
+    rendered, extra = _render_scene(rng, room, config, height, width)
+    image = _photograph(rng, rendered.radiance, config)
+    extra.update({"seed": int(seed), "generator_version": GENERATOR_VERSION, "room_kind": room.kind})
+    if config.include_surface_labels:
+        extra["surface_labels"] = rendered.labels
+    return LayoutSample(
+        image=image,
+        floor_polygon=metres_to_canonical(room.polygon_m, room.camera_height_m),
+        layout_height=float(metres_to_canonical(room.ceiling_height_m, room.camera_height_m)),
+        camera_height_m=room.camera_height_m,
+        name=f"synth-{int(seed)}",
+        extra=extra,
+    )
+
+
+def _render_scene(rng: np.random.Generator, room: RoomGeometry, config: SynthConfig, height: int,
+                  width: int) -> tuple[RoomRender, dict[str, object]]:
+    """Openings, lights, furniture and surfaces of the room, rendered to linear radiance."""
     local = room.local_polygon_m
     openings = sample_openings(rng, local, room.ceiling_height_m, config.doors_per_room, config.windows_per_room,
                                config.open_doorway_probability)
@@ -62,28 +80,18 @@ def generate_sample(seed: int, height: int = 512, width: int = 1024, config: Opt
     rays = ViewRays.create(height, width)
     rendered = render_room(room, rays, walls, floor, ceiling, sample_exterior(rng, lighting.night))
     trace_furniture(solids, room, rays, lighting, rendered)
-    image = photo.develop(rng, rendered.radiance, config)
-    if config.camera_effects and rng.random() < config.nadir_blob_probability:
+    extra = {"wall_material": walls.material, "floor_material": floor.material, "night": lighting.night,
+             "openings": len(openings), "furniture": len(solids)}
+    return rendered, extra
+
+
+def _photograph(rng: np.random.Generator, radiance: np.ndarray, config: SynthConfig) -> np.ndarray:
+    """Develop the radiance into a uint8 photo with the configured camera defects."""
+    image = photo.develop(rng, radiance, config)
+    if not config.camera_effects:
+        return image
+    if rng.random() < config.nadir_blob_probability:
         photo.add_nadir_blob(rng, image)
-    if config.camera_effects and rng.random() < config.black_band_probability:
+    if rng.random() < config.black_band_probability:
         photo.add_black_band(rng, image)
-    if config.camera_effects:
-        image = photo.jpeg_round_trip(rng, image, config.jpeg_quality)
-    extra = {
-        "seed": int(seed),
-        "generator_version": GENERATOR_VERSION,
-        "room_kind": room.kind,
-        "wall_material": walls.material,
-        "floor_material": floor.material,
-        "night": lighting.night,
-    }
-    if config.include_surface_labels:
-        extra["surface_labels"] = rendered.labels
-    return LayoutSample(
-        image=image,
-        floor_polygon=metres_to_canonical(room.polygon_m, room.camera_height_m),
-        layout_height=float(metres_to_canonical(room.ceiling_height_m, room.camera_height_m)),
-        camera_height_m=room.camera_height_m,
-        name=f"synth-{int(seed)}",
-        extra=extra,
-    )
+    return photo.jpeg_round_trip(rng, image, config.jpeg_quality)
