@@ -65,7 +65,7 @@ class SynthConfig:
     black_band_probability: float = 0.06
     exposure_ev: Range = (-0.7, 0.5)
     white_balance_jitter: float = 0.08
-    noise_sigma: Range = (0.003, 0.025)
+    noise_sigma: Range = (0.002, 0.012)
     blur_sigma_px: Range = (0.0, 1.2)
     jpeg_quality: tuple[int, int] = (45, 95)
     vignetting: Range = (0.0, 0.25)

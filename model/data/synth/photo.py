@@ -22,7 +22,7 @@ def develop(rng: np.random.Generator, radiance: NDArray[np.float32], config: Syn
     key = float(np.percentile(radiance[::4, ::4] @ _LUMA, 55)) + 1e-6
     target = rng.uniform(0.24, 0.42) * (2.0 ** rng.uniform(*config.exposure_ev) if effects else 1.0)
     grey_world = radiance[::8, ::8].reshape(-1, 3).mean(axis=0) + 1e-6
-    balance = (grey_world.mean() / grey_world) ** rng.uniform(0.3, 0.8)
+    balance = (grey_world.mean() / grey_world) ** rng.uniform(0.55, 1.0)
     if effects:
         balance = balance * (1.0 + rng.normal(0.0, config.white_balance_jitter, 3))
     gain = (balance * (target / key)).astype(np.float32)[None, None, :]

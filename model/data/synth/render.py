@@ -189,5 +189,5 @@ def sample_exterior(rng: np.random.Generator, night: bool) -> Exterior:
     else:
         sky = textures.srgb_to_linear((235, 242, 250)) * rng.uniform(6.0, 20.0)
         ground = textures.srgb_to_linear((120, 140, 100) if rng.random() < 0.6 else (160, 160, 160)) * rng.uniform(1.0, 4.0)
-    return Exterior(float(rng.uniform(1.0, 4.5)), float(rng.uniform(0.3, 0.8)), sky.astype(np.float32),
+    return Exterior(float(rng.uniform(1.0, 4.5)), float(rng.uniform(0.45, 1.0)), sky.astype(np.float32),
                     ground.astype(np.float32), bool(rng.random() < 0.3), float(rng.uniform(0.04, 0.09)))

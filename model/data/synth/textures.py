@@ -16,9 +16,11 @@ from numpy.typing import NDArray
 Albedo = NDArray[np.float32]
 """(h, w, 3) float32 linear RGB in [0, 1]."""
 
-WALL_PAINTS = ((246, 244, 239), (240, 235, 224), (242, 231, 205), (222, 221, 216), (228, 214, 190),
-               (206, 219, 228), (210, 224, 204), (196, 182, 166), (236, 221, 160), (176, 72, 60),
-               (74, 98, 128), (232, 205, 190))
+WALL_WHITES = ((246, 244, 239), (240, 235, 224), (242, 231, 205), (222, 221, 216), (232, 230, 226))
+WALL_TINTS = ((228, 214, 190), (206, 219, 228), (210, 224, 204), (196, 182, 166), (236, 221, 160), (176, 72, 60),
+              (74, 98, 128), (232, 205, 190))
+WALL_PAINTS = WALL_WHITES * 3 + WALL_TINTS
+"""Whites and off-whites dominate (about 2 walls in 3), as in real homes."""
 WOODS = ((156, 100, 58), (192, 144, 94), (112, 72, 42), (212, 178, 134), (164, 152, 140), (134, 84, 50))
 CARPETS = ((172, 153, 128), (142, 137, 131), (122, 103, 84), (112, 121, 131), (186, 176, 160))
 FLOOR_TILES = ((224, 218, 208), (184, 172, 160), (92, 92, 96), (204, 192, 172), (236, 236, 236))
@@ -80,7 +82,7 @@ def paint(rng: np.random.Generator, shape: tuple[int, int], texel_m: float, pale
     """Painted plaster: a colour with gentle blotches and an orange-peel fine grain."""
     colour = pick_colour(rng, palette)
     blotch = fractal_noise(rng, shape, 0.6 / texel_m, octaves=2) * rng.uniform(0.01, 0.035)
-    grain = value_noise(rng, shape, (0.012 / texel_m, 0.012 / texel_m)) * rng.uniform(0.005, 0.04)
+    grain = value_noise(rng, shape, (0.012 / texel_m, 0.012 / texel_m)) * rng.uniform(0.004, 0.025)
     return _modulate(colour, blotch + grain)
 
 
@@ -163,9 +165,10 @@ def wood_planks(rng: np.random.Generator, shape: tuple[int, int], texel_m: float
 def carpet(rng: np.random.Generator, shape: tuple[int, int], texel_m: float) -> Albedo:
     """Carpet: fine fibre noise and soft mottling."""
     base = pick_colour(rng, CARPETS, jitter=0.08)
-    fibre = rng.standard_normal(shape).astype(np.float32) * rng.uniform(0.06, 0.14)
+    fibre = rng.standard_normal(shape).astype(np.float32) * rng.uniform(0.1, 0.22)
+    tufts = value_noise(rng, shape, (0.02 / texel_m,) * 2) * rng.uniform(0.05, 0.12)
     mottle = fractal_noise(rng, shape, 0.4 / texel_m, 2) * 0.04
-    return _modulate(base, fibre + mottle)
+    return _modulate(base, fibre + tufts + mottle)
 
 
 def concrete(rng: np.random.Generator, shape: tuple[int, int], texel_m: float) -> Albedo:
@@ -214,6 +217,6 @@ def ceiling_material(rng: np.random.Generator, shape: tuple[int, int], texel_m: 
         return tiles(rng, shape, texel_m, CEILINGS, (0.58, 0.62))
     albedo = paint(rng, shape, texel_m, CEILINGS)
     if choice < 0.45:
-        popcorn = value_noise(rng, shape, (0.01 / texel_m,) * 2) * rng.uniform(0.04, 0.1)
+        popcorn = value_noise(rng, shape, (0.01 / texel_m,) * 2) * rng.uniform(0.03, 0.07)
         albedo = np.clip(albedo * (1.0 + popcorn[..., None]), 0, 1).astype(np.float32)
     return albedo

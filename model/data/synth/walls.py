@@ -158,7 +158,7 @@ def _decorations(rng: np.random.Generator, albedo: NDArray[np.float32], offsets:
         width = rng.uniform(0.3, min(1.4, lengths[k] - 0.4))
         height = width * rng.uniform(0.5, 1.3)
         start = rng.uniform(0.2, lengths[k] - width - 0.2)
-        bottom = rng.uniform(1.0, max(1.05, ceiling_m - height - 0.3))
+        bottom = rng.uniform(0.9, max(0.95, min(1.7 - height / 2, ceiling_m - height - 0.3)))
         rows = _rows(ceiling_m, bottom, bottom + height, texel)
         cols = _span(offsets[k], start, start + width, texel)
         frame = max(1, int(rng.uniform(0.01, 0.05) / texel))
