@@ -8,7 +8,7 @@ loading; the NumPy target preparation per image (``prepare_targets``) is timed s
 per-phase medians, the process CPU time per step (on a busy shared VM it shows what the step
 itself needs), and the thread settings.
 
-    python bench/bench_train.py [--backbones resnet18 resnet34] [--height 256] [--batch 2] [--runs 5]
+    python bench/bench_train.py [--backbones resnet18 resnet34] [--height 256] [--batch 2] [--runs 5] [--threads N]
 """
 
 from __future__ import annotations
@@ -82,7 +82,10 @@ def main() -> None:
     parser.add_argument("--cameras", type=int, default=32, help="secondary cameras per image")
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--runs", type=int, default=5, help="timed steps (median reported)")
+    parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
     args = parser.parse_args()
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
     print(_thread_report())
     print(f"{args.height}×{2 * args.height}, batch {args.batch}, {args.cameras} secondary cameras × "
           f"{2 * args.height} rays × 1024 samples, far 16; {args.runs} timed steps after {args.warmup} warm-up")

@@ -11,6 +11,7 @@ data:
 augment:
   layout_warp: {flip_probability: 0.5, rotation_probability: 1.0, stretch_probability: 0.0,
                 camera_height_probability: 0.0, perturbation_probability: 0.0}
+  luminance_jitter: {}
 optim: {lr: 0.001}
 schedule:
   epochs: 3

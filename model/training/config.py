@@ -48,14 +48,18 @@ class DataConfig:
 
 @dataclass(frozen=True)
 class AugmentConfig:
-    """Training augmentation.
+    """Training augmentation, applied in this order; each is off when None.
 
     Attributes:
         layout_warp: keyword arguments of ``RandomLayoutWarpConfig`` (flip, rotation,
-            PanoStretch, camera height, perturbation); None disables LayoutWarp.
+            PanoStretch, camera height, perturbation); ``{}`` uses its defaults.
+        luminance_jitter: keyword arguments of ``photometric.LuminanceJitter`` (basic setup).
+        randaugment: keyword arguments of ``photometric.RandAugment`` (advanced setup).
     """
 
     layout_warp: Optional[Mapping[str, Any]] = None
+    luminance_jitter: Optional[Mapping[str, Any]] = None
+    randaugment: Optional[Mapping[str, Any]] = None
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,11 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from seg2reg.model.augment import photometric
+from seg2reg.model.augment.random_warp import RandomLayoutWarp, RandomLayoutWarpConfig
 from seg2reg.model.data.sample import LayoutSample
 from seg2reg.model.losses import LayoutTargets
+from seg2reg.model.training.config import AugmentConfig
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry import equirect, layout_maps
 from seg2reg.service.geometry.polygon import ray_polygon_intersection
@@ -98,6 +101,41 @@ class Batch:
     images: torch.Tensor
     targets: LayoutTargets
     samples: tuple[LayoutSample, ...]
+
+
+@dataclass(frozen=True)
+class AugmentationChain:
+    """Apply augmentations in order, all drawing from the item's generator."""
+
+    steps: tuple[Augmentation, ...]
+
+    def __call__(self, sample: LayoutSample, rng: np.random.Generator) -> LayoutSample:
+        for step in self.steps:
+            sample = step(sample, rng)
+        return sample
+
+
+def build_augmentation(config: AugmentConfig) -> Optional[AugmentationChain]:
+    """LayoutWarp, luminance jitter and RandAugment as configured, or None when all are off.
+
+    Raises:
+        InvalidParameterError: an unknown option or an invalid value.
+    """
+    makers: tuple[tuple[str, Callable[..., Augmentation]], ...] = (
+        ("layout_warp", lambda **kw: RandomLayoutWarp(RandomLayoutWarpConfig(**kw))),
+        ("luminance_jitter", photometric.LuminanceJitter),
+        ("randaugment", photometric.RandAugment),
+    )
+    steps = []
+    for name, make in makers:
+        options = getattr(config, name)
+        if options is None:
+            continue
+        try:
+            steps.append(make(**{k: tuple(v) if isinstance(v, list) else v for k, v in options.items()}))
+        except TypeError as exc:
+            raise InvalidParameterError(f"augment.{name}: {exc}") from exc
+    return AugmentationChain(tuple(steps)) if steps else None
 
 
 class LayoutTrainingSet(torch.utils.data.Dataset):

@@ -28,12 +28,11 @@ from torch.optim.swa_utils import AveragedModel, update_bn
 from torch.utils.data import BatchSampler, DataLoader, DistributedSampler, Sampler
 
 from seg2reg.model import losses
-from seg2reg.model.augment.random_warp import RandomLayoutWarp, RandomLayoutWarpConfig
 from seg2reg.model.checkpoint import load_checkpoint
 from seg2reg.model.network import build_network
 from seg2reg.model.training import distributed, state
 from seg2reg.model.training.config import TrainConfig, save_config
-from seg2reg.model.training.data import Batch, LayoutTrainingSet, collate
+from seg2reg.model.training.data import Batch, LayoutTrainingSet, build_augmentation, collate
 from seg2reg.model.training.sources import build_source
 from seg2reg.model.training.validation import validate
 from seg2reg.service.errors import InvalidParameterError, Seg2RegError
@@ -128,11 +127,7 @@ class _Trainer:
         config, height = self.config, self.config.model.input_height
         rays = config.rendering.secondary_rays or config.model.input_width
         cameras = config.rendering.n_secondary
-        warp = config.augment.layout_warp
-        try:
-            augment = None if warp is None else RandomLayoutWarp(RandomLayoutWarpConfig(**_tuples(warp)))
-        except TypeError as exc:
-            raise InvalidParameterError(f"augment.layout_warp: {exc}") from exc
+        augment = build_augmentation(config.augment)
         samples = build_source(config.data.train, height)
         iterations = config.schedule.iterations_per_epoch
         length = None if iterations is None else iterations * config.schedule.batch_size * self.context.world_size
@@ -286,7 +281,3 @@ class _Trainer:
             TimeRemainingColumn(), disable=not self.show_progress, transient=False,
         )
 
-
-def _tuples(options: Mapping[str, Any]) -> dict[str, Any]:
-    """YAML lists → tuples for dataclass range fields."""
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in options.items()}

@@ -20,7 +20,7 @@ from seg2reg.model.checkpoint import load_checkpoint
 from seg2reg.model.network import build_network
 from seg2reg.model.training import sources, state, trainer
 from seg2reg.model.training.config import TrainConfig, load_config, save_config
-from seg2reg.model.training.data import LayoutTrainingSet, collate, prepare_targets
+from seg2reg.model.training.data import LayoutTrainingSet, build_augmentation, collate, prepare_targets
 from seg2reg.model.training.painted import PaintedRooms
 from seg2reg.model.training.validation import layout_scores
 from seg2reg.service.errors import InvalidParameterError
@@ -74,6 +74,22 @@ def test_unknown_source_kind_lists_the_valid_ones() -> None:
         sources.build_source(_config(data={"train": {"kind": "nope"}}).data.train, 64)
     with pytest.raises(InvalidParameterError, match="unknown options"):
         sources.build_source(_config(data={"train": {"kind": "painted", "options": {"m": 1}}}).data.train, 64)
+
+
+def test_augmentation_chain_is_deterministic_per_item() -> None:
+    config = _config(augment={"layout_warp": {"stretch_probability": 1.0}, "luminance_jitter": {},
+                              "randaugment": {"n_ops": 2, "magnitude": 5}})
+    chain = build_augmentation(config.augment)
+    assert chain is not None and len(chain.steps) == 3
+    dataset = LayoutTrainingSet(PaintedRooms(2, seed=0, height=32), 32, 2, 8, seed=0, augment=chain)
+    first, again = dataset[1], dataset[1]
+    np.testing.assert_array_equal(first.sample.image, again.sample.image)
+    assert not np.array_equal(first.sample.image, PaintedRooms(2, seed=0, height=32)[1].image)
+    dataset.set_epoch(1)
+    assert not np.array_equal(dataset[1].sample.floor_polygon, first.sample.floor_polygon)
+    assert build_augmentation(_config().augment) is None
+    with pytest.raises(InvalidParameterError, match="augment.randaugment"):
+        build_augmentation(_config(augment={"randaugment": {"strength": 3}}).augment)
 
 
 def test_targets_of_a_sample() -> None:
