@@ -27,14 +27,17 @@ def main() -> None:
 
     cv2.setNumThreads(1)
     generate_sample(10_000, height, width)
-    per_image = []
+    per_image, cpu_per_image = [], []
     for seed in range(args.n * args.repeats):
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         generate_sample(seed, height, width)
         per_image.append(time.perf_counter() - start)
-    print(f"size {height}x{width}, cv2 threads {cv2.getNumThreads()}, cpus {os.cpu_count()}")
-    print(f"generate_sample (1 core, in memory): median {statistics.median(per_image):.3f} s/image, "
-          f"p90 {sorted(per_image)[int(0.9 * len(per_image))]:.3f} s, over {len(per_image)} images")
+        cpu_per_image.append(time.process_time() - cpu_start)
+    print(f"size {height}x{width}, cv2 threads {cv2.getNumThreads()}, cpus {os.cpu_count()}, "
+          f"load average {os.getloadavg()[0]:.1f} (other processes slow the wall-clock numbers)")
+    print(f"generate_sample (1 core, in memory): median {statistics.median(per_image):.3f} s/image wall, "
+          f"{statistics.median(cpu_per_image):.3f} s/image CPU, p90 wall {sorted(per_image)[int(0.9 * len(per_image))]:.3f} s, "
+          f"over {len(per_image)} images")
     for workers in (1, 2):
         rates = []
         for repeat in range(args.repeats):
