@@ -10,14 +10,17 @@ one ``.onnx`` file.
 After writing, the export is checked automatically (``ExportReport``): torch against
 onnxruntime on a random, a smooth and a rendered-room panorama must agree to
 |Δlogit| ≤ 1e-4 + 1e-5·max|logit|, and the layouts from both must agree to 2D IoU ≥ 0.999.
-The relative term is float32 round-off accumulated over ~100 layers (ORT folds BatchNorm
-into convolutions and sums in another order): ResNets differ by ~3e-6, a 64×128 HRNet-W18
-with logits up to ±20 by ~1.5e-4 (7e-6 relative).
+When an input exceeds that bound, the torch network is rerun in float64 and the bound
+grows by twice torch's own float32 error on that input: some networks are
+ill-conditioned in float32 (an untrained HRNet-W18 at 128×256, features ~200: torch
+float32 is 2.4e-4 from float64, onnxruntime 1.6e-4), and an export cannot be more exact
+than its reference. ResNets agree to ~3e-6 without it.
 A failing export is not written. ``--int8`` adds a static QDQ model (``seg2reg.model.quantize``).
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import logging
@@ -72,7 +75,7 @@ class UInt8DensityModel(nn.Module):
         self.register_buffer("offset", -mean / std)
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
-        x = image.permute(0, 3, 1, 2).to(torch.float32) * self.scale + self.offset
+        x = image.permute(0, 3, 1, 2).to(self.scale.dtype) * self.scale + self.offset
         return self.network(x)
 
 
@@ -118,7 +121,8 @@ class ExportReport:
 
 def parity_case_passes(case: ParityCase) -> bool:
     """The fp32 acceptance rule of the module docstring."""
-    logits_ok = case.max_abs_diff <= PARITY_ATOL + PARITY_RTOL * case.max_abs_logit
+    noise = 2.0 * case.float32_noise if case.float32_noise is not None else 0.0
+    logits_ok = case.max_abs_diff <= PARITY_ATOL + PARITY_RTOL * case.max_abs_logit + noise
     layout_ok = case.layout_iou_2d is None or case.layout_iou_2d >= LAYOUT_IOU_MIN
     return logits_ok and layout_ok
 
@@ -198,6 +202,24 @@ def _torch_logit_function(wrapper: UInt8DensityModel):
     return run
 
 
+def _with_float32_noise(
+    cases: tuple[ParityCase, ...], wrapper: UInt8DensityModel, images: dict[str, NDArray[np.uint8]]
+) -> tuple[ParityCase, ...]:
+    """Measure torch's own float32 error (vs float64) on the inputs that exceed the plain bound."""
+    failing = [case for case in cases if not parity_case_passes(case)]
+    if not failing:
+        return cases
+    reference64 = _torch_logit_function(copy.deepcopy(wrapper).double())
+    reference32 = _torch_logit_function(wrapper)
+    noise = {
+        case.name: float(np.abs(reference32(images[case.name]) - reference64(images[case.name])).max())
+        for case in failing
+    }
+    return tuple(
+        dataclasses.replace(case, float32_noise=noise[case.name]) if case.name in noise else case for case in cases
+    )
+
+
 def _input_size(network: DensityNet, height: Optional[int], width: Optional[int]) -> tuple[int, int]:
     height = network.config.input_height if height is None else height
     width = 2 * height if width is None else width
@@ -220,9 +242,9 @@ def _write_checked(wrapper: UInt8DensityModel, out_path: Path, metadata: ModelMe
         _export_graph(wrapper, temporary, height, width)
         export_seconds = time.perf_counter() - start
         write_metadata(temporary, metadata)
-        parity = compare_models(
-            _torch_logit_function(wrapper), ort_logit_function(temporary), synthetic_inputs(height, width)
-        )
+        images = synthetic_inputs(height, width)
+        parity = compare_models(_torch_logit_function(wrapper), ort_logit_function(temporary), images)
+        parity = _with_float32_noise(parity, wrapper, images)
         report = ExportReport(out_path, metadata, temporary.stat().st_size, export_seconds, parity)
         if not report.passed:
             raise ExportError("parity check failed, nothing written:\n" + report.format())

@@ -33,6 +33,8 @@ class ParityCase:
         layout_iou_2d: floor-plan IoU of the two layouts; ``None`` when the reference
             logits describe no valid room (see ``layout_note``).
         layout_note: why the layout was not compared, else ``""``.
+        float32_noise: max |float32 − float64| of the reference itself on this input, when
+            measured (the export check does so when the plain tolerance is exceeded).
     """
 
     name: str
@@ -41,12 +43,14 @@ class ParityCase:
     correlation: float
     layout_iou_2d: Optional[float]
     layout_note: str = ""
+    float32_noise: Optional[float] = None
 
     def describe(self) -> str:
         """One line for the CLI report."""
         layout = f"layout 2D IoU {self.layout_iou_2d:.5f}" if self.layout_iou_2d is not None else self.layout_note
+        noise = "" if self.float32_noise is None else f", reference float32 vs float64 {self.float32_noise:.2e}"
         return (
-            f"{self.name:>16}: max |Δlogit| {self.max_abs_diff:.2e} (max |logit| {self.max_abs_logit:.3g}), "
+            f"{self.name:>16}: max |Δlogit| {self.max_abs_diff:.2e} (max |logit| {self.max_abs_logit:.3g}{noise}), "
             f"corr {self.correlation:.6f}, {layout}"
         )
 

@@ -3,6 +3,7 @@ the runtime predictor on the exported file, and the refusal paths."""
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -129,8 +130,11 @@ def test_failed_parity_writes_nothing(exported: dict, tmp_path: Path, monkeypatc
     bad = ParityCase("random", max_abs_diff=1e-2, max_abs_logit=1.0, correlation=0.99, layout_iou_2d=1.0)
     monkeypatch.setattr(export_module, "_export_graph", copy_graph)
     monkeypatch.setattr(export_module, "compare_models", lambda *args: (bad,))
-    with pytest.raises(ExportError, match="parity check failed"):
+    with pytest.raises(ExportError, match="parity check failed") as failure:
         export_onnx(load_checkpoint(exported["checkpoint"]), tmp_path / "bad.onnx")
+    # the over-bound input was re-run in float64: this tiny ResNet's own float32 error is ~1e-6
+    noise = float(failure.value.message.split("reference float32 vs float64 ")[1].split(")")[0])
+    assert 0 < noise < 1e-4
     assert list(tmp_path.iterdir()) == []
 
 
@@ -142,6 +146,9 @@ def test_parity_rule() -> None:
     assert not parity_case_passes(case(2.5e-4, 10.0, 1.0))  # bound 1e-4 + 1e-5·10 = 2e-4
     assert parity_case_passes(case(1e-3, 1e3, None))  # bound 1e-4 + 1e-5·1000 = 1.01e-2
     assert not parity_case_passes(case(1e-5, 10.0, 0.998))
+    noisy = ParityCase("x", max_abs_diff=5e-4, max_abs_logit=20.0, correlation=1.0, layout_iou_2d=None, float32_noise=2e-4)
+    assert parity_case_passes(noisy)  # bound 1e-4 + 2e-4 + 2·2e-4 = 7e-4
+    assert not parity_case_passes(dataclasses.replace(noisy, float32_noise=5e-5))  # bound 4e-4
 
 
 def test_cli_errors_go_to_stderr_with_non_zero_exit(exported: dict, tmp_path: Path) -> None:
