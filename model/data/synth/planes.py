@@ -31,12 +31,16 @@ class PlaneRaster:
         origin_m: (2,) local (x0, y0) of the raster's corner.
         texel_m: texel size, metres.
         material: material name.
+        gloss: strength (0 = matte … 1 = polished) of the mirror reflection of the walls.
+        roughness_m: blur of that reflection, metres on the wall.
     """
 
     radiance: NDArray[np.float32]
     origin_m: NDArray[np.float64]
     texel_m: float
     material: str
+    gloss: float = 0.0
+    roughness_m: float = 0.1
 
 
 def _frame(polygon_m: NDArray[np.float64], max_texels: int, min_texel_m: float) -> tuple[NDArray, float, tuple[int, int]]:
@@ -123,7 +127,8 @@ def build_floor(rng: np.random.Generator, polygon_m: NDArray[np.float64], openin
     light *= _occlusion(polygon_m, origin, texel, shape, footprints, rng.uniform(0.2, 0.45), rng.uniform(0.1, 0.35))[..., None]
     if lighting.sun_direction is not None:
         light += _sun_patches(lighting, openings, origin, texel, shape)[..., None] * lighting.sun_colour
-    return PlaneRaster(albedo * light, origin, texel, material)
+    gloss = {"carpet": 0.0, "wood": rng.uniform(0.1, 0.7), "tiles": rng.uniform(0.3, 0.9)}.get(material, rng.uniform(0.1, 0.6))
+    return PlaneRaster(albedo * light, origin, texel, material, float(gloss), float(rng.uniform(0.04, 0.25)))
 
 
 def _draw_fixture(rng: np.random.Generator, radiance: NDArray[np.float32], centre_px: NDArray, texel: float) -> None:

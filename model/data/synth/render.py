@@ -124,6 +124,9 @@ def render_room(room: RoomGeometry, rays: ViewRays, walls: WallRaster, floor: Pl
     ceiling_r = np.float32(ceiling_z) / rays.tan_v[:half]
     ceiling_img = _remap(ceiling.radiance, *_plane_maps(room, ceiling, ceiling_r, local_dirs))
     lower, upper = labels[half:] == FLOOR, labels[:half] == CEILING
+    if floor.gloss > 0:
+        floor_img = _with_reflection(floor_img, walls, exterior, floor, wall_x[half:], z[half:],
+                                     camera_h + room.ceiling_height_m, rays.sin_v[half:])
     radiance[half:][lower] = floor_img[lower]
     radiance[:half][upper] = ceiling_img[upper]
     depth[half:] = np.where(lower, np.float32(camera_h) / rays.sin_v[half:], depth[half:])
@@ -134,6 +137,32 @@ def render_room(room: RoomGeometry, rays: ViewRays, walls: WallRaster, floor: Pl
     _fill_windows(radiance, portal == PORTAL_WINDOW, rays, z, camera_h, exterior)
     _fill_doorways(radiance, portal == PORTAL_DOORWAY, room, rays, wall_r, local_dirs, floor, ceiling, walls, exterior)
     return RoomRender(radiance, labels, depth.astype(np.float32))
+
+
+_REFLECTION_SCALE = 4
+
+
+def _with_reflection(floor_img: NDArray[np.float32], walls: WallRaster, exterior: Exterior, floor: PlaneRaster,
+                     wall_x: NDArray[np.float32], z: NDArray[np.float32], mirror_z: float,
+                     sin_v: NDArray[np.float32]) -> NDArray[np.float32]:
+    """Blend the floor with the blurred mirror image of the walls (Schlick Fresnel × gloss).
+
+    A floor pixel whose column sees the wall at depth z (below the floor, z > camera height)
+    reflects the wall point at height z − camera height, i.e. wall-raster row (mirror_z − z) / texel.
+    """
+    source = cv2.resize(walls.radiance, None, fx=1 / _REFLECTION_SCALE, fy=1 / _REFLECTION_SCALE,
+                        interpolation=cv2.INTER_AREA)
+    portal = cv2.resize(walls.portal, (source.shape[1], source.shape[0]), interpolation=cv2.INTER_NEAREST)
+    source[portal == PORTAL_WINDOW] = exterior.sky * np.float32(0.8)
+    source[portal == PORTAL_DOORWAY] *= np.float32(exterior.beyond_dimming * 0.6)
+    sigma = floor.roughness_m / (walls.texel_m * _REFLECTION_SCALE)
+    source = cv2.GaussianBlur(source, (0, 0), max(sigma, 0.5))
+    scale = np.float32(1.0 / _REFLECTION_SCALE)
+    map_x = np.ascontiguousarray((wall_x + 0.5) * scale - 0.5)
+    map_y = ((np.float32(mirror_z) - z) * np.float32(1.0 / walls.texel_m) * scale - 0.5).astype(np.float32)
+    reflected = _remap(source, map_x, map_y)
+    fresnel = np.float32(floor.gloss) * (np.float32(0.04) + np.float32(0.96) * (1 - sin_v) ** 5)
+    return floor_img + fresnel[..., None] * (reflected - floor_img)
 
 
 def _fill_windows(radiance: NDArray[np.float32], mask: NDArray[np.bool_], rays: ViewRays, z: NDArray[np.float32],
