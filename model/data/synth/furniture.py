@@ -76,7 +76,31 @@ def sample_furniture(rng: np.random.Generator, polygon_m: NDArray[np.float64], c
         if room.contains(union) and not any(union.intersects(b) for b in blocked):
             pieces.extend(group)
             blocked.append(union.buffer(0.05))
+    camera_zone = shapely.Point(camera_m).buffer(0.3)
+    for leaf in _open_door_leaves(rng, openings):
+        shape = Polygon(leaf.footprint())
+        if room.contains(shape) and not shape.intersects(camera_zone):
+            pieces.append(leaf)
     return tuple(pieces)
+
+
+def _open_door_leaves(rng: np.random.Generator, openings: Sequence[Opening]) -> list[Solid]:
+    """Door leaves swung 60–110° into the room at half of the narrow open doorways."""
+    leaves = []
+    for opening in openings:
+        width = opening.end_m - opening.start_m
+        if opening.kind != "doorway" or width > 1.0 or rng.random() < 0.5:
+            continue
+        wall = np.array([opening.inward_normal[1], -opening.inward_normal[0]])
+        angle = rng.uniform(np.deg2rad(60), np.deg2rad(110))
+        at_start = rng.random() < 0.5
+        hinge = opening.centre_xy + wall * (-width / 2 if at_start else width / 2)
+        leaf_dir = (1 if at_start else -1) * np.cos(angle) * wall + np.sin(angle) * opening.inward_normal
+        centre = hinge + leaf_dir * (width / 2 + 0.01)
+        albedo = textures.pick_colour(rng, textures.WOODS + ((244, 244, 240),) * 3, jitter=0.05)
+        yaw = float(np.arctan2(leaf_dir[1], leaf_dir[0]))
+        leaves.append(Solid(centre, np.array([width / 2 - 0.01, 0.02]), yaw, 0.0, 0.01, opening.top_m - 0.01, albedo))
+    return leaves
 
 
 def _door_zone(opening: Opening) -> Polygon:
