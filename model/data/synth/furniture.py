@@ -6,6 +6,7 @@ wall–floor boundary exactly as real furniture does; the layout labels ignore t
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -31,6 +32,8 @@ class Solid:
         radius: cylinder radius (0 for a box), metres.
         bottom_m, top_m: height range above the floor, metres.
         albedo: (3,) linear RGB.
+        grain_m: cell size of the surface's fabric/wood-like variation, metres.
+        grain_amplitude: relative strength of that variation.
     """
 
     centre: NDArray[np.float64]
@@ -40,6 +43,8 @@ class Solid:
     bottom_m: float
     top_m: float
     albedo: NDArray[np.float32]
+    grain_m: float = 0.02
+    grain_amplitude: float = 0.05
 
     def footprint(self) -> NDArray[np.float64]:
         """(N, 2) local footprint polygon."""
@@ -71,6 +76,8 @@ def sample_furniture(rng: np.random.Generator, polygon_m: NDArray[np.float64], c
         if len(pieces) >= count[1]:
             break
         group = _against_wall(rng, polygon_m, ceiling_m) if rng.random() < 0.6 else _free_standing(rng, polygon_m)
+        grain = (float(rng.uniform(0.005, 0.04)), float(rng.uniform(0.02, 0.12)))
+        group = [dataclasses.replace(solid, grain_m=grain[0], grain_amplitude=grain[1]) for solid in group]
         shapes = [Polygon(s.footprint()) for s in group]
         union = shapely.union_all(shapes)
         if room.contains(union) and not any(union.intersects(b) for b in blocked):

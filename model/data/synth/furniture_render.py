@@ -47,9 +47,17 @@ def trace_furniture(solids: Sequence[Solid], room: RoomGeometry, rays: ViewRays,
         points = np.concatenate([room.to_local_frame(xy_cam), (room.camera_height_m - th * sin_v[hr, 0])[:, None]], axis=1)
         light = irradiance(lighting, points.astype(np.float32), normal[hr, hc])
         edge_shade = 0.72 + 0.28 * np.clip(bevel[hr, hc] / _BEVEL_M, 0.0, 1.0)
-        colour = solid.albedo[None, :] * light * edge_shade[:, None]
+        variation = _surface_variation(points, solid.grain_m, solid.grain_amplitude)
+        colour = solid.albedo[None, :] * light * (edge_shade * variation)[:, None]
         render.radiance[rows[hr], cols[hc]] = colour
         render.depth_m[rows[hr], cols[hc]] = th
+
+
+def _surface_variation(points: NDArray, cell_m: float, amplitude: float) -> NDArray[np.float32]:
+    """(N,) factors 1 ± amplitude, constant per ``cell_m`` cube of the local hit point (fabric/wood grain)."""
+    cells = np.floor(points / cell_m)
+    hashed = np.sin(cells @ np.array([12.9898, 78.233, 37.719])) * 43758.5453
+    return (1.0 + amplitude * 2.0 * (hashed - np.floor(hashed) - 0.5)).astype(np.float32)
 
 
 def _image_window(solid: Solid, room: RoomGeometry, rays: ViewRays) -> tuple[NDArray, NDArray] | None:

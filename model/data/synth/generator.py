@@ -74,7 +74,7 @@ def _render_scene(rng: np.random.Generator, room: RoomGeometry, config: SynthCon
     solids = ()
     if config.furniture:
         solids = sample_furniture(rng, local, room.ceiling_height_m, room.camera_local_m, openings, config.furniture_per_room)
-    walls = build_walls(rng, local, room.ceiling_height_m, openings, lighting)
+    walls = build_walls(rng, local, room.ceiling_height_m, openings, lighting, solids)
     floor = build_floor(rng, local, openings, lighting, [s.footprint() for s in solids])
     ceiling = build_ceiling(rng, local, room.ceiling_height_m, lighting, fixtures)
     rays = ViewRays.create(height, width)

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.model.data.synth import textures
+from seg2reg.model.data.synth.furniture import Solid
 from seg2reg.model.data.synth.lighting import Lighting, irradiance, sunlit
 from seg2reg.model.data.synth.openings import Opening, wall_frames
 
@@ -47,8 +48,8 @@ class WallRaster:
 
 
 def build_walls(rng: np.random.Generator, polygon_m: NDArray[np.float64], ceiling_m: float,
-                openings: Sequence[Opening], lighting: Lighting) -> WallRaster:
-    """Texture, decorate and light every wall of the local-frame CCW polygon."""
+                openings: Sequence[Opening], lighting: Lighting, solids: Sequence[Solid] = ()) -> WallRaster:
+    """Texture, decorate and light every wall of the local-frame CCW polygon (darkened behind ``solids``)."""
     starts, directions, lengths, inward = wall_frames(polygon_m)
     offsets = np.concatenate([[0.0], np.cumsum(lengths)])
     texel = max(0.018, float(np.sqrt(offsets[-1] * ceiling_m / _MAX_TEXELS)))
@@ -64,6 +65,8 @@ def build_walls(rng: np.random.Generator, polygon_m: NDArray[np.float64], ceilin
     _decorations(rng, albedo, offsets, lengths, texel, ceiling_m, openings)
     light = _wall_irradiance(lighting, starts, directions, lengths, inward, offsets, texel, shape, ceiling_m)
     light *= _wall_occlusion(rng, polygon_m, offsets, texel, shape, ceiling_m)[..., None]
+    if solids:
+        light *= _furniture_shadows(solids, starts, directions, lengths, inward, offsets, texel, shape, ceiling_m)[..., None]
     if lighting.sun_direction is not None:
         light += _wall_sun(lighting, openings, starts, directions, lengths, inward, offsets, texel, shape, ceiling_m)
     return WallRaster(albedo * light, portal, texel, offsets, ceiling_m, material)
@@ -210,6 +213,28 @@ def _wall_sun(lighting: Lighting, openings: Sequence[Opening], starts: NDArray, 
             patch = cv2.resize(lit, (width, shape[0]), interpolation=cv2.INTER_LINEAR)
             out[:, cols.start: cols.start + width] = patch[..., None] * lighting.sun_colour
     return out
+
+
+def _furniture_shadows(solids: Sequence[Solid], starts: NDArray, directions: NDArray, lengths: NDArray, inward: NDArray,
+                       offsets: NDArray, texel: float, shape: tuple[int, int], ceiling_m: float) -> NDArray[np.float32]:
+    """(h, w) darkening of the wall behind furniture standing close to it (soft, 1/4-resolution mask)."""
+    small = (max(shape[0] // 4, 1), max(shape[1] // 4, 1))
+    shadow = np.zeros(small, dtype=np.float32)
+    coarse = 4 * texel
+    for solid in solids:
+        points = solid.footprint()
+        for k in range(len(lengths)):
+            depth = (points - starts[k]) @ inward[k]
+            along = (points - starts[k]) @ directions[k]
+            gap = float(depth.min())
+            if not -0.01 < gap < 0.25 or along.max() < 0 or along.min() > lengths[k]:
+                continue
+            a, b = max(along.min(), 0.0), min(along.max(), lengths[k])
+            cols = slice(int((offsets[k] + a) / coarse), int(np.ceil((offsets[k] + b) / coarse)))
+            rows = slice(max(int((ceiling_m - solid.top_m - 0.05) / coarse), 0), small[0])
+            shadow[rows, cols] = np.maximum(shadow[rows, cols], 0.45 * np.exp(-gap / 0.12))
+    soft = cv2.GaussianBlur(shadow, (0, 0), max(0.08 / coarse, 0.7))
+    return 1.0 - cv2.resize(soft, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
 
 
 def _wall_occlusion(rng: np.random.Generator, polygon_m: NDArray, offsets: NDArray, texel: float,
