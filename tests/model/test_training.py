@@ -7,7 +7,7 @@ import os
 import signal
 import socket
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 import pytest
@@ -27,6 +27,15 @@ from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.polygon import points_in_polygon
 
 pytestmark = pytest.mark.torch
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread() -> Iterator[None]:
+    """One intra-op thread: on a shared 2-core runner, OpenMP barriers across busy cores cost 3× the time."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 REPO = Path(__file__).resolve().parents[2]
 
