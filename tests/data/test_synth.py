@@ -130,6 +130,10 @@ def test_bad_sizes_and_configs_raise_clear_errors() -> None:
         generate_sample(0, 64, 100)
     with pytest.raises(InvalidParameterError):
         SynthConfig(camera_height_m=(1.0, 2.5), ceiling_height_m=(2.2, 3.6))
+    with pytest.raises(InvalidParameterError, match="doors_per_room"):
+        SynthConfig(doors_per_room=(3, 1))
+    with pytest.raises(InvalidParameterError, match="night_probability"):
+        SynthConfig(night_probability=1.5)
     with pytest.raises(InvalidParameterError, match="unknown"):
         SynthConfig.from_dict({"nonsense": 1})
     config = SynthConfig(jpeg_quality=(70, 80))

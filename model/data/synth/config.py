@@ -80,6 +80,15 @@ class SynthConfig:
                 raise InvalidParameterError(f"SynthConfig.{name} must be 0 < low ≤ high, got {(low, high)}")
         if self.camera_height_m[1] >= self.ceiling_height_m[0]:
             raise InvalidParameterError("SynthConfig: the camera must stay below the lowest ceiling")
+        for name in ("doors_per_room", "windows_per_room", "lights_per_room", "furniture_per_room", "jpeg_quality",
+                     "exposure_ev", "noise_sigma", "blur_sigma_px", "vignetting"):
+            low, high = getattr(self, name)
+            if low > high or (name != "exposure_ev" and low < 0):
+                raise InvalidParameterError(f"SynthConfig.{name} must be a range low ≤ high (≥ 0), got {(low, high)}")
+        for name in ("open_doorway_probability", "night_probability", "sun_probability", "nadir_blob_probability",
+                     "black_band_probability"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise InvalidParameterError(f"SynthConfig.{name} must be in [0, 1], got {getattr(self, name)}")
         if self.max_corners < 4:
             raise InvalidParameterError(f"SynthConfig.max_corners must be ≥ 4, got {self.max_corners}")
         if len(self.shape_weights) != 4 or min(self.shape_weights) < 0 or sum(self.shape_weights) <= 0:

@@ -83,7 +83,9 @@ def _image_window(solid: Solid, room: RoomGeometry, rays: ViewRays) -> tuple[NDA
     rows = np.arange(max(top_row, 0), min(bottom_row, height - 1) + 1)
     if len(rows) == 0 or len(cols) == 0:
         return None
-    return rows, np.unique(cols) if len(cols) > width else cols
+    if len(cols) > width:  # the solid surrounds more than the full circle of view directions
+        cols = np.arange(width)
+    return rows, cols
 
 
 def _distance_to_polygon(polygon: NDArray[np.float64]) -> float:

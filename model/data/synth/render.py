@@ -9,7 +9,6 @@ resolved per pixel; furniture is ray-traced by ``furniture.trace_furniture``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
 
 import cv2
 import numpy as np

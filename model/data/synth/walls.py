@@ -124,9 +124,9 @@ def _draw_opening(rng: np.random.Generator, albedo: NDArray[np.float32], portal:
         bar = max(1, int(0.035 / texel))
         portal[inner_rows, inner_cols][:, :bar] = PORTAL_NONE
         portal[inner_rows, inner_cols][:, -bar:] = PORTAL_NONE
-        width_m = opening.end_m - opening.start_m
-        for split in range(1, int(width_m / rng.uniform(0.5, 1.4)) + 1):
-            c = inner_cols.start + int(split * (inner_cols.stop - inner_cols.start) / (int(width_m / 0.9) + 1))
+        panes = max(1, int(round((opening.end_m - opening.start_m) / rng.uniform(0.5, 1.4))))
+        for split in range(1, panes):
+            c = inner_cols.start + split * (inner_cols.stop - inner_cols.start) // panes
             portal[inner_rows, c - bar // 2: c + bar - bar // 2] = PORTAL_NONE
         albedo[inner_rows, inner_cols][portal[inner_rows, inner_cols] == PORTAL_NONE] = trim
 
