@@ -125,6 +125,8 @@ def _against_wall(rng: np.random.Generator, polygon_m: NDArray, ceiling_m: float
     height = min(rng.uniform(*height_r), ceiling_m - rng.uniform(0.15, 0.5))
     if lengths[k] < width + 0.1:
         return []
+    if rng.random() < 0.15:
+        return [_upper_cabinet(rng, starts[k], directions[k], inward[k], lengths[k], ceiling_m)]
     along = rng.uniform(width / 2 + 0.05, lengths[k] - width / 2 - 0.05)
     centre = starts[k] + directions[k] * along + inward[k] * (depth / 2 + rng.uniform(0.02, 0.08))
     yaw = float(np.arctan2(directions[k][1], directions[k][0]))
@@ -136,6 +138,19 @@ def _against_wall(rng: np.random.Generator, polygon_m: NDArray, ceiling_m: float
     plinth = Solid(centre, np.array([width / 2 - 0.04, depth / 2 - 0.04]), yaw, 0.0, 0.0, gap, albedo * 0.3)
     top = Solid(centre, np.array([width / 2, depth / 2]), yaw, 0.0, gap, height, albedo)
     return [plinth, top]
+
+
+def _upper_cabinet(rng: np.random.Generator, start: NDArray, direction: NDArray, inward: NDArray, length: float,
+                   ceiling_m: float) -> Solid:
+    """Kitchen-style wall cabinet hanging from ~1.45 m up to (or near) the ceiling."""
+    width = rng.uniform(0.6, min(3.0, length - 0.1))
+    depth = rng.uniform(0.3, 0.4)
+    along = rng.uniform(width / 2 + 0.05, length - width / 2 - 0.05)
+    centre = start + direction * along + inward * (depth / 2 + 0.01)
+    top = ceiling_m - (0.0 if rng.random() < 0.4 else rng.uniform(0.05, 0.4))
+    albedo = textures.pick_colour(rng, textures.WOODS + ((240, 240, 236),) * 2, jitter=0.06)
+    return Solid(centre, np.array([width / 2, depth / 2]), float(np.arctan2(direction[1], direction[0])), 0.0,
+                 rng.uniform(1.35, 1.6), min(top, ceiling_m - 0.005), albedo)
 
 
 def _free_standing(rng: np.random.Generator, polygon_m: NDArray) -> list[Solid]:

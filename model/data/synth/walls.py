@@ -167,13 +167,20 @@ def _decorations(rng: np.random.Generator, albedo: NDArray[np.float32], offsets:
         frame = max(1, int(rng.uniform(0.01, 0.05) / texel))
         albedo[rows, cols] = textures.pick_colour(rng, textures.WOODS + ((30, 30, 30), (240, 240, 240)))
         inner = albedo[rows, cols][frame:-frame, frame:-frame]
-        picture = textures.fractal_noise(rng, inner.shape[:2], max(2.0, 0.15 / texel), 3)
-        colours = textures.pick_colour(rng, textures.WALL_PAINTS, jitter=0.3)
-        inner[:] = np.clip(colours * (0.6 + 0.35 * picture[..., None]) * rng.uniform(0.2, 1.0), 0.01, 1)
+        inner[:] = _picture(rng, inner.shape[:2], texel)
     if rng.random() < 0.5:
         k = int(rng.integers(len(lengths)))
         at = rng.uniform(0.1, max(0.15, lengths[k] - 0.1))
         albedo[_rows(ceiling_m, 1.15, 1.27, texel), _span(offsets[k], at, at + 0.08, texel)] = textures.srgb_to_linear((235, 235, 230))
+
+
+def _picture(rng: np.random.Generator, shape: tuple[int, int], texel: float) -> NDArray[np.float32]:
+    """A photo- or painting-like image: a two-colour vertical gradient (sky/ground) with soft blobs."""
+    top, bottom = (textures.pick_colour(rng, textures.WALL_PAINTS + textures.WOODS + textures.CARPETS, jitter=0.3)
+                   for _ in range(2))
+    blend = np.linspace(0.0, 1.0, shape[0], dtype=np.float32)[:, None, None] ** rng.uniform(0.5, 2.0)
+    blobs = textures.fractal_noise(rng, shape, max(2.0, 0.1 / texel), 2)[..., None] * rng.uniform(0.1, 0.35)
+    return np.clip((top * (1 - blend) + bottom * blend) * (1 + blobs) * rng.uniform(0.4, 1.0), 0.01, 1).astype(np.float32)
 
 
 def _wall_irradiance(lighting: Lighting, starts: NDArray, directions: NDArray, lengths: NDArray, inward: NDArray,
