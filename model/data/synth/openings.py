@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 from seg2reg.service.geometry.polygon import polygon_edges
 
 _CLEARANCE_M = 0.12
+_WIDE_OPENING_PROBABILITY = 0.15
 
 
 @dataclass(frozen=True)
@@ -17,7 +18,8 @@ class Opening:
     """A rectangle in one wall.
 
     Attributes:
-        kind: "door" (a closed door leaf), "doorway" (open, showing the space beyond) or "window".
+        kind: "door" (a closed door leaf), "doorway" (open, showing the space beyond), "opening"
+            (a wide uncased open-plan passage, possibly up to the ceiling) or "window".
         edge: index k of the wall (vertex k → k+1 of the local polygon).
         start_m, end_m: extent along the wall from its start vertex.
         bottom_m, top_m: extent above the floor.
@@ -56,7 +58,12 @@ def sample_openings(rng: np.random.Generator, polygon_m: NDArray[np.float64], ce
     wanted = ["door"] * int(rng.integers(doors[0], doors[1] + 1)) + ["window"] * int(rng.integers(windows[0], windows[1] + 1))
     placed = []
     for kind in wanted:
-        if kind == "door":
+        if kind == "door" and rng.random() < _WIDE_OPENING_PROBABILITY:
+            # Open-plan opening: no casing, up to the ceiling or a shallow soffit; the layout still closes it.
+            width = rng.uniform(1.2, 3.5)
+            bottom, top = 0.0, ceiling_m if rng.random() < 0.5 else ceiling_m - rng.uniform(0.1, 0.35)
+            kind = "opening"
+        elif kind == "door":
             width = rng.choice([rng.uniform(0.7, 0.95), rng.uniform(1.0, 1.8)], p=[0.8, 0.2])
             bottom, top = 0.0, min(rng.uniform(1.98, 2.15) if width < 1.0 else rng.uniform(2.0, 2.4), ceiling_m - 0.08)
             kind = "doorway" if rng.random() < open_probability or width >= 1.0 else "door"

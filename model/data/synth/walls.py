@@ -104,7 +104,7 @@ def _skirting_and_moulding(rng: np.random.Generator, albedo: NDArray[np.float32]
 def _draw_opening(rng: np.random.Generator, albedo: NDArray[np.float32], portal: NDArray[np.uint8], opening: Opening,
                   offset_m: float, texel: float, ceiling_m: float, trim: NDArray) -> None:
     """Casing around the opening, then the door leaf or the portal (window glass / doorway)."""
-    casing = rng.uniform(0.04, 0.09)
+    casing = 0.0 if opening.kind == "opening" else rng.uniform(0.04, 0.09)
     top_casing = min(opening.top_m + casing, ceiling_m)
     cols = _span(offset_m, opening.start_m - casing, opening.end_m + casing, texel)
     albedo[_rows(ceiling_m, max(opening.bottom_m - casing * (opening.kind == "window"), 0.0), top_casing, texel), cols] = trim
@@ -119,7 +119,7 @@ def _draw_opening(rng: np.random.Generator, albedo: NDArray[np.float32], portal:
         side = inner_cols.start + 3 if rng.random() < 0.5 else inner_cols.stop - 4
         albedo[handle_row - 1: handle_row + 2, max(side - 2, 0): side + 2] = textures.srgb_to_linear((60, 55, 50))
         return
-    portal[inner_rows, inner_cols] = PORTAL_DOORWAY if opening.kind == "doorway" else PORTAL_WINDOW
+    portal[inner_rows, inner_cols] = PORTAL_WINDOW if opening.kind == "window" else PORTAL_DOORWAY
     if opening.kind == "window":
         bar = max(1, int(0.035 / texel))
         portal[inner_rows, inner_cols][:, :bar] = PORTAL_NONE
