@@ -21,7 +21,7 @@ import typer
 
 from seg2reg.cli.console import EXIT_BAD_INPUT, exit_on_error, fail
 from seg2reg.service.errors import Seg2RegError
-from seg2reg.service.predictor import DEFAULT_CAMERA_HEIGHT_M, LayoutPredictor
+from seg2reg.service.predictor import DEFAULT_CAMERA_HEIGHT_M, DEFAULT_SIMPLIFY_M, LayoutPredictor
 from seg2reg.service.schemas import LayoutResponse, ModelInfo
 
 NO_MODEL_MESSAGE = "no model given: pass --model PATH.onnx (seg2reg does not ship a default model yet)"
@@ -44,6 +44,9 @@ def predict(
     ] = True,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
     include_primary: Annotated[bool, typer.Option(help="Add the primary-camera polygon to the JSON.")] = False,
+    simplify: Annotated[
+        float, typer.Option(min=0.0, help="Floor-polygon simplification tolerance, metres (0: every vertex).")
+    ] = DEFAULT_SIMPLIFY_M,
 ) -> None:
     """Write the room layout (floor polygon and height, metres) of each panorama as JSON."""
     if model is None:
@@ -57,7 +60,7 @@ def predict(
     failures = 0
     for image, target in zip(images, targets):
         try:
-            layout = predictor.predict(image, camera_height, secondary=secondary)
+            layout = predictor.predict(image, camera_height, secondary=secondary, simplify_m=simplify)
             document = LayoutResponse.from_layout(layout, model_info, include_primary=include_primary)
             _write_atomically(target, document.model_dump_json() + "\n")
         except Seg2RegError as exc:

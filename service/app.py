@@ -33,7 +33,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from seg2reg.service.errors import ImageTooLargeError, ModelNotReadyError, Seg2RegError
-from seg2reg.service.predictor import DEFAULT_CAMERA_HEIGHT_M, LayoutPredictor
+from seg2reg.service.predictor import DEFAULT_CAMERA_HEIGHT_M, DEFAULT_SIMPLIFY_M, LayoutPredictor
 from seg2reg.service.schemas import ErrorResponse, HealthResponse, LayoutResponse, ModelInfo
 from seg2reg.service.settings import ServiceSettings, get_settings
 
@@ -116,6 +116,9 @@ def _add_routes(app: FastAPI) -> None:
         ] = DEFAULT_CAMERA_HEIGHT_M,
         secondary: Annotated[Optional[bool], Form(description="render secondary cameras")] = None,
         include_primary: Annotated[bool, Form(description="add the primary-camera polygon")] = False,
+        simplify: Annotated[
+            float, Form(ge=0, allow_inf_nan=False, description="polygon simplification tolerance, metres (0: off)")
+        ] = DEFAULT_SIMPLIFY_M,
     ) -> LayoutResponse:
         """Room layout of the uploaded panorama (metres, camera at the origin)."""
         predictor: Optional[LayoutPredictor] = request.app.state.predictor
@@ -125,7 +128,10 @@ def _add_routes(app: FastAPI) -> None:
             raise ImageTooLargeError(f"upload of {image.size} bytes exceeds the limit of {settings.max_upload_bytes}")
         data = image.file.read(settings.max_upload_bytes + 1)
         layout = predictor.predict(
-            data, camera_height, secondary=settings.secondary if secondary is None else secondary
+            data,
+            camera_height,
+            secondary=settings.secondary if secondary is None else secondary,
+            simplify_m=simplify,
         )
         model = ModelInfo.from_metadata(predictor.metadata)
         return LayoutResponse.from_layout(layout, model, include_primary=include_primary)

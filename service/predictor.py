@@ -38,6 +38,7 @@ from seg2reg.service.image_io import (
     check_aspect,
     read_image,
 )
+from seg2reg.service.geometry.equirect import metres_to_canonical
 from seg2reg.service.layout import Layout, density_to_layout
 from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
 
@@ -45,6 +46,8 @@ PredictorInput = Union[ImageSource, NDArray[np.uint8]]
 """An image path, encoded image bytes, or a decoded (H, W, 3) uint8 RGB array."""
 
 DEFAULT_CAMERA_HEIGHT_M = 1.6
+DEFAULT_SIMPLIFY_M = 0.05
+"""Douglas–Peucker tolerance of returned floor polygons, metres (0 keeps every rendered vertex)."""
 """Camera-to-floor distance assumed when the caller does not know it, metres."""
 
 _ORT_ELEMENT_TYPES = {"uint8_rgb_nhwc": "tensor(uint8)", "float32_rgb_nchw": "tensor(float)"}
@@ -131,7 +134,12 @@ class LayoutPredictor:
         return DensityPrediction(logits=logits, timings_ms=timings)
 
     def predict(
-        self, image: PredictorInput, camera_height: float = DEFAULT_CAMERA_HEIGHT_M, *, secondary: bool = True
+        self,
+        image: PredictorInput,
+        camera_height: float = DEFAULT_CAMERA_HEIGHT_M,
+        *,
+        secondary: bool = True,
+        simplify_m: float = DEFAULT_SIMPLIFY_M,
     ) -> Layout:
         """Room layout of one panorama.
 
@@ -139,6 +147,8 @@ class LayoutPredictor:
             image: path, encoded bytes, or (H, W, 3) uint8 RGB array (W ≈ 2H).
             camera_height: camera-to-floor distance, metres (> 0); sets the scale.
             secondary: render secondary cameras to recover walls hidden from the camera.
+            simplify_m: Douglas–Peucker tolerance of the floor polygon, metres (≥ 0; 0 keeps
+                the hundreds of rendered vertices, as the paper evaluates).
 
         Returns:
             The ``Layout``; its ``timings_ms`` (ms) holds ``decode``, ``preprocess`` and
@@ -152,8 +162,15 @@ class LayoutPredictor:
         start = time.perf_counter()
         if not (math.isfinite(camera_height) and camera_height > 0):
             raise InvalidParameterError(f"camera_height must be a positive number of metres, got {camera_height}")
+        if not (math.isfinite(simplify_m) and simplify_m >= 0):
+            raise InvalidParameterError(f"simplify_m must be ≥ 0 metres, got {simplify_m}")
         density = self.predict_logits(image)
-        layout = density_to_layout(density.logits, camera_height, secondary=secondary)
+        layout = density_to_layout(
+            density.logits,
+            camera_height,
+            secondary=secondary,
+            simplify_tolerance=float(metres_to_canonical(simplify_m, camera_height)),
+        )
         engine_stages = {stage: ms for stage, ms in layout.timings_ms.items() if stage != "total"}
         timings = {**density.timings_ms, **engine_stages, "total": 1e3 * (time.perf_counter() - start)}
         return dataclasses.replace(layout, timings_ms=MappingProxyType(timings))

@@ -13,6 +13,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from seg2reg.service.app import MULTIPART_OVERHEAD_BYTES, _BodySizeLimit, create_app
 from seg2reg.service.layout import density_to_layout
+from seg2reg.service.predictor import DEFAULT_SIMPLIFY_M
 from seg2reg.service.schemas import SCHEMA_VERSION, LayoutResponse
 from seg2reg.service.settings import ServiceSettings
 from tests.service.oracle_model import encode_image, oracle_logits, write_oracle_model
@@ -43,7 +44,8 @@ def test_layout_of_an_upload(client: TestClient, panorama_png: bytes) -> None:
     response = _post(client, panorama_png)
     assert response.status_code == 200, response.text
     document = LayoutResponse.model_validate(response.json())
-    expected = density_to_layout(oracle_logits(), 1.6)
+    # Camera 1.6 m high: the default tolerance in metres is also the canonical one.
+    expected = density_to_layout(oracle_logits(), 1.6, simplify_tolerance=DEFAULT_SIMPLIFY_M)
     np.testing.assert_allclose(document.floor_polygon, expected.floor_polygon, atol=5e-5)
     assert document.num_corners == len(expected.floor_polygon)
     assert document.area_m2 == pytest.approx(expected.area_m2, abs=1e-4)
@@ -55,7 +57,9 @@ def test_layout_of_an_upload(client: TestClient, panorama_png: bytes) -> None:
 
 
 def test_form_fields_reach_the_predictor(client: TestClient, panorama_png: bytes) -> None:
-    response = _post(client, panorama_png, camera_height="2.0", secondary="false", include_primary="true")
+    response = _post(
+        client, panorama_png, camera_height="2.0", secondary="false", include_primary="true", simplify="0"
+    )
     assert response.status_code == 200, response.text
     document = LayoutResponse.model_validate(response.json())
     expected = density_to_layout(oracle_logits(), 2.0, secondary=False)
@@ -82,6 +86,7 @@ def test_healthz_reports_the_model(client: TestClient) -> None:
         ({"camera_height": "tall"}, "camera_height: Input should be a valid number"),
         ({"camera_height": "nan"}, "camera_height"),
         ({"secondary": "maybe"}, "secondary: Input should be a valid boolean"),
+        ({"simplify": "-0.1"}, "simplify: Input should be greater than or equal to 0"),
     ],
 )
 def test_bad_form_fields_are_422(client: TestClient, panorama_png: bytes, form: dict, message: str) -> None:

@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 from seg2reg.cli import predict as predict_command
 from seg2reg.cli.main import app
 from seg2reg.service.layout import density_to_layout
+from seg2reg.service.predictor import DEFAULT_SIMPLIFY_M
 from seg2reg.service.schemas import LayoutResponse
 from tests.service.oracle_model import encode_image, oracle_logits
 
@@ -49,7 +50,8 @@ def test_one_image_writes_the_json_file(oracle_model_path: Path, images: dict[st
     result = _predict(images["good"], "--out", out, "--model", oracle_model_path, "--no-secondary")
     assert result.exit_code == 0, result.output
     document = LayoutResponse.model_validate_json(out.read_text())
-    expected = density_to_layout(oracle_logits(), 1.6, secondary=False)
+    # Camera 1.6 m high: the default tolerance in metres is also the canonical one.
+    expected = density_to_layout(oracle_logits(), 1.6, secondary=False, simplify_tolerance=DEFAULT_SIMPLIFY_M)
     np.testing.assert_allclose(document.floor_polygon, expected.floor_polygon, atol=5e-5)
     assert document.layout_height == pytest.approx(expected.layout_height, abs=1e-4)
     assert _files(out.parent) == ["layout.json"]
@@ -60,7 +62,7 @@ def test_camera_height_and_primary_options(oracle_model_path: Path, images: dict
     out = tmp_path / "layout.json"
     result = _predict(
         images["good"], "-o", out, "-m", oracle_model_path, "--camera-height", "2.4", "--include-primary",
-        "--threads", "1",
+        "--threads", "1", "--simplify", "0",
     )  # fmt: skip
     assert result.exit_code == 0, result.output
     document = LayoutResponse.model_validate_json(out.read_text())

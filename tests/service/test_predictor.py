@@ -16,7 +16,7 @@ from seg2reg.service.errors import (
     NoValidLayoutError,
 )
 from seg2reg.service.layout import density_to_layout
-from seg2reg.service.predictor import LayoutPredictor, _check_logits
+from seg2reg.service.predictor import DEFAULT_SIMPLIFY_M, LayoutPredictor, _check_logits
 from tests.service.oracle_model import (
     INPUT_HEIGHT,
     INPUT_WIDTH,
@@ -47,13 +47,31 @@ def predictor(oracle_model_path: Path) -> LayoutPredictor:
 def test_prediction_is_the_engine_on_the_oracle_map(
     predictor: LayoutPredictor, panorama_png: bytes, secondary: bool
 ) -> None:
-    layout = predictor.predict(panorama_png, secondary=secondary)
+    layout = predictor.predict(panorama_png, secondary=secondary, simplify_m=0.0)
     expected = density_to_layout(oracle_logits(), 1.6, secondary=secondary)
     np.testing.assert_array_equal(layout.floor_polygon, expected.floor_polygon)
     assert layout.layout_height == expected.layout_height
     # and the room itself: camera 1.6 m high, so canonical units are metres.
     assert _iou(layout.floor_polygon, ORACLE_ROOM) > (0.96 if secondary else 0.94)
     assert layout.layout_height == pytest.approx(ORACLE_LAYOUT_HEIGHT, rel=0.01)
+
+
+@pytest.mark.parametrize("camera_height", [1.6, 0.8])
+def test_default_polygons_are_simplified_within_the_tolerance(
+    predictor: LayoutPredictor, panorama_png: bytes, camera_height: float
+) -> None:
+    raw = predictor.predict(panorama_png, camera_height, simplify_m=0.0)
+    simple = predictor.predict(panorama_png, camera_height)
+    assert 20 * simple.n_vertices < raw.n_vertices
+    # Douglas–Peucker keeps every removed vertex within the tolerance (metres) of the result.
+    distance = shapely.Polygon(raw.floor_polygon).hausdorff_distance(shapely.Polygon(simple.floor_polygon))
+    assert distance <= DEFAULT_SIMPLIFY_M + 1e-9
+    assert _iou(simple.floor_polygon, raw.floor_polygon) > 0.98
+
+
+def test_simplify_tolerance_must_be_non_negative(predictor: LayoutPredictor, panorama_png: bytes) -> None:
+    with pytest.raises(InvalidParameterError, match="simplify_m"):
+        predictor.predict(panorama_png, simplify_m=-0.1)
 
 
 def test_camera_height_sets_the_scale(predictor: LayoutPredictor, panorama_png: bytes) -> None:
