@@ -206,7 +206,7 @@ class _Trainer:
             raise
 
     def _step(self, batch: Batch) -> dict[str, float]:
-        images = self.model.normalize(batch.images).to(self.device)
+        images = self.model.normalize(batch.images.to(self.device))  # move uint8, 4× less than float32
         logits = self.network(images)
         result = losses.seg2reg_losses(logits, batch.targets.to(self.device), self.config.loss, self.settings)
         self.optimizer.zero_grad(set_to_none=True)

@@ -59,7 +59,7 @@ def validate(
     ious_3d: list[float] = []
     invalid = 0
     for batch in batches:
-        logits = model(normalize(batch.images).to(device))
+        logits = model(normalize(batch.images.to(device)))
         result = losses.seg2reg_losses(logits, batch.targets.to(device), weights, settings)
         for name, value in result.as_floats().items():
             totals[name] = totals.get(name, 0.0) + value * len(batch.samples)
