@@ -140,7 +140,8 @@ class SwinBlock(nn.Module):
         self.norm2 = nn.LayerNorm(dim)
         self.mlp = Mlp(dim, 4 * dim)
 
-    def _geometry(self, h: int, w: int) -> tuple[tuple[int, int], tuple[int, int], tuple[int, int]]:
+    def window_geometry(self, h: int, w: int) -> tuple[tuple[int, int], tuple[int, int], tuple[int, int]]:
+        """(window, shift, padded size) per axis for an h×w map (rules of the module docstring)."""
         window = (min(self.window, h), min(self.window, w))
         shift = tuple(self.window // 2 if self.shifted and size > self.window else 0 for size in (h, w))
         padded = tuple(-(-size // win) * win for size, win in zip((h, w), window))
@@ -149,7 +150,7 @@ class SwinBlock(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """x: (B, H, W, C) channels-last → same shape."""
         _, h, w, _ = x.shape
-        window, shift, padded = self._geometry(h, w)
+        window, shift, padded = self.window_geometry(h, w)
         y = F.pad(self.norm1(x), (0, 0, 0, padded[1] - w, 0, padded[0] - h))
         if any(shift):
             y = torch.roll(y, shifts=(-shift[0], -shift[1]), dims=(1, 2))

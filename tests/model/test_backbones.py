@@ -178,7 +178,7 @@ def test_pickled_weights_file_is_refused(tmp_path: Path) -> None:
 def _brute_force_swin_block(block: SwinBlock, x: torch.Tensor) -> torch.Tensor:
     """Swin block by explicit per-token loops in original coordinates (no partition/roll code)."""
     _, h, w, c = x.shape
-    window, shift, padded = block._geometry(h, w)
+    window, shift, padded = block.window_geometry(h, w)
     heads, head_dim = block.attn.heads, c // block.attn.heads
     table, table_window = block.attn.relative_position_bias_table, block.attn.window
     y = block.norm1(x)[0]
