@@ -166,10 +166,11 @@ def test_torch_dataset_serves_generated_samples() -> None:
     pytest.importorskip("torch")
     from torch.utils.data import DataLoader
 
-    from seg2reg.model.data.synth.dataset import SyntheticRoomDataset, single_thread_worker_init
+    from seg2reg.model.data.synth.dataset import SyntheticRoomDataset
 
     dataset = SyntheticRoomDataset(4, 32, 64, seed_offset=100)
-    loader = DataLoader(dataset, batch_size=2, num_workers=2, collate_fn=list, worker_init_fn=single_thread_worker_init)
+    generate_sample(0, 32, 64)  # OpenCV's thread pool is live in the parent before the workers fork
+    loader = DataLoader(dataset, batch_size=2, num_workers=2, collate_fn=list, timeout=60)
     assert [s.name for batch in loader for s in batch] == ["synth-100", "synth-101", "synth-102", "synth-103"]
     assert len(dataset) == 4
     assert np.array_equal(dataset[2].image, generate_sample(102, 32, 64).image)

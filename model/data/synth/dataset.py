@@ -4,23 +4,12 @@ from __future__ import annotations
 
 from typing import Optional
 
-import cv2
 from torch.utils.data import Dataset
 
 from seg2reg.model.data.sample import LayoutSample
 from seg2reg.model.data.synth.config import SynthConfig
 from seg2reg.model.data.synth.generator import generate_sample
 from seg2reg.service.errors import InvalidParameterError
-
-
-def single_thread_worker_init(worker_id: int) -> None:
-    """``DataLoader(worker_init_fn=...)``: one OpenCV thread per worker process.
-
-    Each worker renders whole images, so worker processes (not threads) use the cores; this
-    avoids oversubscription and OpenCV thread-pool trouble in forked workers.
-    """
-    del worker_id
-    cv2.setNumThreads(1)
 
 
 class SyntheticRoomDataset(Dataset):
