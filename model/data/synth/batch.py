@@ -47,6 +47,8 @@ def write_dataset(out_dir: Union[str, Path], seeds: Sequence[int], height: int, 
                   on_done: Optional[Callable[[int], None]] = None) -> list[str]:
     """Render and write ``seeds`` into ``out_dir`` with ``workers`` processes.
 
+    Workers are spawned, not forked, and run OpenCV single-threaded: one image per core.
+
     Args:
         on_done: called with the number of finished samples after each one.
 
