@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Callable, Optional
 
 import typer
 
 from seg2reg.cli.console import exit_on_error, fail
+from seg2reg.service.files import write_atomically
 
 if TYPE_CHECKING:
     from seg2reg.model.data.sample import LayoutSample
@@ -27,7 +26,9 @@ def register(app: typer.Typer) -> None:
 def evaluate(
     dataset: Annotated[str, typer.Option(help=DATASET_HELP)],
     root: Annotated[Path, typer.Option(help="Dataset folder (mp3d-json: also a single .json label).")],
-    model: Annotated[Optional[Path], typer.Option("--model", "-m", help="Seg2Reg ONNX model.")] = None,
+    model: Annotated[
+        Optional[Path], typer.Option("--model", "-m", help="Seg2Reg ONNX model (default: the bundled one).")
+    ] = None,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="Write the full report here.")] = None,
     viz: Annotated[Optional[Path], typer.Option(help="Write per-image pictures into this folder.")] = None,
     zind_layout: Annotated[str, typer.Option(help="ZInD polygon: raw, complete or visible.")] = "raw",
@@ -41,8 +42,6 @@ def evaluate(
 
     if dataset not in evaluation.DATASET_KINDS:
         raise fail(f"--dataset must be one of {', '.join(evaluation.DATASET_KINDS)}, got {dataset!r}")
-    if model is None:
-        raise fail("no model given: pass --model PATH.onnx")
     if not root.exists():
         raise fail(f"{root}: no such file or directory")
     with exit_on_error():
@@ -88,9 +87,4 @@ def _fmt(value: Optional[float]) -> str:
 
 
 def _write_json(path: Path, report: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(handle, "w") as stream:
-        json.dump(report, stream, indent=2)
-        stream.write("\n")
-    os.replace(temporary, path)
+    write_atomically(path, json.dumps(report, indent=2) + "\n")

@@ -11,9 +11,7 @@ the others are still processed, and the exit status is non-zero.
 from __future__ import annotations
 
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -21,11 +19,9 @@ import typer
 
 from seg2reg.cli.console import EXIT_BAD_INPUT, exit_on_error, fail
 from seg2reg.service.errors import Seg2RegError
+from seg2reg.service.files import write_atomically
 from seg2reg.service.predictor import DEFAULT_CAMERA_HEIGHT_M, DEFAULT_SIMPLIFY_M, LayoutPredictor
 from seg2reg.service.schemas import LayoutResponse, ModelInfo
-
-NO_MODEL_MESSAGE = "no model given: pass --model PATH.onnx (seg2reg does not ship a default model yet)"
-
 
 def register(app: typer.Typer) -> None:
     """Add the ``predict`` command to the root app."""
@@ -35,7 +31,9 @@ def register(app: typer.Typer) -> None:
 def predict(
     images: Annotated[list[Path], typer.Argument(metavar="IMAGE...", help="Equirectangular panoramas (2:1).")],
     out: Annotated[Path, typer.Option("--out", "-o", help="JSON file (one image) or directory (several).")],
-    model: Annotated[Optional[Path], typer.Option("--model", "-m", help="Seg2Reg ONNX model.")] = None,
+    model: Annotated[
+        Optional[Path], typer.Option("--model", "-m", help="Seg2Reg ONNX model (default: the bundled one).")
+    ] = None,
     camera_height: Annotated[
         float, typer.Option(help="Camera-to-floor distance, metres; sets the scale.")
     ] = DEFAULT_CAMERA_HEIGHT_M,
@@ -49,8 +47,6 @@ def predict(
     ] = DEFAULT_SIMPLIFY_M,
 ) -> None:
     """Write the room layout (floor polygon and height, metres) of each panorama as JSON."""
-    if model is None:
-        raise fail(NO_MODEL_MESSAGE)
     if not (math.isfinite(camera_height) and camera_height > 0):
         raise fail(f"--camera-height must be positive, got {camera_height}")
     targets = _output_paths(images, out)
@@ -62,7 +58,7 @@ def predict(
         try:
             layout = predictor.predict(image, camera_height, secondary=secondary, simplify_m=simplify)
             document = LayoutResponse.from_layout(layout, model_info, include_primary=include_primary)
-            _write_atomically(target, document.model_dump_json() + "\n")
+            write_atomically(target, document.model_dump_json() + "\n")
         except Seg2RegError as exc:
             failures += _report_failure(image, exc.message)
             continue
@@ -95,21 +91,3 @@ def _report_failure(image: Path, message: str) -> int:
     prefix = f"{image}: "
     print(f"error: {message if message.startswith(prefix) else prefix + message}", file=sys.stderr)
     return 1
-
-
-def _write_atomically(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same directory and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(descriptor, "w", encoding="utf-8") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise

@@ -2,14 +2,13 @@
 
 Options reach the app, and every worker process, through the ``SEG2REG_*`` environment
 variables of ``seg2reg.service.settings``; ``--model`` and ``--threads`` set
-``SEG2REG_MODEL_PATH`` and ``SEG2REG_INTRA_OP_THREADS``. Without a model the service still
-starts and answers 503 (see ``seg2reg.service.app``).
+``SEG2REG_MODEL_PATH`` and ``SEG2REG_INTRA_OP_THREADS``. Without either, the bundled model
+serves; an unusable model still starts the service, which answers 503 (``seg2reg.service.app``).
 """
 
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -31,7 +30,8 @@ def serve(
     host: Annotated[str, typer.Option(help="Interface to bind (0.0.0.0 for all).")] = "127.0.0.1",
     port: Annotated[int, typer.Option(min=0, max=65535, help="TCP port.")] = 8000,
     model: Annotated[
-        Optional[Path], typer.Option("--model", "-m", help=f"Seg2Reg ONNX model (else ${ENV_PREFIX}MODEL_PATH).")
+        Optional[Path],
+        typer.Option("--model", "-m", help=f"Seg2Reg ONNX model (else ${ENV_PREFIX}MODEL_PATH, else the bundled one)."),
     ] = None,
     workers: Annotated[int, typer.Option(min=1, help="Worker processes, each with its own model.")] = 1,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads per worker.")] = None,
@@ -50,9 +50,4 @@ def serve(
         settings = ServiceSettings()
     except ValidationError as exc:
         raise fail(f"invalid {ENV_PREFIX}* environment: {exc}") from exc
-    if settings.model_path is None:
-        print(
-            f"warning: no model (--model or {ENV_PREFIX}MODEL_PATH); POST /layout will answer 503",
-            file=sys.stderr,
-        )
     uvicorn.run(APP_FACTORY, factory=True, host=host, port=port, workers=workers, log_level=log_level)

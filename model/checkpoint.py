@@ -22,7 +22,6 @@ wrapping the net (``module.`` prefix, ``n_averaged`` counter): ``build_model`` s
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Optional
@@ -31,6 +30,7 @@ import torch
 
 from seg2reg.model.network import DensityNet, DensityNetConfig
 from seg2reg.service.errors import InvalidModelError
+from seg2reg.service.files import atomic_path
 
 CHECKPOINT_FORMAT = "seg2reg-checkpoint-1"
 _REQUIRED_KEYS = ("format", "model_config", "state_dict", "train_config", "epoch", "step", "metrics")
@@ -118,18 +118,10 @@ def save_checkpoint(
         "optimizer_state": None if optimizer_state is None else dict(optimizer_state),
         "extra": dict(extra or {}),
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            torch.save(payload, stream)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as temporary, open(temporary, "wb") as stream:
+        torch.save(payload, stream)
+        stream.flush()
+        os.fsync(stream.fileno())
     return path
 
 

@@ -25,7 +25,6 @@ import dataclasses
 import json
 import logging
 import os
-import tempfile
 import time
 import warnings
 from dataclasses import dataclass
@@ -43,13 +42,13 @@ from seg2reg.model.checkpoint import Checkpoint, load_checkpoint
 from seg2reg.model.network import DensityNet, check_input_size
 from seg2reg.model.parity import ParityCase, compare_models, synthetic_inputs
 from seg2reg.service.errors import InvalidModelError, InvalidParameterError
+from seg2reg.service.files import atomic_path
 from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
 
 EXPORT_OPSET = 18
 PARITY_ATOL = 1e-4
 PARITY_RTOL = 1e-5
 LAYOUT_IOU_MIN = 0.999
-_FILE_MODE = 0o644
 
 if TYPE_CHECKING:
     from seg2reg.model.quantize import Int8Report
@@ -233,11 +232,7 @@ def _input_size(network: DensityNet, height: Optional[int], width: Optional[int]
 def _write_checked(wrapper: UInt8DensityModel, out_path: Path, metadata: ModelMetadata) -> ExportReport:
     """Export to a temporary file beside ``out_path``, check parity, then rename into place."""
     height, width = metadata.input_height, metadata.input_width
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary_name = tempfile.mkstemp(prefix=f".{out_path.name}.", suffix=".tmp", dir=out_path.parent)
-    os.close(handle)
-    temporary = Path(temporary_name)
-    try:
+    with atomic_path(out_path) as temporary:
         start = time.perf_counter()
         _export_graph(wrapper, temporary, height, width)
         export_seconds = time.perf_counter() - start
@@ -248,10 +243,6 @@ def _write_checked(wrapper: UInt8DensityModel, out_path: Path, metadata: ModelMe
         report = ExportReport(out_path, metadata, temporary.stat().st_size, export_seconds, parity)
         if not report.passed:
             raise ExportError("parity check failed, nothing written:\n" + report.format())
-        os.chmod(temporary, _FILE_MODE)
-        os.replace(temporary, out_path)
-    finally:
-        temporary.unlink(missing_ok=True)
     return report
 
 

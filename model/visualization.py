@@ -71,7 +71,9 @@ def write_visualisation(out_dir: Path, sample: LayoutSample, layouts: dict[str, 
     if primary is not None:
         top.append((primary.floor_polygon, PRIMARY_COLOR))
     if secondary is not None:
-        pano = draw_layout(pano, secondary.floor_polygon, secondary.layout_height, SECONDARY_COLOR)
+        # A rendered polygon has hundreds of vertices: draw its boundaries, not a line per vertex.
+        pano = draw_layout(pano, secondary.floor_polygon, secondary.layout_height, SECONDARY_COLOR,
+                           draw_corners=False)
         top.append((secondary.floor_polygon, SECONDARY_COLOR))
     cameras = None if secondary is None else secondary.secondary_cameras
     stem = _safe_stem(sample.name)

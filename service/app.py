@@ -2,8 +2,8 @@
 
 Run it with ``seg2reg serve`` or ``uvicorn --factory seg2reg.service.app:app_from_environment``.
 
-Model loading (lifespan). The model named by ``settings.model_path`` is loaded once at
-start-up. If it is unset, missing or invalid the service still starts, logs why, answers
+Model loading (lifespan). The model named by ``settings.model_path`` (default: the bundled
+model) is loaded once at start-up. If it is missing or invalid the service still starts, logs why, answers
 ``POST /layout`` with 503 ``model_not_ready`` (the message says why) and ``GET /healthz``
 with 503 ``{"status": "model_not_ready", "message": ...}`` — so a container without a
 usable model is reported unhealthy by Docker's ``HEALTHCHECK`` rather than crash-looping.
@@ -75,10 +75,6 @@ def app_from_environment() -> FastAPI:
 
 def _load_predictor(settings: ServiceSettings) -> tuple[Optional[LayoutPredictor], str]:
     """(predictor, "") or (None, why no model is available)."""
-    if settings.model_path is None:
-        problem = "no model configured: set SEG2REG_MODEL_PATH (or seg2reg serve --model PATH)"
-        logger.error(problem)
-        return None, problem
     try:
         predictor = LayoutPredictor(
             settings.model_path,
@@ -90,7 +86,7 @@ def _load_predictor(settings: ServiceSettings) -> tuple[Optional[LayoutPredictor
     except Seg2RegError as exc:
         logger.error("model not loaded: %s", exc.message)
         return None, exc.message
-    logger.info("loaded model %s from %s", predictor.metadata.name, settings.model_path)
+    logger.info("loaded model %s from %s", predictor.metadata.name, predictor.model_path)
     return predictor, ""
 
 

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
+import shapely
 from numpy.typing import ArrayLike, NDArray
 
 from seg2reg.service.errors import InvalidDensityError, InvalidParameterError, NoValidLayoutError
@@ -46,6 +47,9 @@ _MAX_OPEN_FRACTION = 0.5
 
 _MIN_MEDIAN_DEPTH = 0.05
 """The room is rejected when its median primary depth is below this (canonical units)."""
+
+_INTERIOR_MARGIN = 0.05
+"""Secondary vertices deeper than this inside the primary polygon are not merged (canonical units)."""
 
 _FAR_HIT_FRACTION = 0.999
 """Secondary rays rendering ≥ this × far met no wall; their vertices are not merged."""
@@ -190,6 +194,20 @@ def _secondary_polygons(
     return cameras, polygons
 
 
+def _beyond_primary(secondary: list[NDArray[np.float64]], primary: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+    """Secondary vertices that are not deep inside the primary polygon.
+
+    The primary polygon is the floor the camera itself sees as free, so a true wall met by a
+    secondary ray lies outside it or on its boundary. Vertices more than
+    ``_INTERIOR_MARGIN`` inside it come from spurious density and would give the MST a
+    shortcut across the room; they are dropped before the merge.
+    """
+    interior = shapely.buffer(shapely.Polygon(primary), -_INTERIOR_MARGIN)
+    if interior.is_empty:
+        return secondary
+    return [points[~shapely.contains_xy(interior, points[:, 0], points[:, 1])] for points in secondary]
+
+
 def _merge(
     primary: NDArray[np.float64], secondary: list[NDArray[np.float64]], options: _Options
 ) -> NDArray[np.float64]:
@@ -197,7 +215,7 @@ def _merge(
     if not secondary:
         merged = orient_counterclockwise(primary)
     elif options.merge == "mst":
-        merged = merge_mst(np.concatenate([primary, *secondary]), options.dedup_grid)
+        merged = merge_mst(np.concatenate([primary, *_beyond_primary(secondary, primary)]), options.dedup_grid)
     else:
         merged = merge_union([primary, *secondary])
     return simplify_polygon(merged, options.simplify_tolerance)

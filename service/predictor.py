@@ -6,7 +6,7 @@ model without that metadata, or whose graph contradicts it, with ``InvalidModelE
 
 Example::
 
-    predictor = LayoutPredictor("seg2reg.onnx", intra_op_threads=2)
+    predictor = LayoutPredictor()          # the bundled default model; or LayoutPredictor("m.onnx")
     layout = predictor.predict("pano.jpg", camera_height=1.6)
     layout.floor_polygon, layout.layout_height, layout.timings_ms
 
@@ -46,9 +46,13 @@ PredictorInput = Union[ImageSource, NDArray[np.uint8]]
 """An image path, encoded image bytes, or a decoded (H, W, 3) uint8 RGB array."""
 
 DEFAULT_CAMERA_HEIGHT_M = 1.6
+"""Camera-to-floor distance assumed when the caller does not know it, metres."""
+
 DEFAULT_SIMPLIFY_M = 0.05
 """Douglas–Peucker tolerance of returned floor polygons, metres (0 keeps every rendered vertex)."""
-"""Camera-to-floor distance assumed when the caller does not know it, metres."""
+
+BUNDLED_MODEL_PATH = Path(__file__).resolve().parent / "assets" / "seg2reg-default.onnx"
+"""The default model shipped inside the package (see MODEL_CARD.md)."""
 
 _ORT_ELEMENT_TYPES = {"uint8_rgb_nhwc": "tensor(uint8)", "float32_rgb_nchw": "tensor(float)"}
 
@@ -70,7 +74,8 @@ class LayoutPredictor:
     """Room layout from a panorama with an ONNX Seg2Reg density model.
 
     Args:
-        model_path: the ``.onnx`` file (exported by ``seg2reg export-onnx``).
+        model_path: the ``.onnx`` file (exported by ``seg2reg export-onnx``); ``None``
+            uses the bundled default model (``BUNDLED_MODEL_PATH``).
         intra_op_threads: onnxruntime intra-op threads; ``None`` lets onnxruntime decide
             (one per physical core).
         aspect_tolerance: accepted |W − 2H| / 2H of input images.
@@ -84,14 +89,14 @@ class LayoutPredictor:
 
     def __init__(
         self,
-        model_path: Union[str, "os.PathLike[str]"],
+        model_path: Union[str, "os.PathLike[str]", None] = None,
         *,
         intra_op_threads: Optional[int] = None,
         aspect_tolerance: float = DEFAULT_ASPECT_TOLERANCE,
         max_pixels: int = DEFAULT_MAX_PIXELS,
         max_bytes: int = DEFAULT_MAX_BYTES,
     ) -> None:
-        self.model_path = Path(model_path)
+        self.model_path = BUNDLED_MODEL_PATH if model_path is None else Path(model_path)
         self.limits = ImageLimits(max_bytes=max_bytes, max_pixels=max_pixels, aspect_tolerance=aspect_tolerance)
         self._session = _open_session(self.model_path, intra_op_threads)
         source = str(self.model_path)

@@ -1,8 +1,8 @@
 """Configuration of the REST service, from ``SEG2REG_*`` environment variables.
 
 =============================  =========================================================
-``SEG2REG_MODEL_PATH``         the ``.onnx`` model; unset or unusable → the service starts
-                               and answers 503 ``model_not_ready`` (see ``app``)
+``SEG2REG_MODEL_PATH``         the ``.onnx`` model (default: the bundled model); unusable →
+                               the service starts and answers 503 ``model_not_ready``
 ``SEG2REG_INTRA_OP_THREADS``   onnxruntime intra-op threads (default: onnxruntime's choice)
 ``SEG2REG_MAX_UPLOAD_BYTES``   largest accepted upload, bytes → 413 above it
 ``SEG2REG_MAX_PIXELS``         largest accepted image H·W → 413 above it

@@ -14,6 +14,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from seg2reg.service.app import MULTIPART_OVERHEAD_BYTES, _BodySizeLimit, create_app
 from seg2reg.service.layout import density_to_layout
 from seg2reg.service.predictor import DEFAULT_SIMPLIFY_M
+from tests.bundled import BUNDLED_MODEL_NAME
 from seg2reg.service.schemas import SCHEMA_VERSION, LayoutResponse
 from seg2reg.service.settings import ServiceSettings
 from tests.service.oracle_model import encode_image, oracle_logits, write_oracle_model
@@ -146,18 +147,23 @@ def test_a_streamed_body_is_refused_once_it_crosses_the_limit() -> None:
     assert len(consumed) == 3  # refused at the chunk that crosses 2500 bytes
 
 
-@pytest.mark.parametrize("model_path", [None, "absent.onnx", "garbage.onnx"])
-def test_without_a_model_the_service_answers_503(
-    tmp_path: Path, panorama_png: bytes, model_path: "str | None"
-) -> None:
+@pytest.mark.parametrize("model_path", ["absent.onnx", "garbage.onnx"])
+def test_without_a_usable_model_the_service_answers_503(tmp_path: Path, panorama_png: bytes, model_path: str) -> None:
     (tmp_path / "garbage.onnx").write_bytes(b"garbage")
-    with _client(model_path=tmp_path / model_path if model_path else None) as no_model:
+    with _client(model_path=tmp_path / model_path) as no_model:
         health = no_model.get("/healthz")
         assert health.status_code == 503
         assert health.json()["status"] == "model_not_ready" and health.json()["model"] is None
         reason = health.json()["message"]
-        assert (model_path or "SEG2REG_MODEL_PATH") in reason
+        assert model_path in reason
         _assert_error(_post(no_model, panorama_png), 503, "model_not_ready", reason)
+
+
+def test_without_a_configured_model_the_bundled_one_serves() -> None:
+    with _client(model_path=None) as bundled:
+        health = bundled.get("/healthz")
+    assert health.status_code == 200, health.text
+    assert health.json()["model"]["name"] == BUNDLED_MODEL_NAME
 
 
 def test_a_density_without_a_room_is_422(tmp_path: Path, panorama_png: bytes) -> None:

@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from seg2reg.cli import predict as predict_command
 from seg2reg.cli.main import app
+from seg2reg.service import files
 from seg2reg.service.layout import density_to_layout
 from seg2reg.service.predictor import DEFAULT_SIMPLIFY_M
 from seg2reg.service.schemas import LayoutResponse
+from tests.bundled import BUNDLED_MODEL_NAME
 from tests.service.oracle_model import encode_image, oracle_logits
 
 runner = CliRunner()
@@ -118,7 +119,7 @@ def test_a_failed_write_leaves_nothing_behind(
     def refuse(source: str, target: str) -> None:
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(predict_command.os, "replace", refuse)
+    monkeypatch.setattr(files.os, "replace", refuse)
     out = tmp_path / "results" / "layout.json"
     result = _predict(images["good"], "--out", out, "--model", oracle_model_path, "--no-secondary")
     assert result.exit_code == 2
@@ -126,10 +127,10 @@ def test_a_failed_write_leaves_nothing_behind(
     assert _files(out.parent) == []
 
 
-def test_without_a_model_the_message_says_what_to_do(images: dict[str, Path], tmp_path: Path) -> None:
+def test_without_a_model_the_bundled_one_predicts(images: dict[str, Path], tmp_path: Path) -> None:
     result = _predict(images["good"], "--out", tmp_path / "x.json")
-    assert result.exit_code == 2
-    assert result.stderr.strip() == f"error: {predict_command.NO_MODEL_MESSAGE}"
+    assert result.exit_code == 0, result.output
+    assert LayoutResponse.model_validate_json((tmp_path / "x.json").read_text()).model.name == BUNDLED_MODEL_NAME
 
 
 @pytest.mark.parametrize("model", ["absent.onnx", "garbage.onnx"])
@@ -225,12 +226,13 @@ def test_serve_refuses_a_missing_model(tmp_path: Path, service_environment: pyte
     assert result.exit_code == 2 and "model file not found" in result.stderr
 
 
-def test_serve_warns_without_a_model(service_environment: pytest.MonkeyPatch) -> None:
+def test_serve_without_a_model_leaves_the_bundled_default(service_environment: pytest.MonkeyPatch) -> None:
     import uvicorn
 
     service_environment.setattr(uvicorn, "run", lambda *args, **kwargs: None)
     result = runner.invoke(app, ["serve"])
-    assert result.exit_code == 0 and "POST /layout will answer 503" in result.stderr
+    assert result.exit_code == 0, result.output
+    assert "SEG2REG_MODEL_PATH" not in os.environ
 
 
 def test_serve_reports_a_bad_environment(service_environment: pytest.MonkeyPatch) -> None:

@@ -8,7 +8,6 @@ the image from the label alone.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any, Iterator, Union
 
@@ -18,6 +17,7 @@ import numpy as np
 from seg2reg.model.data.sample import LayoutSample
 from seg2reg.model.data.synth.config import SynthConfig
 from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.files import write_atomically
 
 LABEL_FORMAT = "seg2reg-synth-label/1"
 _IMAGE_SUFFIXES = (".jpg", ".png")
@@ -40,7 +40,7 @@ def write_sample(sample: LayoutSample, out_dir: Union[str, Path], config: SynthC
     ok, encoded = cv2.imencode(f".{image_format}", sample.image[..., ::-1], params)
     if not ok:
         raise RuntimeError(f"OpenCV could not encode {image_path}")
-    _atomic_write(image_path, encoded.tobytes())
+    write_atomically(image_path, encoded.tobytes())
     label = {
         "format": LABEL_FORMAT,
         "name": name,
@@ -53,14 +53,8 @@ def write_sample(sample: LayoutSample, out_dir: Union[str, Path], config: SynthC
         "config": (config or SynthConfig()).to_dict(),
     }
     label_path = out / f"{name}.json"
-    _atomic_write(label_path, json.dumps(label, indent=1).encode())
+    write_atomically(label_path, json.dumps(label, indent=1).encode())
     return label_path
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
 
 
 def read_label(label_path: Union[str, Path]) -> dict[str, Any]:
