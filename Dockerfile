@@ -1,11 +1,12 @@
 # seg2reg REST service: POST /layout, GET /healthz on port 8000.
 #
 #   docker build -t seg2reg .
-#   docker run -p 8000:8000 -v "$PWD/model.onnx:/models/seg2reg.onnx:ro" seg2reg
+#   docker run -p 8000:8000 seg2reg                                       # the bundled model
+#   docker run -p 8000:8000 -v "$PWD/m.onnx:/models/m.onnx:ro" -e SEG2REG_MODEL_PATH=/models/m.onnx seg2reg
 #
 # The runtime is torch-free, so the image installs the base package only: the same
-# `pip install .` as .ci/run, without the train/test extras. Without a model mounted at
-# $SEG2REG_MODEL_PATH the service starts, answers 503 and Docker reports it unhealthy.
+# `pip install .` as .ci/run, without the train/test extras. With an unusable model the
+# service starts, answers 503 and Docker reports it unhealthy.
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
@@ -24,7 +25,6 @@ RUN useradd --create-home --uid 10001 seg2reg
 USER seg2reg
 WORKDIR /home/seg2reg
 
-ENV SEG2REG_MODEL_PATH=/models/seg2reg.onnx
 EXPOSE 8000
 
 HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
