@@ -1,6 +1,10 @@
-"""Benchmark of ``LayoutPredictor.predict`` per stage on an oracle ONNX model.
+"""Benchmark of ``LayoutPredictor.predict`` per stage: a real model on a panorama file, or an oracle.
 
-The oracle model (``tests/service/oracle_model.py``, built with ``onnx``: install the
+With ``--model`` (or ``--bundled``) this is the end-to-end latency users get: the panorama
+file ``--image`` (default: the shipped example) → read + decode + resize + onnxruntime +
+layout engine + simplification.
+
+Without it, the oracle model (``tests/service/oracle_model.py``, built with ``onnx``: install the
 ``test`` extra) returns the exact density logits of a known room, so the network stage is
 a near-free constant and the numbers isolate decode, resize, onnxruntime overhead and the
 layout engine. The input is a JPEG panorama of ``--image-height`` rows (decoded at reduced
@@ -9,6 +13,8 @@ scale when it is larger than the network input); the model input and logit map a
 after one warm-up, and the thread settings in effect.
 
     python bench/bench_predict.py [--height 512] [--image-height 1024] [--runs 9] [--threads 2]
+    python bench/bench_predict.py --bundled [--image pano.jpg] [--runs 15]
+    python bench/bench_predict.py --model M.onnx [--image pano.jpg]
 """
 
 from __future__ import annotations
@@ -35,7 +41,10 @@ def _panorama_jpeg(height: int) -> bytes:
     return encode_image(cv2.resize(coarse, (2 * height, height), interpolation=cv2.INTER_CUBIC), ".jpg")
 
 
-def _run(predictor: LayoutPredictor, image: bytes, secondary: bool, runs: int) -> dict[str, list[float]]:
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "synthetic_room.jpg"
+
+
+def _run(predictor: LayoutPredictor, image: "bytes | Path", secondary: bool, runs: int) -> dict[str, list[float]]:
     predictor.predict(image, secondary=secondary)
     samples: dict[str, list[float]] = {}
     for _ in range(runs):
@@ -50,21 +59,29 @@ def main() -> None:
     parser.add_argument("--image-height", type=int, default=1024, help="JPEG panorama rows")
     parser.add_argument("--runs", type=int, default=9)
     parser.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
+    parser.add_argument("--model", type=Path, default=None, help="a real ONNX model instead of the oracle")
+    parser.add_argument("--bundled", action="store_true", help="the bundled default model")
+    parser.add_argument("--image", type=Path, default=EXAMPLE, help="panorama file for --model/--bundled")
     args = parser.parse_args()
 
-    metadata = oracle_metadata(input_height=args.height, input_width=2 * args.height)
-    with tempfile.TemporaryDirectory() as scratch:
-        model = write_oracle_model(Path(scratch) / "oracle.onnx", oracle_logits(args.height), metadata=metadata)
-        predictor = LayoutPredictor(model, intra_op_threads=args.threads)
-    image = _panorama_jpeg(args.image_height)
+    if args.model is not None or args.bundled:
+        predictor = LayoutPredictor(args.model, intra_op_threads=args.threads)
+        image: "bytes | Path" = args.image
+        described = f"image {args.image.name}"
+    else:
+        metadata = oracle_metadata(input_height=args.height, input_width=2 * args.height)
+        with tempfile.TemporaryDirectory() as scratch:
+            model = write_oracle_model(Path(scratch) / "oracle.onnx", oracle_logits(args.height), metadata=metadata)
+            predictor = LayoutPredictor(model, intra_op_threads=args.threads)
+        image = _panorama_jpeg(args.image_height)
+        described = f"image {args.image_height}×{2 * args.image_height} JPEG ({len(image)} B)"
+    meta = predictor.metadata
     print(
         f"threads: onnxruntime intra-op {args.threads}, cv2 {cv2.getNumThreads()}, "
-        f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, cores {os.cpu_count()}"
+        f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, cores {os.cpu_count()}, "
+        f"load average {os.getloadavg()[0]:.2f}"
     )
-    print(
-        f"image {args.image_height}×{2 * args.image_height} JPEG ({len(image)} B), "
-        f"network {args.height}×{2 * args.height}"
-    )
+    print(f"model {meta.name}, network {meta.input_height}×{meta.input_width}; {described}")
     print(f"median (min) ms over {args.runs} runs")
     for secondary in (False, True):
         samples = _run(predictor, image, secondary, args.runs)
