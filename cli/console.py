@@ -12,6 +12,11 @@ from seg2reg.service.errors import Seg2RegError
 
 EXIT_BAD_INPUT = 2
 
+TRAIN_EXTRA_MODULES = frozenset({"torch", "yaml", "onnx", "onnxscript"})
+"""Top-level modules that only the ``train`` extra installs."""
+
+TRAIN_EXTRA_HINT = "pip install torch==2.13.0 && pip install 'seg2reg[train]'"
+
 
 def fail(message: str, code: int = EXIT_BAD_INPUT) -> "typer.Exit":
     """Print ``error: message`` on stderr and return the ``typer.Exit`` to raise."""
@@ -21,9 +26,13 @@ def fail(message: str, code: int = EXIT_BAD_INPUT) -> "typer.Exit":
 
 @contextlib.contextmanager
 def exit_on_error() -> Iterator[None]:
-    """Turn seg2reg errors (and unreadable files) into a stderr message and exit code 2."""
+    """Turn seg2reg errors, unreadable files and a missing ``train`` extra into a stderr message and exit 2."""
     try:
         yield
+    except ModuleNotFoundError as exc:
+        if (exc.name or "").split(".")[0] not in TRAIN_EXTRA_MODULES:
+            raise
+        raise fail(f"this command needs the train extra (missing module {exc.name!r}): {TRAIN_EXTRA_HINT}") from exc
     except Seg2RegError as exc:
         raise fail(exc.message) from exc
     except OSError as exc:

@@ -18,10 +18,10 @@ def train(
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Train Seg2Reg on CPU or CUDA; launch under torchrun for several processes/GPUs."""
-    from seg2reg.model.training.config import load_config
-    from seg2reg.model.training.trainer import TrainingInterrupted, train as run_training
-
     with exit_on_error():
+        from seg2reg.model.training.config import load_config
+        from seg2reg.model.training.trainer import TrainingInterrupted, train as run_training
+
         try:
             result = run_training(load_config(config), out, resume=resume, show_progress=progress)
         except TrainingInterrupted as exc:
