@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Iterator
 
 import numpy as np
 import pytest
@@ -16,16 +15,7 @@ from seg2reg.model.training.data import LayoutTrainingSet, collate, prepare_targ
 from seg2reg.model.training.painted import PaintedRooms
 from seg2reg.service.geometry import layout_maps
 
-pytestmark = pytest.mark.torch
-
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread() -> Iterator[None]:
-    """One intra-op thread: on a shared 2-core runner, OpenMP barriers across busy cores cost 3× the time."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = [pytest.mark.torch, pytest.mark.usefixtures("one_torch_thread")]
 
 
 def test_compact_weights_by_hand() -> None:

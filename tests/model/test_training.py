@@ -7,7 +7,7 @@ import os
 import signal
 import socket
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 import pytest
@@ -26,16 +26,8 @@ from seg2reg.model.training.validation import layout_scores
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.polygon import points_in_polygon
 
-pytestmark = pytest.mark.torch
+pytestmark = [pytest.mark.torch, pytest.mark.usefixtures("one_torch_thread")]
 
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread() -> Iterator[None]:
-    """One intra-op thread: on a shared 2-core runner, OpenMP barriers across busy cores cost 3× the time."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 REPO = Path(__file__).resolve().parents[2]
 
