@@ -17,6 +17,7 @@ far = 16). An unknown key is an error naming it.
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from dataclasses import dataclass, field
@@ -64,11 +65,27 @@ class AugmentConfig:
 
 @dataclass(frozen=True)
 class OptimConfig:
-    """Adam (paper §4.2)."""
+    """Adam (paper §4.2) and its learning-rate schedule.
+
+    Attributes:
+        lr: the (peak) learning rate.
+        lr_schedule: ``constant`` (the paper), or ``cosine``: lr at step s of S in total is
+            ``min_lr + (lr - min_lr) · (1 + cos(π s / S)) / 2``.
+        min_lr: the final learning rate of the cosine schedule.
+    """
 
     lr: float = 1e-4
     betas: tuple[float, float] = (0.9, 0.999)
     weight_decay: float = 0.0
+    lr_schedule: str = "constant"
+    min_lr: float = 0.0
+
+    def learning_rate(self, step: int, total_steps: int) -> float:
+        """The learning rate of optimizer step ``step`` (0-based) out of ``total_steps``."""
+        if self.lr_schedule == "constant":
+            return self.lr
+        progress = min(step, total_steps) / max(total_steps, 1)
+        return self.min_lr + (self.lr - self.min_lr) * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
 @dataclass(frozen=True)
@@ -118,6 +135,9 @@ class TrainConfig:
         device: ``auto`` (CUDA when available), ``cpu``, ``cuda`` or ``cuda:N``.
         workers: DataLoader worker processes (0: load in the training process).
         backbone_weights: optional pretrained backbone file (torchvision/timm names).
+        init_checkpoint: optional seg2reg checkpoint whose network weights (its SWA average
+            when present) start this run — a warm start: the optimizer, step and schedule
+            start afresh. Its model config must equal ``model``.
     """
 
     model: DensityNetConfig = field(default_factory=DensityNetConfig)
@@ -131,6 +151,7 @@ class TrainConfig:
     device: str = "auto"
     workers: int = 0
     backbone_weights: Optional[str] = None
+    init_checkpoint: Optional[str] = None
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -175,6 +196,10 @@ def save_config(config: TrainConfig, path: Union[str, Path]) -> Path:
 def _validate(config: TrainConfig) -> None:
     checks = {
         "optim.lr must be > 0": config.optim.lr > 0,
+        "optim.lr_schedule must be constant or cosine": config.optim.lr_schedule in ("constant", "cosine"),
+        "optim.min_lr must be in [0, optim.lr]": 0 <= config.optim.min_lr <= config.optim.lr,
+        "backbone_weights and init_checkpoint exclude each other": config.backbone_weights is None
+        or config.init_checkpoint is None,
         "schedule.epochs must be ≥ 1": config.schedule.epochs >= 1,
         "schedule.batch_size must be ≥ 1": config.schedule.batch_size >= 1,
         "schedule.iterations_per_epoch must be ≥ 1": (config.schedule.iterations_per_epoch or 1) >= 1,

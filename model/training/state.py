@@ -112,10 +112,13 @@ def _prune(run_dir: Path, keep: int) -> None:
 def check_resumable(checkpoint: Checkpoint, config: TrainConfig, world_size: int) -> None:
     """Refuse to resume with a different config, or mid-epoch with a different world size.
 
+    The saved config is read back through ``TrainConfig.from_dict`` first, so keys added
+    since the run started compare at their defaults.
+
     Raises:
         InvalidParameterError: naming the differing config sections.
     """
-    saved, given = dict(checkpoint.train_config), config.to_dict()
+    saved, given = TrainConfig.from_dict(checkpoint.train_config).to_dict(), config.to_dict()
     differing = sorted(key for key in set(saved) | set(given) if saved.get(key) != given.get(key))
     if differing:
         raise InvalidParameterError(

@@ -91,13 +91,27 @@ def train(config: TrainConfig, run_dir: str | Path, *, resume: bool = False, sho
         context.close()
 
 
+def _load_initial_weights(model: torch.nn.Module, config: TrainConfig) -> None:
+    """Warm start: copy ``config.init_checkpoint``'s network weights (SWA average preferred)."""
+    checkpoint = load_checkpoint(config.init_checkpoint)
+    if checkpoint.model_config != config.model:
+        raise InvalidParameterError(
+            f"{config.init_checkpoint}: its model config {checkpoint.model_config.to_dict()} differs from "
+            f"this run's {config.model.to_dict()}; a warm start needs the same network"
+        )
+    model.load_state_dict(checkpoint.model_state_dict(prefer_swa=True))
+
+
 class _Trainer:
     def __init__(self, config: TrainConfig, run_dir: Path, context: distributed.DistributedContext,
                  show_progress: bool) -> None:
         self.config, self.run_dir, self.context = config, run_dir, context
         self.device = context.device
         torch.manual_seed(config.seed)
-        self.model = build_network(config.model, config.backbone_weights).to(self.device)
+        self.model = build_network(config.model, config.backbone_weights)
+        if config.init_checkpoint is not None:
+            _load_initial_weights(self.model, config)
+        self.model.to(self.device)
         self.network: torch.nn.Module = self.model
         if context.distributed:
             device_ids = [self.device] if self.device.type == "cuda" else None
@@ -119,6 +133,7 @@ class _Trainer:
                 f"{len(self.train_set)} training samples cannot fill one batch of {schedule.batch_size} "
                 f"on each of {context.world_size} processes"
             )
+        self.total_steps = schedule.epochs * self.batches_per_epoch
         self.log = state.RunLog(run_dir / state.LOG_FILE, context.is_main)
         self.show_progress = show_progress and context.is_main
         self.stop_requested = False
@@ -184,7 +199,7 @@ class _Trainer:
             batches = iter(self._loader(epoch, skip_batches))
             for index in range(skip_batches, self.batches_per_epoch):
                 batch = self._next_batch(batches, state.ResumePoint(epoch, index, step))
-                result = self._step(batch)
+                result = self._step(batch, step)
                 step += 1
                 window_images += len(batch.samples) * self.context.world_size
                 progress.update(task, advance=1, loss=f"loss {result['loss']:.4f}")
@@ -205,14 +220,17 @@ class _Trainer:
                 self._interrupt(point)
             raise
 
-    def _step(self, batch: Batch) -> dict[str, float]:
+    def _step(self, batch: Batch, step: int) -> dict[str, float]:
+        learning_rate = self.config.optim.learning_rate(step, self.total_steps)
+        for group in self.optimizer.param_groups:
+            group["lr"] = learning_rate
         images = self.model.normalize(batch.images.to(self.device))  # move uint8, 4× less than float32
         logits = self.network(images)
         result = losses.seg2reg_losses(logits, batch.targets.to(self.device), self.config.loss, self.settings)
         self.optimizer.zero_grad(set_to_none=True)
         result.total.backward()
         self.optimizer.step()
-        return result.as_floats()
+        return {**result.as_floats(), "lr": learning_rate}
 
     def _end_epoch(self, epoch: int, point: state.ResumePoint) -> dict[str, float]:
         swa = self.state.swa

@@ -141,11 +141,11 @@ def _interrupt_at_step(monkeypatch: pytest.MonkeyPatch, at_step: int) -> None:
     """Make the trainer receive SIGTERM during step ``at_step`` (1-based)."""
     original, calls = trainer._Trainer._step, []
 
-    def step(self: Any, batch: Any) -> dict[str, float]:
+    def step(self: Any, batch: Any, index: int) -> dict[str, float]:
         calls.append(1)
         if len(calls) == at_step:
             os.kill(os.getpid(), signal.SIGTERM)
-        return original(self, batch)
+        return original(self, batch, index)
 
     monkeypatch.setattr(trainer._Trainer, "_step", step)
 
@@ -153,7 +153,7 @@ def _interrupt_at_step(monkeypatch: pytest.MonkeyPatch, at_step: int) -> None:
 def test_interrupted_and_resumed_training_equals_an_uninterrupted_run(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    config = _config()
+    config = _config(optim={"lr": 1e-3, "lr_schedule": "cosine", "min_lr": 1e-4})
     straight = trainer.train(config, tmp_path / "straight", show_progress=False)
     assert straight.epochs == 2 and straight.step == 4
 
@@ -217,3 +217,51 @@ def test_cli_trains_and_refuses_to_overwrite(tmp_path: Path) -> None:
     assert "trained 1 epochs (1 steps)" in first.output
     second = runner.invoke(app, arguments)
     assert second.exit_code == 2 and "already holds a run" in second.output
+
+
+def test_cosine_schedule_by_hand_and_in_the_log(tmp_path: Path) -> None:
+    optim = TrainConfig.from_dict({"optim": {"lr": 1e-3, "lr_schedule": "cosine", "min_lr": 1e-4}}).optim
+    assert optim.learning_rate(0, 4) == pytest.approx(1e-3)
+    assert optim.learning_rate(2, 4) == pytest.approx(5.5e-4)
+    assert optim.learning_rate(4, 4) == pytest.approx(1e-4)
+    assert TrainConfig().optim.learning_rate(3, 4) == 1e-4
+
+    config = _config(optim={"lr": 1e-3, "lr_schedule": "cosine", "min_lr": 1e-4})
+    trainer.train(config, tmp_path / "cosine", show_progress=False)
+    lines = [json.loads(line) for line in (tmp_path / "cosine" / state.LOG_FILE).read_text().splitlines()]
+    logged = [line["lr"] for line in lines if line["event"] == "train"]
+    by_hand = [1e-4 + 9e-4 * (1 + np.cos(np.pi * s / 4)) / 2 for s in range(4)]
+    np.testing.assert_allclose(logged, by_hand, rtol=1e-12)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("optim: {lr_schedule: step}", "constant or cosine"),
+    ("optim: {lr: 0.001, min_lr: 0.01}", "min_lr"),
+    ("{backbone_weights: a.pth, init_checkpoint: b.pt}", "exclude each other"),
+])
+def test_bad_schedules_and_initialisations(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(InvalidParameterError, match=message):
+        load_config(path)
+
+
+def test_warm_start_begins_from_the_checkpoints_swa_weights(tmp_path: Path) -> None:
+    first = trainer.train(_config(), tmp_path / "first", show_progress=False)
+    source = load_checkpoint(first.checkpoint)
+    assert source.swa_state_dict is not None
+    expected = source.model_state_dict(prefer_swa=True)
+
+    warm = _config(init_checkpoint=str(first.checkpoint))
+    network = build_network(warm.model)
+    trainer._load_initial_weights(network, warm)
+    for name, tensor in network.state_dict().items():
+        torch.testing.assert_close(tensor, expected[name], rtol=0, atol=0, msg=name)
+    assert any(not torch.equal(expected[n], source.state_dict[n]) for n in expected)
+
+    result = trainer.train(warm, tmp_path / "warm", show_progress=False)
+    assert result.step == 4
+    other = _config(init_checkpoint=str(first.checkpoint),
+                    model={"backbone": "resnet18", "head_dim": 8, "input_height": 64, "input_width": 128})
+    with pytest.raises(InvalidParameterError, match="same network"):
+        trainer.train(other, tmp_path / "other", show_progress=False)
