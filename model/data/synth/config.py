@@ -13,8 +13,8 @@ from typing import Any, Mapping
 
 from seg2reg.service.errors import InvalidParameterError
 
-GENERATOR_VERSION = "1"
-"""Bumped whenever the same (seed, size, config) would render a different sample."""
+GENERATOR_VERSION = "2"
+"""Bumped whenever the same (seed, size, config) would render a different sample (2: wall decor, curtains, rugs)."""
 
 Range = tuple[float, float]
 
@@ -42,7 +42,12 @@ class SynthConfig:
         blur_sigma_px: range of the Gaussian blur sigma at 512 rows (scaled with the height).
         jpeg_quality: JPEG quality range applied to the rendered photo.
         vignetting: strength range of the brightness fall-off toward the image's top and bottom.
+        wall_decor_per_room: count range of pictures, mirrors, TVs, switches and outlets.
+        curtain_probability: a window has curtains beside it.
+        rug_probability: the floor has rugs (then ``rugs_per_room`` of them, at least 1).
+        rugs_per_room: count range of rugs in a room that has rugs.
         furniture: render furniture boxes and cylinders.
+        decor: paint wall decor, curtains and rugs (they never change the layout labels).
         camera_effects: apply exposure error, white balance, noise, blur, JPEG, vignetting.
         include_surface_labels: put the rendered (H, W) uint8 surface labels
             (``layout_maps`` CEILING/WALL/FLOOR) in ``LayoutSample.extra["surface_labels"]``.
@@ -69,7 +74,12 @@ class SynthConfig:
     blur_sigma_px: Range = (0.0, 1.2)
     jpeg_quality: tuple[int, int] = (45, 95)
     vignetting: Range = (0.0, 0.25)
+    wall_decor_per_room: tuple[int, int] = (0, 5)
+    curtain_probability: float = 0.4
+    rug_probability: float = 0.5
+    rugs_per_room: tuple[int, int] = (0, 2)
     furniture: bool = True
+    decor: bool = True
     camera_effects: bool = True
     include_surface_labels: bool = False
 
@@ -81,12 +91,13 @@ class SynthConfig:
         if self.camera_height_m[1] >= self.ceiling_height_m[0]:
             raise InvalidParameterError("SynthConfig: the camera must stay below the lowest ceiling")
         for name in ("doors_per_room", "windows_per_room", "lights_per_room", "furniture_per_room", "jpeg_quality",
+                     "wall_decor_per_room", "rugs_per_room",
                      "exposure_ev", "noise_sigma", "blur_sigma_px", "vignetting"):
             low, high = getattr(self, name)
             if low > high or (name != "exposure_ev" and low < 0):
                 raise InvalidParameterError(f"SynthConfig.{name} must be a range low ≤ high (≥ 0), got {(low, high)}")
         for name in ("open_doorway_probability", "night_probability", "sun_probability", "nadir_blob_probability",
-                     "black_band_probability"):
+                     "black_band_probability", "curtain_probability", "rug_probability"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise InvalidParameterError(f"SynthConfig.{name} must be in [0, 1], got {getattr(self, name)}")
         if self.max_corners < 4:

@@ -9,10 +9,11 @@ import numpy as np
 from seg2reg.model.data.sample import LayoutSample
 from seg2reg.model.data.synth import photo
 from seg2reg.model.data.synth.config import GENERATOR_VERSION, SynthConfig
+from seg2reg.model.data.synth.decor import Rug, WallItem, sample_rugs, sample_wall_decor
 from seg2reg.model.data.synth.furniture import sample_furniture
 from seg2reg.model.data.synth.furniture_render import trace_furniture
 from seg2reg.model.data.synth.lighting import sample_lighting
-from seg2reg.model.data.synth.openings import sample_openings
+from seg2reg.model.data.synth.openings import Opening, sample_openings, wall_frames
 from seg2reg.model.data.synth.planes import build_ceiling, build_floor
 from seg2reg.model.data.synth.render import RoomRender, ViewRays, render_room, sample_exterior
 from seg2reg.model.data.synth.rooms import RoomGeometry, sample_room
@@ -74,15 +75,26 @@ def _render_scene(rng: np.random.Generator, room: RoomGeometry, config: SynthCon
     solids = ()
     if config.furniture:
         solids = sample_furniture(rng, local, room.ceiling_height_m, room.camera_local_m, openings, config.furniture_per_room)
-    walls = build_walls(rng, local, room.ceiling_height_m, openings, lighting, solids)
-    floor = build_floor(rng, local, openings, lighting, [s.footprint() for s in solids])
+    wall_items, rugs = _sample_decor(rng, local, room.ceiling_height_m, openings, config)
+    walls = build_walls(rng, local, room.ceiling_height_m, openings, lighting, solids, wall_items)
+    floor = build_floor(rng, local, openings, lighting, [s.footprint() for s in solids], rugs)
     ceiling = build_ceiling(rng, local, room.ceiling_height_m, lighting, fixtures)
     rays = ViewRays.create(height, width)
     rendered = render_room(room, rays, walls, floor, ceiling, sample_exterior(rng, lighting.night))
     trace_furniture(solids, room, rays, lighting, rendered)
     extra = {"wall_material": walls.material, "floor_material": floor.material, "night": lighting.night,
-             "openings": len(openings), "furniture": len(solids)}
+             "openings": len(openings), "furniture": len(solids), "wall_decor": len(wall_items), "rugs": len(rugs)}
     return rendered, extra
+
+
+def _sample_decor(rng: np.random.Generator, local_polygon_m: np.ndarray, ceiling_m: float, openings: tuple[Opening, ...],
+                  config: SynthConfig) -> tuple[tuple[WallItem, ...], tuple[Rug, ...]]:
+    """Wall decor, curtains and rugs of the room (none when ``config.decor`` is off)."""
+    if not config.decor:
+        return (), ()
+    lengths = wall_frames(local_polygon_m)[2]
+    items = sample_wall_decor(rng, lengths, ceiling_m, openings, config.wall_decor_per_room, config.curtain_probability)
+    return items, sample_rugs(rng, local_polygon_m, config.rugs_per_room, config.rug_probability)
 
 
 def _photograph(rng: np.random.Generator, radiance: np.ndarray, config: SynthConfig) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Floor and ceiling rasters in the room's local frame: texture, rugs, light, sun, occlusion.
+"""Floor and ceiling rasters in the room's local frame: texture, rugs (``decor.py``), light, sun, occlusion.
 
 Texel (r, c) covers local x = x0 + (c + 0.5) · texel_m, y = y0 + (r + 0.5) · texel_m.
 """
@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.model.data.synth import textures
+from seg2reg.model.data.synth.decor import Rug, paint_rugs
 from seg2reg.model.data.synth.lighting import Lighting, irradiance, sunlit
 from seg2reg.model.data.synth.openings import Opening
 
@@ -98,31 +99,13 @@ def _sun_patches(lighting: Lighting, openings: Sequence[Opening], origin: NDArra
     return cv2.resize(lit, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
 
 
-def _rug(rng: np.random.Generator, albedo: NDArray[np.float32], polygon_m: NDArray, origin: NDArray, texel: float) -> None:
-    centre = polygon_m.mean(axis=0) + rng.normal(0, 0.3, 2)
-    half = rng.uniform(0.5, 1.5, 2)
-    c0, r0 = np.floor((centre - half - origin) / texel).astype(int)
-    c1, r1 = np.ceil((centre + half - origin) / texel).astype(int)
-    region = albedo[max(r0, 0): max(r1, 0), max(c0, 0): max(c1, 0)]
-    if region.size == 0:
-        return
-    pattern = textures.carpet(rng, region.shape[:2], texel)
-    border = max(1, int(rng.uniform(0.04, 0.15) / texel))
-    pattern[:border] *= 0.6
-    pattern[-border:] *= 0.6
-    pattern[:, :border] *= 0.6
-    pattern[:, -border:] *= 0.6
-    region[:] = pattern
-
-
 def build_floor(rng: np.random.Generator, polygon_m: NDArray[np.float64], openings: Sequence[Opening],
-                lighting: Lighting, footprints: Sequence[NDArray[np.float64]]) -> PlaneRaster:
-    """Floor radiance: material, maybe a rug, direct light, sun patches, occlusion."""
+                lighting: Lighting, footprints: Sequence[NDArray[np.float64]], rugs: Sequence[Rug] = ()) -> PlaneRaster:
+    """Floor radiance: material, ``rugs``, direct light, sun patches, occlusion."""
     origin, texel, shape = _frame(polygon_m, 600_000, 0.015)
     material, make = textures.floor_material(rng)
     albedo = make(rng, shape, texel)
-    if rng.random() < 0.3:
-        _rug(rng, albedo, polygon_m, origin, texel)
+    paint_rugs(albedo, rugs, origin, texel)
     light = _coarse_irradiance(lighting, origin, shape, texel, 0.0, 1.0)
     light *= _occlusion(polygon_m, origin, texel, shape, footprints, rng.uniform(0.2, 0.45), rng.uniform(0.1, 0.35))[..., None]
     if lighting.sun_direction is not None:

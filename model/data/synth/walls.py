@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.model.data.synth import textures
+from seg2reg.model.data.synth.decor import WallItem, paint_wall_decor
 from seg2reg.model.data.synth.furniture import Solid
 from seg2reg.model.data.synth.lighting import Lighting, irradiance, sunlit
 from seg2reg.model.data.synth.openings import Opening, wall_frames
@@ -48,8 +49,9 @@ class WallRaster:
 
 
 def build_walls(rng: np.random.Generator, polygon_m: NDArray[np.float64], ceiling_m: float,
-                openings: Sequence[Opening], lighting: Lighting, solids: Sequence[Solid] = ()) -> WallRaster:
-    """Texture, decorate and light every wall of the local-frame CCW polygon (darkened behind ``solids``)."""
+                openings: Sequence[Opening], lighting: Lighting, solids: Sequence[Solid] = (),
+                decor: Sequence[WallItem] = ()) -> WallRaster:
+    """Texture, decorate (``decor`` items) and light every wall of the local-frame CCW polygon (darkened behind ``solids``)."""
     starts, directions, lengths, inward = wall_frames(polygon_m)
     offsets = np.concatenate([[0.0], np.cumsum(lengths)])
     texel = max(0.018, float(np.sqrt(offsets[-1] * ceiling_m / _MAX_TEXELS)))
@@ -62,7 +64,7 @@ def build_walls(rng: np.random.Generator, polygon_m: NDArray[np.float64], ceilin
     portal = np.zeros(shape, dtype=np.uint8)
     for opening in openings:
         _draw_opening(rng, albedo, portal, opening, offsets[opening.edge], texel, ceiling_m, trim)
-    _decorations(rng, albedo, offsets, lengths, texel, ceiling_m, openings)
+    paint_wall_decor(albedo, decor, offsets, texel, ceiling_m)
     light = _wall_irradiance(lighting, starts, directions, lengths, inward, offsets, texel, shape, ceiling_m)
     light *= _wall_occlusion(rng, polygon_m, offsets, texel, shape, ceiling_m)[..., None]
     if solids:
@@ -149,38 +151,6 @@ def _door_panels(rng: np.random.Generator, block: NDArray[np.float32], texel: fl
             block[r1 - line: r1, c0:c1] *= 1.08
             block[r0:r1, c0: c0 + line] *= 0.85
             block[r0:r1, c1 - line: c1] *= 1.05
-
-
-def _decorations(rng: np.random.Generator, albedo: NDArray[np.float32], offsets: NDArray, lengths: NDArray,
-                 texel: float, ceiling_m: float, openings: Sequence[Opening]) -> None:
-    """Framed pictures, dark screens and light switches on walls without openings."""
-    busy = {o.edge for o in openings}
-    for k in range(len(lengths)):
-        if k in busy or lengths[k] < 1.0 or rng.random() > 0.35:
-            continue
-        width = rng.uniform(0.3, min(1.4, lengths[k] - 0.4))
-        height = width * rng.uniform(0.5, 1.3)
-        start = rng.uniform(0.2, lengths[k] - width - 0.2)
-        bottom = rng.uniform(0.9, max(0.95, min(1.7 - height / 2, ceiling_m - height - 0.3)))
-        rows = _rows(ceiling_m, bottom, bottom + height, texel)
-        cols = _span(offsets[k], start, start + width, texel)
-        frame = max(1, int(rng.uniform(0.01, 0.05) / texel))
-        albedo[rows, cols] = textures.pick_colour(rng, textures.WOODS + ((30, 30, 30), (240, 240, 240)))
-        inner = albedo[rows, cols][frame:-frame, frame:-frame]
-        inner[:] = _picture(rng, inner.shape[:2], texel)
-    if rng.random() < 0.5:
-        k = int(rng.integers(len(lengths)))
-        at = rng.uniform(0.1, max(0.15, lengths[k] - 0.1))
-        albedo[_rows(ceiling_m, 1.15, 1.27, texel), _span(offsets[k], at, at + 0.08, texel)] = textures.srgb_to_linear((235, 235, 230))
-
-
-def _picture(rng: np.random.Generator, shape: tuple[int, int], texel: float) -> NDArray[np.float32]:
-    """A photo- or painting-like image: a two-colour vertical gradient (sky/ground) with soft blobs."""
-    top, bottom = (textures.pick_colour(rng, textures.WALL_PAINTS + textures.WOODS + textures.CARPETS, jitter=0.3)
-                   for _ in range(2))
-    blend = np.linspace(0.0, 1.0, shape[0], dtype=np.float32)[:, None, None] ** rng.uniform(0.5, 2.0)
-    blobs = textures.fractal_noise(rng, shape, max(2.0, 0.1 / texel), 2)[..., None] * rng.uniform(0.1, 0.35)
-    return np.clip((top * (1 - blend) + bottom * blend) * (1 + blobs) * rng.uniform(0.4, 1.0), 0.01, 1).astype(np.float32)
 
 
 def _wall_irradiance(lighting: Lighting, starts: NDArray, directions: NDArray, lengths: NDArray, inward: NDArray,
