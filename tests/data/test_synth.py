@@ -112,6 +112,11 @@ def test_write_load_round_trip_and_rerender(tmp_path) -> None:
         assert back.extra["seed"] == original.extra["seed"]
     again = rerender(tmp_path / "synth-4.json")
     assert np.array_equal(again.image, samples[1].image)
+    label = json.loads((tmp_path / "synth-4.json").read_text())
+    label["extra"]["generator_version"] = "0"
+    (tmp_path / "old.json").write_text(json.dumps(label))
+    with pytest.raises(InvalidParameterError, match="generator version '0'"):
+        rerender(tmp_path / "old.json")
 
 
 def test_malformed_label_names_the_file(tmp_path) -> None:

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from seg2reg.model.data.sample import LayoutSample
-from seg2reg.model.data.synth.config import SynthConfig
+from seg2reg.model.data.synth.config import GENERATOR_VERSION, SynthConfig
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.files import write_atomically
 
@@ -105,9 +105,20 @@ def load_synthetic_dir(root: Union[str, Path]) -> Iterator[LayoutSample]:
 
 
 def rerender(label_path: Union[str, Path]) -> LayoutSample:
-    """Re-generate the sample a label describes (same seed, size and config)."""
+    """Re-generate the sample a label describes (same seed, size and config).
+
+    Raises:
+        InvalidParameterError: the label was written by another generator version, whose
+            images this generator cannot reproduce.
+    """
     from seg2reg.model.data.synth.generator import generate_sample
 
     label = read_label(label_path)
+    version = label["extra"].get("generator_version")
+    if version != GENERATOR_VERSION:
+        raise InvalidParameterError(
+            f"{label_path}: written by generator version {version!r}; this is version {GENERATOR_VERSION!r}, "
+            "which renders another image for the same seed"
+        )
     height, width = label["image_size"]
     return generate_sample(int(label["extra"]["seed"]), height, width, SynthConfig.from_dict(label["config"]))
