@@ -1,0 +1,34 @@
+# The bundled default model, stage 2 of 2 (issue 5): continue from stage 1 (configs/default.yaml)
+# on fresh synthetic rooms with a cosine learning-rate decay and SWA over the last epochs.
+#   seg2reg train --config configs/default.yaml --out runs/default                 # stage 1, ~55 min
+#   seg2reg train --config configs/default-finetune.yaml --out runs/default-finetune  # stage 2, ~110 min
+#   (either with --resume after a stop)
+model:
+  backbone: resnet18
+  head_dim: 64
+  head_stride: 4
+  input_height: 256
+  input_width: 512
+init_checkpoint: runs/default/last.pt
+data:
+  train: {kind: synthetic, options: {n: 200000, seed: 1}}
+  val: {kind: synthetic, options: {n: 16, seed: 900000}}
+augment:
+  layout_warp: {flip_probability: 0.5, rotation_probability: 1.0, stretch_probability: 0.3,
+                camera_height_probability: 0.3, perturbation_probability: 0.2}
+  randaugment: {n_ops: 2, magnitude: 5}
+optim: {lr: 0.0004, lr_schedule: cosine, min_lr: 0.00001}
+schedule:
+  epochs: 18
+  iterations_per_epoch: 250
+  batch_size: 4
+  swa_fraction: 0.2
+  log_every: 10
+rendering:
+  n_secondary: 8
+  secondary_rays: 128
+  n_samples: 512
+  far: 16.0
+seed: 1
+device: auto
+workers: 1
