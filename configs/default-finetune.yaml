@@ -19,7 +19,7 @@ augment:
   randaugment: {n_ops: 2, magnitude: 5}
 optim: {lr: 0.0004, lr_schedule: cosine, min_lr: 0.00001}
 schedule:
-  epochs: 18
+  epochs: 24
   iterations_per_epoch: 250
   batch_size: 4
   swa_fraction: 0.2
