@@ -61,6 +61,9 @@ def test_tiny_config_round_trips_through_yaml(tmp_path: Path) -> None:
         ("schedule: {swa_fraction: 1.5}", "swa_fraction"),
         ("model: {backbone: vgg}", "unknown backbone"),
         ("- a list", "must be a mapping"),
+        ("optim: {lr_schedule: step}", "constant or cosine"),
+        ("optim: {lr: 0.001, min_lr: 0.01}", "min_lr"),
+        ("{backbone_weights: a.pth, init_checkpoint: b.pt}", "exclude each other"),
     ],
 )
 def test_bad_configs_raise_invalid_parameter(tmp_path: Path, text: str, message: str) -> None:
@@ -232,18 +235,6 @@ def test_cosine_schedule_by_hand_and_in_the_log(tmp_path: Path) -> None:
     logged = [line["lr"] for line in lines if line["event"] == "train"]
     by_hand = [1e-4 + 9e-4 * (1 + np.cos(np.pi * s / 4)) / 2 for s in range(4)]
     np.testing.assert_allclose(logged, by_hand, rtol=1e-12)
-
-
-@pytest.mark.parametrize("text, message", [
-    ("optim: {lr_schedule: step}", "constant or cosine"),
-    ("optim: {lr: 0.001, min_lr: 0.01}", "min_lr"),
-    ("{backbone_weights: a.pth, init_checkpoint: b.pt}", "exclude each other"),
-])
-def test_bad_schedules_and_initialisations(tmp_path: Path, text: str, message: str) -> None:
-    path = tmp_path / "bad.yaml"
-    path.write_text(text)
-    with pytest.raises(InvalidParameterError, match=message):
-        load_config(path)
 
 
 def test_warm_start_begins_from_the_checkpoints_swa_weights(tmp_path: Path) -> None:
