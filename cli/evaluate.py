@@ -72,13 +72,13 @@ def _print_report(report: dict[str, Any]) -> None:
     from rich.table import Table
 
     table = Table(title=f"{report['dataset']}: {report['n']} images, model {report['model']}")
-    for column in ("mode", "corners", "n", "2D IoU", "3D IoU", "height err", "invalid"):
+    for column in ("mode", "corners", "n", "2D IoU", "3D IoU", "height err", "height bias", "invalid"):
         table.add_column(column, justify="right")
     for mode, summary in report["modes"].items():
         rows = [("all", summary)] + list(summary["by_corners"].items())
         for bucket, stats in rows:
             table.add_row(mode, bucket, str(stats["n"]), _fmt(stats["iou_2d"]), _fmt(stats["iou_3d"]),
-                          _fmt(stats["height_abs_error"]), str(stats["n_invalid"]))
+                          _fmt(stats["height_abs_error"]), _fmt(stats["height_bias"]), str(stats["n_invalid"]))
     Console().print(table)
 
 

@@ -35,13 +35,16 @@ class ModeResult:
 
     Attributes:
         iou_2d, iou_3d: in [0, 1]; 0 when the prediction is invalid.
-        height_abs_error: |h_pred − h_true|, canonical units (metres at a 1.6 m camera).
+        height_error: h_pred − h_true, canonical units (metres at a 1.6 m camera); positive
+            when the predicted room is too tall.
+        height_abs_error: |h_pred − h_true|, canonical units.
         height_rel_error: |h_pred − h_true| / h_true.
         invalid_reason: why no valid polygon came out, else None.
     """
 
     iou_2d: float
     iou_3d: float
+    height_error: Optional[float]
     height_abs_error: Optional[float]
     height_rel_error: Optional[float]
     invalid_reason: Optional[str] = None
@@ -114,12 +117,13 @@ def _load_panoannotator(root: Path, image_height: Optional[int]) -> Sequence[Lay
 def score_mode(layout: Optional[Layout], sample: LayoutSample, invalid: Optional[str]) -> ModeResult:
     """Score one predicted layout (None when the engine found no room) against ``sample``."""
     if layout is None:
-        return ModeResult(0.0, 0.0, None, None, invalid)
+        return ModeResult(0.0, 0.0, None, None, None, invalid)
     score = score_layout(layout.floor_polygon, layout.layout_height, sample.floor_polygon, sample.layout_height)
-    error = abs(layout.layout_height - sample.layout_height)
+    error = layout.layout_height - sample.layout_height
+    heights = (error, abs(error), abs(error) / sample.layout_height)
     if not score.valid:
-        return ModeResult(0.0, 0.0, error, error / sample.layout_height, score.invalid_reason)
-    return ModeResult(float(score.iou_2d), float(score.iou_3d), error, error / sample.layout_height)
+        return ModeResult(0.0, 0.0, *heights, score.invalid_reason)
+    return ModeResult(float(score.iou_2d), float(score.iou_3d), *heights)
 
 
 def evaluate_sample(predictor: LayoutPredictor, sample: LayoutSample) -> SampleResult:
@@ -141,6 +145,7 @@ def evaluate_sample(predictor: LayoutPredictor, sample: LayoutSample) -> SampleR
 
 
 def _means(results: Sequence[ModeResult]) -> dict[str, object]:
+    signed = [r.height_error for r in results if r.height_error is not None]
     heights = [r.height_abs_error for r in results if r.height_abs_error is not None]
     relative = [r.height_rel_error for r in results if r.height_rel_error is not None]
     return {
@@ -148,6 +153,7 @@ def _means(results: Sequence[ModeResult]) -> dict[str, object]:
         "n_invalid": sum(r.invalid_reason is not None for r in results),
         "iou_2d": float(np.mean([r.iou_2d for r in results])) if results else None,
         "iou_3d": float(np.mean([r.iou_3d for r in results])) if results else None,
+        "height_bias": float(np.mean(signed)) if signed else None,
         "height_abs_error": float(np.mean(heights)) if heights else None,
         "height_rel_error": float(np.mean(relative)) if relative else None,
     }

@@ -13,7 +13,8 @@ from typer.testing import CliRunner
 from seg2reg.cli.main import app
 from seg2reg.model.data.sample import LayoutSample
 from seg2reg.model.data.synth import write_sample
-from seg2reg.model.evaluation import corner_bucket
+from seg2reg.model.evaluation import _means, corner_bucket, score_mode
+from seg2reg.service.layout import Layout
 from tests.service.oracle_model import (
     ORACLE_LAYOUT_HEIGHT,
     ORACLE_ROOM,
@@ -49,6 +50,25 @@ def synthetic_dir(tmp_path: Path) -> Path:
 
 def test_corner_buckets_follow_horizonnet() -> None:
     assert [corner_bucket(n) for n in (4, 5, 6, 8, 10, 14)] == ["4", "odd", "6", "8", "10+", "10+"]
+
+
+def test_height_errors_by_hand() -> None:
+    square = np.array([[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]])
+    sample = LayoutSample(image=random_panorama(64), floor_polygon=square, layout_height=2.5,
+                          camera_height_m=1.6, name="square")
+
+    def scored(height: float):
+        layout = Layout(floor_polygon=square, layout_height=height, camera_height=1.6, primary_polygon=square,
+                        ceiling_polygon=square, secondary_cameras=np.zeros((0, 2)))
+        return score_mode(layout, sample, None)
+
+    tall, low = scored(3.0), scored(2.2)
+    assert (tall.height_error, tall.height_abs_error, tall.height_rel_error) == pytest.approx((0.5, 0.5, 0.2))
+    assert tall.iou_2d == pytest.approx(1.0) and tall.iou_3d == pytest.approx(2.5 / 3.0)
+    means = _means([tall, low, score_mode(None, sample, "no_valid_layout")])
+    assert means["height_bias"] == pytest.approx((0.5 - 0.3) / 2)
+    assert means["height_abs_error"] == pytest.approx((0.5 + 0.3) / 2)
+    assert means["n_invalid"] == 1 and means["iou_2d"] == pytest.approx(2 / 3)
 
 
 def test_evaluate_reports_known_ious(synthetic_dir: Path, oracle_model_path: Path, tmp_path: Path) -> None:
