@@ -1,5 +1,6 @@
-# The bundled default model (issue 5): ResNet-18 at 256×512 trained from scratch on rooms
-# rendered on the fly by the synthetic generator, on a 2-core CPU (12 × 200 × 4 = 9,600 images).
+# The bundled default model, stage 1 of 2 (issue 5): ResNet-18 at 256×512 trained from scratch on
+# rooms rendered on the fly by the synthetic generator, on a 2-core CPU (12 × 200 × 4 = 9,600
+# images, 54 min). Stage 2 is configs/default-finetune.yaml (see MODEL_CARD.md).
 #   seg2reg train --config configs/default.yaml --out runs/default
 #   seg2reg train --config configs/default.yaml --out runs/default --resume   # after a stop
 model:
