@@ -92,7 +92,8 @@ def train(config: TrainConfig, run_dir: str | Path, *, resume: bool = False, sho
 
 
 def _load_initial_weights(model: torch.nn.Module, config: TrainConfig) -> None:
-    """Warm start: copy ``config.init_checkpoint``'s network weights (SWA average preferred)."""
+    """Warm start of a new run (a resume restores its own weights instead): copy
+    ``config.init_checkpoint``'s network weights, the SWA average preferred."""
     checkpoint = load_checkpoint(config.init_checkpoint)
     if checkpoint.model_config != config.model:
         raise InvalidParameterError(
@@ -108,10 +109,7 @@ class _Trainer:
         self.config, self.run_dir, self.context = config, run_dir, context
         self.device = context.device
         torch.manual_seed(config.seed)
-        self.model = build_network(config.model, config.backbone_weights)
-        if config.init_checkpoint is not None:
-            _load_initial_weights(self.model, config)
-        self.model.to(self.device)
+        self.model = build_network(config.model, config.backbone_weights).to(self.device)
         self.network: torch.nn.Module = self.model
         if context.distributed:
             device_ids = [self.device] if self.device.type == "cuda" else None
@@ -169,6 +167,8 @@ class _Trainer:
         if not resume:
             if last.exists():
                 raise InvalidParameterError(f"{self.run_dir} already holds a run; pass --resume or choose another --out")
+            if self.config.init_checkpoint is not None:
+                _load_initial_weights(self.model, self.config)
             if self.context.is_main:
                 save_config(self.config, self.run_dir / state.CONFIG_FILE)
             self.log.write("start", world_size=self.context.world_size, device=str(self.device),
