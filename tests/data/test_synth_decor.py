@@ -73,18 +73,24 @@ def _item_pixels(sample, item: WallItem, lengths: np.ndarray, fraction_s: np.nda
     return equirect.u_to_col(u, 256), equirect.v_to_row(v, 128)
 
 
-def test_a_red_picture_lands_in_the_direction_computed_from_the_geometry(monkeypatch) -> None:
-    def red_picture(lengths, ceiling_m):
+def _picture(colour: np.ndarray):
+    def items_for(lengths, ceiling_m):
         k = int(np.argmax(lengths))
-        return (WallItem("picture", k, lengths[k] / 2 - 0.4, lengths[k] / 2 + 0.4, 1.2, 1.8, RED, 5),)
+        return (WallItem("picture", k, lengths[k] / 2 - 0.4, lengths[k] / 2 + 0.4, 1.2, 1.8, colour, 5),)
+    return items_for
 
-    with_decor, captured = _render_with(monkeypatch, red_picture)
+
+def test_a_red_picture_lands_in_the_direction_computed_from_the_geometry(monkeypatch) -> None:
+    with_decor, captured = _render_with(monkeypatch, _picture(RED))
+    _, green_captured = _render_with(monkeypatch, _picture(RED[[1, 0, 2]]))
     without, plain_captured = _render_with(monkeypatch, lambda lengths, ceiling_m: ())
     item, lengths = captured["items"][0], captured["lengths"]
     col, row = _item_pixels(with_decor, item, lengths, np.array([0.5]), np.array([1.5]))
     c, r = int(round(col[0])) % 256, int(round(row[0]))
-    red, plain = captured["radiance"][r, c], plain_captured["radiance"][r, c]
-    assert red[0] / red[1] > 2.0 * plain[0] / plain[1]
+    # Same (possibly tinted) light on albedo red − green = (0.78, −0.78, 0), whatever the wall's own colour;
+    # a picture drawn anywhere else would leave the difference 0 here.
+    difference = captured["radiance"][r, c] - green_captured["radiance"][r, c]
+    assert difference[0] > 0.05 and difference[1] < -0.05 and abs(difference[2]) < 0.1 * difference[0]
     edge = np.linspace(0.0, 1.0, 40)
     cols, rows = _item_pixels(with_decor, item, lengths, np.concatenate([edge, edge, np.zeros(40), np.ones(40)]),
                               np.concatenate([np.full(40, 1.2), np.full(40, 1.8), 1.2 + 0.6 * edge, 1.2 + 0.6 * edge]))

@@ -13,8 +13,10 @@ from typing import Any, Mapping
 
 from seg2reg.service.errors import InvalidParameterError
 
-GENERATOR_VERSION = "2"
-"""Bumped whenever the same (seed, size, config) would render a different sample (2: wall decor, curtains, rugs)."""
+GENERATOR_VERSION = "3"
+"""Bumped whenever the same (seed, size, config) would render a different sample (2: wall decor, curtains,
+rugs; 3: corridor-like narrow rooms, more and wider open-plan openings, deeper and brighter spaces beyond
+doorways whose back wall carries the room's own wall pattern)."""
 
 Range = tuple[float, float]
 

@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 from seg2reg.service.geometry.polygon import polygon_edges
 
 _CLEARANCE_M = 0.12
-_WIDE_OPENING_PROBABILITY = 0.15
+_WIDE_OPENING_PROBABILITY = 0.25
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,7 @@ def sample_openings(rng: np.random.Generator, polygon_m: NDArray[np.float64], ce
     for kind in wanted:
         if kind == "door" and rng.random() < _WIDE_OPENING_PROBABILITY:
             # Open-plan opening: no casing, up to the ceiling or a shallow soffit; the layout still closes it.
-            width = rng.uniform(1.2, 3.5)
+            width = rng.uniform(1.2, 4.5)
             bottom, top = 0.0, ceiling_m if rng.random() < 0.5 else ceiling_m - rng.uniform(0.1, 0.35)
             kind = "opening"
         elif kind == "door":

@@ -47,10 +47,13 @@ class ViewRays:
 
 @dataclass(frozen=True)
 class Exterior:
-    """What open doorways and windows show: depth and dimming of the space beyond, the outdoors."""
+    """What open doorways and windows show: the space beyond (its depth past the wall in metres,
+    its brightness relative to the room, and how far along the perimeter its back wall's pattern
+    is taken from, metres) and the outdoors."""
 
     beyond_depth_m: float
     beyond_dimming: float
+    beyond_shift_m: float
     sky: NDArray[np.float32]
     ground: NDArray[np.float32]
     blinds: bool
@@ -134,7 +137,8 @@ def render_room(room: RoomGeometry, rays: ViewRays, walls: WallRaster, floor: Pl
     portal = _remap(walls.portal, np.ascontiguousarray(wall_x), wall_y, interpolation=cv2.INTER_NEAREST)
     portal[labels != WALL] = 0
     _fill_windows(radiance, portal == PORTAL_WINDOW, rays, z, camera_h, exterior)
-    _fill_doorways(radiance, portal == PORTAL_DOORWAY, room, rays, wall_r, local_dirs, floor, ceiling, walls, exterior)
+    _fill_doorways(radiance, portal == PORTAL_DOORWAY, room, rays, wall_r, wall_x[0], local_dirs, floor, ceiling,
+                   walls, exterior)
     return RoomRender(radiance, labels, depth.astype(np.float32))
 
 
@@ -182,9 +186,13 @@ def _fill_windows(radiance: NDArray[np.float32], mask: NDArray[np.bool_], rays: 
 
 
 def _fill_doorways(radiance: NDArray[np.float32], mask: NDArray[np.bool_], room: RoomGeometry, rays: ViewRays,
-                   wall_r: NDArray[np.float32], local_dirs: NDArray[np.float32], floor: PlaneRaster, ceiling: PlaneRaster,
-                   walls: WallRaster, exterior: Exterior) -> None:
-    """The space beyond an open doorway: its floor and ceiling continue to a dim back wall."""
+                   wall_r: NDArray[np.float32], wall_x: NDArray[np.float32], local_dirs: NDArray[np.float32],
+                   floor: PlaneRaster, ceiling: PlaneRaster, walls: WallRaster, exterior: Exterior) -> None:
+    """The space beyond an open doorway: its floor and ceiling continue to a back wall like the room's own.
+
+    Args:
+        wall_x: (W,) wall-raster column each image column sees.
+    """
     if not mask.any():
         return
     rows, cols = np.nonzero(mask)
@@ -203,10 +211,31 @@ def _fill_doorways(radiance: NDArray[np.float32], mask: NDArray[np.bool_], room:
             map_x = (pos[:, 0] - raster.origin_m[0]) * scale - 0.5
             map_y = (pos[:, 1] - raster.origin_m[1]) * scale - 0.5
             result[select] = _gather(raster.radiance, map_x, map_y, cv2.BORDER_REFLECT)
-    mean_wall = walls.radiance.reshape(-1, 3)[::97].mean(axis=0)
-    falloff = np.clip(1.2 - 0.15 * back, 0.4, 1.0)[:, None]
-    result[~on_plane] = mean_wall * falloff[~on_plane] * 0.8
+    back_wall = ~on_plane
+    if back_wall.any():
+        result[back_wall] = _back_wall(walls, exterior, wall_x[cols[back_wall]], back[back_wall] * tan_v[back_wall],
+                                       ceiling_z)
     radiance[rows, cols] = result * np.float32(exterior.beyond_dimming)
+
+
+def _back_wall(walls: WallRaster, exterior: Exterior, wall_x: NDArray[np.float32], z: NDArray[np.float32],
+               ceiling_z: float) -> NDArray[np.float32]:
+    """Radiance (N, 3) of the wall behind a doorway: the room's own wall pattern (baseboard, paint,
+    decor) from another part of its perimeter, ``exterior.beyond_shift_m`` along it, dimmed with
+    distance; texels that are portals there are replaced by the mean wall colour.
+
+    Args:
+        wall_x: (N,) wall-raster column of the doorway each ray passes through.
+        z: (N,) height of the back-wall point below the camera (z down), metres.
+    """
+    perimeter_texels = walls.radiance.shape[1]
+    x = np.mod(wall_x + np.float32(exterior.beyond_shift_m / walls.texel_m), perimeter_texels).astype(np.float32)
+    y = np.clip((z - np.float32(ceiling_z)) / np.float32(walls.texel_m) - 0.5, 0, walls.radiance.shape[0] - 1)
+    y = y.astype(np.float32)
+    colour = _gather(walls.radiance, x, y, cv2.BORDER_REFLECT)
+    portal = _gather(walls.portal[..., None].astype(np.float32), np.round(x), np.round(y), cv2.BORDER_REFLECT)[:, 0]
+    colour[portal > 0] = walls.radiance.reshape(-1, 3)[::97].mean(axis=0)
+    return colour * np.float32(0.8)
 
 
 def sample_exterior(rng: np.random.Generator, night: bool) -> Exterior:
@@ -217,5 +246,6 @@ def sample_exterior(rng: np.random.Generator, night: bool) -> Exterior:
     else:
         sky = textures.srgb_to_linear((235, 242, 250)) * rng.uniform(6.0, 20.0)
         ground = textures.srgb_to_linear((120, 140, 100) if rng.random() < 0.6 else (160, 160, 160)) * rng.uniform(1.0, 4.0)
-    return Exterior(float(rng.uniform(1.0, 4.5)), float(rng.uniform(0.45, 1.0)), sky.astype(np.float32),
-                    ground.astype(np.float32), bool(rng.random() < 0.3), float(rng.uniform(0.04, 0.09)))
+    return Exterior(float(rng.uniform(1.0, 7.0)), float(rng.uniform(0.45, 1.25)), float(rng.uniform(1.0, 50.0)),
+                    sky.astype(np.float32), ground.astype(np.float32), bool(rng.random() < 0.3),
+                    float(rng.uniform(0.04, 0.09)))

@@ -21,6 +21,9 @@ _GRID_M = 0.05
 _MIN_WALL_M = 0.25
 _MIN_INTERIOR_ANGLE = np.deg2rad(60.0)
 _MAX_TRIES = 60
+_NARROW_PROBABILITY = 0.2
+_NARROW_ASPECT = (0.12, 0.45)
+_MIN_NARROW_WIDTH_M = 0.9
 SHAPE_KINDS = ("cuboid", "ltu", "manhattan", "non_manhattan")
 
 
@@ -95,6 +98,9 @@ def _snap(value: float) -> float:
 
 
 def _cuboid(rng: np.random.Generator, scale: float) -> Polygon:
+    """A box ``scale`` long; one in ``_NARROW_PROBABILITY`` is a corridor-like narrow room."""
+    if rng.random() < _NARROW_PROBABILITY:
+        return box(0.0, 0.0, _snap(scale), _snap(max(scale * rng.uniform(*_NARROW_ASPECT), _MIN_NARROW_WIDTH_M)))
     return box(0.0, 0.0, _snap(scale), _snap(scale * rng.uniform(0.45, 1.0)))
 
 
