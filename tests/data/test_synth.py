@@ -98,6 +98,19 @@ def test_corner_counts_cover_4_to_20_and_all_shape_kinds_occur() -> None:
     assert 0 < manhattan < 400  # both axis-aligned and angled rooms
 
 
+def test_one_box_in_five_is_a_corridor_at_least_0_9_m_wide() -> None:
+    sides = []
+    for seed in range(400):
+        room = sample_room(np.random.default_rng(seed), SynthConfig(shape_weights=(1, 0, 0, 0)))
+        extent = room.local_polygon_m.max(axis=0) - room.local_polygon_m.min(axis=0)
+        sides.append(sorted(extent))
+    short, long = np.array(sides).T
+    narrow = short / long < 0.4  # ordinary boxes keep aspect ≥ 0.45 (less ≤ 2.5 cm of grid snapping)
+    # P(narrow branch) · P(aspect < 0.4 | narrow) ≈ 0.2 · 0.85 for the larger rooms, fewer among small ones.
+    assert 0.08 < narrow.mean() < 0.25
+    assert short[narrow].min() >= 0.9 - 1e-9
+
+
 def test_write_load_round_trip_and_rerender(tmp_path) -> None:
     config = SynthConfig(furniture=False)
     samples = [generate_sample(s, H, W, config) for s in (3, 4)]
