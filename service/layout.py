@@ -5,7 +5,8 @@ Stages (each timed in ``Layout.timings_ms``):
 1. **primary** — floor and ceiling depths from the camera, one ray per image column
    (``raymarch.render_primary``); the primary polygon has one vertex per column.
 2. **height** — floor-to-ceiling height from the least-squares scale of eq. 7.
-3. **secondary** — N cameras drawn inside the primary polygon (seeded), each rendering
+3. **secondary** — N cameras drawn inside the primary polygon (seeded) away from its narrow
+   lobes (``secondary.sample_secondary_cameras``), each rendering
    ``secondary_rays`` rays of ``secondary_samples`` samples up to ``far`` on the floor.
 4. **merge** — primary and secondary vertices merged into one simple polygon by MST + tree
    diameter (``merge="mst"``, supplementary E) or by polygon union (``merge="union"``);
@@ -35,7 +36,7 @@ from seg2reg.service.errors import InvalidDensityError, InvalidParameterError, N
 from seg2reg.service.geometry import equirect, raymarch
 from seg2reg.service.geometry.merge import DEFAULT_DEDUP_GRID, merge_mst, merge_union, simplify_polygon
 from seg2reg.service.geometry.polygon import orient_counterclockwise, signed_area
-from seg2reg.service.geometry.secondary import DEFAULT_SHRINK, sample_secondary_cameras
+from seg2reg.service.geometry.secondary import DEFAULT_LOBE_RADIUS, DEFAULT_SHRINK, sample_secondary_cameras
 
 MIN_HEIGHT = 16
 """Smallest accepted logit map height H (rows); the width must be 2H."""
@@ -131,6 +132,7 @@ class _Options:
     merge: str
     seed: int
     camera_shrink: float
+    camera_lobe_radius: float
     dedup_grid: float
     simplify_tolerance: float
 
@@ -152,6 +154,8 @@ def _check_parameters(camera_height: float, options: _Options) -> None:
         raise InvalidParameterError(f"merge must be one of {MERGE_METHODS}, got {options.merge!r}")
     if not (_is_finite_number(options.camera_shrink) and 0 < options.camera_shrink <= 1):
         raise InvalidParameterError(f"camera_shrink must be in (0, 1], got {options.camera_shrink!r}")
+    if not (_is_finite_number(options.camera_lobe_radius) and options.camera_lobe_radius >= 0):
+        raise InvalidParameterError(f"camera_lobe_radius must be ≥ 0, got {options.camera_lobe_radius!r}")
     if not (_is_finite_number(options.dedup_grid) and options.dedup_grid > 0):
         raise InvalidParameterError(f"dedup_grid must be positive, got {options.dedup_grid!r}")
     if not (_is_finite_number(options.simplify_tolerance) and options.simplify_tolerance >= 0):
@@ -183,7 +187,8 @@ def _secondary_polygons(
     if not options.secondary or options.n_secondary == 0:
         return np.empty((0, 2)), []
     rng = np.random.default_rng(options.seed)
-    cameras = sample_secondary_cameras(primary, options.n_secondary, rng, options.camera_shrink)
+    cameras = sample_secondary_cameras(primary, options.n_secondary, rng, options.camera_shrink,
+                                       options.camera_lobe_radius)
     directions = raymarch.ray_directions(options.secondary_rays)
     depths = raymarch.render_rays(logits, cameras, directions, options.secondary_samples, options.far)
     depths = depths.astype(np.float64)
@@ -233,6 +238,7 @@ def density_to_layout(
     merge: str = "mst",
     seed: int = 0,
     camera_shrink: float = DEFAULT_SHRINK,
+    camera_lobe_radius: float = DEFAULT_LOBE_RADIUS,
     dedup_grid: float = DEFAULT_DEDUP_GRID,
     simplify_tolerance: float = 0.0,
 ) -> Layout:
@@ -250,6 +256,9 @@ def density_to_layout(
         merge: "mst" (MST + tree diameter) or "union".
         seed: seed of the secondary camera sampler (same seed → same layout).
         camera_shrink: secondary cameras are drawn inside the primary polygon scaled by this.
+        camera_lobe_radius: secondary cameras avoid lobes of that polygon narrower than twice
+            this (canonical units; density leaking through doorways) unless that leaves < 30 %
+            of its area; 0 samples the lobes too.
         dedup_grid: grid cell (canonical units) of the vertex merge before the MST.
         simplify_tolerance: if > 0, the floor polygon is simplified (Douglas–Peucker, kept
             simple) with this tolerance in canonical units; 0 keeps every merged vertex, as
@@ -265,8 +274,8 @@ def density_to_layout(
     """
     start = time.perf_counter()
     options = _Options(
-        secondary, n_secondary, secondary_rays, secondary_samples, far, merge, seed, camera_shrink, dedup_grid,
-        simplify_tolerance,
+        secondary, n_secondary, secondary_rays, secondary_samples, far, merge, seed, camera_shrink,
+        camera_lobe_radius, dedup_grid, simplify_tolerance,
     )
     logits = validate_logits(logits)
     _check_parameters(camera_height, options)

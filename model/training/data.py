@@ -68,7 +68,8 @@ def prepare_targets(sample: LayoutSample, n_cameras: int, n_rays: int, rng: np.r
     if not camera_to_ceiling > 0:
         raise InvalidParameterError(f"{sample.name}: layout height {layout_height} puts the camera above the ceiling")
     floor_depth = layout_maps.column_wall_distances(polygon, width)
-    cameras = sample_secondary_cameras(polygon, n_cameras, rng, shrink=1.0)  # uniform in the GT interior
+    # Uniform over the ground-truth interior: it has no leaking lobes to avoid.
+    cameras = sample_secondary_cameras(polygon, n_cameras, rng, shrink=1.0, lobe_radius=0.0)
     directions = secondary_directions(n_rays)
     secondary = np.array([ray_polygon_intersection(directions, polygon, origin)[0] for origin in cameras])
     return SampleTargets(

@@ -102,6 +102,41 @@ def test_secondary_cameras_are_uniform_over_the_area() -> None:
     assert np.mean(np.hypot(*cameras.T) < 0.5) == pytest.approx(np.pi * 0.25 / 4, abs=0.03)
 
 
+# A 4 × 4 room around the camera with a 0.6-wide, 3-long lobe through a "doorway" on its right.
+LEAKY_ROOM = np.array([[-2, -2], [2, -2], [2, -0.3], [5, -0.3], [5, 0.3], [2, 0.3], [2, 2], [-2, 2]], dtype=float)
+
+
+def test_secondary_cameras_stay_out_of_a_narrow_lobe() -> None:
+    rng = np.random.default_rng(3)
+    in_lobe = lambda cameras: np.mean(cameras[:, 0] > 2.0)  # noqa: E731
+    kept = sample_secondary_cameras(LEAKY_ROOM, 2000, rng, shrink=1.0, lobe_radius=0.0)
+    # The lobe is 1.8 of the 17.8 area units: about 10 % of uniform cameras land in it.
+    assert in_lobe(kept) == pytest.approx(1.8 / 17.8, abs=0.02)
+    opened = sample_secondary_cameras(LEAKY_ROOM, 2000, rng, shrink=1.0, lobe_radius=0.5)
+    # Points near the doorway are ≥ 0.5 from every wall up to x = 2 − √(0.5² − 0.3²) = 1.6, so the
+    # opening reaches at most 0.1 past the doorway plane (x = 2): nothing deeper in the lobe.
+    assert in_lobe(opened) < 0.01 and opened[:, 0].max() <= 2.1 + 1e-9
+    # Away from the lobe the opening keeps the square (its corners rounded by the radius only).
+    assert np.mean(opened[:, 0] < 0) == pytest.approx(0.5, abs=0.03)
+
+
+def test_secondary_cameras_stay_on_the_camera_side_of_a_narrow_neck() -> None:
+    # The 4 × 4 room, a 0.6-wide neck 1 long, then a 3 × 3 floor of the next room seen through it.
+    beyond = np.array([[-2, -2], [2, -2], [2, -0.3], [3, -0.3], [3, -1.5], [6, -1.5], [6, 1.5], [3, 1.5],
+                       [3, 0.3], [2, 0.3], [2, 2], [-2, 2]], dtype=float)
+    kept = sample_secondary_cameras(beyond, 1000, np.random.default_rng(1), shrink=1.0, lobe_radius=0.0)
+    assert np.mean(kept[:, 0] > 3) > 0.25  # 9 of the 25.6 area units
+    opened = sample_secondary_cameras(beyond, 1000, np.random.default_rng(1), shrink=1.0, lobe_radius=0.5)
+    assert opened[:, 0].max() <= 2.1 + 1e-9
+
+
+def test_secondary_cameras_fill_a_corridor_narrower_than_the_lobes() -> None:
+    corridor = np.array([[-3, -0.4], [3, -0.4], [3, 0.4], [-3, 0.4]], dtype=float)
+    cameras = sample_secondary_cameras(corridor, 200, np.random.default_rng(0), shrink=1.0, lobe_radius=0.5)
+    assert cameras.shape == (200, 2) and np.abs(cameras[:, 1]).max() < 0.4
+    assert cameras[:, 0].min() < -2.5 and cameras[:, 0].max() > 2.5
+
+
 def test_secondary_cameras_edge_cases() -> None:
     assert sample_secondary_cameras(L_ROOM, 0, np.random.default_rng(0)).shape == (0, 2)
     with pytest.raises(NoValidLayoutError):

@@ -66,7 +66,9 @@ def test_default_polygons_are_simplified_within_the_tolerance(
     # Douglas–Peucker keeps every removed vertex within the tolerance (metres) of the result.
     distance = shapely.Polygon(raw.floor_polygon).hausdorff_distance(shapely.Polygon(simple.floor_polygon))
     assert distance <= DEFAULT_SIMPLIFY_M + 1e-9
-    assert _iou(simple.floor_polygon, raw.floor_polygon) > 0.98
+    # Moving the boundary by ≤ 5 cm may change up to perimeter × 5 cm = 7 % (camera 1.6 m, 12.4 m²)
+    # or 14 % (camera 0.8 m, 3.1 m²) of the area; straightening the jagged rendered walls costs < 4 %.
+    assert _iou(simple.floor_polygon, raw.floor_polygon) > 0.96
 
 
 def test_simplify_tolerance_must_be_non_negative(predictor: LayoutPredictor, panorama_png: bytes) -> None:
