@@ -147,6 +147,17 @@ def test_bad_parameters_raise(kwargs: dict) -> None:
         density_to_layout(logits, **kwargs)
 
 
+def test_camera_lobe_radius_keeps_secondary_cameras_out_of_a_doorway_leak() -> None:
+    # A 4 × 4 room with a 0.6-wide lobe 3 long along +x, seen from the camera at the origin.
+    leaky = np.array([[-2, -2], [2, -2], [2, -0.3], [5, -0.3], [5, 0.3], [2, 0.3], [2, 2], [-2, 2]], dtype=float)
+    logits = density_logits_from_layout(leaky, LAYOUT_HEIGHT, 256, 512)
+    everywhere = density_to_layout(logits, n_secondary=200, camera_lobe_radius=0.0).secondary_cameras
+    default = density_to_layout(logits, n_secondary=200).secondary_cameras
+    # Shrunk by 0.9 the lobe spans x ∈ [1.8, 4.5]: ~10 % of uniform cameras stand in it.
+    assert np.mean(everywhere[:, 0] > 2.2) > 0.04
+    assert default[:, 0].max() < 2.2
+
+
 @pytest.mark.parametrize("value", [12.0, -12.0], ids=["all-exterior", "all-interior"])
 def test_maps_without_a_room_raise(value: float) -> None:
     with pytest.raises(NoValidLayoutError):

@@ -221,8 +221,9 @@ def _fill_doorways(radiance: NDArray[np.float32], mask: NDArray[np.bool_], room:
 def _back_wall(walls: WallRaster, exterior: Exterior, wall_x: NDArray[np.float32], z: NDArray[np.float32],
                ceiling_z: float) -> NDArray[np.float32]:
     """Radiance (N, 3) of the wall behind a doorway: the room's own wall pattern (baseboard, paint,
-    decor) from another part of its perimeter, ``exterior.beyond_shift_m`` along it, dimmed with
-    distance; texels that are portals there are replaced by the mean wall colour.
+    decor) from another part of its perimeter, ``exterior.beyond_shift_m`` along it, at 0.8 of its
+    radiance (the caller applies ``beyond_dimming``); texels that are portals there are replaced
+    by the mean wall colour.
 
     Args:
         wall_x: (N,) wall-raster column of the doorway each ray passes through.
