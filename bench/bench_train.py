@@ -8,12 +8,16 @@ loading; the NumPy target preparation per image (``prepare_targets``) is timed s
 per-phase medians, the process CPU time per step (on a busy shared VM it shows what the step
 itself needs), and the thread settings.
 
-    python bench/bench_train.py [--backbones resnet18 resnet34] [--height 256] [--batch 2] [--runs 5] [--threads N]
+``--precisions fp32 bf16`` times each backbone with the forward in float32 and under bfloat16
+autocast (``precision: bf16`` in a training config; the losses stay float32).
+
+    python bench/bench_train.py [--backbones resnet18 resnet34] [--precisions fp32 bf16] [--height 256] [--batch 2] [--runs 5] [--threads N]
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import resource
 import time
@@ -24,6 +28,7 @@ import torch
 from seg2reg.model import losses
 from seg2reg.model.data.synth import generate_sample
 from seg2reg.model.network import DensityNetConfig, build_network
+from seg2reg.model.training.config import PRECISIONS
 from seg2reg.model.training.data import TrainingItem, collate, prepare_targets
 
 
@@ -45,7 +50,8 @@ def _batch(height: int, batch_size: int, n_cameras: int) -> tuple[object, float]
     return collate(items), float(np.median(target_ms))
 
 
-def bench(backbone: str, height: int, batch_size: int, n_cameras: int, warmup: int, runs: int) -> dict[str, float]:
+def bench(backbone: str, precision: str, height: int, batch_size: int, n_cameras: int, warmup: int,
+          runs: int) -> dict[str, float]:
     """Median/min step seconds, per-phase medians (s), CPU s per step and images/s."""
     torch.manual_seed(0)
     network = build_network(DensityNetConfig(backbone=backbone, input_height=height, input_width=2 * height))
@@ -54,7 +60,9 @@ def bench(backbone: str, height: int, batch_size: int, n_cameras: int, warmup: i
     phases: dict[str, list[float]] = {"forward": [], "loss": [], "backward": [], "step": [], "cpu": []}
     for run in range(warmup + runs):
         cpu_start, t0 = time.process_time(), time.perf_counter()
-        logits = network(network.normalize(batch.images))
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
+            logits = network(network.normalize(batch.images))
+        logits = logits.float()
         t1 = time.perf_counter()
         result = losses.seg2reg_losses(logits, batch.targets)
         t2 = time.perf_counter()
@@ -77,6 +85,7 @@ def bench(backbone: str, height: int, batch_size: int, n_cameras: int, warmup: i
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--backbones", nargs="+", default=["resnet18", "resnet34"])
+    parser.add_argument("--precisions", nargs="+", choices=PRECISIONS, default=["fp32"])
     parser.add_argument("--height", type=int, default=256, help="input height H (width 2H)")
     parser.add_argument("--batch", type=int, default=2, help="images per step")
     parser.add_argument("--cameras", type=int, default=32, help="secondary cameras per image")
@@ -89,11 +98,11 @@ def main() -> None:
     print(_thread_report())
     print(f"{args.height}×{2 * args.height}, batch {args.batch}, {args.cameras} secondary cameras × "
           f"{2 * args.height} rays × 1024 samples, far 16; {args.runs} timed steps after {args.warmup} warm-up")
-    print(f"{'backbone':<10} {'img/s':>7} {'step s median (min)':>20} {'fwd':>6} {'loss':>6} {'bwd':>6} "
+    print(f"{'backbone':<10} {'prec':<5} {'img/s':>7} {'step s median (min)':>20} {'fwd':>6} {'loss':>6} {'bwd':>6} "
           f"{'adam':>6} {'cpu s':>6} {'targets ms/img':>15}")
-    for backbone in args.backbones:
-        r = bench(backbone, args.height, args.batch, args.cameras, args.warmup, args.runs)
-        print(f"{backbone:<10} {r['images_per_s']:>7.3f} {r['median']:>12.2f} ({r['min']:.2f}) {r['forward']:>6.2f} "
+    for backbone, precision in itertools.product(args.backbones, args.precisions):
+        r = bench(backbone, precision, args.height, args.batch, args.cameras, args.warmup, args.runs)
+        print(f"{backbone:<10} {precision:<5} {r['images_per_s']:>7.3f} {r['median']:>12.2f} ({r['min']:.2f}) {r['forward']:>6.2f} "
               f"{r['loss']:>6.2f} {r['backward']:>6.2f} {r['step']:>6.2f} {r['cpu']:>6.2f} {r['targets_ms']:>15.1f}")
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak RSS {peak_mib:.0f} MiB; loadavg after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")

@@ -225,7 +225,9 @@ class _Trainer:
         for group in self.optimizer.param_groups:
             group["lr"] = learning_rate
         images = self.model.normalize(batch.images.to(self.device))  # move uint8, 4× less than float32
-        logits = self.network(images)
+        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.precision == "bf16"):
+            logits = self.network(images)
+        logits = logits.float()  # the volume-rendering losses need float32 transmittance
         result = losses.seg2reg_losses(logits, batch.targets.to(self.device), self.config.loss, self.settings)
         self.optimizer.zero_grad(set_to_none=True)
         result.total.backward()

@@ -64,6 +64,7 @@ def test_tiny_config_round_trips_through_yaml(tmp_path: Path) -> None:
         ("optim: {lr_schedule: step}", "constant or cosine"),
         ("optim: {lr: 0.001, min_lr: 0.01}", "min_lr"),
         ("{backbone_weights: a.pth, init_checkpoint: b.pt}", "exclude each other"),
+        ("precision: fp16", "fp32 or bf16"),
     ],
 )
 def test_bad_configs_raise_invalid_parameter(tmp_path: Path, text: str, message: str) -> None:
@@ -256,3 +257,24 @@ def test_warm_start_begins_from_the_checkpoints_swa_weights(tmp_path: Path) -> N
                     model={"backbone": "resnet18", "head_dim": 8, "input_height": 64, "input_width": 128})
     with pytest.raises(InvalidParameterError, match="same network"):
         trainer.train(other, tmp_path / "other", show_progress=False)
+
+
+def test_bf16_precision_changes_the_forward_only_and_keeps_float32_losses(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    dtypes: list[torch.dtype] = []
+    original = losses.seg2reg_losses
+
+    def recording(logits: torch.Tensor, *args: Any, **kwargs: Any) -> losses.Seg2RegLosses:
+        dtypes.append(logits.dtype)
+        return original(logits, *args, **kwargs)
+
+    monkeypatch.setattr(trainer.losses, "seg2reg_losses", recording)
+    first_losses = {}
+    for precision in ("fp32", "bf16"):
+        trainer.train(_config(precision=precision), tmp_path / precision, show_progress=False)
+        lines = [json.loads(line) for line in (tmp_path / precision / state.LOG_FILE).read_text().splitlines()]
+        first_losses[precision] = next(line["loss"] for line in lines if line["event"] == "train")
+    assert set(dtypes) == {torch.float32}
+    # Same seed, batch and weights at step 1: bfloat16 (8-bit mantissa) moves the loss a little, not a lot.
+    assert first_losses["bf16"] != first_losses["fp32"]
+    assert first_losses["bf16"] == pytest.approx(first_losses["fp32"], rel=0.03)
