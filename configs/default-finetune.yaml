@@ -1,7 +1,7 @@
 # The bundled default model, stage 2 of 2 (issue 5): continue from stage 1 (configs/default.yaml)
 # on fresh synthetic rooms with a cosine learning-rate decay and SWA over the last epochs.
 #   seg2reg train --config configs/default.yaml --out runs/default                 # stage 1, 54 min
-#   seg2reg train --config configs/default-finetune.yaml --out runs/default-finetune  # stage 2, 120 min
+#   seg2reg train --config configs/default-finetune.yaml --out runs/default-finetune  # stage 2, bf16, ~120 min
 #   (either with --resume after a stop)
 model:
   backbone: resnet18
@@ -20,7 +20,7 @@ augment:
 optim: {lr: 0.0004, lr_schedule: cosine, min_lr: 0.00001}
 schedule:
   epochs: 24
-  iterations_per_epoch: 250
+  iterations_per_epoch: 350
   batch_size: 4
   swa_fraction: 0.2
   log_every: 10
@@ -31,4 +31,5 @@ rendering:
   far: 16.0
 seed: 1
 device: auto
+precision: bf16
 workers: 1
