@@ -1,7 +1,7 @@
 # The bundled default model, stage 2 of 2 (issue 5): continue from stage 1 (configs/default.yaml)
 # on fresh synthetic rooms with a cosine learning-rate decay and SWA over the last epochs.
 #   seg2reg train --config configs/default.yaml --out runs/default                 # stage 1, 54 min
-#   seg2reg train --config configs/default-finetune.yaml --out runs/default-finetune  # stage 2, bf16, ~120 min
+#   seg2reg train --config configs/default-finetune.yaml --out runs/default-finetune  # stage 2, bf16, 119 min
 #   (either with --resume after a stop)
 model:
   backbone: resnet18
