@@ -30,6 +30,7 @@ from seg2reg.model.data.synth import generate_sample
 from seg2reg.model.network import DensityNetConfig, build_network
 from seg2reg.model.training.config import PRECISIONS
 from seg2reg.model.training.data import TrainingItem, collate, prepare_targets
+from seg2reg.model.training.trainer import forward_logits
 
 
 def _thread_report() -> str:
@@ -60,9 +61,7 @@ def bench(backbone: str, precision: str, height: int, batch_size: int, n_cameras
     phases: dict[str, list[float]] = {"forward": [], "loss": [], "backward": [], "step": [], "cpu": []}
     for run in range(warmup + runs):
         cpu_start, t0 = time.process_time(), time.perf_counter()
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
-            logits = network(network.normalize(batch.images))
-        logits = logits.float()
+        logits = forward_logits(network, network.normalize(batch.images), precision)
         t1 = time.perf_counter()
         result = losses.seg2reg_losses(logits, batch.targets)
         t2 = time.perf_counter()

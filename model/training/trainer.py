@@ -103,6 +103,14 @@ def _load_initial_weights(model: torch.nn.Module, config: TrainConfig) -> None:
     model.load_state_dict(checkpoint.model_state_dict(prefer_swa=True))
 
 
+def forward_logits(network: torch.nn.Module, images: torch.Tensor, precision: str) -> torch.Tensor:
+    """Density logits (B, 1, H, W) float32 of normalised ``images``, the forward under bfloat16
+    autocast when ``precision`` is ``bf16`` (the volume-rendering losses need float32)."""
+    with torch.autocast(images.device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
+        logits = network(images)
+    return logits.float()
+
+
 class _Trainer:
     def __init__(self, config: TrainConfig, run_dir: Path, context: distributed.DistributedContext,
                  show_progress: bool) -> None:
@@ -225,9 +233,7 @@ class _Trainer:
         for group in self.optimizer.param_groups:
             group["lr"] = learning_rate
         images = self.model.normalize(batch.images.to(self.device))  # move uint8, 4× less than float32
-        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.precision == "bf16"):
-            logits = self.network(images)
-        logits = logits.float()  # the volume-rendering losses need float32 transmittance
+        logits = forward_logits(self.network, images, self.config.precision)
         result = losses.seg2reg_losses(logits, batch.targets.to(self.device), self.config.loss, self.settings)
         self.optimizer.zero_grad(set_to_none=True)
         result.total.backward()
