@@ -80,6 +80,19 @@ def _print_report(report: dict[str, Any]) -> None:
             table.add_row(mode, bucket, str(stats["n"]), _fmt(stats["iou_2d"]), _fmt(stats["iou_3d"]),
                           _fmt(stats["height_abs_error"]), _fmt(stats["height_bias"]), str(stats["n_invalid"]))
     Console().print(table)
+    Console().print(_visibility_table(report, Table))
+
+
+def _visibility_table(report: dict[str, Any], table_type: Any) -> Any:
+    """The 2D/3D IoU per visibility bucket beside the bucket's visible IoU (the visible-walls score)."""
+    table = table_type(title=f"by visibility: ground truth's mean visible IoU {_fmt(report['visible_iou_2d'])}")
+    for column in ("mode", "visible", "n", "visible IoU", "2D IoU", "3D IoU"):
+        table.add_column(column, justify="right")
+    for mode, summary in report["modes"].items():
+        for bucket, stats in summary["by_visibility"].items():
+            table.add_row(mode, bucket, str(stats["n"]), _fmt(stats["visible_iou_2d"]), _fmt(stats["iou_2d"]),
+                          _fmt(stats["iou_3d"]))
+    return table
 
 
 def _fmt(value: Optional[float]) -> str:

@@ -6,7 +6,11 @@ primary polygon only, and merged with secondary cameras (the default pipeline).
 
 A prediction the engine cannot turn into a valid polygon is **reported** (``n_invalid``
 and the per-sample ``invalid_reason``) and scores 0 in the means — never silently.
-Buckets follow HorizonNet's evaluation: ground-truth corner count 4, 6, 8, 10+, odd.
+Buckets follow HorizonNet's evaluation: ground-truth corner count 4, 6, 8, 10+, odd; a
+second breakdown groups images by how much of the room the camera sees past its walls
+(``service.metrics.visible_iou_2d``, the score of a prediction that recovers exactly the
+visible walls): "whole" (≥ 0.999), "most" (0.9–0.999), "part" (< 0.9), "unknown" (camera
+outside the ground-truth polygon).
 """
 
 from __future__ import annotations
@@ -21,12 +25,16 @@ from seg2reg.model.data.sample import LayoutSample
 from seg2reg.service.errors import InvalidParameterError, NoValidLayoutError
 from seg2reg.service.geometry.equirect import CANONICAL_CAMERA_HEIGHT
 from seg2reg.service.layout import Layout, density_to_layout
-from seg2reg.service.metrics import corner_count, score_layout
+from seg2reg.service.metrics import corner_count, score_layout, visible_iou_2d
 from seg2reg.service.predictor import LayoutPredictor
 
 DATASET_KINDS = ("synthetic", "zind", "horizonnet", "mp3d-json")
 MODES = ("primary", "secondary")
 """Scoring modes: the primary polygon alone, and merged with secondary cameras."""
+
+VISIBILITY_BUCKETS = ("whole", "most", "part", "unknown")
+_WHOLE_VISIBLE = 0.999
+_MOST_VISIBLE = 0.9
 
 
 @dataclass(frozen=True)
@@ -52,10 +60,14 @@ class ModeResult:
 
 @dataclass(frozen=True)
 class SampleResult:
-    """The scores of one image in both modes, and its predicted layouts (canonical units)."""
+    """The scores of one image in both modes, and its predicted layouts (canonical units).
+
+    ``visible_iou_2d`` is the ground truth's visible IoU (None: camera outside its polygon).
+    """
 
     name: str
     true_corners: int
+    visible_iou_2d: Optional[float]
     primary: ModeResult
     secondary: ModeResult
     layouts: dict[str, Optional[Layout]]
@@ -66,6 +78,15 @@ def corner_bucket(n_corners: int) -> str:
     if n_corners % 2:
         return "odd"
     return "10+" if n_corners >= 10 else str(n_corners)
+
+
+def visibility_bucket(visible_iou: Optional[float]) -> str:
+    """One of ``VISIBILITY_BUCKETS`` for a ground-truth visible IoU (module docstring)."""
+    if visible_iou is None:
+        return "unknown"
+    if visible_iou >= _WHOLE_VISIBLE:
+        return "whole"
+    return "most" if visible_iou >= _MOST_VISIBLE else "part"
 
 
 def load_dataset(kind: str, root: Path, *, zind_layout: str = "raw", zind_all_panos: bool = False,
@@ -140,8 +161,8 @@ def evaluate_sample(predictor: LayoutPredictor, sample: LayoutSample) -> SampleR
             layout, reason = None, f"no_valid_layout: {exc.message}"
         layouts[mode] = layout
         results[mode] = score_mode(layout, sample, reason)
-    return SampleResult(sample.name, corner_count(sample.floor_polygon), results["primary"],
-                        results["secondary"], layouts)
+    return SampleResult(sample.name, corner_count(sample.floor_polygon), visible_iou_2d(sample.floor_polygon),
+                        results["primary"], results["secondary"], layouts)
 
 
 def _means(results: Sequence[ModeResult]) -> dict[str, object]:
@@ -159,19 +180,31 @@ def _means(results: Sequence[ModeResult]) -> dict[str, object]:
     }
 
 
+def _mean_visible(samples: Sequence[SampleResult]) -> Optional[float]:
+    known = [s.visible_iou_2d for s in samples if s.visible_iou_2d is not None]
+    return float(np.mean(known)) if known else None
+
+
 def _mode_summary(samples: Sequence[SampleResult], mode: str) -> dict[str, object]:
     buckets = sorted({corner_bucket(s.true_corners) for s in samples})
+    by_visibility = {name: [s for s in samples if visibility_bucket(s.visible_iou_2d) == name]
+                     for name in VISIBILITY_BUCKETS}
     return {
         **_means([getattr(s, mode) for s in samples]),
         "by_corners": {
             bucket: _means([getattr(s, mode) for s in samples if corner_bucket(s.true_corners) == bucket])
             for bucket in buckets
         },
+        "by_visibility": {
+            name: {**_means([getattr(s, mode) for s in chosen]), "visible_iou_2d": _mean_visible(chosen)}
+            for name, chosen in by_visibility.items() if chosen
+        },
     }
 
 
 def summarise(samples: Sequence[SampleResult], header: dict[str, object]) -> dict[str, object]:
-    """The report: top-level ``n``, ``iou_2d``, ``iou_3d`` (secondary mode) plus breakdowns."""
+    """The report: top-level ``n``, ``iou_2d``, ``iou_3d`` (secondary mode), the mean ground-truth
+    ``visible_iou_2d``, plus breakdowns by corner count and by visibility in both modes."""
     primary, secondary = _mode_summary(samples, "primary"), _mode_summary(samples, "secondary")
     return {
         **header,
@@ -179,9 +212,11 @@ def summarise(samples: Sequence[SampleResult], header: dict[str, object]) -> dic
         "iou_2d": secondary["iou_2d"],
         "iou_3d": secondary["iou_3d"],
         "height_abs_error": secondary["height_abs_error"],
+        "visible_iou_2d": _mean_visible(samples),
         "modes": {"primary": primary, "secondary": secondary},
         "samples": [
-            {"name": s.name, "true_corners": s.true_corners, "primary": asdict(s.primary),
+            {"name": s.name, "true_corners": s.true_corners, "visible_iou_2d": s.visible_iou_2d,
+             "primary": asdict(s.primary),
              "secondary": asdict(s.secondary)}
             for s in samples
         ],

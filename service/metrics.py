@@ -12,6 +12,10 @@ any one unit (metres or canonical); heights in the same unit.
   repeated vertices are not corners).
 * corner error — where both corner counts match: the mean distance between corresponding
   corners, both counter-clockwise, under the cyclic correspondence that minimises it.
+* visible IoU — a property of the ground truth alone: the 2D IoU of the room with the part of
+  its floor the camera (at the origin) sees past the walls (``visibility_polygon``). It is the
+  score of a prediction that recovers every visible wall exactly and closes hidden parts along
+  the sight lines, so 1 − visible IoU is the share of the task that needs inferring hidden walls.
 
 A self-intersecting or degenerate polygon is never scored 0: ``check_polygon`` names what is
 wrong, the metric functions raise ``InvalidPolygonError``, and ``score_layout`` reports an
@@ -26,7 +30,12 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
-from seg2reg.service.geometry.polygon import orient_counterclockwise
+from seg2reg.service.geometry.polygon import (
+    DEFAULT_VISIBILITY_RAYS,
+    orient_counterclockwise,
+    points_in_polygon,
+    visibility_polygon,
+)
 
 DEFAULT_ANGLE_TOLERANCE_DEG = 1.0
 """Vertices turning by less than this are not corners (``corner_count``)."""
@@ -132,6 +141,21 @@ def iou_3d(pred: ArrayLike, pred_height: float, true: ArrayLike, true_height: fl
     area_a, area_b, inter = _areas(pred, true)
     shared = inter * min(pred_height, true_height)
     return shared / (area_a * pred_height + area_b * true_height - shared)
+
+
+def visible_iou_2d(polygon: ArrayLike, n_rays: int = DEFAULT_VISIBILITY_RAYS) -> float | None:
+    """2D IoU of a room with the part of it seen from the origin (module docstring).
+
+    Returns:
+        In (0, 1]; None when the origin is not inside the polygon.
+
+    Raises:
+        InvalidPolygonError: the polygon is invalid.
+    """
+    _valid_shape(polygon)
+    if not points_in_polygon(np.zeros(2), polygon):
+        return None
+    return iou_2d(visibility_polygon(polygon, n_rays=n_rays), polygon)
 
 
 def corners(polygon: ArrayLike, angle_tolerance_deg: float = DEFAULT_ANGLE_TOLERANCE_DEG) -> NDArray[np.float64]:

@@ -9,7 +9,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from seg2reg.service.geometry.equirect import col_to_u, u_to_direction
+
 _PARALLEL_EPS = 1e-12
+
+DEFAULT_VISIBILITY_RAYS = 4096
+"""Rays of ``visibility_polygon``: 0.088° apart, a 1.5 cm gap between rays at 10 m."""
 
 
 def polygon_edges(polygon: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -80,3 +85,26 @@ def ray_polygon_intersection(
     edge = np.argmin(t, axis=1)
     distance = t[np.arange(len(d)), edge]
     return distance, np.where(np.isfinite(distance), edge, -1)
+
+
+def visibility_polygon(polygon: ArrayLike, origin: ArrayLike = (0.0, 0.0),
+                       n_rays: int = DEFAULT_VISIBILITY_RAYS) -> NDArray[np.float64]:
+    """The part of a room's floor seen from ``origin`` through its walls alone (no furniture).
+
+    One ray per image column of an ``n_rays``-wide panorama (u = ((j + .5)/n − .5)·2π,
+    direction (sin u, cos u)) stops at the nearest wall; the hits, in column order, are the
+    vertices. Where a wall hides part of the room the result closes it along the sight line.
+
+    Args:
+        polygon: (K, 2) room vertices, ``origin`` strictly inside.
+        origin: (2,) camera position on the floor plan.
+        n_rays: number of rays (vertices of the result), ≥ 3.
+
+    Returns:
+        (n_rays, 2) float64 vertices, same unit as ``polygon``.
+    """
+    directions = u_to_direction(col_to_u(np.arange(n_rays), n_rays))
+    distance, _ = ray_polygon_intersection(directions, polygon, origin)
+    if not np.all(np.isfinite(distance)):
+        raise ValueError("visibility_polygon: the origin is not inside the polygon (a ray meets no wall)")
+    return np.asarray(origin, dtype=np.float64) + directions * distance[:, None]

@@ -13,12 +13,28 @@ from seg2reg.service.metrics import (
     iou_2d,
     iou_3d,
     score_layout,
+    visible_iou_2d,
 )
 
 UNIT = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 SHIFTED = UNIT + [0.5, 0.0]  # overlaps UNIT on [0.5, 1] × [0, 1]: I = 0.5, U = 1.5
 BOW_TIE = np.array([[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
 L_SHAPE = np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], dtype=float)
+CORRIDOR = np.array([[0, 0], [4, 0], [4, 4], [3, 4], [3, 1], [0, 1]], dtype=float) - 0.5
+"""[0,4]×[0,1] ∪ [3,4]×[0,4] turning up at x = 3, moved so the camera (origin) is at (0.5, 0.5)."""
+
+
+def test_visible_iou_by_hand() -> None:
+    # Convex room: the camera sees all of it.
+    assert visible_iou_2d(UNIT - 0.5) == pytest.approx(1.0, abs=1e-5)
+    # L-shaped room seen from inside its corner square: every point is in sight.
+    assert visible_iou_2d(L_SHAPE - 0.5) == pytest.approx(1.0, abs=1e-4)
+    # Corridor: past the reflex corner (3, 1) the sight line y = 0.5 + 0.2 (x − 0.5) leaves a
+    # triangle of the vertical arm in view (area ½ · 1 · 0.2); visible 4 + 0.1 of 7.
+    assert visible_iou_2d(CORRIDOR) == pytest.approx(4.1 / 7.0, abs=1e-3)
+    assert visible_iou_2d(UNIT + 5.0) is None
+    with pytest.raises(InvalidPolygonError):
+        visible_iou_2d(BOW_TIE - 0.5)
 
 
 def test_iou_2d_of_offset_squares() -> None:

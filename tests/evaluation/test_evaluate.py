@@ -13,7 +13,15 @@ from typer.testing import CliRunner
 from seg2reg.cli.main import app
 from seg2reg.model.data.sample import LayoutSample
 from seg2reg.model.data.synth import write_sample
-from seg2reg.model.evaluation import _means, corner_bucket, score_mode
+from seg2reg.model.evaluation import (
+    ModeResult,
+    SampleResult,
+    _means,
+    corner_bucket,
+    score_mode,
+    summarise,
+    visibility_bucket,
+)
 from seg2reg.service.layout import Layout
 from tests.service.oracle_model import (
     ORACLE_LAYOUT_HEIGHT,
@@ -50,6 +58,25 @@ def synthetic_dir(tmp_path: Path) -> Path:
 
 def test_corner_buckets_follow_horizonnet() -> None:
     assert [corner_bucket(n) for n in (4, 5, 6, 8, 10, 14)] == ["4", "odd", "6", "8", "10+", "10+"]
+
+
+def test_visibility_buckets_and_their_means() -> None:
+    assert [visibility_bucket(v) for v in (1.0, 0.9995, 0.95, 0.9, 0.5, None)] == [
+        "whole", "whole", "most", "most", "part", "unknown"]
+
+    def sample(name: str, visible: float | None, iou: float) -> SampleResult:
+        scored = ModeResult(iou, iou, 0.0, 0.0, 0.0)
+        return SampleResult(name, 4, visible, scored, scored, {})
+
+    report = summarise([sample("a", 1.0, 0.9), sample("b", 0.6, 0.5), sample("c", 0.7, 0.4), sample("d", None, 0.2)],
+                       {})
+    assert report["visible_iou_2d"] == pytest.approx((1.0 + 0.6 + 0.7) / 3)
+    by_visibility = report["modes"]["secondary"]["by_visibility"]
+    assert sorted(by_visibility) == ["part", "unknown", "whole"]
+    assert by_visibility["part"]["n"] == 2 and by_visibility["part"]["iou_2d"] == pytest.approx(0.45)
+    assert by_visibility["part"]["visible_iou_2d"] == pytest.approx(0.65)
+    assert by_visibility["unknown"]["visible_iou_2d"] is None and by_visibility["whole"]["iou_3d"] == pytest.approx(0.9)
+    assert [s["visible_iou_2d"] for s in report["samples"]] == [1.0, 0.6, 0.7, None]
 
 
 def test_height_errors_by_hand() -> None:
@@ -91,6 +118,10 @@ def test_evaluate_reports_known_ious(synthetic_dir: Path, oracle_model_path: Pat
     headline = report["modes"]["secondary"]
     assert report["iou_2d"] == pytest.approx(np.mean([first["secondary"]["iou_2d"], second["secondary"]["iou_2d"]]))
     assert headline["by_corners"]["odd"]["n"] == 2 and headline["n_invalid"] == 0
+    # Both rooms are convex around the camera: seen whole.
+    assert [s["visible_iou_2d"] for s in (first, second)] == pytest.approx([1.0, 1.0], abs=1e-4)
+    assert headline["by_visibility"]["whole"]["n"] == 2 and "part" not in headline["by_visibility"]
+    assert "by visibility" in result.output
     assert sorted(p.name for p in viz.iterdir()) == ["room0_pano.jpg", "room0_top.png",
                                                     "room1_pano.jpg", "room1_top.png"]
 

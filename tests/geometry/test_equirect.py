@@ -20,6 +20,7 @@ from seg2reg.service.geometry.polygon import (
     points_in_polygon,
     ray_polygon_intersection,
     signed_area,
+    visibility_polygon,
 )
 
 H, W = 512, 1024
@@ -94,6 +95,16 @@ def test_ray_polygon_intersection_hits_nearest_wall() -> None:
     assert edge[0] == 1 and edge[1] == 0
     far, none = ray_polygon_intersection(np.array([[1.0, 0.0]]), SQUARE, origin=(5.0, 0.0))
     assert np.isinf(far[0]) and none[0] == -1
+
+
+def test_visibility_polygon_rays_follow_the_columns() -> None:
+    # 4 columns: u = −3π/4, −π/4, π/4, 3π/4 look along (sin u, cos u), i.e. at the 4 corners.
+    np.testing.assert_allclose(visibility_polygon(SQUARE, n_rays=4), [[-2, -2], [-2, 2], [2, 2], [2, -2]], atol=1e-12)
+    # From (1, 0) the column u = π/2 (+x) meets the wall x = 2 one unit away.
+    corridor = visibility_polygon(SQUARE, origin=(1.0, 0.0), n_rays=4096)
+    assert corridor[:, 0].max() == pytest.approx(2.0) and corridor[:, 0].min() == pytest.approx(-2.0)
+    with pytest.raises(ValueError, match="not inside"):
+        visibility_polygon(SQUARE, origin=(5.0, 0.0))
 
 
 def test_boundary_rows_and_labels_of_a_square_room() -> None:
