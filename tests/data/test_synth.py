@@ -111,6 +111,15 @@ def test_one_box_in_five_is_a_corridor_at_least_0_9_m_wide() -> None:
     assert short[narrow].min() >= 0.9 - 1e-9
 
 
+
+@pytest.mark.parametrize("seed", [1922, 300872])
+def test_rooms_too_small_to_chamfer_are_generated(seed: int) -> None:
+    # These seeds draw a non-Manhattan room under 0.73 m² whose chamfer range (0.3 m to
+    # 0.35·√area) is empty; generator 3 used to raise there, so training stopped on them.
+    sample = generate_sample(seed, 32, 64)
+    assert sample.extra["room_kind"] == "non_manhattan"
+    assert points_in_polygon(np.zeros(2), sample.floor_polygon)
+
 def test_write_load_round_trip_and_rerender(tmp_path) -> None:
     config = SynthConfig(furniture=False)
     samples = [generate_sample(s, H, W, config) for s in (3, 4)]

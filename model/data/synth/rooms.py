@@ -24,6 +24,7 @@ _MAX_TRIES = 60
 _NARROW_PROBABILITY = 0.2
 _NARROW_ASPECT = (0.12, 0.45)
 _MIN_NARROW_WIDTH_M = 0.9
+_MIN_CHAMFER_M = 0.3
 SHAPE_KINDS = ("cuboid", "ltu", "manhattan", "non_manhattan")
 
 
@@ -166,7 +167,10 @@ def _non_manhattan(rng: np.random.Generator, scale: float) -> Polygon:
 def _chamfer(rng: np.random.Generator, shape: Polygon) -> Polygon:
     """Cut a corner with a straight wall (45° cuts make the 135° corners of many rooms)."""
     corner = np.asarray(shape.exterior.coords[int(rng.integers(len(shape.exterior.coords) - 1))])
-    size = rng.uniform(0.3, 0.35 * np.sqrt(shape.area))
+    largest = 0.35 * np.sqrt(shape.area)
+    if largest < _MIN_CHAMFER_M:  # a room under 0.73 m² keeps its corners
+        return shape
+    size = rng.uniform(_MIN_CHAMFER_M, largest)
     angle = rng.uniform(0.0, 2.0 * np.pi) if rng.random() < 0.3 else rng.integers(8) * np.pi / 4 + np.pi / 8
     direction = np.array([np.cos(angle), np.sin(angle)])
     normal = np.array([-direction[1], direction[0]])
