@@ -148,7 +148,9 @@ class LayoutTrainingSet(torch.utils.data.Dataset):
         n_cameras, n_rays: secondary cameras per image and rays per camera.
         seed: base seed of every random draw.
         augment: ``(sample, rng) -> sample`` applied before the targets, or None.
-        length: virtual length (index i reads sample i mod len(samples)); None: len(samples).
+        length: virtual length of one epoch: in epoch e index i reads sample
+            (e · length + i) mod len(samples), so successive epochs walk on through a long
+            source instead of rereading its first ``length`` samples; None: len(samples).
     """
 
     def __init__(
@@ -174,7 +176,7 @@ class LayoutTrainingSet(torch.utils.data.Dataset):
         return self.length
 
     def __getitem__(self, index: int) -> TrainingItem:
-        sample = self.samples[index % len(self.samples)]
+        sample = self.samples[(self.epoch * self.length + index) % len(self.samples)]
         if sample.image.shape[:2] != (self.image_height, 2 * self.image_height):
             raise InvalidParameterError(
                 f"{sample.name}: image is {sample.image.shape[0]}×{sample.image.shape[1]}, "

@@ -97,6 +97,17 @@ def test_augmentation_chain_is_deterministic_per_item() -> None:
         build_augmentation(_config(augment={"randaugment": {"strength": 3}}).augment)
 
 
+def test_epochs_of_a_virtual_length_walk_through_the_source() -> None:
+    source = PaintedRooms(10, seed=0, height=32)
+    dataset = LayoutTrainingSet(source, 32, 2, 8, seed=0, length=4)
+    names = {sample.name: k for k, sample in enumerate(source)}
+    read = []
+    for epoch in range(3):
+        dataset.set_epoch(epoch)
+        read.append([names[dataset[i].sample.name] for i in range(len(dataset))])
+    assert read == [[0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 0, 1]]
+
+
 def test_targets_of_a_sample() -> None:
     sample = PaintedRooms(1, seed=5, height=32)[0]
     targets = prepare_targets(sample, 16, 8, np.random.default_rng(1))
