@@ -85,7 +85,15 @@ class RandomLayoutWarp:
 
     def __call__(self, sample: LayoutSample, rng: np.random.Generator) -> LayoutSample:
         transform = self.sample_transform(sample.floor_polygon, sample.layout_height, sample.image.shape[1], rng)
+        return self.apply(sample, transform)
+
+    def apply(self, sample: LayoutSample, transform: transforms.LayoutTransform) -> LayoutSample:
+        """``sample`` warped by ``transform``; the sample itself for an identity transform, or
+        when rounding makes the moved polygon self-intersecting (a room whose vertex lies on
+        another wall is simple as stored and can touch itself once rotated)."""
         if _is_identity(transform):
+            return sample
+        if not shapely.LinearRing(transform.transform_vertices(sample.floor_polygon)).is_simple:
             return sample
         return warp_sample(sample, transform, self.interpolation)
 

@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 import shapely
 
+from seg2reg.model.augment import transforms
 from seg2reg.model.augment.random_warp import RandomLayoutWarp, RandomLayoutWarpConfig
 from seg2reg.model.data.sample import LayoutSample
+from seg2reg.model.data.synth import generate_sample
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.layout_maps import surface_labels
 from seg2reg.service.geometry.polygon import signed_area
@@ -69,6 +71,20 @@ def test_nothing_enabled_returns_the_sample(rooms):
         camera_height_probability=0.0, perturbation_probability=0.0,
     )
     assert RandomLayoutWarp(off)(sample, np.random.default_rng(0)) is sample
+
+
+def test_a_warp_that_rounding_makes_self_intersecting_is_skipped():
+    # Generator room 2454's vertex 2 lies on its edge 13–14: simple as stored, self-intersecting
+    # after this flip and rotation (the draw that stopped a training run).
+    sample = generate_sample(2454, 32, 64)
+    touching = transforms.LayoutTransform(np.array([[-0.23105810828067058, 0.9729399522055603],
+                                                    [0.9729399522055603, 0.23105810828067058]]), None, 1.0)
+    assert shapely.LinearRing(sample.floor_polygon).is_simple
+    assert not shapely.LinearRing(touching.transform_vertices(sample.floor_polygon)).is_simple
+    warp = RandomLayoutWarp()
+    assert warp.apply(sample, touching) is sample
+    turned = warp.apply(sample, transforms.rotation(np.pi / 2))
+    assert turned is not sample and shapely.LinearRing(turned.floor_polygon).is_simple
 
 
 def test_low_ceiling_limits_camera_height_scale():
