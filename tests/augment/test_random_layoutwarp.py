@@ -9,7 +9,6 @@ import shapely
 from seg2reg.model.augment import transforms
 from seg2reg.model.augment.random_warp import RandomLayoutWarp, RandomLayoutWarpConfig
 from seg2reg.model.data.sample import LayoutSample
-from seg2reg.model.data.synth import generate_sample
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.layout_maps import surface_labels
 from seg2reg.service.geometry.polygon import signed_area
@@ -73,10 +72,23 @@ def test_nothing_enabled_returns_the_sample(rooms):
     assert RandomLayoutWarp(off)(sample, np.random.default_rng(0)) is sample
 
 
+PINCHED_ROOM = np.array([
+    [-2.2729438143246528, -6.2308150240430535], [-1.2224429440525537, -6.765568545613642],
+    [-0.39803126496456304, -5.146046370610822], [0.34607351814484005, -5.524830115056655],
+    [0.8585456429833204, -4.518100114379227], [3.178401731500873, -5.699014141180943],
+    [5.451104198175872, -1.2343854425245242], [4.3568324583091025, -0.6773505242218281],
+    [2.5297579262762593, -4.266561830984833], [-0.31534859737734217, -2.8182710433978237],
+    [1.5117259346555012, 0.7709402633651817], [-0.15156710994198916, 1.61763333918528],
+    [-2.00092303870694, -2.0153488371723953], [0.5377873977839658, -3.30766984763465],
+    [-1.1333173571241226, -6.590485067234959], [-4.022194750372395, -5.119912882915841],
+    [-4.6906366523356295, -6.433038970755964], [-2.8522601293594563, -7.3688576335044935]])
+"""Generator room 2454 before the pinch check: vertex 2 lies on edge 13–14 (canonical units)."""
+
+
 def test_a_warp_that_rounding_makes_self_intersecting_is_skipped():
-    # Generator room 2454's vertex 2 lies on its edge 13–14: simple as stored, self-intersecting
-    # after this flip and rotation (the draw that stopped a training run).
-    sample = generate_sample(2454, 32, 64)
+    # Simple as stored, self-intersecting after this flip and rotation (the draw that stopped a
+    # training run); real labels can be pinched like this too.
+    sample = LayoutSample(np.zeros((32, 64, 3), np.uint8), PINCHED_ROOM, 2.763110284958539)
     touching = transforms.LayoutTransform(np.array([[-0.23105810828067058, 0.9729399522055603],
                                                     [0.9729399522055603, 0.23105810828067058]]), None, 1.0)
     assert shapely.LinearRing(sample.floor_polygon).is_simple

@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from seg2reg.model.data.synth import GENERATOR_VERSION, SynthConfig, generate_sample, load_synthetic_dir, rerender, write_sample
 from seg2reg.model.data.synth.batch import contact_sheet, parse_size
-from seg2reg.model.data.synth.rooms import sample_room
+from seg2reg.model.data.synth.rooms import _min_wall_gap, sample_room
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.layout_maps import FLOOR, WALL, surface_labels
 from seg2reg.service.geometry.polygon import points_in_polygon, signed_area
@@ -110,6 +110,18 @@ def test_one_box_in_five_is_a_corridor_at_least_0_9_m_wide() -> None:
     assert 0.08 < narrow.mean() < 0.25
     assert short[narrow].min() >= 0.9 - 1e-9
 
+
+
+def test_pinched_rooms_are_drawn_again() -> None:
+    # Seed 201174's first draw: two walls overlap along y = 0.65 (a vertex on another wall).
+    pinched = np.array([[1.9, 1.15], [1.2, 1.15], [1.2, 0.65], [0.5, 0.65], [0.5, 1.15], [0.0, 1.15],
+                        [0.0, 0.65], [0.6, 0.65], [0.6, 0.0], [1.9, 0.0]])
+    assert _min_wall_gap(pinched[::-1]) == pytest.approx(0.0)
+    assert _min_wall_gap(np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], dtype=float)) == pytest.approx(1.0)
+    for seed in (2454, 201174, 213025):
+        sample = generate_sample(seed, 32, 64)
+        assert _min_wall_gap(sample.floor_polygon) >= 0.01
+        assert Polygon(sample.floor_polygon).is_valid and points_in_polygon(np.zeros(2), sample.floor_polygon)
 
 
 @pytest.mark.parametrize("seed", [1922, 300872])

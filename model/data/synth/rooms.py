@@ -25,6 +25,8 @@ _NARROW_PROBABILITY = 0.2
 _NARROW_ASPECT = (0.12, 0.45)
 _MIN_NARROW_WIDTH_M = 0.9
 _MIN_CHAMFER_M = 0.3
+_MIN_WALL_GAP_M = 0.01
+"""Walls (non-adjacent edges) closer than this meet: the room is pinched and is drawn again."""
 SHAPE_KINDS = ("cuboid", "ltu", "manhattan", "non_manhattan")
 
 
@@ -243,7 +245,24 @@ def _clean_vertices(shape: object) -> NDArray[np.float64] | None:
     cos_angle = np.sum(incoming * outgoing, axis=1) / (np.hypot(*incoming.T) * np.hypot(*outgoing.T))
     if np.arccos(np.clip(cos_angle, -1, 1)).min() < _MIN_INTERIOR_ANGLE:
         return None
+    if _min_wall_gap(ring) < _MIN_WALL_GAP_M:
+        return None
     return ring.astype(np.float64)
+
+
+def _min_wall_gap(ring: NDArray[np.float64]) -> float:
+    """Smallest distance from a vertex of the (K, 2) ring to an edge not ending at it.
+
+    Union and difference of boxes can leave a vertex on another wall, or two walls overlapping
+    along a line, in exact arithmetic; rounding makes GEOS call the ring simple, but a rotation
+    of it may not be (such rooms stopped training runs)."""
+    starts, vectors = ring, np.roll(ring, -1, axis=0) - ring
+    rel = ring[:, None, :] - starts[None, :, :]  # (vertex, edge, 2)
+    t = np.clip(np.einsum("vek,ek->ve", rel, vectors) / np.einsum("ek,ek->e", vectors, vectors), 0.0, 1.0)
+    distance = np.linalg.norm(rel - t[..., None] * vectors[None], axis=2)
+    k = len(ring)
+    own = (np.arange(k)[:, None] == np.arange(k)[None, :]) | (np.arange(k)[:, None] == (np.arange(k)[None, :] + 1) % k)
+    return float(distance[~own].min())
 
 
 def _camera_position(rng: np.random.Generator, footprint: Polygon, margin_m: float) -> NDArray[np.float64] | None:
