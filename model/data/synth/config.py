@@ -16,7 +16,10 @@ from seg2reg.service.errors import InvalidParameterError
 GENERATOR_VERSION = "3"
 """Bumped whenever the same (seed, size, config) would render a different sample (2: wall decor, curtains,
 rugs; 3: corridor-like narrow rooms, more and wider open-plan openings, deeper and brighter spaces beyond
-doorways whose back wall carries the room's own wall pattern)."""
+doorways whose back wall carries the room's own wall pattern). Fixes that only redraw rooms that were
+unusable keep the version: since 3 a room too small to chamfer (the generator raised) and a pinched room
+(walls meeting, about 1 seed in 1,200) are drawn differently; no test, validation, calibration or
+example seed of the project is among them."""
 
 Range = tuple[float, float]
 
