@@ -2,7 +2,7 @@
 # on fresh synthetic rooms (24 × 350 × 4 = 33,600, seeds 200,000–233,599, none of stage 1's) with
 # a cosine learning-rate decay and SWA over the last epochs.
 #   seg2reg train --config configs/default.yaml --out runs/default                 # stage 1, 54 min
-#   seg2reg train --config configs/default-finetune.yaml --out runs/default-finetune  # stage 2, bf16, 119 min
+#   seg2reg train --config configs/default-finetune.yaml --out runs/default-finetune  # stage 2, bf16, 120 min
 #   (either with --resume after a stop)
 model:
   backbone: resnet18
