@@ -62,17 +62,18 @@ def main() -> None:
     parser.add_argument("--model", type=Path, default=None, help="a real ONNX model instead of the oracle")
     parser.add_argument("--bundled", action="store_true", help="the bundled default model")
     parser.add_argument("--image", type=Path, default=EXAMPLE, help="panorama file for --model/--bundled")
+    parser.add_argument("--views", type=int, default=1, choices=(1, 2, 4), help="test-time views per panorama")
     args = parser.parse_args()
 
     if args.model is not None or args.bundled:
-        predictor = LayoutPredictor(args.model, intra_op_threads=args.threads)
+        predictor = LayoutPredictor(args.model, intra_op_threads=args.threads, test_time_views=args.views)
         image: "bytes | Path" = args.image
         described = f"image {args.image.name}"
     else:
         metadata = oracle_metadata(input_height=args.height, input_width=2 * args.height)
         with tempfile.TemporaryDirectory() as scratch:
             model = write_oracle_model(Path(scratch) / "oracle.onnx", oracle_logits(args.height), metadata=metadata)
-            predictor = LayoutPredictor(model, intra_op_threads=args.threads)
+            predictor = LayoutPredictor(model, intra_op_threads=args.threads, test_time_views=args.views)
         image = _panorama_jpeg(args.image_height)
         described = f"image {args.image_height}×{2 * args.image_height} JPEG ({len(image)} B)"
     meta = predictor.metadata
@@ -81,7 +82,7 @@ def main() -> None:
         f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, cores {os.cpu_count()}, "
         f"load average {os.getloadavg()[0]:.2f}"
     )
-    print(f"model {meta.name}, network {meta.input_height}×{meta.input_width}; {described}")
+    print(f"model {meta.name}, network {meta.input_height}×{meta.input_width}, {args.views} view(s); {described}")
     print(f"median (min) ms over {args.runs} runs")
     for secondary in (False, True):
         samples = _run(predictor, image, secondary, args.runs)

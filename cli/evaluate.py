@@ -35,6 +35,9 @@ def evaluate(
     zind_all_panos: Annotated[bool, typer.Option(help="ZInD: secondary panos too (not only primary).")] = False,
     limit: Annotated[Optional[int], typer.Option(min=1, help="Score at most this many images.")] = None,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
+    views: Annotated[
+        int, typer.Option(help="Network runs averaged per panorama: 1, 2 (+ mirror) or 4 (+ both turned by π).")
+    ] = 1,
 ) -> None:
     """Score a model: overall and per corner count, with and without secondary cameras."""
     from seg2reg.model import evaluation
@@ -45,12 +48,12 @@ def evaluate(
     if not root.exists():
         raise fail(f"{root}: no such file or directory")
     with exit_on_error():
-        predictor = LayoutPredictor(model, intra_op_threads=threads)
+        predictor = LayoutPredictor(model, intra_op_threads=threads, test_time_views=views)
         samples = evaluation.load_dataset(dataset, root, zind_layout=zind_layout, zind_all_panos=zind_all_panos)
         results = evaluation.evaluate(predictor, samples, _visualiser(viz), limit=limit)
     if not results:
         raise fail(f"{root}: the dataset holds no samples")
-    header = {"dataset": dataset, "root": str(root), "model": predictor.metadata.name}
+    header = {"dataset": dataset, "root": str(root), "model": predictor.metadata.name, "test_time_views": views}
     report = evaluation.summarise(results, header)
     _print_report(report)
     if json_out is not None:

@@ -40,6 +40,9 @@ def predict(
     secondary: Annotated[
         bool, typer.Option("--secondary/--no-secondary", help="Render secondary cameras (hidden walls).")
     ] = True,
+    views: Annotated[
+        int, typer.Option(help="Network runs averaged per panorama: 1, 2 (+ mirror) or 4 (+ both turned by π).")
+    ] = 1,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
     include_primary: Annotated[bool, typer.Option(help="Add the primary-camera polygon to the JSON.")] = False,
     simplify: Annotated[
@@ -51,7 +54,7 @@ def predict(
         raise fail(f"--camera-height must be positive, got {camera_height}")
     targets = _output_paths(images, out)
     with exit_on_error():
-        predictor = LayoutPredictor(model, intra_op_threads=threads)
+        predictor = LayoutPredictor(model, intra_op_threads=threads, test_time_views=views)
     model_info = ModelInfo.from_metadata(predictor.metadata)
     failures = 0
     for image, target in zip(images, targets):

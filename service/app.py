@@ -82,6 +82,7 @@ def _load_predictor(settings: ServiceSettings) -> tuple[Optional[LayoutPredictor
             aspect_tolerance=settings.aspect_tolerance,
             max_pixels=settings.max_pixels,
             max_bytes=settings.max_upload_bytes,
+            test_time_views=settings.test_time_views,
         )
     except Seg2RegError as exc:
         logger.error("model not loaded: %s", exc.message)

@@ -38,7 +38,7 @@ from seg2reg.service.image_io import (
     check_aspect,
     read_image,
 )
-from seg2reg.service.geometry.equirect import metres_to_canonical
+from seg2reg.service.geometry.equirect import metres_to_canonical, mirror_columns, rotate_half_turn
 from seg2reg.service.layout import Layout, density_to_layout
 from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
 
@@ -50,6 +50,9 @@ DEFAULT_CAMERA_HEIGHT_M = 1.6
 
 DEFAULT_SIMPLIFY_M = 0.05
 """Douglas–Peucker tolerance of returned floor polygons, metres (0 keeps every rendered vertex)."""
+
+TEST_TIME_VIEWS = (1, 2, 4)
+"""Allowed ``LayoutPredictor(test_time_views=…)``: as given; + mirror; + both turned by π."""
 
 BUNDLED_MODEL_PATH = Path(__file__).resolve().parent / "assets" / "seg2reg-default.onnx"
 """The default model shipped inside the package (see MODEL_CARD.md)."""
@@ -81,10 +84,15 @@ class LayoutPredictor:
         aspect_tolerance: accepted |W − 2H| / 2H of input images.
         max_pixels: largest accepted input image H·W, checked before decoding.
         max_bytes: largest accepted encoded image, bytes.
+        test_time_views: network runs averaged per panorama (``TEST_TIME_VIEWS``): 1 the
+            image as given; 2 also its mirror; 4 also both turned by π. Each view's logits
+            are mapped back to the original columns before the mean, so the output is the
+            same map, at 2 or 4 times the network time.
 
     Raises:
         InvalidModelError: missing or unreadable file, missing or malformed seg2reg
             metadata, or a graph whose input/output contradicts the metadata.
+        InvalidParameterError: ``test_time_views`` not in ``TEST_TIME_VIEWS``.
     """
 
     def __init__(
@@ -95,7 +103,11 @@ class LayoutPredictor:
         aspect_tolerance: float = DEFAULT_ASPECT_TOLERANCE,
         max_pixels: int = DEFAULT_MAX_PIXELS,
         max_bytes: int = DEFAULT_MAX_BYTES,
+        test_time_views: int = 1,
     ) -> None:
+        if test_time_views not in TEST_TIME_VIEWS:
+            raise InvalidParameterError(f"test_time_views must be one of {TEST_TIME_VIEWS}, got {test_time_views}")
+        self.test_time_views = test_time_views
         self.model_path = BUNDLED_MODEL_PATH if model_path is None else Path(model_path)
         self.limits = ImageLimits(max_bytes=max_bytes, max_pixels=max_pixels, aspect_tolerance=aspect_tolerance)
         self._session = _open_session(self.model_path, intra_op_threads)
@@ -126,11 +138,11 @@ class LayoutPredictor:
         start = time.perf_counter()
         rgb = self._decode(image)
         decoded = time.perf_counter()
-        tensor = self._preprocess(rgb)
+        resized = _resize(rgb, self.input_size)
+        tensor = self._preprocess(resized)
         preprocessed = time.perf_counter()
-        (raw,) = self._session.run([OUTPUT_NAME], {INPUT_NAME: tensor})
+        logits = self._run_views(resized, tensor)
         finished = time.perf_counter()
-        logits = _check_logits(raw, str(self.model_path))
         timings = {
             "decode": 1e3 * (decoded - start),
             "preprocess": 1e3 * (preprocessed - decoded),
@@ -180,6 +192,22 @@ class LayoutPredictor:
         timings = {**density.timings_ms, **engine_stages, "total": 1e3 * (time.perf_counter() - start)}
         return dataclasses.replace(layout, timings_ms=MappingProxyType(timings))
 
+    def _run_views(self, resized: NDArray[np.uint8], tensor: NDArray[np.generic]) -> NDArray[np.float32]:
+        """Mean (h, w) logits over the ``test_time_views`` views of the (h, w, 3) ``resized``
+        image, whose own network input is ``tensor``."""
+        logits = self._run_network(tensor)
+        if self.test_time_views == 1:
+            return logits
+        views = [mirror_columns, rotate_half_turn, _mirror_and_turn][: self.test_time_views - 1]
+        total = logits.astype(np.float64)
+        for view in views:  # every view is its own inverse
+            total += view(self._run_network(self._preprocess(np.ascontiguousarray(view(resized)))))
+        return (total / self.test_time_views).astype(np.float32)
+
+    def _run_network(self, tensor: NDArray[np.generic]) -> NDArray[np.float32]:
+        (raw,) = self._session.run([OUTPUT_NAME], {INPUT_NAME: tensor})
+        return _check_logits(raw, str(self.model_path))
+
     def _decode(self, image: PredictorInput) -> NDArray[np.uint8]:
         if not isinstance(image, np.ndarray):
             return read_image(image, self.limits, min_height=self.metadata.input_height)
@@ -190,15 +218,26 @@ class LayoutPredictor:
 
     def _preprocess(self, rgb: NDArray[np.uint8]) -> NDArray[np.generic]:
         """Resize (INTER_AREA) to the network size and lay out as ``input_format`` says."""
-        height, width = self.input_size
-        if rgb.shape[:2] != (height, width):
-            rgb = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
+        rgb = _resize(rgb, self.input_size)
         if self.metadata.input_format == "uint8_rgb_nhwc":
             return np.ascontiguousarray(rgb[None])
         mean = np.asarray(self.metadata.mean, dtype=np.float32)
         scale = np.asarray(1.0 / (255.0 * np.asarray(self.metadata.std)), dtype=np.float32)
         normalised = (rgb.astype(np.float32) * scale) - mean * (255.0 * scale)
         return np.ascontiguousarray(normalised.transpose(2, 0, 1)[None])
+
+
+def _mirror_and_turn(panorama: NDArray) -> NDArray:
+    """Mirrored and turned by π (its own inverse: the two commute)."""
+    return rotate_half_turn(mirror_columns(panorama))
+
+
+def _resize(rgb: NDArray[np.uint8], size: tuple[int, int]) -> NDArray[np.uint8]:
+    """(H, W, 3) → (h, w, 3) = ``size`` with INTER_AREA; unchanged when already that size."""
+    height, width = size
+    if rgb.shape[:2] == (height, width):
+        return rgb
+    return cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
 
 
 def _open_session(path: Path, intra_op_threads: Optional[int]) -> ort.InferenceSession:

@@ -8,6 +8,7 @@
 ``SEG2REG_MAX_PIXELS``         largest accepted image H·W → 413 above it
 ``SEG2REG_ASPECT_TOLERANCE``   accepted |W − 2H| / 2H → 422 above it
 ``SEG2REG_SECONDARY``          default of the ``secondary`` form field (true/false)
+``SEG2REG_TEST_TIME_VIEWS``    network runs averaged per panorama: 1, 2 or 4 (``LayoutPredictor``)
 =============================  =========================================================
 """
 
@@ -15,7 +16,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
-from typing import Optional
+from typing import Literal, Optional
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -36,6 +37,7 @@ class ServiceSettings(BaseSettings):
     max_pixels: int = Field(default=DEFAULT_MAX_PIXELS, gt=0)
     aspect_tolerance: float = Field(default=DEFAULT_ASPECT_TOLERANCE, ge=0, lt=1)
     secondary: bool = True
+    test_time_views: Literal[1, 2, 4] = 1
 
 
 @lru_cache(maxsize=1)

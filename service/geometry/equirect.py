@@ -142,3 +142,28 @@ def canonical_to_metres(length: ArrayLike, camera_height_m: float) -> FloatArray
 def metres_to_canonical(length: ArrayLike, camera_height_m: float) -> FloatArray:
     """Metres → canonical lengths; the inverse of ``canonical_to_metres``."""
     return np.asarray(length, dtype=np.float64) * (CANONICAL_CAMERA_HEIGHT / camera_height_m)
+
+
+def mirror_columns(panorama: NDArray) -> NDArray:
+    """The panorama mirrored left–right: column j → W − 1 − j, i.e. u → −u and x → −x.
+
+    Args:
+        panorama: (H, W, ...) array of any dtype (an image or a logit map).
+
+    Returns:
+        A (H, W, ...) view; the mirror is its own inverse.
+    """
+    return panorama[:, ::-1]
+
+
+def rotate_half_turn(panorama: NDArray) -> NDArray:
+    """The panorama of the camera turned by π about z: column j → (j + W/2) mod W.
+
+    Args:
+        panorama: (H, W, ...) array with even W (an image or a logit map).
+
+    Returns:
+        A (H, W, ...) copy; the half turn is its own inverse and commutes with
+        ``mirror_columns``.
+    """
+    return np.roll(panorama, panorama.shape[1] // 2, axis=1)

@@ -148,6 +148,7 @@ def test_a_bad_model_fails_before_any_output(images: dict[str, Path], tmp_path: 
     [
         (["--camera-height", "0"], "--camera-height must be positive"),
         (["--camera-height", "nan"], "--camera-height must be positive"),
+        (["--views", "3"], "test_time_views must be one of (1, 2, 4)"),
     ],
 )
 def test_bad_options_are_refused(
@@ -235,7 +236,8 @@ def test_serve_without_a_model_leaves_the_bundled_default(service_environment: p
     assert "SEG2REG_MODEL_PATH" not in os.environ
 
 
-def test_serve_reports_a_bad_environment(service_environment: pytest.MonkeyPatch) -> None:
-    service_environment.setenv("SEG2REG_MAX_PIXELS", "lots")
+@pytest.mark.parametrize(("name", "value"), [("SEG2REG_MAX_PIXELS", "lots"), ("SEG2REG_TEST_TIME_VIEWS", "3")])
+def test_serve_reports_a_bad_environment(service_environment: pytest.MonkeyPatch, name: str, value: str) -> None:
+    service_environment.setenv(name, value)
     result = runner.invoke(app, ["serve"])
     assert result.exit_code == 2 and "invalid SEG2REG_* environment" in result.stderr

@@ -105,7 +105,7 @@ def test_evaluate_reports_known_ious(synthetic_dir: Path, oracle_model_path: Pat
                                       "--viz", str(viz)])
     assert result.exit_code == 0, result.output
     report = json.loads(report_path.read_text())
-    assert report["n"] == 2
+    assert report["n"] == 2 and report["test_time_views"] == 1
     exact = shapely.Polygon(ORACLE_ROOM * SHRINK).area / shapely.Polygon(ORACLE_ROOM).area
     assert exact == pytest.approx(0.64)
     first, second = report["samples"]

@@ -55,6 +55,24 @@ def test_v_is_positive_downward() -> None:
     assert equirect.uv_to_xyz(0.0, equirect.row_to_v(H - 1, H))[2] > 0
 
 
+def test_mirrored_columns_look_at_the_opposite_azimuth() -> None:
+    columns = np.arange(W)[None, :]
+    mirrored = equirect.mirror_columns(columns)[0]
+    # the pixel now at column j came from the column whose azimuth is −u(j).
+    np.testing.assert_allclose(equirect.col_to_u(mirrored, W), -equirect.col_to_u(np.arange(W), W), atol=1e-12)
+
+
+def test_half_turn_moves_each_column_by_pi() -> None:
+    columns = np.arange(W)[None, :]
+    turned = equirect.rotate_half_turn(columns)[0]
+    # the pixel now at column j came from azimuth u(j) − π (mod 2π): column W/4 (u = −π/2) from 3W/4.
+    assert turned[W // 4] == 3 * W // 4 and turned[0] == W // 2
+    shift = np.mod(equirect.col_to_u(np.arange(W), W) - equirect.col_to_u(turned, W), 2 * np.pi)
+    np.testing.assert_allclose(shift, np.pi, atol=1e-12)
+    np.testing.assert_array_equal(equirect.rotate_half_turn(equirect.mirror_columns(columns)),
+                                  equirect.mirror_columns(equirect.rotate_half_turn(columns)))
+
+
 def test_pixel_uv_xyz_round_trip() -> None:
     rng = np.random.default_rng(0)
     i, j = rng.uniform(0, H - 1, 100), rng.uniform(0, W - 1, 100)

@@ -117,12 +117,12 @@ def test_float_input_models_work_too(tmp_path: Path, panorama_png: bytes) -> Non
     np.testing.assert_array_equal(predictor.predict_logits(panorama_png).logits, oracle_logits())
 
 
-def _echo_predictor(tmp_path: Path, input_format: str) -> LayoutPredictor:
+def _echo_predictor(tmp_path: Path, input_format: str, test_time_views: int = 1) -> LayoutPredictor:
     import onnx
 
     path = tmp_path / f"echo-{input_format}.onnx"
     onnx.save(echo_model(oracle_metadata(input_format)), str(path))
-    return LayoutPredictor(path)
+    return LayoutPredictor(path, test_time_views=test_time_views)
 
 
 def test_network_input_is_resized_rgb(tmp_path: Path) -> None:
@@ -134,6 +134,36 @@ def test_network_input_is_resized_rgb(tmp_path: Path) -> None:
     # 2×2 blocks averaged: INTER_AREA downscaling by 2 of the doubled image gives rgb back.
     quadrupled = np.repeat(np.repeat(doubled, 2, axis=0), 2, axis=1)
     np.testing.assert_array_equal(echo.predict_logits(quadrupled).logits, doubled[..., 0])
+
+
+@pytest.mark.parametrize("views", [2, 4])
+def test_views_are_mapped_back_before_the_mean(tmp_path: Path, views: int) -> None:
+    # The echo model is pixel-wise, so every view mapped back to its own columns is the
+    # original red channel again; a view left unmapped would blur it.
+    rgb = random_panorama(INPUT_HEIGHT)
+    echo = _echo_predictor(tmp_path, "uint8_rgb_nhwc", test_time_views=views)
+    np.testing.assert_array_equal(echo.predict_logits(rgb).logits, rgb[..., 0].astype(np.float32))
+
+
+def test_views_average_the_oracle_map_over_its_mirror_and_half_turn(
+    oracle_model_path: Path, panorama_png: bytes
+) -> None:
+    # The oracle map ignores its input, so the mean is over the map's own mirror and half turn.
+    logits = oracle_logits()
+    mirrored, half = np.flip(logits, axis=1), logits.shape[1] // 2
+    expected = {
+        2: (logits + mirrored) / 2,
+        4: (logits + mirrored + np.roll(logits, half, axis=1) + np.roll(mirrored, half, axis=1)) / 4,
+    }
+    for views, mean in expected.items():
+        got = LayoutPredictor(oracle_model_path, test_time_views=views).predict_logits(panorama_png).logits
+        np.testing.assert_allclose(got, mean, atol=1e-5)
+
+
+@pytest.mark.parametrize("views", [0, 3, 8])
+def test_view_counts_other_than_1_2_4_are_refused(oracle_model_path: Path, views: int) -> None:
+    with pytest.raises(InvalidParameterError, match="test_time_views"):
+        LayoutPredictor(oracle_model_path, test_time_views=views)
 
 
 def test_float_input_is_normalised_with_the_recorded_mean_and_std(tmp_path: Path) -> None:
