@@ -35,6 +35,10 @@ def serve(
     ] = None,
     workers: Annotated[int, typer.Option(min=1, help="Worker processes, each with its own model.")] = 1,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads per worker.")] = None,
+    views: Annotated[
+        Optional[int],
+        typer.Option(help=f"Network runs averaged per panorama: 1, 2 or 4 (else ${ENV_PREFIX}TEST_TIME_VIEWS, else 1)."),
+    ] = None,
     log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "info",
 ) -> None:
     """Serve POST /layout and GET /healthz over HTTP."""
@@ -46,6 +50,8 @@ def serve(
         os.environ[f"{ENV_PREFIX}MODEL_PATH"] = str(model.resolve())
     if threads is not None:
         os.environ[f"{ENV_PREFIX}INTRA_OP_THREADS"] = str(threads)
+    if views is not None:
+        os.environ[f"{ENV_PREFIX}TEST_TIME_VIEWS"] = str(views)
     try:
         settings = ServiceSettings()
     except ValidationError as exc:

@@ -16,12 +16,13 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
-from typing import Literal, Optional
+from typing import Optional
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from seg2reg.service.image_io import DEFAULT_ASPECT_TOLERANCE, DEFAULT_MAX_BYTES, DEFAULT_MAX_PIXELS
+from seg2reg.service.predictor import TEST_TIME_VIEWS
 
 ENV_PREFIX = "SEG2REG_"
 
@@ -37,7 +38,14 @@ class ServiceSettings(BaseSettings):
     max_pixels: int = Field(default=DEFAULT_MAX_PIXELS, gt=0)
     aspect_tolerance: float = Field(default=DEFAULT_ASPECT_TOLERANCE, ge=0, lt=1)
     secondary: bool = True
-    test_time_views: Literal[1, 2, 4] = 1
+    test_time_views: int = 1
+
+    @field_validator("test_time_views")
+    @classmethod
+    def _known_view_count(cls, views: int) -> int:
+        if views not in TEST_TIME_VIEWS:
+            raise ValueError(f"must be one of {TEST_TIME_VIEWS}")
+        return views
 
 
 @lru_cache(maxsize=1)

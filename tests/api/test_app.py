@@ -69,6 +69,16 @@ def test_form_fields_reach_the_predictor(client: TestClient, panorama_png: bytes
     assert document.primary_polygon is not None and len(document.primary_polygon) == 256
 
 
+def test_the_view_setting_reaches_the_predictor(oracle_model_path: Path, panorama_png: bytes) -> None:
+    # Two views of the input-blind oracle: its map averaged with its own mirror.
+    logits = oracle_logits()
+    expected = density_to_layout((logits + logits[:, ::-1]) / 2, 1.6, secondary=False)
+    with _client(model_path=oracle_model_path, intra_op_threads=1, test_time_views=2) as two_views:
+        response = _post(two_views, panorama_png, secondary="false", simplify="0")
+    assert response.status_code == 200, response.text
+    np.testing.assert_allclose(response.json()["floor_polygon"], expected.floor_polygon, atol=5e-5)
+
+
 def test_healthz_reports_the_model(client: TestClient) -> None:
     response = client.get("/healthz")
     assert response.status_code == 200

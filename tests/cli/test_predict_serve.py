@@ -187,7 +187,7 @@ def test_version() -> None:
 def test_serve_help_lists_its_options() -> None:
     result = runner.invoke(app, ["serve", "--help"])
     assert result.exit_code == 0
-    for option in ("--host", "--port", "--model", "--workers", "--threads"):
+    for option in ("--host", "--port", "--model", "--workers", "--threads", "--views"):
         assert option in result.stdout
 
 
@@ -197,6 +197,7 @@ def service_environment(monkeypatch: pytest.MonkeyPatch) -> pytest.MonkeyPatch:
     for name in [name for name in os.environ if name.startswith("SEG2REG_")] + [
         "SEG2REG_MODEL_PATH",
         "SEG2REG_INTRA_OP_THREADS",
+        "SEG2REG_TEST_TIME_VIEWS",
     ]:
         monkeypatch.setenv(name, "")
         monkeypatch.delenv(name)
@@ -209,7 +210,8 @@ def test_serve_passes_its_options_to_uvicorn(oracle_model_path: Path, service_en
     calls: list[tuple[tuple, dict]] = []
     service_environment.setattr(uvicorn, "run", lambda *args, **kwargs: calls.append((args, kwargs)))
     result = runner.invoke(
-        app, ["serve", "--model", str(oracle_model_path), "--port", "8123", "--workers", "2", "--threads", "3"]
+        app, ["serve", "--model", str(oracle_model_path), "--port", "8123", "--workers", "2", "--threads", "3",
+              "--views", "2"]
     )
     assert result.exit_code == 0, result.output
     assert calls == [
@@ -220,6 +222,7 @@ def test_serve_passes_its_options_to_uvicorn(oracle_model_path: Path, service_en
     ]
     assert os.environ["SEG2REG_MODEL_PATH"] == str(oracle_model_path.resolve())
     assert os.environ["SEG2REG_INTRA_OP_THREADS"] == "3"
+    assert os.environ["SEG2REG_TEST_TIME_VIEWS"] == "2"
 
 
 def test_serve_refuses_a_missing_model(tmp_path: Path, service_environment: pytest.MonkeyPatch) -> None:
