@@ -66,7 +66,8 @@ class DensityPrediction:
 
     Attributes:
         logits: (h, w) float32 density logits (pre-softplus), w = 2h.
-        timings_ms: wall time per stage (``decode``, ``preprocess``, ``network``), ms.
+        timings_ms: wall time per stage (``decode``, ``preprocess``, ``network``: every
+            test-time view), ms.
     """
 
     logits: NDArray[np.float32]
@@ -217,8 +218,7 @@ class LayoutPredictor:
         return image
 
     def _preprocess(self, rgb: NDArray[np.uint8]) -> NDArray[np.generic]:
-        """Resize (INTER_AREA) to the network size and lay out as ``input_format`` says."""
-        rgb = _resize(rgb, self.input_size)
+        """Lay out the (h, w, 3) network-size image as ``input_format`` says."""
         if self.metadata.input_format == "uint8_rgb_nhwc":
             return np.ascontiguousarray(rgb[None])
         mean = np.asarray(self.metadata.mean, dtype=np.float32)
