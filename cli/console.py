@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import contextlib
 import sys
-from typing import Iterator
+from typing import Iterator, Optional
 
 import typer
 
 from seg2reg.service.errors import Seg2RegError
+from seg2reg.service.predictor import TEST_TIME_VIEWS
 
 EXIT_BAD_INPUT = 2
 
@@ -37,3 +38,13 @@ def exit_on_error() -> Iterator[None]:
         raise fail(exc.message) from exc
     except OSError as exc:
         raise fail(f"{exc.filename or ''}: {exc.strerror or exc}") from exc
+
+
+VIEWS_HELP = "Network runs averaged per panorama: 1, 2 (+ mirror) or 4 (+ both turned by π)."
+
+
+def check_views(views: Optional[int]) -> Optional[int]:
+    """``--views`` callback: refuse counts other than ``TEST_TIME_VIEWS`` as a usage error."""
+    if views is not None and views not in TEST_TIME_VIEWS:
+        raise typer.BadParameter(f"must be one of {', '.join(map(str, TEST_TIME_VIEWS))}, got {views}")
+    return views

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Callable, Optional
 
 import typer
 
-from seg2reg.cli.console import exit_on_error, fail
+from seg2reg.cli.console import VIEWS_HELP, check_views, exit_on_error, fail
 from seg2reg.service.files import write_atomically
 
 if TYPE_CHECKING:
@@ -35,9 +35,7 @@ def evaluate(
     zind_all_panos: Annotated[bool, typer.Option(help="ZInD: secondary panos too (not only primary).")] = False,
     limit: Annotated[Optional[int], typer.Option(min=1, help="Score at most this many images.")] = None,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
-    views: Annotated[
-        int, typer.Option(help="Network runs averaged per panorama: 1, 2 (+ mirror) or 4 (+ both turned by π).")
-    ] = 1,
+    views: Annotated[int, typer.Option(help=VIEWS_HELP, callback=check_views)] = 1,
 ) -> None:
     """Score a model: overall and per corner count, with and without secondary cameras."""
     from seg2reg.model import evaluation

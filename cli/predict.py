@@ -17,7 +17,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from seg2reg.cli.console import EXIT_BAD_INPUT, exit_on_error, fail
+from seg2reg.cli.console import EXIT_BAD_INPUT, VIEWS_HELP, check_views, exit_on_error, fail
 from seg2reg.service.errors import Seg2RegError
 from seg2reg.service.files import write_atomically
 from seg2reg.service.predictor import DEFAULT_CAMERA_HEIGHT_M, DEFAULT_SIMPLIFY_M, LayoutPredictor
@@ -40,9 +40,7 @@ def predict(
     secondary: Annotated[
         bool, typer.Option("--secondary/--no-secondary", help="Render secondary cameras (hidden walls).")
     ] = True,
-    views: Annotated[
-        int, typer.Option(help="Network runs averaged per panorama: 1, 2 (+ mirror) or 4 (+ both turned by π).")
-    ] = 1,
+    views: Annotated[int, typer.Option(help=VIEWS_HELP, callback=check_views)] = 1,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
     include_primary: Annotated[bool, typer.Option(help="Add the primary-camera polygon to the JSON.")] = False,
     simplify: Annotated[

@@ -15,7 +15,7 @@ from typing import Annotated, Optional
 import typer
 from pydantic import ValidationError
 
-from seg2reg.cli.console import fail
+from seg2reg.cli.console import VIEWS_HELP, check_views, fail
 from seg2reg.service.settings import ENV_PREFIX, ServiceSettings
 
 APP_FACTORY = "seg2reg.service.app:app_from_environment"
@@ -37,7 +37,7 @@ def serve(
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads per worker.")] = None,
     views: Annotated[
         Optional[int],
-        typer.Option(help=f"Network runs averaged per panorama: 1, 2 or 4 (else ${ENV_PREFIX}TEST_TIME_VIEWS, else 1)."),
+        typer.Option(help=f"{VIEWS_HELP} Else ${ENV_PREFIX}TEST_TIME_VIEWS, else 1.", callback=check_views),
     ] = None,
     log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "info",
 ) -> None:

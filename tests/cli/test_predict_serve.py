@@ -148,7 +148,7 @@ def test_a_bad_model_fails_before_any_output(images: dict[str, Path], tmp_path: 
     [
         (["--camera-height", "0"], "--camera-height must be positive"),
         (["--camera-height", "nan"], "--camera-height must be positive"),
-        (["--views", "3"], "test_time_views must be one of (1, 2, 4)"),
+        (["--views", "3"], "Invalid value for '--views': must be one of 1, 2, 4, got 3"),
     ],
 )
 def test_bad_options_are_refused(
@@ -228,6 +228,12 @@ def test_serve_passes_its_options_to_uvicorn(oracle_model_path: Path, service_en
 def test_serve_refuses_a_missing_model(tmp_path: Path, service_environment: pytest.MonkeyPatch) -> None:
     result = runner.invoke(app, ["serve", "--model", str(tmp_path / "absent.onnx")])
     assert result.exit_code == 2 and "model file not found" in result.stderr
+
+
+def test_serve_refuses_an_unknown_view_count(service_environment: pytest.MonkeyPatch) -> None:
+    result = runner.invoke(app, ["serve", "--views", "0"])
+    assert result.exit_code == 2 and "must be one of 1, 2, 4, got 0" in result.stderr
+    assert "SEG2REG_TEST_TIME_VIEWS" not in os.environ
 
 
 def test_serve_without_a_model_leaves_the_bundled_default(service_environment: pytest.MonkeyPatch) -> None:
