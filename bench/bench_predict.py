@@ -31,7 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for tests.service.oracle_model
 
-from seg2reg.service.predictor import LayoutPredictor  # noqa: E402
+from seg2reg.service.predictor import TEST_TIME_VIEWS, LayoutPredictor  # noqa: E402
 from tests.service.oracle_model import encode_image, oracle_logits, oracle_metadata, write_oracle_model  # noqa: E402
 
 
@@ -62,7 +62,7 @@ def main() -> None:
     parser.add_argument("--model", type=Path, default=None, help="a real ONNX model instead of the oracle")
     parser.add_argument("--bundled", action="store_true", help="the bundled default model")
     parser.add_argument("--image", type=Path, default=EXAMPLE, help="panorama file for --model/--bundled")
-    parser.add_argument("--views", type=int, default=1, choices=(1, 2, 4), help="test-time views per panorama")
+    parser.add_argument("--views", type=int, default=1, choices=TEST_TIME_VIEWS, help="test-time views per panorama")
     args = parser.parse_args()
 
     if args.model is not None or args.bundled:
