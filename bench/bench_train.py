@@ -10,8 +10,10 @@ itself needs), and the thread settings.
 
 ``--precisions fp32 bf16`` times each backbone with the forward in float32 and under bfloat16
 autocast (``precision: bf16`` in a training config; the losses stay float32).
+``--memory-formats channels_last contiguous`` times the weights and images in NHWC (what the
+trainer uses) against NCHW.
 
-    python bench/bench_train.py [--backbones resnet18 resnet34] [--precisions fp32 bf16] [--height 256] [--batch 2] [--runs 5] [--threads N]
+    python bench/bench_train.py [--backbones resnet18 resnet34] [--precisions fp32 bf16] [--memory-formats channels_last contiguous] [--height 256] [--batch 2] [--runs 5] [--threads N]
 """
 
 from __future__ import annotations
@@ -30,7 +32,9 @@ from seg2reg.model.data.synth import generate_sample
 from seg2reg.model.network import DensityNetConfig, build_network
 from seg2reg.model.training.config import PRECISIONS
 from seg2reg.model.training.data import TrainingItem, collate, prepare_targets
-from seg2reg.model.training.trainer import forward_logits
+from seg2reg.model.training.trainer import forward_logits, to_training_layout
+
+MEMORY_FORMATS = {"channels_last": torch.channels_last, "contiguous": torch.contiguous_format}
 
 
 def _thread_report() -> str:
@@ -51,17 +55,19 @@ def _batch(height: int, batch_size: int, n_cameras: int) -> tuple[object, float]
     return collate(items), float(np.median(target_ms))
 
 
-def bench(backbone: str, precision: str, height: int, batch_size: int, n_cameras: int, warmup: int,
-          runs: int) -> dict[str, float]:
+def bench(backbone: str, precision: str, memory_format: str, height: int, batch_size: int, n_cameras: int,
+          warmup: int, runs: int) -> dict[str, float]:
     """Median/min step seconds, per-phase medians (s), CPU s per step and images/s."""
     torch.manual_seed(0)
+    layout = MEMORY_FORMATS[memory_format]
     network = build_network(DensityNetConfig(backbone=backbone, input_height=height, input_width=2 * height))
+    network = to_training_layout(network, torch.device("cpu"), layout)
     optimizer = torch.optim.Adam(network.parameters(), lr=1e-4)
     batch, target_ms = _batch(height, batch_size, n_cameras)
     phases: dict[str, list[float]] = {"forward": [], "loss": [], "backward": [], "step": [], "cpu": []}
     for run in range(warmup + runs):
         cpu_start, t0 = time.process_time(), time.perf_counter()
-        logits = forward_logits(network, network.normalize(batch.images), precision)
+        logits = forward_logits(network, network.normalize(batch.images), precision, layout)
         t1 = time.perf_counter()
         result = losses.seg2reg_losses(logits, batch.targets)
         t2 = time.perf_counter()
@@ -85,6 +91,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--backbones", nargs="+", default=["resnet18", "resnet34"])
     parser.add_argument("--precisions", nargs="+", choices=PRECISIONS, default=["fp32"])
+    parser.add_argument("--memory-formats", nargs="+", choices=list(MEMORY_FORMATS), default=["channels_last"])
     parser.add_argument("--height", type=int, default=256, help="input height H (width 2H)")
     parser.add_argument("--batch", type=int, default=2, help="images per step")
     parser.add_argument("--cameras", type=int, default=32, help="secondary cameras per image")
@@ -97,11 +104,11 @@ def main() -> None:
     print(_thread_report())
     print(f"{args.height}×{2 * args.height}, batch {args.batch}, {args.cameras} secondary cameras × "
           f"{2 * args.height} rays × 1024 samples, far 16; {args.runs} timed steps after {args.warmup} warm-up")
-    print(f"{'backbone':<10} {'prec':<5} {'img/s':>7} {'step s median (min)':>20} {'fwd':>6} {'loss':>6} {'bwd':>6} "
+    print(f"{'backbone':<10} {'prec':<5} {'layout':<13} {'img/s':>7} {'step s median (min)':>20} {'fwd':>6} {'loss':>6} {'bwd':>6} "
           f"{'adam':>6} {'cpu s':>6} {'targets ms/img':>15}")
-    for backbone, precision in itertools.product(args.backbones, args.precisions):
-        r = bench(backbone, precision, args.height, args.batch, args.cameras, args.warmup, args.runs)
-        print(f"{backbone:<10} {precision:<5} {r['images_per_s']:>7.3f} {r['median']:>12.2f} ({r['min']:.2f}) {r['forward']:>6.2f} "
+    for backbone, precision, layout in itertools.product(args.backbones, args.precisions, args.memory_formats):
+        r = bench(backbone, precision, layout, args.height, args.batch, args.cameras, args.warmup, args.runs)
+        print(f"{backbone:<10} {precision:<5} {layout:<13} {r['images_per_s']:>7.3f} {r['median']:>12.2f} ({r['min']:.2f}) {r['forward']:>6.2f} "
               f"{r['loss']:>6.2f} {r['backward']:>6.2f} {r['step']:>6.2f} {r['cpu']:>6.2f} {r['targets_ms']:>15.1f}")
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak RSS {peak_mib:.0f} MiB; loadavg after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")

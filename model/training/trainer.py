@@ -103,9 +103,25 @@ def _load_initial_weights(model: torch.nn.Module, config: TrainConfig) -> None:
     model.load_state_dict(checkpoint.model_state_dict(prefer_swa=True))
 
 
-def forward_logits(network: torch.nn.Module, images: torch.Tensor, precision: str) -> torch.Tensor:
-    """Density logits (B, 1, H, W) float32 of normalised ``images``, the forward under bfloat16
-    autocast when ``precision`` is ``bf16`` (the volume-rendering losses need float32)."""
+MEMORY_FORMAT = torch.channels_last
+"""Memory layout of the network's weights and input images during training: channels last (NHWC)
+runs oneDNN's convolutions without layout reorders, 1.25× faster forward + backward for ResNet-18
+at 256×512 under bf16 on the 2-core CPU (``bench/bench_train.py --memory-formats``); the math is
+the same, so checkpoints and ONNX exports do not depend on it."""
+
+
+def to_training_layout(network: torch.nn.Module, device: torch.device,
+                       memory_format: torch.memory_format = MEMORY_FORMAT) -> torch.nn.Module:
+    """``network`` moved to ``device`` with its 4-D weights in ``memory_format`` (in place; returned)."""
+    return network.to(device, memory_format=memory_format)
+
+
+def forward_logits(network: torch.nn.Module, images: torch.Tensor, precision: str,
+                   memory_format: torch.memory_format = MEMORY_FORMAT) -> torch.Tensor:
+    """Density logits (B, 1, H, W) float32 of normalised (B, 3, H, W) ``images``, fed in
+    ``memory_format`` (that of the network's weights); the forward under bfloat16 autocast when
+    ``precision`` is ``bf16`` (the volume-rendering losses need float32)."""
+    images = images.contiguous(memory_format=memory_format)
     with torch.autocast(images.device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
         logits = network(images)
     return logits.float()
@@ -117,7 +133,7 @@ class _Trainer:
         self.config, self.run_dir, self.context = config, run_dir, context
         self.device = context.device
         torch.manual_seed(config.seed)
-        self.model = build_network(config.model, config.backbone_weights).to(self.device)
+        self.model = to_training_layout(build_network(config.model, config.backbone_weights), self.device)
         self.network: torch.nn.Module = self.model
         if context.distributed:
             device_ids = [self.device] if self.device.type == "cuda" else None

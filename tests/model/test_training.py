@@ -289,3 +289,37 @@ def test_bf16_precision_changes_the_forward_only_and_keeps_float32_losses(
     # Same seed, batch and weights at step 1: bfloat16 (8-bit mantissa) moves the loss a little, not a lot.
     assert first_losses["bf16"] != first_losses["fp32"]
     assert first_losses["bf16"] == pytest.approx(first_losses["fp32"], rel=0.03)
+
+
+def test_channels_last_layout_gives_the_contiguous_logits_and_gradients() -> None:
+    """NHWC is a memory order only. In float64 the logits and every gradient agree to rounding (in
+    float32 the BatchNorm backward at batch 2 amplifies rounding to ~0.4 % in the first layers)."""
+    config = _config()
+    generator = torch.Generator().manual_seed(5)
+    images = torch.randn(2, 3, 64, 128, generator=generator, dtype=torch.float64)
+    weights = torch.randn(2, 1, 64, 128, generator=generator, dtype=torch.float64)
+    results = []
+    for layout in (torch.channels_last, torch.contiguous_format):
+        torch.manual_seed(0)
+        network = trainer.to_training_layout(build_network(config.model).double(), torch.device("cpu"), layout)
+        assert network.backbone.conv1.weight.is_contiguous(memory_format=layout)
+        logits = network(images.contiguous(memory_format=layout))
+        (logits * weights).sum().backward()
+        results.append((logits.detach().contiguous(), {n: p.grad.contiguous() for n, p in network.named_parameters()}))
+    (logits_nhwc, grads_nhwc), (logits_nchw, grads_nchw) = results
+    torch.testing.assert_close(logits_nhwc, logits_nchw, rtol=1e-10, atol=1e-12)
+    torch.testing.assert_close(grads_nhwc, grads_nchw, rtol=1e-9, atol=1e-10)
+
+
+def test_the_trainer_runs_the_network_in_channels_last(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    weights_nhwc: list[bool] = []
+    original = trainer.forward_logits
+
+    def recording(network: torch.nn.Module, images: torch.Tensor, *args: Any) -> torch.Tensor:
+        convs = [p for p in network.parameters() if p.ndim == 4]
+        weights_nhwc.append(all(p.is_contiguous(memory_format=torch.channels_last) for p in convs))
+        return original(network, images, *args)
+
+    monkeypatch.setattr(trainer, "forward_logits", recording)
+    trainer.train(_config(), tmp_path / "run", show_progress=False)
+    assert weights_nhwc and all(weights_nhwc)
