@@ -9,6 +9,7 @@ from typing import Iterator, Optional
 import typer
 
 from seg2reg.service.errors import Seg2RegError
+from seg2reg.service.layout import PLAN_SOURCES
 from seg2reg.service.predictor import TEST_TIME_VIEWS
 
 EXIT_BAD_INPUT = 2
@@ -48,3 +49,13 @@ def check_views(views: Optional[int]) -> Optional[int]:
     if views is not None and views not in TEST_TIME_VIEWS:
         raise typer.BadParameter(f"must be one of {', '.join(map(str, TEST_TIME_VIEWS))}, got {views}")
     return views
+
+
+PLAN_SOURCE_HELP = "Trace the floor plan from the ceiling line (default; falls back to the floor when they disagree) or the floor line (the paper's)."
+
+
+def check_plan_source(source: Optional[str]) -> Optional[str]:
+    """``--plan-source`` callback: refuse names other than ``PLAN_SOURCES`` as a usage error."""
+    if source is not None and source not in PLAN_SOURCES:
+        raise typer.BadParameter(f"must be one of {', '.join(PLAN_SOURCES)}, got {source!r}")
+    return source

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Callable, Optional
 
 import typer
 
-from seg2reg.cli.console import VIEWS_HELP, check_views, exit_on_error, fail
+from seg2reg.cli.console import PLAN_SOURCE_HELP, VIEWS_HELP, check_plan_source, check_views, exit_on_error, fail
 from seg2reg.service.files import write_atomically
 
 if TYPE_CHECKING:
@@ -36,6 +36,7 @@ def evaluate(
     limit: Annotated[Optional[int], typer.Option(min=1, help="Score at most this many images.")] = None,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
     views: Annotated[int, typer.Option(help=VIEWS_HELP, callback=check_views)] = 1,
+    plan_source: Annotated[str, typer.Option(help=PLAN_SOURCE_HELP, callback=check_plan_source)] = "ceiling",
 ) -> None:
     """Score a model: overall and per corner count, with and without secondary cameras."""
     from seg2reg.model import evaluation
@@ -48,10 +49,11 @@ def evaluate(
     with exit_on_error():
         predictor = LayoutPredictor(model, intra_op_threads=threads, test_time_views=views)
         samples = evaluation.load_dataset(dataset, root, zind_layout=zind_layout, zind_all_panos=zind_all_panos)
-        results = evaluation.evaluate(predictor, samples, _visualiser(viz), limit=limit)
+        results = evaluation.evaluate(predictor, samples, _visualiser(viz), limit=limit, plan_source=plan_source)
     if not results:
         raise fail(f"{root}: the dataset holds no samples")
-    header = {"dataset": dataset, "root": str(root), "model": predictor.metadata.name, "test_time_views": views}
+    header = {"dataset": dataset, "root": str(root), "model": predictor.metadata.name, "test_time_views": views,
+              "plan_source": plan_source}
     report = evaluation.summarise(results, header)
     _print_report(report)
     if json_out is not None:

@@ -17,7 +17,9 @@ from typing import Annotated, Optional
 
 import typer
 
-from seg2reg.cli.console import EXIT_BAD_INPUT, VIEWS_HELP, check_views, exit_on_error, fail
+from seg2reg.cli.console import (
+    EXIT_BAD_INPUT, PLAN_SOURCE_HELP, VIEWS_HELP, check_plan_source, check_views, exit_on_error, fail,
+)
 from seg2reg.service.errors import Seg2RegError
 from seg2reg.service.files import write_atomically
 from seg2reg.service.predictor import DEFAULT_CAMERA_HEIGHT_M, DEFAULT_SIMPLIFY_M, LayoutPredictor
@@ -41,6 +43,7 @@ def predict(
         bool, typer.Option("--secondary/--no-secondary", help="Render secondary cameras (hidden walls).")
     ] = True,
     views: Annotated[int, typer.Option(help=VIEWS_HELP, callback=check_views)] = 1,
+    plan_source: Annotated[str, typer.Option(help=PLAN_SOURCE_HELP, callback=check_plan_source)] = "ceiling",
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
     include_primary: Annotated[bool, typer.Option(help="Add the primary-camera polygon to the JSON.")] = False,
     simplify: Annotated[
@@ -57,7 +60,8 @@ def predict(
     failures = 0
     for image, target in zip(images, targets):
         try:
-            layout = predictor.predict(image, camera_height, secondary=secondary, simplify_m=simplify)
+            layout = predictor.predict(image, camera_height, secondary=secondary, simplify_m=simplify,
+                                       plan_source=plan_source)
             document = LayoutResponse.from_layout(layout, model_info, include_primary=include_primary)
             write_atomically(target, document.model_dump_json() + "\n")
         except Seg2RegError as exc:

@@ -15,7 +15,7 @@ from typing import Annotated, Optional
 import typer
 from pydantic import ValidationError
 
-from seg2reg.cli.console import VIEWS_HELP, check_views, fail
+from seg2reg.cli.console import PLAN_SOURCE_HELP, VIEWS_HELP, check_plan_source, check_views, fail
 from seg2reg.service.settings import ENV_PREFIX, ServiceSettings
 
 APP_FACTORY = "seg2reg.service.app:app_from_environment"
@@ -39,6 +39,10 @@ def serve(
         Optional[int],
         typer.Option(help=f"{VIEWS_HELP} Else ${ENV_PREFIX}TEST_TIME_VIEWS, else 1.", callback=check_views),
     ] = None,
+    plan_source: Annotated[
+        Optional[str],
+        typer.Option(help=f"{PLAN_SOURCE_HELP} Else ${ENV_PREFIX}PLAN_SOURCE, else ceiling.", callback=check_plan_source),
+    ] = None,
     log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "info",
 ) -> None:
     """Serve POST /layout and GET /healthz over HTTP."""
@@ -52,6 +56,8 @@ def serve(
         os.environ[f"{ENV_PREFIX}INTRA_OP_THREADS"] = str(threads)
     if views is not None:
         os.environ[f"{ENV_PREFIX}TEST_TIME_VIEWS"] = str(views)
+    if plan_source is not None:
+        os.environ[f"{ENV_PREFIX}PLAN_SOURCE"] = plan_source
     try:
         settings = ServiceSettings()
     except ValidationError as exc:

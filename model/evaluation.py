@@ -24,7 +24,7 @@ import numpy as np
 from seg2reg.model.data.sample import LayoutSample
 from seg2reg.service.errors import InvalidParameterError, NoValidLayoutError
 from seg2reg.service.geometry.equirect import CANONICAL_CAMERA_HEIGHT
-from seg2reg.service.layout import Layout, density_to_layout
+from seg2reg.service.layout import Layout, PlanSource, density_to_layout
 from seg2reg.service.metrics import corner_count, score_layout, visible_iou_2d
 from seg2reg.service.predictor import LayoutPredictor
 
@@ -48,6 +48,9 @@ class ModeResult:
         height_abs_error: |h_pred − h_true|, canonical units.
         height_rel_error: |h_pred − h_true| / h_true.
         invalid_reason: why no valid polygon came out, else None.
+        plan_source: the plane the plan was traced from ("ceiling" or "floor"); None when the
+            engine found no room.
+        plane_agreement: the layout's IoU of its floor and ceiling reads, None likewise.
     """
 
     iou_2d: float
@@ -56,6 +59,8 @@ class ModeResult:
     height_abs_error: Optional[float]
     height_rel_error: Optional[float]
     invalid_reason: Optional[str] = None
+    plan_source: Optional[str] = None
+    plane_agreement: Optional[float] = None
 
 
 @dataclass(frozen=True)
@@ -142,12 +147,13 @@ def score_mode(layout: Optional[Layout], sample: LayoutSample, invalid: Optional
     score = score_layout(layout.floor_polygon, layout.layout_height, sample.floor_polygon, sample.layout_height)
     error = layout.layout_height - sample.layout_height
     heights = (error, abs(error), abs(error) / sample.layout_height)
+    plan = {"plan_source": layout.plan_source, "plane_agreement": float(layout.plane_agreement)}
     if not score.valid:
-        return ModeResult(0.0, 0.0, *heights, score.invalid_reason)
-    return ModeResult(float(score.iou_2d), float(score.iou_3d), *heights)
+        return ModeResult(0.0, 0.0, *heights, score.invalid_reason, **plan)
+    return ModeResult(float(score.iou_2d), float(score.iou_3d), *heights, **plan)
 
 
-def evaluate_sample(predictor: LayoutPredictor, sample: LayoutSample) -> SampleResult:
+def evaluate_sample(predictor: LayoutPredictor, sample: LayoutSample, plan_source: PlanSource = "ceiling") -> SampleResult:
     """Run the network once and score the primary-only and secondary-camera layouts."""
     logits = predictor.predict_logits(sample.image).logits
     results: dict[str, ModeResult] = {}
@@ -155,7 +161,7 @@ def evaluate_sample(predictor: LayoutPredictor, sample: LayoutSample) -> SampleR
     for mode in MODES:
         try:
             layout: Optional[Layout] = density_to_layout(logits, CANONICAL_CAMERA_HEIGHT,
-                                                         secondary=mode == "secondary")
+                                                         secondary=mode == "secondary", plan_source=plan_source)
             reason = None
         except NoValidLayoutError as exc:
             layout, reason = None, f"no_valid_layout: {exc.message}"
@@ -169,6 +175,7 @@ def _means(results: Sequence[ModeResult]) -> dict[str, object]:
     signed = [r.height_error for r in results if r.height_error is not None]
     heights = [r.height_abs_error for r in results if r.height_abs_error is not None]
     relative = [r.height_rel_error for r in results if r.height_rel_error is not None]
+    agreements = [r.plane_agreement for r in results if r.plane_agreement is not None]
     return {
         "n": len(results),
         "n_invalid": sum(r.invalid_reason is not None for r in results),
@@ -177,6 +184,8 @@ def _means(results: Sequence[ModeResult]) -> dict[str, object]:
         "height_bias": float(np.mean(signed)) if signed else None,
         "height_abs_error": float(np.mean(heights)) if heights else None,
         "height_rel_error": float(np.mean(relative)) if relative else None,
+        "plane_agreement": float(np.mean(agreements)) if agreements else None,
+        "n_ceiling_plans": sum(r.plan_source == "ceiling" for r in results),
     }
 
 
@@ -225,13 +234,14 @@ def summarise(samples: Sequence[SampleResult], header: dict[str, object]) -> dic
 
 def evaluate(predictor: LayoutPredictor, samples: Iterable[LayoutSample],
              on_sample: Callable[[LayoutSample, SampleResult], None] = lambda sample, result: None,
-             limit: Optional[int] = None) -> list[SampleResult]:
-    """Score every sample (at most ``limit``); ``on_sample`` sees each result (visualisation, progress)."""
+             limit: Optional[int] = None, plan_source: PlanSource = "ceiling") -> list[SampleResult]:
+    """Score every sample (at most ``limit``) with the plan traced from ``plan_source``;
+    ``on_sample`` sees each result (visualisation, progress)."""
     results = []
     for index, sample in enumerate(samples):
         if limit is not None and index >= limit:
             break
-        result = evaluate_sample(predictor, sample)
+        result = evaluate_sample(predictor, sample, plan_source)
         on_sample(sample, result)
         results.append(result)
     return results

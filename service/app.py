@@ -33,6 +33,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from seg2reg.service.errors import ImageTooLargeError, ModelNotReadyError, Seg2RegError
+from seg2reg.service.layout import PlanSource
 from seg2reg.service.predictor import DEFAULT_CAMERA_HEIGHT_M, DEFAULT_SIMPLIFY_M, LayoutPredictor
 from seg2reg.service.schemas import ErrorResponse, HealthResponse, LayoutResponse, ModelInfo
 from seg2reg.service.settings import ServiceSettings, get_settings
@@ -112,6 +113,10 @@ def _add_routes(app: FastAPI) -> None:
             float, Form(gt=0, allow_inf_nan=False, description="camera-to-floor distance, metres")
         ] = DEFAULT_CAMERA_HEIGHT_M,
         secondary: Annotated[Optional[bool], Form(description="render secondary cameras")] = None,
+        plan_source: Annotated[
+            Optional[PlanSource],
+            Form(description="trace the floor plan from the ceiling line or the floor line (the paper's)"),
+        ] = None,
         include_primary: Annotated[bool, Form(description="add the primary-camera polygon")] = False,
         simplify: Annotated[
             float, Form(ge=0, allow_inf_nan=False, description="polygon simplification tolerance, metres (0: off)")
@@ -129,6 +134,7 @@ def _add_routes(app: FastAPI) -> None:
             camera_height,
             secondary=settings.secondary if secondary is None else secondary,
             simplify_m=simplify,
+            plan_source=settings.plan_source if plan_source is None else plan_source,
         )
         model = ModelInfo.from_metadata(predictor.metadata)
         return LayoutResponse.from_layout(layout, model, include_primary=include_primary)

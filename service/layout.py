@@ -3,11 +3,20 @@
 Stages (each timed in ``Layout.timings_ms``):
 
 1. **primary** — floor and ceiling depths from the camera, one ray per image column
-   (``raymarch.render_primary``); the primary polygon has one vertex per column.
-2. **height** — floor-to-ceiling height from the least-squares scale of eq. 7.
+   (``raymarch.render_primary``); each primary polygon has one vertex per column.
+2. **height** — the plan's source plane and the floor-to-ceiling height. The ceiling
+   boundary, seen on the temporary plane z = −1, is the floor plan scaled by 1/s (s: the
+   ceiling's distance above the camera); s is the median per-ray ratio of floor to ceiling
+   depth (``raymarch.median_ceiling_scale``). With ``plan_source="ceiling"`` (default) the
+   plan is traced from the ceiling, scaled by s, and the height is 1.6 + s: the ceiling line
+   is rarely hidden, while furniture stands in front of the floor line. When the two primary
+   polygons disagree (their IoU, ``Layout.plane_agreement``, is below
+   ``min_plane_agreement``), or with ``plan_source="floor"``, the plan comes from the floor as
+   in the paper and the height from the least-squares scale of eq. 7.
 3. **secondary** — N cameras drawn inside the primary polygon (seeded) away from its narrow
-   lobes (``secondary.sample_secondary_cameras``), each rendering
-   ``secondary_rays`` rays of ``secondary_samples`` samples up to ``far`` on the floor.
+   lobes (``secondary.sample_secondary_cameras``), each rendering ``secondary_rays`` rays of
+   ``secondary_samples`` samples up to ``far`` on the plan's source plane (on the ceiling
+   plane at the cameras' positions / s, the depths × s).
 4. **merge** — primary and secondary vertices merged into one simple polygon by MST + tree
    diameter (``merge="mst"``, supplementary E) or by polygon union (``merge="union"``);
    secondary rays that reach ``far`` without meeting a wall contribute no vertex. An
@@ -27,6 +36,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Literal, get_args
 
 import numpy as np
 import shapely
@@ -42,6 +52,16 @@ MIN_HEIGHT = 16
 """Smallest accepted logit map height H (rows); the width must be 2H."""
 
 MERGE_METHODS = ("mst", "union")
+
+PlanSource = Literal["ceiling", "floor"]
+"""The boundary the floor plan is traced from: the ceiling line (default) or the floor line (the paper's)."""
+
+PLAN_SOURCES: tuple[str, ...] = get_args(PlanSource)
+
+DEFAULT_MIN_PLANE_AGREEMENT = 0.5
+"""Below this IoU of the floor and scaled ceiling primary polygons the plan falls back to the floor.
+On 300 synthetic test rooms (three sets) the bundled model's agreement is never below 0.556, so the
+fallback only acts on panoramas unlike any training room, where the ceiling line is least trusted."""
 
 _MAX_OPEN_FRACTION = 0.5
 """The room is rejected when more columns than this see no wall (residual transmittance > ½)."""
@@ -64,11 +84,15 @@ class Layout:
         floor_polygon: (K, 2) float64 metres, counter-clockwise, the merged floor plan.
         layout_height: floor-to-ceiling height, metres.
         camera_height: camera-to-floor height the caller gave, metres.
-        primary_polygon: (W, 2) float64 metres, one vertex per image column (camera rays only),
-            in column order (clockwise seen from above).
+        primary_polygon: (W, 2) float64 metres, one vertex per image column (camera rays only,
+            on the plan's source plane), in column order (clockwise seen from above).
         ceiling_polygon: (W, 2) float64 **canonical units** on the temporary plane z = −1,
             column order; its scale to the floor polygon gives the height (eq. 7).
         secondary_cameras: (N, 2) float64 metres; (0, 2) without secondary cameras.
+        plan_source: the plane the floor plan was traced from, "ceiling" or "floor"
+            (``PLAN_SOURCES``; "floor" also when the ceiling was asked for but disagreed).
+        plane_agreement: IoU in [0, 1] of the floor and scaled ceiling primary polygons — two
+            independent reads of the same room; low values flag an unreliable layout.
         timings_ms: per-stage wall time, ms: "primary", "height", "secondary", "merge", "total".
 
     The arrays are stored as read-only float64 copies, so a ``Layout`` is immutable.
@@ -80,6 +104,8 @@ class Layout:
     primary_polygon: NDArray[np.float64]
     ceiling_polygon: NDArray[np.float64]
     secondary_cameras: NDArray[np.float64]
+    plan_source: str
+    plane_agreement: float
     timings_ms: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -135,6 +161,29 @@ class _Options:
     camera_lobe_radius: float
     dedup_grid: float
     simplify_tolerance: float
+    plan_source: str
+    min_plane_agreement: float
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """The primary polygon the floor plan starts from, and where it came from.
+
+    Attributes:
+        source: "ceiling" or "floor".
+        plane_z: the map half the secondary cameras sample (``equirect`` plane z).
+        scale: source-plane units → canonical floor-plan units (1 on the floor).
+        primary: (W, 2) float64 canonical primary polygon.
+        height: floor-to-ceiling height, canonical units.
+        agreement: IoU of the floor and scaled ceiling primary polygons.
+    """
+
+    source: str
+    plane_z: float
+    scale: float
+    primary: NDArray[np.float64]
+    height: float
+    agreement: float
 
 
 def _check_parameters(camera_height: float, options: _Options) -> None:
@@ -160,38 +209,65 @@ def _check_parameters(camera_height: float, options: _Options) -> None:
         raise InvalidParameterError(f"dedup_grid must be positive, got {options.dedup_grid!r}")
     if not (_is_finite_number(options.simplify_tolerance) and options.simplify_tolerance >= 0):
         raise InvalidParameterError(f"simplify_tolerance must be ≥ 0, got {options.simplify_tolerance!r}")
+    if options.plan_source not in PLAN_SOURCES:
+        raise InvalidParameterError(f"plan_source must be one of {PLAN_SOURCES}, got {options.plan_source!r}")
+    if not (_is_finite_number(options.min_plane_agreement) and 0 <= options.min_plane_agreement <= 1):
+        raise InvalidParameterError(f"min_plane_agreement must be in [0, 1], got {options.min_plane_agreement!r}")
 
 
 def _is_finite_number(value: object) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and bool(np.isfinite(value))
 
 
-def _primary_polygon(logits: NDArray[np.floating]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Primary floor depths (W,) and polygon (W, 2), canonical; rejects non-rooms."""
+def _floor_depths(logits: NDArray[np.floating]) -> NDArray[np.float64]:
+    """Primary floor depths (W,), canonical; rejects non-rooms."""
     depth, residual = raymarch.render_primary(logits, equirect.CANONICAL_CAMERA_HEIGHT)
     depth = depth.astype(np.float64)
     if np.mean(residual > 0.5) > _MAX_OPEN_FRACTION:
         raise NoValidLayoutError("the density map does not enclose the camera (most columns see no wall)")
     if np.median(depth) < _MIN_MEDIAN_DEPTH:
         raise NoValidLayoutError("the density map puts the camera outside the room (no floor around it)")
-    return depth, raymarch.ray_directions(logits.shape[1]) * depth[:, None]
+    return depth
+
+
+def _choose_plan(floor_depth: NDArray[np.float64], ceiling_depth: NDArray[np.float64], options: _Options) -> _Plan:
+    """The ceiling plan when asked for and consistent with the floor, else the floor plan (paper)."""
+    directions = raymarch.ray_directions(len(floor_depth))
+    floor_primary = directions * floor_depth[:, None]
+    scale = raymarch.median_ceiling_scale(floor_depth, ceiling_depth)
+    ceiling_primary = directions * (scale * ceiling_depth)[:, None]
+    agreement = _iou(floor_primary, ceiling_primary)
+    if options.plan_source == "ceiling" and agreement >= options.min_plane_agreement:
+        height = raymarch.height_from_ceiling_scale(scale)
+        return _Plan("ceiling", equirect.TEMPORARY_CEILING_Z, scale, ceiling_primary, height, agreement)
+    height = raymarch.layout_height_from_depths(floor_depth, ceiling_depth)
+    return _Plan("floor", equirect.CANONICAL_CAMERA_HEIGHT, 1.0, floor_primary, height, agreement)
+
+
+def _iou(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    """IoU of two polygons given as (K, 2) rings (repaired with ``make_valid`` if self-touching)."""
+    shape_a, shape_b = (shapely.make_valid(shapely.Polygon(ring)) for ring in (a, b))
+    union = shapely.union(shape_a, shape_b).area
+    return float(shapely.intersection(shape_a, shape_b).area / union) if union > 0 else 0.0
 
 
 def _secondary_polygons(
-    logits: NDArray[np.floating], primary: NDArray[np.float64], options: _Options
+    logits: NDArray[np.floating], plan: _Plan, options: _Options
 ) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]]:
     """Secondary cameras (N, 2) and their rendered polygons (≤ M, 2), canonical units.
 
-    Rays that met no wall before ``far`` are left out of their polygon.
+    The rays march on the plan's source plane, in its units (positions and ``far`` / scale,
+    depths × scale). Rays that met no wall before ``far`` are left out of their polygon.
     """
     if not options.secondary or options.n_secondary == 0:
         return np.empty((0, 2)), []
     rng = np.random.default_rng(options.seed)
-    cameras = sample_secondary_cameras(primary, options.n_secondary, rng, options.camera_shrink,
+    cameras = sample_secondary_cameras(plan.primary, options.n_secondary, rng, options.camera_shrink,
                                        options.camera_lobe_radius)
     directions = raymarch.ray_directions(options.secondary_rays)
-    depths = raymarch.render_rays(logits, cameras, directions, options.secondary_samples, options.far)
-    depths = depths.astype(np.float64)
+    depths = raymarch.render_rays(logits, cameras / plan.scale, directions, options.secondary_samples,
+                                  options.far / plan.scale, plan.plane_z)
+    depths = depths.astype(np.float64) * plan.scale
     polygons = []
     for origin, depth in zip(cameras, depths):
         hit = depth < _FAR_HIT_FRACTION * options.far
@@ -241,6 +317,8 @@ def density_to_layout(
     camera_lobe_radius: float = DEFAULT_LOBE_RADIUS,
     dedup_grid: float = DEFAULT_DEDUP_GRID,
     simplify_tolerance: float = 0.0,
+    plan_source: PlanSource = "ceiling",
+    min_plane_agreement: float = DEFAULT_MIN_PLANE_AGREEMENT,
 ) -> Layout:
     """Reconstruct the layout from a density logit map (see the module docstring).
 
@@ -263,6 +341,10 @@ def density_to_layout(
         simplify_tolerance: if > 0, the floor polygon is simplified (Douglas–Peucker, kept
             simple) with this tolerance in canonical units; 0 keeps every merged vertex, as
             the paper evaluates.
+        plan_source: "ceiling" (default) traces the plan from the ceiling line, "floor" from
+            the floor line as the paper does (``PLAN_SOURCES``; module docstring, stage 2).
+        min_plane_agreement: in [0, 1]; a ceiling plan whose primary polygon has a lower IoU
+            with the floor's falls back to the floor plan (0 never falls back).
 
     Returns:
         The ``Layout`` in metres.
@@ -275,23 +357,23 @@ def density_to_layout(
     start = time.perf_counter()
     options = _Options(
         secondary, n_secondary, secondary_rays, secondary_samples, far, merge, seed, camera_shrink,
-        camera_lobe_radius, dedup_grid, simplify_tolerance,
+        camera_lobe_radius, dedup_grid, simplify_tolerance, plan_source, min_plane_agreement,
     )
     logits = validate_logits(logits)
     _check_parameters(camera_height, options)
     timings: dict[str, float] = {}
 
-    depth, primary = _primary_polygon(logits)
+    floor_depth = _floor_depths(logits)
     ceiling_depth = raymarch.render_ceiling_primary(logits).astype(np.float64)
     timings["primary"] = _elapsed_ms(start)
     mark = time.perf_counter()
-    height = raymarch.layout_height_from_depths(depth, ceiling_depth)
+    plan = _choose_plan(floor_depth, ceiling_depth, options)
     timings["height"] = _elapsed_ms(mark)
     mark = time.perf_counter()
-    cameras, polygons = _secondary_polygons(logits, primary, options)
+    cameras, polygons = _secondary_polygons(logits, plan, options)
     timings["secondary"] = _elapsed_ms(mark)
     mark = time.perf_counter()
-    floor = _merge(primary, polygons, options)
+    floor = _merge(plan.primary, polygons, options)
     timings["merge"] = _elapsed_ms(mark)
     timings["total"] = _elapsed_ms(start)
 
@@ -300,11 +382,13 @@ def density_to_layout(
 
     return Layout(
         floor_polygon=to_metres(floor),
-        layout_height=float(to_metres(height)),
+        layout_height=float(to_metres(plan.height)),
         camera_height=float(camera_height),
-        primary_polygon=to_metres(primary),
+        primary_polygon=to_metres(plan.primary),
         ceiling_polygon=raymarch.ray_directions(logits.shape[1]) * ceiling_depth[:, None],
         secondary_cameras=to_metres(cameras),
+        plan_source=plan.source,
+        plane_agreement=plan.agreement,
         timings_ms=MappingProxyType(timings),
     )
 

@@ -39,7 +39,7 @@ from seg2reg.service.image_io import (
     read_image,
 )
 from seg2reg.service.geometry.equirect import metres_to_canonical, mirror_columns, rotate_half_turn
-from seg2reg.service.layout import Layout, density_to_layout
+from seg2reg.service.layout import Layout, PlanSource, density_to_layout
 from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
 
 PredictorInput = Union[ImageSource, NDArray[np.uint8]]
@@ -158,6 +158,7 @@ class LayoutPredictor:
         *,
         secondary: bool = True,
         simplify_m: float = DEFAULT_SIMPLIFY_M,
+        plan_source: PlanSource = "ceiling",
     ) -> Layout:
         """Room layout of one panorama.
 
@@ -167,6 +168,8 @@ class LayoutPredictor:
             secondary: render secondary cameras to recover walls hidden from the camera.
             simplify_m: Douglas–Peucker tolerance of the floor polygon, metres (≥ 0; 0 keeps
                 the hundreds of rendered vertices, as the paper evaluates).
+            plan_source: trace the plan from the "ceiling" line (default) or the "floor" line
+                (the paper's); see ``density_to_layout``.
 
         Returns:
             The ``Layout``; its ``timings_ms`` (ms) holds ``decode``, ``preprocess`` and
@@ -188,6 +191,7 @@ class LayoutPredictor:
             camera_height,
             secondary=secondary,
             simplify_tolerance=float(metres_to_canonical(simplify_m, camera_height)),
+            plan_source=plan_source,
         )
         engine_stages = {stage: ms for stage, ms in layout.timings_ms.items() if stage != "total"}
         timings = {**density.timings_ms, **engine_stages, "total": 1e3 * (time.perf_counter() - start)}

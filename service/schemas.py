@@ -11,6 +11,8 @@ camera at the origin: x = r·sin u, y = r·cos u, see ``seg2reg.service.geometry
       "camera_height": 1.6,               # camera-to-floor (the scale the caller gave)
       "area_m2": 17.5,
       "num_corners": 4,
+      "plan_source": "ceiling",           # the boundary the plan was traced from: "ceiling" or "floor"
+      "plane_agreement": 0.93,            # IoU of the floor and ceiling reads of the room (low: unreliable)
       "primary_polygon": null | [[x, y], ...],   # one vertex per image column, on request
       "model": {"name": ..., "input_height": 512, "input_width": 1024},
       "timing_ms": {"decode": ..., "preprocess": ..., "network": ..., <layout stages>...}
@@ -27,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from seg2reg.service.layout import Layout
+from seg2reg.service.layout import Layout, PlanSource
 from seg2reg.service.model_metadata import ModelMetadata
 
 SCHEMA_VERSION = "1"
@@ -64,6 +66,10 @@ class LayoutResponse(BaseModel):
     camera_height: float = Field(description="camera-to-floor height, metres")
     area_m2: float = Field(description="floor area, square metres")
     num_corners: int
+    plan_source: PlanSource = Field(description="the boundary the floor plan was traced from")
+    plane_agreement: float = Field(
+        ge=0, le=1, description="IoU of the floor-line and ceiling-line reads of the room; low values flag an unreliable layout"
+    )
     primary_polygon: Optional[list[Point]] = Field(
         default=None, description="primary-camera polygon [x, y], metres (one vertex per image column)"
     )
@@ -81,6 +87,8 @@ class LayoutResponse(BaseModel):
             camera_height=float(layout.camera_height),
             area_m2=round(layout.area_m2, _COORDINATE_DECIMALS),
             num_corners=layout.n_vertices,
+            plan_source=layout.plan_source,
+            plane_agreement=round(float(layout.plane_agreement), _COORDINATE_DECIMALS),
             primary_polygon=_points(layout.primary_polygon) if include_primary else None,
             model=model,
             timing_ms={stage: round(float(ms), _TIMING_DECIMALS) for stage, ms in layout.timings_ms.items()},

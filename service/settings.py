@@ -9,6 +9,7 @@
 ``SEG2REG_ASPECT_TOLERANCE``   accepted |W − 2H| / 2H → 422 above it
 ``SEG2REG_SECONDARY``          default of the ``secondary`` form field (true/false)
 ``SEG2REG_TEST_TIME_VIEWS``    network runs averaged per panorama: 1, 2 or 4 (``LayoutPredictor``)
+``SEG2REG_PLAN_SOURCE``        default of the ``plan_source`` form field: ceiling or floor
 =============================  =========================================================
 """
 
@@ -22,6 +23,7 @@ from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from seg2reg.service.image_io import DEFAULT_ASPECT_TOLERANCE, DEFAULT_MAX_BYTES, DEFAULT_MAX_PIXELS
+from seg2reg.service.layout import PlanSource
 from seg2reg.service.predictor import TEST_TIME_VIEWS
 
 ENV_PREFIX = "SEG2REG_"
@@ -39,6 +41,7 @@ class ServiceSettings(BaseSettings):
     aspect_tolerance: float = Field(default=DEFAULT_ASPECT_TOLERANCE, ge=0, lt=1)
     secondary: bool = True
     test_time_views: int = 1
+    plan_source: PlanSource = "ceiling"
 
     @field_validator("test_time_views")
     @classmethod

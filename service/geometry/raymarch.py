@@ -185,7 +185,36 @@ def layout_height_from_depths(
     """
     p = np.asarray(floor_depths, dtype=np.float64)
     c = np.asarray(ceiling_depths, dtype=np.float64)
-    return float(floor_z - ceiling_z * np.dot(p, c) / np.dot(c, c))
+    return height_from_ceiling_scale(float(np.dot(p, c) / np.dot(c, c)), floor_z, ceiling_z)
+
+
+def median_ceiling_scale(floor_depths: ArrayLike, ceiling_depths: ArrayLike) -> float:
+    """The factor s = median_i p_i / c_i that maps the ceiling plan onto the floor plan.
+
+    The ceiling boundary seen on the temporary plane z = −1 is the floor plan scaled by
+    1/s, where s is the ceiling's distance above the camera. The median of the per-ray ratios
+    ignores the rays where one boundary is hidden (furniture in front of the floor line, a
+    door header under the ceiling line), which pull eq. 7's least-squares scale.
+
+    Args:
+        floor_depths: (W,) primary floor depths p, canonical units.
+        ceiling_depths: (W,) primary ceiling depths c on z = −1 (> 0), same rays.
+
+    Returns:
+        s > 0, dimensionless (ceiling-plane units → floor-plan units).
+    """
+    p = np.asarray(floor_depths, dtype=np.float64)
+    c = np.asarray(ceiling_depths, dtype=np.float64)
+    return float(np.median(p / c))
+
+
+def height_from_ceiling_scale(
+    scale: float,
+    floor_z: float = equirect.CANONICAL_CAMERA_HEIGHT,
+    ceiling_z: float = equirect.TEMPORARY_CEILING_Z,
+) -> float:
+    """Floor-to-ceiling height h = z_floor − z_ceil · s of the ceiling-to-floor scale s."""
+    return floor_z - ceiling_z * scale
 
 
 class _PlaneLookup:

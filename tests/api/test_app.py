@@ -79,6 +79,24 @@ def test_the_view_setting_reaches_the_predictor(oracle_model_path: Path, panoram
     np.testing.assert_allclose(response.json()["floor_polygon"], expected.floor_polygon, atol=5e-5)
 
 
+def test_the_plan_source_field_and_setting_reach_the_predictor(oracle_model_path: Path, panorama_png: bytes) -> None:
+    logits = oracle_logits()
+    from_floor = density_to_layout(logits, 1.6, secondary=False, plan_source="floor")
+    from_ceiling = density_to_layout(logits, 1.6, secondary=False)
+    assert from_ceiling.plan_source == "ceiling"
+    assert from_floor.floor_polygon.shape != from_ceiling.floor_polygon.shape or not np.allclose(
+        from_floor.floor_polygon, from_ceiling.floor_polygon, atol=1e-3)  # the two reads differ by pixels
+    with _client(model_path=oracle_model_path, intra_op_threads=1, plan_source="floor") as floor_default:
+        by_setting = _post(floor_default, panorama_png, secondary="false", simplify="0")
+        by_field = _post(floor_default, panorama_png, secondary="false", simplify="0", plan_source="ceiling")
+    for response, expected in ((by_setting, from_floor), (by_field, from_ceiling)):
+        assert response.status_code == 200, response.text
+        document = response.json()
+        assert document["plan_source"] == expected.plan_source
+        assert document["plane_agreement"] == pytest.approx(expected.plane_agreement, abs=1e-4)
+        np.testing.assert_allclose(document["floor_polygon"], expected.floor_polygon, atol=5e-5)
+
+
 def test_healthz_reports_the_model(client: TestClient) -> None:
     response = client.get("/healthz")
     assert response.status_code == 200
@@ -98,6 +116,7 @@ def test_healthz_reports_the_model(client: TestClient) -> None:
         ({"camera_height": "nan"}, "camera_height"),
         ({"secondary": "maybe"}, "secondary: Input should be a valid boolean"),
         ({"simplify": "-0.1"}, "simplify: Input should be greater than or equal to 0"),
+        ({"plan_source": "wall"}, "plan_source: Input should be 'ceiling' or 'floor'"),
     ],
 )
 def test_bad_form_fields_are_422(client: TestClient, panorama_png: bytes, form: dict, message: str) -> None:

@@ -73,6 +73,17 @@ def test_camera_height_and_primary_options(oracle_model_path: Path, images: dict
     assert document.primary_polygon is not None and len(document.primary_polygon) == 256
 
 
+def test_the_plan_source_option(oracle_model_path: Path, images: dict[str, Path], tmp_path: Path) -> None:
+    out = tmp_path / "layout.json"
+    result = _predict(images["good"], "-o", out, "-m", oracle_model_path, "--plan-source", "floor", "--simplify", "0")
+    assert result.exit_code == 0, result.output
+    document = LayoutResponse.model_validate_json(out.read_text())
+    expected = density_to_layout(oracle_logits(), 1.6, plan_source="floor")
+    assert document.plan_source == "floor"
+    assert document.plane_agreement == pytest.approx(expected.plane_agreement, abs=1e-4)
+    np.testing.assert_allclose(document.floor_polygon, expected.floor_polygon, atol=5e-5)
+
+
 def test_one_image_into_an_existing_directory(oracle_model_path: Path, images: dict[str, Path], tmp_path: Path) -> None:
     result = _predict(images["good"], "--out", tmp_path, "--model", oracle_model_path, "--no-secondary")
     assert result.exit_code == 0, result.output
@@ -149,6 +160,7 @@ def test_a_bad_model_fails_before_any_output(images: dict[str, Path], tmp_path: 
         (["--camera-height", "0"], "--camera-height must be positive"),
         (["--camera-height", "nan"], "--camera-height must be positive"),
         (["--views", "3"], "Invalid value for '--views': must be one of 1, 2, 4, got 3"),
+        (["--plan-source", "wall"], "Invalid value for '--plan-source': must be one of ceiling, floor, got 'wall'"),
     ],
 )
 def test_bad_options_are_refused(
@@ -187,7 +199,7 @@ def test_version() -> None:
 def test_serve_help_lists_its_options() -> None:
     result = runner.invoke(app, ["serve", "--help"])
     assert result.exit_code == 0
-    for option in ("--host", "--port", "--model", "--workers", "--threads", "--views"):
+    for option in ("--host", "--port", "--model", "--workers", "--threads", "--views", "--plan-source"):
         assert option in result.stdout
 
 
@@ -198,6 +210,7 @@ def service_environment(monkeypatch: pytest.MonkeyPatch) -> pytest.MonkeyPatch:
         "SEG2REG_MODEL_PATH",
         "SEG2REG_INTRA_OP_THREADS",
         "SEG2REG_TEST_TIME_VIEWS",
+        "SEG2REG_PLAN_SOURCE",
     ]:
         monkeypatch.setenv(name, "")
         monkeypatch.delenv(name)
@@ -211,7 +224,7 @@ def test_serve_passes_its_options_to_uvicorn(oracle_model_path: Path, service_en
     service_environment.setattr(uvicorn, "run", lambda *args, **kwargs: calls.append((args, kwargs)))
     result = runner.invoke(
         app, ["serve", "--model", str(oracle_model_path), "--port", "8123", "--workers", "2", "--threads", "3",
-              "--views", "2"]
+              "--views", "2", "--plan-source", "floor"]
     )
     assert result.exit_code == 0, result.output
     assert calls == [
@@ -223,6 +236,7 @@ def test_serve_passes_its_options_to_uvicorn(oracle_model_path: Path, service_en
     assert os.environ["SEG2REG_MODEL_PATH"] == str(oracle_model_path.resolve())
     assert os.environ["SEG2REG_INTRA_OP_THREADS"] == "3"
     assert os.environ["SEG2REG_TEST_TIME_VIEWS"] == "2"
+    assert os.environ["SEG2REG_PLAN_SOURCE"] == "floor"
 
 
 def test_serve_refuses_a_missing_model(tmp_path: Path, service_environment: pytest.MonkeyPatch) -> None:

@@ -139,7 +139,8 @@ def test_malformed_logits_raise(logits: np.ndarray) -> None:
     [{"camera_height": 0.0}, {"camera_height": -1.6}, {"camera_height": float("nan")},
      {"camera_height": float("inf")}, {"merge": "hull"}, {"n_secondary": -1}, {"far": 0.0},
      {"camera_shrink": 0.0}, {"camera_lobe_radius": -0.1}, {"camera_lobe_radius": float("nan")},
-     {"dedup_grid": 0.0}, {"simplify_tolerance": -1.0}],
+     {"dedup_grid": 0.0}, {"simplify_tolerance": -1.0}, {"plan_source": "wall"},
+     {"min_plane_agreement": 1.5}, {"min_plane_agreement": float("nan")}],
 )
 def test_bad_parameters_raise(kwargs: dict) -> None:
     logits = density_logits_from_layout(CONVEX["cuboid"], LAYOUT_HEIGHT, 64, 128)

@@ -164,6 +164,22 @@ def test_height_formula_recovers_a_known_ceiling() -> None:
     assert raymarch.layout_height_from_depths(floor, ceiling_on_minus_one) == pytest.approx(layout_height)
 
 
+def test_median_scale_ignores_the_rays_where_furniture_hides_the_floor_line() -> None:
+    layout_height = 2.9  # ceiling 1.3 above the camera
+    walls = np.array([1.0, 2.5, 3.2, 1.7, 2.0, 2.2, 1.4, 3.0])
+    ceiling_on_minus_one = walls / 1.3
+    floor = walls.copy()
+    floor[[1, 4, 6]] *= 0.5  # three of eight rays stop at furniture halfway to the wall
+    # Sorted ratios: three 0.65, five 1.3 — the median is exactly 1.3.
+    scale = raymarch.median_ceiling_scale(floor, ceiling_on_minus_one)
+    assert scale == pytest.approx(1.3, rel=1e-12)
+    assert raymarch.height_from_ceiling_scale(scale) == pytest.approx(layout_height, rel=1e-12)
+    # Eq. 7's least squares, by hand: 1.6 + Σ p c / Σ c² is pulled down by the short rays.
+    least_squares = 1.6 + float(np.dot(floor, ceiling_on_minus_one) / np.dot(ceiling_on_minus_one, ceiling_on_minus_one))
+    assert raymarch.layout_height_from_depths(floor, ceiling_on_minus_one) == pytest.approx(least_squares, rel=1e-12)
+    assert least_squares < layout_height - 0.15
+
+
 def test_height_from_rendered_box() -> None:
     height = 256
     logits = layout_maps.density_logits_from_layout(BOX, 2.8, height, 2 * height)

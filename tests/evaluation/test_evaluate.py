@@ -86,7 +86,8 @@ def test_height_errors_by_hand() -> None:
 
     def scored(height: float):
         layout = Layout(floor_polygon=square, layout_height=height, camera_height=1.6, primary_polygon=square,
-                        ceiling_polygon=square, secondary_cameras=np.zeros((0, 2)))
+                        ceiling_polygon=square, secondary_cameras=np.zeros((0, 2)), plan_source="floor",
+                        plane_agreement=1.0)
         return score_mode(layout, sample, None)
 
     tall, low = scored(3.0), scored(2.2)
@@ -105,7 +106,7 @@ def test_evaluate_reports_known_ious(synthetic_dir: Path, oracle_model_path: Pat
                                       "--viz", str(viz)])
     assert result.exit_code == 0, result.output
     report = json.loads(report_path.read_text())
-    assert report["n"] == 2 and report["test_time_views"] == 1
+    assert report["n"] == 2 and report["test_time_views"] == 1 and report["plan_source"] == "ceiling"
     exact = shapely.Polygon(ORACLE_ROOM * SHRINK).area / shapely.Polygon(ORACLE_ROOM).area
     assert exact == pytest.approx(0.64)
     first, second = report["samples"]
@@ -118,12 +119,26 @@ def test_evaluate_reports_known_ious(synthetic_dir: Path, oracle_model_path: Pat
     headline = report["modes"]["secondary"]
     assert report["iou_2d"] == pytest.approx(np.mean([first["secondary"]["iou_2d"], second["secondary"]["iou_2d"]]))
     assert headline["by_corners"]["odd"]["n"] == 2 and headline["n_invalid"] == 0
+    # The oracle maps draw the same room on both planes: the ceiling plan is kept, and agrees.
+    assert headline["n_ceiling_plans"] == 2 and headline["plane_agreement"] >= 0.97
     # Both rooms are convex around the camera: seen whole.
     assert [s["visible_iou_2d"] for s in (first, second)] == pytest.approx([1.0, 1.0], abs=1e-4)
     assert headline["by_visibility"]["whole"]["n"] == 2 and "part" not in headline["by_visibility"]
     assert "by visibility" in result.output
     assert sorted(p.name for p in viz.iterdir()) == ["room0_pano.jpg", "room0_top.png",
                                                     "room1_pano.jpg", "room1_top.png"]
+
+
+def test_evaluate_with_the_floor_plan(synthetic_dir: Path, oracle_model_path: Path, tmp_path: Path) -> None:
+    report_path = tmp_path / "report.json"
+    result = CliRunner().invoke(app, ["evaluate", "--dataset", "synthetic", "--root", str(synthetic_dir),
+                                      "--model", str(oracle_model_path), "--json", str(report_path),
+                                      "--plan-source", "floor"])
+    assert result.exit_code == 0, result.output
+    report = json.loads(report_path.read_text())
+    assert report["plan_source"] == "floor" and report["modes"]["secondary"]["n_ceiling_plans"] == 0
+    assert [s["secondary"]["plan_source"] for s in report["samples"]] == ["floor", "floor"]
+    assert report["samples"][0]["secondary"]["iou_2d"] >= 0.97
 
 
 def test_evaluate_rejects_unknown_dataset(oracle_model_path: Path, tmp_path: Path) -> None:

@@ -51,9 +51,14 @@ def test_prediction_is_the_engine_on_the_oracle_map(
     expected = density_to_layout(oracle_logits(), 1.6, secondary=secondary)
     np.testing.assert_array_equal(layout.floor_polygon, expected.floor_polygon)
     assert layout.layout_height == expected.layout_height
-    # and the room itself: camera 1.6 m high, so canonical units are metres.
-    assert _iou(layout.floor_polygon, ORACLE_ROOM) > (0.96 if secondary else 0.94)
+    # and the room itself: camera 1.6 m high, so canonical units are metres. The binary oracle puts
+    # each wall half a pixel too far; traced from the ceiling, 1.3 above the camera against the
+    # floor's 1.6 below, that half pixel is a longer distance.
+    assert layout.plan_source == "ceiling"
+    assert _iou(layout.floor_polygon, ORACLE_ROOM) > (0.95 if secondary else 0.925)
     assert layout.layout_height == pytest.approx(ORACLE_LAYOUT_HEIGHT, rel=0.01)
+    from_floor = predictor.predict(panorama_png, secondary=secondary, simplify_m=0.0, plan_source="floor")
+    assert _iou(from_floor.floor_polygon, ORACLE_ROOM) > (0.96 if secondary else 0.94)
 
 
 @pytest.mark.parametrize("camera_height", [1.6, 0.8])
@@ -80,7 +85,7 @@ def test_camera_height_sets_the_scale(predictor: LayoutPredictor, panorama_png: 
     scale = 2.0 / 1.6
     layout = predictor.predict(panorama_png, camera_height=2.0, secondary=False)
     assert layout.camera_height == 2.0
-    assert _iou(layout.floor_polygon / scale, ORACLE_ROOM) > 0.94
+    assert _iou(layout.floor_polygon / scale, ORACLE_ROOM) > 0.925  # ceiling plan of the oracle, as above
     assert layout.layout_height == pytest.approx(ORACLE_LAYOUT_HEIGHT * scale, rel=0.01)
 
 
