@@ -47,6 +47,7 @@ from seg2reg.service.geometry import equirect, raymarch
 from seg2reg.service.geometry.merge import DEFAULT_DEDUP_GRID, merge_mst, merge_union, simplify_polygon
 from seg2reg.service.geometry.polygon import orient_counterclockwise, signed_area
 from seg2reg.service.geometry.secondary import DEFAULT_LOBE_RADIUS, DEFAULT_SHRINK, sample_secondary_cameras
+from seg2reg.service.metrics import iou_2d
 
 MIN_HEIGHT = 16
 """Smallest accepted logit map height H (rows); the width must be 2H."""
@@ -236,19 +237,12 @@ def _choose_plan(floor_depth: NDArray[np.float64], ceiling_depth: NDArray[np.flo
     floor_primary = directions * floor_depth[:, None]
     scale = raymarch.median_ceiling_scale(floor_depth, ceiling_depth)
     ceiling_primary = directions * (scale * ceiling_depth)[:, None]
-    agreement = _iou(floor_primary, ceiling_primary)
+    agreement = iou_2d(floor_primary, ceiling_primary)  # both star-shaped around the camera, so simple
     if options.plan_source == "ceiling" and agreement >= options.min_plane_agreement:
         height = raymarch.height_from_ceiling_scale(scale)
         return _Plan("ceiling", equirect.TEMPORARY_CEILING_Z, scale, ceiling_primary, height, agreement)
     height = raymarch.layout_height_from_depths(floor_depth, ceiling_depth)
     return _Plan("floor", equirect.CANONICAL_CAMERA_HEIGHT, 1.0, floor_primary, height, agreement)
-
-
-def _iou(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
-    """IoU of two polygons given as (K, 2) rings (repaired with ``make_valid`` if self-touching)."""
-    shape_a, shape_b = (shapely.make_valid(shapely.Polygon(ring)) for ring in (a, b))
-    union = shapely.union(shape_a, shape_b).area
-    return float(shapely.intersection(shape_a, shape_b).area / union) if union > 0 else 0.0
 
 
 def _secondary_polygons(
