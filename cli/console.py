@@ -51,7 +51,10 @@ def check_views(views: Optional[int]) -> Optional[int]:
     return views
 
 
-PLAN_SOURCE_HELP = "Trace the floor plan from the ceiling line (default; falls back to the floor when they disagree) or the floor line (the paper's)."
+PLAN_SOURCE_HELP = (
+    "Trace the floor plan from the ceiling line (default; the floor line when the two disagree) "
+    "or from the floor line (the paper's)."
+)
 
 
 def check_plan_source(source: Optional[str]) -> Optional[str]:

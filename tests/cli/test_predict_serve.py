@@ -250,6 +250,12 @@ def test_serve_refuses_an_unknown_view_count(service_environment: pytest.MonkeyP
     assert "SEG2REG_TEST_TIME_VIEWS" not in os.environ
 
 
+def test_serve_refuses_an_unknown_plan_source(service_environment: pytest.MonkeyPatch) -> None:
+    result = runner.invoke(app, ["serve", "--plan-source", "walls"])
+    assert result.exit_code == 2 and "'--plan-source'" in result.stderr and "'walls'" in result.stderr
+    assert "SEG2REG_PLAN_SOURCE" not in os.environ
+
+
 def test_serve_without_a_model_leaves_the_bundled_default(service_environment: pytest.MonkeyPatch) -> None:
     import uvicorn
 
