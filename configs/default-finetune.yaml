@@ -1,7 +1,6 @@
 # The bundled default model, stage 2 of 2 (issue 5): continue from stage 1 (configs/default.yaml)
-# on fresh synthetic rooms (24 × 380 × 4 = 36,480, seeds 200,000–236,479, none of stage 1's) with
-# a cosine learning-rate decay and SWA over the last epochs. 380 iterations per epoch (350 before
-# the trainer ran in channels-last, 1.1× the images/s) keep stage 2 at about 120 min.
+# on fresh synthetic rooms (24 × 350 × 4 = 33,600, seeds 200,000–233,599, none of stage 1's) with
+# a cosine learning-rate decay and SWA over the last epochs.
 #   seg2reg train --config configs/default.yaml --out runs/default                 # stage 1, 54 min
 #   seg2reg train --config configs/default-finetune.yaml --out runs/default-finetune  # stage 2, bf16, 120 min
 #   (either with --resume after a stop)
@@ -22,7 +21,7 @@ augment:
 optim: {lr: 0.0004, lr_schedule: cosine, min_lr: 0.00001}
 schedule:
   epochs: 24
-  iterations_per_epoch: 380
+  iterations_per_epoch: 350
   batch_size: 4
   swa_fraction: 0.2
   log_every: 10
