@@ -153,7 +153,8 @@ def score_mode(layout: Optional[Layout], sample: LayoutSample, invalid: Optional
     return ModeResult(float(score.iou_2d), float(score.iou_3d), *heights, **plan)
 
 
-def evaluate_sample(predictor: LayoutPredictor, sample: LayoutSample, plan_source: PlanSource = "ceiling") -> SampleResult:
+def evaluate_sample(predictor: LayoutPredictor, sample: LayoutSample,
+                    plan_source: PlanSource = "ceiling") -> SampleResult:
     """Run the network once and score the primary-only and secondary-camera layouts."""
     logits = predictor.predict_logits(sample.image).logits
     results: dict[str, ModeResult] = {}
