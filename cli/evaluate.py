@@ -10,6 +10,7 @@ import typer
 
 from seg2reg.cli.console import PLAN_SOURCE_HELP, VIEWS_HELP, check_plan_source, check_views, exit_on_error, fail
 from seg2reg.service.files import write_atomically
+from seg2reg.service.layout import DEFAULT_PLAN_SOURCE
 
 if TYPE_CHECKING:
     from seg2reg.model.data.sample import LayoutSample
@@ -36,7 +37,7 @@ def evaluate(
     limit: Annotated[Optional[int], typer.Option(min=1, help="Score at most this many images.")] = None,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
     views: Annotated[int, typer.Option(help=VIEWS_HELP, callback=check_views)] = 1,
-    plan_source: Annotated[str, typer.Option(help=PLAN_SOURCE_HELP, callback=check_plan_source)] = "ceiling",
+    plan_source: Annotated[str, typer.Option(help=PLAN_SOURCE_HELP, callback=check_plan_source)] = DEFAULT_PLAN_SOURCE,
 ) -> None:
     """Score a model: overall and per corner count, with and without secondary cameras."""
     from seg2reg.model import evaluation

@@ -22,6 +22,7 @@ from seg2reg.cli.console import (
 )
 from seg2reg.service.errors import Seg2RegError
 from seg2reg.service.files import write_atomically
+from seg2reg.service.layout import DEFAULT_PLAN_SOURCE
 from seg2reg.service.predictor import DEFAULT_CAMERA_HEIGHT_M, DEFAULT_SIMPLIFY_M, LayoutPredictor
 from seg2reg.service.schemas import LayoutResponse, ModelInfo
 
@@ -43,7 +44,7 @@ def predict(
         bool, typer.Option("--secondary/--no-secondary", help="Render secondary cameras (hidden walls).")
     ] = True,
     views: Annotated[int, typer.Option(help=VIEWS_HELP, callback=check_views)] = 1,
-    plan_source: Annotated[str, typer.Option(help=PLAN_SOURCE_HELP, callback=check_plan_source)] = "ceiling",
+    plan_source: Annotated[str, typer.Option(help=PLAN_SOURCE_HELP, callback=check_plan_source)] = DEFAULT_PLAN_SOURCE,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
     include_primary: Annotated[bool, typer.Option(help="Add the primary-camera polygon to the JSON.")] = False,
     simplify: Annotated[

@@ -24,7 +24,7 @@ import numpy as np
 from seg2reg.model.data.sample import LayoutSample
 from seg2reg.service.errors import InvalidParameterError, NoValidLayoutError
 from seg2reg.service.geometry.equirect import CANONICAL_CAMERA_HEIGHT
-from seg2reg.service.layout import Layout, PlanSource, density_to_layout
+from seg2reg.service.layout import DEFAULT_PLAN_SOURCE, Layout, PlanSource, density_to_layout
 from seg2reg.service.metrics import corner_count, score_layout, visible_iou_2d
 from seg2reg.service.predictor import LayoutPredictor
 
@@ -154,7 +154,7 @@ def score_mode(layout: Optional[Layout], sample: LayoutSample, invalid: Optional
 
 
 def evaluate_sample(predictor: LayoutPredictor, sample: LayoutSample,
-                    plan_source: PlanSource = "ceiling") -> SampleResult:
+                    plan_source: PlanSource = DEFAULT_PLAN_SOURCE) -> SampleResult:
     """Run the network once and score the primary-only and secondary-camera layouts."""
     logits = predictor.predict_logits(sample.image).logits
     results: dict[str, ModeResult] = {}
@@ -235,7 +235,8 @@ def summarise(samples: Sequence[SampleResult], header: dict[str, object]) -> dic
 
 def evaluate(predictor: LayoutPredictor, samples: Iterable[LayoutSample],
              on_sample: Callable[[LayoutSample, SampleResult], None] = lambda sample, result: None,
-             limit: Optional[int] = None, plan_source: PlanSource = "ceiling") -> list[SampleResult]:
+             limit: Optional[int] = None,
+             plan_source: PlanSource = DEFAULT_PLAN_SOURCE) -> list[SampleResult]:
     """Score every sample (at most ``limit``) with the plan traced from ``plan_source``;
     ``on_sample`` sees each result (visualisation, progress)."""
     results = []

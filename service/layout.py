@@ -59,6 +59,9 @@ PlanSource = Literal["ceiling", "floor"]
 
 PLAN_SOURCES: tuple[str, ...] = get_args(PlanSource)
 
+DEFAULT_PLAN_SOURCE: PlanSource = "ceiling"
+"""Where every entry point (engine, predictor, CLI, REST) traces the plan unless told otherwise."""
+
 DEFAULT_MIN_PLANE_AGREEMENT = 0.5
 """Below this IoU of the floor and scaled ceiling primary polygons the plan falls back to the floor.
 On 300 synthetic test rooms (three sets) the bundled model's agreement is never below 0.556, so the
@@ -311,7 +314,7 @@ def density_to_layout(
     camera_lobe_radius: float = DEFAULT_LOBE_RADIUS,
     dedup_grid: float = DEFAULT_DEDUP_GRID,
     simplify_tolerance: float = 0.0,
-    plan_source: PlanSource = "ceiling",
+    plan_source: PlanSource = DEFAULT_PLAN_SOURCE,
     min_plane_agreement: float = DEFAULT_MIN_PLANE_AGREEMENT,
 ) -> Layout:
     """Reconstruct the layout from a density logit map (see the module docstring).

@@ -39,7 +39,7 @@ from seg2reg.service.image_io import (
     read_image,
 )
 from seg2reg.service.geometry.equirect import metres_to_canonical, mirror_columns, rotate_half_turn
-from seg2reg.service.layout import Layout, PlanSource, density_to_layout
+from seg2reg.service.layout import DEFAULT_PLAN_SOURCE, Layout, PlanSource, density_to_layout
 from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
 
 PredictorInput = Union[ImageSource, NDArray[np.uint8]]
@@ -158,7 +158,7 @@ class LayoutPredictor:
         *,
         secondary: bool = True,
         simplify_m: float = DEFAULT_SIMPLIFY_M,
-        plan_source: PlanSource = "ceiling",
+        plan_source: PlanSource = DEFAULT_PLAN_SOURCE,
     ) -> Layout:
         """Room layout of one panorama.
 

@@ -23,7 +23,7 @@ from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from seg2reg.service.image_io import DEFAULT_ASPECT_TOLERANCE, DEFAULT_MAX_BYTES, DEFAULT_MAX_PIXELS
-from seg2reg.service.layout import PlanSource
+from seg2reg.service.layout import DEFAULT_PLAN_SOURCE, PlanSource
 from seg2reg.service.predictor import TEST_TIME_VIEWS
 
 ENV_PREFIX = "SEG2REG_"
@@ -41,7 +41,7 @@ class ServiceSettings(BaseSettings):
     aspect_tolerance: float = Field(default=DEFAULT_ASPECT_TOLERANCE, ge=0, lt=1)
     secondary: bool = True
     test_time_views: int = 1
-    plan_source: PlanSource = "ceiling"
+    plan_source: PlanSource = DEFAULT_PLAN_SOURCE
 
     @field_validator("test_time_views")
     @classmethod

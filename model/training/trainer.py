@@ -105,9 +105,10 @@ def _load_initial_weights(model: torch.nn.Module, config: TrainConfig) -> None:
 
 MEMORY_FORMAT = torch.channels_last
 """Memory layout of the network's weights and input images during training: channels last (NHWC)
-runs oneDNN's convolutions without layout reorders, 1.25× faster forward + backward for ResNet-18
-at 256×512 under bf16 on the 2-core CPU (``bench/bench_train.py --memory-formats``); the math is
-the same, so checkpoints and ONNX exports do not depend on it."""
+runs oneDNN's convolutions without layout reorders: for ResNet-18 at 256×512 on the 2-core CPU a
+full bf16 step (8 cameras, batch 4) runs at 7.49 vs 7.05 images/s, float32 4.71 vs 4.08
+(``bench/bench_train.py --memory-formats channels_last contiguous``), 1.1× inside the trainer.
+The math is the same, so checkpoints and ONNX exports do not depend on it."""
 
 
 def to_training_layout(network: torch.nn.Module, device: torch.device,
