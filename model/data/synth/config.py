@@ -37,6 +37,9 @@ class SynthConfig:
         camera_wall_margin_m: the camera is at least this far from every wall.
         doors_per_room, windows_per_room, lights_per_room, furniture_per_room: count ranges.
         open_doorway_probability: a door is an open doorway showing the space beyond.
+        adjacent_room_probability: a doorway or open-plan opening shows a room behind it, with side
+            walls, a back wall and corners (``adjacent.AdjacentRoom``), instead of a shell at a
+            constant depth past the wall. 0 (the default) renders exactly what generator 3 did.
         night_probability: windows are dark and only the ceiling lights shine.
         sun_probability: a daylight scene has sunlight patches below its windows.
         nadir_blob_probability: a dark blurred tripod blob covers the bottom rows.
@@ -69,6 +72,7 @@ class SynthConfig:
     lights_per_room: tuple[int, int] = (0, 4)
     furniture_per_room: tuple[int, int] = (0, 9)
     open_doorway_probability: float = 0.45
+    adjacent_room_probability: float = 0.0
     night_probability: float = 0.12
     sun_probability: float = 0.45
     nadir_blob_probability: float = 0.6
@@ -101,7 +105,7 @@ class SynthConfig:
             low, high = getattr(self, name)
             if low > high or (name != "exposure_ev" and low < 0):
                 raise InvalidParameterError(f"SynthConfig.{name} must be a range low ≤ high (≥ 0), got {(low, high)}")
-        for name in ("open_doorway_probability", "night_probability", "sun_probability", "nadir_blob_probability",
+        for name in ("open_doorway_probability", "adjacent_room_probability", "night_probability", "sun_probability", "nadir_blob_probability",
                      "black_band_probability", "curtain_probability", "rug_probability"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise InvalidParameterError(f"SynthConfig.{name} must be in [0, 1], got {getattr(self, name)}")

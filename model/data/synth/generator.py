@@ -8,6 +8,7 @@ import numpy as np
 
 from seg2reg.model.data.sample import LayoutSample
 from seg2reg.model.data.synth import photo
+from seg2reg.model.data.synth.adjacent import sample_adjacent_rooms
 from seg2reg.model.data.synth.config import GENERATOR_VERSION, SynthConfig
 from seg2reg.model.data.synth.decor import Rug, WallItem, sample_rugs, sample_wall_decor
 from seg2reg.model.data.synth.furniture import sample_furniture
@@ -80,10 +81,13 @@ def _render_scene(rng: np.random.Generator, room: RoomGeometry, config: SynthCon
     floor = build_floor(rng, local, openings, lighting, [s.footprint() for s in solids], rugs)
     ceiling = build_ceiling(rng, local, room.ceiling_height_m, lighting, fixtures)
     rays = ViewRays.create(height, width)
-    rendered = render_room(room, rays, walls, floor, ceiling, sample_exterior(rng, lighting.night))
+    exterior = sample_exterior(rng, lighting.night)
+    adjacent = sample_adjacent_rooms(rng, openings, config.adjacent_room_probability)
+    rendered = render_room(room, rays, walls, floor, ceiling, exterior, adjacent)
     trace_furniture(solids, room, rays, lighting, rendered)
     extra = {"wall_material": walls.material, "floor_material": floor.material, "night": lighting.night,
-             "openings": len(openings), "furniture": len(solids), "wall_decor": len(wall_items), "rugs": len(rugs)}
+             "openings": len(openings), "adjacent_rooms": len(adjacent), "furniture": len(solids),
+             "wall_decor": len(wall_items), "rugs": len(rugs)}
     return rendered, extra
 
 

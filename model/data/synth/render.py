@@ -3,18 +3,21 @@
 Vectorised ray casting in the camera frame (paper frame, metres, z down, floor at
 z = +camera height): per column the first wall hit, per pixel floor / wall / ceiling, then
 ``cv2.remap`` into the wall, floor and ceiling rasters. Open doorways and windows are
-resolved per pixel; furniture is ray-traced by ``furniture.trace_furniture``.
+resolved per pixel (beyond a doorway: a shell at a constant depth past the wall, or an
+``adjacent.AdjacentRoom``); furniture is ray-traced by ``furniture.trace_furniture``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.model.data.synth import textures
+from seg2reg.model.data.synth.adjacent import AdjacentRoom, BeyondColumns, beyond_columns
 from seg2reg.model.data.synth.planes import PlaneRaster
 from seg2reg.model.data.synth.rooms import RoomGeometry
 from seg2reg.model.data.synth.walls import PORTAL_DOORWAY, PORTAL_WINDOW, WallRaster
@@ -97,8 +100,9 @@ def _plane_maps(room: RoomGeometry, raster: PlaneRaster, distance: NDArray[np.fl
 
 
 def render_room(room: RoomGeometry, rays: ViewRays, walls: WallRaster, floor: PlaneRaster, ceiling: PlaneRaster,
-                exterior: Exterior) -> RoomRender:
-    """Render the empty room (no furniture) as seen from the camera."""
+                exterior: Exterior, adjacent: Sequence[AdjacentRoom] = ()) -> RoomRender:
+    """Render the empty room (no furniture) as seen from the camera; ``adjacent`` rooms show
+    through the doorways they stand behind."""
     height, width = len(rays.tan_v), len(rays.directions)
     camera_h = room.camera_height_m
     ceiling_z = camera_h - room.ceiling_height_m
@@ -137,8 +141,10 @@ def render_room(room: RoomGeometry, rays: ViewRays, walls: WallRaster, floor: Pl
     portal = _remap(walls.portal, np.ascontiguousarray(wall_x), wall_y, interpolation=cv2.INTER_NEAREST)
     portal[labels != WALL] = 0
     _fill_windows(radiance, portal == PORTAL_WINDOW, rays, z, camera_h, exterior)
+    beyond = beyond_columns(adjacent, room.local_polygon_m, room.camera_local_m, local_dirs, perimeter,
+                            walls.edge_offsets_m)
     _fill_doorways(radiance, portal == PORTAL_DOORWAY, room, rays, wall_r, wall_x[0], local_dirs, floor, ceiling,
-                   walls, exterior)
+                   walls, exterior, beyond)
     return RoomRender(radiance, labels, depth.astype(np.float32))
 
 
@@ -187,8 +193,10 @@ def _fill_windows(radiance: NDArray[np.float32], mask: NDArray[np.bool_], rays: 
 
 def _fill_doorways(radiance: NDArray[np.float32], mask: NDArray[np.bool_], room: RoomGeometry, rays: ViewRays,
                    wall_r: NDArray[np.float32], wall_x: NDArray[np.float32], local_dirs: NDArray[np.float32],
-                   floor: PlaneRaster, ceiling: PlaneRaster, walls: WallRaster, exterior: Exterior) -> None:
-    """The space beyond an open doorway: its floor and ceiling continue to a back wall like the room's own.
+                   floor: PlaneRaster, ceiling: PlaneRaster, walls: WallRaster, exterior: Exterior,
+                   beyond: BeyondColumns) -> None:
+    """The space beyond an open doorway: its floor and ceiling continue to walls like the room's own,
+    an adjacent room's where ``beyond`` covers the column, else a back wall at a constant depth.
 
     Args:
         wall_x: (W,) wall-raster column each image column sees.
@@ -198,7 +206,9 @@ def _fill_doorways(radiance: NDArray[np.float32], mask: NDArray[np.bool_], room:
     rows, cols = np.nonzero(mask)
     tan_v = rays.tan_v[rows, 0]
     camera_h, ceiling_z = room.camera_height_m, room.camera_height_m - room.ceiling_height_m
-    back = wall_r[0, cols] + exterior.beyond_depth_m
+    covered = beyond.covered[cols]
+    back = np.where(covered, beyond.back_r[cols], wall_r[0, cols] + exterior.beyond_depth_m)
+    texture_x = np.where(covered, beyond.wall_m[cols] / np.float32(walls.texel_m) - 0.5, wall_x[cols])
     with np.errstate(divide="ignore"):
         plane_r = np.where(tan_v > 0, camera_h / tan_v, ceiling_z / tan_v).astype(np.float32)
     on_plane = plane_r < back
@@ -213,8 +223,9 @@ def _fill_doorways(radiance: NDArray[np.float32], mask: NDArray[np.bool_], room:
             result[select] = _gather(raster.radiance, map_x, map_y, cv2.BORDER_REFLECT)
     back_wall = ~on_plane
     if back_wall.any():
-        result[back_wall] = _back_wall(walls, exterior, wall_x[cols[back_wall]], back[back_wall] * tan_v[back_wall],
-                                       ceiling_z)
+        colour = _back_wall(walls, exterior, texture_x[back_wall].astype(np.float32), back[back_wall] * tan_v[back_wall],
+                            ceiling_z)
+        result[back_wall] = colour * beyond.gain[cols[back_wall], None]
     radiance[rows, cols] = result * np.float32(exterior.beyond_dimming)
 
 
