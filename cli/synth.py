@@ -24,13 +24,19 @@ def synth(
     contact_sheet: Optional[Path] = typer.Option(
         None, "--contact-sheet", help="Also write a PNG grid of the first 16 samples here."
     ),
+    config_path: Optional[Path] = typer.Option(
+        None, "--config", help="YAML/JSON file of generator settings (SynthConfig fields, e.g. "
+        "'adjacent_room_probability: 1.0'); the others keep their defaults."
+    ),
 ) -> None:
-    """Render N synthetic rooms (image + JSON label with seed and generator version) into OUT."""
+    """Render N synthetic rooms (image + JSON label with seed, generator version and settings) into OUT."""
     from seg2reg.model.data.synth.batch import parse_size, write_contact_sheet, write_dataset
+    from seg2reg.model.data.synth.config import SynthConfig, load_synth_config
     from seg2reg.model.data.synth.storage import load_sample
 
     with exit_on_error():
         height, width = parse_size(size)
+        config = load_synth_config(config_path) if config_path is not None else SynthConfig()
         if image_format not in ("jpg", "png"):
             raise fail(f"--format must be jpg or png, got {image_format!r}")
         started = time.perf_counter()
@@ -42,7 +48,7 @@ def synth(
                 print(f"{done}/{n} samples ({rate:.1f}/s)", file=sys.stderr, flush=True)
 
         seeds = range(seed, seed + n)
-        write_dataset(out, seeds, height, width, workers=workers, image_format=image_format, on_done=report)
+        write_dataset(out, seeds, height, width, config, workers=workers, image_format=image_format, on_done=report)
         if contact_sheet is not None:
             first = [load_sample(out / f"synth-{s}.json") for s in list(seeds)[:_CONTACT_SHEET_SAMPLES]]
             write_contact_sheet(contact_sheet, first)

@@ -11,7 +11,8 @@ import pytest
 from shapely.geometry import Point, Polygon
 from typer.testing import CliRunner
 
-from seg2reg.model.data.synth import GENERATOR_VERSION, SynthConfig, generate_sample, load_synthetic_dir, rerender, write_sample
+from seg2reg.model.data.synth import (GENERATOR_VERSION, SynthConfig, generate_sample, load_sample, load_synthetic_dir,
+                                      rerender, write_sample)
 from seg2reg.model.data.synth.batch import contact_sheet, parse_size
 from seg2reg.model.data.synth.rooms import _min_wall_gap, sample_room
 from seg2reg.service.errors import InvalidParameterError
@@ -198,6 +199,27 @@ def test_cli_writes_samples_with_two_workers(tmp_path) -> None:
     assert np.array_equal(loaded[0].floor_polygon, generate_sample(7, 32, 64).floor_polygon)
     bad = CliRunner().invoke(app, ["synth", "--out", str(out), "--n", "1", "--size", "32x60"])
     assert bad.exit_code == 2 and "H×2H" in bad.output
+
+
+def test_cli_config_file_sets_generator_fields_and_bad_files_exit_2(tmp_path) -> None:
+    from seg2reg.cli.main import app
+
+    settings = tmp_path / "rooms.yaml"
+    settings.write_text("adjacent_room_probability: 1.0\nfurniture: false\n")
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["synth", "--out", str(out), "--n", "1", "--seed", "5000030", "--size", "32x64",
+                                      "--format", "png", "--config", str(settings)])
+    assert result.exit_code == 0, result.output
+    stored = load_sample(out / "synth-5000030.json")
+    expected = generate_sample(5000030, 32, 64, SynthConfig(adjacent_room_probability=1.0, furniture=False))
+    np.testing.assert_array_equal(stored.image, expected.image)
+    assert stored.extra["adjacent_rooms"] == expected.extra["adjacent_rooms"] >= 1
+    for text, message in (("adjacent_rooms: 1\n", "unknown keys ['adjacent_rooms']"), ("- 1\n", "must map"),
+                          ("adjacent_room_probability: 2\n", "adjacent_room_probability")):
+        settings.write_text(text)
+        bad = CliRunner().invoke(app, ["synth", "--out", str(tmp_path / "bad"), "--n", "1", "--config", str(settings)])
+        assert bad.exit_code == 2 and "rooms.yaml" in bad.output and message in bad.output, bad.output
+        assert not (tmp_path / "bad").exists() or not any((tmp_path / "bad").iterdir())
 
 
 @pytest.mark.torch

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Mapping
+from pathlib import Path
+from typing import Any, Mapping, Union
 
 from seg2reg.service.errors import InvalidParameterError
 
@@ -127,3 +128,26 @@ class SynthConfig:
             raise InvalidParameterError(f"SynthConfig: unknown keys {unknown}")
         converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
         return cls(**converted)
+
+
+def load_synth_config(path: Union[str, Path]) -> SynthConfig:
+    """A ``SynthConfig`` from a YAML (or JSON) file mapping field names to values; absent fields keep their defaults.
+
+    Raises:
+        InvalidParameterError: the file is not YAML, not a mapping, or has unknown keys or bad
+            values; the message names the file.
+    """
+    import yaml
+
+    try:
+        values = yaml.safe_load(Path(path).read_text())
+    except yaml.YAMLError as exc:
+        raise InvalidParameterError(f"{path}: not a YAML file: {exc}") from exc
+    if not isinstance(values, (dict, type(None))):
+        raise InvalidParameterError(f"{path}: must map SynthConfig field names to values")
+    try:
+        return SynthConfig.from_dict(values or {})
+    except InvalidParameterError as exc:
+        raise InvalidParameterError(f"{path}: {exc.message}") from exc
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(f"{path}: bad SynthConfig value: {exc}") from exc
