@@ -5,7 +5,9 @@ into). Several images: ``--out`` is a directory receiving one ``<stem>.json`` pe
 The JSON is ``seg2reg.service.schemas.LayoutResponse``, the document ``POST /layout``
 returns. Every file is written atomically (temporary file in the same directory, then
 ``os.replace``); an image that fails gets an ``error: ...`` line on stderr and no file,
-the others are still processed, and the exit status is non-zero.
+the others are still processed, and the exit status is non-zero. A layout whose floor and
+ceiling reads disagree (``plane_agreement`` below ``DEFAULT_MIN_PLANE_AGREEMENT``) is written
+with a ``warning: ...`` line on stderr: it is usually wrong (a tilted panorama, several rooms).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from seg2reg.cli.console import (
 )
 from seg2reg.service.errors import Seg2RegError
 from seg2reg.service.files import write_atomically
-from seg2reg.service.layout import DEFAULT_PLAN_SOURCE
+from seg2reg.service.layout import DEFAULT_MIN_PLANE_AGREEMENT, DEFAULT_PLAN_SOURCE, Layout
 from seg2reg.service.predictor import DEFAULT_CAMERA_HEIGHT_M, DEFAULT_SIMPLIFY_M, LayoutPredictor
 from seg2reg.service.schemas import LayoutResponse, ModelInfo
 
@@ -75,6 +77,7 @@ def predict(
             f"{image} -> {target}: {document.num_corners} corners, {document.area_m2:.2f} m², "
             f"height {document.layout_height:.2f} m"
         )
+        _warn_if_unreliable(image, layout)
     if failures:
         raise typer.Exit(EXIT_BAD_INPUT)
 
@@ -90,6 +93,14 @@ def _output_paths(images: list[Path], out: Path) -> list[Path]:
     if duplicates:
         raise fail(f"several images would write the same file in {out}: {', '.join(duplicates)}")
     return [out / f"{stem}.json" for stem in stems]
+
+
+def _warn_if_unreliable(image: Path, layout: Layout) -> None:
+    """A ``warning:`` line on stderr when the floor and ceiling reads of the room disagree."""
+    if layout.plane_agreement < DEFAULT_MIN_PLANE_AGREEMENT:
+        print(f"warning: {image}: the floor and ceiling lines disagree (plane agreement {layout.plane_agreement:.2f} "
+              f"< {DEFAULT_MIN_PLANE_AGREEMENT}), so this layout is unreliable; is the panorama upright (level "
+              "horizon) and of one room?", file=sys.stderr)
 
 
 def _report_failure(image: Path, message: str) -> int:

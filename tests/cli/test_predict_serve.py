@@ -16,7 +16,11 @@ from seg2reg.service.layout import density_to_layout
 from seg2reg.service.predictor import DEFAULT_SIMPLIFY_M
 from seg2reg.service.schemas import LayoutResponse
 from tests.bundled import BUNDLED_MODEL_NAME
-from tests.service.oracle_model import encode_image, oracle_logits
+from seg2reg.service.geometry.layout_maps import density_logits_from_layout
+from seg2reg.service.layout import DEFAULT_MIN_PLANE_AGREEMENT
+from tests.service.oracle_model import (
+    LOGIT_HEIGHT, ORACLE_LAYOUT_HEIGHT, encode_image, oracle_logits, oracle_metadata, oracle_model,
+)
 
 runner = CliRunner()
 
@@ -82,6 +86,29 @@ def test_the_plan_source_option(oracle_model_path: Path, images: dict[str, Path]
     assert document.plan_source == "floor"
     assert document.plane_agreement == pytest.approx(expected.plane_agreement, abs=1e-4)
     np.testing.assert_allclose(document.floor_polygon, expected.floor_polygon, atol=5e-5)
+
+
+def test_a_layout_whose_floor_and_ceiling_disagree_comes_with_a_warning(
+    oracle_model_path: Path, images: dict[str, Path], tmp_path: Path
+) -> None:
+    # The ceiling half of the map describes a narrow room beside the camera, the floor half ORACLE_ROOM.
+    beside = np.array([[-0.6, -0.4], [0.4, -0.4], [0.4, 2.4], [-0.6, 2.4]])
+    ceiling = density_logits_from_layout(beside, ORACLE_LAYOUT_HEIGHT, LOGIT_HEIGHT, 2 * LOGIT_HEIGHT)
+    logits = np.concatenate([ceiling[: LOGIT_HEIGHT // 2], oracle_logits()[LOGIT_HEIGHT // 2:]])
+    expected = density_to_layout(logits, 1.6)
+    assert expected.plane_agreement < DEFAULT_MIN_PLANE_AGREEMENT
+    model = tmp_path / "disagreeing.onnx"
+    model.write_bytes(oracle_model(logits, oracle_metadata()).SerializeToString())
+    out = tmp_path / "layout.json"
+    result = _predict(images["good"], "-o", out, "-m", model)
+    assert result.exit_code == 0, result.output
+    document = LayoutResponse.model_validate_json(out.read_text())
+    assert document.plan_source == "floor"
+    assert f"warning: {images['good']}: the floor and ceiling lines disagree (plane agreement " \
+           f"{expected.plane_agreement:.2f} < {DEFAULT_MIN_PLANE_AGREEMENT})" in result.stderr
+    consistent = _predict(images["good"], "-o", out, "-m", oracle_model_path)
+    assert consistent.exit_code == 0 and "warning" not in consistent.stderr
+    assert LayoutResponse.model_validate_json(out.read_text()).plane_agreement > 0.9
 
 
 def test_one_image_into_an_existing_directory(oracle_model_path: Path, images: dict[str, Path], tmp_path: Path) -> None:
