@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from collections import Counter
 
 import cv2
@@ -14,6 +15,7 @@ from typer.testing import CliRunner
 from seg2reg.model.data.synth import (GENERATOR_VERSION, SynthConfig, generate_sample, load_sample, load_synthetic_dir,
                                       rerender, write_sample)
 from seg2reg.model.data.synth.batch import contact_sheet, parse_size
+from seg2reg.model.data.synth.config import load_synth_config
 from seg2reg.model.data.synth.rooms import _min_wall_gap, sample_room
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.layout_maps import FLOOR, WALL, surface_labels
@@ -220,6 +222,11 @@ def test_cli_config_file_sets_generator_fields_and_bad_files_exit_2(tmp_path) ->
         bad = CliRunner().invoke(app, ["synth", "--out", str(tmp_path / "bad"), "--n", "1", "--config", str(settings)])
         assert bad.exit_code == 2 and "rooms.yaml" in bad.output and message in bad.output, bad.output
         assert not (tmp_path / "bad").exists() or not any((tmp_path / "bad").iterdir())
+
+
+def test_the_committed_generator_settings_load() -> None:
+    config = load_synth_config(Path(__file__).resolve().parents[2] / "configs" / "synth-adjacent-rooms.yaml")
+    assert config == SynthConfig(adjacent_room_probability=1.0)
 
 
 @pytest.mark.torch

@@ -323,3 +323,15 @@ def test_the_trainer_runs_the_network_in_channels_last(tmp_path: Path, monkeypat
     monkeypatch.setattr(trainer, "forward_logits", recording)
     trainer.train(_config(), tmp_path / "run", show_progress=False)
     assert weights_nhwc and all(weights_nhwc)
+
+
+REPO_CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+@pytest.mark.parametrize("path", sorted(p for p in REPO_CONFIGS.rglob("*.yaml") if not p.name.startswith("synth-")),
+                         ids=lambda p: str(p.relative_to(REPO_CONFIGS)))
+def test_every_committed_training_config_loads_and_builds_its_sources(path: Path) -> None:
+    config = load_config(path)
+    for source in (config.data.train, config.data.val):
+        assert len(sources.build_source(source, config.model.input_height)) > 0
+
