@@ -82,6 +82,7 @@ def beyond_columns(adjacent: Sequence[AdjacentRoom], local_polygon_m: NDArray[np
     """Exit points of each column's ray from the adjacent room it enters.
 
     Args:
+        adjacent: the rooms behind the openings (from ``sample_adjacent_rooms``).
         local_polygon_m: (K, 2) the room's CCW footprint, local frame.
         camera_local_m: (2,) camera position, local frame.
         local_dirs: (W, 2) unit floor-plan direction of each column, local frame.

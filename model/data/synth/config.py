@@ -20,7 +20,8 @@ rugs; 3: corridor-like narrow rooms, more and wider open-plan openings, deeper a
 doorways whose back wall carries the room's own wall pattern). Fixes that only redraw rooms that were
 unusable keep the version: since 3 a room too small to chamfer (the generator raised) and a pinched room
 (walls meeting, about 1 seed in 1,200) are drawn differently; no test, validation, calibration or
-example seed of the project is among them."""
+example seed of the project is among them. Settings added later keep it too when their default renders
+what version 3 did (``adjacent_room_probability``)."""
 
 Range = tuple[float, float]
 

@@ -200,6 +200,7 @@ def _fill_doorways(radiance: NDArray[np.float32], mask: NDArray[np.bool_], room:
 
     Args:
         wall_x: (W,) wall-raster column each image column sees.
+        beyond: where each column's ray leaves the adjacent room behind its opening, if any.
     """
     if not mask.any():
         return
