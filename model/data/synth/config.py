@@ -107,8 +107,8 @@ class SynthConfig:
             low, high = getattr(self, name)
             if low > high or (name != "exposure_ev" and low < 0):
                 raise InvalidParameterError(f"SynthConfig.{name} must be a range low ≤ high (≥ 0), got {(low, high)}")
-        for name in ("open_doorway_probability", "adjacent_room_probability", "night_probability", "sun_probability", "nadir_blob_probability",
-                     "black_band_probability", "curtain_probability", "rug_probability"):
+        for name in ("open_doorway_probability", "adjacent_room_probability", "night_probability", "sun_probability",
+                     "nadir_blob_probability", "black_band_probability", "curtain_probability", "rug_probability"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise InvalidParameterError(f"SynthConfig.{name} must be in [0, 1], got {getattr(self, name)}")
         if self.max_corners < 4:
