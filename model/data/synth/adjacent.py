@@ -10,12 +10,14 @@ reaches ``depth_m`` outward. The layout labels never include it: openings are cl
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.model.data.synth.openings import Opening, wall_frames
+from seg2reg.model.data.synth.planes import PlaneRaster
+from seg2reg.model.data.synth.walls import WallRaster
 
 SEE_THROUGH = ("doorway", "opening")
 _SIDE_EXTENT_M = (0.0, 2.5)
@@ -39,6 +41,21 @@ class AdjacentRoom:
     right_m: float
     depth_m: float
     face_gains: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class BeyondSurfaces:
+    """Materials of the rooms behind the openings, where they differ from the room's own.
+
+    Attributes:
+        floor: their floor, a raster over the room's own frame (read with reflection past its
+            edges), or None: the room's floor runs on through the openings.
+        walls: their walls, a raster of the same shape and texel as the room's wall raster (the
+            adjacent rooms' ``BeyondColumns.wall_m`` index it alike), or None: the room's pattern.
+    """
+
+    floor: Optional[PlaneRaster] = None
+    walls: Optional[WallRaster] = None
 
 
 @dataclass(frozen=True)

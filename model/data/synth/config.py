@@ -21,7 +21,8 @@ doorways whose back wall carries the room's own wall pattern). Fixes that only r
 unusable keep the version: since 3 a room too small to chamfer (the generator raised) and a pinched room
 (walls meeting, about 1 seed in 1,200) are drawn differently; no test, validation, calibration or
 example seed of the project is among them. Settings added later keep it too when their default renders
-what version 3 did (``adjacent_room_probability``)."""
+what version 3 did (``adjacent_room_probability``,
+``adjacent_floor_probability``, ``adjacent_wall_probability``)."""
 
 Range = tuple[float, float]
 
@@ -42,6 +43,10 @@ class SynthConfig:
         adjacent_room_probability: a doorway or open-plan opening shows a room behind it, with side
             walls, a back wall and corners (``adjacent.AdjacentRoom``), instead of a shell at a
             constant depth past the wall. 0 (the default) renders exactly what generator 3 did.
+        adjacent_floor_probability: a scene with rooms behind its openings gives them a floor of
+            their own material (``adjacent.BeyondSurfaces``) instead of the room's floor running on.
+        adjacent_wall_probability: likewise, walls of their own material instead of the room's.
+            Both default to 0, which draws nothing and renders what generator 3 did.
         night_probability: windows are dark and only the ceiling lights shine.
         sun_probability: a daylight scene has sunlight patches below its windows.
         nadir_blob_probability: a dark blurred tripod blob covers the bottom rows.
@@ -75,6 +80,8 @@ class SynthConfig:
     furniture_per_room: tuple[int, int] = (0, 9)
     open_doorway_probability: float = 0.45
     adjacent_room_probability: float = 0.0
+    adjacent_floor_probability: float = 0.0
+    adjacent_wall_probability: float = 0.0
     night_probability: float = 0.12
     sun_probability: float = 0.45
     nadir_blob_probability: float = 0.6
@@ -107,7 +114,8 @@ class SynthConfig:
             low, high = getattr(self, name)
             if low > high or (name != "exposure_ev" and low < 0):
                 raise InvalidParameterError(f"SynthConfig.{name} must be a range low ≤ high (≥ 0), got {(low, high)}")
-        for name in ("open_doorway_probability", "adjacent_room_probability", "night_probability", "sun_probability",
+        for name in ("open_doorway_probability", "adjacent_room_probability", "adjacent_floor_probability",
+                     "adjacent_wall_probability", "night_probability", "sun_probability",
                      "nadir_blob_probability", "black_band_probability", "curtain_probability", "rug_probability"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise InvalidParameterError(f"SynthConfig.{name} must be in [0, 1], got {getattr(self, name)}")

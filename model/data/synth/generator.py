@@ -8,12 +8,12 @@ import numpy as np
 
 from seg2reg.model.data.sample import LayoutSample
 from seg2reg.model.data.synth import photo
-from seg2reg.model.data.synth.adjacent import sample_adjacent_rooms
+from seg2reg.model.data.synth.adjacent import BeyondSurfaces, sample_adjacent_rooms
 from seg2reg.model.data.synth.config import GENERATOR_VERSION, SynthConfig
 from seg2reg.model.data.synth.decor import Rug, WallItem, sample_rugs, sample_wall_decor
 from seg2reg.model.data.synth.furniture import sample_furniture
 from seg2reg.model.data.synth.furniture_render import trace_furniture
-from seg2reg.model.data.synth.lighting import sample_lighting
+from seg2reg.model.data.synth.lighting import Lighting, sample_lighting
 from seg2reg.model.data.synth.openings import Opening, sample_openings, wall_frames
 from seg2reg.model.data.synth.planes import build_ceiling, build_floor
 from seg2reg.model.data.synth.render import RoomRender, ViewRays, render_room, sample_exterior
@@ -83,12 +83,28 @@ def _render_scene(rng: np.random.Generator, room: RoomGeometry, config: SynthCon
     rays = ViewRays.create(height, width)
     exterior = sample_exterior(rng, lighting.night)
     adjacent = sample_adjacent_rooms(rng, openings, config.adjacent_room_probability)
-    rendered = render_room(room, rays, walls, floor, ceiling, exterior, adjacent)
+    surfaces = _beyond_surfaces(rng, local, room.ceiling_height_m, lighting, config) if adjacent else BeyondSurfaces()
+    rendered = render_room(room, rays, walls, floor, ceiling, exterior, adjacent, surfaces)
     trace_furniture(solids, room, rays, lighting, rendered)
     extra = {"wall_material": walls.material, "floor_material": floor.material, "night": lighting.night,
-             "openings": len(openings), "adjacent_rooms": len(adjacent), "furniture": len(solids),
+             "openings": len(openings), "adjacent_rooms": len(adjacent),
+             "adjacent_floor_material": surfaces.floor.material if surfaces.floor else None,
+             "adjacent_wall_material": surfaces.walls.material if surfaces.walls else None, "furniture": len(solids),
              "wall_decor": len(wall_items), "rugs": len(rugs)}
     return rendered, extra
+
+
+def _beyond_surfaces(rng: np.random.Generator, local_polygon_m: np.ndarray, ceiling_m: float, lighting: Lighting,
+                     config: SynthConfig) -> BeyondSurfaces:
+    """Own floor and walls of the rooms behind the openings, each with its configured probability (no
+    draws for a probability of 0). Both are laid out like the room's (its frame, its perimeter) and lit
+    by its lights, without openings, furniture or decor."""
+    floor = walls = None
+    if config.adjacent_floor_probability > 0 and rng.random() < config.adjacent_floor_probability:
+        floor = build_floor(rng, local_polygon_m, (), lighting, ())
+    if config.adjacent_wall_probability > 0 and rng.random() < config.adjacent_wall_probability:
+        walls = build_walls(rng, local_polygon_m, ceiling_m, (), lighting)
+    return BeyondSurfaces(floor, walls)
 
 
 def _sample_decor(rng: np.random.Generator, local_polygon_m: np.ndarray, ceiling_m: float, openings: tuple[Opening, ...],

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.model.data.synth import textures
-from seg2reg.model.data.synth.adjacent import AdjacentRoom, BeyondColumns, beyond_columns
+from seg2reg.model.data.synth.adjacent import AdjacentRoom, BeyondColumns, BeyondSurfaces, beyond_columns
 from seg2reg.model.data.synth.planes import PlaneRaster
 from seg2reg.model.data.synth.rooms import RoomGeometry
 from seg2reg.model.data.synth.walls import PORTAL_DOORWAY, PORTAL_WINDOW, WallRaster
@@ -100,9 +100,10 @@ def _plane_maps(room: RoomGeometry, raster: PlaneRaster, distance: NDArray[np.fl
 
 
 def render_room(room: RoomGeometry, rays: ViewRays, walls: WallRaster, floor: PlaneRaster, ceiling: PlaneRaster,
-                exterior: Exterior, adjacent: Sequence[AdjacentRoom] = ()) -> RoomRender:
+                exterior: Exterior, adjacent: Sequence[AdjacentRoom] = (),
+                surfaces: BeyondSurfaces = BeyondSurfaces()) -> RoomRender:
     """Render the empty room (no furniture) as seen from the camera; ``adjacent`` rooms show
-    through the doorways they stand behind."""
+    through the doorways they stand behind, in the materials of ``surfaces`` where it has them."""
     height, width = len(rays.tan_v), len(rays.directions)
     camera_h = room.camera_height_m
     ceiling_z = camera_h - room.ceiling_height_m
@@ -144,7 +145,7 @@ def render_room(room: RoomGeometry, rays: ViewRays, walls: WallRaster, floor: Pl
     beyond = beyond_columns(adjacent, room.local_polygon_m, room.camera_local_m, local_dirs, perimeter,
                             walls.edge_offsets_m)
     _fill_doorways(radiance, portal == PORTAL_DOORWAY, room, rays, wall_r, wall_x[0], local_dirs, floor, ceiling,
-                   walls, exterior, beyond)
+                   walls, exterior, beyond, surfaces)
     return RoomRender(radiance, labels, depth.astype(np.float32))
 
 
@@ -194,13 +195,14 @@ def _fill_windows(radiance: NDArray[np.float32], mask: NDArray[np.bool_], rays: 
 def _fill_doorways(radiance: NDArray[np.float32], mask: NDArray[np.bool_], room: RoomGeometry, rays: ViewRays,
                    wall_r: NDArray[np.float32], wall_x: NDArray[np.float32], local_dirs: NDArray[np.float32],
                    floor: PlaneRaster, ceiling: PlaneRaster, walls: WallRaster, exterior: Exterior,
-                   beyond: BeyondColumns) -> None:
+                   beyond: BeyondColumns, surfaces: BeyondSurfaces) -> None:
     """The space beyond an open doorway: its floor and ceiling continue to walls like the room's own,
     an adjacent room's where ``beyond`` covers the column, else a back wall at a constant depth.
 
     Args:
         wall_x: (W,) wall-raster column each image column sees.
         beyond: where each column's ray leaves the adjacent room behind its opening, if any.
+        surfaces: the adjacent rooms' own floor and walls, used in the columns ``beyond`` covers.
     """
     if not mask.any():
         return
@@ -215,18 +217,20 @@ def _fill_doorways(radiance: NDArray[np.float32], mask: NDArray[np.bool_], room:
     on_plane = plane_r < back
     dirs = local_dirs[cols]
     result = np.empty((len(rows), 3), dtype=np.float32)
-    for raster, select in ((floor, on_plane & (tan_v > 0)), (ceiling, on_plane & (tan_v <= 0))):
+    on_floor = on_plane & (tan_v > 0)
+    for raster, select in ((floor, on_floor & ~covered), (surfaces.floor or floor, on_floor & covered),
+                           (ceiling, on_plane & (tan_v <= 0))):
         if select.any():
             scale = 1.0 / raster.texel_m
             pos = room.camera_local_m[None, :] + plane_r[select, None] * dirs[select]
             map_x = (pos[:, 0] - raster.origin_m[0]) * scale - 0.5
             map_y = (pos[:, 1] - raster.origin_m[1]) * scale - 0.5
             result[select] = _gather(raster.radiance, map_x, map_y, cv2.BORDER_REFLECT)
-    back_wall = ~on_plane
-    if back_wall.any():
-        colour = _back_wall(walls, exterior, texture_x[back_wall].astype(np.float32), back[back_wall] * tan_v[back_wall],
-                            ceiling_z)
-        result[back_wall] = colour * beyond.gain[cols[back_wall], None]
+    for raster, select in ((walls, ~on_plane & ~covered), (surfaces.walls or walls, ~on_plane & covered)):
+        if select.any():
+            colour = _back_wall(raster, exterior, texture_x[select].astype(np.float32), back[select] * tan_v[select],
+                                ceiling_z)
+            result[select] = colour * beyond.gain[cols[select], None]
     radiance[rows, cols] = result * np.float32(exterior.beyond_dimming)
 
 
