@@ -1,4 +1,4 @@
-"""Rooms behind openings: hand-computed exits from the rectangle, and generator 3 kept when off."""
+"""Rooms behind openings: hand-computed exits from the rectangle, their own materials, and generator 3 kept when off."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from seg2reg.model.data.synth import SynthConfig, generate_sample, generator, render
-from seg2reg.model.data.synth.adjacent import AdjacentRoom, beyond_columns, sample_adjacent_rooms
+from seg2reg.model.data.synth.adjacent import AdjacentRoom, BeyondSurfaces, beyond_columns, sample_adjacent_rooms
 from seg2reg.model.data.synth.openings import Opening
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.layout_maps import WALL
@@ -16,6 +16,9 @@ from seg2reg.service.geometry.layout_maps import WALL
 SQUARE = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0]])
 CAMERA = np.array([2.0, 2.0])
 GAINS = (0.6, 0.8, 1.1)
+OPEN_PLAN_SEED = 5000030  # the v3 test room with two open-plan openings
+ROOMS_ONLY = SynthConfig(furniture=False, decor=False, adjacent_room_probability=1.0)
+OWN_MATERIALS = dataclasses.replace(ROOMS_ONLY, adjacent_floor_probability=1.0, adjacent_wall_probability=1.0)
 
 
 def _opening(kind: str = "opening") -> Opening:
@@ -64,23 +67,28 @@ def test_no_random_draws_when_off_and_only_see_through_openings_get_rooms() -> N
 
 
 def _rendered_radiance(monkeypatch, config: SynthConfig, seed: int):
+    sample, rendered, _ = _rendered_scene(monkeypatch, config, seed)
+    return sample, rendered
+
+
+def _rendered_scene(monkeypatch, config: SynthConfig, seed: int):
+    """The sample, its ``RoomRender`` before furniture and photo effects, and ``render_room``'s arguments."""
     captured = []
 
     def capture(*args, **kwargs):
         rendered = render.render_room(*args, **kwargs)
-        captured.append(rendered)
+        captured.append((rendered, args))
         return rendered
 
     monkeypatch.setattr(generator, "render_room", capture)
     sample = generate_sample(seed, 64, 128, config)
-    return sample, captured[0]
+    return sample, *captured[0]
 
 
 def test_adjacent_rooms_change_only_the_pixels_seen_through_openings(monkeypatch) -> None:
-    seed = 5000030  # the v3 test room with two open-plan openings
-    plain = SynthConfig(furniture=False, decor=False)
-    shell_sample, shell = _rendered_radiance(monkeypatch, plain, seed)
-    rooms_sample, rooms = _rendered_radiance(monkeypatch, dataclasses.replace(plain, adjacent_room_probability=1.0), seed)
+    plain = dataclasses.replace(ROOMS_ONLY, adjacent_room_probability=0.0)
+    shell_sample, shell = _rendered_radiance(monkeypatch, plain, OPEN_PLAN_SEED)
+    rooms_sample, rooms = _rendered_radiance(monkeypatch, ROOMS_ONLY, OPEN_PLAN_SEED)
     assert rooms_sample.extra["adjacent_rooms"] >= 1 and shell_sample.extra["adjacent_rooms"] == 0
     np.testing.assert_array_equal(rooms_sample.floor_polygon, shell_sample.floor_polygon)
     np.testing.assert_array_equal(rooms.labels, shell.labels)
@@ -89,6 +97,50 @@ def test_adjacent_rooms_change_only_the_pixels_seen_through_openings(monkeypatch
     assert (rooms.labels[changed] == WALL).all()
 
 
-def test_probability_out_of_range_is_a_clear_error() -> None:
-    with pytest.raises(InvalidParameterError, match="adjacent_room_probability"):
-        SynthConfig(adjacent_room_probability=1.5)
+def test_own_materials_change_only_the_pixels_seen_through_openings(monkeypatch) -> None:
+    same_sample, same = _rendered_radiance(monkeypatch, ROOMS_ONLY, OPEN_PLAN_SEED)
+    own_sample, own = _rendered_radiance(monkeypatch, OWN_MATERIALS, OPEN_PLAN_SEED)
+    assert same_sample.extra["adjacent_floor_material"] is None and same_sample.extra["adjacent_wall_material"] is None
+    assert own_sample.extra["adjacent_floor_material"] and own_sample.extra["adjacent_wall_material"]
+    np.testing.assert_array_equal(own_sample.floor_polygon, same_sample.floor_polygon)
+    np.testing.assert_array_equal(own.labels, same.labels)
+    changed = np.abs(own.radiance - same.radiance).max(axis=2) > 1e-6
+    assert 0.002 < changed.mean() < 0.3
+    assert (own.labels[changed] == WALL).all()
+
+
+def _constant(raster, value: float):
+    return dataclasses.replace(raster, radiance=np.full_like(raster.radiance, value))
+
+
+@pytest.mark.parametrize("surface", ["floor", "walls"])
+def test_pixels_through_openings_take_the_own_material_computed_by_hand(monkeypatch, surface: str) -> None:
+    # A constant raster of value c behind the openings: a floor pixel seen there is c · dimming; a
+    # wall pixel is c · 0.8 · (the face's gain) · dimming (``render._back_wall``).
+    value = 0.37
+    original = generator._beyond_surfaces
+
+    def constant_surface(*args):
+        made = original(*args)
+        return BeyondSurfaces(**{surface: _constant(getattr(made, surface), value)})
+
+    _, same, _ = _rendered_scene(monkeypatch, ROOMS_ONLY, OPEN_PLAN_SEED)
+    monkeypatch.setattr(generator, "_beyond_surfaces", constant_surface)
+    _, own, args = _rendered_scene(monkeypatch, OWN_MATERIALS, OPEN_PLAN_SEED)
+    exterior, adjacent = args[5], args[6]
+    changed = np.abs(own.radiance - same.radiance).max(axis=2) > 1e-6
+    assert changed.sum() > 10
+    pixels = own.radiance[changed] / np.float32(exterior.beyond_dimming)
+    if surface == "floor":
+        expected = np.full(len(pixels), value)
+    else:
+        gains = np.array([g for room in adjacent for g in room.face_gains])
+        ratios = pixels[:, 0] / (value * 0.8)
+        expected = value * 0.8 * gains[np.abs(ratios[:, None] - gains[None, :]).argmin(axis=1)]
+    np.testing.assert_allclose(pixels, np.repeat(expected[:, None], 3, axis=1), rtol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["adjacent_room_probability", "adjacent_floor_probability", "adjacent_wall_probability"])
+def test_probability_out_of_range_is_a_clear_error(name: str) -> None:
+    with pytest.raises(InvalidParameterError, match=name):
+        SynthConfig(**{name: 1.5})
