@@ -12,7 +12,7 @@ from typing import Optional
 
 import typer
 
-COMMAND_MODULES: tuple[str, ...] = ("predict", "evaluate", "serve", "synth", "export_onnx", "train")
+COMMAND_MODULES: tuple[str, ...] = ("predict", "evaluate", "compare", "serve", "synth", "export_onnx", "train")
 
 app = typer.Typer(
     name="seg2reg",
