@@ -1,6 +1,7 @@
-# Issue 5 candidate (MODEL_CARD.md, "Rooms behind openings"): stage 2 of the default recipe with a
-# room behind 80 % of the doorways and openings, which has a floor of its own material in half of
-# the scenes and walls of their own in 30 % (generator 3 otherwise), from stage 1 (configs/default.yaml).
+# Issue 5 candidate (MODEL_CARD.md, "Rooms behind openings in their own materials"; passed its
+# rule): stage 2 of the default recipe with a room behind 80 % of the doorways and openings, which
+# has a floor of its own material in half of the scenes and walls of their own in 30 % (generator 3
+# otherwise), from stage 1 (configs/default.yaml). 118.5 min on the 2-core CPU.
 #   seg2reg train --config configs/candidates/stage2-adjacent-materials.yaml --out runs/stage2-materials
 model:
   backbone: resnet18
