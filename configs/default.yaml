@@ -1,9 +1,6 @@
 # The bundled default model, stage 1 of 2 (issue 5): ResNet-18 at 256×512 trained from scratch on
 # rooms rendered on the fly by the synthetic generator, on a 2-core CPU (12 × 200 × 4 = 9,600
-# rooms, seeds 0–9,599, 54 min). Stage 2 is configs/default-finetune.yaml (see MODEL_CARD.md; the
-# model bundled now ran these configs before commit "training: with iterations_per_epoch …",
-# when every epoch reread the first 800 / 1,400 rooms; with the fix the two stages give a model
-# that scores the same on synthetic rooms, MODEL_CARD.md "What limits the numbers").
+# rooms, seeds 0–9,599, 54 min). Stage 2 is configs/default-finetune.yaml (see MODEL_CARD.md).
 #   seg2reg train --config configs/default.yaml --out runs/default
 #   seg2reg train --config configs/default.yaml --out runs/default --resume   # after a stop
 model:
