@@ -46,13 +46,17 @@ def compare(
 def format_comparison(result: "Comparison", model_a: Optional[str], model_b: Optional[str], path_a: Path,
                       path_b: Path) -> str:
     """The comparison as a few lines of text."""
-    low, high = result.interval
+    if result.interval is None:
+        spread = "no interval from a single image"
+    else:
+        low, high = result.interval
+        spread = (f"{result.confidence:.0%} interval [{low:+.4f}, {high:+.4f}] "
+                  f"(bootstrap, {result.resamples:,} draws of the images)")
     lines = [
         f"{result.metric} ({result.mode}), {result.n} images in both reports",
         f"A {path_a} (model {model_a}): {result.mean_a:.4f}",
         f"B {path_b} (model {model_b}): {result.mean_b:.4f}",
-        f"B − A: {result.mean_difference:+.4f}, {result.confidence:.0%} interval [{low:+.4f}, {high:+.4f}] "
-        f"(bootstrap, {result.resamples:,} draws of the images)",
+        f"B − A: {result.mean_difference:+.4f}, {spread}",
         f"B better on {result.n_better} images, worse on {result.n_worse}, equal on {result.n_tied}",
     ]
     skipped = [(result.only_in_a, "only in A"), (result.only_in_b, "only in B"), (result.n_unknown, "metric unknown")]

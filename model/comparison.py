@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Union
+from typing import Any, Mapping, Optional, Union
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,7 +39,8 @@ class Comparison:
         n: images paired (in both reports, with the metric known in both).
         mean_a, mean_b: means of the metric over those images.
         mean_difference: mean of B − A (positive: B scores higher).
-        interval: (low, high) bootstrap percentile interval of ``mean_difference``.
+        interval: (low, high) bootstrap percentile interval of ``mean_difference``; None for a
+            single image, whose resamples are all that image and say nothing about the spread.
         confidence: the interval's coverage, in (0, 1).
         resamples: bootstrap draws behind ``interval``.
         n_better, n_worse, n_tied: images on which B is better, worse, equal (by ``HIGHER_IS_BETTER``).
@@ -53,7 +54,7 @@ class Comparison:
     mean_a: float
     mean_b: float
     mean_difference: float
-    interval: tuple[float, float]
+    interval: Optional[tuple[float, float]]
     confidence: float
     resamples: int
     n_better: int
@@ -134,7 +135,8 @@ def compare_reports(report_a: Report, report_b: Report, metric: str = "iou_2d", 
     return Comparison(
         metric=metric, mode=mode, n=len(known),
         mean_a=float(values_a.mean()), mean_b=float(values_b.mean()), mean_difference=float(differences.mean()),
-        interval=bootstrap_interval(differences, confidence, resamples), confidence=confidence, resamples=resamples,
+        interval=bootstrap_interval(differences, confidence, resamples) if len(known) > 1 else None,
+        confidence=confidence, resamples=resamples,
         n_better=int((gain > 0).sum()), n_worse=int((gain < 0).sum()), n_tied=int((gain == 0).sum()),
         only_in_a=len(a) - len(common), only_in_b=len(b) - len(common), n_unknown=len(common) - len(known),
     )

@@ -56,6 +56,15 @@ def test_the_bootstrap_interval_matches_the_normal_one_for_many_images() -> None
     assert high == pytest.approx(differences.mean() + half, abs=0.12 * half)
 
 
+def test_a_single_image_has_no_interval(tmp_path: Path) -> None:
+    result = compare_reports(_report({"r1": 0.5}), _report({"r1": 0.6}))
+    assert result.n == 1 and result.mean_difference == pytest.approx(0.1) and result.interval is None
+    a = _write(tmp_path / "a.json", _report({"r1": 0.5}))
+    b = _write(tmp_path / "b.json", _report({"r1": 0.6}))
+    output = _run([str(a), str(b)]).output
+    assert "B − A: +0.1000, no interval from a single image" in output and "interval [" not in output
+
+
 def test_lower_height_error_is_better_and_unknown_heights_are_left_out() -> None:
     a = _report({"r1": 0.5, "r2": 0.5, "r3": 0.5}, {"r1": 0.2, "r2": 0.1, "r3": None})
     b = _report({"r1": 0.5, "r2": 0.5, "r3": 0.5}, {"r1": 0.1, "r2": 0.3, "r3": 0.1})
