@@ -11,6 +11,7 @@ the position in the epoch's deterministic batch order).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import signal
 import time
@@ -93,9 +94,14 @@ def train(config: TrainConfig, run_dir: str | Path, *, resume: bool = False, sho
 
 def _load_initial_weights(model: torch.nn.Module, config: TrainConfig) -> None:
     """Warm start of a new run (a resume restores its own weights instead): copy
-    ``config.init_checkpoint``'s network weights, the SWA average preferred."""
+    ``config.init_checkpoint``'s network weights, the SWA average preferred.
+
+    The input size may differ: the network is fully convolutional (no weight depends on H × W),
+    so a run at 256×512 can start from one trained at 128×256 (progressive resizing)."""
     checkpoint = load_checkpoint(config.init_checkpoint)
-    if checkpoint.model_config != config.model:
+    source = dataclasses.replace(checkpoint.model_config, input_height=config.model.input_height,
+                                 input_width=config.model.input_width)
+    if source != config.model:
         raise InvalidParameterError(
             f"{config.init_checkpoint}: its model config {checkpoint.model_config.to_dict()} differs from "
             f"this run's {config.model.to_dict()}; a warm start needs the same network"

@@ -270,6 +270,19 @@ def test_warm_start_begins_from_the_checkpoints_swa_weights(tmp_path: Path) -> N
         trainer.train(other, tmp_path / "other", show_progress=False)
 
 
+def test_warm_start_accepts_another_input_size_with_the_same_weights(tmp_path: Path) -> None:
+    first = trainer.train(_config(), tmp_path / "first", show_progress=False)
+    expected = load_checkpoint(first.checkpoint).model_state_dict(prefer_swa=True)
+    larger = _config(init_checkpoint=str(first.checkpoint),
+                     model={"backbone": "resnet18", "head_dim": 16, "input_height": 96, "input_width": 192})
+    network = build_network(larger.model)
+    trainer._load_initial_weights(network, larger)
+    for name, tensor in network.state_dict().items():
+        torch.testing.assert_close(tensor, expected[name], rtol=0, atol=0, msg=name)
+    logits = network(torch.zeros(1, 3, 96, 192))
+    assert tuple(logits.shape[-2:]) == (96, 192)
+
+
 def test_bf16_precision_changes_the_forward_only_and_keeps_float32_losses(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     dtypes: list[torch.dtype] = []

@@ -1,0 +1,34 @@
+# Issue 5 candidate: stage 1 at a quarter of the pixels (128×256) under bfloat16 autocast, for the
+# same ~54 min as configs/default.yaml. A step costs about a third as much, so it sees 3.4× the
+# rooms (12 × 680 × 4 = 32,640, seeds 0–32,639, none of stage 2's); stage 2 then continues at
+# 256×512 from its weights (the network is fully convolutional; progressive resizing).
+#   seg2reg train --config configs/candidates/stage1-128-bf16.yaml --out runs/stage1-128-bf16
+model:
+  backbone: resnet18
+  head_dim: 64
+  head_stride: 4
+  input_height: 128
+  input_width: 256
+data:
+  train: {kind: synthetic, options: {n: 200000, seed: 0}}
+  val: {kind: synthetic, options: {n: 16, seed: 900000}}
+augment:
+  layout_warp: {flip_probability: 0.5, rotation_probability: 1.0, stretch_probability: 0.3,
+                camera_height_probability: 0.3, perturbation_probability: 0.2}
+  randaugment: {n_ops: 2, magnitude: 5}
+optim: {lr: 0.0005}
+schedule:
+  epochs: 12
+  iterations_per_epoch: 680
+  batch_size: 4
+  swa_fraction: 0.2
+  log_every: 10
+rendering:
+  n_secondary: 8
+  secondary_rays: 128
+  n_samples: 512
+  far: 16.0
+seed: 0
+device: auto
+precision: bf16
+workers: 1
