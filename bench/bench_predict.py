@@ -15,6 +15,11 @@ after one warm-up, and the thread settings in effect.
     python bench/bench_predict.py [--height 512] [--image-height 1024] [--runs 9] [--threads 2]
     python bench/bench_predict.py --bundled [--image pano.jpg] [--runs 15]
     python bench/bench_predict.py --model M.onnx [--image pano.jpg]
+    python bench/bench_predict.py --bundled --images DIR_OR_FILE... [--runs 5]
+
+``--images`` times many panoramas (files, or folders of .jpg/.png) instead of one: each image's
+median over ``--runs`` runs, then the median, 90th percentile and maximum of those over the
+images, per stage: the budget margin over a range of rooms rather than one example.
 """
 
 from __future__ import annotations
@@ -53,6 +58,29 @@ def _run(predictor: LayoutPredictor, image: "bytes | Path", secondary: bool, run
     return samples
 
 
+def _image_files(paths: list[Path]) -> list[Path]:
+    files: list[Path] = []
+    for path in paths:
+        files.extend(sorted(p for p in path.iterdir() if p.suffix.lower() in (".jpg", ".jpeg", ".png"))
+                     if path.is_dir() else [path])
+    if not files:
+        raise SystemExit("error: --images names no .jpg/.png panorama")
+    return files
+
+
+def _print_over_images(predictor: LayoutPredictor, files: list[Path], runs: int) -> None:
+    """Per stage: median / p90 / max over the images of each image's median over ``runs``."""
+    print(f"{len(files)} images; per image the median of {runs} runs, then median / p90 / max over the images (ms)")
+    for secondary in (False, True):
+        per_image: dict[str, list[float]] = {}
+        for file in files:
+            for stage, ms in _run(predictor, file, secondary, runs).items():
+                per_image.setdefault(stage, []).append(statistics.median(ms))
+        cells = [f"{stage} {np.median(ms):.1f} / {np.percentile(ms, 90):.1f} / {max(ms):.1f}"
+                 for stage, ms in per_image.items()]
+        print(f"secondary={secondary!s:5}  " + "  ".join(cells))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--height", type=int, default=512, help="network input and logit rows")
@@ -62,14 +90,18 @@ def main() -> None:
     parser.add_argument("--model", type=Path, default=None, help="a real ONNX model instead of the oracle")
     parser.add_argument("--bundled", action="store_true", help="the bundled default model")
     parser.add_argument("--image", type=Path, default=EXAMPLE, help="panorama file for --model/--bundled")
+    parser.add_argument("--images", type=Path, nargs="+", default=None,
+                        help="several panoramas (files or folders) for --model/--bundled: spread over images")
     parser.add_argument("--views", type=int, default=1, choices=TEST_TIME_VIEWS, help="test-time views per panorama")
     args = parser.parse_args()
 
     if args.model is not None or args.bundled:
         predictor = LayoutPredictor(args.model, intra_op_threads=args.threads, test_time_views=args.views)
         image: "bytes | Path" = args.image
-        described = f"image {args.image.name}"
+        files = _image_files(args.images) if args.images else None
+        described = f"{len(files)} images from {', '.join(map(str, args.images))}" if files else f"image {args.image.name}"
     else:
+        files = None
         metadata = oracle_metadata(input_height=args.height, input_width=2 * args.height)
         with tempfile.TemporaryDirectory() as scratch:
             model = write_oracle_model(Path(scratch) / "oracle.onnx", oracle_logits(args.height), metadata=metadata)
@@ -83,6 +115,9 @@ def main() -> None:
         f"load average {os.getloadavg()[0]:.2f}"
     )
     print(f"model {meta.name}, network {meta.input_height}×{meta.input_width}, {args.views} view(s); {described}")
+    if files:
+        _print_over_images(predictor, files, args.runs)
+        return
     print(f"median (min) ms over {args.runs} runs")
     for secondary in (False, True):
         samples = _run(predictor, image, secondary, args.runs)
