@@ -143,7 +143,8 @@ class TrainConfig:
         backbone_weights: optional pretrained backbone file (torchvision/timm names).
         init_checkpoint: optional seg2reg checkpoint whose network weights (its SWA average
             when present) start this run — a warm start: the optimizer, step and schedule
-            start afresh. Its model config must equal ``model``.
+            start afresh. Its model config must equal ``model`` except for the input size
+            (the network is fully convolutional: a run may start from one at another resolution).
     """
 
     model: DensityNetConfig = field(default_factory=DensityNetConfig)
