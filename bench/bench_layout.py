@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from seg2reg.service.geometry.layout_maps import density_logits_from_layout
-from seg2reg.service.layout import density_to_layout
+from seg2reg.service.layout import DEFAULT_SECONDARY_SAMPLES, density_to_layout
 
 ROOM = np.array([[-1.5, -1.5], [1.5, -1.5], [1.5, 1.0], [4.5, 1.0], [4.5, 3.5], [-1.5, 3.5]])
 """Floor polygon, canonical units (= metres for a 1.6 m camera)."""
@@ -55,7 +55,7 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=15, help="timed runs per configuration (≥ 7)")
     args = parser.parse_args()
     print(_thread_report())
-    print("defaults: 32 secondary cameras × 256 rays × 1024 samples, far 16, MST merge")
+    print(f"defaults: 32 secondary cameras × 256 rays × {DEFAULT_SECONDARY_SAMPLES} samples, far 16, MST merge")
     header = "size       secondary " + " ".join(f"{s:>16}" for s in COLUMNS)
     print(header + "   [median (min) ms]")
     for height in (256, 512):

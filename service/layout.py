@@ -67,6 +67,13 @@ DEFAULT_MIN_PLANE_AGREEMENT = 0.5
 On 300 synthetic test rooms (three sets) the bundled model's agreement is never below 0.556, so the
 fallback only acts on panoramas unlike any training room, where the ceiling line is least trusted."""
 
+DEFAULT_SECONDARY_SAMPLES = 512
+"""Samples per secondary ray (K; the paper's 1024 is an option). A ray is marched until it meets a
+wall, so the cost grows with the room: on real panoramas, larger than the synthetic test rooms,
+K = 1024 took the end-to-end p90 over 100 ms. The step far/K = 3.1 canonical cm is still finer
+than a 256-row map's radial pixel on the floor plane beyond 1.3 units, as in training (``rendering.n_samples``
+512 in the configs); the bundled model's 2D IoU moved by at most 0.0003 on four synthetic sets."""
+
 _MAX_OPEN_FRACTION = 0.5
 """The room is rejected when more columns than this see no wall (residual transmittance > ½)."""
 
@@ -306,7 +313,7 @@ def density_to_layout(
     secondary: bool = True,
     n_secondary: int = 32,
     secondary_rays: int = 256,
-    secondary_samples: int = 1024,
+    secondary_samples: int = DEFAULT_SECONDARY_SAMPLES,
     far: float = 16.0,
     merge: str = "mst",
     seed: int = 0,
@@ -326,7 +333,7 @@ def density_to_layout(
             primary polygon).
         n_secondary: number of secondary cameras N.
         secondary_rays: rays per secondary camera (M; ``W`` gives full resolution).
-        secondary_samples: samples per secondary ray (K).
+        secondary_samples: samples per secondary ray (K; ``DEFAULT_SECONDARY_SAMPLES``).
         far: distance of the last secondary sample, canonical units.
         merge: "mst" (MST + tree diameter) or "union".
         seed: seed of the secondary camera sampler (same seed → same layout).

@@ -17,7 +17,7 @@ import shapely
 from seg2reg.service.errors import InvalidDensityError, InvalidParameterError, NoValidLayoutError
 from seg2reg.service.geometry.layout_maps import density_logits_from_layout
 from seg2reg.service.geometry.polygon import points_in_polygon, signed_area
-from seg2reg.service.layout import Layout, density_to_layout
+from seg2reg.service.layout import DEFAULT_SECONDARY_SAMPLES, Layout, density_to_layout
 from seg2reg.service.metrics import corner_count, iou_2d
 
 H, W = 512, 1024
@@ -56,10 +56,11 @@ def test_convex_rooms(maps: dict[str, np.ndarray], name: str) -> None:
     assert merged.layout_height == pytest.approx(LAYOUT_HEIGHT, rel=0.01)
 
 
+@pytest.mark.parametrize("samples", [DEFAULT_SECONDARY_SAMPLES, 1024], ids=["default-K", "paper-K"])
 @pytest.mark.parametrize("name", sorted(OCCLUDED))
-def test_occluded_rooms_need_secondary_cameras(maps: dict[str, np.ndarray], name: str) -> None:
+def test_occluded_rooms_need_secondary_cameras(maps: dict[str, np.ndarray], name: str, samples: int) -> None:
     primary_iou = _canonical_iou(density_to_layout(maps[name], secondary=False), OCCLUDED[name])
-    merged = density_to_layout(maps[name])
+    merged = density_to_layout(maps[name], secondary_samples=samples)
     assert primary_iou < 0.9
     assert _canonical_iou(merged, OCCLUDED[name]) >= 0.97
     assert merged.layout_height == pytest.approx(LAYOUT_HEIGHT, rel=0.01)
