@@ -94,6 +94,8 @@ def main() -> None:
                         help="several panoramas (files or folders) for --model/--bundled: spread over images")
     parser.add_argument("--views", type=int, default=1, choices=TEST_TIME_VIEWS, help="test-time views per panorama")
     args = parser.parse_args()
+    if args.images and args.model is None and not args.bundled:
+        parser.error("--images needs --model or --bundled (the oracle model has one fixed room)")
 
     if args.model is not None or args.bundled:
         predictor = LayoutPredictor(args.model, intra_op_threads=args.threads, test_time_views=args.views)
