@@ -1,9 +1,10 @@
-# The bundled default model, stage 2 of 2 (issue 5): continue from stage 1 (configs/default.yaml)
-# on fresh synthetic rooms (24 × 350 × 4 = 33,600, seeds 200,000–233,599, none of stage 1's) with
-# a room behind 80 % of the doorways and openings, in its own floor material in half of those
-# scenes and its own walls in 30 %, a cosine learning-rate decay and SWA over the last epochs.
-#   seg2reg train --config configs/default.yaml --out runs/default                 # stage 1, 54 min
-#   seg2reg train --config configs/default-finetune.yaml --out runs/default-finetune  # stage 2, bf16, 118.5 min
+# The bundled default model, stage 2 of 2 (issue 5): continue at 256×512 from the 128×256 stage 1
+# (configs/default.yaml) on fresh synthetic rooms (24 × 350 × 4 = 33,600, seeds 200,000–233,599,
+# none of stage 1's) with a room behind 80 % of the doorways and openings, in its own floor
+# material in half of those scenes and its own walls in 30 %, a cosine learning-rate decay and
+# SWA over the last epochs, the network forward under bfloat16 autocast.
+#   seg2reg train --config configs/default.yaml --out runs/default                 # stage 1, 54.5 min
+#   seg2reg train --config configs/default-finetune.yaml --out runs/default-finetune  # stage 2
 #   (either with --resume after a stop)
 model:
   backbone: resnet18

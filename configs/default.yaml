@@ -1,14 +1,16 @@
-# The bundled default model, stage 1 of 2 (issue 5): ResNet-18 at 256×512 trained from scratch on
-# rooms rendered on the fly by the synthetic generator, on a 2-core CPU (12 × 200 × 4 = 9,600
-# rooms, seeds 0–9,599, 54 min). Stage 2 is configs/default-finetune.yaml (see MODEL_CARD.md).
+# The bundled default model, stage 1 of 2 (issue 5): ResNet-18 trained from scratch at a quarter of
+# the pixels (128×256) under bfloat16 autocast, on rooms rendered on the fly by the synthetic
+# generator, on a 2-core CPU (12 × 680 × 4 = 32,640 rooms, seeds 0–32,639, 54.5 min). Stage 2
+# (configs/default-finetune.yaml) continues at 256×512 from its weights: the network is fully
+# convolutional (progressive resizing; MODEL_CARD.md).
 #   seg2reg train --config configs/default.yaml --out runs/default
 #   seg2reg train --config configs/default.yaml --out runs/default --resume   # after a stop
 model:
   backbone: resnet18
   head_dim: 64
   head_stride: 4
-  input_height: 256
-  input_width: 512
+  input_height: 128
+  input_width: 256
 data:
   train: {kind: synthetic, options: {n: 200000, seed: 0}}
   val: {kind: synthetic, options: {n: 16, seed: 900000}}
@@ -19,7 +21,7 @@ augment:
 optim: {lr: 0.0005}
 schedule:
   epochs: 12
-  iterations_per_epoch: 200
+  iterations_per_epoch: 680
   batch_size: 4
   swa_fraction: 0.2
   log_every: 10
@@ -30,4 +32,5 @@ rendering:
   far: 16.0
 seed: 0
 device: auto
+precision: bf16
 workers: 1

@@ -1,6 +1,6 @@
 # Issue 5 candidate (MODEL_CARD.md, "Rooms behind openings"; scored, not shipped): stage 2 of the
-# default recipe with a room behind 80 % of the doorways and openings (generator 3 otherwise),
-# from stage 1 (configs/default.yaml). 119.6 min on the 2-core CPU.
+# recipe of the time with a room behind 80 % of the doorways and openings (generator 3 otherwise),
+# from the 256×512 stage 1 (configs/candidates/stage1-256-fp32.yaml). 119.6 min on the 2-core CPU.
 #   seg2reg train --config configs/candidates/stage2-adjacent-rooms.yaml --out runs/stage2-adjacent
 model:
   backbone: resnet18
@@ -8,7 +8,7 @@ model:
   head_stride: 4
   input_height: 256
   input_width: 512
-init_checkpoint: runs/default/last.pt
+init_checkpoint: runs/stage1-256-fp32/last.pt
 data:
   train: {kind: synthetic, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8}}}
   val: {kind: synthetic, options: {n: 16, seed: 900000}}

@@ -1,14 +1,13 @@
-# Issue 5 candidate: stage 1 at a quarter of the pixels (128×256) under bfloat16 autocast, for the
-# same ~54 min as configs/default.yaml. A step costs about a third as much, so it sees 3.4× the
-# rooms (12 × 680 × 4 = 32,640, seeds 0–32,639, none of stage 2's); stage 2 then continues at
-# 256×512 from its weights (the network is fully convolutional; progressive resizing).
-#   seg2reg train --config configs/candidates/stage1-128-bf16.yaml --out runs/stage1-128-bf16
+# Issue 5: the previous bundled model's stage 1 (MODEL_CARD.md): ResNet-18 at 256×512 in float32
+# from scratch (12 × 200 × 4 = 9,600 rooms, seeds 0–9,599, 53.7 min). The earlier stage-2
+# candidates (configs/candidates/stage2-adjacent-rooms.yaml) start from it.
+#   seg2reg train --config configs/candidates/stage1-256-fp32.yaml --out runs/stage1-256-fp32
 model:
   backbone: resnet18
   head_dim: 64
   head_stride: 4
-  input_height: 128
-  input_width: 256
+  input_height: 256
+  input_width: 512
 data:
   train: {kind: synthetic, options: {n: 200000, seed: 0}}
   val: {kind: synthetic, options: {n: 16, seed: 900000}}
@@ -19,7 +18,7 @@ augment:
 optim: {lr: 0.0005}
 schedule:
   epochs: 12
-  iterations_per_epoch: 680
+  iterations_per_epoch: 200
   batch_size: 4
   swa_fraction: 0.2
   log_every: 10
@@ -30,5 +29,4 @@ rendering:
   far: 16.0
 seed: 0
 device: auto
-precision: bf16
 workers: 1
