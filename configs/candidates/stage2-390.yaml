@@ -1,0 +1,36 @@
+# Issue 5 candidate (not yet scored): the bundled recipe with stage 2 lengthened to fill the 3-hour
+# budget: configs/default-finetune.yaml with 24 × 390 iterations (37,440 rooms instead of 33,600;
+# the cosine decay stretched with it) from the 128×256 stage 1 of configs/default.yaml.
+#   seg2reg train --config configs/default.yaml --out runs/default                    # stage 1, 54.5 min
+#   seg2reg train --config configs/candidates/stage2-390.yaml --out runs/stage2-390   # about 119 min
+model:
+  backbone: resnet18
+  head_dim: 64
+  head_stride: 4
+  input_height: 256
+  input_width: 512
+init_checkpoint: runs/default/last.pt
+data:
+  train: {kind: synthetic, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8,
+          adjacent_floor_probability: 0.5, adjacent_wall_probability: 0.3}}}
+  val: {kind: synthetic, options: {n: 16, seed: 900000}}
+augment:
+  layout_warp: {flip_probability: 0.5, rotation_probability: 1.0, stretch_probability: 0.3,
+                camera_height_probability: 0.3, perturbation_probability: 0.2}
+  randaugment: {n_ops: 2, magnitude: 5}
+optim: {lr: 0.0004, lr_schedule: cosine, min_lr: 0.00001}
+schedule:
+  epochs: 24
+  iterations_per_epoch: 390
+  batch_size: 4
+  swa_fraction: 0.2
+  log_every: 10
+rendering:
+  n_secondary: 8
+  secondary_rays: 128
+  n_samples: 512
+  far: 16.0
+seed: 1
+device: auto
+precision: bf16
+workers: 1
