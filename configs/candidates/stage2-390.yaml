@@ -1,4 +1,5 @@
-# Issue 5 candidate (not yet scored): the bundled recipe with stage 2 lengthened to fill the 3-hour
+# Issue 5 candidate, not scored (its run was lost with the machine after 14 of 24 epochs; from scratch
+# it takes about 160 min on a quiet machine): the bundled recipe with stage 2 lengthened to fill the 3-hour
 # budget: configs/default-finetune.yaml with 24 × 390 iterations (37,440 rooms instead of 33,600;
 # the cosine decay stretched with it) from the 128×256 stage 1 of configs/default.yaml.
 #   seg2reg train --config configs/default.yaml --out runs/default                    # stage 1, 54.5 min
