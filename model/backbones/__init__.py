@@ -10,8 +10,10 @@ Example:
 Each backbone is a plain ``nn.Module`` whose ``forward`` maps a normalised
 (B, 3, H, W) float32 image to a list of 4 feature maps and whose ``feature_info``
 (``FeatureInfo``) gives their channels and strides. H and W must be multiples of 32.
-Parameter names follow torchvision (ResNets) or timm (HRNet, ConvNeXt, Swin) so that
-their pretrained ``state_dict`` files load directly (see ``weights``).
+Parameter names follow torchvision (ResNets), timm (HRNet, ConvNeXt, Swin) or the
+``efficientnet-lite-pytorch`` package (EfficientNet-Lite) so that their pretrained
+``state_dict`` files load directly (see ``weights``); ``weights.resolve_weights(name,
+"imagenet")`` finds the ImageNet file of a backbone whose weights ship in a Python package.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from typing import Callable, Optional
 from torch import nn
 
 from seg2reg.model.backbones.convnext import convnext_tiny
+from seg2reg.model.backbones.efficientnet_lite import efficientnet_lite0, efficientnet_lite1, efficientnet_lite2
 from seg2reg.model.backbones.features import FeatureInfo, FeatureLevel
 from seg2reg.model.backbones.hrnet import hrnet_w18, hrnet_w32
 from seg2reg.model.backbones.resnet import resnet18, resnet34, resnet50
@@ -36,6 +39,9 @@ _FACTORIES: dict[str, Callable[[], nn.Module]] = {
     "hrnet_w32": hrnet_w32,
     "convnext_tiny": convnext_tiny,
     "swin_tiny": swin_tiny,
+    "efficientnet_lite0": efficientnet_lite0,
+    "efficientnet_lite1": efficientnet_lite1,
+    "efficientnet_lite2": efficientnet_lite2,
 }
 
 __all__ = ["FeatureInfo", "FeatureLevel", "create_backbone", "list_backbones"]
@@ -47,12 +53,13 @@ def list_backbones() -> list[str]:
 
 
 def create_backbone(name: str, weights_path: Optional[str | Path] = None) -> nn.Module:
-    """Build backbone ``name``, optionally loading a torchvision/timm ``state_dict`` file.
+    """Build backbone ``name``, optionally loading a pretrained ``state_dict`` file.
 
     Args:
         name: one of ``list_backbones()``.
         weights_path: a ``torch.save``d state_dict with the reference parameter names
-            (classifier keys are dropped; see ``weights.load_backbone_weights``).
+            (classifier keys are dropped; see ``weights.load_backbone_weights``), or
+            ``"imagenet"`` for the packaged ImageNet weights (``weights.resolve_weights``).
 
     Raises:
         ValueError: unknown ``name`` (the message lists the valid names).

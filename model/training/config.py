@@ -26,6 +26,7 @@ from typing import Any, Mapping, Optional, Union
 
 import yaml
 
+from seg2reg.model.backbones.weights import IMAGENET, PACKAGED_WEIGHTS
 from seg2reg.model.losses import LossWeights
 from seg2reg.model.network import DensityNetConfig
 from seg2reg.service.errors import InvalidParameterError
@@ -71,10 +72,14 @@ class OptimConfig:
     """Adam (paper §4.2) and its learning-rate schedule.
 
     Attributes:
-        lr: the (peak) learning rate.
+        lr: the (peak) learning rate of the head.
         lr_schedule: ``constant`` (the paper), or ``cosine``: lr at step s of S in total is
             ``min_lr + (lr - min_lr) · (1 + cos(π s / S)) / 2``.
         min_lr: the final learning rate of the cosine schedule.
+        backbone_lr_scale: the backbone's learning rate is the head's times this (fine-tuning
+            pretrained features slower than a fresh head learns); 1 trains both alike.
+        warmup_steps: the learning rate rises linearly from lr/warmup_steps to the schedule's
+            value over the first ``warmup_steps`` steps (0: no warm-up).
     """
 
     lr: float = 1e-4
@@ -82,13 +87,32 @@ class OptimConfig:
     weight_decay: float = 0.0
     lr_schedule: str = "constant"
     min_lr: float = 0.0
+    backbone_lr_scale: float = 1.0
+    warmup_steps: int = 0
 
     def learning_rate(self, step: int, total_steps: int) -> float:
-        """The learning rate of optimizer step ``step`` (0-based) out of ``total_steps``."""
+        """The head's learning rate at optimizer step ``step`` (0-based) out of ``total_steps``."""
+        warmup = min(1.0, (step + 1) / self.warmup_steps) if self.warmup_steps > 0 else 1.0
         if self.lr_schedule == "constant":
-            return self.lr
+            return self.lr * warmup
         progress = min(step, total_steps) / max(total_steps, 1)
-        return self.min_lr + (self.lr - self.min_lr) * 0.5 * (1.0 + math.cos(math.pi * progress))
+        return warmup * (self.min_lr + (self.lr - self.min_lr) * 0.5 * (1.0 + math.cos(math.pi * progress)))
+
+
+@dataclass(frozen=True)
+class FinetuneConfig:
+    """How a pretrained backbone is fine-tuned (``seg2reg.model.training.finetune``).
+
+    Attributes:
+        freeze_batchnorm: the backbone's BatchNorm layers keep their running statistics
+            (they normalise with the pretrained ones and are not updated by batches of 4
+            synthetic rooms); their scale and shift still learn.
+        frozen_stages: leading backbone stages that do not learn at all: 1 the stem, 2 the
+            stem and the stride-4 stage, … up to 5 (the whole backbone); 0 none.
+    """
+
+    freeze_batchnorm: bool = False
+    frozen_stages: int = 0
 
 
 @dataclass(frozen=True)
@@ -140,7 +164,10 @@ class TrainConfig:
         precision: ``fp32``, or ``bf16`` to run the network forward under bfloat16 autocast
             (weights, optimizer and the rendering losses stay float32; about 1.7× faster
             training steps on CPUs with AVX512-BF16 or AMX).
-        backbone_weights: optional pretrained backbone file (torchvision/timm names).
+        backbone_weights: optional pretrained backbone weights: a file with the reference
+            parameter names, or ``imagenet`` for the ImageNet weights that a package installs
+            (EfficientNet-Lite0/1/2; ``seg2reg.model.backbones.weights.resolve_weights``), whose
+            input normalisation ``model.mean``/``std`` must then be.
         init_checkpoint: optional seg2reg checkpoint whose network weights (its SWA average
             when present) start this run — a warm start: the optimizer, step and schedule
             start afresh. Its model config must equal ``model`` except for the input size
@@ -154,6 +181,7 @@ class TrainConfig:
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     loss: LossWeights = field(default_factory=LossWeights)
     rendering: RenderingConfig = field(default_factory=RenderingConfig)
+    finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
     seed: int = 0
     device: str = "auto"
     workers: int = 0
@@ -206,6 +234,9 @@ def _validate(config: TrainConfig) -> None:
         "optim.lr must be > 0": config.optim.lr > 0,
         "optim.lr_schedule must be constant or cosine": config.optim.lr_schedule in ("constant", "cosine"),
         "optim.min_lr must be in [0, optim.lr]": 0 <= config.optim.min_lr <= config.optim.lr,
+        "optim.backbone_lr_scale must be ≥ 0": config.optim.backbone_lr_scale >= 0,
+        "optim.warmup_steps must be ≥ 0": config.optim.warmup_steps >= 0,
+        "finetune.frozen_stages must be in 0–5": 0 <= config.finetune.frozen_stages <= 5,
         "backbone_weights and init_checkpoint exclude each other": config.backbone_weights is None
         or config.init_checkpoint is None,
         "schedule.epochs must be ≥ 1": config.schedule.epochs >= 1,
@@ -224,9 +255,23 @@ def _validate(config: TrainConfig) -> None:
         "device must be auto, cpu, cuda or cuda:N": config.device in ("auto", "cpu", "cuda")
         or config.device.startswith("cuda:"),
     }
-    failed = [message for message, ok in checks.items() if not ok]
+    failed = [message for message, ok in checks.items() if not ok] + _normalisation_mismatch(config)
     if failed:
         raise InvalidParameterError("invalid training config: " + "; ".join(failed))
+
+
+def _normalisation_mismatch(config: TrainConfig) -> list[str]:
+    """Packaged weights fed another normalisation than their own would start from distorted features."""
+    packaged = PACKAGED_WEIGHTS.get(config.model.backbone)
+    if config.backbone_weights != IMAGENET or packaged is None:
+        return []
+    wanted = (*packaged.mean, *packaged.std)
+    if all(math.isclose(a, b, abs_tol=1e-6) for a, b in zip((*config.model.mean, *config.model.std), wanted)):
+        return []
+    return [
+        f"the imagenet weights of {config.model.backbone} expect model.mean {list(packaged.mean)} "
+        f"and model.std {list(packaged.std)}, got {list(config.model.mean)} and {list(config.model.std)}"
+    ]
 
 
 def _plain(value: Any) -> Any:

@@ -25,13 +25,13 @@ from typing import Any, Mapping, Optional
 import torch
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from torch.nn.parallel import DistributedDataParallel
-from torch.optim.swa_utils import AveragedModel, update_bn
+from torch.optim.swa_utils import AveragedModel
 from torch.utils.data import BatchSampler, DataLoader, DistributedSampler, Sampler
 
 from seg2reg.model import losses
 from seg2reg.model.checkpoint import load_checkpoint
 from seg2reg.model.network import build_network
-from seg2reg.model.training import distributed, state
+from seg2reg.model.training import distributed, finetune, state
 from seg2reg.model.training.config import TrainConfig, save_config
 from seg2reg.model.training.data import Batch, LayoutTrainingSet, build_augmentation, collate
 from seg2reg.model.training.sources import build_source
@@ -141,13 +141,14 @@ class _Trainer:
         self.device = context.device
         torch.manual_seed(config.seed)
         self.model = to_training_layout(build_network(config.model, config.backbone_weights), self.device)
+        finetune.freeze_stages(self.model.backbone, config.finetune.frozen_stages)
         self.network: torch.nn.Module = self.model
         if context.distributed:
             device_ids = [self.device] if self.device.type == "cuda" else None
             self.network = DistributedDataParallel(self.model, device_ids=device_ids)
         optim = config.optim
-        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=optim.lr, betas=optim.betas,
-                                          weight_decay=optim.weight_decay)
+        self.optimizer = torch.optim.Adam(finetune.parameter_groups(self.model, optim), lr=optim.lr,
+                                          betas=optim.betas, weight_decay=optim.weight_decay)
         schedule = config.schedule
         swa_epochs = math.ceil(schedule.swa_fraction * schedule.epochs) if schedule.swa_fraction > 0 else 0
         self.swa_start = schedule.epochs - swa_epochs
@@ -220,8 +221,11 @@ class _Trainer:
         batches = BatchSampler(_SkipFirst(self.sampler, skip_batches * batch_size), batch_size, drop_last=True)
         return DataLoader(self.train_set, batch_sampler=batches, collate_fn=collate, num_workers=self.config.workers)
 
+    def _set_training_mode(self) -> None:
+        finetune.set_training_mode(self.network, self.model.backbone, self.config.finetune)
+
     def _train_epoch(self, epoch: int, skip_batches: int, step: int) -> int:
-        self.network.train()
+        self._set_training_mode()
         schedule = self.config.schedule
         with self._progress() as progress:
             task = progress.add_task(f"epoch {epoch + 1}/{schedule.epochs}", total=self.batches_per_epoch,
@@ -253,15 +257,15 @@ class _Trainer:
 
     def _step(self, batch: Batch, step: int) -> dict[str, float]:
         learning_rate = self.config.optim.learning_rate(step, self.total_steps)
-        for group in self.optimizer.param_groups:
-            group["lr"] = learning_rate
+        rates = finetune.set_learning_rates(self.optimizer, learning_rate)
         images = self.model.normalize(batch.images.to(self.device))  # move uint8, 4× less than float32
         logits = forward_logits(self.network, images, self.config.precision)
         result = losses.seg2reg_losses(logits, batch.targets.to(self.device), self.config.loss, self.settings)
         self.optimizer.zero_grad(set_to_none=True)
         result.total.backward()
         self.optimizer.step()
-        return {**result.as_floats(), "lr": learning_rate}
+        return {**result.as_floats(), "lr": learning_rate,
+                "lr_backbone": rates.get(finetune.BACKBONE_GROUP, 0.0)}
 
     def _end_epoch(self, epoch: int, point: state.ResumePoint) -> dict[str, float]:
         swa = self.state.swa
@@ -288,14 +292,15 @@ class _Trainer:
         loader = DataLoader(val_set, batch_size=self.config.schedule.batch_size, shuffle=False,
                             collate_fn=collate, num_workers=self.config.workers)
         metrics = validate(model, self.model.normalize, loader, self.config.loss, self.settings, self.device)
-        self.network.train()
+        self._set_training_mode()
         return metrics
 
     def _update_swa_batchnorm(self, swa: AveragedModel) -> None:
-        """Recompute the SWA model's BatchNorm statistics on one epoch of training batches."""
+        """Recompute the SWA model's BatchNorm statistics, but for the frozen ones, on one epoch of training batches."""
         loader = self._loader(self.config.schedule.epochs, 0)
-        update_bn((self.model.normalize(batch.images) for batch in loader), swa, self.device)
-        self.log.write("swa_batchnorm", batches=self.batches_per_epoch)
+        images = (self.model.normalize(batch.images) for batch in loader)
+        if finetune.update_swa_batchnorm(swa.module, images, self.device, self.config.finetune):
+            self.log.write("swa_batchnorm", batches=self.batches_per_epoch)
 
     def _interrupt(self, point: state.ResumePoint) -> None:
         if self.context.is_main:

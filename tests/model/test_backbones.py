@@ -23,6 +23,9 @@ EXPECTED_CHANNELS = {
     "hrnet_w32": (32, 64, 128, 256),
     "convnext_tiny": (96, 192, 384, 768),
     "swin_tiny": (96, 192, 384, 768),
+    "efficientnet_lite0": (24, 40, 112, 320),
+    "efficientnet_lite1": (24, 40, 112, 320),
+    "efficientnet_lite2": (24, 48, 120, 352),
 }
 # Published totals (torchvision / timm model cards) minus their classifiers:
 # resnet fc 512·1000+1000 (2048·1000+1000 for resnet50); convnext/swin head 768·1000+1000 + norm 2·768.
