@@ -10,11 +10,19 @@ one ``.onnx`` file.
 After writing, the export is checked automatically (``ExportReport``): torch against
 onnxruntime on a random, a smooth and a rendered-room panorama must agree to
 |Δlogit| ≤ 1e-4 + 1e-5·max|logit|, and the layouts from both must agree to 2D IoU ≥ 0.999.
-When an input exceeds that bound, the torch network is rerun in float64 and the bound
+When an input exceeds the logit bound, the torch network is rerun in float64 and the bound
 grows by twice torch's own float32 error on that input: some networks are
 ill-conditioned in float32 (an untrained HRNet-W18 at 128×256, features ~200: torch
 float32 is 2.4e-4 from float64, onnxruntime 1.6e-4), and an export cannot be more exact
 than its reference. ResNets agree to ~3e-6 without it.
+
+Likewise a layout can be ill-conditioned: the density a network predicts for a random image
+is no room, and its layout may jump where logits move by far less than the tolerance (an
+EfficientNet-Lite0 export within 8.6e-6 of torch, max |logit| 11, gave IoU 0.997 on the
+random input). When a layout IoU is below 0.999, the reference logits are perturbed by ±
+the logit tolerance (``parity.layout_stability``), and the export need only keep the layout
+as close as such noise does: IoU ≥ min(0.999, stability). A wrong graph still fails: it moves
+the logits beyond the tolerance.
 A failing export is not written. ``--int8`` adds a static QDQ model (``seg2reg.model.quantize``).
 """
 
@@ -40,7 +48,7 @@ from torch import nn
 
 from seg2reg.model.checkpoint import Checkpoint, load_checkpoint
 from seg2reg.model.network import DensityNet, check_input_size
-from seg2reg.model.parity import ParityCase, compare_models, synthetic_inputs
+from seg2reg.model.parity import ParityCase, compare_models, layout_stability, synthetic_inputs
 from seg2reg.service.errors import InvalidModelError, InvalidParameterError
 from seg2reg.service.files import atomic_path
 from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
@@ -120,10 +128,16 @@ class ExportReport:
 
 def parity_case_passes(case: ParityCase) -> bool:
     """The fp32 acceptance rule of the module docstring."""
-    noise = 2.0 * case.float32_noise if case.float32_noise is not None else 0.0
-    logits_ok = case.max_abs_diff <= PARITY_ATOL + PARITY_RTOL * case.max_abs_logit + noise
-    layout_ok = case.layout_iou_2d is None or case.layout_iou_2d >= LAYOUT_IOU_MIN
+    logits_ok = case.max_abs_diff <= logit_tolerance(case)
+    layout_min = LAYOUT_IOU_MIN if case.layout_stability is None else min(LAYOUT_IOU_MIN, case.layout_stability)
+    layout_ok = case.layout_iou_2d is None or case.layout_iou_2d >= layout_min
     return logits_ok and layout_ok
+
+
+def logit_tolerance(case: ParityCase) -> float:
+    """The largest |Δlogit| the fp32 rule accepts on ``case``'s input."""
+    noise = 2.0 * case.float32_noise if case.float32_noise is not None else 0.0
+    return PARITY_ATOL + PARITY_RTOL * case.max_abs_logit + noise
 
 
 def _plain(value: Any) -> Any:
@@ -219,6 +233,20 @@ def _with_float32_noise(
     )
 
 
+def _with_layout_stability(
+    cases: tuple[ParityCase, ...], wrapper: UInt8DensityModel, images: dict[str, NDArray[np.uint8]]
+) -> tuple[ParityCase, ...]:
+    """Measure how far tolerance-sized noise moves the reference layout where the layouts disagree."""
+    reference = _torch_logit_function(wrapper)
+    updated = []
+    for case in cases:
+        if case.layout_iou_2d is not None and case.layout_iou_2d < LAYOUT_IOU_MIN:
+            stability = layout_stability(reference(images[case.name]), logit_tolerance(case))
+            case = dataclasses.replace(case, layout_stability=stability)
+        updated.append(case)
+    return tuple(updated)
+
+
 def _input_size(network: DensityNet, height: Optional[int], width: Optional[int]) -> tuple[int, int]:
     height = network.config.input_height if height is None else height
     width = 2 * height if width is None else width
@@ -239,7 +267,7 @@ def _write_checked(wrapper: UInt8DensityModel, out_path: Path, metadata: ModelMe
         write_metadata(temporary, metadata)
         images = synthetic_inputs(height, width)
         parity = compare_models(_torch_logit_function(wrapper), ort_logit_function(temporary), images)
-        parity = _with_float32_noise(parity, wrapper, images)
+        parity = _with_layout_stability(_with_float32_noise(parity, wrapper, images), wrapper, images)
         report = ExportReport(out_path, metadata, temporary.stat().st_size, export_seconds, parity)
         if not report.passed:
             raise ExportError("parity check failed, nothing written:\n" + report.format())

@@ -35,6 +35,11 @@ class ParityCase:
         layout_note: why the layout was not compared, else ``""``.
         float32_noise: max |float32 − float64| of the reference itself on this input, when
             measured (the export check does so when the plain tolerance is exceeded).
+        layout_stability: the lowest 2D IoU between the reference's layout and the layouts
+            of the reference logits plus ± tolerance-sized noise, when measured (the export
+            check does so when ``layout_iou_2d`` is below its bound): how far an exact export
+            could move this input's layout. An ill-conditioned density (a random image's)
+            moves its layout under noise far below the logit tolerance.
     """
 
     name: str
@@ -44,10 +49,13 @@ class ParityCase:
     layout_iou_2d: Optional[float]
     layout_note: str = ""
     float32_noise: Optional[float] = None
+    layout_stability: Optional[float] = None
 
     def describe(self) -> str:
         """One line for the CLI report."""
         layout = f"layout 2D IoU {self.layout_iou_2d:.5f}" if self.layout_iou_2d is not None else self.layout_note
+        if self.layout_stability is not None:
+            layout += f" (reference under tolerance-sized noise: {self.layout_stability:.5f})"
         noise = "" if self.float32_noise is None else f", reference float32 vs float64 {self.float32_noise:.2e}"
         return (
             f"{self.name:>16}: max |Δlogit| {self.max_abs_diff:.2e} (max |logit| {self.max_abs_logit:.3g}{noise}), "
@@ -89,6 +97,33 @@ def _layout_iou(reference: NDArray[np.float32], candidate: NDArray[np.float32]) 
         return iou_2d(candidate_layout.floor_polygon, reference_layout.floor_polygon), ""
     except InvalidPolygonError as exc:
         return 0.0, f"invalid polygon: {exc}"
+
+
+STABILITY_DRAWS = 3
+"""Noise draws per input in ``layout_stability`` (the lowest IoU over them is kept)."""
+
+
+def layout_stability(reference: NDArray[np.float32], amplitude: float, seed: int = 0) -> Optional[float]:
+    """The lowest 2D IoU between the layout of ``reference`` (h, w) logits and those of
+    ``reference + amplitude · s``, s a random ±1 map, over ``STABILITY_DRAWS`` draws.
+
+    Returns:
+        The IoU, or None when ``reference`` gives no room.
+    """
+    try:
+        base = density_to_layout(reference).floor_polygon
+    except NoValidLayoutError:
+        return None
+    rng = np.random.default_rng(seed)
+    ious = []
+    for _ in range(STABILITY_DRAWS):
+        signs = rng.choice(np.array([-1.0, 1.0], dtype=np.float32), size=reference.shape)
+        try:
+            moved = density_to_layout((reference + amplitude * signs).astype(np.float32)).floor_polygon
+            ious.append(iou_2d(moved, base))
+        except (NoValidLayoutError, InvalidPolygonError):
+            ious.append(0.0)
+    return float(min(ious))
 
 
 def compare(name: str, reference: NDArray[np.float32], candidate: NDArray[np.float32]) -> ParityCase:

@@ -166,3 +166,46 @@ def test_cli_errors_go_to_stderr_with_non_zero_exit(exported: dict, tmp_path: Pa
     bad = runner.invoke(app, ["export-onnx", str(garbage), "--out", str(tmp_path / "m.onnx")])
     assert bad.exit_code == 2 and "weights-only" in bad.stderr
     assert not (tmp_path / "m.onnx").exists()
+
+
+def test_a_graph_with_one_weight_tensor_off_by_one_percent_is_refused(
+    exported: dict, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The head's classifier weights scaled by 1.01 inside the ONNX file: torch and the file
+    now compute different logits, and the export must say so and write nothing."""
+    real_export = export_module._export_graph
+
+    def perturbed_export(wrapper, path: Path, height: int, width: int) -> None:
+        real_export(wrapper, path, height, width)
+        model = onnx.load(str(path))
+        classifier = wrapper.network.head.classifier.weight.detach().numpy()
+        (tensor,) = [t for t in model.graph.initializer if tuple(t.dims) == classifier.shape]
+        weights = onnx.numpy_helper.to_array(tensor)
+        tensor.CopyFrom(onnx.numpy_helper.from_array(weights * np.float32(1.01), tensor.name))
+        onnx.save(model, str(path))
+
+    monkeypatch.setattr(export_module, "_export_graph", perturbed_export)
+    with pytest.raises(ExportError, match="parity check failed"):
+        export_onnx(load_checkpoint(exported["checkpoint"]), tmp_path / "perturbed.onnx")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_ill_conditioned_layout_is_judged_against_its_own_stability() -> None:
+    exact_logits = ParityCase("random", max_abs_diff=8.6e-6, max_abs_logit=11.0, correlation=1.0,
+                              layout_iou_2d=0.997)
+    assert not parity_case_passes(exact_logits)  # not measured: the plain 0.999 applies
+    assert parity_case_passes(dataclasses.replace(exact_logits, layout_stability=0.99))
+    assert not parity_case_passes(dataclasses.replace(exact_logits, layout_stability=0.998))
+    wrong_logits = dataclasses.replace(exact_logits, max_abs_diff=1e-3, layout_stability=0.5)
+    assert not parity_case_passes(wrong_logits)  # bound 1e-4 + 1e-5·11 = 2.1e-4
+
+
+def test_layout_stability_separates_a_room_from_noise() -> None:
+    from seg2reg.model.parity import layout_stability
+    from seg2reg.service.geometry.layout_maps import density_logits_from_layout
+
+    box = np.array([[-2.0, -1.5], [2.5, -1.5], [2.5, 2.0], [-2.0, 2.0]])
+    room = density_logits_from_layout(box, 2.8, 64, 128).astype(np.float32)
+    assert layout_stability(room, 2e-4) > 0.9999
+    noise = np.random.default_rng(3).normal(0.0, 3.0, size=(64, 128)).astype(np.float32)
+    assert layout_stability(noise, 2e-4) < 0.999

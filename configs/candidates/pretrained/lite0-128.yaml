@@ -1,4 +1,4 @@
-# Short-budget candidate (about 27 min on the 2-core CPU): EfficientNet-Lite0 from its ImageNet
+# Short-budget candidate (about 30 min on the 2-core CPU): EfficientNet-Lite0 from its ImageNet
 # weights at 128×256. Fine-tuning settings shared by the pretrained candidates: BatchNorm
 # statistics frozen (batches of 4 synthetic rooms would pull the ImageNet statistics away from
 # photos), the backbone at half the head's learning rate after a 100-step warm-up, cosine decay.
@@ -16,7 +16,7 @@ backbone_weights: imagenet
 finetune: {freeze_batchnorm: true, frozen_stages: 0}
 optim: {lr: 0.0006, backbone_lr_scale: 0.5, warmup_steps: 100, lr_schedule: cosine, min_lr: 0.00001}
 precision: fp32
-schedule: {epochs: 6, iterations_per_epoch: 810, batch_size: 4, swa_fraction: 0.2, log_every: 10}
+schedule: {epochs: 6, iterations_per_epoch: 720, batch_size: 4, swa_fraction: 0.2, log_every: 10}
 data:
   train: {kind: synthetic, options: {n: 200000, seed: 0}}
   val: {kind: synthetic, options: {n: 16, seed: 900000}}

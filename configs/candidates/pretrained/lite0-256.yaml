@@ -1,4 +1,4 @@
-# Short-budget candidate (about 27 min on the 2-core CPU): EfficientNet-Lite0 from its ImageNet
+# Short-budget candidate (about 30 min on the 2-core CPU): EfficientNet-Lite0 from its ImageNet
 # weights at 256×512, otherwise as lite0-128.yaml (a quarter of the rooms at four times the pixels).
 #   seg2reg train --config configs/candidates/pretrained/lite0-256.yaml --out runs/lite0-256
 model:
@@ -13,7 +13,7 @@ backbone_weights: imagenet
 finetune: {freeze_batchnorm: true, frozen_stages: 0}
 optim: {lr: 0.0006, backbone_lr_scale: 0.5, warmup_steps: 100, lr_schedule: cosine, min_lr: 0.00001}
 precision: fp32
-schedule: {epochs: 6, iterations_per_epoch: 240, batch_size: 4, swa_fraction: 0.2, log_every: 10}
+schedule: {epochs: 6, iterations_per_epoch: 195, batch_size: 4, swa_fraction: 0.2, log_every: 10}
 data:
   train: {kind: synthetic, options: {n: 200000, seed: 0}}
   val: {kind: synthetic, options: {n: 16, seed: 900000}}

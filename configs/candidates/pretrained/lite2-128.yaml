@@ -1,4 +1,4 @@
-# Short-budget candidate (about 27 min on the 2-core CPU): EfficientNet-Lite2 from its ImageNet
+# Short-budget candidate (about 30 min on the 2-core CPU): EfficientNet-Lite2 from its ImageNet
 # weights at 128×256, otherwise as lite0-128.yaml (fewer rooms in the same time: a larger network).
 #   seg2reg train --config configs/candidates/pretrained/lite2-128.yaml --out runs/lite2-128
 model:
@@ -13,7 +13,7 @@ backbone_weights: imagenet
 finetune: {freeze_batchnorm: true, frozen_stages: 0}
 optim: {lr: 0.0006, backbone_lr_scale: 0.5, warmup_steps: 100, lr_schedule: cosine, min_lr: 0.00001}
 precision: fp32
-schedule: {epochs: 6, iterations_per_epoch: 540, batch_size: 4, swa_fraction: 0.2, log_every: 10}
+schedule: {epochs: 6, iterations_per_epoch: 525, batch_size: 4, swa_fraction: 0.2, log_every: 10}
 data:
   train: {kind: synthetic, options: {n: 200000, seed: 0}}
   val: {kind: synthetic, options: {n: 16, seed: 900000}}

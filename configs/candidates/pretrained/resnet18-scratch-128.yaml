@@ -1,4 +1,4 @@
-# Short-budget control (about 27 min on the 2-core CPU): the bundled model's stage 1 (ResNet-18
+# Short-budget control (about 30 min on the 2-core CPU): the bundled model's stage 1 (ResNet-18
 # from random weights at 128×256 under bf16 autocast, lr 5e-4) on the pretrained candidates'
 # budget and cosine schedule.
 #   seg2reg train --config configs/candidates/pretrained/resnet18-scratch-128.yaml --out runs/resnet18-scratch-128
@@ -10,7 +10,7 @@ model:
   input_width: 256
 optim: {lr: 0.0005, warmup_steps: 100, lr_schedule: cosine, min_lr: 0.00001}
 precision: bf16
-schedule: {epochs: 6, iterations_per_epoch: 880, batch_size: 4, swa_fraction: 0.2, log_every: 10}
+schedule: {epochs: 6, iterations_per_epoch: 825, batch_size: 4, swa_fraction: 0.2, log_every: 10}
 data:
   train: {kind: synthetic, options: {n: 200000, seed: 0}}
   val: {kind: synthetic, options: {n: 16, seed: 900000}}
