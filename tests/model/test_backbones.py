@@ -72,6 +72,21 @@ REFERENCE_KEYS = {
         ("norm.weight", None),
         ("head.fc.weight", None),
     ],
+    "efficientnet_lite0": [
+        ("_conv_stem.weight", (32, 3, 3, 3)),
+        ("_bn0.running_var", (32,)),
+        ("_blocks.0._depthwise_conv.weight", (32, 1, 3, 3)),
+        ("_blocks.1._expand_conv.weight", (96, 16, 1, 1)),
+        ("_blocks.3._depthwise_conv.weight", (144, 1, 5, 5)),
+        ("_blocks.15._project_conv.weight", (320, 1152, 1, 1)),
+        ("_conv_head.weight", None),
+        ("_bn1.weight", None),
+        ("_fc.weight", None),
+    ],
+    "efficientnet_lite2": [
+        ("_blocks.20._project_conv.weight", (352, 1152 + 96, 1, 1)),
+        ("_blocks.7._expand_conv.weight", (288, 48, 1, 1)),
+    ],
 }
 
 
