@@ -17,6 +17,8 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
 WORKDIR /src
 COPY pyproject.toml README.md ./
 COPY service ./service
+COPY data ./data
+COPY evaluation ./evaluation
 COPY model ./model
 COPY cli ./cli
 RUN python -m pip install . && rm -rf /src

@@ -1,4 +1,4 @@
-"""Benchmark of ``density_to_layout`` (issue 2 §8).
+"""Benchmark of ``density_to_layout``.
 
 Runs the layout engine on the oracle logit map of a synthetic L-shaped room (6 × 5 m,
 camera 1.6 m high in one arm) at 256×512 and 512×1024, with and without secondary cameras,
@@ -19,7 +19,8 @@ import cv2
 import numpy as np
 
 from seg2reg.service.geometry.layout_maps import density_logits_from_layout
-from seg2reg.service.layout import DEFAULT_SECONDARY_SAMPLES, density_to_layout
+from seg2reg.service.layout import density_to_layout
+from seg2reg.service.options import DEFAULT_SECONDARY_SAMPLES, LayoutOptions
 
 ROOM = np.array([[-1.5, -1.5], [1.5, -1.5], [1.5, 1.0], [4.5, 1.0], [4.5, 3.5], [-1.5, 3.5]])
 """Floor polygon, canonical units (= metres for a 1.6 m camera)."""
@@ -38,11 +39,11 @@ def _thread_report() -> str:
 def bench(height: int, secondary: bool, runs: int) -> dict[str, tuple[float, float]]:
     """Median and minimum ms per stage, the end-to-end wall time ("wall") and CPU time ("cpu")."""
     logits = density_logits_from_layout(ROOM, LAYOUT_HEIGHT, height, 2 * height)
-    density_to_layout(logits, secondary=secondary)
+    density_to_layout(logits, LayoutOptions(secondary=secondary, simplify_m=0.0))
     samples: dict[str, list[float]] = {stage: [] for stage in COLUMNS}
     for _ in range(runs):
         start, cpu_start = time.perf_counter(), time.process_time()
-        layout = density_to_layout(logits, secondary=secondary)
+        layout = density_to_layout(logits, LayoutOptions(secondary=secondary, simplify_m=0.0))
         samples["wall"].append((time.perf_counter() - start) * 1e3)
         samples["cpu"].append((time.process_time() - cpu_start) * 1e3)
         for stage in STAGES:

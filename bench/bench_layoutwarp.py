@@ -16,12 +16,24 @@ import time
 import cv2
 import numpy as np
 
-from seg2reg.model.augment import transforms
-from seg2reg.model.augment.layoutwarp import backward_maps, layout_warp
+from seg2reg.data.augment import transforms
+from seg2reg.data.augment.layoutwarp import backward_maps, layout_warp
 
 ROOM = np.array(
-    [[-2.0, -1.5], [1.0, -1.5], [1.0, -2.5], [3.0, -2.5], [3.0, 1.0], [2.0, 1.0],
-     [2.0, 2.0], [0.5, 2.0], [0.5, 3.0], [-1.5, 3.0], [-1.5, 1.0], [-2.0, 1.0]]
+    [
+        [-2.0, -1.5],
+        [1.0, -1.5],
+        [1.0, -2.5],
+        [3.0, -2.5],
+        [3.0, 1.0],
+        [2.0, 1.0],
+        [2.0, 2.0],
+        [0.5, 2.0],
+        [0.5, 3.0],
+        [-1.5, 3.0],
+        [-1.5, 1.0],
+        [-2.0, 1.0],
+    ]
 )
 LAYOUT_HEIGHT = 3.2
 
@@ -55,8 +67,10 @@ def main() -> None:
     )
     full = _median_ms(lambda: layout_warp(image, ROOM, LAYOUT_HEIGHT, transform), args.repeats)
     maps = _median_ms(lambda: backward_maps(ROOM, LAYOUT_HEIGHT, transform, height, width), args.repeats)
-    print(f"LayoutWarp {height}x{width} RGB, cv2 threads={cv2.getNumThreads()}, numpy single-threaded ops, "
-          f"median of {args.repeats}: total {full:.1f} ms (backward maps {maps:.1f} ms, remap {full - maps:.1f} ms)")
+    print(
+        f"LayoutWarp {height}x{width} RGB, cv2 threads={cv2.getNumThreads()}, numpy single-threaded ops, "
+        f"median of {args.repeats}: total {full:.1f} ms (backward maps {maps:.1f} ms, remap {full - maps:.1f} ms)"
+    )
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""Benchmark of the density network (issue 3): parameter counts and ONNX latency.
+"""Benchmark of the density network: parameter counts and ONNX latency.
 
 1. Parameters of every registered backbone and of the Seg2Reg head (D = 64) on it.
 2. onnxruntime latency of exported models (uint8 input, in-graph normalisation, head
@@ -25,8 +25,8 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
+from seg2reg.data.synth import generate_sample
 from seg2reg.model.backbones import list_backbones
-from seg2reg.model.data.synth import generate_sample
 from seg2reg.model.export import export_onnx
 from seg2reg.model.head import count_parameters
 from seg2reg.model.network import DensityNet, DensityNetConfig
@@ -40,7 +40,9 @@ def parameter_table() -> None:
     for name in list_backbones():
         network = DensityNet(DensityNetConfig(backbone=name, head_dim=64))
         channels = "/".join(str(c) for c in network.backbone.feature_info.channels())
-        print(f"{name:>14} {count_parameters(network.backbone):>16,} {count_parameters(network.head):>19,} {channels:>22}")
+        print(
+            f"{name:>14} {count_parameters(network.backbone):>16,} {count_parameters(network.head):>19,} {channels:>22}"
+        )
 
 
 def _room_images(height: int, count: int, first_seed: int) -> list[np.ndarray]:
@@ -51,9 +53,9 @@ def _network_with_statistics(backbone: str, height: int) -> DensityNet:
     torch.manual_seed(0)
     network = DensityNet(DensityNetConfig(backbone=backbone, input_height=height, input_width=2 * height)).train()
     images = np.stack(_room_images(height, 4, 100)).astype(np.float32) / 255
-    batch = (torch.from_numpy(images).permute(0, 3, 1, 2) - torch.tensor(network.config.mean).view(1, 3, 1, 1)) / torch.tensor(
-        network.config.std
-    ).view(1, 3, 1, 1)
+    batch = (
+        torch.from_numpy(images).permute(0, 3, 1, 2) - torch.tensor(network.config.mean).view(1, 3, 1, 1)
+    ) / torch.tensor(network.config.std).view(1, 3, 1, 1)
     with torch.no_grad():
         for _ in range(3):
             network(batch)
@@ -89,7 +91,8 @@ def latency_table(backbones: list[str], runs: int, threads: int, int8: bool) -> 
                 for index, image in enumerate(_room_images(height, CALIBRATION_IMAGES, 200)):
                     cv2.imwrite(str(calibration / f"{index}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
                 report = export_onnx(
-                    _network_with_statistics(backbone, height), scratch_dir / "model.onnx",
+                    _network_with_statistics(backbone, height),
+                    scratch_dir / "model.onnx",
                     int8_calibration_dir=calibration if int8 else None,
                 )
                 test_image = generate_sample(999, height, 2 * height).image
@@ -107,7 +110,8 @@ def latency_table(backbones: list[str], runs: int, threads: int, int8: bool) -> 
                     cells.append("-")
                 worst = max(case.max_abs_diff for case in report.parity)
                 print(
-                    f"{backbone:>14} {height:>4}×{2 * height:<4} {cells[0]:>16} {cells[1]:>16} {sizes:>13} {correlation:>9}"
+                    f"{backbone:>14} {height:>4}×{2 * height:<4} {cells[0]:>16} {cells[1]:>16} {sizes:>13} "
+                    f"{correlation:>9}"
                     f"   (torch/ORT max |Δ| {worst:.1e})"
                 )
 

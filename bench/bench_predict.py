@@ -36,7 +36,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for tests.service.oracle_model
 
-from seg2reg.service.predictor import TEST_TIME_VIEWS, LayoutPredictor  # noqa: E402
+from seg2reg.service.options import TEST_TIME_VIEWS, LayoutOptions  # noqa: E402
+from seg2reg.service.predictor import LayoutPredictor  # noqa: E402
 from tests.service.oracle_model import encode_image, oracle_logits, oracle_metadata, write_oracle_model  # noqa: E402
 
 
@@ -49,11 +50,13 @@ def _panorama_jpeg(height: int) -> bytes:
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "synthetic_room.jpg"
 
 
-def _run(predictor: LayoutPredictor, image: "bytes | Path", secondary: bool, runs: int) -> dict[str, list[float]]:
-    predictor.predict(image, secondary=secondary)
+def _run(
+    predictor: LayoutPredictor, image: "bytes | Path", options: LayoutOptions, runs: int
+) -> dict[str, list[float]]:
+    predictor.predict(image, options)
     samples: dict[str, list[float]] = {}
     for _ in range(runs):
-        for stage, ms in predictor.predict(image, secondary=secondary).timings_ms.items():
+        for stage, ms in predictor.predict(image, options).timings_ms.items():
             samples.setdefault(stage, []).append(ms)
     return samples
 
@@ -61,23 +64,28 @@ def _run(predictor: LayoutPredictor, image: "bytes | Path", secondary: bool, run
 def _image_files(paths: list[Path]) -> list[Path]:
     files: list[Path] = []
     for path in paths:
-        files.extend(sorted(p for p in path.iterdir() if p.suffix.lower() in (".jpg", ".jpeg", ".png"))
-                     if path.is_dir() else [path])
+        files.extend(
+            sorted(p for p in path.iterdir() if p.suffix.lower() in (".jpg", ".jpeg", ".png"))
+            if path.is_dir()
+            else [path]
+        )
     if not files:
         raise SystemExit("error: --images names no .jpg/.png panorama")
     return files
 
 
-def _print_over_images(predictor: LayoutPredictor, files: list[Path], runs: int) -> None:
+def _print_over_images(predictor: LayoutPredictor, files: list[Path], options: LayoutOptions, runs: int) -> None:
     """Per stage: median / p90 / max over the images of each image's median over ``runs``."""
     print(f"{len(files)} images; per image the median of {runs} runs, then median / p90 / max over the images (ms)")
     for secondary in (False, True):
         per_image: dict[str, list[float]] = {}
         for file in files:
-            for stage, ms in _run(predictor, file, secondary, runs).items():
+            for stage, ms in _run(predictor, file, options.replace(secondary=secondary), runs).items():
                 per_image.setdefault(stage, []).append(statistics.median(ms))
-        cells = [f"{stage} {np.median(ms):.1f} / {np.percentile(ms, 90):.1f} / {max(ms):.1f}"
-                 for stage, ms in per_image.items()]
+        cells = [
+            f"{stage} {np.median(ms):.1f} / {np.percentile(ms, 90):.1f} / {max(ms):.1f}"
+            for stage, ms in per_image.items()
+        ]
         print(f"secondary={secondary!s:5}  " + "  ".join(cells))
 
 
@@ -90,27 +98,35 @@ def main() -> None:
     parser.add_argument("--model", type=Path, default=None, help="a real ONNX model instead of the oracle")
     parser.add_argument("--bundled", action="store_true", help="the bundled default model")
     parser.add_argument("--image", type=Path, default=EXAMPLE, help="panorama file for --model/--bundled")
-    parser.add_argument("--images", type=Path, nargs="+", default=None,
-                        help="several panoramas (files or folders) for --model/--bundled: spread over images")
+    parser.add_argument(
+        "--images",
+        type=Path,
+        nargs="+",
+        default=None,
+        help="several panoramas (files or folders) for --model/--bundled: spread over images",
+    )
     parser.add_argument("--views", type=int, default=1, choices=TEST_TIME_VIEWS, help="test-time views per panorama")
     args = parser.parse_args()
     if args.images and args.model is None and not args.bundled:
         parser.error("--images needs --model or --bundled (the oracle model has one fixed room)")
 
     if args.model is not None or args.bundled:
-        predictor = LayoutPredictor(args.model, intra_op_threads=args.threads, test_time_views=args.views)
+        predictor = LayoutPredictor(args.model, intra_op_threads=args.threads)
         image: "bytes | Path" = args.image
         files = _image_files(args.images) if args.images else None
-        described = f"{len(files)} images from {', '.join(map(str, args.images))}" if files else f"image {args.image.name}"
+        described = (
+            f"{len(files)} images from {', '.join(map(str, args.images))}" if files else f"image {args.image.name}"
+        )
     else:
         files = None
         metadata = oracle_metadata(input_height=args.height, input_width=2 * args.height)
         with tempfile.TemporaryDirectory() as scratch:
             model = write_oracle_model(Path(scratch) / "oracle.onnx", oracle_logits(args.height), metadata=metadata)
-            predictor = LayoutPredictor(model, intra_op_threads=args.threads, test_time_views=args.views)
+            predictor = LayoutPredictor(model, intra_op_threads=args.threads)
         image = _panorama_jpeg(args.image_height)
         described = f"image {args.image_height}×{2 * args.image_height} JPEG ({len(image)} B)"
     meta = predictor.metadata
+    options = LayoutOptions(test_time_views=args.views)
     print(
         f"threads: onnxruntime intra-op {args.threads}, cv2 {cv2.getNumThreads()}, "
         f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, cores {os.cpu_count()}, "
@@ -118,11 +134,11 @@ def main() -> None:
     )
     print(f"model {meta.name}, network {meta.input_height}×{meta.input_width}, {args.views} view(s); {described}")
     if files:
-        _print_over_images(predictor, files, args.runs)
+        _print_over_images(predictor, files, options, args.runs)
         return
     print(f"median (min) ms over {args.runs} runs")
     for secondary in (False, True):
-        samples = _run(predictor, image, secondary, args.runs)
+        samples = _run(predictor, image, options.replace(secondary=secondary), args.runs)
         cells = [f"{stage} {statistics.median(ms):.1f} ({min(ms):.1f})" for stage, ms in samples.items()]
         print(f"secondary={secondary!s:5}  " + "  ".join(cells))
 

@@ -11,9 +11,9 @@ import statistics
 import tempfile
 import time
 
-from seg2reg.model.data.synth import generate_sample
-from seg2reg.model.data.synth.batch import parse_size, write_dataset
-from seg2reg.model.data.synth.config import SynthConfig, load_synth_config
+from seg2reg.data.synth import generate_sample
+from seg2reg.data.synth.batch import parse_size, write_dataset
+from seg2reg.data.synth.config import SynthConfig, load_synth_config
 
 
 def main() -> None:
@@ -36,11 +36,17 @@ def main() -> None:
         generate_sample(seed, height, width, config)
         per_image.append(time.perf_counter() - start)
         cpu_per_image.append(time.process_time() - cpu_start)
-    print(f"settings {args.config or 'defaults'}, size {height}x{width}, cv2 threads {cv2.getNumThreads()}, cpus {os.cpu_count()}, "
-          f"load average {os.getloadavg()[0]:.1f} (other processes slow the wall-clock numbers)")
-    print(f"generate_sample (1 core, in memory): median {statistics.median(per_image):.3f} s/image wall, "
-          f"{statistics.median(cpu_per_image):.3f} s/image CPU, p90 wall {sorted(per_image)[int(0.9 * len(per_image))]:.3f} s, "
-          f"over {len(per_image)} images")
+    print(
+        f"settings {args.config or 'defaults'}, size {height}x{width}, cv2 threads {cv2.getNumThreads()}, "
+        f"cpus {os.cpu_count()}, "
+        f"load average {os.getloadavg()[0]:.1f} (other processes slow the wall-clock numbers)"
+    )
+    print(
+        f"generate_sample (1 core, in memory): median {statistics.median(per_image):.3f} s/image wall, "
+        f"{statistics.median(cpu_per_image):.3f} s/image CPU, "
+        f"p90 wall {sorted(per_image)[int(0.9 * len(per_image))]:.3f} s, "
+        f"over {len(per_image)} images"
+    )
     for workers in (1, 2):
         rates = []
         for repeat in range(args.repeats):
@@ -49,8 +55,10 @@ def main() -> None:
                 start = time.perf_counter()
                 write_dataset(out, seeds, height, width, config, workers=workers)
                 rates.append(args.n / (time.perf_counter() - start))
-        print(f"write_dataset, {workers} worker(s), JPEG to disk: median {statistics.median(rates):.2f} images/s "
-              f"(runs: {', '.join(f'{r:.2f}' for r in rates)})")
+        print(
+            f"write_dataset, {workers} worker(s), JPEG to disk: median {statistics.median(rates):.2f} images/s "
+            f"(runs: {', '.join(f'{r:.2f}' for r in rates)})"
+        )
 
 
 if __name__ == "__main__":

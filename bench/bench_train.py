@@ -1,8 +1,8 @@
-"""Benchmark of Seg2Reg training throughput (issue 3 §5): images/s of full training steps.
+"""Benchmark of Seg2Reg training throughput: images/s of full training steps.
 
 A step is: normalise → DensityNet forward → L_pri + L_2nd + L_seg (32 secondary cameras ×
 W rays × 1024 samples to far 16, the paper's settings) → backward → Adam step. Batches are
-synthetic rooms (``seg2reg.model.data.synth``) prepared once, so the step time excludes data
+synthetic rooms (``seg2reg.data.synth``) prepared once, so the step time excludes data
 loading; the NumPy target preparation per image (``prepare_targets``) is timed separately
 ("targets"). Prints the median and minimum over ``--runs`` steps after ``--warmup`` steps, the
 per-phase medians, the process CPU time per step (on a busy shared VM it shows what the step
@@ -13,7 +13,8 @@ autocast (``precision: bf16`` in a training config; the losses stay float32).
 ``--memory-formats channels_last contiguous`` times the weights and images in NHWC (what the
 trainer uses) against NCHW.
 
-    python bench/bench_train.py [--backbones resnet18 resnet34] [--precisions fp32 bf16] [--memory-formats channels_last contiguous] [--height 256] [--batch 2] [--runs 5] [--threads N]
+    python bench/bench_train.py [--backbones resnet18 resnet34] [--precisions fp32 bf16]
+        [--memory-formats channels_last contiguous] [--height 256] [--batch 2] [--runs 5] [--threads N]
 """
 
 from __future__ import annotations
@@ -27,8 +28,8 @@ import time
 import numpy as np
 import torch
 
+from seg2reg.data.synth import generate_sample
 from seg2reg.model import losses
-from seg2reg.model.data.synth import generate_sample
 from seg2reg.model.network import DensityNetConfig, build_network
 from seg2reg.model.training.config import PRECISIONS
 from seg2reg.model.training.data import TrainingItem, collate, prepare_targets
@@ -55,8 +56,16 @@ def _batch(height: int, batch_size: int, n_cameras: int) -> tuple[object, float]
     return collate(items), float(np.median(target_ms))
 
 
-def bench(backbone: str, precision: str, memory_format: str, height: int, batch_size: int, n_cameras: int,
-          warmup: int, runs: int) -> dict[str, float]:
+def bench(
+    backbone: str,
+    precision: str,
+    memory_format: str,
+    height: int,
+    batch_size: int,
+    n_cameras: int,
+    warmup: int,
+    runs: int,
+) -> dict[str, float]:
     """Median/min step seconds, per-phase medians (s), CPU s per step and images/s."""
     torch.manual_seed(0)
     layout = MEMORY_FORMATS[memory_format]
@@ -102,14 +111,22 @@ def main() -> None:
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     print(_thread_report())
-    print(f"{args.height}×{2 * args.height}, batch {args.batch}, {args.cameras} secondary cameras × "
-          f"{2 * args.height} rays × 1024 samples, far 16; {args.runs} timed steps after {args.warmup} warm-up")
-    print(f"{'backbone':<10} {'prec':<5} {'layout':<13} {'img/s':>7} {'step s median (min)':>20} {'fwd':>6} {'loss':>6} {'bwd':>6} "
-          f"{'adam':>6} {'cpu s':>6} {'targets ms/img':>15}")
+    print(
+        f"{args.height}×{2 * args.height}, batch {args.batch}, {args.cameras} secondary cameras × "
+        f"{2 * args.height} rays × 1024 samples, far 16; {args.runs} timed steps after {args.warmup} warm-up"
+    )
+    print(
+        f"{'backbone':<10} {'prec':<5} {'layout':<13} {'img/s':>7} {'step s median (min)':>20} "
+        f"{'fwd':>6} {'loss':>6} {'bwd':>6} "
+        f"{'adam':>6} {'cpu s':>6} {'targets ms/img':>15}"
+    )
     for backbone, precision, layout in itertools.product(args.backbones, args.precisions, args.memory_formats):
         r = bench(backbone, precision, layout, args.height, args.batch, args.cameras, args.warmup, args.runs)
-        print(f"{backbone:<10} {precision:<5} {layout:<13} {r['images_per_s']:>7.3f} {r['median']:>12.2f} ({r['min']:.2f}) {r['forward']:>6.2f} "
-              f"{r['loss']:>6.2f} {r['backward']:>6.2f} {r['step']:>6.2f} {r['cpu']:>6.2f} {r['targets_ms']:>15.1f}")
+        print(
+            f"{backbone:<10} {precision:<5} {layout:<13} {r['images_per_s']:>7.3f} "
+            f"{r['median']:>12.2f} ({r['min']:.2f}) {r['forward']:>6.2f} "
+            f"{r['loss']:>6.2f} {r['backward']:>6.2f} {r['step']:>6.2f} {r['cpu']:>6.2f} {r['targets_ms']:>15.1f}"
+        )
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak RSS {peak_mib:.0f} MiB; loadavg after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 

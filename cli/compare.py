@@ -13,7 +13,7 @@ from seg2reg.cli.console import exit_on_error
 from seg2reg.service.files import write_atomically
 
 if TYPE_CHECKING:
-    from seg2reg.model.comparison import Comparison
+    from seg2reg.evaluation.compare import Comparison
 
 
 def register(app: typer.Typer) -> None:
@@ -32,26 +32,35 @@ def compare(
 ) -> None:
     """Pair two evaluate reports image by image: mean difference B − A, its bootstrap interval, and
     on how many images B is better or worse."""
-    from seg2reg.model import comparison
+    from seg2reg.evaluation import compare as comparison
 
     with exit_on_error():
         reports = comparison.load_report(report_a), comparison.load_report(report_b)
-        result = comparison.compare_reports(*reports, metric=metric, mode=mode, confidence=confidence,
-                                            resamples=resamples, labels=(str(report_a), str(report_b)))
+        result = comparison.compare_reports(
+            *reports,
+            metric=metric,
+            mode=mode,
+            confidence=confidence,
+            resamples=resamples,
+            labels=(str(report_a), str(report_b)),
+        )
     typer.echo(format_comparison(result, reports[0].get("model"), reports[1].get("model"), report_a, report_b))
     if json_out is not None:
         write_atomically(json_out, json.dumps(asdict(result), indent=2) + "\n")
 
 
-def format_comparison(result: "Comparison", model_a: Optional[str], model_b: Optional[str], path_a: Path,
-                      path_b: Path) -> str:
+def format_comparison(
+    result: "Comparison", model_a: Optional[str], model_b: Optional[str], path_a: Path, path_b: Path
+) -> str:
     """The comparison as a few lines of text."""
     if result.interval is None:
         spread = "no interval from a single image"
     else:
         low, high = result.interval
-        spread = (f"{result.confidence:.0%} interval [{low:+.4f}, {high:+.4f}] "
-                  f"(bootstrap, {result.resamples:,} draws of the images)")
+        spread = (
+            f"{result.confidence:.0%} interval [{low:+.4f}, {high:+.4f}] "
+            f"(bootstrap, {result.resamples:,} draws of the images)"
+        )
     lines = [
         f"{result.metric} ({result.mode}), {result.n} images in both reports",
         f"A {path_a} (model {model_a}): {result.mean_a:.4f}",

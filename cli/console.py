@@ -9,8 +9,7 @@ from typing import Iterator, Optional
 import typer
 
 from seg2reg.service.errors import Seg2RegError
-from seg2reg.service.layout import PLAN_SOURCES
-from seg2reg.service.predictor import TEST_TIME_VIEWS
+from seg2reg.service.options import PLAN_SOURCES, TEST_TIME_VIEWS
 
 EXIT_BAD_INPUT = 2
 

@@ -10,11 +10,11 @@ import typer
 
 from seg2reg.cli.console import PLAN_SOURCE_HELP, VIEWS_HELP, check_plan_source, check_views, exit_on_error, fail
 from seg2reg.service.files import write_atomically
-from seg2reg.service.layout import DEFAULT_PLAN_SOURCE
+from seg2reg.service.options import DEFAULT_PLAN_SOURCE
 
 if TYPE_CHECKING:
-    from seg2reg.model.data.sample import LayoutSample
-    from seg2reg.model.evaluation import SampleResult
+    from seg2reg.data.sample import LayoutSample
+    from seg2reg.evaluation.evaluate import SampleResult
 
 DATASET_HELP = "synthetic (seg2reg synth output), zind, horizonnet (img/ + label_cor/) or mp3d-json."
 
@@ -40,7 +40,7 @@ def evaluate(
     plan_source: Annotated[str, typer.Option(help=PLAN_SOURCE_HELP, callback=check_plan_source)] = DEFAULT_PLAN_SOURCE,
 ) -> None:
     """Score a model: overall and per corner count, with and without secondary cameras."""
-    from seg2reg.model import evaluation
+    from seg2reg.evaluation import evaluate as evaluation
     from seg2reg.service.predictor import LayoutPredictor
 
     if dataset not in evaluation.DATASET_KINDS:
@@ -48,13 +48,19 @@ def evaluate(
     if not root.exists():
         raise fail(f"{root}: no such file or directory")
     with exit_on_error():
-        predictor = LayoutPredictor(model, intra_op_threads=threads, test_time_views=views)
+        predictor = LayoutPredictor(model, intra_op_threads=threads)
+        options = evaluation.SCORING_OPTIONS.replace(plan_source=plan_source, test_time_views=views)
         samples = evaluation.load_dataset(dataset, root, zind_layout=zind_layout, zind_all_panos=zind_all_panos)
-        results = evaluation.evaluate(predictor, samples, _visualiser(viz), limit=limit, plan_source=plan_source)
+        results = evaluation.evaluate(predictor, samples, _visualiser(viz), limit=limit, options=options)
     if not results:
         raise fail(f"{root}: the dataset holds no samples")
-    header = {"dataset": dataset, "root": str(root), "model": predictor.metadata.name, "test_time_views": views,
-              "plan_source": plan_source}
+    header = {
+        "dataset": dataset,
+        "root": str(root),
+        "model": predictor.metadata.name,
+        "test_time_views": views,
+        "plan_source": plan_source,
+    }
     report = evaluation.summarise(results, header)
     _print_report(report)
     if json_out is not None:
@@ -62,7 +68,7 @@ def evaluate(
 
 
 def _visualiser(viz: Optional[Path]) -> Callable[["LayoutSample", "SampleResult"], None]:
-    from seg2reg.model.visualization import write_visualisation
+    from seg2reg.evaluation.visualization import write_visualisation
 
     def write(sample: "LayoutSample", result: "SampleResult") -> None:
         if viz is not None:
@@ -81,8 +87,16 @@ def _print_report(report: dict[str, Any]) -> None:
     for mode, summary in report["modes"].items():
         rows = [("all", summary)] + list(summary["by_corners"].items())
         for bucket, stats in rows:
-            table.add_row(mode, bucket, str(stats["n"]), _fmt(stats["iou_2d"]), _fmt(stats["iou_3d"]),
-                          _fmt(stats["height_abs_error"]), _fmt(stats["height_bias"]), str(stats["n_invalid"]))
+            table.add_row(
+                mode,
+                bucket,
+                str(stats["n"]),
+                _fmt(stats["iou_2d"]),
+                _fmt(stats["iou_3d"]),
+                _fmt(stats["height_abs_error"]),
+                _fmt(stats["height_bias"]),
+                str(stats["n_invalid"]),
+            )
     Console().print(table)
     Console().print(_visibility_table(report, Table))
 
@@ -94,8 +108,14 @@ def _visibility_table(report: dict[str, Any], table_type: Any) -> Any:
         table.add_column(column, justify="right")
     for mode, summary in report["modes"].items():
         for bucket, stats in summary["by_visibility"].items():
-            table.add_row(mode, bucket, str(stats["n"]), _fmt(stats["visible_iou_2d"]), _fmt(stats["iou_2d"]),
-                          _fmt(stats["iou_3d"]))
+            table.add_row(
+                mode,
+                bucket,
+                str(stats["n"]),
+                _fmt(stats["visible_iou_2d"]),
+                _fmt(stats["iou_2d"]),
+                _fmt(stats["iou_3d"]),
+            )
     return table
 
 

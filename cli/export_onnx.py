@@ -20,14 +20,18 @@ def register(app: typer.Typer) -> None:
 def export_onnx(
     checkpoint: Annotated[Path, typer.Argument(help="Training checkpoint (seg2reg-checkpoint-1).")],
     out: Annotated[Path, typer.Option("--out", "-o", help="The .onnx file to write.")],
-    height: Annotated[Optional[int], typer.Option(min=32, help="Input H in pixels (default: the training size).")] = None,
+    height: Annotated[
+        Optional[int], typer.Option(min=32, help="Input H in pixels (default: the training size).")
+    ] = None,
     width: Annotated[Optional[int], typer.Option(min=64, help="Input W in pixels (must be 2H).")] = None,
     int8: Annotated[
         Optional[Path], typer.Option("--int8", help="Also write a static int8 model calibrated on this image folder.")
     ] = None,
     int8_out: Annotated[Optional[Path], typer.Option(help="Where the int8 model goes (default OUT.int8.onnx).")] = None,
     name: Annotated[Optional[str], typer.Option(help="Model name recorded in the metadata.")] = None,
-    no_swa: Annotated[bool, typer.Option("--no-swa", help="Export the final weights even if SWA weights exist.")] = False,
+    no_swa: Annotated[
+        bool, typer.Option("--no-swa", help="Export the final weights even if SWA weights exist.")
+    ] = False,
 ) -> None:
     """Export a checkpoint to ONNX and print the torch/onnxruntime parity report."""
     if not checkpoint.is_file():
@@ -40,8 +44,14 @@ def export_onnx(
 
         try:
             report = run_export(
-                checkpoint, out, height=height, width=width, int8_calibration_dir=int8,
-                int8_out_path=int8_out, name=name, prefer_swa=not no_swa,
+                checkpoint,
+                out,
+                height=height,
+                width=width,
+                int8_calibration_dir=int8,
+                int8_out_path=int8_out,
+                name=name,
+                prefer_swa=not no_swa,
             )
         except ExportError as exc:
             raise fail(exc.message, EXIT_PARITY_FAILED) from exc

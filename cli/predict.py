@@ -12,7 +12,6 @@ with a ``warning: ...`` line on stderr: it is usually wrong (a tilted panorama, 
 
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 from typing import Annotated, Optional
@@ -20,13 +19,27 @@ from typing import Annotated, Optional
 import typer
 
 from seg2reg.cli.console import (
-    EXIT_BAD_INPUT, PLAN_SOURCE_HELP, VIEWS_HELP, check_plan_source, check_views, exit_on_error, fail,
+    EXIT_BAD_INPUT,
+    PLAN_SOURCE_HELP,
+    VIEWS_HELP,
+    check_plan_source,
+    check_views,
+    exit_on_error,
+    fail,
 )
 from seg2reg.service.errors import Seg2RegError
 from seg2reg.service.files import write_atomically
-from seg2reg.service.layout import DEFAULT_MIN_PLANE_AGREEMENT, DEFAULT_PLAN_SOURCE, Layout
-from seg2reg.service.predictor import DEFAULT_CAMERA_HEIGHT_M, DEFAULT_SIMPLIFY_M, LayoutPredictor
+from seg2reg.service.layout import Layout
+from seg2reg.service.options import (
+    DEFAULT_CAMERA_HEIGHT_M,
+    DEFAULT_MIN_PLANE_AGREEMENT,
+    DEFAULT_PLAN_SOURCE,
+    DEFAULT_SIMPLIFY_M,
+    LayoutOptions,
+)
+from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.schemas import LayoutResponse, ModelInfo
+
 
 def register(app: typer.Typer) -> None:
     """Add the ``predict`` command to the root app."""
@@ -54,18 +67,24 @@ def predict(
     ] = DEFAULT_SIMPLIFY_M,
 ) -> None:
     """Write the room layout (floor polygon and height, metres) of each panorama as JSON."""
-    if not (math.isfinite(camera_height) and camera_height > 0):
-        raise fail(f"--camera-height must be positive, got {camera_height}")
+    with exit_on_error():
+        options = LayoutOptions(
+            camera_height_m=camera_height,
+            secondary=secondary,
+            simplify_m=simplify,
+            plan_source=plan_source,
+            test_time_views=views,
+            include_primary=include_primary,
+        )
     targets = _output_paths(images, out)
     with exit_on_error():
-        predictor = LayoutPredictor(model, intra_op_threads=threads, test_time_views=views)
+        predictor = LayoutPredictor(model, intra_op_threads=threads)
     model_info = ModelInfo.from_metadata(predictor.metadata)
     failures = 0
     for image, target in zip(images, targets):
         try:
-            layout = predictor.predict(image, camera_height, secondary=secondary, simplify_m=simplify,
-                                       plan_source=plan_source)
-            document = LayoutResponse.from_layout(layout, model_info, include_primary=include_primary)
+            layout = predictor.predict(image, options)
+            document = LayoutResponse.from_layout(layout, model_info, include_primary=options.include_primary)
             write_atomically(target, document.model_dump_json() + "\n")
         except Seg2RegError as exc:
             failures += _report_failure(image, exc.message)
@@ -98,9 +117,12 @@ def _output_paths(images: list[Path], out: Path) -> list[Path]:
 def _warn_if_unreliable(image: Path, layout: Layout) -> None:
     """A ``warning:`` line on stderr when the floor and ceiling reads of the room disagree."""
     if layout.plane_agreement < DEFAULT_MIN_PLANE_AGREEMENT:
-        print(f"warning: {image}: the floor and ceiling lines disagree (plane agreement {layout.plane_agreement:.2f} "
-              f"< {DEFAULT_MIN_PLANE_AGREEMENT}), so this layout is unreliable; is the panorama upright (level "
-              "horizon) and of one room?", file=sys.stderr)
+        print(
+            f"warning: {image}: the floor and ceiling lines disagree (plane agreement {layout.plane_agreement:.2f} "
+            f"< {DEFAULT_MIN_PLANE_AGREEMENT}), so this layout is unreliable; is the panorama upright (level "
+            "horizon) and of one room?",
+            file=sys.stderr,
+        )
 
 
 def _report_failure(image: Path, message: str) -> int:

@@ -1,9 +1,9 @@
 """``seg2reg serve``: the REST service (``seg2reg.service.app``) under uvicorn.
 
-Options reach the app, and every worker process, through the ``SEG2REG_*`` environment
-variables of ``seg2reg.service.settings``; ``--model`` and ``--threads`` set
-``SEG2REG_MODEL_PATH`` and ``SEG2REG_INTRA_OP_THREADS``. Without either, the bundled model
-serves; an unusable model still starts the service, which answers 503 (``seg2reg.service.app``).
+The settings are the ``SEG2REG_*`` environment (``seg2reg.service.settings``) overridden by
+the command's options. With one worker (the default) they are handed to ``create_app`` and
+uvicorn runs that app object. Without ``--model``, the bundled model serves; an unusable model
+still starts the service, which answers 503 (``seg2reg.service.app``).
 """
 
 from __future__ import annotations
@@ -41,25 +41,35 @@ def serve(
     ] = None,
     plan_source: Annotated[
         Optional[str],
-        typer.Option(help=f"{PLAN_SOURCE_HELP} Else ${ENV_PREFIX}PLAN_SOURCE, else ceiling.", callback=check_plan_source),
+        typer.Option(
+            help=f"{PLAN_SOURCE_HELP} Else ${ENV_PREFIX}PLAN_SOURCE, else ceiling.", callback=check_plan_source
+        ),
     ] = None,
     log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "info",
 ) -> None:
     """Serve POST /layout and GET /healthz over HTTP."""
     import uvicorn
 
-    if model is not None:
-        if not model.is_file():
-            raise fail(f"{model}: model file not found")
-        os.environ[f"{ENV_PREFIX}MODEL_PATH"] = str(model.resolve())
-    if threads is not None:
-        os.environ[f"{ENV_PREFIX}INTRA_OP_THREADS"] = str(threads)
-    if views is not None:
-        os.environ[f"{ENV_PREFIX}TEST_TIME_VIEWS"] = str(views)
-    if plan_source is not None:
-        os.environ[f"{ENV_PREFIX}PLAN_SOURCE"] = plan_source
+    from seg2reg.service.app import create_app
+
+    if model is not None and not model.is_file():
+        raise fail(f"{model}: model file not found")
+    overrides = {
+        "model_path": None if model is None else model.resolve(),
+        "intra_op_threads": threads,
+        "test_time_views": views,
+        "plan_source": plan_source,
+    }
+    overrides = {name: value for name, value in overrides.items() if value is not None}
     try:
-        settings = ServiceSettings()
+        settings = ServiceSettings(**overrides)
     except ValidationError as exc:
         raise fail(f"invalid {ENV_PREFIX}* environment: {exc}") from exc
+    if workers == 1:
+        uvicorn.run(create_app(settings), host=host, port=port, log_level=log_level)
+        return
+    # uvicorn starts each extra worker as a fresh process that imports the app factory by name,
+    # so an app object cannot be passed: the environment is the one channel those processes read.
+    for name, value in overrides.items():
+        os.environ[f"{ENV_PREFIX}{name.upper()}"] = str(value)
     uvicorn.run(APP_FACTORY, factory=True, host=host, port=port, workers=workers, log_level=log_level)

@@ -25,14 +25,16 @@ def synth(
         None, "--contact-sheet", help="Also write a PNG grid of the first 16 samples here."
     ),
     config_path: Optional[Path] = typer.Option(
-        None, "--config", help="YAML/JSON file of generator settings (SynthConfig fields, e.g. "
-        "'adjacent_room_probability: 1.0'); the others keep their defaults."
+        None,
+        "--config",
+        help="YAML/JSON file of generator settings (SynthConfig fields, e.g. "
+        "'adjacent_room_probability: 1.0'); the others keep their defaults.",
     ),
 ) -> None:
     """Render N synthetic rooms (image + JSON label with seed, generator version and settings) into OUT."""
-    from seg2reg.model.data.synth.batch import parse_size, write_contact_sheet, write_dataset
-    from seg2reg.model.data.synth.config import SynthConfig, load_synth_config
-    from seg2reg.model.data.synth.storage import load_sample
+    from seg2reg.data.synth.batch import parse_size, write_contact_sheet, write_dataset
+    from seg2reg.data.synth.config import SynthConfig, load_synth_config
+    from seg2reg.data.synth.storage import load_sample
 
     with exit_on_error():
         height, width = parse_size(size)

@@ -20,7 +20,8 @@ def train(
     """Train Seg2Reg on CPU or CUDA; launch under torchrun for several processes/GPUs."""
     with exit_on_error():
         from seg2reg.model.training.config import load_config
-        from seg2reg.model.training.trainer import TrainingInterrupted, train as run_training
+        from seg2reg.model.training.trainer import TrainingInterrupted
+        from seg2reg.model.training.trainer import train as run_training
 
         try:
             result = run_training(load_config(config), out, resume=resume, show_progress=progress)

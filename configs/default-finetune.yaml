@@ -1,4 +1,4 @@
-# The bundled default model, stage 2 of 2 (issue 5): continue at 256×512 from the 128×256 stage 1
+# The bundled default model, stage 2 of 2: continue at 256×512 from the 128×256 stage 1
 # (configs/default.yaml) on fresh synthetic rooms (24 × 350 × 4 = 33,600, seeds 200,000–233,599,
 # none of stage 1's) with a room behind 80 % of the doorways and openings, in its own floor
 # material in half of those scenes and its own walls in 30 %, a cosine learning-rate decay and
@@ -14,9 +14,9 @@ model:
   input_width: 512
 init_checkpoint: runs/default/last.pt
 data:
-  train: {kind: synthetic, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8,
+  train: {kind: generator, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8,
           adjacent_floor_probability: 0.5, adjacent_wall_probability: 0.3}}}
-  val: {kind: synthetic, options: {n: 16, seed: 900000}}
+  val: {kind: generator, options: {n: 16, seed: 900000}}
 augment:
   layout_warp: {flip_probability: 0.5, rotation_probability: 1.0, stretch_probability: 0.3,
                 camera_height_probability: 0.3, perturbation_probability: 0.2}

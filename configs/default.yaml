@@ -1,4 +1,4 @@
-# The bundled default model, stage 1 of 2 (issue 5): ResNet-18 trained from scratch at a quarter of
+# The bundled default model, stage 1 of 2: ResNet-18 trained from scratch at a quarter of
 # the pixels (128×256) under bfloat16 autocast, on rooms rendered on the fly by the synthetic
 # generator, on a 2-core CPU (12 × 680 × 4 = 32,640 rooms, seeds 0–32,639, 54.5 min). Stage 2
 # (configs/default-finetune.yaml) continues at 256×512 from its weights: the network is fully
@@ -12,8 +12,8 @@ model:
   input_height: 128
   input_width: 256
 data:
-  train: {kind: synthetic, options: {n: 200000, seed: 0}}
-  val: {kind: synthetic, options: {n: 16, seed: 900000}}
+  train: {kind: generator, options: {n: 200000, seed: 0}}
+  val: {kind: generator, options: {n: 16, seed: 900000}}
 augment:
   layout_warp: {flip_probability: 0.5, rotation_probability: 1.0, stretch_probability: 0.3,
                 camera_height_probability: 0.3, perturbation_probability: 0.2}

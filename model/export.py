@@ -2,8 +2,8 @@
 
 The graph takes ``image``: uint8 (1, H, W, 3) RGB and returns ``logits``: float32
 (1, 1, H, W); the conversion to float, the NHWC→NCHW transpose and the mean/std
-normalisation run inside the graph (``shared/notes/perf.md`` §1: doing them in NumPy costs
-~10 ms at 512×1024). The exporter is torch's ``dynamo=True`` path (opset 18), which gives a
+normalisation run inside the graph (``docs/measured-facts.md``, "Normalisation inside the graph": in NumPy
+they cost ~10 ms at 512×1024). The exporter is torch's ``dynamo=True`` path (opset 18), which gives a
 static, shape-free graph (no ``Shape``/``Slice`` chains) with the weights embedded in the
 one ``.onnx`` file.
 
@@ -40,16 +40,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Optional, Union
 
 import numpy as np
-import onnx
-import onnxruntime as ort
 import torch
 from numpy.typing import NDArray
 from torch import nn
 
 from seg2reg.model.checkpoint import Checkpoint, load_checkpoint
 from seg2reg.model.network import DensityNet, check_input_size
+from seg2reg.model.onnx_file import ExportError, ort_logit_function, write_metadata
 from seg2reg.model.parity import ParityCase, compare_models, layout_stability, synthetic_inputs
-from seg2reg.service.errors import InvalidModelError, InvalidParameterError
+from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.files import atomic_path
 from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
 
@@ -62,12 +61,6 @@ if TYPE_CHECKING:
     from seg2reg.model.quantize import Int8Report
 
 ModelSource = Union[Checkpoint, DensityNet, str, "os.PathLike[str]"]
-
-
-class ExportError(InvalidModelError):
-    """The exported graph is unusable: it failed to export, or failed the parity check."""
-
-    code = "export_failed"
 
 
 class UInt8DensityModel(nn.Module):
@@ -115,8 +108,10 @@ class ExportReport:
         """Human-readable report printed by ``seg2reg export-onnx``."""
         meta = self.metadata
         lines = [
-            f"{self.path} ({self.size_bytes / 1e6:.1f} MB, opset {EXPORT_OPSET}, exported in {self.export_seconds:.1f} s)",
-            f"  model {meta.name}: backbone {meta.backbone}, head {meta.head}, input uint8 1×{meta.input_height}×{meta.input_width}×3",
+            f"{self.path} ({self.size_bytes / 1e6:.1f} MB, opset {EXPORT_OPSET}, "
+            f"exported in {self.export_seconds:.1f} s)",
+            f"  model {meta.name}: backbone {meta.backbone}, head {meta.head}, "
+            f"input uint8 1×{meta.input_height}×{meta.input_width}×3",
             f"parity torch vs onnxruntime fp32 (tolerance |Δ| ≤ {PARITY_ATOL:g} + {PARITY_RTOL:g}·max|logit|, "
             f"layout 2D IoU ≥ {LAYOUT_IOU_MIN}): {'PASS' if self.passed else 'FAIL'}",
         ]
@@ -171,40 +166,21 @@ def _export_graph(wrapper: UInt8DensityModel, path: Path, height: int, width: in
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             torch.onnx.export(
-                wrapper, (example,), str(path), input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
-                opset_version=EXPORT_OPSET, dynamo=True, external_data=False, optimize=True, verbose=False,
+                wrapper,
+                (example,),
+                str(path),
+                input_names=[INPUT_NAME],
+                output_names=[OUTPUT_NAME],
+                opset_version=EXPORT_OPSET,
+                dynamo=True,
+                external_data=False,
+                optimize=True,
+                verbose=False,
             )
     except Exception as exc:  # the exporter raises many internal error types
         raise ExportError(f"torch.onnx.export failed: {type(exc).__name__}: {exc}") from exc
     finally:
         registration_log.setLevel(level)
-
-
-def write_metadata(path: Path, metadata: ModelMetadata) -> None:
-    """Set the seg2reg ``metadata_props`` of the model at ``path`` (in place) and check it is one file."""
-    model = onnx.load(str(path))
-    external = [t.name for t in model.graph.initializer if t.data_location == onnx.TensorProto.EXTERNAL]
-    if external:
-        raise ExportError(f"{path}: weights were written as external data ({len(external)} tensors)")
-    props = metadata.to_metadata_props()
-    kept = [p for p in model.metadata_props if p.key not in props]
-    del model.metadata_props[:]
-    model.metadata_props.extend(kept)
-    onnx.helper.set_model_props(model, {**{p.key: p.value for p in kept}, **props})
-    onnx.save(model, str(path))
-
-
-def ort_logit_function(path: Path, threads: Optional[int] = None):
-    """(H, W, 3) uint8 → (H, W) float32 logits with an onnxruntime CPU session on ``path``."""
-    options = ort.SessionOptions()
-    if threads:
-        options.intra_op_num_threads = threads
-    session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-
-    def run(image: NDArray[np.uint8]) -> NDArray[np.float32]:
-        return session.run([OUTPUT_NAME], {INPUT_NAME: image[None]})[0][0, 0]
-
-    return run
 
 
 def _torch_logit_function(wrapper: UInt8DensityModel):
@@ -307,9 +283,15 @@ def export_onnx(
     out_path = Path(out_path)
     config = network.config
     metadata = ModelMetadata(
-        name=name or f"seg2reg-{config.backbone}-{height}x{width}", input_height=height, input_width=width,
-        input_format="uint8_rgb_nhwc", mean=config.mean, std=config.std, backbone=config.backbone,
-        head=network.head.describe(), training=training,
+        name=name or f"seg2reg-{config.backbone}-{height}x{width}",
+        input_height=height,
+        input_width=width,
+        input_format="uint8_rgb_nhwc",
+        mean=config.mean,
+        std=config.std,
+        backbone=config.backbone,
+        head=network.head.describe(),
+        training=training,
     )
     calibration = None
     if int8_calibration_dir is not None:

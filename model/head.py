@@ -11,8 +11,8 @@ chooses where the sum, GELU and last linear run:
   *1-channel* logits to H×W. It departs from eq. 9 in two ways: GELU acts before the
   last interpolation rather than after it, and the logits are interpolated from the
   coarser grid. At stride 4 the finest level needs no interpolation at all. On CPU this roughly halves
-  the network's latency (``shared/notes/perf.md`` §1: upsampling D-channel features to
-  H×W is the costly step; the logit upsample is free).
+  the network's latency (``docs/measured-facts.md``, "Head resolution": upsampling D-channel
+  features to H×W is the costly step; the logit upsample is free).
 
 Either way the output is (B, 1, H, W). With the HRNet-W18 pyramid (18+36+72+144
 channels) and D = 64 the head has 17,601 parameters, the paper's 0.015–0.020 M.

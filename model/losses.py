@@ -25,11 +25,14 @@ Mean reductions
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import torch
 
 from seg2reg.model import render
 from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.geometry.raymarch import FAR_CANONICAL
+from seg2reg.service.options import DEFAULT_N_SECONDARY, PAPER_SECONDARY_SAMPLES
 
 
 @dataclass(frozen=True)
@@ -118,17 +121,23 @@ class LossWeights:
 
 @dataclass(frozen=True)
 class RenderingSettings:
-    """How secondary rays are sampled (supplementary E).
+    """How the secondary rays of L_2nd are drawn and sampled (supplementary E); the ``rendering``
+    section of a training config. The defaults are the paper's, named once in the runtime
+    (``seg2reg.service.options``, ``FAR_CANONICAL``).
 
     Attributes:
+        n_secondary: cameras sampled inside the ground-truth floor polygon per image.
+        secondary_rays: rays per secondary camera; None: the image width W (a W-gon, eq. 6).
         n_samples: K samples per secondary ray.
         far: t_K, canonical units (the camera is 1.6 above the floor).
         ray_groups: rays of an image are rendered in this many groups of similar length
             (a speed setting only; the loss does not depend on it).
     """
 
-    n_samples: int = 1024
-    far: float = 16.0
+    n_secondary: int = DEFAULT_N_SECONDARY
+    secondary_rays: Optional[int] = None
+    n_samples: int = PAPER_SECONDARY_SAMPLES
+    far: float = FAR_CANONICAL
     ray_groups: int = 8
 
 
@@ -194,8 +203,9 @@ def secondary_loss(logits: torch.Tensor, targets: LayoutTargets, settings: Rende
     same loss as rendering every ray to t_K, at a fraction of the cost.
     """
     batch, n_cameras, n_rays = targets.secondary_depth.shape
-    distances = render.uniform_sample_distances(settings.n_samples, settings.far, dtype=logits.dtype,
-                                                device=logits.device)
+    distances = render.uniform_sample_distances(
+        settings.n_samples, settings.far, dtype=logits.dtype, device=logits.device
+    )
     target = compact_weights(distances, targets.secondary_depth)
     needed = (target.lower + 2).clamp_max(settings.n_samples).reshape(batch, -1)
     lower, lower_weight = target.lower.reshape(batch, -1), target.lower_weight.reshape(batch, -1)
@@ -205,8 +215,9 @@ def secondary_loss(logits: torch.Tensor, targets: LayoutTargets, settings: Rende
         order = torch.argsort(needed[b])
         for group in torch.chunk(order, min(settings.ray_groups, len(order))):
             length = int(needed[b, group].max())
-            rays = render.render_ray_set(logits[b], targets.camera_origins[b, group // n_rays],
-                                         directions[group % n_rays], distances[:length])
+            rays = render.render_ray_set(
+                logits[b], targets.camera_origins[b, group // n_rays], directions[group % n_rays], distances[:length]
+            )
             total = total + ray_cross_entropy(rays, CompactWeights(lower[b, group], lower_weight[b, group])).sum()
     return total / (batch * n_cameras * n_rays)
 

@@ -13,6 +13,7 @@ from typing import Callable, Optional
 import numpy as np
 from numpy.typing import NDArray
 
+from seg2reg.evaluation.evaluate import SCORING_OPTIONS
 from seg2reg.service.errors import NoValidLayoutError
 from seg2reg.service.layout import density_to_layout
 from seg2reg.service.metrics import InvalidPolygonError, iou_2d
@@ -68,15 +69,13 @@ def synthetic_inputs(height: int, width: int, seed: int = 0) -> dict[str, NDArra
 
     * ``random``: uniform noise.
     * ``smooth``: low-frequency colour waves (no high frequencies at all).
-    * ``synthetic_room``: a rendered room panorama (``seg2reg.model.data.synth``).
+    * ``synthetic_room``: a rendered room panorama (``seg2reg.data.synth``).
     """
-    from seg2reg.model.data.synth import generate_sample
+    from seg2reg.data.synth import generate_sample
 
     rng = np.random.default_rng(seed)
     rows, cols = np.meshgrid(np.linspace(0, np.pi, height), np.linspace(0, 2 * np.pi, width), indexing="ij")
-    smooth = np.stack(
-        [np.sin(rows + phase) * np.cos(2 * cols + phase) for phase in (0.0, 1.0, 2.0)], axis=-1
-    )
+    smooth = np.stack([np.sin(rows + phase) * np.cos(2 * cols + phase) for phase in (0.0, 1.0, 2.0)], axis=-1)
     return {
         "random": rng.integers(0, 256, size=(height, width, 3), dtype=np.uint8),
         "smooth": np.round(127.5 + 120 * smooth).astype(np.uint8),
@@ -86,11 +85,11 @@ def synthetic_inputs(height: int, width: int, seed: int = 0) -> dict[str, NDArra
 
 def _layout_iou(reference: NDArray[np.float32], candidate: NDArray[np.float32]) -> tuple[Optional[float], str]:
     try:
-        reference_layout = density_to_layout(reference)
+        reference_layout = density_to_layout(reference, SCORING_OPTIONS)
     except NoValidLayoutError as exc:
         return None, f"layout n/a (reference logits give no room: {exc.message})"
     try:
-        candidate_layout = density_to_layout(candidate)
+        candidate_layout = density_to_layout(candidate, SCORING_OPTIONS)
     except NoValidLayoutError:
         return 0.0, "candidate logits give no room"
     try:
@@ -111,7 +110,7 @@ def layout_stability(reference: NDArray[np.float32], amplitude: float, seed: int
         The IoU, or None when ``reference`` gives no room.
     """
     try:
-        base = density_to_layout(reference).floor_polygon
+        base = density_to_layout(reference, SCORING_OPTIONS).floor_polygon
     except NoValidLayoutError:
         return None
     rng = np.random.default_rng(seed)
@@ -119,7 +118,7 @@ def layout_stability(reference: NDArray[np.float32], amplitude: float, seed: int
     for _ in range(STABILITY_DRAWS):
         signs = rng.choice(np.array([-1.0, 1.0], dtype=np.float32), size=reference.shape)
         try:
-            moved = density_to_layout((reference + amplitude * signs).astype(np.float32)).floor_polygon
+            moved = density_to_layout((reference + amplitude * signs).astype(np.float32), SCORING_OPTIONS).floor_polygon
             ious.append(iou_2d(moved, base))
         except (NoValidLayoutError, InvalidPolygonError):
             ious.append(0.0)

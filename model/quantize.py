@@ -1,6 +1,6 @@
 """Static int8 quantisation (QDQ, per-channel) of an exported seg2reg model.
 
-``shared/notes/perf.md`` §1: static QDQ int8 runs 2–3× faster than fp32 on CPUs with
+``docs/measured-facts.md`` ("int8"): static QDQ int8 runs 2–3× faster than fp32 on CPUs with
 VNNI/AMX; dynamic int8 (ConvInteger) is several times *slower*, so it is never used.
 Activations are calibrated (min/max) on real panoramas from a folder, resized to the
 model input with area interpolation exactly as the runtime does; activations are uint8,
@@ -24,6 +24,7 @@ import onnx
 from numpy.typing import NDArray
 from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quant_pre_process, quantize_static
 
+from seg2reg.model.onnx_file import ort_logit_function, write_metadata
 from seg2reg.model.parity import ParityCase, compare_models, synthetic_inputs
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
@@ -148,18 +149,25 @@ def quantize_int8(fp32_path: Path, out_path: Path, calibration: CalibrationSet, 
         calibration: images from ``load_calibration_images`` at the model's input size.
         metadata: the fp32 model's metadata (the int8 copy gets ``-int8`` and a note).
     """
-    from seg2reg.model.export import ort_logit_function, write_metadata
 
     out_path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out_path.parent, prefix=".int8-") as scratch:
         prepared, quantized = Path(scratch) / "prepared.onnx", Path(scratch) / "int8.onnx"
         quant_pre_process(str(fp32_path), str(prepared), skip_symbolic_shape=True)
         quantize_static(
-            str(prepared), str(quantized), _ImageReader(calibration.images), quant_format=QuantFormat.QDQ,
-            per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+            str(prepared),
+            str(quantized),
+            _ImageReader(calibration.images),
+            quant_format=QuantFormat.QDQ,
+            per_channel=True,
+            activation_type=QuantType.QUInt8,
+            weight_type=QuantType.QInt8,
             nodes_to_exclude=logit_tail_nodes(onnx.load(str(prepared))),
         )
-        training = {**metadata.training, "quantization": f"int8 static QDQ per-channel, {len(calibration.images)} calibration images"}
+        training = {
+            **metadata.training,
+            "quantization": f"int8 static QDQ per-channel, {len(calibration.images)} calibration images",
+        }
         write_metadata(quantized, dataclasses.replace(metadata, name=f"{metadata.name}-int8", training=training))
         os.chmod(quantized, 0o644)
         os.replace(quantized, out_path)

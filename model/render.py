@@ -25,6 +25,7 @@ import torch
 
 from seg2reg.service.errors import InvalidDensityError, InvalidParameterError
 from seg2reg.service.geometry import equirect
+from seg2reg.service.geometry.raymarch import FAR_CANONICAL
 
 FLOOR_Z = equirect.CANONICAL_CAMERA_HEIGHT
 CEILING_Z = equirect.TEMPORARY_CEILING_Z
@@ -149,7 +150,7 @@ def render_rays(
     origins: torch.Tensor,
     directions: torch.Tensor,
     n_samples: int = 1024,
-    far: float = 16.0,
+    far: float = FAR_CANONICAL,
     plane_z: float = FLOOR_Z,
 ) -> RenderedRays:
     """Render every direction from every camera of each image (``render_ray_set`` per image).
@@ -174,13 +175,17 @@ def render_rays(
     n_cameras, n_rays = origins.shape[1], directions.shape[0]
     ray_origins = origins.to(logits)[:, :, None, :].expand(-1, -1, n_rays, -1).reshape(batch, -1, 2)
     ray_directions_ = directions.to(logits)[None].expand(n_cameras, -1, -1).reshape(-1, 2)
-    tau = torch.stack([render_ray_set(logits[b], ray_origins[b], ray_directions_, t, plane_z).optical_depth
-                       for b in range(batch)])
+    tau = torch.stack(
+        [render_ray_set(logits[b], ray_origins[b], ray_directions_, t, plane_z).optical_depth for b in range(batch)]
+    )
     return RenderedRays(t, tau.reshape(batch, n_cameras, n_rays, n_samples))
 
 
 def render_ray_set(
-    logits: torch.Tensor, origins: torch.Tensor, directions: torch.Tensor, distances: torch.Tensor,
+    logits: torch.Tensor,
+    origins: torch.Tensor,
+    directions: torch.Tensor,
+    distances: torch.Tensor,
     plane_z: float = FLOOR_Z,
 ) -> RenderedRays:
     """Render R rays, each with its own origin and direction, through one image's density map.
@@ -314,7 +319,5 @@ def _bilinear_circular(logits: torch.Tensor, rows: torch.Tensor, cols: torch.Ten
     grid_x = (cols + 1.0) * (2.0 / (width + 1)) - 1.0
     grid_y = rows * (2.0 / (half - 1)) - 1.0
     grid = torch.stack([grid_x, grid_y], dim=-1)[None]  # (1, R, K, 2)
-    sampled = torch.nn.functional.grid_sample(
-        padded, grid, mode="bilinear", padding_mode="border", align_corners=True
-    )
+    sampled = torch.nn.functional.grid_sample(padded, grid, mode="bilinear", padding_mode="border", align_corners=True)
     return sampled[0, 0]

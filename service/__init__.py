@@ -3,7 +3,7 @@
 Torch-free by design. Public names are resolved lazily so that importing
 ``seg2reg.service`` stays cheap (no onnxruntime or FastAPI until used)::
 
-    from seg2reg.service import density_to_layout, Layout, LayoutPredictor
+    from seg2reg.service import density_to_layout, Layout, LayoutOptions, LayoutPredictor
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ _EXPORTS = {
     "density_to_layout": "seg2reg.service.layout",
     "Layout": "seg2reg.service.layout",
     "LayoutPredictor": "seg2reg.service.predictor",
+    "LayoutOptions": "seg2reg.service.options",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -8,10 +8,13 @@ model) is loaded once at start-up. If it is missing or invalid the service still
 with 503 ``{"status": "model_not_ready", "message": ...}`` — so a container without a
 usable model is reported unhealthy by Docker's ``HEALTHCHECK`` rather than crash-looping.
 
+Routes live in ``seg2reg.service.api`` (an ``APIRouter`` with dependencies).
+
 Errors. Every error body is ``{"error": {"code", "message"}}``: ``Seg2RegError`` subclasses
-keep their code and HTTP status (422 bad image/parameter/no layout, 413 too large, 503 no
-model); request validation → 422 ``invalid_request``; unknown route → 404 ``not_found``;
-wrong method → 405 ``method_not_allowed``; anything unexpected → 500 ``internal_error``.
+keep their code and get their HTTP status from ``HTTP_STATUS`` (422 bad image/parameter/no
+layout, 413 too large, 503 no model); the errors themselves know nothing of HTTP. Request
+validation → 422 ``invalid_request``; unknown route → 404 ``not_found``; wrong method →
+405 ``method_not_allowed``; anything unexpected → 500 ``internal_error``.
 
 Uploads. A request body above ``max_upload_bytes`` + a small allowance for the multipart
 framing is refused with 413 as soon as its ``Content-Length`` (or, when streamed, the
@@ -23,19 +26,19 @@ from __future__ import annotations
 
 import logging
 from contextlib import asynccontextmanager
-from typing import Annotated, AsyncIterator, Optional
+from typing import AsyncIterator, Optional
 
-from fastapi import FastAPI, File, Form, Request, UploadFile
+from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.datastructures import Headers
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from seg2reg.service.errors import ImageTooLargeError, ModelNotReadyError, Seg2RegError
-from seg2reg.service.layout import PlanSource
-from seg2reg.service.predictor import DEFAULT_CAMERA_HEIGHT_M, DEFAULT_SIMPLIFY_M, LayoutPredictor
-from seg2reg.service.schemas import ErrorResponse, HealthResponse, LayoutResponse, ModelInfo
+from seg2reg.service import errors
+from seg2reg.service.api import router
+from seg2reg.service.predictor import LayoutPredictor
+from seg2reg.service.schemas import ErrorResponse
 from seg2reg.service.settings import ServiceSettings, get_settings
 
 logger = logging.getLogger(__name__)
@@ -44,7 +47,25 @@ MULTIPART_OVERHEAD_BYTES = 64 * 1024
 """Allowance for multipart boundaries, part headers and the small form fields."""
 
 _HTTP_ERROR_CODES = {400: "bad_request", 404: "not_found", 405: "method_not_allowed", 413: "payload_too_large"}
-_ERROR_RESPONSES = {status: {"model": ErrorResponse} for status in (413, 422, 500, 503)}
+
+HTTP_STATUS: dict[type[errors.Seg2RegError], int] = {
+    errors.InvalidImageError: 422,
+    errors.InvalidParameterError: 422,
+    errors.InvalidDensityError: 422,
+    errors.NoValidLayoutError: 422,
+    errors.ImageTooLargeError: 413,
+    errors.ModelNotReadyError: 503,
+    errors.InvalidModelError: 500,
+}
+"""The HTTP status of each error class; a subclass takes its nearest listed ancestor's, others 500."""
+
+
+def http_status(error: errors.Seg2RegError) -> int:
+    """The status ``error`` is answered with (``HTTP_STATUS`` along its class hierarchy)."""
+    for cls in type(error).__mro__:
+        if cls in HTTP_STATUS:
+            return HTTP_STATUS[cls]
+    return 500
 
 
 def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
@@ -65,7 +86,7 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
     app.state.predictor, app.state.model_problem = None, "the service has not started (lifespan not run)"
     app.add_middleware(_BodySizeLimit, max_body_bytes=settings.max_upload_bytes + MULTIPART_OVERHEAD_BYTES)
     _add_exception_handlers(app)
-    _add_routes(app)
+    app.include_router(router)
     return app
 
 
@@ -83,61 +104,12 @@ def _load_predictor(settings: ServiceSettings) -> tuple[Optional[LayoutPredictor
             aspect_tolerance=settings.aspect_tolerance,
             max_pixels=settings.max_pixels,
             max_bytes=settings.max_upload_bytes,
-            test_time_views=settings.test_time_views,
         )
-    except Seg2RegError as exc:
+    except errors.Seg2RegError as exc:
         logger.error("model not loaded: %s", exc.message)
         return None, exc.message
     logger.info("loaded model %s from %s", predictor.metadata.name, predictor.model_path)
     return predictor, ""
-
-
-def _add_routes(app: FastAPI) -> None:
-    settings: ServiceSettings = app.state.settings
-
-    @app.get("/healthz", response_model=HealthResponse, responses={503: {"model": HealthResponse}})
-    def healthz(request: Request) -> JSONResponse:
-        """200 ``ok`` with the model when one is loaded, else 503 ``model_not_ready``."""
-        predictor: Optional[LayoutPredictor] = request.app.state.predictor
-        if predictor is None:
-            health = HealthResponse(status="model_not_ready", message=request.app.state.model_problem)
-            return JSONResponse(health.model_dump(), status_code=503)
-        health = HealthResponse(status="ok", model=ModelInfo.from_metadata(predictor.metadata))
-        return JSONResponse(health.model_dump())
-
-    @app.post("/layout", response_model=LayoutResponse, responses=_ERROR_RESPONSES)
-    def post_layout(
-        request: Request,
-        image: Annotated[UploadFile, File(description="equirectangular panorama, 2:1")],
-        camera_height: Annotated[
-            float, Form(gt=0, allow_inf_nan=False, description="camera-to-floor distance, metres")
-        ] = DEFAULT_CAMERA_HEIGHT_M,
-        secondary: Annotated[Optional[bool], Form(description="render secondary cameras")] = None,
-        plan_source: Annotated[
-            Optional[PlanSource],
-            Form(description="trace the floor plan from the ceiling line or the floor line (the paper's)"),
-        ] = None,
-        include_primary: Annotated[bool, Form(description="add the primary-camera polygon")] = False,
-        simplify: Annotated[
-            float, Form(ge=0, allow_inf_nan=False, description="polygon simplification tolerance, metres (0: off)")
-        ] = DEFAULT_SIMPLIFY_M,
-    ) -> LayoutResponse:
-        """Room layout of the uploaded panorama (metres, camera at the origin)."""
-        predictor: Optional[LayoutPredictor] = request.app.state.predictor
-        if predictor is None:
-            raise ModelNotReadyError(f"no model loaded: {request.app.state.model_problem}")
-        if image.size is not None and image.size > settings.max_upload_bytes:
-            raise ImageTooLargeError(f"upload of {image.size} bytes exceeds the limit of {settings.max_upload_bytes}")
-        data = image.file.read(settings.max_upload_bytes + 1)
-        layout = predictor.predict(
-            data,
-            camera_height,
-            secondary=settings.secondary if secondary is None else secondary,
-            simplify_m=simplify,
-            plan_source=settings.plan_source if plan_source is None else plan_source,
-        )
-        model = ModelInfo.from_metadata(predictor.metadata)
-        return LayoutResponse.from_layout(layout, model, include_primary=include_primary)
 
 
 def _error(status: int, code: str, message: str, headers: Optional[dict[str, str]] = None) -> JSONResponse:
@@ -145,15 +117,14 @@ def _error(status: int, code: str, message: str, headers: Optional[dict[str, str
 
 
 def _add_exception_handlers(app: FastAPI) -> None:
-    @app.exception_handler(Seg2RegError)
-    async def seg2reg_error(request: Request, exc: Seg2RegError) -> JSONResponse:
-        return _error(exc.http_status, exc.code, exc.message)
+    @app.exception_handler(errors.Seg2RegError)
+    async def seg2reg_error(request: Request, exc: errors.Seg2RegError) -> JSONResponse:
+        return _error(http_status(exc), exc.code, exc.message)
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
         problems = "; ".join(
-            f"{'.'.join(str(part) for part in error['loc'][1:]) or 'request'}: {error['msg']}"
-            for error in exc.errors()
+            f"{'.'.join(str(part) for part in error['loc'][1:]) or 'request'}: {error['msg']}" for error in exc.errors()
         )
         return _error(422, "invalid_request", problems)
 

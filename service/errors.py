@@ -1,18 +1,18 @@
 """Typed errors of the seg2reg runtime.
 
-Every error carries a stable machine-readable ``code``, a human ``message`` and the
-HTTP status the REST layer maps it to; the CLI prints the message on stderr and exits
-non-zero. Nothing else in seg2reg raises bare exceptions for bad input.
+Every error carries a stable machine-readable ``code`` and a human ``message``; what a
+front end makes of it is the front end's business: the REST app maps each class to an HTTP
+status (``seg2reg.service.app.HTTP_STATUS``), the CLI prints the message on stderr and exits
+non-zero, training stops with it. Nothing in seg2reg raises bare exceptions for bad input.
 """
 
 from __future__ import annotations
 
 
 class Seg2RegError(Exception):
-    """Base class: ``code`` (snake_case), ``message`` and ``http_status``."""
+    """Base class: ``code`` (snake_case) and ``message``."""
 
     code = "seg2reg_error"
-    http_status = 500
 
     def __init__(self, message: str) -> None:
         super().__init__(message)
@@ -23,46 +23,39 @@ class InvalidImageError(Seg2RegError):
     """The input is not a decodable image, or not a 2:1 equirectangular panorama."""
 
     code = "invalid_image"
-    http_status = 422
 
 
 class ImageTooLargeError(Seg2RegError):
     """The upload exceeds the byte limit or the image exceeds the pixel limit."""
 
     code = "payload_too_large"
-    http_status = 413
 
 
 class InvalidParameterError(Seg2RegError):
     """A request parameter is out of range (e.g. a non-positive camera height)."""
 
     code = "invalid_parameter"
-    http_status = 422
 
 
 class InvalidModelError(Seg2RegError):
     """The ONNX file is missing, unreadable, or lacks/contradicts seg2reg metadata."""
 
     code = "invalid_model"
-    http_status = 500
 
 
 class ModelNotReadyError(Seg2RegError):
     """No model is loaded (the service started without one)."""
 
     code = "model_not_ready"
-    http_status = 503
 
 
 class InvalidDensityError(Seg2RegError, ValueError):
     """A density logit map has the wrong shape, dtype or non-finite values."""
 
     code = "invalid_density"
-    http_status = 422
 
 
 class NoValidLayoutError(Seg2RegError):
     """The density map does not describe a room around the camera (no usable polygon)."""
 
     code = "no_valid_layout"
-    http_status = 422

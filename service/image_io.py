@@ -110,8 +110,7 @@ def check_aspect(width: int, height: int, tolerance: float, name: str = "image")
         raise InvalidImageError(f"{name}: empty image ({width}×{height})")
     if abs(width - 2 * height) > tolerance * 2 * height:
         raise InvalidImageError(
-            f"{name}: {width}×{height} is not a 2:1 equirectangular panorama "
-            f"(tolerance {tolerance:.1%})"
+            f"{name}: {width}×{height} is not a 2:1 equirectangular panorama (tolerance {tolerance:.1%})"
         )
 
 

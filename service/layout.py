@@ -20,7 +20,7 @@ Stages (each timed in ``Layout.timings_ms``):
 4. **merge** — primary and secondary vertices merged into one simple polygon by MST + tree
    diameter (``merge="mst"``, supplementary E) or by polygon union (``merge="union"``);
    secondary rays that reach ``far`` without meeting a wall contribute no vertex. An
-   optional Douglas–Peucker pass (``simplify_tolerance``) reduces the vertex count.
+   optional Douglas–Peucker pass (``LayoutOptions.simplify_m``) reduces the vertex count.
 
 A map is rejected with ``NoValidLayoutError`` when it does not describe a room around the
 camera: more than half of the primary rays cross the whole floor half without meeting a
@@ -36,43 +36,23 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Literal, get_args
+from typing import Optional
 
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
-from seg2reg.service.errors import InvalidDensityError, InvalidParameterError, NoValidLayoutError
+from seg2reg.service.errors import InvalidDensityError, NoValidLayoutError
 from seg2reg.service.geometry import equirect, raymarch
-from seg2reg.service.geometry.merge import DEFAULT_DEDUP_GRID, merge_mst, merge_union, simplify_polygon
+from seg2reg.service.geometry.merge import merge_mst, merge_union, simplify_polygon
 from seg2reg.service.geometry.polygon import orient_counterclockwise, signed_area
-from seg2reg.service.geometry.secondary import DEFAULT_LOBE_RADIUS, DEFAULT_SHRINK, sample_secondary_cameras
+from seg2reg.service.geometry.raymarch import FAR_CANONICAL
+from seg2reg.service.geometry.secondary import sample_secondary_cameras
 from seg2reg.service.metrics import iou_2d
+from seg2reg.service.options import LayoutOptions
 
 MIN_HEIGHT = 16
 """Smallest accepted logit map height H (rows); the width must be 2H."""
-
-MERGE_METHODS = ("mst", "union")
-
-PlanSource = Literal["ceiling", "floor"]
-"""The boundary the floor plan is traced from: the ceiling line (default) or the floor line (the paper's)."""
-
-PLAN_SOURCES: tuple[str, ...] = get_args(PlanSource)
-
-DEFAULT_PLAN_SOURCE: PlanSource = "ceiling"
-"""Where every entry point (engine, predictor, CLI, REST) traces the plan unless told otherwise."""
-
-DEFAULT_MIN_PLANE_AGREEMENT = 0.5
-"""Below this IoU of the floor and scaled ceiling primary polygons the plan falls back to the floor.
-On 300 synthetic test rooms (three sets) the bundled model's agreement is never below 0.556, so the
-fallback only acts on panoramas unlike any training room, where the ceiling line is least trusted."""
-
-DEFAULT_SECONDARY_SAMPLES = 512
-"""Samples per secondary ray (K; the paper's 1024 is an option). A ray is marched until it meets a
-wall, so the cost grows with the room: on real panoramas, larger than the synthetic test rooms,
-K = 1024 took the end-to-end p90 over 100 ms. The step far/K = 3.1 canonical cm is still finer
-than a 256-row map's radial pixel on the floor plane beyond 1.3 units, as in training (``rendering.n_samples``
-512 in the configs); the bundled model's 2D IoU moved by at most 0.0003 on four synthetic sets."""
 
 _MAX_OPEN_FRACTION = 0.5
 """The room is rejected when more columns than this see no wall (residual transmittance > ½)."""
@@ -149,31 +129,10 @@ def validate_logits(logits: ArrayLike) -> NDArray[np.floating]:
         raise InvalidDensityError(f"density logits must be a 2-D (H, W) array, got shape {array.shape}")
     height, width = array.shape
     if width != 2 * height or height % 2 or height < MIN_HEIGHT:
-        raise InvalidDensityError(
-            f"density logits must be (H, 2H) with even H ≥ {MIN_HEIGHT}, got shape {array.shape}"
-        )
+        raise InvalidDensityError(f"density logits must be (H, 2H) with even H ≥ {MIN_HEIGHT}, got shape {array.shape}")
     if not np.isfinite(array).all():
         raise InvalidDensityError("density logits contain NaN or infinite values")
     return array if array.dtype in (np.float32, np.float64) else array.astype(np.float32)
-
-
-@dataclass(frozen=True)
-class _Options:
-    """The secondary-camera and merge options of ``density_to_layout``."""
-
-    secondary: bool
-    n_secondary: int
-    secondary_rays: int
-    secondary_samples: int
-    far: float
-    merge: str
-    seed: int
-    camera_shrink: float
-    camera_lobe_radius: float
-    dedup_grid: float
-    simplify_tolerance: float
-    plan_source: str
-    min_plane_agreement: float
 
 
 @dataclass(frozen=True)
@@ -197,39 +156,6 @@ class _Plan:
     agreement: float
 
 
-def _check_parameters(camera_height: float, options: _Options) -> None:
-    """Raise ``InvalidParameterError`` for out-of-range arguments of ``density_to_layout``."""
-    if not (_is_finite_number(camera_height) and camera_height > 0):
-        raise InvalidParameterError(
-            f"camera_height must be a positive finite number of metres, got {camera_height!r}"
-        )
-    if not (_is_finite_number(options.far) and options.far > 0):
-        raise InvalidParameterError(f"far must be positive and finite, got {options.far!r}")
-    if options.n_secondary < 0 or options.secondary_rays < 3 or options.secondary_samples < 2:
-        raise InvalidParameterError(
-            "need n_secondary ≥ 0, secondary_rays ≥ 3 and secondary_samples ≥ 2, got "
-            f"{options.n_secondary}, {options.secondary_rays}, {options.secondary_samples}"
-        )
-    if options.merge not in MERGE_METHODS:
-        raise InvalidParameterError(f"merge must be one of {MERGE_METHODS}, got {options.merge!r}")
-    if not (_is_finite_number(options.camera_shrink) and 0 < options.camera_shrink <= 1):
-        raise InvalidParameterError(f"camera_shrink must be in (0, 1], got {options.camera_shrink!r}")
-    if not (_is_finite_number(options.camera_lobe_radius) and options.camera_lobe_radius >= 0):
-        raise InvalidParameterError(f"camera_lobe_radius must be ≥ 0, got {options.camera_lobe_radius!r}")
-    if not (_is_finite_number(options.dedup_grid) and options.dedup_grid > 0):
-        raise InvalidParameterError(f"dedup_grid must be positive, got {options.dedup_grid!r}")
-    if not (_is_finite_number(options.simplify_tolerance) and options.simplify_tolerance >= 0):
-        raise InvalidParameterError(f"simplify_tolerance must be ≥ 0, got {options.simplify_tolerance!r}")
-    if options.plan_source not in PLAN_SOURCES:
-        raise InvalidParameterError(f"plan_source must be one of {PLAN_SOURCES}, got {options.plan_source!r}")
-    if not (_is_finite_number(options.min_plane_agreement) and 0 <= options.min_plane_agreement <= 1):
-        raise InvalidParameterError(f"min_plane_agreement must be in [0, 1], got {options.min_plane_agreement!r}")
-
-
-def _is_finite_number(value: object) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and bool(np.isfinite(value))
-
-
 def _floor_depths(logits: NDArray[np.floating]) -> NDArray[np.float64]:
     """Primary floor depths (W,), canonical; rejects non-rooms."""
     depth, residual = raymarch.render_primary(logits, equirect.CANONICAL_CAMERA_HEIGHT)
@@ -241,7 +167,7 @@ def _floor_depths(logits: NDArray[np.floating]) -> NDArray[np.float64]:
     return depth
 
 
-def _choose_plan(floor_depth: NDArray[np.float64], ceiling_depth: NDArray[np.float64], options: _Options) -> _Plan:
+def _choose_plan(floor_depth: NDArray[np.float64], ceiling_depth: NDArray[np.float64], options: LayoutOptions) -> _Plan:
     """The ceiling plan when asked for and consistent with the floor, else the floor plan (paper)."""
     directions = raymarch.ray_directions(len(floor_depth))
     floor_primary = directions * floor_depth[:, None]
@@ -256,7 +182,7 @@ def _choose_plan(floor_depth: NDArray[np.float64], ceiling_depth: NDArray[np.flo
 
 
 def _secondary_polygons(
-    logits: NDArray[np.floating], plan: _Plan, options: _Options
+    logits: NDArray[np.floating], plan: _Plan, options: LayoutOptions
 ) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]]:
     """Secondary cameras (N, 2) and their rendered polygons (≤ M, 2), canonical units.
 
@@ -266,15 +192,17 @@ def _secondary_polygons(
     if not options.secondary or options.n_secondary == 0:
         return np.empty((0, 2)), []
     rng = np.random.default_rng(options.seed)
-    cameras = sample_secondary_cameras(plan.primary, options.n_secondary, rng, options.camera_shrink,
-                                       options.camera_lobe_radius)
+    cameras = sample_secondary_cameras(
+        plan.primary, options.n_secondary, rng, options.camera_shrink, options.camera_lobe_radius_canonical
+    )
     directions = raymarch.ray_directions(options.secondary_rays)
-    depths = raymarch.render_rays(logits, cameras / plan.scale, directions, options.secondary_samples,
-                                  options.far / plan.scale, plan.plane_z)
+    depths = raymarch.render_rays(
+        logits, cameras / plan.scale, directions, options.secondary_samples, FAR_CANONICAL / plan.scale, plan.plane_z
+    )
     depths = depths.astype(np.float64) * plan.scale
     polygons = []
     for origin, depth in zip(cameras, depths):
-        hit = depth < _FAR_HIT_FRACTION * options.far
+        hit = depth < _FAR_HIT_FRACTION * FAR_CANONICAL
         polygons.append(origin + directions[hit] * depth[hit, None])
     return cameras, polygons
 
@@ -294,77 +222,38 @@ def _beyond_primary(secondary: list[NDArray[np.float64]], primary: NDArray[np.fl
 
 
 def _merge(
-    primary: NDArray[np.float64], secondary: list[NDArray[np.float64]], options: _Options
+    primary: NDArray[np.float64], secondary: list[NDArray[np.float64]], options: LayoutOptions
 ) -> NDArray[np.float64]:
     """The floor polygon (K, 2) canonical, counter-clockwise, simplified if asked."""
     if not secondary:
         merged = orient_counterclockwise(primary)
     elif options.merge == "mst":
-        merged = merge_mst(np.concatenate([primary, *_beyond_primary(secondary, primary)]), options.dedup_grid)
+        merged = merge_mst(
+            np.concatenate([primary, *_beyond_primary(secondary, primary)]), options.dedup_grid_canonical
+        )
     else:
         merged = merge_union([primary, *secondary])
-    return simplify_polygon(merged, options.simplify_tolerance)
+    return simplify_polygon(merged, options.simplify_canonical)
 
 
-def density_to_layout(
-    logits: ArrayLike,
-    camera_height: float = equirect.CANONICAL_CAMERA_HEIGHT,
-    *,
-    secondary: bool = True,
-    n_secondary: int = 32,
-    secondary_rays: int = 256,
-    secondary_samples: int = DEFAULT_SECONDARY_SAMPLES,
-    far: float = 16.0,
-    merge: str = "mst",
-    seed: int = 0,
-    camera_shrink: float = DEFAULT_SHRINK,
-    camera_lobe_radius: float = DEFAULT_LOBE_RADIUS,
-    dedup_grid: float = DEFAULT_DEDUP_GRID,
-    simplify_tolerance: float = 0.0,
-    plan_source: PlanSource = DEFAULT_PLAN_SOURCE,
-    min_plane_agreement: float = DEFAULT_MIN_PLANE_AGREEMENT,
-) -> Layout:
+def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None) -> Layout:
     """Reconstruct the layout from a density logit map (see the module docstring).
 
     Args:
         logits: (H, W) float density logits, W = 2H (upper half ceiling, lower half floor).
-        camera_height: camera-to-floor distance, metres; scales every output length.
-        secondary: render secondary cameras and merge them (else the floor polygon is the
-            primary polygon).
-        n_secondary: number of secondary cameras N.
-        secondary_rays: rays per secondary camera (M; ``W`` gives full resolution).
-        secondary_samples: samples per secondary ray (K; ``DEFAULT_SECONDARY_SAMPLES``).
-        far: distance of the last secondary sample, canonical units.
-        merge: "mst" (MST + tree diameter) or "union".
-        seed: seed of the secondary camera sampler (same seed → same layout).
-        camera_shrink: secondary cameras are drawn inside the primary polygon scaled by this.
-        camera_lobe_radius: secondary cameras avoid lobes of that polygon narrower than twice
-            this (canonical units; density leaking through doorways) unless that leaves < 30 %
-            of its area; 0 samples the lobes too.
-        dedup_grid: grid cell (canonical units) of the vertex merge before the MST.
-        simplify_tolerance: if > 0, the floor polygon is simplified (Douglas–Peucker, kept
-            simple) with this tolerance in canonical units; 0 keeps every merged vertex, as
-            the paper evaluates.
-        plan_source: "ceiling" (default) traces the plan from the ceiling line, "floor" from
-            the floor line as the paper does (``PLAN_SOURCES``; module docstring, stage 2).
-        min_plane_agreement: in [0, 1]; a ceiling plan whose primary polygon has a lower IoU
-            with the floor's falls back to the floor plan (0 never falls back).
+        options: camera height, secondary cameras, merge, simplification and plan source
+            (``LayoutOptions``; default: its defaults, a 1.6 m camera).
 
     Returns:
         The ``Layout`` in metres.
 
     Raises:
         InvalidDensityError: malformed logits.
-        InvalidParameterError: out-of-range parameters.
         NoValidLayoutError: the density does not describe a room around the camera.
     """
     start = time.perf_counter()
-    options = _Options(
-        secondary, n_secondary, secondary_rays, secondary_samples, far, merge, seed, camera_shrink,
-        camera_lobe_radius, dedup_grid, simplify_tolerance, plan_source, min_plane_agreement,
-    )
+    options = LayoutOptions() if options is None else options
     logits = validate_logits(logits)
-    _check_parameters(camera_height, options)
     timings: dict[str, float] = {}
 
     floor_depth = _floor_depths(logits)
@@ -382,12 +271,12 @@ def density_to_layout(
     timings["total"] = _elapsed_ms(start)
 
     def to_metres(lengths: ArrayLike) -> NDArray[np.float64]:
-        return equirect.canonical_to_metres(lengths, camera_height)
+        return equirect.canonical_to_metres(lengths, options.camera_height_m)
 
     return Layout(
         floor_polygon=to_metres(floor),
         layout_height=float(to_metres(plan.height)),
-        camera_height=float(camera_height),
+        camera_height=float(options.camera_height_m),
         primary_polygon=to_metres(plan.primary),
         ceiling_polygon=raymarch.ray_directions(logits.shape[1]) * ceiling_depth[:, None],
         secondary_cameras=to_metres(cameras),

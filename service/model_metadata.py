@@ -66,8 +66,7 @@ class ModelMetadata:
         """Parse and validate; raise ``InvalidModelError`` naming ``source`` on any problem."""
         if METADATA_KEY not in props:
             raise InvalidModelError(
-                f"{source}: not a seg2reg model (no '{METADATA_KEY}' metadata); "
-                "export it with `seg2reg export-onnx`"
+                f"{source}: not a seg2reg model (no '{METADATA_KEY}' metadata); export it with `seg2reg export-onnx`"
             )
         try:
             raw = json.loads(props[METADATA_KEY])
@@ -87,8 +86,6 @@ class ModelMetadata:
         if self.input_format not in INPUT_FORMATS:
             raise InvalidModelError(f"{source}: unknown input_format {self.input_format!r}")
         if self.input_height <= 0 or self.input_width != 2 * self.input_height:
-            raise InvalidModelError(
-                f"{source}: input must be H×2H, got {self.input_height}×{self.input_width}"
-            )
+            raise InvalidModelError(f"{source}: input must be H×2H, got {self.input_height}×{self.input_width}")
         if len(self.mean) != 3 or len(self.std) != 3 or min(self.std) <= 0:
             raise InvalidModelError(f"{source}: mean/std must be 3 values with std > 0")

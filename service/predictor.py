@@ -7,7 +7,7 @@ model without that metadata, or whose graph contradicts it, with ``InvalidModelE
 Example::
 
     predictor = LayoutPredictor()          # the bundled default model; or LayoutPredictor("m.onnx")
-    layout = predictor.predict("pano.jpg", camera_height=1.6)
+    layout = predictor.predict("pano.jpg", LayoutOptions(camera_height_m=1.5))
     layout.floor_polygon, layout.layout_height, layout.timings_ms
 
 A predictor is safe to share between threads: ``onnxruntime.InferenceSession.run`` is.
@@ -16,11 +16,10 @@ A predictor is safe to share between threads: ``onnxruntime.InferenceSession.run
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import time
-from types import MappingProxyType
 from pathlib import Path
+from types import MappingProxyType
 from typing import Optional, Sequence, Union
 
 import cv2
@@ -29,6 +28,7 @@ import onnxruntime as ort
 from numpy.typing import NDArray
 
 from seg2reg.service.errors import InvalidImageError, InvalidModelError, InvalidParameterError
+from seg2reg.service.geometry.equirect import mirror_columns, rotate_half_turn
 from seg2reg.service.image_io import (
     DEFAULT_ASPECT_TOLERANCE,
     DEFAULT_MAX_BYTES,
@@ -38,21 +38,12 @@ from seg2reg.service.image_io import (
     check_aspect,
     read_image,
 )
-from seg2reg.service.geometry.equirect import metres_to_canonical, mirror_columns, rotate_half_turn
-from seg2reg.service.layout import DEFAULT_PLAN_SOURCE, Layout, PlanSource, density_to_layout
+from seg2reg.service.layout import Layout, density_to_layout
 from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
+from seg2reg.service.options import LayoutOptions
 
 PredictorInput = Union[ImageSource, NDArray[np.uint8]]
 """An image path, encoded image bytes, or a decoded (H, W, 3) uint8 RGB array."""
-
-DEFAULT_CAMERA_HEIGHT_M = 1.6
-"""Camera-to-floor distance assumed when the caller does not know it, metres."""
-
-DEFAULT_SIMPLIFY_M = 0.05
-"""Douglas–Peucker tolerance of returned floor polygons, metres (0 keeps every rendered vertex)."""
-
-TEST_TIME_VIEWS = (1, 2, 4)
-"""Allowed ``LayoutPredictor(test_time_views=…)``: as given; + mirror; + both turned by π."""
 
 BUNDLED_MODEL_PATH = Path(__file__).resolve().parent / "assets" / "seg2reg-default.onnx"
 """The default model shipped inside the package (see MODEL_CARD.md)."""
@@ -85,15 +76,10 @@ class LayoutPredictor:
         aspect_tolerance: accepted |W − 2H| / 2H of input images.
         max_pixels: largest accepted input image H·W, checked before decoding.
         max_bytes: largest accepted encoded image, bytes.
-        test_time_views: network runs averaged per panorama (``TEST_TIME_VIEWS``): 1 the
-            image as given; 2 also its mirror; 4 also both turned by π. Each view's logits
-            are mapped back to the original columns before the mean, so the output is the
-            same map, at 2 or 4 times the network time.
 
     Raises:
         InvalidModelError: missing or unreadable file, missing or malformed seg2reg
             metadata, or a graph whose input/output contradicts the metadata.
-        InvalidParameterError: ``test_time_views`` not in ``TEST_TIME_VIEWS``.
     """
 
     def __init__(
@@ -104,11 +90,7 @@ class LayoutPredictor:
         aspect_tolerance: float = DEFAULT_ASPECT_TOLERANCE,
         max_pixels: int = DEFAULT_MAX_PIXELS,
         max_bytes: int = DEFAULT_MAX_BYTES,
-        test_time_views: int = 1,
     ) -> None:
-        if test_time_views not in TEST_TIME_VIEWS:
-            raise InvalidParameterError(f"test_time_views must be one of {TEST_TIME_VIEWS}, got {test_time_views}")
-        self.test_time_views = test_time_views
         self.model_path = BUNDLED_MODEL_PATH if model_path is None else Path(model_path)
         self.limits = ImageLimits(max_bytes=max_bytes, max_pixels=max_pixels, aspect_tolerance=aspect_tolerance)
         self._session = _open_session(self.model_path, intra_op_threads)
@@ -123,11 +105,15 @@ class LayoutPredictor:
         """(H, W) of the network input, pixels."""
         return self.metadata.input_height, self.metadata.input_width
 
-    def predict_logits(self, image: PredictorInput) -> DensityPrediction:
+    def predict_logits(self, image: PredictorInput, options: Optional[LayoutOptions] = None) -> DensityPrediction:
         """Decode, resize, normalise and run the network.
 
         Args:
             image: path, encoded bytes, or (H, W, 3) uint8 RGB array (W ≈ 2H).
+            options: only ``test_time_views`` is read: network runs averaged, 1 the image as
+                given; 2 also its mirror; 4 also both turned by π. Each view's logits are mapped
+                back to the original columns before the mean, so the output is the same map, at
+                2 or 4 times the network time.
 
         Returns:
             The (h, 2h) float32 logit map and the stage timings.
@@ -136,13 +122,14 @@ class LayoutPredictor:
             InvalidImageError, ImageTooLargeError: bad input image.
             InvalidModelError: the network returned an unexpected output.
         """
+        views = 1 if options is None else options.test_time_views
         start = time.perf_counter()
         rgb = self._decode(image)
         decoded = time.perf_counter()
         resized = _resize(rgb, self.input_size)
         tensor = self._preprocess(resized)
         preprocessed = time.perf_counter()
-        logits = self._run_views(resized, tensor)
+        logits = self._run_views(resized, tensor, views)
         finished = time.perf_counter()
         timings = {
             "decode": 1e3 * (decoded - start),
@@ -151,63 +138,43 @@ class LayoutPredictor:
         }
         return DensityPrediction(logits=logits, timings_ms=timings)
 
-    def predict(
-        self,
-        image: PredictorInput,
-        camera_height: float = DEFAULT_CAMERA_HEIGHT_M,
-        *,
-        secondary: bool = True,
-        simplify_m: float = DEFAULT_SIMPLIFY_M,
-        plan_source: PlanSource = DEFAULT_PLAN_SOURCE,
-    ) -> Layout:
+    def predict(self, image: PredictorInput, options: Optional[LayoutOptions] = None) -> Layout:
         """Room layout of one panorama.
 
         Args:
             image: path, encoded bytes, or (H, W, 3) uint8 RGB array (W ≈ 2H).
-            camera_height: camera-to-floor distance, metres (> 0); sets the scale.
-            secondary: render secondary cameras to recover walls hidden from the camera.
-            simplify_m: Douglas–Peucker tolerance of the floor polygon, metres (≥ 0; 0 keeps
-                the hundreds of rendered vertices, as the paper evaluates).
-            plan_source: trace the plan from the "ceiling" line (default) or the "floor" line
-                (the paper's); see ``density_to_layout``.
+            options: camera height (sets the scale), secondary cameras, simplification, plan
+                source and test-time views (``LayoutOptions``; default: its defaults).
 
         Returns:
             The ``Layout``; its ``timings_ms`` (ms) holds ``decode``, ``preprocess`` and
             ``network``, then the layout engine's stages, then ``total`` for the whole call.
 
         Raises:
-            InvalidParameterError: non-positive or non-finite ``camera_height``.
             InvalidImageError, ImageTooLargeError: bad input image.
             NoValidLayoutError: the density map describes no room around the camera.
         """
         start = time.perf_counter()
-        if not (math.isfinite(camera_height) and camera_height > 0):
-            raise InvalidParameterError(f"camera_height must be a positive number of metres, got {camera_height}")
-        if not (math.isfinite(simplify_m) and simplify_m >= 0):
-            raise InvalidParameterError(f"simplify_m must be ≥ 0 metres, got {simplify_m}")
-        density = self.predict_logits(image)
-        layout = density_to_layout(
-            density.logits,
-            camera_height,
-            secondary=secondary,
-            simplify_tolerance=float(metres_to_canonical(simplify_m, camera_height)),
-            plan_source=plan_source,
-        )
+        options = LayoutOptions() if options is None else options
+        density = self.predict_logits(image, options)
+        layout = density_to_layout(density.logits, options)
         engine_stages = {stage: ms for stage, ms in layout.timings_ms.items() if stage != "total"}
         timings = {**density.timings_ms, **engine_stages, "total": 1e3 * (time.perf_counter() - start)}
         return dataclasses.replace(layout, timings_ms=MappingProxyType(timings))
 
-    def _run_views(self, resized: NDArray[np.uint8], tensor: NDArray[np.generic]) -> NDArray[np.float32]:
-        """Mean (h, w) logits over the ``test_time_views`` views of the (h, w, 3) ``resized``
+    def _run_views(
+        self, resized: NDArray[np.uint8], tensor: NDArray[np.generic], test_time_views: int
+    ) -> NDArray[np.float32]:
+        """Mean (h, w) logits over ``test_time_views`` views of the (h, w, 3) ``resized``
         image, whose own network input is ``tensor``."""
         logits = self._run_network(tensor)
-        if self.test_time_views == 1:
+        if test_time_views == 1:
             return logits
-        views = [mirror_columns, rotate_half_turn, _mirror_and_turn][: self.test_time_views - 1]
+        views = [mirror_columns, rotate_half_turn, _mirror_and_turn][: test_time_views - 1]
         total = logits.astype(np.float64)
         for view in views:  # every view is its own inverse
             total += view(self._run_network(self._preprocess(np.ascontiguousarray(view(resized)))))
-        return (total / self.test_time_views).astype(np.float32)
+        return (total / test_time_views).astype(np.float32)
 
     def _run_network(self, tensor: NDArray[np.generic]) -> NDArray[np.float32]:
         (raw,) = self._session.run([OUTPUT_NAME], {INPUT_NAME: tensor})
@@ -262,9 +229,7 @@ def _open_session(path: Path, intra_op_threads: Optional[int]) -> ort.InferenceS
 
 def _dims_match(actual: Sequence[object], expected: Sequence[int]) -> bool:
     """True when ranks agree and every static dim equals the expected one."""
-    return len(actual) == len(expected) and all(
-        not isinstance(a, int) or a == e for a, e in zip(actual, expected)
-    )
+    return len(actual) == len(expected) and all(not isinstance(a, int) or a == e for a, e in zip(actual, expected))
 
 
 def _check_graph(session: ort.InferenceSession, meta: ModelMetadata, source: str) -> None:
@@ -286,8 +251,11 @@ def _check_graph(session: ort.InferenceSession, meta: ModelMetadata, source: str
     logits = next(o for o in outputs if o.name == OUTPUT_NAME)
     shape = logits.shape
     static_hw = len(shape) == 4 and all(isinstance(d, int) for d in shape[2:])
-    if logits.type != "tensor(float)" or not _dims_match(shape[:2], (1, 1)) or len(shape) != 4 or (
-        static_hw and (shape[3] != 2 * shape[2] or shape[2] > height)
+    if (
+        logits.type != "tensor(float)"
+        or not _dims_match(shape[:2], (1, 1))
+        or len(shape) != 4
+        or (static_hw and (shape[3] != 2 * shape[2] or shape[2] > height))
     ):
         raise InvalidModelError(
             f"{source}: output '{OUTPUT_NAME}' must be float32 (1, 1, h, 2h) with h ≤ {height}, "

@@ -29,8 +29,9 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from seg2reg.service.layout import Layout, PlanSource
+from seg2reg.service.layout import Layout
 from seg2reg.service.model_metadata import ModelMetadata
+from seg2reg.service.options import PlanSource
 
 SCHEMA_VERSION = "1"
 _COORDINATE_DECIMALS = 4
@@ -68,7 +69,9 @@ class LayoutResponse(BaseModel):
     num_corners: int
     plan_source: PlanSource = Field(description="the boundary the floor plan was traced from")
     plane_agreement: float = Field(
-        ge=0, le=1, description="IoU of the floor-line and ceiling-line reads of the room; low values flag an unreliable layout"
+        ge=0,
+        le=1,
+        description="IoU of the floor-line and ceiling-line reads of the room; low values flag an unreliable layout",
     )
     primary_polygon: Optional[list[Point]] = Field(
         default=None, description="primary-camera polygon [x, y], metres (one vertex per image column)"
@@ -77,9 +80,7 @@ class LayoutResponse(BaseModel):
     timing_ms: dict[str, float] = Field(description="wall time per pipeline stage, milliseconds")
 
     @classmethod
-    def from_layout(
-        cls, layout: Layout, model: ModelInfo, *, include_primary: bool = False
-    ) -> "LayoutResponse":
+    def from_layout(cls, layout: Layout, model: ModelInfo, *, include_primary: bool = False) -> "LayoutResponse":
         """Build the document of ``layout`` produced by ``model``."""
         return cls(
             floor_polygon=_points(layout.floor_polygon),

@@ -8,7 +8,7 @@
 ``SEG2REG_MAX_PIXELS``         largest accepted image H·W → 413 above it
 ``SEG2REG_ASPECT_TOLERANCE``   accepted |W − 2H| / 2H → 422 above it
 ``SEG2REG_SECONDARY``          default of the ``secondary`` form field (true/false)
-``SEG2REG_TEST_TIME_VIEWS``    network runs averaged per panorama: 1, 2 or 4 (``LayoutPredictor``)
+``SEG2REG_TEST_TIME_VIEWS``    network runs averaged per panorama: 1, 2 or 4 (``LayoutOptions``)
 ``SEG2REG_PLAN_SOURCE``        default of the ``plan_source`` form field: ceiling or floor
 =============================  =========================================================
 """
@@ -23,8 +23,7 @@ from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from seg2reg.service.image_io import DEFAULT_ASPECT_TOLERANCE, DEFAULT_MAX_BYTES, DEFAULT_MAX_PIXELS
-from seg2reg.service.layout import DEFAULT_PLAN_SOURCE, PlanSource
-from seg2reg.service.predictor import TEST_TIME_VIEWS
+from seg2reg.service.options import DEFAULT_PLAN_SOURCE, TEST_TIME_VIEWS, LayoutOptions, PlanSource
 
 ENV_PREFIX = "SEG2REG_"
 
@@ -42,6 +41,12 @@ class ServiceSettings(BaseSettings):
     secondary: bool = True
     test_time_views: int = 1
     plan_source: PlanSource = DEFAULT_PLAN_SOURCE
+
+    def layout_options(self) -> LayoutOptions:
+        """The ``LayoutOptions`` every request starts from (its form fields override them)."""
+        return LayoutOptions(
+            secondary=self.secondary, plan_source=self.plan_source, test_time_views=self.test_time_views
+        )
 
     @field_validator("test_time_views")
     @classmethod

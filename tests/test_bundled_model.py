@@ -9,7 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from seg2reg.cli.main import app
-from seg2reg.model.data.synth import load_sample
+from seg2reg.data.synth import load_sample
 from seg2reg.service.metrics import iou_2d
 from seg2reg.service.predictor import BUNDLED_MODEL_PATH, LayoutPredictor
 from tests.bundled import BUNDLED_MODEL_NAME, EXAMPLE_IMAGE, EXAMPLE_LABEL
@@ -37,7 +37,7 @@ def test_the_bundled_model_declares_itself(predictor: LayoutPredictor) -> None:
 
 def test_the_example_room_is_reconstructed(predictor: LayoutPredictor) -> None:
     truth = load_sample(EXAMPLE_LABEL)
-    layout = predictor.predict(EXAMPLE_IMAGE, camera_height=1.6)  # canonical units: camera 1.6 high
+    layout = predictor.predict(EXAMPLE_IMAGE)  # the default 1.6 m camera: canonical units are metres
     assert iou_2d(layout.floor_polygon, truth.floor_polygon) >= MIN_EXAMPLE_IOU
     assert layout.layout_height == pytest.approx(truth.layout_height, rel=0.1)
 

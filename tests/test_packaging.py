@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
+import tomllib
+
 ROOT = Path(__file__).resolve().parents[1]
-TOP_LEVEL = {"service": "seg2reg.service", "model": "seg2reg.model", "cli": "seg2reg.cli"}
+TOP_LEVEL = {
+    "service": "seg2reg.service",
+    "data": "seg2reg.data",
+    "evaluation": "seg2reg.evaluation",
+    "model": "seg2reg.model",
+    "cli": "seg2reg.cli",
+}
 
 
 def _package_folders() -> set[str]:

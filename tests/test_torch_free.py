@@ -1,4 +1,5 @@
-"""The runtime never needs torch: with ``import torch`` made impossible, prediction still works."""
+"""The runtime, the data layer and evaluation never need torch: with ``import torch`` made
+impossible, prediction, room rendering, augmentation and scoring still work."""
 
 from __future__ import annotations
 
@@ -21,10 +22,18 @@ TORCH_FREE_RUN = textwrap.dedent(
     import seg2reg.service.predictor
     import seg2reg.cli.main
     from seg2reg.service import LayoutPredictor
+    from seg2reg.data.registry import build_dataset
+    from seg2reg.data.augment.random_warp import RandomLayoutWarp, RandomLayoutWarpConfig
+    from seg2reg.evaluation import compare, evaluate, visualization
 
-    layout = LayoutPredictor(sys.argv[1], intra_op_threads=1).predict(sys.argv[2])
+    predictor = LayoutPredictor(sys.argv[1], intra_op_threads=1)
+    layout = predictor.predict(sys.argv[2])
+    rooms = build_dataset("generator", {"n": 2, "seed": 7}, 64)
+    warped = RandomLayoutWarp(RandomLayoutWarpConfig())(rooms[0], __import__("numpy").random.default_rng(0))
+    scored = evaluate.evaluate(predictor, rooms)
     leaked = sorted(name for name in sys.modules if name.startswith("seg2reg.model"))
-    print(json.dumps({"corners": len(layout.floor_polygon), "area": layout.area_m2, "leaked": leaked}))
+    print(json.dumps({"corners": len(layout.floor_polygon), "area": layout.area_m2, "leaked": leaked,
+                      "scored": len(scored), "warped": list(warped.image.shape)}))
     """
 )
 
@@ -40,6 +49,7 @@ def test_service_and_cli_import_and_predict_without_torch(tmp_path: Path) -> Non
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     assert report["leaked"] == []
+    assert report["scored"] == 2 and report["warped"] == [64, 128, 3]
     assert report["corners"] >= 3
     room_area = shapely.Polygon(ORACLE_ROOM).area  # camera 1.6 m high: canonical units are metres
     assert abs(report["area"] - room_area) < 0.08 * room_area

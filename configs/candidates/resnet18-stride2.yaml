@@ -1,4 +1,4 @@
-# Issue 5 candidate on the short schedule: the default config's data, augmentation and losses for
+# Candidate on the short schedule: the default config's data, augmentation and losses for
 # 400 steps (2 epochs × 200 × 4 images, no SWA), to compare with the default run's step-400 log.
 #   seg2reg train --config configs/candidates/resnet18-stride2.yaml --out runs/candidate-resnet18-stride2
 model:
@@ -8,8 +8,8 @@ model:
   input_height: 256
   input_width: 512
 data:
-  train: {kind: synthetic, options: {n: 200000, seed: 0}}
-  val: {kind: synthetic, options: {n: 16, seed: 900000}}
+  train: {kind: generator, options: {n: 200000, seed: 0}}
+  val: {kind: generator, options: {n: 16, seed: 900000}}
 augment:
   layout_warp: {flip_probability: 0.5, rotation_probability: 1.0, stretch_probability: 0.3,
                 camera_height_probability: 0.3, perturbation_probability: 0.2}

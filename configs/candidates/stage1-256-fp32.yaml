@@ -1,4 +1,4 @@
-# Issue 5: the previous bundled model's stage 1 (MODEL_CARD.md): ResNet-18 at 256×512 in float32
+# The previous bundled model's stage 1 (MODEL_CARD.md): ResNet-18 at 256×512 in float32
 # from scratch (12 × 200 × 4 = 9,600 rooms, seeds 0–9,599, 53.7 min). The earlier stage-2
 # candidates (configs/candidates/stage2-adjacent-rooms.yaml) start from it.
 #   seg2reg train --config configs/candidates/stage1-256-fp32.yaml --out runs/stage1-256-fp32
@@ -9,8 +9,8 @@ model:
   input_height: 256
   input_width: 512
 data:
-  train: {kind: synthetic, options: {n: 200000, seed: 0}}
-  val: {kind: synthetic, options: {n: 16, seed: 900000}}
+  train: {kind: generator, options: {n: 200000, seed: 0}}
+  val: {kind: generator, options: {n: 16, seed: 900000}}
 augment:
   layout_warp: {flip_probability: 0.5, rotation_probability: 1.0, stretch_probability: 0.3,
                 camera_height_probability: 0.3, perturbation_probability: 0.2}

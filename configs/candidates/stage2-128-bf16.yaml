@@ -1,4 +1,4 @@
-# Issue 5 candidate (MODEL_CARD.md; scored, not shipped): the whole recipe at 128×256. Stage 2 as
+# Candidate (MODEL_CARD.md; scored, not shipped): the whole recipe at 128×256. Stage 2 as
 # configs/default-finetune.yaml (bf16, 24 × 350 × 4 rooms with rooms behind openings in their own
 # materials, cosine decay, SWA) but at 128×256, from the 128×256 stage 1 of configs/default.yaml.
 #   seg2reg train --config configs/default.yaml --out runs/default
@@ -11,9 +11,9 @@ model:
   input_width: 256
 init_checkpoint: runs/default/last.pt
 data:
-  train: {kind: synthetic, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8,
+  train: {kind: generator, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8,
           adjacent_floor_probability: 0.5, adjacent_wall_probability: 0.3}}}
-  val: {kind: synthetic, options: {n: 16, seed: 900000}}
+  val: {kind: generator, options: {n: 16, seed: 900000}}
 augment:
   layout_warp: {flip_probability: 0.5, rotation_probability: 1.0, stretch_probability: 0.3,
                 camera_height_probability: 0.3, perturbation_probability: 0.2}

@@ -1,4 +1,4 @@
-# Issue 5 candidate, not scored (its run was lost with the machine after 14 of 24 epochs; from scratch
+# Candidate, not scored (its run was lost with the machine after 14 of 24 epochs; from scratch
 # it takes about 160 min on a quiet machine): the bundled recipe with stage 2 lengthened to fill the 3-hour
 # budget: configs/default-finetune.yaml with 24 × 390 iterations (37,440 rooms instead of 33,600;
 # the cosine decay stretched with it) from the 128×256 stage 1 of configs/default.yaml.
@@ -12,9 +12,9 @@ model:
   input_width: 512
 init_checkpoint: runs/default/last.pt
 data:
-  train: {kind: synthetic, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8,
+  train: {kind: generator, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8,
           adjacent_floor_probability: 0.5, adjacent_wall_probability: 0.3}}}
-  val: {kind: synthetic, options: {n: 16, seed: 900000}}
+  val: {kind: generator, options: {n: 16, seed: 900000}}
 augment:
   layout_warp: {flip_probability: 0.5, rotation_probability: 1.0, stretch_probability: 0.3,
                 camera_height_probability: 0.3, perturbation_probability: 0.2}

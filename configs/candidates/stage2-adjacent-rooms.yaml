@@ -1,4 +1,4 @@
-# Issue 5 candidate (MODEL_CARD.md, "Rooms behind openings"; scored, not shipped): stage 2 of the
+# Candidate (MODEL_CARD.md, "Rooms behind openings"; scored, not shipped): stage 2 of the
 # recipe of the time with a room behind 80 % of the doorways and openings (generator 3 otherwise),
 # from the 256×512 stage 1 (configs/candidates/stage1-256-fp32.yaml). 119.6 min on the 2-core CPU.
 #   seg2reg train --config configs/candidates/stage2-adjacent-rooms.yaml --out runs/stage2-adjacent
@@ -10,8 +10,8 @@ model:
   input_width: 512
 init_checkpoint: runs/stage1-256-fp32/last.pt
 data:
-  train: {kind: synthetic, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8}}}
-  val: {kind: synthetic, options: {n: 16, seed: 900000}}
+  train: {kind: generator, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8}}}
+  val: {kind: generator, options: {n: 16, seed: 900000}}
 augment:
   layout_warp: {flip_probability: 0.5, rotation_probability: 1.0, stretch_probability: 0.3,
                 camera_height_probability: 0.3, perturbation_probability: 0.2}

@@ -66,7 +66,9 @@ class ConvNeXtStage(nn.Module):
     def __init__(self, in_channels: int, out_channels: int, depth: int, downsample: bool) -> None:
         super().__init__()
         self.downsample: nn.Module = (
-            nn.Sequential(LayerNorm2d(in_channels, eps=_LAYER_NORM_EPS), nn.Conv2d(in_channels, out_channels, 2, stride=2))
+            nn.Sequential(
+                LayerNorm2d(in_channels, eps=_LAYER_NORM_EPS), nn.Conv2d(in_channels, out_channels, 2, stride=2)
+            )
             if downsample
             else nn.Identity()
         )
@@ -83,10 +85,7 @@ class ConvNeXt(nn.Module):
         super().__init__()
         self.stem = nn.Sequential(nn.Conv2d(3, dims[0], 4, stride=4), LayerNorm2d(dims[0], eps=_LAYER_NORM_EPS))
         self.stages = nn.Sequential(
-            *(
-                ConvNeXtStage(dims[max(i - 1, 0)], dims[i], depths[i], downsample=i > 0)
-                for i in range(len(depths))
-            )
+            *(ConvNeXtStage(dims[max(i - 1, 0)], dims[i], depths[i], downsample=i > 0) for i in range(len(depths)))
         )
         self.feature_info = FeatureInfo.from_channels(dims, tuple(f"stages.{i}" for i in range(len(dims))))
         for module in self.modules():

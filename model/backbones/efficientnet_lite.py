@@ -151,7 +151,7 @@ class EfficientNetLite(nn.Module):
     def stages(self) -> list[list[nn.Module]]:
         """The modules in forward order: the stem, then the blocks producing pyramid levels 1–4."""
         bounds = (-1, *self.pyramid_block_indices)
-        blocks = [list(self._blocks[start + 1:end + 1]) for start, end in zip(bounds, bounds[1:])]
+        blocks = [list(self._blocks[start + 1 : end + 1]) for start, end in zip(bounds, bounds[1:])]
         return [[self._conv_stem, self._bn0], *blocks]
 
     def forward(self, x: torch.Tensor) -> list[torch.Tensor]:

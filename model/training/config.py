@@ -27,7 +27,7 @@ from typing import Any, Mapping, Optional, Union
 import yaml
 
 from seg2reg.model.backbones.weights import IMAGENET, PACKAGED_WEIGHTS
-from seg2reg.model.losses import LossWeights
+from seg2reg.model.losses import LossWeights, RenderingSettings
 from seg2reg.model.network import DensityNetConfig
 from seg2reg.service.errors import InvalidParameterError
 
@@ -37,9 +37,9 @@ PRECISIONS = ("fp32", "bf16")
 
 @dataclass(frozen=True)
 class SourceConfig:
-    """One data source: a registered kind (``seg2reg.model.training.sources``) and its options."""
+    """One data source: a registered kind (``seg2reg.data.registry``) and its options."""
 
-    kind: str = "synthetic"
+    kind: str = "generator"
     options: Mapping[str, Any] = field(default_factory=dict)
 
 
@@ -138,23 +138,6 @@ class ScheduleConfig:
 
 
 @dataclass(frozen=True)
-class RenderingConfig:
-    """Secondary-ray rendering of L_2nd (supplementary E).
-
-    Attributes:
-        n_secondary: cameras sampled inside the ground-truth floor polygon per image.
-        secondary_rays: rays per secondary camera; None: the image width W (a W-gon, eq. 6).
-        n_samples: samples per secondary ray.
-        far: distance of the last sample, canonical units.
-    """
-
-    n_secondary: int = 32
-    secondary_rays: Optional[int] = None
-    n_samples: int = 1024
-    far: float = 16.0
-
-
-@dataclass(frozen=True)
 class TrainConfig:
     """Everything ``seg2reg train`` needs; ``to_dict`` is stored in every checkpoint.
 
@@ -180,7 +163,7 @@ class TrainConfig:
     optim: OptimConfig = field(default_factory=OptimConfig)
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     loss: LossWeights = field(default_factory=LossWeights)
-    rendering: RenderingConfig = field(default_factory=RenderingConfig)
+    rendering: RenderingSettings = field(default_factory=RenderingSettings)
     finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
     seed: int = 0
     device: str = "auto"
@@ -249,6 +232,7 @@ def _validate(config: TrainConfig) -> None:
         "rendering.secondary_rays must be ≥ 1": (config.rendering.secondary_rays or 1) >= 1,
         "rendering.n_samples must be ≥ 2": config.rendering.n_samples >= 2,
         "rendering.far must be > 0": config.rendering.far > 0,
+        "rendering.ray_groups must be ≥ 1": config.rendering.ray_groups >= 1,
         "loss weights must be ≥ 0": min(dataclasses.astuple(config.loss)) >= 0,
         "workers must be ≥ 0": config.workers >= 0,
         "precision must be fp32 or bf16": config.precision in PRECISIONS,
@@ -291,7 +275,9 @@ def _build(cls: type, data: Any, where: str) -> Any:
     known = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - known)
     if unknown:
-        raise InvalidParameterError(f"{where}: unknown keys {', '.join(map(str, unknown))}; valid: {', '.join(sorted(known))}")
+        raise InvalidParameterError(
+            f"{where}: unknown keys {', '.join(map(str, unknown))}; valid: {', '.join(sorted(known))}"
+        )
     values = {name: _convert(hints[name], value, f"{where}.{name}") for name, value in data.items()}
     try:
         return cls(**values)

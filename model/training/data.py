@@ -15,9 +15,9 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from seg2reg.model.augment import photometric
-from seg2reg.model.augment.random_warp import RandomLayoutWarp, RandomLayoutWarpConfig
-from seg2reg.model.data.sample import LayoutSample
+from seg2reg.data.augment import photometric
+from seg2reg.data.augment.random_warp import RandomLayoutWarp, RandomLayoutWarpConfig
+from seg2reg.data.sample import LayoutSample
 from seg2reg.model.losses import LayoutTargets
 from seg2reg.model.training.config import AugmentConfig
 from seg2reg.service.errors import InvalidParameterError

@@ -72,7 +72,8 @@ def parameter_groups(model: nn.Module, optim: OptimConfig) -> list[dict]:
     scales = {BACKBONE_GROUP: optim.backbone_lr_scale, HEAD_GROUP: 1.0}
     return [
         {"params": params, "name": name, "lr_scale": scales[name], "lr": optim.lr * scales[name]}
-        for name, params in groups.items() if params
+        for name, params in groups.items()
+        if params
     ]
 
 
@@ -85,8 +86,9 @@ def set_learning_rates(optimizer: torch.optim.Optimizer, head_lr: float) -> dict
     return rates
 
 
-def update_swa_batchnorm(swa_model: nn.Module, images: Iterable[torch.Tensor], device: torch.device,
-                         config: FinetuneConfig) -> bool:
+def update_swa_batchnorm(
+    swa_model: nn.Module, images: Iterable[torch.Tensor], device: torch.device, config: FinetuneConfig
+) -> bool:
     """Recompute the BatchNorm statistics of ``swa_model`` (a ``DensityNet``) on ``images``,
     leaving the frozen ones (``frozen_batchnorms``) as they are.
 
@@ -96,8 +98,7 @@ def update_swa_batchnorm(swa_model: nn.Module, images: Iterable[torch.Tensor], d
     """
     frozen = frozen_batchnorms(swa_model.backbone, config)
     frozen_ids = {id(m) for m in frozen}
-    if not any(isinstance(m, nn.modules.batchnorm._BatchNorm) and id(m) not in frozen_ids
-               for m in swa_model.modules()):
+    if not any(isinstance(m, nn.modules.batchnorm._BatchNorm) and id(m) not in frozen_ids for m in swa_model.modules()):
         return False
     saved = [{k: v.clone() for k, v in m.state_dict().items()} for m in frozen]
     update_bn(images, swa_model, device)

@@ -101,9 +101,7 @@ def write_checkpoint(
 
 def _prune(run_dir: Path, keep: int) -> None:
     epochs = sorted(
-        (int(match.group(1)), path)
-        for path in run_dir.iterdir()
-        if (match := _EPOCH_PATTERN.match(path.name))
+        (int(match.group(1)), path) for path in run_dir.iterdir() if (match := _EPOCH_PATTERN.match(path.name))
     )
     for _, path in epochs[:-keep]:
         path.unlink()

@@ -28,13 +28,13 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.optim.swa_utils import AveragedModel
 from torch.utils.data import BatchSampler, DataLoader, DistributedSampler, Sampler
 
+from seg2reg.data.registry import build_dataset
 from seg2reg.model import losses
 from seg2reg.model.checkpoint import load_checkpoint
 from seg2reg.model.network import build_network
 from seg2reg.model.training import distributed, finetune, state
 from seg2reg.model.training.config import TrainConfig, save_config
 from seg2reg.model.training.data import Batch, LayoutTrainingSet, build_augmentation, collate
-from seg2reg.model.training.sources import build_source
 from seg2reg.model.training.validation import validate
 from seg2reg.service.errors import InvalidParameterError, Seg2RegError
 
@@ -99,8 +99,9 @@ def _load_initial_weights(model: torch.nn.Module, config: TrainConfig) -> None:
     The input size may differ: the network is fully convolutional (no weight depends on H × W),
     so a run at 256×512 can start from one trained at 128×256 (progressive resizing)."""
     checkpoint = load_checkpoint(config.init_checkpoint)
-    source = dataclasses.replace(checkpoint.model_config, input_height=config.model.input_height,
-                                 input_width=config.model.input_width)
+    source = dataclasses.replace(
+        checkpoint.model_config, input_height=config.model.input_height, input_width=config.model.input_width
+    )
     if source != config.model:
         raise InvalidParameterError(
             f"{config.init_checkpoint}: its model config {checkpoint.model_config.to_dict()} differs from "
@@ -117,14 +118,16 @@ full bf16 step (8 cameras, batch 4) runs at 7.49 vs 7.05 images/s, float32 4.71 
 The math is the same, so checkpoints and ONNX exports do not depend on it."""
 
 
-def to_training_layout(network: torch.nn.Module, device: torch.device,
-                       memory_format: torch.memory_format = MEMORY_FORMAT) -> torch.nn.Module:
+def to_training_layout(
+    network: torch.nn.Module, device: torch.device, memory_format: torch.memory_format = MEMORY_FORMAT
+) -> torch.nn.Module:
     """``network`` moved to ``device`` with its 4-D weights in ``memory_format`` (in place; returned)."""
     return network.to(device, memory_format=memory_format)
 
 
-def forward_logits(network: torch.nn.Module, images: torch.Tensor, precision: str,
-                   memory_format: torch.memory_format = MEMORY_FORMAT) -> torch.Tensor:
+def forward_logits(
+    network: torch.nn.Module, images: torch.Tensor, precision: str, memory_format: torch.memory_format = MEMORY_FORMAT
+) -> torch.Tensor:
     """Density logits (B, 1, H, W) float32 of normalised (B, 3, H, W) ``images``, fed in
     ``memory_format`` (that of the network's weights); the forward under bfloat16 autocast when
     ``precision`` is ``bf16`` (the volume-rendering losses need float32)."""
@@ -135,8 +138,9 @@ def forward_logits(network: torch.nn.Module, images: torch.Tensor, precision: st
 
 
 class _Trainer:
-    def __init__(self, config: TrainConfig, run_dir: Path, context: distributed.DistributedContext,
-                 show_progress: bool) -> None:
+    def __init__(
+        self, config: TrainConfig, run_dir: Path, context: distributed.DistributedContext, show_progress: bool
+    ) -> None:
         self.config, self.run_dir, self.context = config, run_dir, context
         self.device = context.device
         torch.manual_seed(config.seed)
@@ -147,16 +151,26 @@ class _Trainer:
             device_ids = [self.device] if self.device.type == "cuda" else None
             self.network = DistributedDataParallel(self.model, device_ids=device_ids)
         optim = config.optim
-        self.optimizer = torch.optim.Adam(finetune.parameter_groups(self.model, optim), lr=optim.lr,
-                                          betas=optim.betas, weight_decay=optim.weight_decay)
+        self.optimizer = torch.optim.Adam(
+            finetune.parameter_groups(self.model, optim),
+            lr=optim.lr,
+            betas=optim.betas,
+            weight_decay=optim.weight_decay,
+        )
         schedule = config.schedule
         swa_epochs = math.ceil(schedule.swa_fraction * schedule.epochs) if schedule.swa_fraction > 0 else 0
         self.swa_start = schedule.epochs - swa_epochs
         self.state = state.TrainingState(self.model, self.optimizer, AveragedModel(self.model) if swa_epochs else None)
-        self.settings = losses.RenderingSettings(config.rendering.n_samples, config.rendering.far)
+        self.settings = config.rendering
         self.train_set, self.val_set = self._datasets()
-        self.sampler = DistributedSampler(self.train_set, num_replicas=context.world_size, rank=context.rank,
-                                          shuffle=True, seed=config.seed, drop_last=True)
+        self.sampler = DistributedSampler(
+            self.train_set,
+            num_replicas=context.world_size,
+            rank=context.rank,
+            shuffle=True,
+            seed=config.seed,
+            drop_last=True,
+        )
         self.batches_per_epoch = len(self.sampler) // schedule.batch_size
         if self.batches_per_epoch == 0:
             raise InvalidParameterError(
@@ -173,13 +187,14 @@ class _Trainer:
         rays = config.rendering.secondary_rays or config.model.input_width
         cameras = config.rendering.n_secondary
         augment = build_augmentation(config.augment)
-        samples = build_source(config.data.train, height)
+        samples = build_dataset(config.data.train.kind, config.data.train.options, height)
         iterations = config.schedule.iterations_per_epoch
         length = None if iterations is None else iterations * config.schedule.batch_size * self.context.world_size
         train_set = LayoutTrainingSet(samples, height, cameras, rays, config.seed, augment, length)
         val_set = None
         if config.data.val is not None:
-            val_set = LayoutTrainingSet(build_source(config.data.val, height), height, cameras, rays, config.seed + 1)
+            val_samples = build_dataset(config.data.val.kind, config.data.val.options, height)
+            val_set = LayoutTrainingSet(val_samples, height, cameras, rays, config.seed + 1)
         return train_set, val_set
 
     def fit(self, resume: bool) -> TrainResult:
@@ -198,13 +213,19 @@ class _Trainer:
         last = self.run_dir / state.LAST_CHECKPOINT
         if not resume:
             if last.exists():
-                raise InvalidParameterError(f"{self.run_dir} already holds a run; pass --resume or choose another --out")
+                raise InvalidParameterError(
+                    f"{self.run_dir} already holds a run; pass --resume or choose another --out"
+                )
             if self.config.init_checkpoint is not None:
                 _load_initial_weights(self.model, self.config)
             if self.context.is_main:
                 save_config(self.config, self.run_dir / state.CONFIG_FILE)
-            self.log.write("start", world_size=self.context.world_size, device=str(self.device),
-                           batches_per_epoch=self.batches_per_epoch)
+            self.log.write(
+                "start",
+                world_size=self.context.world_size,
+                device=str(self.device),
+                batches_per_epoch=self.batches_per_epoch,
+            )
             return state.ResumePoint()
         if not last.exists():
             raise InvalidParameterError(f"{self.run_dir}: nothing to resume ({state.LAST_CHECKPOINT} not found)")
@@ -228,8 +249,9 @@ class _Trainer:
         self._set_training_mode()
         schedule = self.config.schedule
         with self._progress() as progress:
-            task = progress.add_task(f"epoch {epoch + 1}/{schedule.epochs}", total=self.batches_per_epoch,
-                                     completed=skip_batches, loss="")
+            task = progress.add_task(
+                f"epoch {epoch + 1}/{schedule.epochs}", total=self.batches_per_epoch, completed=skip_batches, loss=""
+            )
             window_start, window_images = time.perf_counter(), 0
             batches = iter(self._loader(epoch, skip_batches))
             for index in range(skip_batches, self.batches_per_epoch):
@@ -264,8 +286,7 @@ class _Trainer:
         self.optimizer.zero_grad(set_to_none=True)
         result.total.backward()
         self.optimizer.step()
-        return {**result.as_floats(), "lr": learning_rate,
-                "lr_backbone": rates.get(finetune.BACKBONE_GROUP, 0.0)}
+        return {**result.as_floats(), "lr": learning_rate, "lr_backbone": rates.get(finetune.BACKBONE_GROUP, 0.0)}
 
     def _end_epoch(self, epoch: int, point: state.ResumePoint) -> dict[str, float]:
         swa = self.state.swa
@@ -282,15 +303,27 @@ class _Trainer:
                 metrics.update({f"swa_{k}": v for k, v in self._validate(swa.module, self.val_set).items()})
             self.log.write("val", epoch=epoch, step=point.step, **metrics)
         if self.context.is_main:
-            path = state.write_checkpoint(self.run_dir, self.config, self.state, point, metrics,
-                                          world_size=self.context.world_size, swa_final=swa_final)
+            path = state.write_checkpoint(
+                self.run_dir,
+                self.config,
+                self.state,
+                point,
+                metrics,
+                world_size=self.context.world_size,
+                swa_final=swa_final,
+            )
             self.log.write("checkpoint", epoch=epoch, step=point.step, path=str(path))
         self.context.barrier()
         return metrics
 
     def _validate(self, model: torch.nn.Module, val_set: LayoutTrainingSet) -> dict[str, float]:
-        loader = DataLoader(val_set, batch_size=self.config.schedule.batch_size, shuffle=False,
-                            collate_fn=collate, num_workers=self.config.workers)
+        loader = DataLoader(
+            val_set,
+            batch_size=self.config.schedule.batch_size,
+            shuffle=False,
+            collate_fn=collate,
+            num_workers=self.config.workers,
+        )
         metrics = validate(model, self.model.normalize, loader, self.config.loss, self.settings, self.device)
         self._set_training_mode()
         return metrics
@@ -304,12 +337,12 @@ class _Trainer:
 
     def _interrupt(self, point: state.ResumePoint) -> None:
         if self.context.is_main:
-            state.write_checkpoint(self.run_dir, self.config, self.state, point, {},
-                                   world_size=self.context.world_size)
+            state.write_checkpoint(self.run_dir, self.config, self.state, point, {}, world_size=self.context.world_size)
             self.log.write("interrupted", epoch=point.epoch, batch=point.batch, step=point.step)
         self.context.barrier()
         raise TrainingInterrupted(
-            f"training stopped at step {point.step}; continue with --resume (checkpoint {self.run_dir / state.LAST_CHECKPOINT})"
+            f"training stopped at step {point.step}; continue with --resume "
+            f"(checkpoint {self.run_dir / state.LAST_CHECKPOINT})"
         )
 
     @contextmanager
@@ -331,7 +364,11 @@ class _Trainer:
 
     def _progress(self) -> Progress:
         return Progress(
-            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[loss]}"),
-            TimeRemainingColumn(), disable=not self.show_progress, transient=False,
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[loss]}"),
+            TimeRemainingColumn(),
+            disable=not self.show_progress,
+            transient=False,
         )
-

@@ -14,11 +14,11 @@ from typing import Callable
 import numpy as np
 import torch
 
+from seg2reg.data.sample import LayoutSample
+from seg2reg.evaluation.evaluate import SCORING_OPTIONS
 from seg2reg.model import losses
-from seg2reg.model.data.sample import LayoutSample
 from seg2reg.model.training.data import Batch
 from seg2reg.service.errors import NoValidLayoutError
-from seg2reg.service.geometry.equirect import CANONICAL_CAMERA_HEIGHT
 from seg2reg.service.layout import density_to_layout
 from seg2reg.service.metrics import score_layout
 
@@ -28,7 +28,7 @@ Normalizer = Callable[[torch.Tensor], torch.Tensor]
 def layout_scores(logits: np.ndarray, sample: LayoutSample) -> tuple[float, float, bool]:
     """(2D IoU, 3D IoU, valid) of one (H, W) logit map against its sample's layout."""
     try:
-        layout = density_to_layout(logits.astype(np.float64), CANONICAL_CAMERA_HEIGHT)
+        layout = density_to_layout(logits.astype(np.float64), SCORING_OPTIONS)
     except NoValidLayoutError:
         return 0.0, 0.0, False
     score = score_layout(layout.floor_polygon, layout.layout_height, sample.floor_polygon, sample.layout_height)
@@ -72,6 +72,10 @@ def validate(
     if n == 0:
         return {}
     metrics = {f"val_{name}": value / n for name, value in totals.items()}
-    metrics.update(val_iou_2d=float(np.mean(ious_2d)), val_iou_3d=float(np.mean(ious_3d)),
-                   val_invalid=float(invalid), val_images=float(n))
+    metrics.update(
+        val_iou_2d=float(np.mean(ious_2d)),
+        val_iou_3d=float(np.mean(ious_3d)),
+        val_invalid=float(invalid),
+        val_images=float(n),
+    )
     return metrics

@@ -87,8 +87,9 @@ def ray_polygon_intersection(
     return distance, np.where(np.isfinite(distance), edge, -1)
 
 
-def visibility_polygon(polygon: ArrayLike, origin: ArrayLike = (0.0, 0.0),
-                       n_rays: int = DEFAULT_VISIBILITY_RAYS) -> NDArray[np.float64]:
+def visibility_polygon(
+    polygon: ArrayLike, origin: ArrayLike = (0.0, 0.0), n_rays: int = DEFAULT_VISIBILITY_RAYS
+) -> NDArray[np.float64]:
     """The part of a room's floor seen from ``origin`` through its walls alone (no furniture).
 
     One ray per image column of an ``n_rays``-wide panorama (u = ((j + .5)/n − .5)·2π,

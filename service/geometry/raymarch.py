@@ -52,6 +52,9 @@ from seg2reg.service.geometry import equirect
 
 FloatArray = NDArray[np.floating]
 
+FAR_CANONICAL = 16.0
+"""Distance of the last sample of a secondary ray, canonical units (the paper's far; supplementary E)."""
+
 DEFAULT_STOP_TRANSMITTANCE = 1e-4
 """Secondary rays are dropped once their transmittance falls below this (see ``render_rays``)."""
 
@@ -277,7 +280,7 @@ def render_rays(
     origins: ArrayLike,
     directions: ArrayLike,
     n_samples: int = 1024,
-    far: float = 16.0,
+    far: float = FAR_CANONICAL,
     plane_z: float = equirect.CANONICAL_CAMERA_HEIGHT,
     *,
     stop_transmittance: float = DEFAULT_STOP_TRANSMITTANCE,

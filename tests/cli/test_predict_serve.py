@@ -12,14 +12,18 @@ from typer.testing import CliRunner
 
 from seg2reg.cli.main import app
 from seg2reg.service import files
+from seg2reg.service.geometry.layout_maps import density_logits_from_layout
 from seg2reg.service.layout import density_to_layout
-from seg2reg.service.predictor import DEFAULT_SIMPLIFY_M
+from seg2reg.service.options import DEFAULT_MIN_PLANE_AGREEMENT, DEFAULT_SIMPLIFY_M, LayoutOptions
 from seg2reg.service.schemas import LayoutResponse
 from tests.bundled import BUNDLED_MODEL_NAME
-from seg2reg.service.geometry.layout_maps import density_logits_from_layout
-from seg2reg.service.layout import DEFAULT_MIN_PLANE_AGREEMENT
 from tests.service.oracle_model import (
-    LOGIT_HEIGHT, ORACLE_LAYOUT_HEIGHT, encode_image, oracle_logits, oracle_metadata, oracle_model,
+    LOGIT_HEIGHT,
+    ORACLE_LAYOUT_HEIGHT,
+    encode_image,
+    oracle_logits,
+    oracle_metadata,
+    oracle_model,
 )
 
 runner = CliRunner()
@@ -56,7 +60,9 @@ def test_one_image_writes_the_json_file(oracle_model_path: Path, images: dict[st
     assert result.exit_code == 0, result.output
     document = LayoutResponse.model_validate_json(out.read_text())
     # Camera 1.6 m high: the default tolerance in metres is also the canonical one.
-    expected = density_to_layout(oracle_logits(), 1.6, secondary=False, simplify_tolerance=DEFAULT_SIMPLIFY_M)
+    expected = density_to_layout(
+        oracle_logits(), LayoutOptions(camera_height_m=1.6, secondary=False, simplify_m=DEFAULT_SIMPLIFY_M)
+    )
     np.testing.assert_allclose(document.floor_polygon, expected.floor_polygon, atol=5e-5)
     assert document.layout_height == pytest.approx(expected.layout_height, abs=1e-4)
     assert _files(out.parent) == ["layout.json"]
@@ -71,7 +77,7 @@ def test_camera_height_and_primary_options(oracle_model_path: Path, images: dict
     )  # fmt: skip
     assert result.exit_code == 0, result.output
     document = LayoutResponse.model_validate_json(out.read_text())
-    expected = density_to_layout(oracle_logits(), 2.4)
+    expected = density_to_layout(oracle_logits(), LayoutOptions(simplify_m=0.0, camera_height_m=2.4))
     assert document.camera_height == 2.4
     np.testing.assert_allclose(document.floor_polygon, expected.floor_polygon, atol=5e-5)
     assert document.primary_polygon is not None and len(document.primary_polygon) == 256
@@ -82,7 +88,9 @@ def test_the_plan_source_option(oracle_model_path: Path, images: dict[str, Path]
     result = _predict(images["good"], "-o", out, "-m", oracle_model_path, "--plan-source", "floor", "--simplify", "0")
     assert result.exit_code == 0, result.output
     document = LayoutResponse.model_validate_json(out.read_text())
-    expected = density_to_layout(oracle_logits(), 1.6, plan_source="floor")
+    expected = density_to_layout(
+        oracle_logits(), LayoutOptions(simplify_m=0.0, camera_height_m=1.6, plan_source="floor")
+    )
     assert document.plan_source == "floor"
     assert document.plane_agreement == pytest.approx(expected.plane_agreement, abs=1e-4)
     np.testing.assert_allclose(document.floor_polygon, expected.floor_polygon, atol=5e-5)
@@ -94,8 +102,8 @@ def test_a_layout_whose_floor_and_ceiling_disagree_comes_with_a_warning(
     # The ceiling half of the map describes a narrow room beside the camera, the floor half ORACLE_ROOM.
     beside = np.array([[-0.6, -0.4], [0.4, -0.4], [0.4, 2.4], [-0.6, 2.4]])
     ceiling = density_logits_from_layout(beside, ORACLE_LAYOUT_HEIGHT, LOGIT_HEIGHT, 2 * LOGIT_HEIGHT)
-    logits = np.concatenate([ceiling[: LOGIT_HEIGHT // 2], oracle_logits()[LOGIT_HEIGHT // 2:]])
-    expected = density_to_layout(logits, 1.6)
+    logits = np.concatenate([ceiling[: LOGIT_HEIGHT // 2], oracle_logits()[LOGIT_HEIGHT // 2 :]])
+    expected = density_to_layout(logits, LayoutOptions(simplify_m=0.0, camera_height_m=1.6))
     assert expected.plane_agreement < DEFAULT_MIN_PLANE_AGREEMENT
     model = tmp_path / "disagreeing.onnx"
     model.write_bytes(oracle_model(logits, oracle_metadata()).SerializeToString())
@@ -104,8 +112,10 @@ def test_a_layout_whose_floor_and_ceiling_disagree_comes_with_a_warning(
     assert result.exit_code == 0, result.output
     document = LayoutResponse.model_validate_json(out.read_text())
     assert document.plan_source == "floor"
-    assert f"warning: {images['good']}: the floor and ceiling lines disagree (plane agreement " \
-           f"{expected.plane_agreement:.2f} < {DEFAULT_MIN_PLANE_AGREEMENT})" in result.stderr
+    assert (
+        f"warning: {images['good']}: the floor and ceiling lines disagree (plane agreement "
+        f"{expected.plane_agreement:.2f} < {DEFAULT_MIN_PLANE_AGREEMENT})" in result.stderr
+    )
     consistent = _predict(images["good"], "-o", out, "-m", oracle_model_path)
     assert consistent.exit_code == 0 and "warning" not in consistent.stderr
     assert LayoutResponse.model_validate_json(out.read_text()).plane_agreement > 0.9
@@ -184,8 +194,10 @@ def test_a_bad_model_fails_before_any_output(images: dict[str, Path], tmp_path: 
 @pytest.mark.parametrize(
     ("arguments", "message"),
     [
-        (["--camera-height", "0"], "--camera-height must be positive"),
-        (["--camera-height", "nan"], "--camera-height must be positive"),
+        (["--camera-height", "0"], "camera_height must be 0.2–10.0 metres, got 0.0"),
+        (["--camera-height", "nan"], "camera_height must be 0.2–10.0 metres, got nan"),
+        (["--camera-height", "1e9"], "camera_height must be 0.2–10.0 metres"),
+        (["--simplify", "1e9"], "simplify must be 0–1.0 metres"),
         (["--views", "3"], "Invalid value for '--views': must be one of 1, 2, 4, got 3"),
         (["--plan-source", "wall"], "Invalid value for '--plan-source': must be one of ceiling, floor, got 'wall'"),
     ],
@@ -244,14 +256,62 @@ def service_environment(monkeypatch: pytest.MonkeyPatch) -> pytest.MonkeyPatch:
     return monkeypatch
 
 
-def test_serve_passes_its_options_to_uvicorn(oracle_model_path: Path, service_environment: pytest.MonkeyPatch) -> None:
+def test_serve_hands_its_settings_to_the_app_it_runs(
+    oracle_model_path: Path, service_environment: pytest.MonkeyPatch
+) -> None:
     import uvicorn
 
     calls: list[tuple[tuple, dict]] = []
     service_environment.setattr(uvicorn, "run", lambda *args, **kwargs: calls.append((args, kwargs)))
     result = runner.invoke(
-        app, ["serve", "--model", str(oracle_model_path), "--port", "8123", "--workers", "2", "--threads", "3",
-              "--views", "2", "--plan-source", "floor"]
+        app,
+        [
+            "serve",
+            "--model",
+            str(oracle_model_path),
+            "--port",
+            "8123",
+            "--threads",
+            "3",
+            "--views",
+            "2",
+            "--plan-source",
+            "floor",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    ((args, kwargs),) = calls
+    assert kwargs == {"host": "127.0.0.1", "port": 8123, "log_level": "info"}
+    settings = args[0].state.settings
+    assert (settings.model_path, settings.intra_op_threads) == (oracle_model_path.resolve(), 3)
+    assert (settings.test_time_views, settings.plan_source) == (2, "floor")
+    assert not [name for name in os.environ if name.startswith("SEG2REG_")]
+
+
+def test_serve_with_several_workers_passes_its_options_through_the_environment(
+    oracle_model_path: Path, service_environment: pytest.MonkeyPatch
+) -> None:
+    import uvicorn
+
+    calls: list[tuple[tuple, dict]] = []
+    service_environment.setattr(uvicorn, "run", lambda *args, **kwargs: calls.append((args, kwargs)))
+    result = runner.invoke(
+        app,
+        [
+            "serve",
+            "--model",
+            str(oracle_model_path),
+            "--port",
+            "8123",
+            "--workers",
+            "2",
+            "--threads",
+            "3",
+            "--views",
+            "2",
+            "--plan-source",
+            "floor",
+        ],
     )
     assert result.exit_code == 0, result.output
     assert calls == [
@@ -286,9 +346,11 @@ def test_serve_refuses_an_unknown_plan_source(service_environment: pytest.Monkey
 def test_serve_without_a_model_leaves_the_bundled_default(service_environment: pytest.MonkeyPatch) -> None:
     import uvicorn
 
-    service_environment.setattr(uvicorn, "run", lambda *args, **kwargs: None)
+    calls: list[tuple[tuple, dict]] = []
+    service_environment.setattr(uvicorn, "run", lambda *args, **kwargs: calls.append((args, kwargs)))
     result = runner.invoke(app, ["serve"])
     assert result.exit_code == 0, result.output
+    assert calls[0][0][0].state.settings.model_path is None
     assert "SEG2REG_MODEL_PATH" not in os.environ
 
 

@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from seg2reg.model.data.errors import DatasetError
-from seg2reg.model.data.horizonnet import (
+from seg2reg.data.errors import DatasetError
+from seg2reg.data.horizonnet import (
     CornerLabel,
     corners_to_layout,
     layout_to_corners,
@@ -19,9 +19,9 @@ from seg2reg.model.data.horizonnet import (
     read_label_cor,
     write_label_cor,
 )
-from seg2reg.model.data.images import image_size, read_rgb
-from seg2reg.model.data.panoannotator import load_panoannotator_dir, read_panoannotator_json, write_panoannotator_json
-from seg2reg.model.data.sample import LayoutSample
+from seg2reg.data.images import image_size, read_rgb
+from seg2reg.data.panoannotator import load_panoannotator_dir, read_panoannotator_json, write_panoannotator_json
+from seg2reg.data.sample import LayoutSample
 from seg2reg.service.geometry.layout_maps import surface_labels
 from seg2reg.service.geometry.polygon import orient_counterclockwise, signed_area
 
@@ -38,8 +38,13 @@ def label_image(polygon: np.ndarray, layout_height: float, height: int = H) -> n
 
 
 def make_sample(polygon: np.ndarray, layout_height: float, camera_height_m: float | None = None) -> LayoutSample:
-    return LayoutSample(image=label_image(polygon, layout_height), floor_polygon=polygon,
-                        layout_height=layout_height, camera_height_m=camera_height_m, name="room")
+    return LayoutSample(
+        image=label_image(polygon, layout_height),
+        floor_polygon=polygon,
+        layout_height=layout_height,
+        camera_height_m=camera_height_m,
+        name="room",
+    )
 
 
 def assert_same_polygon(actual: np.ndarray, expected: np.ndarray, atol: float) -> None:
@@ -50,6 +55,7 @@ def assert_same_polygon(actual: np.ndarray, expected: np.ndarray, atol: float) -
 
 
 # --- HorizonNet label_cor -------------------------------------------------------------------
+
 
 def write_horizonnet_dir(root: Path, samples: dict[str, LayoutSample]) -> None:
     (root / "img").mkdir(parents=True)
@@ -118,8 +124,17 @@ GOOD_LINES = "10 20\n10 44\n50 20\n50 44\n90 20\n90 44\n"
         ("10 20\n10 44\n20 20\n20 44\n30 20\n30 44\n", "outside the polygon"),
         ("10 20\n10 44\n50 20\n50 44\n190 20\n190 44\n", "corner outside the 128x64 image"),
     ],
-    ids=["odd", "two-pairs", "nan", "one-value", "pair-x", "ceiling-below-horizon", "self-intersection",
-         "camera-outside", "off-image"],
+    ids=[
+        "odd",
+        "two-pairs",
+        "nan",
+        "one-value",
+        "pair-x",
+        "ceiling-below-horizon",
+        "self-intersection",
+        "camera-outside",
+        "off-image",
+    ],
 )
 def test_malformed_label_cor_names_file_and_problem(tmp_path: Path, text: str, problem: str) -> None:
     write_horizonnet_dir(tmp_path, {"room": make_sample(L_ROOM, 2.8)})
@@ -152,6 +167,7 @@ def test_horizonnet_missing_label_and_non_panorama_image(tmp_path: Path) -> None
 
 
 # --- MatterportLayout / PanoAnnotator JSON ---------------------------------------------------
+
 
 def write_panoannotator_dir(root: Path, sample: LayoutSample, stem: str = "room") -> Path:
     (root / "image").mkdir(parents=True, exist_ok=True)
@@ -211,8 +227,17 @@ def test_panoannotator_frame_and_units_by_hand(tmp_path: Path) -> None:
         (minimal_label([SQUARE_XZ[i] for i in (0, 2, 1, 3)], cameraHeight=1.6, layoutHeight=2.8), "not simple"),
         (minimal_label([(x + 5.0, z) for x, z in SQUARE_XZ], cameraHeight=1.6, layoutHeight=2.8), "outside"),
     ],
-    ids=["no-camera", "no-height", "no-walls", "low-ceiling", "nan-camera", "nan-xyz", "two-walls",
-         "self-intersection", "camera-outside"],
+    ids=[
+        "no-camera",
+        "no-height",
+        "no-walls",
+        "low-ceiling",
+        "nan-camera",
+        "nan-xyz",
+        "two-walls",
+        "self-intersection",
+        "camera-outside",
+    ],
 )
 def test_malformed_panoannotator_names_file_and_problem(tmp_path: Path, label: dict, problem: str) -> None:
     path = tmp_path / "label.json"
@@ -232,6 +257,7 @@ def test_panoannotator_broken_wall_chain(tmp_path: Path) -> None:
 
 
 # --- image headers and decoding ------------------------------------------------------------
+
 
 @pytest.mark.parametrize(
     ("suffix", "params"),

@@ -15,17 +15,30 @@ import cv2
 import numpy as np
 import pytest
 
-from seg2reg.model.data.horizonnet import corners_to_layout, read_label_cor
-from seg2reg.model.data.panoannotator import load_panoannotator_file
-from seg2reg.model.data.sample import LayoutSample
-from seg2reg.model.data.zind import load_zind, zind_filter_counts
+from seg2reg.data.horizonnet import corners_to_layout, read_label_cor
+from seg2reg.data.panoannotator import load_panoannotator_file
+from seg2reg.data.sample import LayoutSample
+from seg2reg.data.zind import load_zind, zind_filter_counts
 from seg2reg.service.geometry import equirect
 from seg2reg.service.geometry.layout_maps import boundary_rows
 from seg2reg.service.geometry.polygon import orient_counterclockwise, signed_area
 
 MP3D_STEM = "mp3d_1LXtFkjw3qL_4b77e304d83943999198c3cd4457512c"
-PRIMARY_INSIDE = ["pano_15", "pano_29", "pano_26", "pano_12", "pano_8", "pano_17", "pano_5", "pano_18", "pano_31",
-                  "pano_25", "pano_21", "pano_34", "pano_28"]
+PRIMARY_INSIDE = [
+    "pano_15",
+    "pano_29",
+    "pano_26",
+    "pano_12",
+    "pano_8",
+    "pano_17",
+    "pano_5",
+    "pano_18",
+    "pano_31",
+    "pano_25",
+    "pano_21",
+    "pano_34",
+    "pano_28",
+]
 EDGE_SHIFT_ROWS = 8
 
 
@@ -49,10 +62,17 @@ def test_zind_counts_per_filter(zind_dir: Path) -> None:
     # README: 19 primary, 26 inside, 13 primary and inside; layout_visible is missing for 5
     # of the 6 outside panos (all primary).
     assert zind_filter_counts(zind_dir) == {
-        ("raw", True, True): 13, ("raw", True, False): 19, ("raw", False, True): 26, ("raw", False, False): 32,
-        ("complete", True, True): 13, ("complete", True, False): 19, ("complete", False, True): 26,
+        ("raw", True, True): 13,
+        ("raw", True, False): 19,
+        ("raw", False, True): 26,
+        ("raw", False, False): 32,
+        ("complete", True, True): 13,
+        ("complete", True, False): 19,
+        ("complete", False, True): 26,
         ("complete", False, False): 32,
-        ("visible", True, True): 13, ("visible", True, False): 14, ("visible", False, True): 26,
+        ("visible", True, True): 13,
+        ("visible", True, False): 14,
+        ("visible", False, True): 26,
         ("visible", False, False): 27,
     }
     # README: HorizonNet's default ZInD filter (visible, primary, inside, flat ceiling) keeps 12.
@@ -73,8 +93,9 @@ def test_zind_polygons_match_independent_conversion(zind_dir: Path, gt_layouts: 
         expected = orient_counterclockwise(np.array(entry["vertices_units"]) * [-1.0, 1.0] * 1.6)
         assert_same_polygon(record.floor_polygon, expected, atol=1e-5)
         metres = orient_counterclockwise(np.array(entry["vertices_m"]) * [-1.0, 1.0])
-        assert_same_polygon(equirect.canonical_to_metres(record.floor_polygon, record.camera_height_m), metres,
-                            atol=1e-4)
+        assert_same_polygon(
+            equirect.canonical_to_metres(record.floor_polygon, record.camera_height_m), metres, atol=1e-4
+        )
         assert record.camera_height_m == pytest.approx(gt["camera_height_m"], rel=1e-9)
         ceiling_m = equirect.canonical_to_metres(record.layout_height, record.camera_height_m)
         assert ceiling_m == pytest.approx(gt["ceiling_height_m"], rel=1e-9)
@@ -99,8 +120,9 @@ def floor_and_ceiling_edge_ratios(sample: LayoutSample, polygon: np.ndarray) -> 
         # Columns whose shifted rows stay in the image and above the tripod mask (bottom 8 %).
         usable = np.isfinite(rows) & (rows >= EDGE_SHIFT_ROWS) & (rows < 0.92 * height - EDGE_SHIFT_ROWS)
         cols = np.flatnonzero(usable)
-        means = [gradient[np.round(rows[cols] + s).astype(int), cols].mean()
-                 for s in (0, -EDGE_SHIFT_ROWS, EDGE_SHIFT_ROWS)]
+        means = [
+            gradient[np.round(rows[cols] + s).astype(int), cols].mean() for s in (0, -EDGE_SHIFT_ROWS, EDGE_SHIFT_ROWS)
+        ]
         ratios.append(means[0] / max(means[1:]))
     return ratios[0], ratios[1]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from seg2reg.model.data.overlay import default_thickness, draw_layout
+from seg2reg.data.overlay import default_thickness, draw_layout
 from seg2reg.service.geometry.layout_maps import boundary_rows
 
 H, W = 128, 256
@@ -48,7 +48,7 @@ def test_occluded_corner_gets_no_vertical_edge() -> None:
     with_corners = drawn_mask(draw_layout(np.zeros((H, W, 3), np.uint8), occluded, 2.8, thickness=1))
     without = drawn_mask(draw_layout(np.zeros((H, W, 3), np.uint8), occluded, 2.8, thickness=1, draw_corners=False))
     hidden_col = int(round((np.arctan2(3.0, 1.0) / (2 * np.pi) + 0.5) * W - 0.5))
-    assert not (with_corners & ~without)[:, hidden_col - 1: hidden_col + 2].any()
+    assert not (with_corners & ~without)[:, hidden_col - 1 : hidden_col + 2].any()
 
 
 def test_thickness_scales_with_width_and_bad_images_are_refused() -> None:
@@ -79,4 +79,4 @@ def test_drawing_commutes_with_rotation_across_the_seam() -> None:
     # A corner turned onto the seam itself (column −0.5 ≡ W − 0.5) is drawn on both borders.
     corner_col = (np.arctan2(*near_wall[0]) / (2 * np.pi) + 0.5) * W - 0.5
     on_seam = draw_layout(image, rotate_columns(near_wall, -0.5 - corner_col, W), 2.8, thickness=1)
-    assert drawn_mask(on_seam)[H // 2 - 5: H // 2 + 5, [0, W - 1]].all()
+    assert drawn_mask(on_seam)[H // 2 - 5 : H // 2 + 5, [0, W - 1]].all()

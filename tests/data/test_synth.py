@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from collections import Counter
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -12,11 +12,18 @@ import pytest
 from shapely.geometry import Point, Polygon
 from typer.testing import CliRunner
 
-from seg2reg.model.data.synth import (GENERATOR_VERSION, SynthConfig, generate_sample, load_sample, load_synthetic_dir,
-                                      rerender, write_sample)
-from seg2reg.model.data.synth.batch import contact_sheet, parse_size
-from seg2reg.model.data.synth.config import load_synth_config
-from seg2reg.model.data.synth.rooms import _min_wall_gap, sample_room
+from seg2reg.data.synth import (
+    GENERATOR_VERSION,
+    SynthConfig,
+    generate_sample,
+    load_sample,
+    load_synthetic_dir,
+    rerender,
+    write_sample,
+)
+from seg2reg.data.synth.batch import contact_sheet, parse_size
+from seg2reg.data.synth.config import load_synth_config
+from seg2reg.data.synth.rooms import _min_wall_gap, sample_room
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.layout_maps import FLOOR, WALL, surface_labels
 from seg2reg.service.geometry.polygon import points_in_polygon, signed_area
@@ -114,11 +121,22 @@ def test_one_box_in_five_is_a_corridor_at_least_0_9_m_wide() -> None:
     assert short[narrow].min() >= 0.9 - 1e-9
 
 
-
 def test_pinched_rooms_are_drawn_again() -> None:
     # Seed 201174's first draw: two walls overlap along y = 0.65 (a vertex on another wall).
-    pinched = np.array([[1.9, 1.15], [1.2, 1.15], [1.2, 0.65], [0.5, 0.65], [0.5, 1.15], [0.0, 1.15],
-                        [0.0, 0.65], [0.6, 0.65], [0.6, 0.0], [1.9, 0.0]])
+    pinched = np.array(
+        [
+            [1.9, 1.15],
+            [1.2, 1.15],
+            [1.2, 0.65],
+            [0.5, 0.65],
+            [0.5, 1.15],
+            [0.0, 1.15],
+            [0.0, 0.65],
+            [0.6, 0.65],
+            [0.6, 0.0],
+            [1.9, 0.0],
+        ]
+    )
     assert _min_wall_gap(pinched[::-1]) == pytest.approx(0.0)
     assert _min_wall_gap(np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], dtype=float)) == pytest.approx(1.0)
     for seed in (2454, 201174, 213025):
@@ -134,6 +152,7 @@ def test_rooms_too_small_to_chamfer_are_generated(seed: int) -> None:
     sample = generate_sample(seed, 32, 64)
     assert sample.extra["room_kind"] == "non_manhattan"
     assert points_in_polygon(np.zeros(2), sample.floor_polygon)
+
 
 def test_write_load_round_trip_and_rerender(tmp_path) -> None:
     config = SynthConfig(furniture=False)
@@ -192,8 +211,24 @@ def test_cli_writes_samples_with_two_workers(tmp_path) -> None:
     from seg2reg.cli.main import app
 
     out, sheet = tmp_path / "out", tmp_path / "sheet.png"
-    result = CliRunner().invoke(app, ["synth", "--out", str(out), "--n", "3", "--size", "32x64", "--workers", "2",
-                                      "--seed", "7", "--contact-sheet", str(sheet)])
+    result = CliRunner().invoke(
+        app,
+        [
+            "synth",
+            "--out",
+            str(out),
+            "--n",
+            "3",
+            "--size",
+            "32x64",
+            "--workers",
+            "2",
+            "--seed",
+            "7",
+            "--contact-sheet",
+            str(sheet),
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert sorted(p.name for p in out.glob("*.json")) == ["synth-7.json", "synth-8.json", "synth-9.json"]
     assert cv2.imread(str(sheet)).shape == (256, 4 * 512, 3)
@@ -209,15 +244,34 @@ def test_cli_config_file_sets_generator_fields_and_bad_files_exit_2(tmp_path) ->
     settings = tmp_path / "rooms.yaml"
     settings.write_text("adjacent_room_probability: 1.0\nfurniture: false\n")
     out = tmp_path / "out"
-    result = CliRunner().invoke(app, ["synth", "--out", str(out), "--n", "1", "--seed", "5000030", "--size", "32x64",
-                                      "--format", "png", "--config", str(settings)])
+    result = CliRunner().invoke(
+        app,
+        [
+            "synth",
+            "--out",
+            str(out),
+            "--n",
+            "1",
+            "--seed",
+            "5000030",
+            "--size",
+            "32x64",
+            "--format",
+            "png",
+            "--config",
+            str(settings),
+        ],
+    )
     assert result.exit_code == 0, result.output
     stored = load_sample(out / "synth-5000030.json")
     expected = generate_sample(5000030, 32, 64, SynthConfig(adjacent_room_probability=1.0, furniture=False))
     np.testing.assert_array_equal(stored.image, expected.image)
     assert stored.extra["adjacent_rooms"] == expected.extra["adjacent_rooms"] >= 1
-    for text, message in (("adjacent_rooms: 1\n", "unknown keys ['adjacent_rooms']"), ("- 1\n", "must map"),
-                          ("adjacent_room_probability: 2\n", "adjacent_room_probability")):
+    for text, message in (
+        ("adjacent_rooms: 1\n", "unknown keys ['adjacent_rooms']"),
+        ("- 1\n", "must map"),
+        ("adjacent_room_probability: 2\n", "adjacent_room_probability"),
+    ):
         settings.write_text(text)
         bad = CliRunner().invoke(app, ["synth", "--out", str(tmp_path / "bad"), "--n", "1", "--config", str(settings)])
         assert bad.exit_code == 2 and "rooms.yaml" in bad.output and message in bad.output, bad.output
@@ -234,7 +288,7 @@ def test_torch_dataset_serves_generated_samples() -> None:
     pytest.importorskip("torch")
     from torch.utils.data import DataLoader
 
-    from seg2reg.model.data.synth.dataset import SyntheticRoomDataset
+    from seg2reg.data.synth.dataset import SyntheticRoomDataset
 
     dataset = SyntheticRoomDataset(4, 32, 64, seed_offset=100)
     generate_sample(0, 32, 64)  # OpenCV's thread pool is live in the parent before the workers fork

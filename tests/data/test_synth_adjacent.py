@@ -7,9 +7,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from seg2reg.model.data.synth import SynthConfig, generate_sample, generator, render
-from seg2reg.model.data.synth.adjacent import AdjacentRoom, BeyondSurfaces, beyond_columns, sample_adjacent_rooms
-from seg2reg.model.data.synth.openings import Opening
+from seg2reg.data.synth import SynthConfig, generate_sample, generator, render
+from seg2reg.data.synth.adjacent import AdjacentRoom, BeyondSurfaces, beyond_columns, sample_adjacent_rooms
+from seg2reg.data.synth.openings import Opening
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.layout_maps import WALL
 
@@ -31,8 +31,9 @@ def _columns(targets: list[tuple[float, float]], left_m: float, right_m: float):
     directions = np.array(targets) - CAMERA
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     perimeter = np.array([x if y == 0.0 else 8.0 for x, y in targets])  # edge 0 runs along x from 0
-    return beyond_columns([room], SQUARE, CAMERA, directions.astype(np.float32), perimeter,
-                          np.array([0.0, 4.0, 8.0, 12.0, 16.0]))
+    return beyond_columns(
+        [room], SQUARE, CAMERA, directions.astype(np.float32), perimeter, np.array([0.0, 4.0, 8.0, 12.0, 16.0])
+    )
 
 
 def test_rays_through_the_opening_leave_by_the_back_wall_or_a_side_computed_by_hand() -> None:
@@ -42,8 +43,9 @@ def test_rays_through_the_opening_leave_by_the_back_wall_or_a_side_computed_by_h
     # The rays through (1.5, 0) and (2.5, 0) meet the sides x = 1.3 / 2.7 at s = 1.4, y = −0.8.
     beyond = _columns([(2.0, 0.0), (2.4, 0.0), (1.5, 0.0), (2.5, 0.0)], left_m=0.2, right_m=0.2)
     assert beyond.covered.tolist() == [True, True, True, True]
-    np.testing.assert_allclose(beyond.back_r, [4.0, 1.75 * np.hypot(0.4, 2), 1.4 * np.hypot(0.5, 2),
-                                               1.4 * np.hypot(0.5, 2)], rtol=1e-6)
+    np.testing.assert_allclose(
+        beyond.back_r, [4.0, 1.75 * np.hypot(0.4, 2), 1.4 * np.hypot(0.5, 2), 1.4 * np.hypot(0.5, 2)], rtol=1e-6
+    )
     # Unrolled from the opening's start (1.5): start side 0 … 2, back 2 … 3.4, end side 3.4 … 5.4.
     np.testing.assert_allclose(beyond.wall_m, [1.5 + 2 + 0.7, 1.5 + 3.4 + 0.5, 1.5 + 0.8, 1.5 + 3.4 + 1.2], rtol=1e-6)
     np.testing.assert_allclose(beyond.gain, [0.8, 1.1, 0.6, 1.1])
@@ -140,7 +142,9 @@ def test_pixels_through_openings_take_the_own_material_computed_by_hand(monkeypa
     np.testing.assert_allclose(pixels, np.repeat(expected[:, None], 3, axis=1), rtol=1e-5)
 
 
-@pytest.mark.parametrize("name", ["adjacent_room_probability", "adjacent_floor_probability", "adjacent_wall_probability"])
+@pytest.mark.parametrize(
+    "name", ["adjacent_room_probability", "adjacent_floor_probability", "adjacent_wall_probability"]
+)
 def test_probability_out_of_range_is_a_clear_error(name: str) -> None:
     with pytest.raises(InvalidParameterError, match=name):
         SynthConfig(**{name: 1.5})

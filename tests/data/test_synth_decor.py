@@ -8,17 +8,24 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
-from seg2reg.model.data.synth import SynthConfig, generate_sample
-from seg2reg.model.data.synth import generator
-from seg2reg.model.data.synth.decor import Rug, WallItem, paint_rugs, rug_outline, sample_rugs, sample_wall_decor
-from seg2reg.model.data.synth.openings import Opening
+from seg2reg.data.synth import SynthConfig, generate_sample, generator
+from seg2reg.data.synth.decor import Rug, WallItem, paint_rugs, rug_outline, sample_rugs, sample_wall_decor
+from seg2reg.data.synth.openings import Opening
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry import equirect
 from seg2reg.service.geometry.layout_maps import WALL, surface_labels
 
 H, W = 64, 128
-BUSY = SynthConfig(furniture=False, camera_effects=False, include_surface_labels=True, wall_decor_per_room=(5, 5),
-                   curtain_probability=1.0, rug_probability=1.0, rugs_per_room=(2, 2), windows_per_room=(1, 4))
+BUSY = SynthConfig(
+    furniture=False,
+    camera_effects=False,
+    include_surface_labels=True,
+    wall_decor_per_room=(5, 5),
+    curtain_probability=1.0,
+    rug_probability=1.0,
+    rugs_per_room=(2, 2),
+    windows_per_room=(1, 4),
+)
 RED = np.array([0.8, 0.02, 0.02], dtype=np.float32)
 
 
@@ -32,15 +39,22 @@ def test_decor_forced_on_keeps_the_exact_layout_labels(seed: int) -> None:
 
 def test_decor_is_deterministic_and_changes_the_image_not_the_labels() -> None:
     a, b = generate_sample(4, H, W, BUSY), generate_sample(4, H, W, BUSY)
-    plain = generate_sample(4, H, W, SynthConfig(furniture=False, camera_effects=False, include_surface_labels=True,
-                                                 windows_per_room=(1, 4), decor=False))
+    plain = generate_sample(
+        4,
+        H,
+        W,
+        SynthConfig(
+            furniture=False, camera_effects=False, include_surface_labels=True, windows_per_room=(1, 4), decor=False
+        ),
+    )
     assert np.array_equal(a.image, b.image)
     assert np.array_equal(a.extra["surface_labels"], plain.extra["surface_labels"])
     assert not np.array_equal(a.image, plain.image)
 
 
 def _render_with(monkeypatch, items_for) -> tuple:
-    """Render one cuboid room with no openings/furniture/rugs, the wall decor replaced by ``items_for(lengths, ceiling)``.
+    """Render one cuboid room with no openings/furniture/rugs, the wall decor replaced by
+    ``items_for(lengths, ceiling)``.
 
     The photo step (auto-exposure, white balance: global) is replaced by keeping the linear radiance.
     """
@@ -57,8 +71,16 @@ def _render_with(monkeypatch, items_for) -> tuple:
 
     monkeypatch.setattr(generator, "sample_wall_decor", fake)
     monkeypatch.setattr(generator, "_photograph", keep_radiance)
-    config = SynthConfig(furniture=False, camera_effects=False, include_surface_labels=True, shape_weights=(1, 0, 0, 0),
-                         doors_per_room=(0, 0), windows_per_room=(0, 0), rug_probability=0.0, night_probability=0.0)
+    config = SynthConfig(
+        furniture=False,
+        camera_effects=False,
+        include_surface_labels=True,
+        shape_weights=(1, 0, 0, 0),
+        doors_per_room=(0, 0),
+        windows_per_room=(0, 0),
+        rug_probability=0.0,
+        night_probability=0.0,
+    )
     return generate_sample(7, 128, 256, config), captured
 
 
@@ -77,6 +99,7 @@ def _picture(colour: np.ndarray):
     def items_for(lengths, ceiling_m):
         k = int(np.argmax(lengths))
         return (WallItem("picture", k, lengths[k] / 2 - 0.4, lengths[k] / 2 + 0.4, 1.2, 1.8, colour, 5),)
+
     return items_for
 
 
@@ -92,12 +115,21 @@ def test_a_red_picture_lands_in_the_direction_computed_from_the_geometry(monkeyp
     difference = captured["radiance"][r, c] - green_captured["radiance"][r, c]
     assert difference[0] > 0.05 and difference[1] < -0.05 and abs(difference[2]) < 0.1 * difference[0]
     edge = np.linspace(0.0, 1.0, 40)
-    cols, rows = _item_pixels(with_decor, item, lengths, np.concatenate([edge, edge, np.zeros(40), np.ones(40)]),
-                              np.concatenate([np.full(40, 1.2), np.full(40, 1.8), 1.2 + 0.6 * edge, 1.2 + 0.6 * edge]))
+    cols, rows = _item_pixels(
+        with_decor,
+        item,
+        lengths,
+        np.concatenate([edge, edge, np.zeros(40), np.ones(40)]),
+        np.concatenate([np.full(40, 1.2), np.full(40, 1.8), 1.2 + 0.6 * edge, 1.2 + 0.6 * edge]),
+    )
     offset = (np.arange(256)[None, :] - c + 128) % 256 - 128
     rel_cols = (cols - c + 128) % 256 - 128
-    inside = ((offset >= rel_cols.min() - 2) & (offset <= rel_cols.max() + 2)
-              & (np.arange(128)[:, None] >= rows.min() - 2) & (np.arange(128)[:, None] <= rows.max() + 2))
+    inside = (
+        (offset >= rel_cols.min() - 2)
+        & (offset <= rel_cols.max() + 2)
+        & (np.arange(128)[:, None] >= rows.min() - 2)
+        & (np.arange(128)[:, None] <= rows.max() + 2)
+    )
     changed = np.any(captured["radiance"] != plain_captured["radiance"], axis=-1)
     assert changed[inside].mean() > 0.5
     assert not changed[(with_decor.extra["surface_labels"] == WALL) & ~inside].any()
@@ -154,10 +186,15 @@ def test_a_painted_rug_covers_its_rectangle_or_ellipse_only() -> None:
 
 
 def test_decor_config_round_trips_and_rejects_bad_ranges() -> None:
-    config = SynthConfig(wall_decor_per_room=(1, 3), curtain_probability=0.2, rug_probability=0.7, rugs_per_room=(1, 1),
-                         decor=False)
+    config = SynthConfig(
+        wall_decor_per_room=(1, 3), curtain_probability=0.2, rug_probability=0.7, rugs_per_room=(1, 1), decor=False
+    )
     assert SynthConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
-    for bad in ({"wall_decor_per_room": (3, 1)}, {"rugs_per_room": (-1, 2)}, {"rug_probability": 1.5},
-                {"curtain_probability": -0.1}):
+    for bad in (
+        {"wall_decor_per_room": (3, 1)},
+        {"rugs_per_room": (-1, 2)},
+        {"rug_probability": 1.5},
+        {"curtain_probability": -0.1},
+    ):
         with pytest.raises(InvalidParameterError):
             SynthConfig(**bad)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from seg2reg.model.data.synth.render import Exterior, _back_wall
-from seg2reg.model.data.synth.walls import PORTAL_DOORWAY, WallRaster
+from seg2reg.data.synth.render import Exterior, _back_wall
+from seg2reg.data.synth.walls import PORTAL_DOORWAY, WallRaster
 
 TEXEL_M = 0.05
 

@@ -11,8 +11,8 @@ import cv2
 import numpy as np
 import pytest
 
-from seg2reg.model.data.errors import DatasetError
-from seg2reg.model.data.zind import load_zind, zind_filter_counts
+from seg2reg.data.errors import DatasetError
+from seg2reg.data.zind import load_zind, zind_filter_counts
 from seg2reg.service.geometry import equirect
 from seg2reg.service.geometry.polygon import orient_counterclockwise, signed_area
 
@@ -28,11 +28,23 @@ def to_zind(paper_ccw: np.ndarray, camera_height: float, increasing_columns: boo
     return (zind[::-1] if increasing_columns else zind).tolist()
 
 
-def pano(polygon: np.ndarray, *, primary: bool, inside: bool, image: str, visible: np.ndarray | None = None,
-         camera_height: float = 1.0, flat: bool = True) -> dict:
+def pano(
+    polygon: np.ndarray,
+    *,
+    primary: bool,
+    inside: bool,
+    image: str,
+    visible: np.ndarray | None = None,
+    camera_height: float = 1.0,
+    flat: bool = True,
+) -> dict:
     annotation = {
-        "is_primary": primary, "is_inside": inside, "is_ceiling_flat": flat,
-        "camera_height": camera_height, "ceiling_height": 1.75 * camera_height, "image_path": image,
+        "is_primary": primary,
+        "is_inside": inside,
+        "is_ceiling_flat": flat,
+        "camera_height": camera_height,
+        "ceiling_height": 1.75 * camera_height,
+        "image_path": image,
         "floor_plan_transformation": {"translation": [0.0, 0.0], "rotation": 0.0, "scale": 0.5},
         "layout_raw": {"vertices": to_zind(polygon, camera_height, True)},
         "layout_complete": {"vertices": to_zind(polygon, camera_height, False), "internal": []},
@@ -45,15 +57,21 @@ def pano(polygon: np.ndarray, *, primary: bool, inside: bool, image: str, visibl
 def tour_annotation() -> dict:
     return {
         "scale_meters_per_coordinate": {"floor_01": 3.0},
-        "merger": {"floor_01": {
-            "complete_room_01": {"partial_room_01": {
-                "pano_1": pano(L_ROOM, primary=True, inside=True, image="panos/p1.jpg", visible=VISIBLE),
-                "pano_2": pano(L_ROOM, primary=False, inside=True, image="panos/p2.jpg", camera_height=1.25),
-            }},
-            "complete_room_02": {"partial_room_02": {
-                "pano_3": pano(OUTSIDE, primary=True, inside=False, image="panos/p3.jpg", flat=False),
-            }},
-        }},
+        "merger": {
+            "floor_01": {
+                "complete_room_01": {
+                    "partial_room_01": {
+                        "pano_1": pano(L_ROOM, primary=True, inside=True, image="panos/p1.jpg", visible=VISIBLE),
+                        "pano_2": pano(L_ROOM, primary=False, inside=True, image="panos/p2.jpg", camera_height=1.25),
+                    }
+                },
+                "complete_room_02": {
+                    "partial_room_02": {
+                        "pano_3": pano(OUTSIDE, primary=True, inside=False, image="panos/p3.jpg", flat=False),
+                    }
+                },
+            }
+        },
     }
 
 

@@ -11,16 +11,22 @@ import pytest
 from typer.testing import CliRunner
 
 from seg2reg.cli.main import app
-from seg2reg.model.comparison import bootstrap_interval, compare_reports
+from seg2reg.evaluation.compare import bootstrap_interval, compare_reports
 from seg2reg.service.errors import InvalidParameterError
 
 
-def _report(scores: dict[str, float], heights: Optional[dict[str, Optional[float]]] = None,
-            model: str = "m") -> dict[str, object]:
+def _report(
+    scores: dict[str, float], heights: Optional[dict[str, Optional[float]]] = None, model: str = "m"
+) -> dict[str, object]:
     heights = heights or {name: 0.1 for name in scores}
-    samples = [{"name": name, "secondary": {"iou_2d": iou, "iou_3d": iou, "height_abs_error": heights[name]},
-                "primary": {"iou_2d": iou, "iou_3d": iou, "height_abs_error": heights[name]}}
-               for name, iou in scores.items()]
+    samples = [
+        {
+            "name": name,
+            "secondary": {"iou_2d": iou, "iou_3d": iou, "height_abs_error": heights[name]},
+            "primary": {"iou_2d": iou, "iou_3d": iou, "height_abs_error": heights[name]},
+        }
+        for name, iou in scores.items()
+    ]
     return {"model": model, "n": len(samples), "samples": samples}
 
 
@@ -74,12 +80,15 @@ def test_lower_height_error_is_better_and_unknown_heights_are_left_out() -> None
     assert (result.n_better, result.n_worse) == (1, 1)
 
 
-@pytest.mark.parametrize(("options", "message"), [
-    ({"metric": "rmse"}, "metric must be one of"),
-    ({"mode": "both"}, "mode must be one of"),
-    ({"confidence": 1.0}, "confidence"),
-    ({"resamples": 0}, "resamples"),
-])
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"metric": "rmse"}, "metric must be one of"),
+        ({"mode": "both"}, "mode must be one of"),
+        ({"confidence": 1.0}, "confidence"),
+        ({"resamples": 0}, "resamples"),
+    ],
+)
 def test_bad_options_are_clear_errors(options: dict[str, object], message: str) -> None:
     report = _report({"r1": 0.5})
     with pytest.raises(InvalidParameterError, match=message):
@@ -115,11 +124,14 @@ def test_cli_prints_the_paired_difference_and_writes_json(tmp_path: Path) -> Non
     assert written["n"] == 2 and written["mean_difference"] == pytest.approx(0.05)
 
 
-@pytest.mark.parametrize(("content", "message"), [
-    ("not json", "not a JSON report"),
-    ('{"n": 3}', "no per-image samples"),
-    ('[1, 2]', "no per-image samples"),
-])
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("not json", "not a JSON report"),
+        ('{"n": 3}', "no per-image samples"),
+        ("[1, 2]", "no per-image samples"),
+    ],
+)
 def test_cli_refuses_a_file_that_is_not_a_report(tmp_path: Path, content: str, message: str) -> None:
     bad = tmp_path / "bad.json"
     bad.write_text(content)

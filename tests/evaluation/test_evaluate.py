@@ -11,9 +11,9 @@ import shapely
 from typer.testing import CliRunner
 
 from seg2reg.cli.main import app
-from seg2reg.model.data.sample import LayoutSample
-from seg2reg.model.data.synth import write_sample
-from seg2reg.model.evaluation import (
+from seg2reg.data.sample import LayoutSample
+from seg2reg.data.synth import write_sample
+from seg2reg.evaluation.evaluate import (
     ModeResult,
     SampleResult,
     _means,
@@ -48,10 +48,16 @@ def oracle_model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture()
 def synthetic_dir(tmp_path: Path) -> Path:
     root = tmp_path / "synthetic"
-    for index, (polygon, height) in enumerate([(ORACLE_ROOM, ORACLE_LAYOUT_HEIGHT),
-                                               (ORACLE_ROOM * SHRINK, ORACLE_LAYOUT_HEIGHT)]):
-        sample = LayoutSample(image=random_panorama(64, seed=index), floor_polygon=polygon,
-                              layout_height=height, camera_height_m=1.5, name=f"room{index}")
+    for index, (polygon, height) in enumerate(
+        [(ORACLE_ROOM, ORACLE_LAYOUT_HEIGHT), (ORACLE_ROOM * SHRINK, ORACLE_LAYOUT_HEIGHT)]
+    ):
+        sample = LayoutSample(
+            image=random_panorama(64, seed=index),
+            floor_polygon=polygon,
+            layout_height=height,
+            camera_height_m=1.5,
+            name=f"room{index}",
+        )
         write_sample(sample, root, image_format="png")
     return root
 
@@ -62,14 +68,21 @@ def test_corner_buckets_follow_horizonnet() -> None:
 
 def test_visibility_buckets_and_their_means() -> None:
     assert [visibility_bucket(v) for v in (1.0, 0.9995, 0.95, 0.9, 0.5, None)] == [
-        "whole", "whole", "most", "most", "part", "unknown"]
+        "whole",
+        "whole",
+        "most",
+        "most",
+        "part",
+        "unknown",
+    ]
 
     def sample(name: str, visible: float | None, iou: float) -> SampleResult:
         scored = ModeResult(iou, iou, 0.0, 0.0, 0.0)
         return SampleResult(name, 4, visible, scored, scored, {})
 
-    report = summarise([sample("a", 1.0, 0.9), sample("b", 0.6, 0.5), sample("c", 0.7, 0.4), sample("d", None, 0.2)],
-                       {})
+    report = summarise(
+        [sample("a", 1.0, 0.9), sample("b", 0.6, 0.5), sample("c", 0.7, 0.4), sample("d", None, 0.2)], {}
+    )
     assert report["visible_iou_2d"] == pytest.approx((1.0 + 0.6 + 0.7) / 3)
     by_visibility = report["modes"]["secondary"]["by_visibility"]
     assert sorted(by_visibility) == ["part", "unknown", "whole"]
@@ -81,13 +94,21 @@ def test_visibility_buckets_and_their_means() -> None:
 
 def test_height_errors_by_hand() -> None:
     square = np.array([[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]])
-    sample = LayoutSample(image=random_panorama(64), floor_polygon=square, layout_height=2.5,
-                          camera_height_m=1.6, name="square")
+    sample = LayoutSample(
+        image=random_panorama(64), floor_polygon=square, layout_height=2.5, camera_height_m=1.6, name="square"
+    )
 
     def scored(height: float):
-        layout = Layout(floor_polygon=square, layout_height=height, camera_height=1.6, primary_polygon=square,
-                        ceiling_polygon=square, secondary_cameras=np.zeros((0, 2)), plan_source="floor",
-                        plane_agreement=1.0)
+        layout = Layout(
+            floor_polygon=square,
+            layout_height=height,
+            camera_height=1.6,
+            primary_polygon=square,
+            ceiling_polygon=square,
+            secondary_cameras=np.zeros((0, 2)),
+            plan_source="floor",
+            plane_agreement=1.0,
+        )
         return score_mode(layout, sample, None)
 
     tall, low = scored(3.0), scored(2.2)
@@ -101,9 +122,22 @@ def test_height_errors_by_hand() -> None:
 
 def test_evaluate_reports_known_ious(synthetic_dir: Path, oracle_model_path: Path, tmp_path: Path) -> None:
     report_path, viz = tmp_path / "report.json", tmp_path / "viz"
-    result = CliRunner().invoke(app, ["evaluate", "--dataset", "synthetic", "--root", str(synthetic_dir),
-                                      "--model", str(oracle_model_path), "--json", str(report_path),
-                                      "--viz", str(viz)])
+    result = CliRunner().invoke(
+        app,
+        [
+            "evaluate",
+            "--dataset",
+            "synthetic",
+            "--root",
+            str(synthetic_dir),
+            "--model",
+            str(oracle_model_path),
+            "--json",
+            str(report_path),
+            "--viz",
+            str(viz),
+        ],
+    )
     assert result.exit_code == 0, result.output
     report = json.loads(report_path.read_text())
     assert report["n"] == 2 and report["test_time_views"] == 1 and report["plan_source"] == "ceiling"
@@ -125,15 +159,32 @@ def test_evaluate_reports_known_ious(synthetic_dir: Path, oracle_model_path: Pat
     assert [s["visible_iou_2d"] for s in (first, second)] == pytest.approx([1.0, 1.0], abs=1e-4)
     assert headline["by_visibility"]["whole"]["n"] == 2 and "part" not in headline["by_visibility"]
     assert "by visibility" in result.output
-    assert sorted(p.name for p in viz.iterdir()) == ["room0_pano.jpg", "room0_top.png",
-                                                    "room1_pano.jpg", "room1_top.png"]
+    assert sorted(p.name for p in viz.iterdir()) == [
+        "room0_pano.jpg",
+        "room0_top.png",
+        "room1_pano.jpg",
+        "room1_top.png",
+    ]
 
 
 def test_evaluate_with_the_floor_plan(synthetic_dir: Path, oracle_model_path: Path, tmp_path: Path) -> None:
     report_path = tmp_path / "report.json"
-    result = CliRunner().invoke(app, ["evaluate", "--dataset", "synthetic", "--root", str(synthetic_dir),
-                                      "--model", str(oracle_model_path), "--json", str(report_path),
-                                      "--plan-source", "floor"])
+    result = CliRunner().invoke(
+        app,
+        [
+            "evaluate",
+            "--dataset",
+            "synthetic",
+            "--root",
+            str(synthetic_dir),
+            "--model",
+            str(oracle_model_path),
+            "--json",
+            str(report_path),
+            "--plan-source",
+            "floor",
+        ],
+    )
     assert result.exit_code == 0, result.output
     report = json.loads(report_path.read_text())
     assert report["plan_source"] == "floor" and report["modes"]["secondary"]["n_ceiling_plans"] == 0
@@ -142,14 +193,16 @@ def test_evaluate_with_the_floor_plan(synthetic_dir: Path, oracle_model_path: Pa
 
 
 def test_evaluate_rejects_unknown_dataset(oracle_model_path: Path, tmp_path: Path) -> None:
-    result = CliRunner().invoke(app, ["evaluate", "--dataset", "coco", "--root", str(tmp_path),
-                                      "--model", str(oracle_model_path)])
+    result = CliRunner().invoke(
+        app, ["evaluate", "--dataset", "coco", "--root", str(tmp_path), "--model", str(oracle_model_path)]
+    )
     assert result.exit_code == 2
     assert "--dataset must be one of" in result.output
 
 
 def test_evaluate_reports_missing_root(oracle_model_path: Path, tmp_path: Path) -> None:
-    result = CliRunner().invoke(app, ["evaluate", "--dataset", "synthetic", "--root", str(tmp_path / "nope"),
-                                      "--model", str(oracle_model_path)])
+    result = CliRunner().invoke(
+        app, ["evaluate", "--dataset", "synthetic", "--root", str(tmp_path / "nope"), "--model", str(oracle_model_path)]
+    )
     assert result.exit_code == 2
     assert "no such file" in result.output

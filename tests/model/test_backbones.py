@@ -139,7 +139,10 @@ def _reference_file(tmp_path: Path, name: str, state: dict, wrap: bool = False) 
 
 def _reference_state(backbone, name: str) -> dict:
     """The backbone's own keys with fresh random values, plus the reference classifier keys."""
-    state = {k: torch.randn_like(v.float()).to(v.dtype) if v.is_floating_point() else v for k, v in backbone.state_dict().items()}
+    state = {
+        k: torch.randn_like(v.float()).to(v.dtype) if v.is_floating_point() else v
+        for k, v in backbone.state_dict().items()
+    }
     for key, shape in REFERENCE_KEYS[name]:
         if shape is None:
             state[key] = torch.randn(3, 2)
@@ -164,7 +167,9 @@ def test_legacy_swin_keys_and_dataparallel_prefix_are_mapped(backbones: dict, tm
         legacy[f"module.{key}"] = value
     legacy["module.layers.0.blocks.1.attn_mask"] = torch.zeros(64, 49, 49)
     loaded = create_backbone("swin_tiny", _reference_file(tmp_path, "swin", legacy))
-    assert torch.equal(loaded.state_dict()["layers.1.downsample.reduction.weight"], own["layers.1.downsample.reduction.weight"])
+    assert torch.equal(
+        loaded.state_dict()["layers.1.downsample.reduction.weight"], own["layers.1.downsample.reduction.weight"]
+    )
 
 
 def test_mismatched_files_name_the_offending_keys(backbones: dict, tmp_path: Path) -> None:

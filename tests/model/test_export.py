@@ -17,13 +17,14 @@ import onnxruntime as ort  # noqa: E402
 from typer.testing import CliRunner  # noqa: E402
 
 from seg2reg.cli.main import app  # noqa: E402
+from seg2reg.data.synth import generate_sample  # noqa: E402
 from seg2reg.model import export as export_module  # noqa: E402
 from seg2reg.model.checkpoint import load_checkpoint, save_checkpoint  # noqa: E402
-from seg2reg.model.data.synth import generate_sample  # noqa: E402
 from seg2reg.model.export import ExportError, export_onnx, parity_case_passes  # noqa: E402
 from seg2reg.model.network import DensityNet, DensityNetConfig  # noqa: E402
 from seg2reg.model.parity import ParityCase  # noqa: E402
 from seg2reg.service.model_metadata import ModelMetadata  # noqa: E402
+from seg2reg.service.options import LayoutOptions  # noqa: E402
 
 pytestmark = pytest.mark.torch
 
@@ -40,8 +41,13 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> dict:
         for _ in range(3):
             model(torch.randn(2, 3, 64, 128))
     checkpoint = save_checkpoint(
-        root / "last.pt", model_config=CONFIG, state_dict=model.state_dict(), train_config={"epochs": 1},
-        epoch=1, step=10, metrics={"val_iou_2d": 0.42},
+        root / "last.pt",
+        model_config=CONFIG,
+        state_dict=model.state_dict(),
+        train_config={"epochs": 1},
+        epoch=1,
+        step=10,
+        metrics={"val_iou_2d": 0.42},
     )
     calibration = root / "calibration"
     calibration.mkdir()
@@ -119,7 +125,7 @@ def test_layout_predictor_runs_the_exported_model(exported: dict) -> None:
     (direct,) = session.run(["logits"], {"image": resized[None]})
     assert prediction.logits.shape == (64, 128)
     assert np.abs(prediction.logits - direct[0, 0]).max() <= 1e-3
-    layout = predictor.predict(image, camera_height=1.5)
+    layout = predictor.predict(image, LayoutOptions(camera_height_m=1.5))
     assert layout.floor_polygon.shape[1] == 2 and layout.layout_height > 0
 
 
@@ -146,7 +152,9 @@ def test_parity_rule() -> None:
     assert not parity_case_passes(case(2.5e-4, 10.0, 1.0))  # bound 1e-4 + 1e-5·10 = 2e-4
     assert parity_case_passes(case(1e-3, 1e3, None))  # bound 1e-4 + 1e-5·1000 = 1.01e-2
     assert not parity_case_passes(case(1e-5, 10.0, 0.998))
-    noisy = ParityCase("x", max_abs_diff=5e-4, max_abs_logit=20.0, correlation=1.0, layout_iou_2d=None, float32_noise=2e-4)
+    noisy = ParityCase(
+        "x", max_abs_diff=5e-4, max_abs_logit=20.0, correlation=1.0, layout_iou_2d=None, float32_noise=2e-4
+    )
     assert parity_case_passes(noisy)  # bound 1e-4 + 2e-4 + 2·2e-4 = 7e-4
     assert not parity_case_passes(dataclasses.replace(noisy, float32_noise=5e-5))  # bound 4e-4
 
@@ -155,11 +163,15 @@ def test_cli_errors_go_to_stderr_with_non_zero_exit(exported: dict, tmp_path: Pa
     runner = CliRunner()
     missing = runner.invoke(app, ["export-onnx", str(tmp_path / "none.pt"), "--out", str(tmp_path / "m.onnx")])
     assert missing.exit_code == 2 and "checkpoint not found" in missing.stderr
-    size = runner.invoke(app, ["export-onnx", str(exported["checkpoint"]), "--out", str(tmp_path / "m.onnx"), "--height", "50"])
+    size = runner.invoke(
+        app, ["export-onnx", str(exported["checkpoint"]), "--out", str(tmp_path / "m.onnx"), "--height", "50"]
+    )
     assert size.exit_code == 2 and "multiple of 32" in size.stderr
     empty = tmp_path / "empty"
     empty.mkdir()
-    calib = runner.invoke(app, ["export-onnx", str(exported["checkpoint"]), "--out", str(tmp_path / "m.onnx"), "--int8", str(empty)])
+    calib = runner.invoke(
+        app, ["export-onnx", str(exported["checkpoint"]), "--out", str(tmp_path / "m.onnx"), "--int8", str(empty)]
+    )
     assert calib.exit_code == 2 and "no usable 2:1 panorama" in calib.stderr
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"not a checkpoint")
@@ -191,8 +203,7 @@ def test_a_graph_with_one_weight_tensor_off_by_one_percent_is_refused(
 
 
 def test_an_ill_conditioned_layout_is_judged_against_its_own_stability() -> None:
-    exact_logits = ParityCase("random", max_abs_diff=8.6e-6, max_abs_logit=11.0, correlation=1.0,
-                              layout_iou_2d=0.997)
+    exact_logits = ParityCase("random", max_abs_diff=8.6e-6, max_abs_logit=11.0, correlation=1.0, layout_iou_2d=0.997)
     assert not parity_case_passes(exact_logits)  # not measured: the plain 0.999 applies
     assert parity_case_passes(dataclasses.replace(exact_logits, layout_stability=0.99))
     assert not parity_case_passes(dataclasses.replace(exact_logits, layout_stability=0.998))

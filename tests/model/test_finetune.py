@@ -85,7 +85,9 @@ def test_swa_batchnorm_update_keeps_frozen_statistics_and_recomputes_the_rest() 
     assert all(torch.equal(v, _batchnorm_buffers(model.backbone.bn1)[k]) for k, v in stem_before.items())
     assert not torch.equal(deep_before["0.bn1.running_mean"], model.backbone.layer4[0].bn1.running_mean)
     # every BatchNorm of a DensityNet sits in its backbone: nothing is left to recompute, the batches are not read
-    assert not finetune.update_swa_batchnorm(model, iter(()), torch.device("cpu"), FinetuneConfig(freeze_batchnorm=True))
+    assert not finetune.update_swa_batchnorm(
+        model, iter(()), torch.device("cpu"), FinetuneConfig(freeze_batchnorm=True)
+    )
 
 
 def test_frozen_stages_need_a_backbone_that_lists_them() -> None:
@@ -96,8 +98,14 @@ def test_frozen_stages_need_a_backbone_that_lists_them() -> None:
 
 def _lite_config(**overrides: Any) -> TrainConfig:
     data: dict[str, Any] = {
-        "model": {"backbone": "efficientnet_lite0", "head_dim": 16, "input_height": 64, "input_width": 128,
-                  "mean": list(LITE_MEAN), "std": list(LITE_STD)},
+        "model": {
+            "backbone": "efficientnet_lite0",
+            "head_dim": 16,
+            "input_height": 64,
+            "input_width": 128,
+            "mean": list(LITE_MEAN),
+            "std": list(LITE_STD),
+        },
         "backbone_weights": "imagenet",
         "data": {"train": {"kind": "painted", "options": {"n": 4, "seed": 0}}},
         "optim": {"lr": 1e-3, "backbone_lr_scale": 0.5, "warmup_steps": 2},
@@ -130,7 +138,8 @@ def test_a_finetuning_run_keeps_the_frozen_stem_and_statistics_of_the_imagenet_w
         assert torch.equal(weights["backbone._conv_stem.weight"], initial["backbone._conv_stem.weight"])
         running = [k for k in initial if k.startswith("backbone.") and "running" in k]
         assert running and all(torch.equal(weights[k], initial[k]) for k in running)
-        assert not torch.equal(weights["backbone._blocks.3._expand_conv.weight"],
-                               initial["backbone._blocks.3._expand_conv.weight"])
+        assert not torch.equal(
+            weights["backbone._blocks.3._expand_conv.weight"], initial["backbone._blocks.3._expand_conv.weight"]
+        )
     lines = (tmp_path / "run" / "log.jsonl").read_text()
     assert '"lr_backbone": 0.00025' in lines  # step 1 of the warm-up: 1e-3 · 1/2 · 0.5

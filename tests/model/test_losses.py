@@ -7,12 +7,13 @@ import math
 
 import numpy as np
 import pytest
-import torch
 
+torch = pytest.importorskip("torch")
+
+from seg2reg.data.painted import PaintedRooms
 from seg2reg.model import losses, render
 from seg2reg.model.network import DensityNetConfig, build_network
 from seg2reg.model.training.data import LayoutTrainingSet, collate, prepare_targets
-from seg2reg.model.training.painted import PaintedRooms
 from seg2reg.service.geometry import layout_maps
 
 pytestmark = [pytest.mark.torch, pytest.mark.usefixtures("one_torch_thread")]
@@ -55,7 +56,9 @@ def _exact_optical_depth(target: losses.CompactWeights, n_samples: int) -> torch
     """τ with T_k α_k = w*_k exactly: empty before bin k, α_k = w_k, opaque after."""
     index = torch.arange(n_samples)
     lower = target.lower[..., None]
-    tau = torch.where(index < lower, torch.full((), 1e-30, dtype=torch.float64), torch.full((), 60.0, dtype=torch.float64))
+    tau = torch.where(
+        index < lower, torch.full((), 1e-30, dtype=torch.float64), torch.full((), 60.0, dtype=torch.float64)
+    )
     at_lower = -torch.log1p(-target.lower_weight.clamp_max(1 - 1e-15))[..., None].expand_as(tau)
     return torch.where(index == lower, at_lower, tau)
 
@@ -86,7 +89,9 @@ def _oracle_logits(samples, scale: float = 1.0) -> torch.Tensor:
 def _batch(n_cameras: int = 6) -> tuple:
     dataset = LayoutTrainingSet(PaintedRooms(2, seed=3, height=64), 64, n_cameras, 128, seed=0)
     batch = collate([dataset[0], dataset[1]])
-    targets = losses.LayoutTargets(*(getattr(batch.targets, f).double() for f in losses.LayoutTargets.__dataclass_fields__))
+    targets = losses.LayoutTargets(
+        *(getattr(batch.targets, f).double() for f in losses.LayoutTargets.__dataclass_fields__)
+    )
     return batch, targets
 
 
@@ -133,12 +138,16 @@ def test_grouped_secondary_rendering_gives_the_full_loss(groups: int) -> None:
     batch, targets = _batch()
     logits = _oracle_logits(batch.samples) * 0.3
     settings = losses.RenderingSettings(n_samples=256, far=16.0, ray_groups=groups)
-    rays = render.render_rays(logits, targets.camera_origins, render.ray_directions(128, dtype=torch.float64), 256, 16.0)
+    rays = render.render_rays(
+        logits, targets.camera_origins, render.ray_directions(128, dtype=torch.float64), 256, 16.0
+    )
     full = losses.ray_cross_entropy(rays, losses.compact_weights(rays.distances, targets.secondary_depth)).mean()
     assert float(losses.secondary_loss(logits, targets, settings)) == pytest.approx(float(full), rel=1e-12)
     far_targets = dataclasses.replace(targets, secondary_depth=targets.secondary_depth * 20.0)  # all in the extra bin
     full_far = losses.ray_cross_entropy(rays, losses.compact_weights(rays.distances, far_targets.secondary_depth))
-    assert float(losses.secondary_loss(logits, far_targets, settings)) == pytest.approx(float(full_far.mean()), rel=1e-12)
+    assert float(losses.secondary_loss(logits, far_targets, settings)) == pytest.approx(
+        float(full_far.mean()), rel=1e-12
+    )
 
 
 def test_ceiling_targets_recover_the_layout_height_by_eq7() -> None:
@@ -152,8 +161,9 @@ def test_gradients_are_finite_for_every_parameter() -> None:
     torch.manual_seed(0)
     network = build_network(DensityNetConfig(backbone="resnet18", head_dim=16, input_height=64, input_width=128))
     batch, _ = _batch(n_cameras=4)
-    total = losses.seg2reg_losses(network(network.normalize(batch.images)), batch.targets,
-                                  settings=losses.RenderingSettings(n_samples=256)).total
+    total = losses.seg2reg_losses(
+        network(network.normalize(batch.images)), batch.targets, settings=losses.RenderingSettings(n_samples=256)
+    ).total
     total.backward()
     for name, parameter in network.named_parameters():
         assert parameter.grad is not None, name

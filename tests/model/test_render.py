@@ -6,7 +6,8 @@ import math
 
 import numpy as np
 import pytest
-import torch
+
+torch = pytest.importorskip("torch")
 
 from seg2reg.model import render
 from seg2reg.service.errors import InvalidDensityError, InvalidParameterError
@@ -27,7 +28,9 @@ def test_sample_distances_and_directions_match_the_numpy_engine() -> None:
         np.testing.assert_array_equal(
             render.primary_sample_distances(16, plane_z).numpy(), raymarch.primary_sample_distances(16, plane_z)
         )
-    np.testing.assert_array_equal(render.uniform_sample_distances(8, 4.0).numpy(), raymarch.uniform_sample_distances(8, 4.0))
+    np.testing.assert_array_equal(
+        render.uniform_sample_distances(8, 4.0).numpy(), raymarch.uniform_sample_distances(8, 4.0)
+    )
     np.testing.assert_array_equal(render.ray_directions(12, dtype=torch.float64).numpy(), raymarch.ray_directions(12))
     x = torch.linspace(-40.0, 40.0, 101, dtype=torch.float64)
     np.testing.assert_allclose(render.softplus(x).numpy(), raymarch.softplus(x.numpy()), rtol=0, atol=3e-9)
@@ -37,7 +40,9 @@ def test_primary_depths_match_the_numpy_engine_in_float64() -> None:
     logits = _random_logits(2, 32, seed=0)
     floor, ceiling = render.render_floor_primary(logits), render.render_ceiling_primary(logits)
     for b in range(2):
-        np.testing.assert_allclose(floor.depth[b].numpy(), raymarch.render_floor_primary(logits[b].numpy()), atol=1e-5, rtol=0)
+        np.testing.assert_allclose(
+            floor.depth[b].numpy(), raymarch.render_floor_primary(logits[b].numpy()), atol=1e-5, rtol=0
+        )
         np.testing.assert_allclose(
             ceiling.depth[b].numpy(), raymarch.render_ceiling_primary(logits[b].numpy()), atol=1e-5, rtol=0
         )
@@ -65,8 +70,13 @@ def test_oracle_map_renders_the_room() -> None:
     """The ±12 logit map of a known room renders its wall distances within the sampling step."""
     height, width = 128, 256
     logits = torch.tensor(layout_maps.density_logits_from_layout(ROOM, 2.8, height, width), dtype=torch.float64)[None]
-    rays = render.render_rays(logits, torch.zeros(1, 1, 2, dtype=torch.float64),
-                              render.ray_directions(64, dtype=torch.float64), n_samples=1024, far=16.0)
+    rays = render.render_rays(
+        logits,
+        torch.zeros(1, 1, 2, dtype=torch.float64),
+        render.ray_directions(64, dtype=torch.float64),
+        n_samples=1024,
+        far=16.0,
+    )
     expected = np.array([_box_exit_distance(d, (0.0, 0.0)) for d in raymarch.ray_directions(64)])
     # The wall is blurred over one pixel: one row of the 128-row map spans dr = (r² + z²)/z · π/H.
     one_pixel = (expected**2 + 1.6**2) / 1.6 * math.pi / height
@@ -86,8 +96,13 @@ def _box_exit_distance(direction: np.ndarray, origin: tuple[float, float]) -> fl
 
 def test_weights_sum_to_one_and_render_the_depth() -> None:
     logits = _random_logits(1, 16, seed=2)
-    rays = render.render_rays(logits, torch.tensor([[[0.3, 0.2]]], dtype=torch.float64),
-                              render.ray_directions(8, dtype=torch.float64), n_samples=64, far=5.0)
+    rays = render.render_rays(
+        logits,
+        torch.tensor([[[0.3, 0.2]]], dtype=torch.float64),
+        render.ray_directions(8, dtype=torch.float64),
+        n_samples=64,
+        far=5.0,
+    )
     total = rays.weights.sum(-1) + rays.remainder
     np.testing.assert_allclose(total.numpy(), 1.0, atol=1e-12)
     expected_depth = (rays.weights * rays.distances).sum(-1) + rays.remainder * rays.distances[-1]
@@ -135,8 +150,12 @@ def test_renderer_gradients_pass_gradcheck() -> None:
 
     def rendered(x: torch.Tensor) -> tuple[torch.Tensor, ...]:
         secondary = render.render_rays(x, origins, directions, n_samples=12, far=3.0)
-        return render.render_floor_primary(x).depth, render.render_ceiling_primary(x).depth, secondary.depth, \
-            secondary.log_weights
+        return (
+            render.render_floor_primary(x).depth,
+            render.render_ceiling_primary(x).depth,
+            secondary.depth,
+            secondary.log_weights,
+        )
 
     assert torch.autograd.gradcheck(rendered, (logits,), eps=1e-6, atol=1e-6)
 

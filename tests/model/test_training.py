@@ -11,17 +11,19 @@ from typing import Any
 
 import numpy as np
 import pytest
-import torch
+
+torch = pytest.importorskip("torch")
 from typer.testing import CliRunner
 
 from seg2reg.cli.main import app
+from seg2reg.data import registry
+from seg2reg.data.painted import PaintedRooms
 from seg2reg.model import losses
 from seg2reg.model.checkpoint import load_checkpoint
 from seg2reg.model.network import build_network
-from seg2reg.model.training import sources, state, trainer
+from seg2reg.model.training import state, trainer
 from seg2reg.model.training.config import TrainConfig, load_config, save_config
 from seg2reg.model.training.data import LayoutTrainingSet, build_augmentation, collate, prepare_targets
-from seg2reg.model.training.painted import PaintedRooms
 from seg2reg.model.training.validation import layout_scores
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.polygon import points_in_polygon
@@ -74,16 +76,21 @@ def test_bad_configs_raise_invalid_parameter(tmp_path: Path, text: str, message:
         load_config(path)
 
 
-def test_unknown_source_kind_lists_the_valid_ones() -> None:
-    with pytest.raises(InvalidParameterError, match="painted, panoannotator, synthetic, zind"):
-        sources.build_source(_config(data={"train": {"kind": "nope"}}).data.train, 64)
+def test_unknown_dataset_kind_lists_the_valid_ones() -> None:
+    with pytest.raises(InvalidParameterError, match="generator, horizonnet, mp3d-json, painted, synthetic, zind"):
+        registry.build_dataset("nope", {}, 64)
     with pytest.raises(InvalidParameterError, match="unknown options"):
-        sources.build_source(_config(data={"train": {"kind": "painted", "options": {"m": 1}}}).data.train, 64)
+        registry.build_dataset("painted", {"m": 1}, 64)
 
 
 def test_augmentation_chain_is_deterministic_per_item() -> None:
-    config = _config(augment={"layout_warp": {"stretch_probability": 1.0}, "luminance_jitter": {},
-                              "randaugment": {"n_ops": 2, "magnitude": 5}})
+    config = _config(
+        augment={
+            "layout_warp": {"stretch_probability": 1.0},
+            "luminance_jitter": {},
+            "randaugment": {"n_ops": 2, "magnitude": 5},
+        }
+    )
     chain = build_augmentation(config.augment)
     assert chain is not None and len(chain.steps) == 3
     dataset = LayoutTrainingSet(PaintedRooms(2, seed=0, height=32), 32, 2, 8, seed=0, augment=chain)
@@ -114,8 +121,10 @@ def test_targets_of_a_sample() -> None:
     assert points_in_polygon(targets.camera_origins, sample.floor_polygon).all()
     assert targets.exterior_mask.shape == (32, 64) and targets.secondary_depth.shape == (16, 8)
     # Every secondary ray ends on the polygon boundary: the point just before is inside, just after outside.
-    directions = np.stack([np.sin((np.arange(8) + 0.5) / 8 * 2 * np.pi - np.pi),
-                           np.cos((np.arange(8) + 0.5) / 8 * 2 * np.pi - np.pi)], axis=-1)
+    directions = np.stack(
+        [np.sin((np.arange(8) + 0.5) / 8 * 2 * np.pi - np.pi), np.cos((np.arange(8) + 0.5) / 8 * 2 * np.pi - np.pi)],
+        axis=-1,
+    )
     for scale, inside in ((0.999, True), (1.001, False)):
         ends = targets.camera_origins[:, None] + directions[None] * (targets.secondary_depth[..., None] * scale)
         assert (points_in_polygon(ends, sample.floor_polygon) == inside).mean() > 0.97
@@ -206,12 +215,21 @@ def _free_port() -> int:
 
 
 def test_ddp_world_size_one_on_gloo(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    for key, value in {"RANK": "0", "WORLD_SIZE": "1", "LOCAL_RANK": "0", "MASTER_ADDR": "127.0.0.1",
-                       "MASTER_PORT": str(_free_port())}.items():
+    for key, value in {
+        "RANK": "0",
+        "WORLD_SIZE": "1",
+        "LOCAL_RANK": "0",
+        "MASTER_ADDR": "127.0.0.1",
+        "MASTER_PORT": str(_free_port()),
+    }.items():
         monkeypatch.setenv(key, value)
-    config = _config(schedule={"epochs": 1, "iterations_per_epoch": 1, "batch_size": 2, "swa_fraction": 0.0},
-                     data={"train": {"kind": "painted", "options": {"n": 2}},
-                           "val": {"kind": "painted", "options": {"n": 1, "seed": 9}}})
+    config = _config(
+        schedule={"epochs": 1, "iterations_per_epoch": 1, "batch_size": 2, "swa_fraction": 0.0},
+        data={
+            "train": {"kind": "painted", "options": {"n": 2}},
+            "val": {"kind": "painted", "options": {"n": 1, "seed": 9}},
+        },
+    )
     result = trainer.train(config, tmp_path / "ddp", show_progress=False)
     assert not torch.distributed.is_initialized()
     checkpoint = load_checkpoint(result.checkpoint)
@@ -223,8 +241,9 @@ def test_ddp_world_size_one_on_gloo(tmp_path: Path, monkeypatch: pytest.MonkeyPa
 
 
 def test_cli_trains_and_refuses_to_overwrite(tmp_path: Path) -> None:
-    config_path = save_config(_config(schedule={"epochs": 1, "iterations_per_epoch": 1, "batch_size": 1}),
-                              tmp_path / "c.yaml")
+    config_path = save_config(
+        _config(schedule={"epochs": 1, "iterations_per_epoch": 1, "batch_size": 1}), tmp_path / "c.yaml"
+    )
     runner = CliRunner()
     arguments = ["train", "--config", str(config_path), "--out", str(tmp_path / "run"), "--no-progress"]
     first = runner.invoke(app, arguments)
@@ -264,8 +283,10 @@ def test_warm_start_begins_from_the_checkpoints_swa_weights(tmp_path: Path) -> N
 
     result = trainer.train(warm, tmp_path / "warm", show_progress=False)
     assert result.step == 4
-    other = _config(init_checkpoint=str(first.checkpoint),
-                    model={"backbone": "resnet18", "head_dim": 8, "input_height": 64, "input_width": 128})
+    other = _config(
+        init_checkpoint=str(first.checkpoint),
+        model={"backbone": "resnet18", "head_dim": 8, "input_height": 64, "input_width": 128},
+    )
     with pytest.raises(InvalidParameterError, match="same network"):
         trainer.train(other, tmp_path / "other", show_progress=False)
 
@@ -273,8 +294,10 @@ def test_warm_start_begins_from_the_checkpoints_swa_weights(tmp_path: Path) -> N
 def test_warm_start_accepts_another_input_size_with_the_same_weights(tmp_path: Path) -> None:
     first = trainer.train(_config(), tmp_path / "first", show_progress=False)
     expected = load_checkpoint(first.checkpoint).model_state_dict(prefer_swa=True)
-    larger = _config(init_checkpoint=str(first.checkpoint),
-                     model={"backbone": "resnet18", "head_dim": 16, "input_height": 96, "input_width": 192})
+    larger = _config(
+        init_checkpoint=str(first.checkpoint),
+        model={"backbone": "resnet18", "head_dim": 16, "input_height": 96, "input_width": 192},
+    )
     network = build_network(larger.model)
     trainer._load_initial_weights(network, larger)
     for name, tensor in network.state_dict().items():
@@ -284,7 +307,8 @@ def test_warm_start_accepts_another_input_size_with_the_same_weights(tmp_path: P
 
 
 def test_bf16_precision_changes_the_forward_only_and_keeps_float32_losses(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     dtypes: list[torch.dtype] = []
     original = losses.seg2reg_losses
 
@@ -341,10 +365,12 @@ def test_the_trainer_runs_the_network_in_channels_last(tmp_path: Path, monkeypat
 REPO_CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
-@pytest.mark.parametrize("path", sorted(p for p in REPO_CONFIGS.rglob("*.yaml") if not p.name.startswith("synth-")),
-                         ids=lambda p: str(p.relative_to(REPO_CONFIGS)))
+@pytest.mark.parametrize(
+    "path",
+    sorted(p for p in REPO_CONFIGS.rglob("*.yaml") if not p.name.startswith("synth-")),
+    ids=lambda p: str(p.relative_to(REPO_CONFIGS)),
+)
 def test_every_committed_training_config_loads_and_builds_its_sources(path: Path) -> None:
     config = load_config(path)
     for source in (config.data.train, config.data.val):
-        assert len(sources.build_source(source, config.model.input_height)) > 0
-
+        assert len(registry.build_dataset(source.kind, source.options, config.model.input_height)) > 0

@@ -93,8 +93,10 @@ def test_a_corrupt_body_is_an_invalid_image() -> None:
         read_image(data[:33] + bytes(len(data) - 33))
 
 
-@pytest.mark.parametrize(("height", "width", "accepted"), [(100, 200, True), (100, 202, True), (100, 203, False),
-                                                            (100, 198, True), (100, 197, False), (100, 100, False)])
+@pytest.mark.parametrize(
+    ("height", "width", "accepted"),
+    [(100, 200, True), (100, 202, True), (100, 203, False), (100, 198, True), (100, 197, False), (100, 100, False)],
+)
 def test_aspect_tolerance_is_relative_to_2h(height: int, width: int, accepted: bool) -> None:
     data = encode_image(np.zeros((height, width, 3), dtype=np.uint8))
     if accepted:

@@ -16,7 +16,8 @@ from seg2reg.service.errors import (
     NoValidLayoutError,
 )
 from seg2reg.service.layout import density_to_layout
-from seg2reg.service.predictor import DEFAULT_SIMPLIFY_M, LayoutPredictor, _check_logits
+from seg2reg.service.options import DEFAULT_SIMPLIFY_M, LayoutOptions
+from seg2reg.service.predictor import LayoutPredictor, _check_logits
 from tests.service.oracle_model import (
     INPUT_HEIGHT,
     INPUT_WIDTH,
@@ -47,8 +48,10 @@ def predictor(oracle_model_path: Path) -> LayoutPredictor:
 def test_prediction_is_the_engine_on_the_oracle_map(
     predictor: LayoutPredictor, panorama_png: bytes, secondary: bool
 ) -> None:
-    layout = predictor.predict(panorama_png, secondary=secondary, simplify_m=0.0)
-    expected = density_to_layout(oracle_logits(), 1.6, secondary=secondary)
+    layout = predictor.predict(panorama_png, LayoutOptions(secondary=secondary, simplify_m=0.0))
+    expected = density_to_layout(
+        oracle_logits(), LayoutOptions(simplify_m=0.0, camera_height_m=1.6, secondary=secondary)
+    )
     np.testing.assert_array_equal(layout.floor_polygon, expected.floor_polygon)
     assert layout.layout_height == expected.layout_height
     # and the room itself: camera 1.6 m high, so canonical units are metres. The binary oracle puts
@@ -57,7 +60,9 @@ def test_prediction_is_the_engine_on_the_oracle_map(
     assert layout.plan_source == "ceiling"
     assert _iou(layout.floor_polygon, ORACLE_ROOM) > (0.95 if secondary else 0.925)
     assert layout.layout_height == pytest.approx(ORACLE_LAYOUT_HEIGHT, rel=0.01)
-    from_floor = predictor.predict(panorama_png, secondary=secondary, simplify_m=0.0, plan_source="floor")
+    from_floor = predictor.predict(
+        panorama_png, LayoutOptions(secondary=secondary, simplify_m=0.0, plan_source="floor")
+    )
     assert _iou(from_floor.floor_polygon, ORACLE_ROOM) > (0.96 if secondary else 0.94)
 
 
@@ -65,8 +70,8 @@ def test_prediction_is_the_engine_on_the_oracle_map(
 def test_default_polygons_are_simplified_within_the_tolerance(
     predictor: LayoutPredictor, panorama_png: bytes, camera_height: float
 ) -> None:
-    raw = predictor.predict(panorama_png, camera_height, simplify_m=0.0)
-    simple = predictor.predict(panorama_png, camera_height)
+    raw = predictor.predict(panorama_png, LayoutOptions(camera_height_m=camera_height, simplify_m=0.0))
+    simple = predictor.predict(panorama_png, LayoutOptions(camera_height_m=camera_height))
     assert 20 * simple.n_vertices < raw.n_vertices
     # Douglas–Peucker keeps every removed vertex within the tolerance (metres) of the result.
     distance = shapely.Polygon(raw.floor_polygon).hausdorff_distance(shapely.Polygon(simple.floor_polygon))
@@ -76,26 +81,19 @@ def test_default_polygons_are_simplified_within_the_tolerance(
     assert _iou(simple.floor_polygon, raw.floor_polygon) > 0.96
 
 
-def test_simplify_tolerance_must_be_non_negative(predictor: LayoutPredictor, panorama_png: bytes) -> None:
-    with pytest.raises(InvalidParameterError, match="simplify_m"):
-        predictor.predict(panorama_png, simplify_m=-0.1)
-
-
 def test_camera_height_sets_the_scale(predictor: LayoutPredictor, panorama_png: bytes) -> None:
     scale = 2.0 / 1.6
-    layout = predictor.predict(panorama_png, camera_height=2.0, secondary=False)
+    layout = predictor.predict(panorama_png, LayoutOptions(camera_height_m=2.0, secondary=False))
     assert layout.camera_height == 2.0
     assert _iou(layout.floor_polygon / scale, ORACLE_ROOM) > 0.925  # ceiling plan of the oracle, as above
     assert layout.layout_height == pytest.approx(ORACLE_LAYOUT_HEIGHT * scale, rel=0.01)
 
 
-def test_all_input_kinds_give_the_same_layout(
-    predictor: LayoutPredictor, panorama_png: bytes, tmp_path: Path
-) -> None:
+def test_all_input_kinds_give_the_same_layout(predictor: LayoutPredictor, panorama_png: bytes, tmp_path: Path) -> None:
     path = tmp_path / "pano.png"
     path.write_bytes(panorama_png)
     layouts = [
-        predictor.predict(source, secondary=False)
+        predictor.predict(source, LayoutOptions(secondary=False))
         for source in (panorama_png, path, str(path), random_panorama(64), random_panorama(40))
     ]
     for layout in layouts[1:]:
@@ -122,12 +120,12 @@ def test_float_input_models_work_too(tmp_path: Path, panorama_png: bytes) -> Non
     np.testing.assert_array_equal(predictor.predict_logits(panorama_png).logits, oracle_logits())
 
 
-def _echo_predictor(tmp_path: Path, input_format: str, test_time_views: int = 1) -> LayoutPredictor:
+def _echo_predictor(tmp_path: Path, input_format: str) -> LayoutPredictor:
     import onnx
 
     path = tmp_path / f"echo-{input_format}.onnx"
     onnx.save(echo_model(oracle_metadata(input_format)), str(path))
-    return LayoutPredictor(path, test_time_views=test_time_views)
+    return LayoutPredictor(path)
 
 
 def test_network_input_is_resized_rgb(tmp_path: Path) -> None:
@@ -146,8 +144,9 @@ def test_views_are_mapped_back_before_the_mean(tmp_path: Path, views: int) -> No
     # The echo model is pixel-wise, so every view mapped back to its own columns is the
     # original red channel again; a view left unmapped would blur it.
     rgb = random_panorama(INPUT_HEIGHT)
-    echo = _echo_predictor(tmp_path, "uint8_rgb_nhwc", test_time_views=views)
-    np.testing.assert_array_equal(echo.predict_logits(rgb).logits, rgb[..., 0].astype(np.float32))
+    echo = _echo_predictor(tmp_path, "uint8_rgb_nhwc")
+    logits = echo.predict_logits(rgb, LayoutOptions(test_time_views=views)).logits
+    np.testing.assert_array_equal(logits, rgb[..., 0].astype(np.float32))
 
 
 def test_views_average_the_oracle_map_over_its_mirror_and_half_turn(
@@ -160,15 +159,10 @@ def test_views_average_the_oracle_map_over_its_mirror_and_half_turn(
         2: (logits + mirrored) / 2,
         4: (logits + mirrored + np.roll(logits, half, axis=1) + np.roll(mirrored, half, axis=1)) / 4,
     }
+    predictor = LayoutPredictor(oracle_model_path)
     for views, mean in expected.items():
-        got = LayoutPredictor(oracle_model_path, test_time_views=views).predict_logits(panorama_png).logits
+        got = predictor.predict_logits(panorama_png, LayoutOptions(test_time_views=views)).logits
         np.testing.assert_allclose(got, mean, atol=1e-5)
-
-
-@pytest.mark.parametrize("views", [0, 3, 8])
-def test_view_counts_other_than_1_2_4_are_refused(oracle_model_path: Path, views: int) -> None:
-    with pytest.raises(InvalidParameterError, match="test_time_views"):
-        LayoutPredictor(oracle_model_path, test_time_views=views)
 
 
 def test_float_input_is_normalised_with_the_recorded_mean_and_std(tmp_path: Path) -> None:
@@ -237,14 +231,6 @@ def test_bad_images_are_refused(oracle_model_path: Path) -> None:
         predictor.predict(np.zeros((64, 128, 3), np.float32))
     with pytest.raises(InvalidImageError, match="not a 2:1"):
         predictor.predict(np.zeros((64, 100, 3), np.uint8))
-
-
-@pytest.mark.parametrize("camera_height", [0.0, -1.6, float("nan"), float("inf")])
-def test_camera_height_must_be_positive_and_finite(
-    predictor: LayoutPredictor, panorama_png: bytes, camera_height: float
-) -> None:
-    with pytest.raises(InvalidParameterError, match="camera_height"):
-        predictor.predict(panorama_png, camera_height=camera_height)
 
 
 def test_thread_count_must_be_positive(oracle_model_path: Path) -> None:

@@ -18,8 +18,8 @@ optim: {lr: 0.0006, backbone_lr_scale: 0.5, warmup_steps: 100, lr_schedule: cosi
 precision: fp32
 schedule: {epochs: 6, iterations_per_epoch: 720, batch_size: 4, swa_fraction: 0.2, log_every: 10}
 data:
-  train: {kind: synthetic, options: {n: 200000, seed: 0}}
-  val: {kind: synthetic, options: {n: 16, seed: 900000}}
+  train: {kind: generator, options: {n: 200000, seed: 0}}
+  val: {kind: generator, options: {n: 16, seed: 900000}}
 augment:
   layout_warp: {flip_probability: 0.5, rotation_probability: 1.0, stretch_probability: 0.3,
                 camera_height_probability: 0.3, perturbation_probability: 0.2}

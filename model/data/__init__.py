@@ -1,1 +1,0 @@
-"""Datasets, the synthetic room generator and augmentations; all yield ``LayoutSample``."""

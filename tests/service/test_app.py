@@ -1,0 +1,268 @@
+"""The REST service through ``TestClient``: the happy path and every error path."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Iterator
+
+import anyio
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from seg2reg.service import errors
+from seg2reg.service.api import get_predictor, layout_options
+from seg2reg.service.app import MULTIPART_OVERHEAD_BYTES, _BodySizeLimit, create_app, http_status
+from seg2reg.service.layout import density_to_layout
+from seg2reg.service.options import DEFAULT_SIMPLIFY_M, LayoutOptions
+from seg2reg.service.schemas import SCHEMA_VERSION, LayoutResponse
+from seg2reg.service.settings import ServiceSettings
+from tests.bundled import BUNDLED_MODEL_NAME
+from tests.service.oracle_model import encode_image, oracle_logits, write_oracle_model
+
+
+def _client(**settings: object) -> TestClient:
+    return TestClient(create_app(ServiceSettings(**settings)))  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def client(oracle_model_path: Path) -> Iterator[TestClient]:
+    with _client(model_path=oracle_model_path, intra_op_threads=1) as test_client:
+        yield test_client
+
+
+def _post(client: TestClient, image: bytes, **form: str):  # type: ignore[no-untyped-def]
+    return client.post("/layout", files={"image": ("pano.png", image, "image/png")}, data=form)
+
+
+def _assert_error(response, status: int, code: str, message: str = "") -> None:  # type: ignore[no-untyped-def]
+    assert response.status_code == status, response.text
+    body = response.json()
+    assert set(body) == {"error"} and body["error"]["code"] == code
+    assert message in body["error"]["message"]
+
+
+def test_layout_of_an_upload(client: TestClient, panorama_png: bytes) -> None:
+    response = _post(client, panorama_png)
+    assert response.status_code == 200, response.text
+    document = LayoutResponse.model_validate(response.json())
+    # Camera 1.6 m high: the default tolerance in metres is also the canonical one.
+    expected = density_to_layout(oracle_logits(), LayoutOptions(camera_height_m=1.6, simplify_m=DEFAULT_SIMPLIFY_M))
+    np.testing.assert_allclose(document.floor_polygon, expected.floor_polygon, atol=5e-5)
+    assert document.num_corners == len(expected.floor_polygon)
+    assert document.area_m2 == pytest.approx(expected.area_m2, abs=1e-4)
+    assert document.layout_height == pytest.approx(expected.layout_height, abs=1e-4)
+    assert (document.schema_version, document.units, document.camera_height) == (SCHEMA_VERSION, "m", 1.6)
+    assert document.model.model_dump() == {"name": "oracle-uint8_rgb_nhwc", "input_height": 256, "input_width": 512}
+    assert document.primary_polygon is None
+    assert {"decode", "network", "secondary", "merge", "total"} <= set(document.timing_ms)
+
+
+def test_form_fields_reach_the_predictor(client: TestClient, panorama_png: bytes) -> None:
+    response = _post(client, panorama_png, camera_height="2.0", secondary="false", include_primary="true", simplify="0")
+    assert response.status_code == 200, response.text
+    document = LayoutResponse.model_validate(response.json())
+    expected = density_to_layout(oracle_logits(), LayoutOptions(simplify_m=0.0, camera_height_m=2.0, secondary=False))
+    np.testing.assert_allclose(document.floor_polygon, expected.floor_polygon, atol=5e-5)
+    assert document.camera_height == 2.0 and document.num_corners == 256
+    assert document.primary_polygon is not None and len(document.primary_polygon) == 256
+
+
+def test_the_view_setting_reaches_the_predictor(oracle_model_path: Path, panorama_png: bytes) -> None:
+    # Two views of the input-blind oracle: its map averaged with its own mirror.
+    logits = oracle_logits()
+    expected = density_to_layout(
+        (logits + logits[:, ::-1]) / 2, LayoutOptions(simplify_m=0.0, camera_height_m=1.6, secondary=False)
+    )
+    with _client(model_path=oracle_model_path, intra_op_threads=1, test_time_views=2) as two_views:
+        response = _post(two_views, panorama_png, secondary="false", simplify="0")
+    assert response.status_code == 200, response.text
+    np.testing.assert_allclose(response.json()["floor_polygon"], expected.floor_polygon, atol=5e-5)
+
+
+def test_the_plan_source_field_and_setting_reach_the_predictor(oracle_model_path: Path, panorama_png: bytes) -> None:
+    logits = oracle_logits()
+    from_floor = density_to_layout(
+        logits, LayoutOptions(simplify_m=0.0, camera_height_m=1.6, secondary=False, plan_source="floor")
+    )
+    from_ceiling = density_to_layout(logits, LayoutOptions(simplify_m=0.0, camera_height_m=1.6, secondary=False))
+    assert from_ceiling.plan_source == "ceiling"
+    assert from_floor.floor_polygon.shape != from_ceiling.floor_polygon.shape or not np.allclose(
+        from_floor.floor_polygon, from_ceiling.floor_polygon, atol=1e-3
+    )  # the two reads differ by pixels
+    with _client(model_path=oracle_model_path, intra_op_threads=1, plan_source="floor") as floor_default:
+        by_setting = _post(floor_default, panorama_png, secondary="false", simplify="0")
+        by_field = _post(floor_default, panorama_png, secondary="false", simplify="0", plan_source="ceiling")
+    for response, expected in ((by_setting, from_floor), (by_field, from_ceiling)):
+        assert response.status_code == 200, response.text
+        document = response.json()
+        assert document["plan_source"] == expected.plan_source
+        assert document["plane_agreement"] == pytest.approx(expected.plane_agreement, abs=1e-4)
+        np.testing.assert_allclose(document["floor_polygon"], expected.floor_polygon, atol=5e-5)
+
+
+def test_healthz_reports_the_model(client: TestClient) -> None:
+    response = client.get("/healthz")
+    assert response.status_code == 200
+    assert response.json() == {
+        "status": "ok",
+        "model": {"name": "oracle-uint8_rgb_nhwc", "input_height": 256, "input_width": 512},
+        "message": None,
+    }
+
+
+@pytest.mark.parametrize(
+    ("form", "code", "message"),
+    [
+        ({"camera_height": "0"}, "invalid_parameter", "camera_height must be 0.2–10.0 metres, got 0.0"),
+        ({"camera_height": "-1.5"}, "invalid_parameter", "camera_height"),
+        ({"camera_height": "1e9"}, "invalid_parameter", "camera_height must be 0.2–10.0 metres"),
+        ({"camera_height": "tall"}, "invalid_request", "camera_height: Input should be a valid number"),
+        ({"camera_height": "nan"}, "invalid_request", "camera_height"),
+        ({"secondary": "maybe"}, "invalid_request", "secondary: Input should be a valid boolean"),
+        ({"simplify": "-0.1"}, "invalid_parameter", "simplify must be 0–1.0 metres, got -0.1"),
+        ({"simplify": "1e9"}, "invalid_parameter", "simplify must be 0–1.0 metres"),
+        ({"plan_source": "wall"}, "invalid_request", "plan_source: Input should be 'ceiling' or 'floor'"),
+    ],
+)
+def test_bad_form_fields_are_422(client: TestClient, panorama_png: bytes, form: dict, code: str, message: str) -> None:
+    _assert_error(_post(client, panorama_png, **form), 422, code, message)
+
+
+def test_missing_image_is_422(client: TestClient) -> None:
+    response = client.post("/layout", data={"camera_height": "1.6"})
+    _assert_error(response, 422, "invalid_request", "image: Field required")
+
+
+def test_a_non_image_is_422(client: TestClient) -> None:
+    _assert_error(_post(client, b"definitely not a picture"), 422, "invalid_image", "unsupported image format")
+
+
+def test_a_non_panorama_is_422(client: TestClient) -> None:
+    _assert_error(_post(client, encode_image(np.zeros((64, 64, 3), np.uint8))), 422, "invalid_image", "not a 2:1")
+
+
+def test_too_many_pixels_is_413(oracle_model_path: Path, panorama_png: bytes) -> None:
+    with _client(model_path=oracle_model_path, max_pixels=1000) as small:
+        _assert_error(_post(small, panorama_png), 413, "payload_too_large", "pixels exceeds the limit of 1000")
+
+
+def test_an_upload_over_the_byte_limit_is_413(oracle_model_path: Path, panorama_png: bytes) -> None:
+    with _client(model_path=oracle_model_path, max_upload_bytes=len(panorama_png) - 1) as small:
+        _assert_error(_post(small, panorama_png), 413, "payload_too_large", f"limit of {len(panorama_png) - 1}")
+
+
+def test_a_large_body_is_413_from_its_content_length(oracle_model_path: Path) -> None:
+    with _client(model_path=oracle_model_path, max_upload_bytes=1000) as small:
+        body = bytes(2000 + MULTIPART_OVERHEAD_BYTES)
+        _assert_error(_post(small, body), 413, "payload_too_large", "request body of")
+
+
+def test_a_streamed_body_is_refused_once_it_crosses_the_limit() -> None:
+    # TestClient sends a body in one message, so drive the middleware with a chunked one.
+    chunks = [{"type": "http.request", "body": bytes(1000), "more_body": True} for _ in range(10)]
+    consumed: list[dict] = []
+
+    async def receive() -> dict:
+        consumed.append(chunks[len(consumed)])
+        return consumed[-1]
+
+    async def read_everything(scope: dict, receive, send) -> None:  # type: ignore[no-untyped-def]
+        while (await receive())["more_body"]:
+            pass
+
+    async def send(message: dict) -> None:
+        raise AssertionError("nothing may be sent")
+
+    middleware = _BodySizeLimit(read_everything, max_body_bytes=2500)
+    scope = {"type": "http", "method": "POST", "path": "/layout", "headers": []}
+    with pytest.raises(StarletteHTTPException) as refused:
+        anyio.run(middleware, scope, receive, send)
+    assert refused.value.status_code == 413
+    assert len(consumed) == 3  # refused at the chunk that crosses 2500 bytes
+
+
+@pytest.mark.parametrize("model_path", ["absent.onnx", "garbage.onnx"])
+def test_without_a_usable_model_the_service_answers_503(tmp_path: Path, panorama_png: bytes, model_path: str) -> None:
+    (tmp_path / "garbage.onnx").write_bytes(b"garbage")
+    with _client(model_path=tmp_path / model_path) as no_model:
+        health = no_model.get("/healthz")
+        assert health.status_code == 503
+        assert health.json()["status"] == "model_not_ready" and health.json()["model"] is None
+        reason = health.json()["message"]
+        assert model_path in reason
+        _assert_error(_post(no_model, panorama_png), 503, "model_not_ready", reason)
+
+
+def test_without_a_configured_model_the_bundled_one_serves() -> None:
+    with _client(model_path=None) as bundled:
+        health = bundled.get("/healthz")
+    assert health.status_code == 200, health.text
+    assert health.json()["model"]["name"] == BUNDLED_MODEL_NAME
+
+
+def test_a_density_without_a_room_is_422(tmp_path: Path, panorama_png: bytes) -> None:
+    path = write_oracle_model(tmp_path / "outside.onnx", np.full((128, 256), 12.0, np.float32))
+    with _client(model_path=path) as outside:
+        _assert_error(_post(outside, panorama_png), 422, "no_valid_layout")
+
+
+def test_unknown_routes_and_methods_use_the_error_schema(client: TestClient) -> None:
+    _assert_error(client.get("/nowhere"), 404, "not_found", "Not Found")
+    response = client.get("/layout")
+    _assert_error(response, 405, "method_not_allowed", "Method Not Allowed")
+    assert response.headers["allow"] == "POST"
+
+
+class _ExplodingPredictor:
+    """Stands in for the predictor through the dependency the route declares."""
+
+    metadata = None
+
+    def predict(self, data: bytes, options: LayoutOptions) -> None:
+        raise RuntimeError("boom")
+
+
+def test_unexpected_failures_are_500_in_the_error_schema(oracle_model_path: Path, panorama_png: bytes) -> None:
+    app = create_app(ServiceSettings(model_path=oracle_model_path))
+    app.dependency_overrides[get_predictor] = _ExplodingPredictor
+    with TestClient(app, raise_server_exceptions=False) as failing:
+        _assert_error(_post(failing, panorama_png), 500, "internal_error", "internal server error")
+
+
+def test_the_options_dependency_is_what_the_predictor_receives(oracle_model_path: Path, panorama_png: bytes) -> None:
+    app = create_app(ServiceSettings(model_path=oracle_model_path, intra_op_threads=1))
+    app.dependency_overrides[layout_options] = lambda: LayoutOptions(
+        camera_height_m=3.2, simplify_m=0.0, secondary=False
+    )
+    with TestClient(app) as overridden:
+        document = _post(overridden, panorama_png, camera_height="1.0").json()
+    expected = density_to_layout(oracle_logits(), LayoutOptions(camera_height_m=3.2, simplify_m=0.0, secondary=False))
+    assert document["camera_height"] == 3.2
+    np.testing.assert_allclose(document["floor_polygon"], expected.floor_polygon, atol=5e-5)
+
+
+@pytest.mark.parametrize(
+    ("error", "status"),
+    [
+        (errors.InvalidParameterError("x"), 422),
+        (errors.ImageTooLargeError("x"), 413),
+        (errors.ModelNotReadyError("x"), 503),
+        (errors.InvalidModelError("x"), 500),
+        (errors.Seg2RegError("x"), 500),
+        (type("BadThumbnail", (errors.InvalidImageError,), {})("x"), 422),
+    ],
+)
+def test_error_classes_map_to_statuses_through_their_hierarchy(error: errors.Seg2RegError, status: int) -> None:
+    assert http_status(error) == status
+
+
+def test_the_openapi_schema_documents_the_errors(client: TestClient) -> None:
+    layout = client.get("/openapi.json").json()["paths"]["/layout"]["post"]
+    assert {"200", "413", "422", "503"} <= set(layout["responses"])
+
+
+def test_before_start_up_the_service_is_not_ready(panorama_png: bytes) -> None:
+    not_started = TestClient(create_app(ServiceSettings()))  # no `with`: the lifespan never runs
+    _assert_error(_post(not_started, panorama_png), 503, "model_not_ready", "has not started")

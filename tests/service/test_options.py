@@ -1,0 +1,84 @@
+"""``LayoutOptions``: one validated, keyword-only, frozen object; metres at the boundary."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.geometry.layout_maps import density_logits_from_layout
+from seg2reg.service.layout import density_to_layout
+from seg2reg.service.options import CAMERA_HEIGHT_RANGE_M, MAX_SIMPLIFY_M, LayoutOptions
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"camera_height_m": 0.0},
+        {"camera_height_m": -1.6},
+        {"camera_height_m": float("nan")},
+        {"camera_height_m": float("inf")},
+        {"camera_height_m": 0.19},
+        {"camera_height_m": 10.5},
+        {"camera_height_m": 1e300},
+        {"merge": "hull"},
+        {"n_secondary": -1},
+        {"n_secondary": 2.5},
+        {"secondary_rays": 2},
+        {"secondary_samples": 1},
+        {"camera_shrink": 0.0},
+        {"camera_lobe_radius_canonical": -0.1},
+        {"camera_lobe_radius_canonical": float("nan")},
+        {"dedup_grid_canonical": 0.0},
+        {"simplify_m": -1.0},
+        {"simplify_m": 1e9},
+        {"plan_source": "wall"},
+        {"min_plane_agreement": 1.5},
+        {"min_plane_agreement": float("nan")},
+        {"test_time_views": 3},
+        {"seed": True},
+    ],
+    ids=lambda changes: "-".join(f"{k}={v}" for k, v in changes.items()),
+)
+def test_out_of_range_values_are_refused_naming_the_field(changes: dict) -> None:
+    field = next(iter(changes)).removesuffix("_m")
+    with pytest.raises(InvalidParameterError, match=field.split("_canonical")[0]):
+        LayoutOptions(**changes)
+
+
+def test_range_ends_are_accepted() -> None:
+    low, high = CAMERA_HEIGHT_RANGE_M
+    assert LayoutOptions(camera_height_m=low).camera_height_m == low
+    assert LayoutOptions(camera_height_m=high, simplify_m=MAX_SIMPLIFY_M).simplify_m == MAX_SIMPLIFY_M
+    assert LayoutOptions(n_secondary=0, min_plane_agreement=0.0).n_secondary == 0
+
+
+def test_keyword_only_frozen_and_replace_validates_again() -> None:
+    with pytest.raises(TypeError):
+        LayoutOptions(1.5)  # type: ignore[misc]
+    options = LayoutOptions(camera_height_m=1.5)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        options.secondary = False  # type: ignore[misc]
+    assert options.replace(secondary=False) == LayoutOptions(camera_height_m=1.5, secondary=False)
+    with pytest.raises(InvalidParameterError, match="camera_height"):
+        options.replace(camera_height_m=0.0)
+
+
+def test_simplify_is_metres_converted_to_canonical_units_by_the_camera_height() -> None:
+    # a 2.4 m camera: 1 canonical unit is 1.5 m, so 0.06 m is 0.04 canonical
+    assert LayoutOptions(camera_height_m=2.4, simplify_m=0.06).simplify_canonical == pytest.approx(0.04)
+    assert LayoutOptions(camera_height_m=0.8).metres_per_canonical == pytest.approx(0.5)
+
+
+def test_simplify_in_metres_gives_the_same_plan_shape_at_any_camera_height() -> None:
+    """A 5 × 4 box whose walls wobble: simplified with one metric tolerance at two camera
+    heights, the plans differ by the scale alone (tolerance scaled with the room)."""
+    box = np.array([[-2.0, -1.5], [3.0, -1.5], [3.0, 2.5], [-2.0, 2.5]])
+    logits = density_logits_from_layout(box, 2.8, 128, 256).astype(np.float32)
+    low = density_to_layout(logits, LayoutOptions(camera_height_m=1.6, simplify_m=0.05, secondary=False))
+    high = density_to_layout(logits, LayoutOptions(camera_height_m=3.2, simplify_m=0.10, secondary=False))
+    np.testing.assert_allclose(high.floor_polygon, 2 * low.floor_polygon, rtol=1e-9, atol=1e-9)
+    raw = density_to_layout(logits, LayoutOptions(simplify_m=0.0, secondary=False))
+    assert 2 * low.n_vertices < raw.n_vertices

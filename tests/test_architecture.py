@@ -1,0 +1,156 @@
+"""The import rules of ARCHITECTURE.md, read from the source: layers import downwards only, torch
+stays in ``seg2reg.model``, the CLI reaches ``seg2reg.model`` lazily, and no two modules import
+each other (directly or through others), lazily or not."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = {
+    "service": "seg2reg.service",
+    "data": "seg2reg.data",
+    "evaluation": "seg2reg.evaluation",
+    "model": "seg2reg.model",
+    "cli": "seg2reg.cli",
+}
+ALLOWED = {
+    "seg2reg.service": {"seg2reg.service"},
+    "seg2reg.data": {"seg2reg.service", "seg2reg.data"},
+    "seg2reg.evaluation": {"seg2reg.service", "seg2reg.data", "seg2reg.evaluation"},
+    "seg2reg.model": {"seg2reg.service", "seg2reg.data", "seg2reg.evaluation", "seg2reg.model"},
+    "seg2reg.cli": {"seg2reg.service", "seg2reg.data", "seg2reg.evaluation", "seg2reg.model", "seg2reg.cli"},
+}
+
+
+def _modules() -> dict[str, Path]:
+    modules = {}
+    for folder, dotted in PACKAGES.items():
+        for path in (ROOT / folder).rglob("*.py"):
+            parts = path.relative_to(ROOT / folder).with_suffix("").parts
+            parts = parts[:-1] if parts[-1] == "__init__" else parts
+            modules[".".join((dotted, *parts))] = path
+    return modules
+
+
+MODULES = _modules()
+
+
+def _imports(path: Path) -> list[tuple[str, bool]]:
+    """(imported module, lazy) for every import of the file; ``TYPE_CHECKING`` blocks are skipped."""
+    tree = ast.parse(path.read_text())
+    found: list[tuple[str, bool]] = []
+
+    def visit(node: ast.AST, lazy: bool) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and "TYPE_CHECKING" in ast.unparse(child.test):
+                continue
+            if isinstance(child, ast.Import):
+                found.extend((alias.name, lazy) for alias in child.names)
+            elif isinstance(child, ast.ImportFrom) and child.module and child.level == 0:
+                for alias in child.names:
+                    candidate = f"{child.module}.{alias.name}"
+                    found.append((candidate if candidate in MODULES else child.module, lazy))
+            inner = lazy or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef))
+            visit(child, inner)
+
+    visit(tree, False)
+    return found
+
+
+def _package(module: str) -> str:
+    return ".".join(module.split(".")[:2])
+
+
+def test_every_package_imports_only_its_own_layer_and_those_below() -> None:
+    wrong = [
+        f"{module} imports {imported}"
+        for module, path in MODULES.items()
+        for imported, _ in _imports(path)
+        if imported.startswith("seg2reg.") and _package(imported) not in ALLOWED[_package(module)]
+    ]
+    assert wrong == []
+
+
+def test_torch_is_imported_in_seg2reg_model_only() -> None:
+    importers = sorted(
+        module
+        for module, path in MODULES.items()
+        if not module.startswith("seg2reg.model")
+        and any(imported.split(".")[0] == "torch" for imported, _ in _imports(path))
+    )
+    assert importers == []
+
+
+def test_the_cli_imports_the_training_side_lazily() -> None:
+    eager = [
+        f"{module} imports {imported}"
+        for module, path in MODULES.items()
+        if module.startswith("seg2reg.cli")
+        for imported, lazy in _imports(path)
+        if imported.startswith("seg2reg.model") and not lazy
+    ]
+    assert eager == []
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    components: list[list[str]] = []
+
+    def connect(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for successor in graph.get(node, ()):
+            if successor not in index:
+                connect(successor)
+                low[node] = min(low[node], low[successor])
+            elif successor in on_stack:
+                low[node] = min(low[node], index[successor])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                components.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            connect(node)
+    return components
+
+
+def _graph() -> dict[str, set[str]]:
+    """Module → the seg2reg modules it imports; a package's ``__init__`` re-exports are its own edges."""
+    return {
+        module: {
+            imported
+            for imported, _ in _imports(path)
+            if imported in MODULES and imported != module and not module.startswith(imported + ".")
+        }
+        for module, path in MODULES.items()
+    }
+
+
+def test_no_import_cycles() -> None:
+    assert _cycles(_graph()) == []
+
+
+def test_the_cycle_finder_finds_a_cycle() -> None:
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+@pytest.mark.parametrize("folder", sorted(PACKAGES))
+def test_every_folder_has_its_test_folder(folder: str) -> None:
+    assert (ROOT / "tests" / folder).is_dir()
