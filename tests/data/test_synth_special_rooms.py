@@ -1,0 +1,87 @@
+"""Door-lined hallways and walk-in closets: drawn only when asked, shaped as specified, labels unchanged."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import shapely
+
+from seg2reg.data.synth import SynthConfig, generate_sample
+from seg2reg.data.synth.openings import sample_openings
+from seg2reg.data.synth.rooms import sample_room
+from seg2reg.data.synth.special_rooms import CLOSET_DOORS, closet_fittings, draw_room_type
+from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.geometry.equirect import metres_to_canonical
+
+HALLWAYS = SynthConfig(hallway_probability=1.0)
+CLOSETS = SynthConfig(closet_probability=1.0)
+
+
+def test_no_random_draw_when_both_are_off_and_frequencies_when_on() -> None:
+    rng = np.random.default_rng(5)
+    assert draw_room_type(rng, 0.0, 0.0) == "room"
+    assert rng.random() == np.random.default_rng(5).random()
+    rng = np.random.default_rng(0)
+    kinds = [draw_room_type(rng, 0.3, 0.2) for _ in range(4000)]
+    assert kinds.count("hallway") / 4000 == pytest.approx(0.3, abs=0.025)
+    assert kinds.count("closet") / 4000 == pytest.approx(0.2, abs=0.025)
+
+
+def test_the_two_probabilities_are_exclusive() -> None:
+    with pytest.raises(InvalidParameterError, match="at most 1"):
+        SynthConfig(hallway_probability=0.7, closet_probability=0.4)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_hallway_is_a_long_narrow_box_lined_with_doors(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    room = sample_room(rng, HALLWAYS, "hallway")
+    low, high = room.local_polygon_m.min(axis=0), room.local_polygon_m.max(axis=0)
+    width, length = sorted(high - low)
+    assert len(room.local_polygon_m) == 4 and 1.0 <= width <= 1.8 and 3.5 <= length <= 11.0
+    openings = sample_openings(rng, room.local_polygon_m, room.ceiling_height_m, (4, 9), (0, 1), 0.45)
+    doors = [o for o in openings if o.kind != "window"]
+    assert len(doors) >= 3  # up to 9 asked; a short end wall may refuse one
+
+
+def test_hallway_scenes_have_more_doors_than_rooms() -> None:
+    hall = [generate_sample(seed, 32, 64, HALLWAYS).extra for seed in range(8)]
+    rooms = [generate_sample(seed, 32, 64).extra for seed in range(8)]
+    assert {extra["room_kind"] for extra in hall} == {"hallway"}
+    assert np.mean([e["openings"] for e in hall]) > np.mean([e["openings"] for e in rooms]) + 1.5
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_closet_fittings_line_the_walls_clear_of_camera_and_door(seed: int) -> None:
+    rng = np.random.default_rng(100 + seed)
+    room = sample_room(rng, CLOSETS, "closet")
+    polygon = room.local_polygon_m
+    openings = sample_openings(rng, polygon, room.ceiling_height_m, CLOSET_DOORS, (0, 0), 0.45)
+    solids = closet_fittings(rng, polygon, room.ceiling_height_m, room.camera_local_m, openings)
+    area = shapely.Polygon(polygon).area
+    assert len(polygon) == 4 and 1.0 <= area <= 2.6 * 2.2 + 1e-9
+    inside = shapely.Polygon(polygon).buffer(1e-6)
+    camera = shapely.Point(room.camera_local_m)
+    for solid in solids:
+        footprint = shapely.Polygon(solid.footprint())
+        assert inside.contains(footprint)
+        assert footprint.distance(camera) >= 0.3 - 1e-9
+        assert 0.0 <= solid.bottom_m < solid.top_m <= room.ceiling_height_m
+    door_walls = {o.edge for o in openings}
+    lined = {k for k in range(4) if k not in door_walls}
+    assert solids or not lined  # a wall without a door gets a unit unless the camera is too close
+
+
+def test_closet_fittings_hide_the_floor_line_but_never_change_the_label() -> None:
+    with_fittings = [generate_sample(seed, 64, 128, CLOSETS) for seed in range(4)]
+    bare = [generate_sample(seed, 64, 128, dataclasses.replace(CLOSETS, furniture=False)) for seed in range(4)]
+    assert sum(s.extra["furniture"] for s in with_fittings) > 8
+    for fitted, empty in zip(with_fittings, bare):
+        np.testing.assert_array_equal(fitted.floor_polygon, empty.floor_polygon)
+        assert fitted.layout_height == empty.layout_height
+        assert fitted.extra["room_kind"] == "closet" and fitted.extra["openings"] == 1
+        assert not np.array_equal(fitted.image, empty.image)
+    side = np.sqrt(shapely.Polygon(with_fittings[0].floor_polygon).area)
+    assert side < metres_to_canonical(2.6, with_fittings[0].camera_height_m)
