@@ -1,4 +1,4 @@
-"""The REST routes (``POST /layout``, ``GET /healthz``) as an ``APIRouter`` with dependencies.
+"""The REST routes (``POST /layout``, ``GET /healthz``, ``GET /readyz``) as an ``APIRouter``.
 
 Each route gets what it needs through FastAPI dependencies, which tests replace with
 ``app.dependency_overrides``:
@@ -6,25 +6,49 @@ Each route gets what it needs through FastAPI dependencies, which tests replace 
 * ``get_settings_dependency`` → the app's ``ServiceSettings``;
 * ``get_predictor`` → the loaded ``LayoutPredictor`` (``ModelNotReadyError`` when none);
 * ``layout_options`` → the request's ``LayoutOptions``, from the form fields, with the
-  settings' defaults for those the client left out.
+  settings' defaults for those the client left out;
+* ``require_api_key`` → 401 unless ``X-API-Key`` matches ``SEG2REG_API_KEY`` (when it is set);
+* ``known_form_fields`` → 422 for a form field ``POST /layout`` does not know, or a second image.
+
+``POST /layout`` passes admission (``seg2reg.service.admission``) before anything heavy runs: the
+image header gives the decoded size, which must fit the memory budget, and the request must
+find a place among the running and queued inferences, else 503 ``overloaded``.
 """
 
 from __future__ import annotations
 
+import hmac
+import logging
 from typing import Annotated, Optional
 
-from fastapi import APIRouter, Depends, File, Form, Request, UploadFile
+from fastapi import APIRouter, Depends, File, Form, Header, Request, UploadFile
 from fastapi.responses import JSONResponse
 
-from seg2reg.service.errors import ImageTooLargeError, ModelNotReadyError
+from seg2reg.service.errors import (
+    ImageTooLargeError,
+    InvalidModelError,
+    InvalidParameterError,
+    ModelNotReadyError,
+    Seg2RegError,
+)
+from seg2reg.service.image_io import decoded_bytes
 from seg2reg.service.options import DEFAULT_CAMERA_HEIGHT_M, DEFAULT_SIMPLIFY_M, LayoutOptions, PlanSource
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.schemas import ErrorResponse, HealthResponse, LayoutResponse, ModelInfo
 from seg2reg.service.settings import ServiceSettings
 
-ERROR_RESPONSES = {status: {"model": ErrorResponse} for status in (413, 422, 500, 503)}
+logger = logging.getLogger(__name__)
+
+ERROR_RESPONSES = {status: {"model": ErrorResponse} for status in (401, 413, 422, 500, 503)}
+LAYOUT_FIELDS = frozenset({"image", "camera_height", "secondary", "plan_source", "include_primary", "simplify"})
 
 router = APIRouter()
+
+
+class UnauthorizedError(Seg2RegError):
+    """``POST /layout`` without the service's API key."""
+
+    code = "unauthorized"
 
 
 def get_settings_dependency(request: Request) -> ServiceSettings:
@@ -33,11 +57,37 @@ def get_settings_dependency(request: Request) -> ServiceSettings:
 
 
 def get_predictor(request: Request) -> LayoutPredictor:
-    """The loaded predictor; ``ModelNotReadyError`` (503) when the service has none."""
+    """The loaded, warmed-up predictor; ``ModelNotReadyError`` (503) when the service has none."""
     predictor: Optional[LayoutPredictor] = request.app.state.predictor
-    if predictor is None:
-        raise ModelNotReadyError(f"no model loaded: {request.app.state.model_problem}")
+    if predictor is None or not request.app.state.health.ready:
+        raise ModelNotReadyError("no model is ready: the service could not load or run its model")
     return predictor
+
+
+def require_api_key(
+    settings: Annotated[ServiceSettings, Depends(get_settings_dependency)],
+    x_api_key: Annotated[Optional[str], Header(description="the service's API key, when it has one")] = None,
+) -> None:
+    """Compare the key in constant time; no key configured lets every request through."""
+    if settings.api_key is None:
+        return
+    expected = settings.api_key.get_secret_value().encode()
+    if x_api_key is None or not hmac.compare_digest(x_api_key.encode(), expected):
+        raise UnauthorizedError("a valid X-API-Key header is required")
+
+
+async def known_form_fields(request: Request) -> None:
+    """422 for an unknown form field or more than one ``image`` part (silently ignoring them would
+    answer a request the client did not make)."""
+    form = await request.form()
+    unknown = sorted(set(form.keys()) - LAYOUT_FIELDS)
+    if unknown:
+        raise InvalidParameterError(
+            f"unknown form fields: {', '.join(unknown)}; known: {', '.join(sorted(LAYOUT_FIELDS))}"
+        )
+    repeated = sorted(key for key in set(form.keys()) if len(form.getlist(key)) > 1)
+    if repeated:
+        raise InvalidParameterError(f"form fields given more than once: {', '.join(repeated)}")
 
 
 def layout_options(
@@ -65,20 +115,36 @@ def layout_options(
     )
 
 
-@router.get("/healthz", response_model=HealthResponse, responses={503: {"model": HealthResponse}})
-def healthz(request: Request) -> JSONResponse:
-    """200 ``ok`` with the model when one is loaded, else 503 ``model_not_ready``."""
+@router.get("/healthz", response_model=HealthResponse)
+def healthz(request: Request) -> HealthResponse:
+    """Liveness: 200 while the process answers, with the model once one is ready."""
     predictor: Optional[LayoutPredictor] = request.app.state.predictor
-    if predictor is None:
-        health = HealthResponse(status="model_not_ready", message=request.app.state.model_problem)
-        return JSONResponse(health.model_dump(), status_code=503)
-    health = HealthResponse(status="ok", model=ModelInfo.from_metadata(predictor.metadata))
-    return JSONResponse(health.model_dump())
+    if predictor is None or not request.app.state.health.ready:
+        return HealthResponse(status="model_not_ready", message="see /readyz")
+    return HealthResponse(status="ok", model=ModelInfo.from_metadata(predictor.metadata))
 
 
-@router.post("/layout", response_model=LayoutResponse, responses=ERROR_RESPONSES)
-def post_layout(
-    image: Annotated[UploadFile, File(description="equirectangular panorama, 2:1")],
+@router.get("/readyz", response_model=HealthResponse, responses={503: {"model": HealthResponse}})
+def readyz(request: Request) -> JSONResponse:
+    """Readiness: 200 once the model passed its warm-up inference, 503 before that, without a
+    model, or after ``SEG2REG_READY_AFTER_FAILURES`` model failures in a row."""
+    predictor: Optional[LayoutPredictor] = request.app.state.predictor
+    health = request.app.state.health
+    if predictor is None or not health.ready:
+        body = HealthResponse(status="model_not_ready", message=health.problem)
+        return JSONResponse(body.model_dump(), status_code=503)
+    return JSONResponse(HealthResponse(status="ok", model=ModelInfo.from_metadata(predictor.metadata)).model_dump())
+
+
+@router.post(
+    "/layout",
+    response_model=LayoutResponse,
+    responses=ERROR_RESPONSES,
+    dependencies=[Depends(require_api_key), Depends(known_form_fields)],
+)
+async def post_layout(
+    request: Request,
+    image: Annotated[UploadFile, File(description="equirectangular panorama, 2:1, at least 64×128")],
     predictor: Annotated[LayoutPredictor, Depends(get_predictor)],
     options: Annotated[LayoutOptions, Depends(layout_options)],
     settings: Annotated[ServiceSettings, Depends(get_settings_dependency)],
@@ -86,7 +152,19 @@ def post_layout(
     """Room layout of the uploaded panorama (metres, camera at the origin)."""
     if image.size is not None and image.size > settings.max_upload_bytes:
         raise ImageTooLargeError(f"upload of {image.size} bytes exceeds the limit of {settings.max_upload_bytes}")
-    data = image.file.read(settings.max_upload_bytes + 1)
-    layout = predictor.predict(data, options)
+    data = await image.read(settings.max_upload_bytes + 1)
+    cost = decoded_bytes(data, predictor.limits, predictor.metadata.input_height)
+    admission, health = request.app.state.admission, request.app.state.health
+    async with admission.slot(cost):
+        try:
+            layout = await admission.run(predictor.predict, data, options)
+        except Seg2RegError as exc:
+            if isinstance(exc, InvalidModelError):
+                health.failed()
+            raise
+        except Exception:
+            health.failed()
+            raise
+        health.succeeded()
     model = ModelInfo.from_metadata(predictor.metadata)
     return LayoutResponse.from_layout(layout, model, include_primary=options.include_primary)

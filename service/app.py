@@ -1,42 +1,44 @@
-"""The REST service: ``POST /layout`` and ``GET /healthz``, built by ``create_app(settings)``.
+"""The REST service, built by ``create_app(settings)``: routes in ``seg2reg.service.api``.
 
 Run it with ``seg2reg serve`` or ``uvicorn --factory seg2reg.service.app:app_from_environment``.
 
-Model loading (lifespan). The model named by ``settings.model_path`` (default: the bundled
-model) is loaded once at start-up. If it is missing or invalid the service still starts, logs why, answers
-``POST /layout`` with 503 ``model_not_ready`` (the message says why) and ``GET /healthz``
-with 503 ``{"status": "model_not_ready", "message": ...}`` — so a container without a
-usable model is reported unhealthy by Docker's ``HEALTHCHECK`` rather than crash-looping.
+Start-up (lifespan). The model named by ``settings.model_path`` (default: the bundled model) is
+loaded once, with ``settings.threads_per_inference`` onnxruntime threads, and runs one warm-up
+inference (``seg2reg.service.health``). If it cannot be loaded or fails its warm-up, the service
+still starts: ``GET /healthz`` (liveness) answers 200, ``GET /readyz`` (readiness, what Docker's
+``HEALTHCHECK`` asks) and ``POST /layout`` answer 503 ``model_not_ready``.
 
-Routes live in ``seg2reg.service.api`` (an ``APIRouter`` with dependencies).
+Errors. Every error body is ``{"error": {"code", "message"}}``: ``Seg2RegError`` subclasses keep
+their code and get their HTTP status from ``HTTP_STATUS`` (422 bad image/parameter/no layout,
+413 too large, 401 no API key, 503 no model or overloaded, the latter with ``Retry-After``);
+the errors themselves know nothing of HTTP. Request validation → 422 ``invalid_request``;
+unknown route → 404 ``not_found``; wrong method → 405 ``method_not_allowed``; a body too slow
+to arrive → 408 ``request_timeout``. A 5xx never shows a path or a library's message: its
+message names the request id (``X-Request-ID``), under which the server log has the details.
 
-Errors. Every error body is ``{"error": {"code", "message"}}``: ``Seg2RegError`` subclasses
-keep their code and get their HTTP status from ``HTTP_STATUS`` (422 bad image/parameter/no
-layout, 413 too large, 503 no model); the errors themselves know nothing of HTTP. Request
-validation → 422 ``invalid_request``; unknown route → 404 ``not_found``; wrong method →
-405 ``method_not_allowed``; anything unexpected → 500 ``internal_error``.
-
-Uploads. A request body above ``max_upload_bytes`` + a small allowance for the multipart
-framing is refused with 413 as soon as its ``Content-Length`` (or, when streamed, the
-bytes received so far) exceed it, before the rest is read. Decoding and inference run in
-FastAPI's threadpool (the endpoint is synchronous): OpenCV and onnxruntime release the GIL.
+Load (``seg2reg.service.admission``). At most ``settings.concurrency`` inferences run at once
+and ``settings.max_queue`` wait; the decoded images of admitted requests stay within
+``settings.memory_budget_bytes``; beyond either, 503 ``overloaded`` at once.
 """
 
 from __future__ import annotations
 
 import logging
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from typing import AsyncIterator, Optional
+from typing import Optional
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
+from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse
-from starlette.datastructures import Headers
 from starlette.exceptions import HTTPException as StarletteHTTPException
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from seg2reg.service import errors
-from seg2reg.service.api import router
+from seg2reg.service.admission import Admission, OverloadedError
+from seg2reg.service.api import UnauthorizedError, router
+from seg2reg.service.health import NOT_LOADED, ModelHealth, warm_up
+from seg2reg.service.middleware import BodyLimits, RequestId
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.schemas import ErrorResponse
 from seg2reg.service.settings import ServiceSettings, get_settings
@@ -46,7 +48,13 @@ logger = logging.getLogger(__name__)
 MULTIPART_OVERHEAD_BYTES = 64 * 1024
 """Allowance for multipart boundaries, part headers and the small form fields."""
 
-_HTTP_ERROR_CODES = {400: "bad_request", 404: "not_found", 405: "method_not_allowed", 413: "payload_too_large"}
+_HTTP_ERROR_CODES = {
+    400: "bad_request",
+    404: "not_found",
+    405: "method_not_allowed",
+    408: "request_timeout",
+    413: "payload_too_large",
+}
 
 HTTP_STATUS: dict[type[errors.Seg2RegError], int] = {
     errors.InvalidImageError: 422,
@@ -54,7 +62,9 @@ HTTP_STATUS: dict[type[errors.Seg2RegError], int] = {
     errors.InvalidDensityError: 422,
     errors.NoValidLayoutError: 422,
     errors.ImageTooLargeError: 413,
+    UnauthorizedError: 401,
     errors.ModelNotReadyError: 503,
+    OverloadedError: 503,
     errors.InvalidModelError: 500,
 }
 """The HTTP status of each error class; a subclass takes its nearest listed ancestor's, others 500."""
@@ -78,13 +88,33 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        app.state.predictor, app.state.model_problem = _load_predictor(settings)
+        app.state.predictor = _load_predictor(settings, app.state.health)
+        if app.state.predictor is not None:
+            warm_up(app.state.predictor, app.state.health)
         yield
 
     app = FastAPI(title="seg2reg", summary="360° room layout from one panorama (Seg2Reg)", lifespan=lifespan)
     app.state.settings = settings
-    app.state.predictor, app.state.model_problem = None, "the service has not started (lifespan not run)"
-    app.add_middleware(_BodySizeLimit, max_body_bytes=settings.max_upload_bytes + MULTIPART_OVERHEAD_BYTES)
+    app.state.predictor = None
+    app.state.health = ModelHealth(settings.ready_after_failures)
+    app.state.health.not_ready("the service has not started")
+    app.state.admission = Admission(
+        settings.concurrency, settings.max_queue, settings.memory_budget_bytes, settings.queue_timeout_s
+    )
+    app.add_middleware(
+        BodyLimits,
+        max_body_bytes=settings.max_upload_bytes + MULTIPART_OVERHEAD_BYTES,
+        timeout_s=settings.body_timeout_s,
+    )
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origins,
+            allow_methods=["GET", "POST"],
+            allow_headers=["X-API-Key", "X-Request-ID"],
+            expose_headers=["X-Request-ID"],
+        )
+    app.add_middleware(RequestId)
     _add_exception_handlers(app)
     app.include_router(router)
     return app
@@ -95,31 +125,45 @@ def app_from_environment() -> FastAPI:
     return create_app(get_settings())
 
 
-def _load_predictor(settings: ServiceSettings) -> tuple[Optional[LayoutPredictor], str]:
-    """(predictor, "") or (None, why no model is available)."""
+def _load_predictor(settings: ServiceSettings, health: ModelHealth) -> Optional[LayoutPredictor]:
+    """The predictor, or None (``health`` says the model could not be loaded; the log says why)."""
     try:
         predictor = LayoutPredictor(
             settings.model_path,
-            intra_op_threads=settings.intra_op_threads,
+            intra_op_threads=settings.threads_per_inference,
             aspect_tolerance=settings.aspect_tolerance,
             max_pixels=settings.max_pixels,
             max_bytes=settings.max_upload_bytes,
         )
     except errors.Seg2RegError as exc:
         logger.error("model not loaded: %s", exc.message)
-        return None, exc.message
+        health.not_ready(NOT_LOADED)
+        return None
     logger.info("loaded model %s from %s", predictor.metadata.name, predictor.model_path)
-    return predictor, ""
+    return predictor
+
+
+def _request_id(request: Request) -> str:
+    return getattr(request.state, "request_id", "-")
 
 
 def _error(status: int, code: str, message: str, headers: Optional[dict[str, str]] = None) -> JSONResponse:
     return JSONResponse(ErrorResponse.of(code, message).model_dump(), status_code=status, headers=headers)
 
 
+def _server_side(request: Request, what: str) -> str:
+    return f"{what}; the server log has the details under request id {_request_id(request)}"
+
+
 def _add_exception_handlers(app: FastAPI) -> None:
     @app.exception_handler(errors.Seg2RegError)
     async def seg2reg_error(request: Request, exc: errors.Seg2RegError) -> JSONResponse:
-        return _error(http_status(exc), exc.code, exc.message)
+        status = http_status(exc)
+        headers = {"Retry-After": str(exc.retry_after_s)} if isinstance(exc, OverloadedError) else None
+        if status < 500 or isinstance(exc, (OverloadedError, errors.ModelNotReadyError)):
+            return _error(status, exc.code, exc.message, headers)
+        logger.error("request %s: %s: %s", _request_id(request), exc.code, exc.message)
+        return _error(status, exc.code, _server_side(request, "the model failed on this request"))
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -135,40 +179,7 @@ def _add_exception_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(Exception)
     async def unexpected_error(request: Request, exc: Exception) -> JSONResponse:
-        logger.exception("unexpected error on %s %s", request.method, request.url.path)
-        return _error(500, "internal_error", "internal server error")
-
-
-class _BodySizeLimit:
-    """ASGI middleware: 413 once a request body exceeds ``max_body_bytes``.
-
-    The declared ``Content-Length`` is checked before anything is read; a streamed body
-    is counted chunk by chunk and refused as soon as it crosses the limit.
-    """
-
-    def __init__(self, app: ASGIApp, max_body_bytes: int) -> None:
-        self.app = app
-        self.max_body_bytes = max_body_bytes
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
-        declared = Headers(scope=scope).get("content-length", "")
-        if declared.isdigit() and int(declared) > self.max_body_bytes:
-            await _error(413, "payload_too_large", self._message(int(declared)))(scope, receive, send)
-            return
-        received = 0
-
-        async def receive_with_limit() -> Message:
-            nonlocal received
-            message = await receive()
-            received += len(message.get("body", b""))
-            if received > self.max_body_bytes:
-                raise StarletteHTTPException(413, detail=self._message(received))
-            return message
-
-        await self.app(scope, receive_with_limit, send)
-
-    def _message(self, size: int) -> str:
-        return f"request body of {size} bytes exceeds the limit of {self.max_body_bytes} bytes"
+        logger.exception(
+            "request %s: unexpected error on %s %s", _request_id(request), request.method, request.url.path
+        )
+        return _error(500, "internal_error", _server_side(request, "internal server error"))

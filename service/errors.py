@@ -25,6 +25,12 @@ class InvalidImageError(Seg2RegError):
     code = "invalid_image"
 
 
+class UninformativeImageError(InvalidImageError):
+    """The image is blank or nearly constant: it shows no walls, so any layout would be made up."""
+
+    code = "uninformative_image"
+
+
 class ImageTooLargeError(Seg2RegError):
     """The upload exceeds the byte limit or the image exceeds the pixel limit."""
 

@@ -44,6 +44,10 @@ DEFAULT_MAX_PIXELS = 8192 * 4096
 DEFAULT_ASPECT_TOLERANCE = 0.01
 """Accepted relative deviation |W − 2H| / 2H of a panorama from 2:1."""
 
+MIN_IMAGE_HEIGHT = 64
+"""Smallest accepted panorama height, pixels (64×128): below it no wall line is resolvable and the
+engine would return a room from a handful of pixels."""
+
 _JPEG_REDUCTIONS = ((8, cv2.IMREAD_REDUCED_COLOR_8), (4, cv2.IMREAD_REDUCED_COLOR_4), (2, cv2.IMREAD_REDUCED_COLOR_2))
 _DECODE_FLAGS = cv2.IMREAD_IGNORE_ORIENTATION
 
@@ -101,7 +105,7 @@ def read_image(
     expected = (-(-height // scale), -(-width // scale))
     if bgr.shape[:2] != expected:
         raise InvalidImageError(f"{name}: decoded size {bgr.shape[:2]} contradicts its header {expected}")
-    return np.ascontiguousarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB, dst=bgr)  # in place: no second full-size buffer
 
 
 def check_aspect(width: int, height: int, tolerance: float, name: str = "image") -> None:
@@ -120,6 +124,32 @@ def _check_size(width: int, height: int, limits: ImageLimits, name: str) -> None
             f"{name}: {width}×{height} = {width * height} pixels exceeds the limit of {limits.max_pixels}"
         )
     check_aspect(width, height, limits.aspect_tolerance, name)
+    check_min_height(height, name)
+
+
+def check_min_height(height: int, name: str = "image") -> None:
+    """Raise ``InvalidImageError`` for a panorama shorter than ``MIN_IMAGE_HEIGHT`` rows."""
+    if height < MIN_IMAGE_HEIGHT:
+        raise InvalidImageError(
+            f"{name}: {height} rows is too small a panorama (at least {MIN_IMAGE_HEIGHT}×{2 * MIN_IMAGE_HEIGHT})"
+        )
+
+
+def decoded_bytes(data: bytes, limits: ImageLimits, min_height: Optional[int] = None) -> int:
+    """Bytes that ``read_image(data, limits, min_height=min_height)`` will hold once decoded, from
+    the header alone (the JPEG reduction included), after the same byte, pixel and shape checks.
+
+    Raises:
+        ImageTooLargeError, InvalidImageError: as ``read_image`` would, before any decoding.
+    """
+    if len(data) > limits.max_bytes:
+        raise ImageTooLargeError(f"image: {len(data)} bytes exceeds the limit of {limits.max_bytes} bytes")
+    if not data:
+        raise InvalidImageError("image: empty file")
+    width, height = _header_size(data, "image")
+    _check_size(width, height, limits, "image")
+    scale, _ = _jpeg_reduction(data, height, min_height)
+    return 3 * -(-height // scale) * -(-width // scale) + len(data)
 
 
 def _read_bytes(source: ImageSource, max_bytes: int) -> tuple[bytes, str]:

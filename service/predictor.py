@@ -27,7 +27,7 @@ import numpy as np
 import onnxruntime as ort
 from numpy.typing import NDArray
 
-from seg2reg.service.errors import InvalidImageError, InvalidModelError, InvalidParameterError
+from seg2reg.service.errors import InvalidImageError, InvalidModelError, InvalidParameterError, UninformativeImageError
 from seg2reg.service.geometry.equirect import mirror_columns, rotate_half_turn
 from seg2reg.service.image_io import (
     DEFAULT_ASPECT_TOLERANCE,
@@ -36,6 +36,7 @@ from seg2reg.service.image_io import (
     ImageLimits,
     ImageSource,
     check_aspect,
+    check_min_height,
     read_image,
 )
 from seg2reg.service.layout import Layout, density_to_layout
@@ -44,6 +45,12 @@ from seg2reg.service.options import LayoutOptions
 
 PredictorInput = Union[ImageSource, NDArray[np.uint8]]
 """An image path, encoded image bytes, or a decoded (H, W, 3) uint8 RGB array."""
+
+MIN_CONTRAST = 2.0
+"""Smallest standard deviation of the grey levels (0–255) of the network-size image: below it the
+panorama is blank or nearly so (a lens cap, an all-black or all-white frame), shows no wall, and
+is refused with ``UninformativeImageError`` instead of answered with an invented room. Real
+photographs, dark rooms included, are far above it (the darkest demo panorama: 32)."""
 
 BUNDLED_MODEL_PATH = Path(__file__).resolve().parent / "assets" / "seg2reg-default.onnx"
 """The default model shipped inside the package (see MODEL_CARD.md)."""
@@ -127,6 +134,7 @@ class LayoutPredictor:
         rgb = self._decode(image)
         decoded = time.perf_counter()
         resized = _resize(rgb, self.input_size)
+        _check_contrast(resized)
         tensor = self._preprocess(resized)
         preprocessed = time.perf_counter()
         logits = self._run_views(resized, tensor, views)
@@ -186,6 +194,7 @@ class LayoutPredictor:
         if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
             raise InvalidImageError(f"image array must be (H, W, 3) uint8 RGB, got {image.shape} {image.dtype}")
         check_aspect(image.shape[1], image.shape[0], self.limits.aspect_tolerance, "image array")
+        check_min_height(image.shape[0], "image array")
         return image
 
     def _preprocess(self, rgb: NDArray[np.uint8]) -> NDArray[np.generic]:
@@ -196,6 +205,16 @@ class LayoutPredictor:
         scale = np.asarray(1.0 / (255.0 * np.asarray(self.metadata.std)), dtype=np.float32)
         normalised = (rgb.astype(np.float32) * scale) - mean * (255.0 * scale)
         return np.ascontiguousarray(normalised.transpose(2, 0, 1)[None])
+
+
+def _check_contrast(rgb: NDArray[np.uint8]) -> None:
+    grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+    contrast = float(grey.std())
+    if contrast < MIN_CONTRAST:
+        raise UninformativeImageError(
+            f"the panorama is blank or nearly uniform (grey-level standard deviation {contrast:.2f} < {MIN_CONTRAST}): "
+            "it shows no walls to reconstruct"
+        )
 
 
 def _mirror_and_turn(panorama: NDArray) -> NDArray:
@@ -212,6 +231,7 @@ def _resize(rgb: NDArray[np.uint8], size: tuple[int, int]) -> NDArray[np.uint8]:
 
 
 def _open_session(path: Path, intra_op_threads: Optional[int]) -> ort.InferenceSession:
+    ort.disable_telemetry_events()
     if not path.is_file():
         raise InvalidModelError(f"{path}: model file not found")
     if intra_op_threads is not None and intra_op_threads < 1:
@@ -219,6 +239,9 @@ def _open_session(path: Path, intra_op_threads: Optional[int]) -> ort.InferenceS
     options = ort.SessionOptions()
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     options.inter_op_num_threads = 1
+    # Idle worker threads sleep instead of spinning: spinning bought no speed here and burned the
+    # CPU that concurrent requests need (docs/measured-facts.md, "Threads").
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     if intra_op_threads is not None:
         options.intra_op_num_threads = intra_op_threads
     try:
@@ -266,4 +289,6 @@ def _check_graph(session: ort.InferenceSession, meta: ModelMetadata, source: str
 def _check_logits(raw: np.ndarray, source: str) -> NDArray[np.float32]:
     if raw.dtype != np.float32 or raw.ndim != 4 or raw.shape[:2] != (1, 1) or raw.shape[3] != 2 * raw.shape[2]:
         raise InvalidModelError(f"{source}: network returned {raw.dtype} {raw.shape}, expected float32 (1, 1, h, 2h)")
+    if not np.isfinite(raw).all():
+        raise InvalidModelError(f"{source}: network returned NaN or infinite logits")
     return raw[0, 0]

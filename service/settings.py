@@ -1,25 +1,34 @@
 """Configuration of the REST service, from ``SEG2REG_*`` environment variables.
 
-=============================  =========================================================
-``SEG2REG_MODEL_PATH``         the ``.onnx`` model (default: the bundled model); unusable →
-                               the service starts and answers 503 ``model_not_ready``
-``SEG2REG_INTRA_OP_THREADS``   onnxruntime intra-op threads (default: onnxruntime's choice)
-``SEG2REG_MAX_UPLOAD_BYTES``   largest accepted upload, bytes → 413 above it
-``SEG2REG_MAX_PIXELS``         largest accepted image H·W → 413 above it
-``SEG2REG_ASPECT_TOLERANCE``   accepted |W − 2H| / 2H → 422 above it
-``SEG2REG_SECONDARY``          default of the ``secondary`` form field (true/false)
-``SEG2REG_TEST_TIME_VIEWS``    network runs averaged per panorama: 1, 2 or 4 (``LayoutOptions``)
-``SEG2REG_PLAN_SOURCE``        default of the ``plan_source`` form field: ceiling or floor
-=============================  =========================================================
+=================================  =====================================================
+``SEG2REG_MODEL_PATH``             the ``.onnx`` model (default: the bundled model); unusable →
+                                   the service starts, ``/readyz`` and ``POST /layout`` answer 503
+``SEG2REG_INTRA_OP_THREADS``       onnxruntime intra-op threads (default: cores ÷ concurrent inferences)
+``SEG2REG_MAX_CONCURRENT``         inferences run at once (default: the number of cores)
+``SEG2REG_MAX_QUEUE``              admitted requests waiting for an inference (default 8); beyond → 503
+``SEG2REG_QUEUE_TIMEOUT_S``        longest wait for an inference, seconds (10) → 503 ``overloaded``
+``SEG2REG_MEMORY_BUDGET_BYTES``    decoded image bytes of all admitted requests together (256 MiB)
+``SEG2REG_BODY_TIMEOUT_S``         longest time to receive a request body, seconds (30) → 408
+``SEG2REG_MAX_UPLOAD_BYTES``       largest accepted upload, bytes → 413 above it
+``SEG2REG_MAX_PIXELS``             largest accepted image H·W → 413 above it
+``SEG2REG_ASPECT_TOLERANCE``       accepted |W − 2H| / 2H → 422 above it
+``SEG2REG_SECONDARY``              default of the ``secondary`` form field (true/false)
+``SEG2REG_TEST_TIME_VIEWS``        network runs averaged per panorama: 1, 2 or 4 (``LayoutOptions``)
+``SEG2REG_PLAN_SOURCE``            default of the ``plan_source`` form field: ceiling or floor
+``SEG2REG_API_KEY``                when set, ``POST /layout`` needs it in ``X-API-Key`` (401 otherwise)
+``SEG2REG_CORS_ORIGINS``           JSON list of origins allowed by CORS (default: none, CORS off)
+``SEG2REG_READY_AFTER_FAILURES``   consecutive model failures after which ``/readyz`` is 503 (3)
+=================================  =====================================================
 """
 
 from __future__ import annotations
 
+import os
 from functools import lru_cache
 from pathlib import Path
 from typing import Optional
 
-from pydantic import Field, field_validator
+from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from seg2reg.service.image_io import DEFAULT_ASPECT_TOLERANCE, DEFAULT_MAX_BYTES, DEFAULT_MAX_PIXELS
@@ -41,6 +50,25 @@ class ServiceSettings(BaseSettings):
     secondary: bool = True
     test_time_views: int = 1
     plan_source: PlanSource = DEFAULT_PLAN_SOURCE
+    max_concurrent: Optional[int] = Field(default=None, ge=1)
+    max_queue: int = Field(default=8, ge=0)
+    queue_timeout_s: float = Field(default=10.0, gt=0, allow_inf_nan=False)
+    memory_budget_bytes: int = Field(default=256 * 1024 * 1024, gt=0)
+    body_timeout_s: float = Field(default=30.0, gt=0, allow_inf_nan=False)
+    api_key: Optional[SecretStr] = None
+    cors_origins: list[str] = Field(default_factory=list)
+    ready_after_failures: int = Field(default=3, ge=1)
+
+    @property
+    def concurrency(self) -> int:
+        """Inferences run at once: ``max_concurrent``, else one per core."""
+        return self.max_concurrent or os.cpu_count() or 1
+
+    @property
+    def threads_per_inference(self) -> int:
+        """onnxruntime intra-op threads of the session: ``intra_op_threads``, else cores ÷ concurrency,
+        so that the service's compute threads do not outnumber the cores."""
+        return self.intra_op_threads or max(1, (os.cpu_count() or 1) // self.concurrency)
 
     def layout_options(self) -> LayoutOptions:
         """The ``LayoutOptions`` every request starts from (its form fields override them)."""

@@ -41,7 +41,7 @@ TORCH_FREE_RUN = textwrap.dedent(
 def test_service_and_cli_import_and_predict_without_torch(tmp_path: Path) -> None:
     model = write_oracle_model(tmp_path / "oracle.onnx")
     image = tmp_path / "pano.png"
-    image.write_bytes(encode_image(random_panorama(32)))
+    image.write_bytes(encode_image(random_panorama(64)))
     result = subprocess.run(
         [sys.executable, "-c", TORCH_FREE_RUN, str(model), str(image)],
         capture_output=True, text=True, timeout=120, check=False,

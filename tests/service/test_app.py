@@ -12,9 +12,11 @@ from fastapi.testclient import TestClient
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from seg2reg.service import errors
-from seg2reg.service.api import get_predictor, layout_options
-from seg2reg.service.app import MULTIPART_OVERHEAD_BYTES, _BodySizeLimit, create_app, http_status
+from seg2reg.service.admission import OverloadedError
+from seg2reg.service.api import UnauthorizedError, get_predictor, layout_options
+from seg2reg.service.app import MULTIPART_OVERHEAD_BYTES, create_app, http_status
 from seg2reg.service.layout import density_to_layout
+from seg2reg.service.middleware import BodyLimits
 from seg2reg.service.options import DEFAULT_SIMPLIFY_M, LayoutOptions
 from seg2reg.service.schemas import SCHEMA_VERSION, LayoutResponse
 from seg2reg.service.settings import ServiceSettings
@@ -175,7 +177,7 @@ def test_a_streamed_body_is_refused_once_it_crosses_the_limit() -> None:
     async def send(message: dict) -> None:
         raise AssertionError("nothing may be sent")
 
-    middleware = _BodySizeLimit(read_everything, max_body_bytes=2500)
+    middleware = BodyLimits(read_everything, max_body_bytes=2500, timeout_s=10.0)
     scope = {"type": "http", "method": "POST", "path": "/layout", "headers": []}
     with pytest.raises(StarletteHTTPException) as refused:
         anyio.run(middleware, scope, receive, send)
@@ -187,12 +189,14 @@ def test_a_streamed_body_is_refused_once_it_crosses_the_limit() -> None:
 def test_without_a_usable_model_the_service_answers_503(tmp_path: Path, panorama_png: bytes, model_path: str) -> None:
     (tmp_path / "garbage.onnx").write_bytes(b"garbage")
     with _client(model_path=tmp_path / model_path) as no_model:
-        health = no_model.get("/healthz")
-        assert health.status_code == 503
-        assert health.json()["status"] == "model_not_ready" and health.json()["model"] is None
-        reason = health.json()["message"]
-        assert model_path in reason
-        _assert_error(_post(no_model, panorama_png), 503, "model_not_ready", reason)
+        alive = no_model.get("/healthz")
+        assert alive.status_code == 200 and alive.json()["status"] == "model_not_ready"
+        ready = no_model.get("/readyz")
+        assert ready.status_code == 503
+        assert ready.json()["status"] == "model_not_ready" and ready.json()["model"] is None
+        assert "could not be loaded" in ready.json()["message"]
+        assert str(tmp_path) not in ready.text and model_path not in ready.text  # no paths leave the server
+        _assert_error(_post(no_model, panorama_png), 503, "model_not_ready", "no model is ready")
 
 
 def test_without_a_configured_model_the_bundled_one_serves() -> None:
@@ -249,6 +253,8 @@ def test_the_options_dependency_is_what_the_predictor_receives(oracle_model_path
         (errors.InvalidParameterError("x"), 422),
         (errors.ImageTooLargeError("x"), 413),
         (errors.ModelNotReadyError("x"), 503),
+        (OverloadedError("x", 1), 503),
+        (UnauthorizedError("x"), 401),
         (errors.InvalidModelError("x"), 500),
         (errors.Seg2RegError("x"), 500),
         (type("BadThumbnail", (errors.InvalidImageError,), {})("x"), 422),
@@ -265,4 +271,5 @@ def test_the_openapi_schema_documents_the_errors(client: TestClient) -> None:
 
 def test_before_start_up_the_service_is_not_ready(panorama_png: bytes) -> None:
     not_started = TestClient(create_app(ServiceSettings()))  # no `with`: the lifespan never runs
-    _assert_error(_post(not_started, panorama_png), 503, "model_not_ready", "has not started")
+    _assert_error(_post(not_started, panorama_png), 503, "model_not_ready", "no model is ready")
+    assert not_started.get("/readyz").json()["message"] == "the service has not started"

@@ -21,11 +21,11 @@ HEADER_FORMATS = [".png", ".jpg", ".webp", ".bmp", ".tiff", ".ppm"]
 
 @pytest.mark.parametrize("extension", HEADER_FORMATS)
 def test_pixel_cap_is_read_from_each_supported_header(extension: str) -> None:
-    data = encode_image(random_panorama(24), extension)
-    pixels = 24 * 48
+    data = encode_image(random_panorama(64), extension)
+    pixels = 64 * 128
     image = read_image(data, ImageLimits(max_pixels=pixels))
-    assert image.shape == (24, 48, 3) and image.dtype == np.uint8
-    with pytest.raises(ImageTooLargeError, match=f"48×24 = {pixels} pixels"):
+    assert image.shape == (64, 128, 3) and image.dtype == np.uint8
+    with pytest.raises(ImageTooLargeError, match=f"128×64 = {pixels} pixels"):
         read_image(data, ImageLimits(max_pixels=pixels - 1))
 
 
@@ -65,10 +65,10 @@ def test_a_real_decompression_bomb_is_refused() -> None:
 
 
 def test_netpbm_header_comments_are_skipped() -> None:
-    grey = b"P5\n# written by hand\n48 # width\n24\n255\n" + bytes(range(256)) * 4 + bytes(48 * 24 - 1024)
+    grey = b"P5\n# written by hand\n128 # width\n64\n255\n" + bytes(range(256)) * 4 + bytes(128 * 64 - 1024)
     image = read_image(grey)
-    assert image.shape == (24, 48, 3) and image[0, 5, 0] == 5
-    with pytest.raises(ImageTooLargeError, match="48×24"):
+    assert image.shape == (64, 128, 3) and image[0, 5, 0] == 5
+    with pytest.raises(ImageTooLargeError, match="128×64"):
         read_image(grey, ImageLimits(max_pixels=1000))
 
 
@@ -88,7 +88,7 @@ def test_unusable_bytes_are_invalid_images(data: bytes, message: str) -> None:
 
 
 def test_a_corrupt_body_is_an_invalid_image() -> None:
-    data = encode_image(random_panorama(16))
+    data = encode_image(random_panorama(64))
     with pytest.raises(InvalidImageError, match="could not decode"):
         read_image(data[:33] + bytes(len(data) - 33))
 
@@ -114,10 +114,10 @@ def test_aspect_tolerance_is_configurable() -> None:
 
 
 def test_byte_cap_applies_to_bytes_and_files(tmp_path: Path) -> None:
-    data = encode_image(random_panorama(16))
+    data = encode_image(random_panorama(64))
     path = tmp_path / "pano.png"
     path.write_bytes(data)
-    assert read_image(path, ImageLimits(max_bytes=len(data))).shape == (16, 32, 3)
+    assert read_image(path, ImageLimits(max_bytes=len(data))).shape == (64, 128, 3)
     for source in (data, path, str(path)):
         with pytest.raises(ImageTooLargeError, match=f"limit of {len(data) - 1} bytes"):
             read_image(source, ImageLimits(max_bytes=len(data) - 1))
@@ -129,19 +129,19 @@ def test_a_missing_file_is_an_invalid_image(tmp_path: Path) -> None:
 
 
 def test_output_is_rgb_in_the_stored_orientation() -> None:
-    rgb = np.zeros((10, 20, 3), dtype=np.uint8)
-    rgb[:, :10] = (255, 0, 0)  # left half red
-    rgb[:, 10:] = (0, 0, 255)  # right half blue
+    rgb = np.zeros((64, 128, 3), dtype=np.uint8)
+    rgb[:, :64] = (255, 0, 0)  # left half red
+    rgb[:, 64:] = (0, 0, 255)  # right half blue
     image = read_image(encode_image(rgb))
     np.testing.assert_array_equal(image, rgb)
     assert image.flags.c_contiguous
 
 
 def test_grey_and_16_bit_images_become_8_bit_rgb() -> None:
-    grey16 = np.full((8, 16), 65535, dtype=np.uint16)
+    grey16 = np.full((64, 128), 65535, dtype=np.uint16)
     ok, buffer = cv2.imencode(".png", grey16)
     assert ok
-    np.testing.assert_array_equal(read_image(buffer.tobytes()), np.full((8, 16, 3), 255, np.uint8))
+    np.testing.assert_array_equal(read_image(buffer.tobytes()), np.full((64, 128, 3), 255, np.uint8))
 
 
 @pytest.mark.parametrize(("min_height", "rows"), [(None, 256), (200, 256), (128, 128), (64, 64), (32, 32), (16, 32)])
@@ -171,7 +171,7 @@ def test_opencvs_own_pixel_limit_is_an_invalid_image() -> None:
         "import numpy as np, cv2\n"
         "from seg2reg.service.errors import InvalidImageError\n"
         "from seg2reg.service.image_io import read_image\n"
-        "ok, png = cv2.imencode('.png', np.zeros((20, 40, 3), np.uint8))\n"
+        "ok, png = cv2.imencode('.png', np.zeros((64, 128, 3), np.uint8))\n"
         "try:\n"
         "    read_image(png.tobytes())\n"
         "except InvalidImageError as exc:\n"
@@ -180,3 +180,13 @@ def test_opencvs_own_pixel_limit_is_an_invalid_image() -> None:
     env = {**os.environ, "OPENCV_IO_MAX_IMAGE_PIXELS": "100"}
     result = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=60)
     assert result.stdout.strip() == "invalid_image True", result.stderr
+
+
+@pytest.mark.parametrize(("height", "accepted"), [(63, False), (64, True)])
+def test_panoramas_need_64_rows(height: int, accepted: bool) -> None:
+    data = encode_image(random_panorama(height))
+    if accepted:
+        assert read_image(data).shape == (64, 128, 3)
+    else:
+        with pytest.raises(InvalidImageError, match="63 rows is too small a panorama"):
+            read_image(data)

@@ -94,7 +94,7 @@ def test_all_input_kinds_give_the_same_layout(predictor: LayoutPredictor, panora
     path.write_bytes(panorama_png)
     layouts = [
         predictor.predict(source, LayoutOptions(secondary=False))
-        for source in (panorama_png, path, str(path), random_panorama(64), random_panorama(40))
+        for source in (panorama_png, path, str(path), random_panorama(64), random_panorama(80))
     ]
     for layout in layouts[1:]:
         np.testing.assert_array_equal(layout.floor_polygon, layouts[0].floor_polygon)

@@ -1,0 +1,106 @@
+"""Admission control of the REST service: bounded concurrency, a bounded queue, a memory budget.
+
+Every ``POST /layout`` asks ``Admission.slot(cost_bytes)`` for a place before anything heavy
+happens. The request is refused at once with ``OverloadedError`` (503 ``overloaded`` with
+``Retry-After``) when
+
+* ``max_concurrent`` inferences run and ``max_queue`` requests already wait, or
+* the decoded bytes of the admitted requests plus its own would pass ``memory_budget_bytes``.
+
+An admitted request waits for one of the ``max_concurrent`` inference threads; a request that
+has not started within ``queue_timeout_s`` is refused the same way. The checks run on the event
+loop, so a refusal costs no thread and no decoding.
+
+The decoded size of a request is known before decoding, from the image header
+(``image_io.decoded_bytes``), so the budget bounds the service's peak memory: about the model and
+its sessions, plus ``memory_budget_bytes``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import AsyncIterator, Callable
+from contextlib import asynccontextmanager
+from typing import TypeVar
+
+import anyio
+import anyio.to_thread
+
+from seg2reg.service.errors import Seg2RegError
+
+T = TypeVar("T")
+
+
+class OverloadedError(Seg2RegError):
+    """The service is at its concurrency, queue or memory limit: retry after ``retry_after_s``."""
+
+    code = "overloaded"
+
+    def __init__(self, message: str, retry_after_s: int) -> None:
+        super().__init__(message)
+        self.retry_after_s = retry_after_s
+
+
+class Admission:
+    """Shared by the requests of one app (``app.state.admission``).
+
+    Args:
+        max_concurrent: inferences run at once (threads of the limiter).
+        max_queue: admitted requests that may wait for an inference thread.
+        memory_budget_bytes: decoded image bytes the admitted requests may hold together.
+        queue_timeout_s: longest wait for an inference thread, seconds.
+        retry_after_s: the ``Retry-After`` a refusal suggests, seconds.
+    """
+
+    def __init__(
+        self,
+        max_concurrent: int,
+        max_queue: int,
+        memory_budget_bytes: int,
+        queue_timeout_s: float,
+        retry_after_s: int = 1,
+    ) -> None:
+        self.max_concurrent, self.max_queue = max_concurrent, max_queue
+        self.memory_budget_bytes, self.queue_timeout_s = memory_budget_bytes, queue_timeout_s
+        self.retry_after_s = retry_after_s
+        self.limiter = anyio.CapacityLimiter(max_concurrent)
+        self.admitted = 0
+        self.bytes_in_flight = 0
+
+    def _refuse(self, why: str) -> OverloadedError:
+        return OverloadedError(
+            f"the service is overloaded ({why}); retry in {self.retry_after_s} s", self.retry_after_s
+        )
+
+    @asynccontextmanager
+    async def slot(self, cost_bytes: int) -> AsyncIterator[None]:
+        """Hold a place for one request that decodes ``cost_bytes``; raises ``OverloadedError``."""
+        if self.admitted >= self.max_concurrent + self.max_queue:
+            raise self._refuse(f"{self.max_concurrent} running and {self.max_queue} queued")
+        if cost_bytes > self.memory_budget_bytes:
+            raise self._refuse(f"the image needs {cost_bytes} bytes, more than the whole budget")
+        if self.bytes_in_flight + cost_bytes > self.memory_budget_bytes:
+            raise self._refuse(f"decoding budget of {self.memory_budget_bytes} bytes in use")
+        self.admitted += 1
+        self.bytes_in_flight += cost_bytes
+        try:
+            yield
+        finally:
+            self.admitted -= 1
+            self.bytes_in_flight -= cost_bytes
+
+    async def run(self, function: Callable[..., T], *args: object) -> T:
+        """``function(*args)`` on an inference thread, once one is free within ``queue_timeout_s``."""
+        try:
+            with anyio.fail_after(self.queue_timeout_s):
+                await self.limiter.acquire()
+        except TimeoutError as exc:
+            raise self._refuse(f"no inference thread free within {self.queue_timeout_s:g} s") from exc
+        try:
+            return await anyio.to_thread.run_sync(function, *args, limiter=_UNLIMITED)
+        finally:
+            self.limiter.release()
+
+
+_UNLIMITED = anyio.CapacityLimiter(math.inf)
+"""The threads themselves are bounded by ``Admission.limiter``; this one only avoids anyio's default 40."""

@@ -1,0 +1,241 @@
+"""The service under bad input, faults and load: sizes, blank images, unknown fields, readiness,
+request ids, what responses never show, the API key, CORS, admission and body timeouts."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+from typing import Iterator
+
+import anyio
+import cv2
+import numpy as np
+import onnx
+import pytest
+from fastapi.testclient import TestClient
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from seg2reg.service.admission import Admission, OverloadedError
+from seg2reg.service.app import create_app
+from seg2reg.service.errors import InvalidModelError
+from seg2reg.service.image_io import ImageLimits, decoded_bytes
+from seg2reg.service.middleware import BodyLimits
+from seg2reg.service.settings import ServiceSettings
+from tests.service.oracle_model import encode_image, oracle_logits, oracle_metadata, oracle_model, random_panorama
+
+
+def _client(**settings: object) -> TestClient:
+    return TestClient(create_app(ServiceSettings(**settings)))  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def client(oracle_model_path: Path) -> Iterator[TestClient]:
+    with _client(model_path=oracle_model_path, intra_op_threads=1) as test_client:
+        yield test_client
+
+
+def _post(client: TestClient, image: bytes, headers: dict | None = None, **form: str):  # type: ignore[no-untyped-def]
+    return client.post("/layout", files={"image": ("pano.png", image, "image/png")}, data=form, headers=headers)
+
+
+def _code(response) -> str:  # type: ignore[no-untyped-def]
+    return response.json()["error"]["code"]
+
+
+@pytest.mark.parametrize("height", [1, 16, 63])
+def test_panoramas_below_64_rows_are_refused(client: TestClient, height: int) -> None:
+    response = _post(client, encode_image(random_panorama(height)))
+    assert response.status_code == 422 and _code(response) == "invalid_image"
+    assert "too small a panorama" in response.json()["error"]["message"]
+
+
+def test_a_64_row_panorama_is_enough(client: TestClient) -> None:
+    assert _post(client, encode_image(random_panorama(64))).status_code == 200
+
+
+@pytest.mark.parametrize("value", [0, 255, 128])
+def test_blank_panoramas_are_uninformative_not_a_made_up_room(client: TestClient, value: int) -> None:
+    response = _post(client, encode_image(np.full((256, 512, 3), value, np.uint8)))
+    assert response.status_code == 422 and _code(response) == "uninformative_image"
+
+
+def test_faint_noise_on_a_blank_panorama_is_still_uninformative(client: TestClient) -> None:
+    rng = np.random.default_rng(0)
+    faint = np.clip(40 + rng.normal(0.0, 1.0, (256, 512, 3)), 0, 255).astype(np.uint8)
+    assert _code(_post(client, encode_image(faint))) == "uninformative_image"
+
+
+def test_unknown_fields_and_a_second_image_are_refused(client: TestClient) -> None:
+    png = encode_image(random_panorama(64))
+    unknown = _post(client, png, camera_hieght="1.5")
+    assert unknown.status_code == 422 and "unknown form fields: camera_hieght" in unknown.text
+    twice = client.post(
+        "/layout", files=[("image", ("a.png", png, "image/png")), ("image", ("b.png", png, "image/png"))]
+    )
+    assert twice.status_code == 422 and "more than once: image" in twice.text
+
+
+def test_every_response_has_a_request_id_and_a_usable_one_is_echoed(client: TestClient) -> None:
+    fresh = client.get("/healthz").headers["x-request-id"]
+    assert len(fresh) == 32 and fresh != client.get("/healthz").headers["x-request-id"]
+    assert client.get("/readyz", headers={"X-Request-ID": "trace-42"}).headers["x-request-id"] == "trace-42"
+    assert len(client.get("/healthz", headers={"X-Request-ID": "bad id!"}).headers["x-request-id"]) == 32
+
+
+def _runtime_failing_model(path: Path) -> Path:
+    """A model that loads and honours its contract's shapes, but computes NaN logits at run time."""
+    onnx.save(oracle_model(np.full(oracle_logits().shape, np.nan, np.float32), oracle_metadata()), str(path))
+    return path
+
+
+def test_a_model_that_fails_at_run_time_is_never_ready(tmp_path: Path, panorama_png: bytes) -> None:
+    with _client(model_path=_runtime_failing_model(tmp_path / "nan.onnx")) as failing:
+        assert failing.get("/healthz").status_code == 200
+        ready = failing.get("/readyz")
+        assert ready.status_code == 503 and "warm-up" in ready.json()["message"]
+        assert str(tmp_path) not in ready.text
+        assert _code(_post(failing, panorama_png)) == "model_not_ready"
+
+
+def test_repeated_model_failures_turn_readiness_off_and_hide_the_details(
+    oracle_model_path: Path, panorama_png: bytes, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    with _client(model_path=oracle_model_path, intra_op_threads=1, ready_after_failures=2) as service:
+        assert service.get("/readyz").status_code == 200
+        predictor = service.app.state.predictor
+
+        def broken(*args: object) -> None:
+            raise InvalidModelError("/srv/secret/model.onnx: onnxruntime said something internal")
+
+        monkeypatch.setattr(predictor, "predict", broken)
+        first = _post(service, panorama_png)
+        assert first.status_code == 500 and "/srv/secret" not in first.text and "onnxruntime" not in first.text
+        assert first.headers["x-request-id"] in first.json()["error"]["message"]
+        assert service.get("/readyz").status_code == 200
+        _post(service, panorama_png)
+        assert service.get("/readyz").status_code == 503
+        monkeypatch.undo()
+        assert _post(service, panorama_png).status_code == 503  # not ready: refused before running
+
+
+def test_the_api_key_guards_layout_only(oracle_model_path: Path, panorama_png: bytes) -> None:
+    with _client(model_path=oracle_model_path, intra_op_threads=1, api_key="s3cret") as guarded:
+        assert guarded.get("/healthz").status_code == 200
+        for headers in (None, {"X-API-Key": "wrong"}, {"X-API-Key": ""}):
+            refused = _post(guarded, panorama_png, headers=headers)
+            assert refused.status_code == 401 and _code(refused) == "unauthorized"
+        assert _post(guarded, panorama_png, headers={"X-API-Key": "s3cret"}).status_code == 200
+
+
+def test_cors_is_off_by_default_and_follows_the_allow_list(oracle_model_path: Path) -> None:
+    preflight = {"Origin": "https://app.example", "Access-Control-Request-Method": "POST"}
+    with _client(model_path=oracle_model_path) as closed:
+        assert "access-control-allow-origin" not in closed.options("/layout", headers=preflight).headers
+    with _client(model_path=oracle_model_path, cors_origins=["https://app.example"]) as open_to_one:
+        allowed = open_to_one.options("/layout", headers=preflight)
+        assert allowed.headers["access-control-allow-origin"] == "https://app.example"
+        other = open_to_one.options("/layout", headers={**preflight, "Origin": "https://evil.example"})
+        assert "access-control-allow-origin" not in other.headers
+
+
+def test_admission_bounds_running_queued_and_decoded_bytes() -> None:
+    async def scenario() -> list[str]:
+        admission = Admission(max_concurrent=1, max_queue=1, memory_budget_bytes=1000, queue_timeout_s=0.2)
+        outcomes = []
+        async with admission.slot(400), admission.slot(400):
+            for cost in (1, 300, 5000):
+                try:
+                    async with admission.slot(cost):
+                        outcomes.append("admitted")
+                except OverloadedError as exc:
+                    outcomes.append(exc.message.split("(")[1].split(")")[0])
+        async with admission.slot(900):
+            outcomes.append(f"free again, {admission.bytes_in_flight} bytes")
+        async with anyio.create_task_group() as tasks:
+            tasks.start_soon(admission.run, time.sleep, 0.5)  # the only inference thread is busy
+            await anyio.sleep(0.05)
+            try:
+                await admission.run(time.sleep, 0.0)
+            except OverloadedError as exc:
+                outcomes.append(exc.message.split("(")[1].split(")")[0])
+        return outcomes
+
+    assert anyio.run(scenario) == [
+        "1 running and 1 queued",
+        "1 running and 1 queued",
+        "1 running and 1 queued",
+        "free again, 900 bytes",
+        "no inference thread free within 0.2 s",
+    ]
+
+    async def budget() -> str:
+        admission = Admission(max_concurrent=4, max_queue=4, memory_budget_bytes=1000, queue_timeout_s=1)
+        async with admission.slot(700):
+            try:
+                async with admission.slot(400):
+                    return "admitted"
+            except OverloadedError as exc:
+                return exc.message
+
+    assert "decoding budget of 1000 bytes in use" in anyio.run(budget)
+
+
+def test_decoded_bytes_come_from_the_header_before_decoding() -> None:
+    png = encode_image(random_panorama(64))
+    assert decoded_bytes(png, ImageLimits()) == 3 * 64 * 128 + len(png)
+    big = cv2.imencode(".jpg", np.zeros((512, 1024, 3), np.uint8))[1].tobytes()
+    assert decoded_bytes(big, ImageLimits(), min_height=128) == 3 * 128 * 256 + len(big)  # DCT-scaled by 4
+
+
+def test_requests_beyond_the_queue_are_refused_at_once_with_retry_after(
+    oracle_model_path: Path, panorama_png: bytes, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    with _client(model_path=oracle_model_path, intra_op_threads=1, max_concurrent=1, max_queue=0) as service:
+        predictor = service.app.state.predictor
+        real_predict = predictor.predict
+
+        def slow(*args: object):  # type: ignore[no-untyped-def]
+            time.sleep(0.6)
+            return real_predict(*args)
+
+        monkeypatch.setattr(predictor, "predict", slow)
+        responses: list = []
+        threads = [threading.Thread(target=lambda: responses.append(_post(service, panorama_png))) for _ in range(3)]
+        for thread in threads:
+            thread.start()
+            time.sleep(0.1)
+        start = time.monotonic()
+        for thread in threads:
+            thread.join()
+        statuses = sorted(r.status_code for r in responses)
+        assert statuses == [200, 503, 503]
+        refused = [r for r in responses if r.status_code == 503]
+        assert all(r.headers["retry-after"] == "1" and _code(r) == "overloaded" for r in refused)
+        assert time.monotonic() - start < 2.0
+
+
+def test_a_stalled_body_is_cut_off_with_408() -> None:
+    async def stalled() -> dict:
+        await anyio.sleep(5)
+        return {"type": "http.request", "body": b"", "more_body": False}
+
+    async def read(scope: dict, receive, send) -> None:  # type: ignore[no-untyped-def]
+        await receive()
+
+    async def send(message: dict) -> None:
+        raise AssertionError("nothing may be sent")
+
+    limits = BodyLimits(read, max_body_bytes=1000, timeout_s=0.2)
+    scope = {"type": "http", "method": "POST", "path": "/layout", "headers": []}
+    start = time.monotonic()
+    with pytest.raises(StarletteHTTPException) as refused:
+        anyio.run(limits, scope, stalled, send)
+    assert refused.value.status_code == 408 and time.monotonic() - start < 1.0
+
+
+def test_oracle_logits_stay_the_reference(client: TestClient) -> None:
+    """The hardening leaves the happy path alone: a textured panorama still gets the oracle room."""
+    response = _post(client, encode_image(random_panorama(64)), simplify="0", secondary="false")
+    assert response.status_code == 200
+    assert response.json()["num_corners"] == oracle_logits().shape[1]
