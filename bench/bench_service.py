@@ -1,0 +1,241 @@
+"""Load and fault benchmark of the REST service: a real ``seg2reg serve`` on 127.0.0.1, driven by httpx.
+
+Scenarios (each bounded in requests and time; only the loopback address is contacted):
+
+* ``baseline``: CPU-seconds of one in-process ``LayoutPredictor.predict`` of the image with one
+  onnxruntime thread, hence the throughput ceiling ``cores ÷ CPU-seconds``;
+* ``load``: ``--requests`` requests at concurrency ``--concurrency`` (default 8): throughput, its
+  ratio to the ceiling, p50/p99 latency, status counts, peak server RSS;
+* ``overload``: the same at concurrency 64: how many were refused (503 with ``Retry-After``) and
+  how fast, and the p99 of the accepted ones against the concurrency-1 p50;
+* ``bomb``: 16 PNGs of 8192×4096 pixels (about 100 KB each) at concurrency 8: peak server RSS
+  against the memory budget;
+* ``soak``: ``--soak`` requests at concurrency 8: RSS after warm-up and at the end.
+
+    python bench/bench_service.py [--image examples/synthetic_room.jpg] [--model M.onnx]
+        [--requests 200] [--soak 0] [--scenarios baseline load overload bomb soak]
+
+Prints the CPU model and flags, the thread settings and one line per scenario.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import socket
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import cv2
+import httpx
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+HOST = "127.0.0.1"
+
+
+def cpu_description() -> str:
+    """The CPU model and its SIMD flags (AVX2, AVX-512, VNNI, AMX), from /proc/cpuinfo."""
+    model, flags = "unknown CPU", set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name") and model == "unknown CPU":
+                model = line.split(":", 1)[1].strip()
+            if line.startswith("flags"):
+                flags = set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    shown = sorted(f for f in flags if f.startswith(("avx", "amx")) or "vnni" in f)
+    return f"{model}, {os.cpu_count()} cores, flags {' '.join(shown) or 'none listed'}"
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind((HOST, 0))
+        return int(probe.getsockname()[1])
+
+
+def _rss_mib(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+class Server:
+    """``seg2reg serve`` in a subprocess; ``peak_rss_mib`` is sampled every 50 ms."""
+
+    def __init__(self, model: Path | None, env: dict[str, str]) -> None:
+        self.port = _free_port()
+        self.url = f"http://{HOST}:{self.port}"
+        command = [
+            sys.executable,
+            "-m",
+            "seg2reg.cli",
+            "serve",
+            "--host",
+            HOST,
+            "--port",
+            str(self.port),
+            "--log-level",
+            "warning",
+        ] + (["--model", str(model)] if model else [])
+        clean = {k: v for k, v in os.environ.items() if not k.startswith("SEG2REG_")}
+        self.process = subprocess.Popen(
+            command, env={**clean, **env}, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        )
+        self.peak_rss_mib = 0.0
+        self._sampling = True
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            try:
+                if httpx.get(f"{self.url}/readyz", timeout=2).status_code == 200:
+                    break
+            except httpx.TransportError:
+                time.sleep(0.2)
+        else:
+            self.close()
+            raise RuntimeError("the server did not become ready within 90 s")
+        threading.Thread(target=self._sample, daemon=True).start()
+
+    def _sample(self) -> None:
+        while self._sampling and self.process.poll() is None:
+            self.peak_rss_mib = max(self.peak_rss_mib, _rss_mib(self.process.pid))
+            time.sleep(0.05)
+
+    def rss_mib(self) -> float:
+        return _rss_mib(self.process.pid)
+
+    def close(self) -> None:
+        self._sampling = False
+        self.process.terminate()
+        try:
+            self.process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+
+
+def fire(url: str, image: bytes, requests: int, concurrency: int, timeout_s: float = 120.0) -> dict:
+    """``requests`` POSTs at ``concurrency``: wall time, latencies (s) and statuses."""
+    results: list[tuple[int, float]] = []
+    lock = threading.Lock()
+    local = threading.local()
+
+    def one(_: int) -> None:
+        client = getattr(local, "client", None) or httpx.Client(timeout=timeout_s)
+        local.client = client
+        start = time.perf_counter()
+        try:
+            status = client.post(f"{url}/layout", files={"image": ("pano", image)}).status_code
+        except httpx.HTTPError:
+            status = 0
+        with lock:
+            results.append((status, time.perf_counter() - start))
+
+    start = time.perf_counter()
+    with ThreadPoolExecutor(concurrency) as pool:
+        list(pool.map(one, range(requests)))
+    wall = time.perf_counter() - start
+    statuses: dict[int, int] = {}
+    for status, _ in results:
+        statuses[status] = statuses.get(status, 0) + 1
+    return {"wall": wall, "results": results, "statuses": dict(sorted(statuses.items()))}
+
+
+def _percentiles(latencies: list[float]) -> str:
+    if not latencies:
+        return "no latencies"
+    p50, p99 = np.percentile(latencies, 50) * 1e3, np.percentile(latencies, 99) * 1e3
+    return f"p50 {p50:.0f} ms, p99 {p99:.0f} ms (p99/p50 {p99 / p50:.2f})"
+
+
+def baseline(image: bytes, model: Path | None, runs: int = 15) -> float:
+    """Median CPU-seconds of one prediction in this process with one onnxruntime thread."""
+    from seg2reg.service.predictor import LayoutPredictor
+
+    predictor = LayoutPredictor(model, intra_op_threads=1)
+    predictor.predict(image)
+    cpu = []
+    for _ in range(runs):
+        before = resource.getrusage(resource.RUSAGE_SELF)
+        predictor.predict(image)
+        after = resource.getrusage(resource.RUSAGE_SELF)
+        cpu.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    return statistics.median(cpu)
+
+
+def bomb_png() -> bytes:
+    """An 8192×4096 PNG of smooth noise-free gradients: about 100 KB, 96 MiB decoded."""
+    rows = np.linspace(0, 255, 4096, dtype=np.float32)[:, None, None]
+    image = np.broadcast_to(rows, (4096, 8192, 3)).astype(np.uint8)
+    return cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 9])[1].tobytes()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--image", type=Path, default=ROOT / "examples" / "synthetic_room.jpg")
+    parser.add_argument("--model", type=Path, default=None, help="default: the bundled model")
+    parser.add_argument("--requests", type=int, default=200)
+    parser.add_argument("--soak", type=int, default=0, help="requests of the soak scenario (0: skip it)")
+    parser.add_argument("--scenarios", nargs="+", default=["baseline", "load", "overload", "bomb", "soak"])
+    args = parser.parse_args()
+    image = args.image.read_bytes()
+    print(f"CPU: {cpu_description()}; load average {os.getloadavg()[0]:.2f}")
+    print("server: seg2reg serve with default settings (one inference per core, one onnxruntime thread each)")
+    ceiling = None
+    if "baseline" in args.scenarios:
+        cpu_s = baseline(image, args.model)
+        ceiling = (os.cpu_count() or 1) / cpu_s
+        print(f"baseline: {cpu_s * 1e3:.0f} ms CPU per in-process prediction (1 thread): ceiling {ceiling:.1f} req/s")
+    server = Server(args.model, {})
+    try:
+        if "load" in args.scenarios:
+            single = fire(server.url, image, 20, 1)
+            print(f"concurrency 1: {_percentiles([t for s, t in single['results'] if s == 200])}")
+            run = fire(server.url, image, args.requests, 8)
+            rate = run["statuses"].get(200, 0) / run["wall"]
+            share = f" = {rate / ceiling:.0%} of the ceiling" if ceiling else ""
+            print(
+                f"load, concurrency 8, {args.requests} requests: {rate:.1f} req/s{share}; "
+                f"{_percentiles([t for s, t in run['results'] if s == 200])}; statuses {run['statuses']}; "
+                f"peak RSS {server.peak_rss_mib:.0f} MiB"
+            )
+        if "overload" in args.scenarios:
+            single = fire(server.url, image, 20, 1)
+            p50_single = np.percentile([t for s, t in single["results"] if s == 200], 50)
+            run = fire(server.url, image, max(args.requests, 256), 64)
+            accepted = [t for s, t in run["results"] if s == 200]
+            refused = [t for s, t in run["results"] if s == 503]
+            refused_ms = f"{np.median(refused) * 1e3:.0f}" if refused else "-"
+            p99_ratio = np.percentile(accepted, 99) / p50_single if accepted else float("nan")
+            print(
+                f"overload, concurrency 64: statuses {run['statuses']}; refused in {refused_ms} ms (median); "
+                f"accepted {_percentiles(accepted)}, p99 = {p99_ratio:.1f} × the concurrency-1 p50"
+            )
+        if "bomb" in args.scenarios:
+            before = server.rss_mib()
+            run = fire(server.url, bomb_png(), 16, 8)
+            print(
+                f"bomb, 16 × 8192×4096 PNG at concurrency 8: statuses {run['statuses']}; RSS {before:.0f} MiB "
+                f"before, peak {server.peak_rss_mib:.0f} MiB (memory budget 256 MiB)"
+            )
+        if "soak" in args.scenarios and args.soak:
+            fire(server.url, image, 200, 8)
+            warm = server.rss_mib()
+            run = fire(server.url, image, args.soak, 8)
+            print(
+                f"soak, {args.soak} requests at concurrency 8: statuses {run['statuses']}; RSS after warm-up "
+                f"{warm:.0f} MiB, at the end {server.rss_mib():.0f} MiB (growth {server.rss_mib() - warm:+.0f} MiB)"
+            )
+    finally:
+        server.close()
+
+
+if __name__ == "__main__":
+    main()
