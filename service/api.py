@@ -32,7 +32,14 @@ from seg2reg.service.errors import (
     Seg2RegError,
 )
 from seg2reg.service.image_io import decoded_bytes
-from seg2reg.service.options import DEFAULT_CAMERA_HEIGHT_M, DEFAULT_SIMPLIFY_M, LayoutOptions, PlanSource
+from seg2reg.service.options import (
+    CAMERA_HEIGHT_RANGE_M,
+    DEFAULT_CAMERA_HEIGHT_M,
+    DEFAULT_SIMPLIFY_M,
+    MAX_SIMPLIFY_M,
+    LayoutOptions,
+    PlanSource,
+)
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.schemas import ErrorResponse, HealthResponse, LayoutResponse, ModelInfo
 from seg2reg.service.settings import ServiceSettings
@@ -93,16 +100,33 @@ async def known_form_fields(request: Request) -> None:
 def layout_options(
     settings: Annotated[ServiceSettings, Depends(get_settings_dependency)],
     camera_height: Annotated[
-        float, Form(allow_inf_nan=False, description="camera-to-floor distance, metres (0.2–10)")
+        float,
+        Form(
+            ge=CAMERA_HEIGHT_RANGE_M[0],
+            le=CAMERA_HEIGHT_RANGE_M[1],
+            allow_inf_nan=False,
+            description="camera-to-floor distance, metres",
+        ),
     ] = DEFAULT_CAMERA_HEIGHT_M,
-    secondary: Annotated[Optional[bool], Form(description="render secondary cameras")] = None,
+    # Typed without None so that the schema does not promise a null, which a form cannot send; an
+    # absent field still arrives as None, which means "the settings' default".
+    secondary: Annotated[bool, Form(description="render secondary cameras (default: SEG2REG_SECONDARY)")] = None,  # type: ignore[assignment]
     plan_source: Annotated[
-        Optional[PlanSource],
-        Form(description="trace the floor plan from the ceiling line or the floor line (the paper's)"),
-    ] = None,
+        PlanSource,
+        Form(
+            description="trace the floor plan from the ceiling line or the floor line (the paper's) "
+            "(default: SEG2REG_PLAN_SOURCE)"
+        ),
+    ] = None,  # type: ignore[assignment]
     include_primary: Annotated[bool, Form(description="add the primary-camera polygon")] = False,
     simplify: Annotated[
-        float, Form(allow_inf_nan=False, description="polygon simplification tolerance, metres (0–1; 0: off)")
+        float,
+        Form(
+            ge=0.0,
+            le=MAX_SIMPLIFY_M,
+            allow_inf_nan=False,
+            description="polygon simplification tolerance, metres (0: every rendered vertex)",
+        ),
     ] = DEFAULT_SIMPLIFY_M,
 ) -> LayoutOptions:
     """The ``LayoutOptions`` of one request (validated there: out-of-range values are 422)."""

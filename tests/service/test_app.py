@@ -117,14 +117,14 @@ def test_healthz_reports_the_model(client: TestClient) -> None:
 @pytest.mark.parametrize(
     ("form", "code", "message"),
     [
-        ({"camera_height": "0"}, "invalid_parameter", "camera_height must be 0.2–10.0 metres, got 0.0"),
-        ({"camera_height": "-1.5"}, "invalid_parameter", "camera_height"),
-        ({"camera_height": "1e9"}, "invalid_parameter", "camera_height must be 0.2–10.0 metres"),
+        ({"camera_height": "0"}, "invalid_request", "camera_height: Input should be greater than or equal to 0.2"),
+        ({"camera_height": "-1.5"}, "invalid_request", "camera_height"),
+        ({"camera_height": "1e9"}, "invalid_request", "camera_height: Input should be less than or equal to 10"),
         ({"camera_height": "tall"}, "invalid_request", "camera_height: Input should be a valid number"),
         ({"camera_height": "nan"}, "invalid_request", "camera_height"),
         ({"secondary": "maybe"}, "invalid_request", "secondary: Input should be a valid boolean"),
-        ({"simplify": "-0.1"}, "invalid_parameter", "simplify must be 0–1.0 metres, got -0.1"),
-        ({"simplify": "1e9"}, "invalid_parameter", "simplify must be 0–1.0 metres"),
+        ({"simplify": "-0.1"}, "invalid_request", "simplify: Input should be greater than or equal to 0"),
+        ({"simplify": "1e9"}, "invalid_request", "simplify: Input should be less than or equal to 1"),
         ({"plan_source": "wall"}, "invalid_request", "plan_source: Input should be 'ceiling' or 'floor'"),
     ],
 )
