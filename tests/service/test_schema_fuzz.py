@@ -33,22 +33,24 @@ MAX_EXAMPLES = 30
 """Examples per operation (positive and negative), bounded to keep the suite quick."""
 
 
+def _fuzz(operation, excluded) -> None:  # type: ignore[no-untyped-def]
+    @given(case=operation.as_strategy())
+    @settings(
+        max_examples=MAX_EXAMPLES,
+        deadline=None,
+        suppress_health_check=list(HealthCheck),
+        derandomize=True,
+        database=None,
+    )
+    def answer_is_documented(case) -> None:  # type: ignore[no-untyped-def]
+        case.call_and_validate(excluded_checks=excluded)
+
+    answer_is_documented()
+
+
 def test_every_generated_request_gets_a_documented_answer(served_app: FastAPI) -> None:
     schema = schemathesis.openapi.from_asgi("/openapi.json", served_app)
     operations = [result.ok() for result in schema.get_all_operations()]
     assert {op.path for op in operations} == {"/layout", "/healthz", "/readyz"}
     for operation in operations:
-        excluded = SEMANTIC_CHECKS if operation.path == "/layout" else None
-
-        @given(case=operation.as_strategy())
-        @settings(
-            max_examples=MAX_EXAMPLES,
-            deadline=None,
-            suppress_health_check=list(HealthCheck),
-            derandomize=True,
-            database=None,
-        )
-        def answer_is_documented(case, excluded=excluded) -> None:  # type: ignore[no-untyped-def]
-            case.call_and_validate(excluded_checks=excluded)
-
-        answer_is_documented()
+        _fuzz(operation, SEMANTIC_CHECKS if operation.path == "/layout" else None)
