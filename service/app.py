@@ -28,6 +28,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Optional
 
+import cv2
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
@@ -88,6 +89,7 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        cv2.setNumThreads(settings.threads_per_inference)  # OpenCV's pool, too, within one core per inference
         app.state.predictor = _load_predictor(settings, app.state.health)
         if app.state.predictor is not None:
             warm_up(app.state.predictor, app.state.health)

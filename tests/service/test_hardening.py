@@ -239,3 +239,34 @@ def test_oracle_logits_stay_the_reference(client: TestClient) -> None:
     response = _post(client, encode_image(random_panorama(64)), simplify="0", secondary="false")
     assert response.status_code == 200
     assert response.json()["num_corners"] == oracle_logits().shape[1]
+
+
+def test_large_uploads_at_concurrency_8_stay_within_the_decoding_budget(
+    oracle_model_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Eight 2048×1024 PNGs (6 MiB each once decoded) against a budget that holds two: the bytes
+    admitted at any moment never pass it, and what does not fit is refused, not queued in memory."""
+    png = cv2.imencode(".png", np.broadcast_to(np.arange(1024, dtype=np.uint8)[:, None, None], (1024, 2048, 3)))[1]
+    png = png.tobytes()
+    cost = decoded_bytes(png, ImageLimits(), min_height=None)
+    with _client(model_path=oracle_model_path, intra_op_threads=1, memory_budget_bytes=int(2.5 * cost)) as service:
+        admission = service.app.state.admission
+        in_flight: list[int] = []
+        real_run = admission.run
+
+        async def watched_run(function, *args):  # type: ignore[no-untyped-def]
+            in_flight.append(admission.bytes_in_flight)  # what admitted requests hold while this one runs
+            return await real_run(function, *args)
+
+        monkeypatch.setattr(admission, "run", watched_run)
+        responses: list = []
+        threads = [threading.Thread(target=lambda: responses.append(_post(service, png))) for _ in range(8)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+    statuses = [r.status_code for r in responses]
+    assert set(statuses) <= {200, 503} and 200 in statuses
+    assert len(in_flight) == statuses.count(200) and max(in_flight) <= 2.5 * cost
+    assert admission.bytes_in_flight == 0
+    assert all(_code(r) == "overloaded" for r in responses if r.status_code == 503)
