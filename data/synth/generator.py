@@ -77,7 +77,9 @@ def _render_scene(
     doors, windows = {"hallway": (HALLWAY_DOORS, (0, 1)), "closet": (CLOSET_DOORS, (0, 0))}.get(
         room.kind, (config.doors_per_room, config.windows_per_room)
     )
-    openings = sample_openings(rng, local, room.ceiling_height_m, doors, windows, config.open_doorway_probability)
+    closet = room.kind == "closet"
+    open_probability = 1.0 if closet else config.open_doorway_probability  # a closet opens onto its room
+    openings = sample_openings(rng, local, room.ceiling_height_m, doors, windows, open_probability)
     lighting, fixtures = sample_lighting(
         rng,
         local,
@@ -100,7 +102,7 @@ def _render_scene(
     ceiling = build_ceiling(rng, local, room.ceiling_height_m, lighting, fixtures)
     rays = ViewRays.create(height, width)
     exterior = sample_exterior(rng, lighting.night)
-    adjacent = sample_adjacent_rooms(rng, openings, config.adjacent_room_probability)
+    adjacent = sample_adjacent_rooms(rng, openings, 1.0 if closet else config.adjacent_room_probability)
     surfaces = _beyond_surfaces(rng, local, room.ceiling_height_m, lighting, config) if adjacent else BeyondSurfaces()
     rendered = render_room(room, rays, walls, floor, ceiling, exterior, adjacent, surfaces)
     trace_furniture(solids, room, rays, lighting, rendered)

@@ -7,10 +7,13 @@ nothing is drawn and the generator renders what generator 3 did).
 * **Hallway**: a box 1.0–1.8 m wide and 3.5–11 m long (``hallway_footprint``) with 4–9 doors
   and doorways along its walls (``HALLWAY_DOORS``). On ZInD, door-lined hallways are where the
   plan runs into the rooms beside it.
-* **Closet**: a box 1.2–2.6 × 1.0–2.2 m with one door (``closet_footprint``), its walls lined
-  with shelving and hanging clothes (``closet_fittings``): boxes that hide the wall–floor
-  boundary along most of the room, as real closets do. The layout label is the room's walls:
-  shelves, like all furniture, never change it.
+* **Closet**: a box 1.2–2.6 × 1.0–2.2 m with one open doorway or wide opening, always with the
+  room it opens onto behind it (``closet_footprint``), its other walls lined with shelving
+  (mostly white, like wire shelves) and hanging clothes (``closet_fittings``): boxes that hide the
+  wall–floor boundary along most of the closet, as real ones do. On ZInD, panoramas taken inside
+  a walk-in closet are read as the bedroom seen through its opening (pano_26, pano_29: 2D IoU
+  under 0.11). The layout label is the closet's walls, closed across the opening; shelves, like
+  all furniture, never change it.
 """
 
 from __future__ import annotations

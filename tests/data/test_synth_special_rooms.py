@@ -82,6 +82,7 @@ def test_closet_fittings_hide_the_floor_line_but_never_change_the_label() -> Non
         np.testing.assert_array_equal(fitted.floor_polygon, empty.floor_polygon)
         assert fitted.layout_height == empty.layout_height
         assert fitted.extra["room_kind"] == "closet" and fitted.extra["openings"] == 1
+        assert fitted.extra["adjacent_rooms"] == 1  # the open doorway shows the room it opens onto
         assert not np.array_equal(fitted.image, empty.image)
     side = np.sqrt(shapely.Polygon(with_fittings[0].floor_polygon).area)
     assert side < metres_to_canonical(2.6, with_fittings[0].camera_height_m)
