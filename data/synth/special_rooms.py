@@ -135,6 +135,11 @@ def _box_along(
     return Solid(centre, half, yaw, 0.0, heights[0], heights[1], albedo, grain_m=grain[0], grain_amplitude=grain[1])
 
 
+def _shelf_colour(rng: np.random.Generator) -> NDArray[np.float32]:
+    """Mostly white, like wire and melamine closet shelves; sometimes wood."""
+    return textures.pick_colour(rng, textures.WOODS + ((238, 238, 234),) * 6, jitter=0.05)
+
+
 def _shelving(
     rng: np.random.Generator,
     start: NDArray,
@@ -186,8 +191,7 @@ def _hanging_clothes(
     depth: float,
     top_m: float,
 ) -> list[Solid]:
-    ends = (0.05, length - 0.05)
-    wood = textures.pick_colour(rng, textures.WOODS + ((238, 238, 234),) * 2, jitter=0.05)
+    wood, ends = _shelf_colour(rng), (0.05, length - 0.05)
     solids = [_box_along(start, direction, inward, ends, (0.0, depth), (0.0, 0.12), wood, (0.02, 0.03))]
     position = ends[0]
     while position < ends[1] - 0.05:

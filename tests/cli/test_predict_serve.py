@@ -256,31 +256,22 @@ def service_environment(monkeypatch: pytest.MonkeyPatch) -> pytest.MonkeyPatch:
     return monkeypatch
 
 
-def test_serve_hands_its_settings_to_the_app_it_runs(
-    oracle_model_path: Path, service_environment: pytest.MonkeyPatch
-) -> None:
+def _serve(monkeypatch: pytest.MonkeyPatch, model: Path, *extra: str) -> list[tuple[tuple, dict]]:
+    """Run ``seg2reg serve`` with uvicorn.run replaced; returns the calls it received."""
     import uvicorn
 
     calls: list[tuple[tuple, dict]] = []
-    service_environment.setattr(uvicorn, "run", lambda *args, **kwargs: calls.append((args, kwargs)))
-    result = runner.invoke(
-        app,
-        [
-            "serve",
-            "--model",
-            str(oracle_model_path),
-            "--port",
-            "8123",
-            "--threads",
-            "3",
-            "--views",
-            "2",
-            "--plan-source",
-            "floor",
-        ],
-    )
+    monkeypatch.setattr(uvicorn, "run", lambda *args, **kwargs: calls.append((args, kwargs)))
+    options = ["--model", str(model), "--port", "8123", "--threads", "3", "--views", "2", "--plan-source", "floor"]
+    result = runner.invoke(app, ["serve", *options, *extra])
     assert result.exit_code == 0, result.output
-    ((args, kwargs),) = calls
+    return calls
+
+
+def test_serve_hands_its_settings_to_the_app_it_runs(
+    oracle_model_path: Path, service_environment: pytest.MonkeyPatch
+) -> None:
+    ((args, kwargs),) = _serve(service_environment, oracle_model_path)
     assert kwargs == {"host": "127.0.0.1", "port": 8123, "log_level": "info"}
     settings = args[0].state.settings
     assert (settings.model_path, settings.intra_op_threads) == (oracle_model_path.resolve(), 3)
@@ -291,29 +282,7 @@ def test_serve_hands_its_settings_to_the_app_it_runs(
 def test_serve_with_several_workers_passes_its_options_through_the_environment(
     oracle_model_path: Path, service_environment: pytest.MonkeyPatch
 ) -> None:
-    import uvicorn
-
-    calls: list[tuple[tuple, dict]] = []
-    service_environment.setattr(uvicorn, "run", lambda *args, **kwargs: calls.append((args, kwargs)))
-    result = runner.invoke(
-        app,
-        [
-            "serve",
-            "--model",
-            str(oracle_model_path),
-            "--port",
-            "8123",
-            "--workers",
-            "2",
-            "--threads",
-            "3",
-            "--views",
-            "2",
-            "--plan-source",
-            "floor",
-        ],
-    )
-    assert result.exit_code == 0, result.output
+    calls = _serve(service_environment, oracle_model_path, "--workers", "2")
     assert calls == [
         (
             ("seg2reg.service.app:app_from_environment",),
