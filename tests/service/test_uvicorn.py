@@ -65,3 +65,49 @@ def test_serve_answers_a_multipart_upload(oracle_model_path: Path, panorama_png:
             server.kill()
             server.wait(timeout=10)
         server.stderr.close()  # type: ignore[union-attr]
+
+
+@pytest.mark.slow
+def test_a_server_killed_mid_upload_leaves_no_file_behind(oracle_model_path: Path, tmp_path: Path) -> None:
+    """Uploads above 1 MB spill to temporary files: a server killed with SIGKILL while one streams in
+    must leave nothing new in its temporary directory (the files are unlinked as soon as they open).
+    What was there before the request (onnxruntime writes a ``.ses`` file when imported) is not the
+    request's."""
+    port = _free_port()
+    url = f"http://127.0.0.1:{port}"
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    command = [
+        sys.executable, "-c", "from seg2reg.cli.main import main; main()", "serve",
+        "--host", "127.0.0.1", "--port", str(port), "--model", str(oracle_model_path), "--log-level", "warning",
+    ]  # fmt: skip
+    env = {key: value for key, value in os.environ.items() if not key.startswith("SEG2REG_")}
+    server = subprocess.Popen(
+        command, env={**env, "TMPDIR": str(scratch)}, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    try:
+        _wait_until_healthy(url, server)
+        before = sorted(scratch.iterdir())
+        boundary = "seg2regkill"
+        head = (
+            f'--{boundary}\r\nContent-Disposition: form-data; name="image"; filename="p.png"\r\n'
+            "Content-Type: image/png\r\n\r\n"
+        ).encode()
+        declared = len(head) + 8 * 1024 * 1024
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as connection:
+            connection.sendall(
+                f"POST /layout HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: {declared}\r\n"
+                f"Content-Type: multipart/form-data; boundary={boundary}\r\n\r\n".encode()
+                + head
+            )
+            for _ in range(4):  # 4 MiB in: past the 1 MB spill threshold, far from the end
+                connection.sendall(bytes(1024 * 1024))
+            time.sleep(0.5)
+            server.kill()
+            server.wait(timeout=10)
+        assert sorted(scratch.iterdir()) == before
+    finally:
+        if server.poll() is None:
+            server.kill()
+            server.wait(timeout=10)
+        server.stderr.close()  # type: ignore[union-attr]
