@@ -24,13 +24,10 @@ Other loaders add themselves with ``register_dataset``.
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional
-
-import cv2
 
 from seg2reg.data.painted import PaintedRooms
 from seg2reg.data.sample import LayoutSample
@@ -62,38 +59,13 @@ def _generator(options: Mapping[str, Any], image_height: Optional[int]) -> Seque
     return SyntheticRoomDataset(int(chosen["n"]), height, 2 * height, int(chosen["seed"]), config)
 
 
-class StoredSyntheticRooms(Sequence[LayoutSample]):
-    """The samples of a ``seg2reg synth`` folder in label-name order, each read when indexed.
-
-    Args:
-        root: the folder.
-        image_height: resize to H × 2H on load; None keeps the stored size.
-    """
-
-    def __init__(self, root: Path, image_height: Optional[int] = None) -> None:
-        if not root.is_dir():
-            raise InvalidParameterError(f"{root}: not a directory")
-        self.labels = sorted(root.glob("*.json"))
-        self.image_height = image_height
-
-    def __len__(self) -> int:
-        return len(self.labels)
-
-    def __getitem__(self, index: int) -> LayoutSample:  # type: ignore[override]
-        from seg2reg.data.synth import load_sample
-
-        sample = load_sample(self.labels[index])
-        if self.image_height is None or sample.image.shape[0] == self.image_height:
-            return sample
-        image = cv2.resize(sample.image, (2 * self.image_height, self.image_height), interpolation=cv2.INTER_AREA)
-        return dataclasses.replace(sample, image=image)
-
-
 def _stored_synthetic(options: Mapping[str, Any], image_height: Optional[int]) -> Sequence[LayoutSample]:
     chosen = _options(options, "synthetic", {"root": None})
     if chosen["root"] is None:
         raise InvalidParameterError("dataset 'synthetic' needs the option 'root'")
-    return StoredSyntheticRooms(Path(chosen["root"]), image_height)
+    from seg2reg.data.synth import load_synthetic_dir
+
+    return load_synthetic_dir(chosen["root"], image_height)
 
 
 def _directory_loader(kind: str, module: str, function: str) -> DatasetFactory:

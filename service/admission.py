@@ -26,19 +26,9 @@ from typing import TypeVar
 import anyio
 import anyio.to_thread
 
-from seg2reg.service.errors import Seg2RegError
+from seg2reg.service.errors import OverloadedError
 
 T = TypeVar("T")
-
-
-class OverloadedError(Seg2RegError):
-    """The service is at its concurrency, queue or memory limit: retry after ``retry_after_s``."""
-
-    code = "overloaded"
-
-    def __init__(self, message: str, retry_after_s: int) -> None:
-        super().__init__(message)
-        self.retry_after_s = retry_after_s
 
 
 class Admission:

@@ -30,6 +30,7 @@ from seg2reg.service.errors import (
     InvalidParameterError,
     ModelNotReadyError,
     Seg2RegError,
+    UnauthorizedError,
 )
 from seg2reg.service.image_io import decoded_bytes
 from seg2reg.service.options import (
@@ -50,12 +51,6 @@ ERROR_RESPONSES = {status: {"model": ErrorResponse} for status in (401, 413, 422
 LAYOUT_FIELDS = frozenset({"image", "camera_height", "secondary", "plan_source", "include_primary", "simplify"})
 
 router = APIRouter()
-
-
-class UnauthorizedError(Seg2RegError):
-    """``POST /layout`` without the service's API key."""
-
-    code = "unauthorized"
 
 
 def get_settings_dependency(request: Request) -> ServiceSettings:

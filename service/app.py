@@ -36,8 +36,8 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from seg2reg.service import errors
-from seg2reg.service.admission import Admission, OverloadedError
-from seg2reg.service.api import UnauthorizedError, router
+from seg2reg.service.admission import Admission
+from seg2reg.service.api import router
 from seg2reg.service.health import NOT_LOADED, ModelHealth, warm_up
 from seg2reg.service.middleware import BodyLimits, RequestId
 from seg2reg.service.predictor import LayoutPredictor
@@ -63,9 +63,9 @@ HTTP_STATUS: dict[type[errors.Seg2RegError], int] = {
     errors.InvalidDensityError: 422,
     errors.NoValidLayoutError: 422,
     errors.ImageTooLargeError: 413,
-    UnauthorizedError: 401,
+    errors.UnauthorizedError: 401,
     errors.ModelNotReadyError: 503,
-    OverloadedError: 503,
+    errors.OverloadedError: 503,
     errors.InvalidModelError: 500,
 }
 """The HTTP status of each error class; a subclass takes its nearest listed ancestor's, others 500."""
@@ -161,8 +161,8 @@ def _add_exception_handlers(app: FastAPI) -> None:
     @app.exception_handler(errors.Seg2RegError)
     async def seg2reg_error(request: Request, exc: errors.Seg2RegError) -> JSONResponse:
         status = http_status(exc)
-        headers = {"Retry-After": str(exc.retry_after_s)} if isinstance(exc, OverloadedError) else None
-        if status < 500 or isinstance(exc, (OverloadedError, errors.ModelNotReadyError)):
+        headers = {"Retry-After": str(exc.retry_after_s)} if isinstance(exc, errors.OverloadedError) else None
+        if status < 500 or isinstance(exc, (errors.OverloadedError, errors.ModelNotReadyError)):
             return _error(status, exc.code, exc.message, headers)
         logger.error("request %s: %s: %s", _request_id(request), exc.code, exc.message)
         return _error(status, exc.code, _server_side(request, "the model failed on this request"))

@@ -65,3 +65,19 @@ class NoValidLayoutError(Seg2RegError):
     """The density map does not describe a room around the camera (no usable polygon)."""
 
     code = "no_valid_layout"
+
+
+class UnauthorizedError(Seg2RegError):
+    """A request without the service's API key."""
+
+    code = "unauthorized"
+
+
+class OverloadedError(Seg2RegError):
+    """The service is at its concurrency, queue or memory limit: retry after ``retry_after_s`` seconds."""
+
+    code = "overloaded"
+
+    def __init__(self, message: str, retry_after_s: int) -> None:
+        super().__init__(message)
+        self.retry_after_s = retry_after_s

@@ -149,8 +149,7 @@ def _shelving(
     depth: float,
     top_m: float,
 ) -> list[Solid]:
-    wood = textures.pick_colour(rng, textures.WOODS + ((238, 238, 234),) * 2, jitter=0.05)
-    ends = (0.05, length - 0.05)
+    wood, ends = _shelf_colour(rng), (0.05, length - 0.05)
     solids = [
         _box_along(start, direction, inward, (end - 0.01, end + 0.01), (0.0, depth), (0.0, top_m), wood, (0.02, 0.03))
         for end in ends

@@ -7,9 +7,11 @@ the image from the label alone.
 
 from __future__ import annotations
 
+import dataclasses
 import json
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Iterator, Union
+from typing import Any, Optional, Union
 
 import cv2
 import numpy as np
@@ -96,13 +98,38 @@ def load_sample(label_path: Union[str, Path]) -> LayoutSample:
     )
 
 
-def load_synthetic_dir(root: Union[str, Path]) -> Iterator[LayoutSample]:
-    """Yield every sample under ``root`` in sorted label-name order."""
-    folder = Path(root)
-    if not folder.is_dir():
-        raise InvalidParameterError(f"{folder}: not a directory")
-    for label_path in sorted(folder.glob("*.json")):
-        yield load_sample(label_path)
+class StoredSyntheticRooms(Sequence[LayoutSample]):
+    """The samples of a ``seg2reg synth`` folder in label-name order, each read when indexed.
+
+    Args:
+        root: the folder.
+        image_height: resize to H × 2H on load; None keeps the stored size.
+
+    Raises:
+        InvalidParameterError: ``root`` is not a directory.
+    """
+
+    def __init__(self, root: Union[str, Path], image_height: Optional[int] = None) -> None:
+        folder = Path(root)
+        if not folder.is_dir():
+            raise InvalidParameterError(f"{folder}: not a directory")
+        self.labels = sorted(folder.glob("*.json"))
+        self.image_height = image_height
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def __getitem__(self, index: int) -> LayoutSample:  # type: ignore[override]
+        sample = load_sample(self.labels[index])
+        if self.image_height is None or sample.image.shape[0] == self.image_height:
+            return sample
+        size = (2 * self.image_height, self.image_height)
+        return dataclasses.replace(sample, image=cv2.resize(sample.image, size, interpolation=cv2.INTER_AREA))
+
+
+def load_synthetic_dir(root: Union[str, Path], image_height: Optional[int] = None) -> StoredSyntheticRooms:
+    """Every sample under ``root`` in sorted label-name order (``StoredSyntheticRooms``)."""
+    return StoredSyntheticRooms(root, image_height)
 
 
 def rerender(label_path: Union[str, Path]) -> LayoutSample:

@@ -12,9 +12,9 @@ from fastapi.testclient import TestClient
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from seg2reg.service import errors
-from seg2reg.service.admission import OverloadedError
-from seg2reg.service.api import UnauthorizedError, get_predictor, layout_options
+from seg2reg.service.api import get_predictor, layout_options
 from seg2reg.service.app import MULTIPART_OVERHEAD_BYTES, create_app, http_status
+from seg2reg.service.errors import OverloadedError, UnauthorizedError
 from seg2reg.service.layout import density_to_layout
 from seg2reg.service.middleware import BodyLimits
 from seg2reg.service.options import DEFAULT_SIMPLIFY_M, LayoutOptions

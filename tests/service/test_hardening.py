@@ -16,9 +16,9 @@ import pytest
 from fastapi.testclient import TestClient
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from seg2reg.service.admission import Admission, OverloadedError
+from seg2reg.service.admission import Admission
 from seg2reg.service.app import create_app
-from seg2reg.service.errors import InvalidModelError
+from seg2reg.service.errors import InvalidModelError, OverloadedError
 from seg2reg.service.image_io import ImageLimits, decoded_bytes
 from seg2reg.service.middleware import BodyLimits
 from seg2reg.service.settings import ServiceSettings
