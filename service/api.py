@@ -125,12 +125,13 @@ def layout_options(
     ] = DEFAULT_SIMPLIFY_M,
 ) -> LayoutOptions:
     """The ``LayoutOptions`` of one request (validated there: out-of-range values are 422)."""
-    return settings.layout_options().replace(
+    return LayoutOptions(
         camera_height_m=camera_height,
         secondary=settings.secondary if secondary is None else secondary,
         plan_source=settings.plan_source if plan_source is None else plan_source,
         include_primary=include_primary,
         simplify_m=simplify,
+        test_time_views=settings.test_time_views,
     )
 
 

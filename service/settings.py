@@ -32,7 +32,7 @@ from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from seg2reg.service.image_io import DEFAULT_ASPECT_TOLERANCE, DEFAULT_MAX_BYTES, DEFAULT_MAX_PIXELS
-from seg2reg.service.options import DEFAULT_PLAN_SOURCE, TEST_TIME_VIEWS, LayoutOptions, PlanSource
+from seg2reg.service.options import DEFAULT_PLAN_SOURCE, TEST_TIME_VIEWS, PlanSource
 
 ENV_PREFIX = "SEG2REG_"
 
@@ -69,12 +69,6 @@ class ServiceSettings(BaseSettings):
         """onnxruntime intra-op threads of the session: ``intra_op_threads``, else cores ÷ concurrency,
         so that the service's compute threads do not outnumber the cores."""
         return self.intra_op_threads or max(1, (os.cpu_count() or 1) // self.concurrency)
-
-    def layout_options(self) -> LayoutOptions:
-        """The ``LayoutOptions`` every request starts from (its form fields override them)."""
-        return LayoutOptions(
-            secondary=self.secondary, plan_source=self.plan_source, test_time_views=self.test_time_views
-        )
 
     @field_validator("test_time_views")
     @classmethod
