@@ -208,7 +208,7 @@ class LayoutPredictor:
 
 
 def _check_contrast(rgb: NDArray[np.uint8]) -> None:
-    grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+    grey = cv2.cvtColor(rgb[::4, ::4], cv2.COLOR_RGB2GRAY)  # every 4th pixel: a blank frame is blank there too
     contrast = float(grey.std())
     if contrast < MIN_CONTRAST:
         raise UninformativeImageError(
@@ -239,9 +239,6 @@ def _open_session(path: Path, intra_op_threads: Optional[int]) -> ort.InferenceS
     options = ort.SessionOptions()
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     options.inter_op_num_threads = 1
-    # Idle worker threads sleep instead of spinning: spinning bought no speed here and burned the
-    # CPU that concurrent requests need (docs/measured-facts.md, "Threads").
-    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     if intra_op_threads is not None:
         options.intra_op_num_threads = intra_op_threads
     try:
