@@ -1,0 +1,35 @@
+# Stage 2 of the Lite2 recipe (about 100 min on the 2-core CPU): 256×512 from stage 1's SWA weights
+# (lite2-128.yaml, 31 min), with rooms behind openings as the bundled model's stage 2 has them, plus
+# the room types ZInD fails on: door-lined hallways and walk-in closets (10 % of scenes each).
+#   seg2reg train --config configs/candidates/pretrained/lite2-128.yaml --out runs/lite2-128
+#   seg2reg train --config configs/candidates/pretrained/lite2-stage2-256-rooms.yaml --out runs/lite2-stage2
+model:
+  backbone: efficientnet_lite2
+  head_dim: 64
+  head_stride: 4
+  input_height: 256
+  input_width: 512
+  mean: [0.4980392156862745, 0.4980392156862745, 0.4980392156862745]   # (x − 127) / 128, as Lite was trained
+  std: [0.5019607843137255, 0.5019607843137255, 0.5019607843137255]
+init_checkpoint: runs/lite2-128/last.pt
+finetune: {freeze_batchnorm: true, frozen_stages: 0}
+optim: {lr: 0.0004, backbone_lr_scale: 0.5, warmup_steps: 100, lr_schedule: cosine, min_lr: 0.00001}
+precision: fp32
+schedule: {epochs: 20, iterations_per_epoch: 220, batch_size: 4, swa_fraction: 0.2, log_every: 10}
+data:
+  train: {kind: generator, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8,
+          adjacent_floor_probability: 0.5, adjacent_wall_probability: 0.3, hallway_probability: 0.1,
+          closet_probability: 0.1}}}
+  val: {kind: generator, options: {n: 16, seed: 900000}}
+augment:
+  layout_warp: {flip_probability: 0.5, rotation_probability: 1.0, stretch_probability: 0.3,
+                camera_height_probability: 0.3, perturbation_probability: 0.2}
+  randaugment: {n_ops: 2, magnitude: 5}
+rendering:
+  n_secondary: 8
+  secondary_rays: 128
+  n_samples: 512
+  far: 16.0
+seed: 1
+device: auto
+workers: 1
