@@ -22,7 +22,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import onnxruntime as ort
 import torch
 
 from seg2reg.data.synth import generate_sample
@@ -30,6 +29,7 @@ from seg2reg.model.backbones import list_backbones
 from seg2reg.model.export import export_onnx
 from seg2reg.model.head import count_parameters
 from seg2reg.model.network import DensityNet, DensityNetConfig
+from seg2reg.service.onnx_runtime import ort
 
 SIZES = (256, 512)
 CALIBRATION_IMAGES = 8

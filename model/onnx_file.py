@@ -8,11 +8,11 @@ from typing import Optional
 
 import numpy as np
 import onnx
-import onnxruntime as ort
 from numpy.typing import NDArray
 
 from seg2reg.service.errors import InvalidModelError
 from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
+from seg2reg.service.onnx_runtime import ort
 
 
 class ExportError(InvalidModelError):

@@ -24,7 +24,6 @@ from typing import Optional, Sequence, Union
 
 import cv2
 import numpy as np
-import onnxruntime as ort
 from numpy.typing import NDArray
 
 from seg2reg.service.errors import InvalidImageError, InvalidModelError, InvalidParameterError, UninformativeImageError
@@ -41,6 +40,7 @@ from seg2reg.service.image_io import (
 )
 from seg2reg.service.layout import Layout, density_to_layout
 from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
+from seg2reg.service.onnx_runtime import ort
 from seg2reg.service.options import LayoutOptions
 
 PredictorInput = Union[ImageSource, NDArray[np.uint8]]
@@ -231,7 +231,6 @@ def _resize(rgb: NDArray[np.uint8], size: tuple[int, int]) -> NDArray[np.uint8]:
 
 
 def _open_session(path: Path, intra_op_threads: Optional[int]) -> ort.InferenceSession:
-    ort.disable_telemetry_events()
     if not path.is_file():
         raise InvalidModelError(f"{path}: model file not found")
     if intra_op_threads is not None and intra_op_threads < 1:

@@ -13,7 +13,6 @@ import pytest
 torch = pytest.importorskip("torch")
 onnx = pytest.importorskip("onnx")
 import cv2  # noqa: E402
-import onnxruntime as ort  # noqa: E402
 from typer.testing import CliRunner  # noqa: E402
 
 from seg2reg.cli.main import app  # noqa: E402
@@ -24,6 +23,7 @@ from seg2reg.model.export import ExportError, export_onnx, parity_case_passes  #
 from seg2reg.model.network import DensityNet, DensityNetConfig  # noqa: E402
 from seg2reg.model.parity import ParityCase  # noqa: E402
 from seg2reg.service.model_metadata import ModelMetadata  # noqa: E402
+from seg2reg.service.onnx_runtime import ort  # noqa: E402
 from seg2reg.service.options import LayoutOptions  # noqa: E402
 
 pytestmark = pytest.mark.torch

@@ -3,6 +3,9 @@ request ids, what responses never show, the API key, CORS, admission and body ti
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -270,3 +273,29 @@ def test_large_uploads_at_concurrency_8_stay_within_the_decoding_budget(
     assert len(in_flight) == statuses.count(200) and max(in_flight) <= 2.5 * cost
     assert admission.bytes_in_flight == 0
     assert all(_code(r) == "overloaded" for r in responses if r.status_code == 503)
+
+
+def test_predicting_leaves_no_onnxruntime_telemetry_files(
+    tmp_path: Path, oracle_model_path: Path, panorama_png: bytes
+) -> None:
+    """A fresh interpreter with its own HOME and TMPDIR: loading and running a model writes neither
+    onnxruntime's ``$TMPDIR/.ses`` nor ``~/.cache/Microsoft``; a bare ``import onnxruntime``
+    writes both (so the check can fail)."""
+    image = tmp_path / "pano.png"
+    image.write_bytes(panorama_png)
+    script = (
+        "from seg2reg.service.predictor import LayoutPredictor\n"
+        f"LayoutPredictor({str(oracle_model_path)!r}, intra_op_threads=1).predict({str(image)!r})\n"
+    )
+    for name, code in (("seg2reg", script), ("bare", "import onnxruntime\n")):
+        home, temp = tmp_path / name / "home", tmp_path / name / "tmp"
+        home.mkdir(parents=True)
+        temp.mkdir()
+        env = {k: v for k, v in os.environ.items() if k != "ORT_DISABLE_TELEMETRY"}
+        env.update(HOME=str(home), TMPDIR=str(temp))
+        subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=120)
+        written = sorted(p.relative_to(tmp_path / name).as_posix() for p in (tmp_path / name).rglob("*") if p.is_file())
+        if name == "seg2reg":
+            assert written == []
+        else:
+            assert "tmp/.ses" in written and any(p.startswith("home/.cache/Microsoft/") for p in written)
