@@ -7,7 +7,10 @@ Scenarios (each bounded in requests and time; only the loopback address is conta
 * ``load``: ``--requests`` requests at concurrency ``--concurrency`` (default 8): throughput, its
   ratio to the ceiling, p50/p99 latency, status counts, peak server RSS;
 * ``overload``: the same at concurrency 64: how many were refused (503 with ``Retry-After``) and
-  how fast, and the p99 of the accepted ones against the concurrency-1 p50;
+  how fast, and the p99 of the accepted ones against the concurrency-1 p50. Twice: with clients
+  that wait the ``Retry-After`` they were given before their next request, as HTTP clients
+  should, and with greedy ones that retry at once (on 2 cores their own loop then competes with
+  the server for the CPU);
 * ``bomb``: 16 PNGs of 8192×4096 pixels (about 100 KB each) at concurrency 8: peak server RSS
   against the memory budget;
 * ``soak``: ``--soak`` requests at concurrency 8: RSS after warm-up and at the end.
@@ -121,8 +124,11 @@ class Server:
             self.process.kill()
 
 
-def fire(url: str, image: bytes, requests: int, concurrency: int, timeout_s: float = 120.0) -> dict:
-    """``requests`` POSTs at ``concurrency``: wall time, latencies (s) and statuses."""
+def fire(
+    url: str, image: bytes, requests: int, concurrency: int, timeout_s: float = 120.0, polite: bool = False
+) -> dict:
+    """``requests`` POSTs at ``concurrency``: wall time, latencies (s) and statuses. A ``polite``
+    client sleeps the ``Retry-After`` of a 503 before its next request."""
     results: list[tuple[int, float]] = []
     lock = threading.Lock()
     local = threading.local()
@@ -131,12 +137,18 @@ def fire(url: str, image: bytes, requests: int, concurrency: int, timeout_s: flo
         client = getattr(local, "client", None) or httpx.Client(timeout=timeout_s)
         local.client = client
         start = time.perf_counter()
+        retry_after = 0.0
         try:
-            status = client.post(f"{url}/layout", files={"image": ("pano", image)}).status_code
+            response = client.post(f"{url}/layout", files={"image": ("pano", image)})
+            status = response.status_code
+            if status == 503:
+                retry_after = float(response.headers.get("retry-after", 0))
         except httpx.HTTPError:
             status = 0
         with lock:
             results.append((status, time.perf_counter() - start))
+        if polite:
+            time.sleep(retry_after)
 
     start = time.perf_counter()
     with ThreadPoolExecutor(concurrency) as pool:
@@ -153,6 +165,23 @@ def _percentiles(latencies: list[float]) -> str:
         return "no latencies"
     p50, p99 = np.percentile(latencies, 50) * 1e3, np.percentile(latencies, 99) * 1e3
     return f"p50 {p50:.0f} ms, p99 {p99:.0f} ms (p99/p50 {p99 / p50:.2f})"
+
+
+def overload(url: str, image: bytes, requests: int) -> None:
+    """Print the overload scenario for polite and greedy clients at concurrency 64."""
+    single = fire(url, image, 20, 1)
+    p50_single = np.percentile([t for s, t in single["results"] if s == 200], 50)
+    for polite in (True, False):
+        run = fire(url, image, requests, 64, polite=polite)
+        accepted = [t for s, t in run["results"] if s == 200]
+        refused = [t for s, t in run["results"] if s == 503]
+        refused_ms = f"{np.median(refused) * 1e3:.0f}" if refused else "-"
+        p99_ratio = np.percentile(accepted, 99) / p50_single if accepted else float("nan")
+        print(
+            f"overload, concurrency 64, {requests} requests, {'polite' if polite else 'greedy'} clients: "
+            f"statuses {run['statuses']}; refused in {refused_ms} ms (median); accepted {_percentiles(accepted)}, "
+            f"p99 = {p99_ratio:.1f} × the concurrency-1 p50 ({p50_single * 1e3:.0f} ms)"
+        )
 
 
 def baseline(image: bytes, model: Path | None, runs: int = 15) -> float:
@@ -207,17 +236,7 @@ def main() -> None:
                 f"peak RSS {server.peak_rss_mib:.0f} MiB"
             )
         if "overload" in args.scenarios:
-            single = fire(server.url, image, 20, 1)
-            p50_single = np.percentile([t for s, t in single["results"] if s == 200], 50)
-            run = fire(server.url, image, max(args.requests, 256), 64)
-            accepted = [t for s, t in run["results"] if s == 200]
-            refused = [t for s, t in run["results"] if s == 503]
-            refused_ms = f"{np.median(refused) * 1e3:.0f}" if refused else "-"
-            p99_ratio = np.percentile(accepted, 99) / p50_single if accepted else float("nan")
-            print(
-                f"overload, concurrency 64: statuses {run['statuses']}; refused in {refused_ms} ms (median); "
-                f"accepted {_percentiles(accepted)}, p99 = {p99_ratio:.1f} × the concurrency-1 p50"
-            )
+            overload(server.url, image, max(args.requests, 256))
         if "bomb" in args.scenarios:
             before = server.rss_mib()
             run = fire(server.url, bomb_png(), 16, 8)

@@ -9,7 +9,9 @@ happens. The request is refused at once with ``OverloadedError`` (503 ``overload
 
 An admitted request waits for one of the ``max_concurrent`` inference threads; a request that
 has not started within ``queue_timeout_s`` is refused the same way. The checks run on the event
-loop, so a refusal costs no thread and no decoding.
+loop, so a refusal costs no thread and no decoding. While the service is ``full()``,
+``middleware.LoadShedding`` refuses ``POST /layout`` before its body is even read, so that a flood
+of refused requests costs the admitted ones as little CPU as possible.
 
 The decoded size of a request is known before decoding, from the image header
 (``image_io.decoded_bytes``), so the budget bounds the service's peak memory: about the model and
@@ -57,6 +59,14 @@ class Admission:
         self.admitted = 0
         self.bytes_in_flight = 0
 
+    def full(self) -> bool:
+        """Whether a request would be refused now for want of a running or queued place."""
+        return self.admitted >= self.max_concurrent + self.max_queue
+
+    def refusal(self) -> OverloadedError:
+        """The error a request refused for want of a place gets."""
+        return self._refuse(f"{self.max_concurrent} running and {self.max_queue} queued")
+
     def _refuse(self, why: str) -> OverloadedError:
         return OverloadedError(
             f"the service is overloaded ({why}); retry in {self.retry_after_s} s", self.retry_after_s
@@ -65,8 +75,8 @@ class Admission:
     @asynccontextmanager
     async def slot(self, cost_bytes: int) -> AsyncIterator[None]:
         """Hold a place for one request that decodes ``cost_bytes``; raises ``OverloadedError``."""
-        if self.admitted >= self.max_concurrent + self.max_queue:
-            raise self._refuse(f"{self.max_concurrent} running and {self.max_queue} queued")
+        if self.full():
+            raise self.refusal()
         if cost_bytes > self.memory_budget_bytes:
             raise self._refuse(f"the image needs {cost_bytes} bytes, more than the whole budget")
         if self.bytes_in_flight + cost_bytes > self.memory_budget_bytes:

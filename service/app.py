@@ -17,7 +17,7 @@ to arrive → 408 ``request_timeout``. A 5xx never shows a path or a library's m
 message names the request id (``X-Request-ID``), under which the server log has the details.
 
 Load (``seg2reg.service.admission``). At most ``settings.concurrency`` inferences run at once
-and ``settings.max_queue`` wait; the decoded images of admitted requests stay within
+and ``settings.queue_length`` wait; the decoded images of admitted requests stay within
 ``settings.memory_budget_bytes``; beyond either, 503 ``overloaded`` at once.
 """
 
@@ -39,7 +39,7 @@ from seg2reg.service import errors
 from seg2reg.service.admission import Admission
 from seg2reg.service.api import router
 from seg2reg.service.health import NOT_LOADED, ModelHealth, warm_up
-from seg2reg.service.middleware import BodyLimits, RequestId
+from seg2reg.service.middleware import BodyLimits, LoadShedding, RequestId
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.schemas import ErrorResponse
 from seg2reg.service.settings import ServiceSettings, get_settings
@@ -101,8 +101,9 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
     app.state.health = ModelHealth(settings.ready_after_failures)
     app.state.health.not_ready("the service has not started")
     app.state.admission = Admission(
-        settings.concurrency, settings.max_queue, settings.memory_budget_bytes, settings.queue_timeout_s
+        settings.concurrency, settings.queue_length, settings.memory_budget_bytes, settings.queue_timeout_s
     )
+    app.add_middleware(LoadShedding, admission=app.state.admission, path="/layout")
     app.add_middleware(
         BodyLimits,
         max_body_bytes=settings.max_upload_bytes + MULTIPART_OVERHEAD_BYTES,

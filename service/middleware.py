@@ -8,6 +8,8 @@
   within ``timeout_s``. The declared ``Content-Length`` is checked before anything is read; a
   streamed body is counted chunk by chunk and refused as soon as it crosses the limit; a client
   that stalls is cut off at the deadline instead of holding a connection and a buffer forever.
+* ``LoadShedding``: while admission is full (``Admission.full``), ``POST`` to its path gets 503
+  ``overloaded`` with ``Retry-After`` before a byte of its body is read or parsed.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from starlette.datastructures import Headers, MutableHeaders
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from seg2reg.service.admission import Admission
 from seg2reg.service.schemas import ErrorResponse
 
 REQUEST_ID_HEADER = "X-Request-ID"
@@ -88,3 +91,22 @@ class BodyLimits:
 
     def _message(self, size: int) -> str:
         return f"request body of {size} bytes exceeds the limit of {self.max_body_bytes} bytes"
+
+
+class LoadShedding:
+    """503 ``overloaded`` for ``POST path`` while ``admission`` has no running or queued place left."""
+
+    def __init__(self, app: ASGIApp, admission: Admission, path: str) -> None:
+        self.app = app
+        self.admission = admission
+        self.path = path
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http" and scope["method"] == "POST" and scope["path"] == self.path:
+            if self.admission.full():
+                refusal = self.admission.refusal()
+                body = ErrorResponse.of(refusal.code, refusal.message).model_dump()
+                headers = {"Retry-After": str(refusal.retry_after_s)}
+                await JSONResponse(body, status_code=503, headers=headers)(scope, receive, send)
+                return
+        await self.app(scope, receive, send)

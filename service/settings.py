@@ -5,7 +5,8 @@
                                    the service starts, ``/readyz`` and ``POST /layout`` answer 503
 ``SEG2REG_INTRA_OP_THREADS``       onnxruntime intra-op threads (default: cores ÷ concurrent inferences)
 ``SEG2REG_MAX_CONCURRENT``         inferences run at once (default: the number of cores)
-``SEG2REG_MAX_QUEUE``              admitted requests waiting for an inference (default 8); beyond → 503
+``SEG2REG_MAX_QUEUE``              admitted requests waiting for an inference (default 3 per concurrent
+                                   inference); beyond → 503
 ``SEG2REG_QUEUE_TIMEOUT_S``        longest wait for an inference, seconds (10) → 503 ``overloaded``
 ``SEG2REG_MEMORY_BUDGET_BYTES``    decoded image bytes of all admitted requests together (256 MiB)
 ``SEG2REG_BODY_TIMEOUT_S``         longest time to receive a request body, seconds (30) → 408
@@ -35,6 +36,10 @@ from seg2reg.service.image_io import DEFAULT_ASPECT_TOLERANCE, DEFAULT_MAX_BYTES
 from seg2reg.service.options import DEFAULT_PLAN_SOURCE, TEST_TIME_VIEWS, PlanSource
 
 ENV_PREFIX = "SEG2REG_"
+QUEUE_PER_INFERENCE = 3
+"""Default queue places per concurrent inference. An admitted request then waits at most about
+3 inference times before its own (``bench/bench_service.py`` overload: accepted p99 ≤ 4× the
+unloaded p50), and 4 clients per core that wait for their answers are never refused."""
 
 
 class ServiceSettings(BaseSettings):
@@ -51,7 +56,7 @@ class ServiceSettings(BaseSettings):
     test_time_views: int = 1
     plan_source: PlanSource = DEFAULT_PLAN_SOURCE
     max_concurrent: Optional[int] = Field(default=None, ge=1)
-    max_queue: int = Field(default=8, ge=0)
+    max_queue: Optional[int] = Field(default=None, ge=0)
     queue_timeout_s: float = Field(default=10.0, gt=0, allow_inf_nan=False)
     memory_budget_bytes: int = Field(default=256 * 1024 * 1024, gt=0)
     body_timeout_s: float = Field(default=30.0, gt=0, allow_inf_nan=False)
@@ -63,6 +68,11 @@ class ServiceSettings(BaseSettings):
     def concurrency(self) -> int:
         """Inferences run at once: ``max_concurrent``, else one per core."""
         return self.max_concurrent or os.cpu_count() or 1
+
+    @property
+    def queue_length(self) -> int:
+        """Admitted requests that may wait: ``max_queue``, else ``QUEUE_PER_INFERENCE`` × concurrency."""
+        return self.max_queue if self.max_queue is not None else QUEUE_PER_INFERENCE * self.concurrency
 
     @property
     def threads_per_inference(self) -> int:

@@ -23,7 +23,7 @@ from seg2reg.service.admission import Admission
 from seg2reg.service.app import create_app
 from seg2reg.service.errors import InvalidModelError, OverloadedError
 from seg2reg.service.image_io import ImageLimits, decoded_bytes
-from seg2reg.service.middleware import BodyLimits
+from seg2reg.service.middleware import BodyLimits, LoadShedding
 from seg2reg.service.settings import ServiceSettings
 from tests.service.oracle_model import encode_image, oracle_logits, oracle_metadata, oracle_model, random_panorama
 
@@ -215,7 +215,56 @@ def test_requests_beyond_the_queue_are_refused_at_once_with_retry_after(
         assert statuses == [200, 503, 503]
         refused = [r for r in responses if r.status_code == 503]
         assert all(r.headers["retry-after"] == "1" and _code(r) == "overloaded" for r in refused)
+        assert all(r.headers["x-request-id"] for r in refused)
         assert time.monotonic() - start < 2.0
+
+
+def test_a_full_service_refuses_before_reading_the_body() -> None:
+    admission = Admission(max_concurrent=1, max_queue=1, memory_budget_bytes=1000, queue_timeout_s=1)
+    calls: list[str] = []
+
+    async def inner(scope, receive, send) -> None:  # type: ignore[no-untyped-def]
+        calls.append("app")
+
+    async def receive() -> dict:
+        calls.append("receive")
+        return {"type": "http.request", "body": b"x", "more_body": False}
+
+    sent: list[dict] = []
+
+    async def send(message: dict) -> None:
+        sent.append(message)
+
+    shedding = LoadShedding(inner, admission=admission, path="/layout")
+
+    async def request(method: str, path: str) -> None:
+        await shedding({"type": "http", "method": method, "path": path, "headers": []}, receive, send)
+
+    async def scenario() -> None:
+        await request("POST", "/layout")
+        async with admission.slot(10), admission.slot(10):
+            await request("GET", "/layout")
+            await request("POST", "/healthz")
+            assert calls == ["app", "app", "app"]
+            await request("POST", "/layout")
+
+    anyio.run(scenario)
+    assert calls == ["app", "app", "app"]
+    start = next(m for m in sent if m["type"] == "http.response.start")
+    assert start["status"] == 503 and (b"retry-after", b"1") in start["headers"]
+    body = b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+    assert b'"overloaded"' in body
+
+
+@pytest.mark.parametrize(
+    ("cores", "max_concurrent", "max_queue", "expected"), [(2, None, None, 6), (2, 1, None, 3), (2, None, 5, 5)]
+)
+def test_the_default_queue_holds_three_requests_per_inference(
+    monkeypatch: pytest.MonkeyPatch, cores: int, max_concurrent: int | None, max_queue: int | None, expected: int
+) -> None:
+    monkeypatch.setattr(os, "cpu_count", lambda: cores)
+    settings = ServiceSettings(max_concurrent=max_concurrent, max_queue=max_queue)
+    assert settings.queue_length == expected
 
 
 def test_a_stalled_body_is_cut_off_with_408() -> None:
