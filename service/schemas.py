@@ -15,7 +15,8 @@ camera at the origin: x = r·sin u, y = r·cos u, see ``seg2reg.service.geometry
       "plane_agreement": 0.93,            # IoU of the floor and ceiling reads of the room (low: unreliable)
       "primary_polygon": null | [[x, y], ...],   # one vertex per image column, on request
       "model": {"name": ..., "input_height": 512, "input_width": 1024},
-      "timing_ms": {"decode": ..., "preprocess": ..., "network": ..., <layout stages>...}
+      "timing_ms": {"decode": ..., "preprocess": ..., "network": ..., <layout stages>...},
+      "warnings": [{"code": "low_plane_agreement", "message": ...}, ...]   # seg2reg.service.quality
     }
 
 Coordinates are rounded to 0.1 mm and timings to 1 µs.
@@ -32,6 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from seg2reg.service.layout import Layout
 from seg2reg.service.model_metadata import ModelMetadata
 from seg2reg.service.options import PlanSource
+from seg2reg.service.quality import layout_warnings
 
 SCHEMA_VERSION = "1"
 _COORDINATE_DECIMALS = 4
@@ -53,6 +55,15 @@ class ModelInfo(BaseModel):
     def from_metadata(cls, metadata: ModelMetadata) -> "ModelInfo":
         """The public part of a model's metadata."""
         return cls(name=metadata.name, input_height=metadata.input_height, input_width=metadata.input_width)
+
+
+class WarningDetail(BaseModel):
+    """One reason to doubt a layout (``seg2reg.service.quality``)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    code: str = Field(description="stable identifier, e.g. low_plane_agreement")
+    message: str
 
 
 class LayoutResponse(BaseModel):
@@ -78,6 +89,9 @@ class LayoutResponse(BaseModel):
     )
     model: ModelInfo
     timing_ms: dict[str, float] = Field(description="wall time per pipeline stage, milliseconds")
+    warnings: list[WarningDetail] = Field(
+        default_factory=list, description="reasons to doubt this layout (the CLI prints the same on stderr)"
+    )
 
     @classmethod
     def from_layout(cls, layout: Layout, model: ModelInfo, *, include_primary: bool = False) -> "LayoutResponse":
@@ -93,6 +107,7 @@ class LayoutResponse(BaseModel):
             primary_polygon=_points(layout.primary_polygon) if include_primary else None,
             model=model,
             timing_ms={stage: round(float(ms), _TIMING_DECIMALS) for stage, ms in layout.timings_ms.items()},
+            warnings=[WarningDetail(code=w.code, message=w.message) for w in layout_warnings(layout)],
         )
 
 
