@@ -40,6 +40,7 @@ from seg2reg.service.admission import Admission
 from seg2reg.service.api import router
 from seg2reg.service.health import NOT_LOADED, ModelHealth, warm_up
 from seg2reg.service.middleware import BodyLimits, LoadShedding, RequestId
+from seg2reg.service.pages import add_pages
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.schemas import ErrorResponse
 from seg2reg.service.settings import ServiceSettings, get_settings
@@ -95,7 +96,13 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
             warm_up(app.state.predictor, app.state.health)
         yield
 
-    app = FastAPI(title="seg2reg", summary="360° room layout from one panorama (Seg2Reg)", lifespan=lifespan)
+    app = FastAPI(
+        title="seg2reg",
+        summary="360° room layout from one panorama (Seg2Reg)",
+        lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
+    )
     app.state.settings = settings
     app.state.predictor = None
     app.state.health = ModelHealth(settings.ready_after_failures)
@@ -120,6 +127,7 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
     app.add_middleware(RequestId)
     _add_exception_handlers(app)
     app.include_router(router)
+    add_pages(app)
     return app
 
 

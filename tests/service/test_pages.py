@@ -1,0 +1,70 @@
+"""The web page and the API docs are served from the package: every asset they name is local."""
+
+from __future__ import annotations
+
+import re
+from html.parser import HTMLParser
+from pathlib import Path
+from typing import Iterator
+
+import pytest
+from fastapi.testclient import TestClient
+
+from seg2reg.service.app import create_app
+from seg2reg.service.pages import WEB_DIR
+from seg2reg.service.settings import ServiceSettings
+
+
+class _Assets(HTMLParser):
+    """The URLs of a page's scripts, style sheets, icons and images."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.urls: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        named = dict(attrs)
+        if tag in ("script", "img") and named.get("src"):
+            self.urls.append(str(named["src"]))
+        if tag == "link" and named.get("href"):
+            self.urls.append(str(named["href"]))
+
+
+def _assets(html: str) -> list[str]:
+    parser = _Assets()
+    parser.feed(html)
+    return parser.urls
+
+
+@pytest.fixture(scope="module")
+def client(oracle_model_path: Path) -> Iterator[TestClient]:
+    with TestClient(create_app(ServiceSettings(model_path=oracle_model_path, intra_op_threads=1))) as test_client:
+        yield test_client
+
+
+def test_the_docs_page_loads_swagger_ui_from_the_service(client: TestClient) -> None:
+    page = client.get("/docs")
+    assert page.status_code == 200 and "text/html" in page.headers["content-type"]
+    urls = _assets(page.text) + re.findall(r"url: '([^']+)'", page.text)
+    expected = {"/static/swagger-ui/swagger-ui-bundle.js", "/static/swagger-ui/swagger-ui.css", "/openapi.json"}
+    assert expected <= set(urls)
+    assert not re.search(r"https?://", page.text), "the docs page names a remote URL"
+    for url in urls:
+        assert client.get(url).status_code == 200, url
+    assert client.get("/redoc").status_code == 404
+
+
+def test_the_web_page_and_its_assets_are_local(client: TestClient) -> None:
+    page = client.get("/")
+    assert page.status_code == 200 and "text/html" in page.headers["content-type"]
+    urls = _assets(page.text)
+    assert urls == ["/static/web/style.css", "/static/web/app.js"]
+    for url in urls:
+        assert client.get(url).status_code == 200, url
+    for asset in WEB_DIR.iterdir():
+        assert not re.search(r"https?://", asset.read_text()), f"{asset.name} names a remote URL"
+
+
+def test_the_pages_are_not_part_of_the_api_schema(client: TestClient) -> None:
+    paths = set(client.get("/openapi.json").json()["paths"])
+    assert paths == {"/layout", "/healthz", "/readyz"}
