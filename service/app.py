@@ -65,6 +65,7 @@ HTTP_STATUS: dict[type[errors.Seg2RegError], int] = {
     errors.NoValidLayoutError: 422,
     errors.ImageTooLargeError: 413,
     errors.UnauthorizedError: 401,
+    errors.NotAcceptableError: 406,
     errors.ModelNotReadyError: 503,
     errors.OverloadedError: 503,
     errors.InvalidModelError: 500,

@@ -73,6 +73,12 @@ class UnauthorizedError(Seg2RegError):
     code = "unauthorized"
 
 
+class NotAcceptableError(Seg2RegError):
+    """The client accepts none of the output formats (``Accept`` header or ``format`` field)."""
+
+    code = "not_acceptable"
+
+
 class OverloadedError(Seg2RegError):
     """The service is at its concurrency, queue or memory limit: retry after ``retry_after_s`` seconds."""
 
