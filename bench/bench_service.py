@@ -1,4 +1,5 @@
-"""Load and fault benchmark of the REST service: a real ``seg2reg serve`` on 127.0.0.1, driven by httpx.
+"""Load and fault benchmark of the REST service: a real ``seg2reg serve`` on 127.0.0.1, driven by cheap
+keep-alive ``http.client`` clients.
 
 Scenarios (each bounded in requests and time; only the loopback address is contacted):
 
@@ -24,6 +25,7 @@ Prints the CPU model and flags, the thread settings and one line per scenario.
 from __future__ import annotations
 
 import argparse
+import http.client
 import os
 import resource
 import socket
@@ -112,6 +114,11 @@ class Server:
             self.peak_rss_mib = max(self.peak_rss_mib, _rss_mib(self.process.pid))
             time.sleep(0.05)
 
+    def cpu_seconds(self) -> float:
+        """User + system CPU time the server process has used so far, seconds."""
+        fields = Path(f"/proc/{self.process.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
     def rss_mib(self) -> float:
         return _rss_mib(self.process.pid)
 
@@ -124,27 +131,48 @@ class Server:
             self.process.kill()
 
 
+def multipart_body(image: bytes, boundary: str = "seg2reg-bench-boundary") -> tuple[bytes, str]:
+    """The ``POST /layout`` body of ``image`` and its content type, encoded once for all requests."""
+    head = (
+        f'--{boundary}\r\nContent-Disposition: form-data; name="image"; filename="pano"\r\n'
+        "Content-Type: application/octet-stream\r\n\r\n"
+    ).encode()
+    return head + image + f"\r\n--{boundary}--\r\n".encode(), f"multipart/form-data; boundary={boundary}"
+
+
 def fire(
     url: str, image: bytes, requests: int, concurrency: int, timeout_s: float = 120.0, polite: bool = False
 ) -> dict:
     """``requests`` POSTs at ``concurrency``: wall time, latencies (s) and statuses. A ``polite``
-    client sleeps the ``Retry-After`` of a 503 before its next request."""
+    client sleeps the ``Retry-After`` of a 503 before its next request.
+
+    The clients are kept cheap, because on a small machine they share the CPU with the server:
+    one keep-alive ``http.client`` connection per thread and a body encoded once."""
+    body, content_type = multipart_body(image)
+    host, port = url.removeprefix("http://").split(":")
     results: list[tuple[int, float]] = []
     lock = threading.Lock()
     local = threading.local()
 
     def one(_: int) -> None:
-        client = getattr(local, "client", None) or httpx.Client(timeout=timeout_s)
-        local.client = client
+        if getattr(local, "connection", None) is None:
+            local.connection = http.client.HTTPConnection(host, int(port), timeout=timeout_s)
         start = time.perf_counter()
         retry_after = 0.0
         try:
-            response = client.post(f"{url}/layout", files={"image": ("pano", image)})
-            status = response.status_code
+            local.connection.request("POST", "/layout", body, {"Content-Type": content_type})
+            response = local.connection.getresponse()
+            response.read()
+            status = response.status
             if status == 503:
-                retry_after = float(response.headers.get("retry-after", 0))
-        except httpx.HTTPError:
+                retry_after = float(response.getheader("Retry-After", "0"))
+            if response.getheader("Connection", "").lower() == "close":
+                local.connection.close()
+                local.connection = None
+        except (OSError, http.client.HTTPException):
             status = 0
+            local.connection.close()
+            local.connection = None
         with lock:
             results.append((status, time.perf_counter() - start))
         if polite:
@@ -227,13 +255,16 @@ def main() -> None:
         if "load" in args.scenarios:
             single = fire(server.url, image, 20, 1)
             print(f"concurrency 1: {_percentiles([t for s, t in single['results'] if s == 200])}")
+            cpu_before = server.cpu_seconds()
             run = fire(server.url, image, args.requests, 8)
-            rate = run["statuses"].get(200, 0) / run["wall"]
+            served = run["statuses"].get(200, 0)
+            rate = served / run["wall"]
+            server_cpu_ms = (server.cpu_seconds() - cpu_before) / max(served, 1) * 1e3
             share = f" = {rate / ceiling:.0%} of the ceiling" if ceiling else ""
             print(
                 f"load, concurrency 8, {args.requests} requests: {rate:.1f} req/s{share}; "
                 f"{_percentiles([t for s, t in run['results'] if s == 200])}; statuses {run['statuses']}; "
-                f"peak RSS {server.peak_rss_mib:.0f} MiB"
+                f"server CPU {server_cpu_ms:.0f} ms per request; peak RSS {server.peak_rss_mib:.0f} MiB"
             )
         if "overload" in args.scenarios:
             overload(server.url, image, max(args.requests, 256))
