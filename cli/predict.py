@@ -1,20 +1,39 @@
-"""``seg2reg predict``: the layout JSON of one or more panoramas.
+"""``seg2reg predict``: the layout of one or more panoramas, as JSON and as files a person can use.
 
-One image: ``--out`` is the JSON file (or an existing directory to write ``<stem>.json``
-into). Several images: ``--out`` is a directory receiving one ``<stem>.json`` per image.
-The JSON is ``seg2reg.service.schemas.LayoutResponse``, the document ``POST /layout``
-returns. Every file is written atomically (temporary file in the same directory, then
-``os.replace``); an image that fails gets an ``error: ...`` line on stderr and no file,
-the others are still processed, and the exit status is non-zero. A layout whose floor and
-ceiling reads disagree (``plane_agreement`` below ``DEFAULT_MIN_PLANE_AGREEMENT``) is written
-with a ``warning: ...`` line on stderr: it is usually wrong (a tilted panorama, several rooms).
+Inputs: image files and folders (a folder stands for its ``.jpg``, ``.jpeg``, ``.png``,
+``.webp``, ``.bmp``, ``.tif`` and ``.tiff`` files, sorted by name, not recursing).
+
+Outputs, each optional (at least one is needed). Each is a file for one image (or, when the
+path is an existing folder, ``<stem><suffix>`` inside it) and a folder receiving one
+``<stem><suffix>`` per image for several::
+
+    --out PATH       layout JSON, <stem>.json
+    --out-dir DIR    layout JSON, always DIR/<stem>.json, also for one image (instead of --out)
+    --overlay PATH   boundaries and wall corners on the panorama, PNG at its resolution, <stem>.overlay.png
+    --plan PATH      SVG floor plan: wall lengths, area, height, camera, scale bar, <stem>.plan.svg
+    --mesh PATH      glTF binary textured with the panorama, <stem>.glb (needs the mesh extra)
+
+``--format json`` (default) writes ``seg2reg.service.schemas.LayoutResponse``, the document
+``POST /layout`` returns. ``--format horizonnet`` writes HorizonNet's inference JSON
+(``{"z0", "z1", "uv"}``) in its place, plus the ``label_cor`` corner file in a
+``label_cor`` folder beside it: ``<folder of the JSON>/label_cor/<JSON stem>.txt``. So
+``--out-dir DIR --format horizonnet``, with the panoramas copied into ``DIR/img/``, is a
+HorizonNet-format dataset that ``seg2reg evaluate --dataset horizonnet --root DIR`` reads.
+The writers live in ``seg2reg.service.outputs``.
+
+Every file is written atomically (temporary file in the same directory, then
+``os.replace``) once all of an image's outputs are made; an image that fails gets an
+``error: ...`` line on stderr and no file, the others are still processed, and the exit
+status is non-zero. A layout whose floor and ceiling reads disagree (``plane_agreement``
+below ``DEFAULT_MIN_PLANE_AGREEMENT``) is written with a ``warning: ...`` line on stderr: it
+is usually wrong (a tilted panorama, several rooms).
 """
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Optional, Union
 
 import typer
 
@@ -29,6 +48,7 @@ from seg2reg.cli.console import (
 )
 from seg2reg.service.errors import Seg2RegError
 from seg2reg.service.files import write_atomically
+from seg2reg.service.image_io import read_image
 from seg2reg.service.layout import Layout
 from seg2reg.service.options import (
     DEFAULT_CAMERA_HEIGHT_M,
@@ -37,8 +57,33 @@ from seg2reg.service.options import (
     DEFAULT_SIMPLIFY_M,
     LayoutOptions,
 )
+from seg2reg.service.outputs import horizonnet
+from seg2reg.service.outputs.mesh import INSTALL_HINT, check_mesh_support, layout_mesh_glb
+from seg2reg.service.outputs.overlay import overlay_png
+from seg2reg.service.outputs.plan_svg import plan_svg
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.schemas import LayoutResponse, ModelInfo
+
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp", ".bmp", ".tif", ".tiff")
+"""What a folder given as input stands for: its files with these suffixes (any case)."""
+
+OUTPUT_SUFFIXES = {"overlay": ".overlay.png", "plan": ".plan.svg", "mesh": ".glb"}
+"""``<stem><suffix>`` of each extra output written into a folder."""
+
+LABEL_COR_DIR = "label_cor"
+"""With ``--format horizonnet``, the folder beside the JSON receiving ``<stem>.txt``."""
+
+OUTPUT_FORMATS = ("json", "horizonnet")
+FORMAT_HELP = (
+    "json: seg2reg's layout document; horizonnet: HorizonNet's inference JSON, plus label_cor/<stem>.txt beside it."
+)
+
+
+def _check_format(value: str) -> str:
+    """``--format`` callback: refuse names other than ``OUTPUT_FORMATS`` as a usage error."""
+    if value not in OUTPUT_FORMATS:
+        raise typer.BadParameter(f"must be one of {', '.join(OUTPUT_FORMATS)}, got {value!r}")
+    return value
 
 
 def register(app: typer.Typer) -> None:
@@ -47,8 +92,25 @@ def register(app: typer.Typer) -> None:
 
 
 def predict(
-    images: Annotated[list[Path], typer.Argument(metavar="IMAGE...", help="Equirectangular panoramas (2:1).")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="JSON file (one image) or directory (several).")],
+    images: Annotated[
+        list[Path], typer.Argument(metavar="IMAGE...", help="Equirectangular panoramas (2:1), or folders of them.")
+    ],
+    out: Annotated[
+        Optional[Path], typer.Option("--out", "-o", help="Layout JSON: a file (one image) or a folder (several).")
+    ] = None,
+    out_dir: Annotated[
+        Optional[Path], typer.Option("--out-dir", help="Folder for the layout JSON of every image, <stem>.json.")
+    ] = None,
+    overlay: Annotated[
+        Optional[Path], typer.Option(help="Boundaries drawn on the panorama, PNG (folder: <stem>.overlay.png).")
+    ] = None,
+    plan: Annotated[
+        Optional[Path], typer.Option(help="SVG floor plan with wall lengths (folder: <stem>.plan.svg).")
+    ] = None,
+    mesh: Annotated[
+        Optional[Path], typer.Option(help=f"Textured glTF mesh, GLB (folder: <stem>.glb); needs {INSTALL_HINT}.")
+    ] = None,
+    output_format: Annotated[str, typer.Option("--format", help=FORMAT_HELP, callback=_check_format)] = "json",
     model: Annotated[
         Optional[Path], typer.Option("--model", "-m", help="Seg2Reg ONNX model (default: the bundled one).")
     ] = None,
@@ -66,7 +128,7 @@ def predict(
         float, typer.Option(min=0.0, help="Floor-polygon simplification tolerance, metres (0: every vertex).")
     ] = DEFAULT_SIMPLIFY_M,
 ) -> None:
-    """Write the room layout (floor polygon and height, metres) of each panorama as JSON."""
+    """Write the room layout (floor polygon and height, metres) of each panorama as JSON, overlay, plan or mesh."""
     with exit_on_error():
         options = LayoutOptions(
             camera_height_m=camera_height,
@@ -76,42 +138,123 @@ def predict(
             test_time_views=views,
             include_primary=include_primary,
         )
-    targets = _output_paths(images, out)
+    images = _expand_folders(images)
+    targets = _all_targets(images, out, out_dir, {"overlay": overlay, "plan": plan, "mesh": mesh}, output_format)
     with exit_on_error():
+        if mesh is not None:
+            check_mesh_support()
         predictor = LayoutPredictor(model, intra_op_threads=threads)
     model_info = ModelInfo.from_metadata(predictor.metadata)
     failures = 0
-    for image, target in zip(images, targets):
+    for image, image_targets in zip(images, targets):
+        written: Optional[Path] = None
         try:
-            layout = predictor.predict(image, options)
-            document = LayoutResponse.from_layout(layout, model_info, include_primary=options.include_primary)
-            write_atomically(target, document.model_dump_json() + "\n")
+            layout, payloads = _outputs(predictor, image, image_targets, options, model_info, output_format)
+            for written, payload in payloads.items():
+                write_atomically(written, payload)
         except Seg2RegError as exc:
             failures += _report_failure(image, exc.message)
             continue
         except OSError as exc:
-            failures += _report_failure(image, f"cannot write {target}: {exc.strerror or exc}")
+            failures += _report_failure(image, f"cannot write {written}: {exc.strerror or exc}")
             continue
         typer.echo(
-            f"{image} -> {target}: {document.num_corners} corners, {document.area_m2:.2f} m², "
-            f"height {document.layout_height:.2f} m"
+            f"{image} -> {', '.join(map(str, payloads))}: {layout.n_vertices} corners, {layout.area_m2:.2f} m², "
+            f"height {layout.layout_height:.2f} m"
         )
         _warn_if_unreliable(image, layout)
     if failures:
         raise typer.Exit(EXIT_BAD_INPUT)
 
 
-def _output_paths(images: list[Path], out: Path) -> list[Path]:
-    """The JSON path of each image; raises ``typer.Exit`` on an ambiguous ``--out``."""
-    if len(images) == 1:
-        return [out / f"{images[0].stem}.json" if out.is_dir() else out]
-    if out.exists() and not out.is_dir():
-        raise fail(f"--out {out} must be a directory when predicting {len(images)} images")
+def _outputs(
+    predictor: LayoutPredictor,
+    image: Path,
+    targets: dict[str, Path],
+    options: LayoutOptions,
+    model_info: ModelInfo,
+    output_format: str,
+) -> tuple[Layout, dict[Path, Union[str, bytes]]]:
+    """Predict one image and make every requested file's content (nothing is written yet)."""
+    needs_pixels = bool({"overlay", "mesh"} & targets.keys()) or (output_format == "horizonnet" and "json" in targets)
+    pixels = read_image(image, predictor.limits) if needs_pixels else None
+    layout = predictor.predict(image if pixels is None else pixels, options)
+    payloads: dict[Path, Union[str, bytes]] = {}
+    if "json" in targets and pixels is not None and output_format == "horizonnet":
+        height, width = pixels.shape[:2]
+        payloads[targets["json"]] = horizonnet.inference_json(layout, width, height)
+        payloads[targets["label_cor"]] = horizonnet.label_cor_text(layout, width, height)
+    elif "json" in targets:
+        document = LayoutResponse.from_layout(layout, model_info, include_primary=options.include_primary)
+        payloads[targets["json"]] = document.model_dump_json() + "\n"
+    if "overlay" in targets and pixels is not None:
+        payloads[targets["overlay"]] = overlay_png(layout, pixels)
+    if "plan" in targets:
+        payloads[targets["plan"]] = plan_svg(layout, title=image.name)
+    if "mesh" in targets and pixels is not None:
+        payloads[targets["mesh"]] = layout_mesh_glb(layout, pixels)
+    return layout, payloads
+
+
+def _expand_folders(images: list[Path]) -> list[Path]:
+    """Each folder replaced by its image files (sorted, not recursing); files and missing paths kept."""
+    expanded = []
+    for path in images:
+        if not path.is_dir():
+            expanded.append(path)
+            continue
+        found = sorted(child for child in path.iterdir() if child.is_file() and child.suffix.lower() in IMAGE_SUFFIXES)
+        if not found:
+            raise fail(f"{path}: no {'/'.join(IMAGE_SUFFIXES)} images in this folder")
+        expanded.extend(found)
+    return expanded
+
+
+def _all_targets(
+    images: list[Path],
+    out: Optional[Path],
+    out_dir: Optional[Path],
+    extras: dict[str, Optional[Path]],
+    output_format: str,
+) -> list[dict[str, Path]]:
+    """Per image, the path of each output ("json", "label_cor", "overlay", "plan", "mesh"); exits on a conflict."""
+    if out is not None and out_dir is not None:
+        raise fail("give --out or --out-dir, not both")
+    if out_dir is not None and out_dir.exists() and not out_dir.is_dir():
+        raise fail(f"--out-dir {out_dir} is a file, not a folder")
+    columns: dict[str, list[Path]] = {}
+    if out_dir is not None:
+        columns["json"] = _output_paths(images, out_dir, "--out-dir", ".json", always_folder=True)
+    elif out is not None:
+        columns["json"] = _output_paths(images, out, "--out", ".json")
+    for name, path in extras.items():
+        if path is not None:
+            columns[name] = _output_paths(images, path, f"--{name}", OUTPUT_SUFFIXES[name])
+    if not columns:
+        raise fail("nothing to write: give --out, --out-dir, --overlay, --plan or --mesh")
+    if output_format == "horizonnet":
+        if "json" not in columns:
+            raise fail("--format horizonnet needs --out or --out-dir")
+        columns["label_cor"] = [path.parent / LABEL_COR_DIR / f"{path.stem}.txt" for path in columns["json"]]
+    everything = [path.resolve() for paths in columns.values() for path in paths]
+    clashes = sorted({str(path) for path in everything if everything.count(path) > 1})
+    clashes += sorted({str(path) for path in everything if path in {image.resolve() for image in images}})
+    if clashes:
+        raise fail(f"several outputs (or an output and an input) would be the same file: {', '.join(clashes)}")
+    return [{name: paths[index] for name, paths in columns.items()} for index in range(len(images))]
+
+
+def _output_paths(images: list[Path], out: Path, option: str, suffix: str, always_folder: bool = False) -> list[Path]:
+    """The path of one output of each image; raises ``typer.Exit`` on an ambiguous path."""
     stems = [image.stem for image in images]
+    if len(images) == 1 and not always_folder:
+        return [out / f"{stems[0]}{suffix}" if out.is_dir() else out]
+    if out.exists() and not out.is_dir():
+        raise fail(f"{option} {out} must be a directory when predicting {len(images)} images")
     duplicates = sorted({stem for stem in stems if stems.count(stem) > 1})
     if duplicates:
         raise fail(f"several images would write the same file in {out}: {', '.join(duplicates)}")
-    return [out / f"{stem}.json" for stem in stems]
+    return [out / f"{stem}{suffix}" for stem in stems]
 
 
 def _warn_if_unreliable(image: Path, layout: Layout) -> None:

@@ -15,11 +15,14 @@ plus the camera-to-ceiling distance, estimated from the ceiling corners either a
 r being the corner's floor distance) or ``"least_squares"`` (the h minimising
 Σ (h / r_i − tan(−v_i))², i.e. h = Σ tan(−v_i)/r_i / Σ 1/r_i²). The format carries no
 metric scale: ``camera_height_m`` is ``None``.
+
+The writing side (``CornerLabel``, ``layout_to_corners`` and the ``label_cor`` text) lives in the
+runtime, ``seg2reg.service.outputs.horizonnet``, which ``seg2reg predict --format horizonnet`` uses;
+it is re-exported here.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Optional, Union
 
@@ -31,26 +34,24 @@ from seg2reg.data.images import check_equirectangular
 from seg2reg.data.records import LazySamples, SampleRecord
 from seg2reg.data.sample import LayoutSample
 from seg2reg.data.validation import check_floor_polygon
+from seg2reg.service.files import write_atomically
 from seg2reg.service.geometry import equirect
 from seg2reg.service.geometry.polygon import orient_counterclockwise
+from seg2reg.service.outputs.horizonnet import CornerLabel, format_label_cor, layout_to_corners
+
+__all__ = [
+    "CornerLabel",
+    "corners_to_layout",
+    "layout_to_corners",
+    "load_horizonnet_dir",
+    "read_label_cor",
+    "write_label_cor",
+]
 
 HeightEstimator = Literal["mean", "least_squares"]
 IMAGE_DIR, LABEL_DIR = "img", "label_cor"
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 _SAME_COLUMN_TOLERANCE_PX = 0.5
-
-
-@dataclass(frozen=True)
-class CornerLabel:
-    """Corner pixel pairs of one ``label_cor`` file.
-
-    Attributes:
-        ceiling: (K, 2) float64 (x, y) pixels of the ceiling corners, polygon order.
-        floor: (K, 2) float64 (x, y) pixels of the floor corners, same order.
-    """
-
-    ceiling: NDArray[np.float64]
-    floor: NDArray[np.float64]
 
 
 def _parse_lines(path: Path) -> NDArray[np.float64]:
@@ -118,30 +119,10 @@ def corners_to_layout(
     return polygon, equirect.CANONICAL_CAMERA_HEIGHT + camera_to_ceiling
 
 
-def layout_to_corners(polygon: NDArray[np.float64], layout_height: float, width: int, height: int) -> CornerLabel:
-    """Floor polygon (K, 2) canonical units + layout height → corner pixels, in increasing column order.
-
-    The polygon is traversed clockwise (increasing column, HorizonNet's order), starting at
-    the corner with the smallest column.
-    """
-    clockwise = orient_counterclockwise(polygon)[::-1]
-    u = equirect.xy_to_u(clockwise)
-    cols = equirect.u_to_col(u, width)
-    clockwise, cols = np.roll(clockwise, -int(np.argmin(cols)), axis=0), np.roll(cols, -int(np.argmin(cols)))
-    r = np.hypot(clockwise[:, 0], clockwise[:, 1])
-    floor_rows = equirect.v_to_row(equirect.plane_distance_to_v(r, equirect.CANONICAL_CAMERA_HEIGHT), height)
-    ceiling_z = equirect.CANONICAL_CAMERA_HEIGHT - layout_height
-    ceiling_rows = equirect.v_to_row(equirect.plane_distance_to_v(r, ceiling_z), height)
-    return CornerLabel(ceiling=np.stack([cols, ceiling_rows], 1), floor=np.stack([cols, floor_rows], 1))
-
-
 def write_label_cor(sample: LayoutSample, path: Union[str, Path], width: int, height: int) -> None:
-    """Write ``sample``'s layout as a ``label_cor`` file for a ``width`` × ``height`` image."""
+    """Write ``sample``'s layout as a ``label_cor`` file for a ``width`` × ``height`` image (atomically)."""
     corners = layout_to_corners(sample.floor_polygon, sample.layout_height, width, height)
-    lines = []
-    for (cx, cy), (fx, fy) in zip(corners.ceiling, corners.floor):
-        lines += [f"{cx:.4f} {cy:.4f}", f"{fx:.4f} {fy:.4f}"]
-    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_atomically(path, format_label_cor(corners))
 
 
 def _record(

@@ -1,112 +1,12 @@
 """Drawing a layout's floor and ceiling boundaries (and visible wall corners) onto its panorama.
 
-Used to verify every loader by eye and by ``seg2reg evaluate --viz``.
+Used to verify every loader by eye and by ``seg2reg evaluate --viz``. The drawing lives in the
+runtime (``seg2reg.service.outputs.overlay``, which also writes the overlay PNG of
+``seg2reg predict --overlay``); this module keeps its names for the data and evaluation code.
 """
 
 from __future__ import annotations
 
-from typing import Optional
+from seg2reg.service.outputs.overlay import default_thickness, draw_layout
 
-import cv2
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
-
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.layout_maps import boundary_rows
-from seg2reg.service.geometry.polygon import ray_polygon_intersection
-
-_SUBPIXEL_BITS = 4
-_VISIBLE_CORNER_TOLERANCE = 1e-6
-
-
-def default_thickness(width: int) -> int:
-    """Line thickness in pixels for an image ``width`` wide: 1 px per 512 columns, at least 1."""
-    return max(1, round(width / 512))
-
-
-def _wrapped_polyline(rows: NDArray[np.float64], height: int, pad: int) -> list[NDArray[np.int32]]:
-    """Per-column boundary rows (W,) → polylines in fixed-point pixels of a canvas padded by ``pad``.
-
-    Column j's point sits at x = j + pad; ``pad`` columns repeated from the other side of the
-    seam extend the line past both image borders, so cropping the padded canvas keeps the
-    line continuous across column 0 / W. Columns without a finite row (no wall) break it.
-    """
-    width = len(rows)
-    cols = np.arange(-pad, width + pad)
-    xs = (cols + pad).astype(np.float64)
-    ys = rows[cols % width]
-    finite = np.isfinite(ys) & (ys > -height) & (ys < 2 * height)
-    scale = 1 << _SUBPIXEL_BITS
-    points = np.round(np.stack([xs, np.where(finite, ys, 0.0)], axis=1) * scale)
-    breaks = np.flatnonzero(np.diff(finite.astype(np.int8)) != 0) + 1
-    pieces = np.split(np.arange(len(xs)), breaks)
-    return [points[p].astype(np.int32) for p in pieces if finite[p[0]] and len(p) > 1]
-
-
-def _visible_corners(polygon: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Polygon vertices (V, 2) that the camera sees (no wall in front of them)."""
-    distance = np.hypot(polygon[:, 0], polygon[:, 1])
-    directions = polygon / distance[:, None]
-    hit, _ = ray_polygon_intersection(directions * (1.0 - _VISIBLE_CORNER_TOLERANCE), polygon)
-    return polygon[hit >= distance * (1.0 - 1e-4)]
-
-
-def _corner_segments(polygon: NDArray[np.float64], layout_height: float, height: int, width: int, pad: int) -> list:
-    """Vertical wall–wall edges ((x, y_ceiling), (x, y_floor)), fixed-point pixels of the padded canvas.
-
-    Each visible corner is drawn at x = col + pad and at its copies one width to either side,
-    which the drawing clips unless the corner sits next to the seam.
-    """
-    corners = _visible_corners(polygon)
-    u = equirect.xy_to_u(corners)
-    r = np.hypot(corners[:, 0], corners[:, 1])
-    cols = equirect.u_to_col(u, width) + pad
-    top = equirect.v_to_row(equirect.plane_distance_to_v(r, equirect.CANONICAL_CAMERA_HEIGHT - layout_height), height)
-    bottom = equirect.v_to_row(equirect.plane_distance_to_v(r, equirect.CANONICAL_CAMERA_HEIGHT), height)
-    scale = 1 << _SUBPIXEL_BITS
-    segments = []
-    for x, y0, y1 in zip(cols, top, bottom):
-        for copy in (x - width, x, x + width):
-            segments.append(
-                ((int(round(copy * scale)), int(round(y0 * scale))), (int(round(copy * scale)), int(round(y1 * scale))))
-            )
-    return segments
-
-
-def draw_layout(
-    image: NDArray[np.uint8],
-    polygon: ArrayLike,
-    layout_height: float,
-    color: tuple[int, int, int] = (0, 255, 0),
-    *,
-    thickness: Optional[int] = None,
-    draw_corners: bool = True,
-) -> NDArray[np.uint8]:
-    """Draw the ceiling–wall and floor–wall boundaries of a layout on a copy of ``image``.
-
-    Args:
-        image: (H, W, 3) uint8 equirectangular panorama, W = 2H (any channel order; ``color``
-            is written in the same order).
-        polygon: (K, 2) floor polygon, paper frame, canonical units (camera 1.6 above the floor).
-        layout_height: floor-to-ceiling distance, canonical units.
-        color: line colour, one value per channel.
-        thickness: line width in pixels; default ``default_thickness(W)``.
-        draw_corners: also draw the vertical wall–wall edge at every corner the camera sees.
-
-    Returns:
-        (H, W, 3) uint8, a new image.
-    """
-    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-        raise ValueError(f"image must be (H, W, 3) uint8, got {image.shape} {image.dtype}")
-    height, width = image.shape[:2]
-    polygon = np.asarray(polygon, dtype=np.float64)
-    thickness = default_thickness(width) if thickness is None else thickness
-    pad = thickness + 2
-    canvas = np.ascontiguousarray(np.concatenate([image[:, width - pad :], image, image[:, :pad]], axis=1))
-    for rows in boundary_rows(polygon, layout_height, height, width):
-        lines = _wrapped_polyline(rows, height, pad)
-        cv2.polylines(canvas, lines, False, color, thickness, cv2.LINE_AA, _SUBPIXEL_BITS)
-    if draw_corners:
-        for start, end in _corner_segments(polygon, layout_height, height, width, pad):
-            cv2.line(canvas, start, end, color, thickness, cv2.LINE_AA, _SUBPIXEL_BITS)
-    return np.ascontiguousarray(canvas[:, pad : pad + width])
+__all__ = ["default_thickness", "draw_layout"]

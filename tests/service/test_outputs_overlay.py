@@ -1,0 +1,47 @@
+"""The overlay PNG: the layout's lines on the panorama at its own resolution, independent of scale."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from seg2reg.service.errors import InvalidImageError
+from seg2reg.service.layout import Layout
+from seg2reg.service.outputs.overlay import DEFAULT_COLOR, draw_layout, overlay_png, render_overlay
+
+ROOM_CANONICAL = np.array([[-2.0, -1.0], [2.5, -1.5], [3.0, 2.0], [-1.5, 2.5]])
+
+
+def make_layout(scale: float) -> Layout:
+    """The canonical room (height 2.8) for a camera 1.6·``scale`` m high."""
+    polygon = ROOM_CANONICAL * scale
+    return Layout(polygon, 2.8 * scale, 1.6 * scale, polygon, polygon, np.zeros((0, 2)), "ceiling", 1.0)
+
+
+def panorama(height: int) -> np.ndarray:
+    return np.random.default_rng(height).integers(0, 200, (height, 2 * height, 3), dtype=np.uint8)
+
+
+def test_overlay_is_draw_layout_in_canonical_units_at_the_panoramas_resolution() -> None:
+    image = panorama(100)
+    overlaid = render_overlay(make_layout(1.5), image)
+    assert overlaid.shape == image.shape and overlaid.dtype == np.uint8
+    np.testing.assert_array_equal(overlaid, draw_layout(image, ROOM_CANONICAL, 2.8, DEFAULT_COLOR))
+    # Metres only fix the scale: the same room seen from a taller camera draws the same lines.
+    np.testing.assert_array_equal(render_overlay(make_layout(0.75), image), overlaid)
+    assert not np.array_equal(overlaid, image)
+
+
+def test_png_bytes_decode_to_the_rgb_overlay() -> None:
+    image = panorama(64)
+    data = overlay_png(make_layout(1.0), image, color=(255, 0, 0), thickness=2)
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    decoded = cv2.cvtColor(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    np.testing.assert_array_equal(decoded, render_overlay(make_layout(1.0), image, color=(255, 0, 0), thickness=2))
+
+
+@pytest.mark.parametrize("bad", [np.zeros((64, 128), np.uint8), np.zeros((64, 128, 3), np.float32)])
+def test_a_bad_panorama_is_an_invalid_image(bad: np.ndarray) -> None:
+    with pytest.raises(InvalidImageError, match="uint8 RGB"):
+        overlay_png(make_layout(1.0), bad)
