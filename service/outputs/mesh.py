@@ -120,6 +120,8 @@ def _edge_samples(start: NDArray[np.float64], end: NDArray[np.float64], step: fl
         if start[1] + crossing * delta[1] < 0:
             t = np.append(t, crossing)
     t = np.unique(np.clip(np.append(t, [0.0, 1.0]), 0.0, 1.0))
+    t = t[np.append(True, np.diff(t) > 1e-9)]  # no zero-width faces
+    t[-1] = 1.0
     return start + t[:, None] * delta
 
 
