@@ -95,6 +95,29 @@ def xyz_to_uv(xyz: ArrayLike) -> tuple[FloatArray, FloatArray]:
     return np.arctan2(x, y), np.arctan2(z, np.hypot(x, y))
 
 
+def pixel_to_xyz(i: ArrayLike, j: ArrayLike, height: int, width: int) -> FloatArray:
+    """Pixel (row i, column j), fractional allowed → unit rays (..., 3) as (x, y, z), z down."""
+    u, v = pixel_to_uv(i, j, height, width)
+    return uv_to_xyz(u, v)
+
+
+def xyz_to_pixel(xyz: ArrayLike, height: int, width: int) -> tuple[FloatArray, FloatArray]:
+    """Directions (..., 3) (any length > 0) → fractional (row, column); the inverse of ``pixel_to_xyz``.
+
+    The formulas are ``xyz_to_uv`` then ``uv_to_pixel``. float32 input is computed and returned
+    in float32 (remap tables of a whole panorama); any other input in float64. Columns lie in
+    [−0.5, W − 0.5], rows in [−0.5, H − 0.5].
+    """
+    xyz = np.asarray(xyz)
+    dtype = np.float32 if xyz.dtype == np.float32 else np.float64
+    xyz = xyz.astype(dtype, copy=False)
+    x, y, z = xyz[..., 0], xyz[..., 1], xyz[..., 2]
+    u, v = np.arctan2(x, y), np.arctan2(z, np.hypot(x, y))
+    rows = v * dtype(height / np.pi) + dtype(height / 2 - 0.5)
+    cols = u * dtype(width / (2.0 * np.pi)) + dtype(width / 2 - 0.5)
+    return rows, cols
+
+
 def u_to_direction(u: ArrayLike) -> FloatArray:
     """Azimuth u (radians) → unit floor-plan direction (..., 2) = (sin u, cos u)."""
     u = np.asarray(u, dtype=np.float64)

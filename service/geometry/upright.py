@@ -1,0 +1,326 @@
+"""Upright alignment: gravity and the Manhattan yaw of a tilted panorama, from its line segments.
+
+Phone and handheld captures are rarely level; the network expects an upright panorama. The
+estimate works on six 90° perspective (cube) faces of a grey, downscaled copy, where straight
+world lines stay straight, and detects segments there with OpenCV's LSD.
+
+A segment whose endpoint rays are p, q spans the great circle of normal n = p × q / |p × q|. A
+*vertical* world line lies in a plane through the camera and the gravity direction g, so n ⟂ g.
+Gravity is therefore the direction most orthogonal to the normals of the vertical segments:
+
+1. candidates are the segments with |n_z| < sin(max tilt + 5°) (the prior: g near +z);
+2. a RANSAC vote over pairs of candidate normals (g = n_a × n_b, within the prior cone), each
+   candidate scored by the length of the segments within ``_VOTE_DEG`` of its great circles;
+3. a least-squares refinement: g is the smallest eigenvector of Σ w n nᵀ over the inliers,
+   re-weighted (Tukey) twice with a shrinking band.
+
+Horizontal world lines then vote for the yaw: the line of a segment that is not vertical runs
+along d = g × n; levelled, its azimuth modulo 90° peaks at the Manhattan yaw.
+
+All angles are radians inside; ``Alignment`` reports degrees.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.geometry.equirect import xyz_to_pixel
+from seg2reg.service.geometry.rectify import gravity_to_rotation, yaw_rotation
+
+TILT_THRESHOLD_DEG = 1.0
+"""Tilts at or below this are left alone: on upright synthetic rooms the estimated tilt stays
+under 0.5° in 95 % of rooms (``tests/service/test_upright.py``), so a larger estimate is a real tilt."""
+
+MIN_CONFIDENCE = 0.3
+"""Below this ``confidence`` the estimate is not trusted (too few or too scattered vertical lines)."""
+
+MAX_TILT_DEG = 30.0
+"""The prior: RANSAC draws gravity within this angle of +z, the refinement may leave it by 5°.
+
+Handheld captures tilt up to ~25°; the tilted demo panoramas of HorizonNet and LayoutNet are 30°
+off. A wider prior (40°) let spurious line bundles win on a few synthetic rooms."""
+
+WORKING_FACE = 192
+"""Side (pixels) of each cube face the segments are detected on."""
+
+_VOTE_DEG = 1.0
+_REFINE_DEG = (2.0, 1.0, 0.75)
+_MIN_SEGMENT_DEG = 2.5
+_PAIRS = 400
+_FULL_SUPPORT = 12
+_YAW_BAND_DEG = 2.0
+_RETRY_CONFIDENCE = 0.5
+_MARGIN = np.radians(5.0)
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """How a panorama is tilted, and the rotation that levels it.
+
+    Attributes:
+        rotation: (3, 3) float64, maps a ray of the input camera frame to the gravity-aligned
+            frame (``p_aligned = rotation @ p_input``, both in the ``equirect`` frame, z down).
+            It is the smallest levelling rotation (``gravity_to_rotation``): it does not turn
+            the panorama about the vertical; ``manhattan_rotation`` also removes the yaw.
+        pitch_deg: elevation of the camera's forward axis (+y, the centre column) above the true
+            horizon, degrees; positive when the camera looks up. Equals asin(−g_y).
+        roll_deg: elevation of the camera's right axis (+x, column 3W/4) above the true horizon,
+            degrees; positive when the right side is raised. Equals asin(−g_x).
+        yaw_deg: in [−45, 45): azimuth, in the levelled frame, of the Manhattan wall direction
+            nearest the centre column (0 when ``yaw_confidence`` is 0).
+        confidence: in [0, 1], trust in the gravity estimate (support, inlier share, spread).
+        n_segments: line segments detected (all faces).
+        yaw_confidence: in [0, 1], how Manhattan the horizontal lines are.
+    """
+
+    rotation: NDArray[np.float64]
+    pitch_deg: float
+    roll_deg: float
+    yaw_deg: float
+    confidence: float
+    n_segments: int
+    yaw_confidence: float = 0.0
+
+    @property
+    def gravity(self) -> NDArray[np.float64]:
+        """(3,) unit gravity (towards the floor) in the input camera frame: the rotation's last row."""
+        return self.rotation[2].copy()
+
+    @property
+    def tilt_deg(self) -> float:
+        """Angle between gravity and the camera's +z, degrees."""
+        return float(np.degrees(np.arccos(np.clip(self.rotation[2, 2], -1.0, 1.0))))
+
+    @property
+    def manhattan_rotation(self) -> NDArray[np.float64]:
+        """(3, 3): ``rotation`` followed by the yaw that puts the Manhattan walls at the centre column."""
+        return yaw_rotation(-np.radians(self.yaw_deg)) @ self.rotation
+
+    @property
+    def should_rectify(self) -> bool:
+        """Trusted (``MIN_CONFIDENCE``) and tilted beyond ``TILT_THRESHOLD_DEG``."""
+        return self.confidence >= MIN_CONFIDENCE and self.tilt_deg > TILT_THRESHOLD_DEG
+
+
+def estimate_alignment(image: NDArray, max_tilt_deg: float = MAX_TILT_DEG, face: int = WORKING_FACE) -> Alignment:
+    """Gravity and Manhattan yaw of an equirectangular panorama.
+
+    Args:
+        image: (H, W, 3) RGB or (H, W) grey, W = 2H, uint8 (or float in [0, 1]).
+        max_tilt_deg: prior bound on the tilt, degrees (0 < · < 60).
+        face: cube-face side in pixels for the segment detector (speed against precision).
+
+    Returns:
+        An ``Alignment``; an image without usable lines gives the identity rotation with
+        confidence 0 (never an exception).
+    """
+    if not 0.0 < max_tilt_deg < 60.0:
+        raise InvalidParameterError(f"max_tilt_deg must be in (0, 60), got {max_tilt_deg}")
+    grey = _grey(image)
+    alignment = _estimate(grey, np.radians(max_tilt_deg), face, equalize=False)
+    if alignment.confidence < _RETRY_CONFIDENCE:
+        # Low-contrast rooms: LSD misses faint corners; local histogram equalisation finds them
+        # (but adds texture segments, so it is only the fallback).
+        retry = _estimate(grey, np.radians(max_tilt_deg), face, equalize=True)
+        alignment = retry if retry.confidence > alignment.confidence else alignment
+    return alignment
+
+
+def _estimate(grey: NDArray[np.uint8], max_tilt: float, face: int, equalize: bool) -> Alignment:
+    normals, lengths = detect_segment_normals(grey, face, equalize)
+    gravity, confidence, inliers = _estimate_gravity(normals, lengths, max_tilt)
+    level = gravity_to_rotation(gravity)
+    yaw, yaw_confidence = _estimate_yaw(normals[~inliers], lengths[~inliers], gravity, level)
+    return Alignment(
+        rotation=level,
+        pitch_deg=float(np.degrees(np.arcsin(np.clip(-gravity[1], -1.0, 1.0)))),
+        roll_deg=float(np.degrees(np.arcsin(np.clip(-gravity[0], -1.0, 1.0)))),
+        yaw_deg=float(np.degrees(yaw)),
+        confidence=confidence,
+        n_segments=len(lengths),
+        yaw_confidence=yaw_confidence,
+    )
+
+
+def _grey(image: NDArray) -> NDArray[np.uint8]:
+    image = np.asarray(image)
+    if image.ndim not in (2, 3) or image.shape[1] != 2 * image.shape[0] or image.shape[0] < 8:
+        raise InvalidParameterError(f"panorama must be H × 2H (× 3) with H ≥ 8, got shape {image.shape}")
+    if image.dtype != np.uint8:
+        image = np.clip(np.nan_to_num(image.astype(np.float32)) * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.shape[2] == 3 else image[..., 0]
+    return np.ascontiguousarray(image)
+
+
+def _face_frames() -> NDArray[np.float64]:
+    """(6, 3, 3): per cube face the camera-frame (right, down, forward) axes as rows."""
+    frames = []
+    for u0 in (0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi):
+        forward = np.array([np.sin(u0), np.cos(u0), 0.0])
+        frames.append([[np.cos(u0), -np.sin(u0), 0.0], [0.0, 0.0, 1.0], forward])
+    frames.append([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]])  # looking down
+    frames.append([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])  # looking up
+    return np.asarray(frames)
+
+
+def face_points_to_rays(points_xy: NDArray, face_index: NDArray, face: int) -> NDArray[np.float64]:
+    """Face pixel coordinates (..., 2) as (x, y), centres at integers, of faces ``face_index`` (...)
+    → unit camera-frame rays (..., 3). Each face is a 90° pinhole of side ``face`` pixels."""
+    scale = 2.0 / face
+    local = np.stack(
+        [
+            (points_xy[..., 0] + 0.5) * scale - 1.0,
+            (points_xy[..., 1] + 0.5) * scale - 1.0,
+            np.ones(points_xy.shape[:-1]),
+        ],
+        axis=-1,
+    )
+    rays = np.einsum("...k,...kc->...c", local, _face_frames()[face_index])
+    return rays / np.linalg.norm(rays, axis=-1, keepdims=True)
+
+
+@lru_cache(maxsize=8)
+def _face_tables(face: int, height: int, width: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """``cv2.remap`` tables (6·face, face) float32 drawing the six faces stacked vertically."""
+    y, x = np.meshgrid(np.arange(face, dtype=np.float64), np.arange(face, dtype=np.float64), indexing="ij")
+    xy = np.broadcast_to(np.stack([x, y], axis=-1), (6, face, face, 2))
+    index = np.broadcast_to(np.arange(6)[:, None, None], (6, face, face))
+    rows, cols = xyz_to_pixel(face_points_to_rays(xy, index, face), height, width)
+    return cols.reshape(6 * face, face).astype(np.float32), np.clip(rows, 0, height - 1).reshape(6 * face, face).astype(
+        np.float32
+    )
+
+
+def detect_segment_normals(
+    grey: NDArray[np.uint8], face: int = WORKING_FACE, equalize: bool = False
+) -> tuple[NDArray, NDArray]:
+    """LSD segments of the six cube faces of a grey panorama, as great circles.
+
+    Args:
+        grey: (H, W) uint8 equirectangular image.
+        face: cube-face side in pixels; the panorama is first area-downscaled to about 2·face rows.
+        equalize: apply CLAHE to the downscaled panorama first (for low-contrast images).
+
+    Returns:
+        normals (N, 3) float64 unit great-circle normals (camera frame) and lengths (N,) float64,
+        the angle each segment subtends, radians; segments under ``_MIN_SEGMENT_DEG`` are dropped.
+    """
+    if grey.shape[0] > 2 * face:
+        grey = cv2.resize(grey, (4 * face, 2 * face), interpolation=cv2.INTER_AREA)
+    if equalize:
+        grey = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(4, 8)).apply(grey)
+    map_cols, map_rows = _face_tables(face, grey.shape[0], grey.shape[1])
+    faces = cv2.remap(grey, map_cols, map_rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+    detector = cv2.createLineSegmentDetector()
+    found, index = [], []
+    for k in range(6):
+        lines = detector.detect(np.ascontiguousarray(faces[k * face : (k + 1) * face]))[0]
+        if lines is not None:
+            found.append(lines.reshape(-1, 4).astype(np.float64))
+            index.append(np.full(len(found[-1]), k))
+    if not found:
+        return np.zeros((0, 3)), np.zeros(0)
+    # OpenCV's LSD (scale 0.8) reports coordinates 1/8 pixel short of pixel-centre coordinates.
+    ends = np.concatenate(found).reshape(-1, 2, 2) + 0.125
+    rays = face_points_to_rays(ends, np.concatenate(index)[:, None], face)
+    cross = np.cross(rays[:, 0], rays[:, 1])
+    sine = np.linalg.norm(cross, axis=1)
+    lengths = np.arctan2(sine, np.einsum("nc,nc->n", rays[:, 0], rays[:, 1]))
+    keep = lengths >= np.radians(_MIN_SEGMENT_DEG)
+    return cross[keep] / sine[keep, None], lengths[keep]
+
+
+def _estimate_gravity(normals: NDArray, lengths: NDArray, max_tilt: float) -> tuple[NDArray, float, NDArray]:
+    """(gravity (3,), confidence, inlier mask (N,) bool) from great-circle normals and lengths."""
+    none = (np.array([0.0, 0.0, 1.0]), 0.0, np.zeros(len(lengths), bool))
+    candidate = np.abs(normals[:, 2]) < np.sin(max_tilt + _MARGIN)
+    if candidate.sum() < 3:
+        return none
+    cand_n, cand_w = normals[candidate], lengths[candidate]
+    gravity = _ransac_gravity(cand_n, cand_w, max_tilt)
+    if gravity is None:
+        return none
+    for band_deg in _REFINE_DEG:
+        residual = np.abs(cand_n @ gravity) / np.sin(np.radians(band_deg))
+        weight = cand_w * np.clip(1.0 - residual**2, 0.0, None) ** 2
+        if np.count_nonzero(weight) < 3:
+            return none
+        gravity = _smallest_eigenvector(cand_n, weight)
+    inlier = np.abs(normals @ gravity) < np.sin(np.radians(_REFINE_DEG[-1]))
+    inlier &= candidate
+    if np.arccos(min(gravity[2], 1.0)) > max_tilt + _MARGIN:
+        return none
+    return gravity, _confidence(normals[inlier], lengths[inlier], cand_w.sum()), inlier
+
+
+def _ransac_gravity(normals: NDArray, weights: NDArray, max_tilt: float) -> NDArray | None:
+    """The best-supported g = n_a × n_b over random pairs (seeded: deterministic), or None."""
+    rng = np.random.default_rng(0)
+    p = weights / weights.sum()
+    pairs = rng.choice(len(weights), size=(_PAIRS, 2), p=p)
+    g = np.cross(normals[pairs[:, 0]], normals[pairs[:, 1]])
+    sine = np.linalg.norm(g, axis=1)
+    ok = sine > np.sin(np.radians(5.0))
+    g = g[ok] / sine[ok, None]
+    g *= np.sign(g[:, 2:3] + 1e-300)
+    g = g[g[:, 2] > np.cos(max_tilt)]
+    if len(g) == 0:
+        return None
+    residual = np.abs(normals @ g.T) / np.sin(np.radians(_VOTE_DEG))
+    score = weights @ np.clip(1.0 - residual**2, 0.0, None)
+    return g[int(np.argmax(score))]
+
+
+def _smallest_eigenvector(normals: NDArray, weights: NDArray) -> NDArray:
+    """Unit g minimising Σ w (n·g)², with g_z ≥ 0."""
+    scatter = (normals * weights[:, None]).T @ normals
+    g = np.linalg.eigh(scatter)[1][:, 0]
+    return g if g[2] >= 0 else -g
+
+
+def _confidence(normals: NDArray, lengths: NDArray, candidate_length: float) -> float:
+    """In [0, 1]: inlier share of the candidates' length × support (count) × spread of azimuths.
+
+    The spread is λ₂/λ₃ of the inliers' scatter Σ w n nᵀ: near 0 when all vertical lines share one
+    azimuth (gravity then is free about it), 1 when they surround the camera evenly.
+    """
+    if len(lengths) < 3:
+        return 0.0
+    share = lengths.sum() / candidate_length
+    support = min(1.0, len(lengths) / _FULL_SUPPORT)
+    eig = np.linalg.eigvalsh((normals * lengths[:, None]).T @ normals)
+    spread = min(1.0, 4.0 * eig[1] / max(eig[2], 1e-300))
+    return float(np.clip(np.sqrt(share) * support * spread, 0.0, 1.0))
+
+
+def _estimate_yaw(normals: NDArray, lengths: NDArray, gravity: NDArray, level: NDArray) -> tuple[float, float]:
+    """(yaw radians in [−π/4, π/4), yaw confidence) from the non-vertical segments."""
+    direction = np.cross(gravity, normals)
+    sine = np.linalg.norm(direction, axis=1)
+    keep = sine > np.sin(np.radians(10.0))
+    if keep.sum() < 3:
+        return 0.0, 0.0
+    d = (direction[keep] / sine[keep, None]) @ level.T
+    weight = lengths[keep] * sine[keep] ** 2
+    quad = 4.0 * np.arctan2(d[:, 0], d[:, 1])  # azimuth × 4: the Manhattan period becomes 2π
+    bins = 180
+    hist = np.bincount(((quad % (2 * np.pi)) / (2 * np.pi) * bins).astype(int) % bins, weight, bins)
+    smooth = hist + np.roll(hist, 1) + np.roll(hist, -1)
+    peak = (np.argmax(smooth) + 0.5) / bins * 2 * np.pi
+    offset = np.angle(np.exp(1j * (quad - peak)))
+    near = np.abs(offset) < 4 * np.radians(3.0)
+    mean = peak + np.angle(np.sum(weight[near] * np.exp(1j * offset[near])))
+    yaw = (np.angle(np.exp(1j * mean)) / 4.0 + np.pi / 4) % (np.pi / 2) - np.pi / 4
+    in_band = np.abs(np.angle(np.exp(1j * (quad - 4 * yaw)))) < 4 * np.radians(_YAW_BAND_DEG)
+    baseline = 2 * _YAW_BAND_DEG / 90.0
+    share = (weight[in_band].sum() / weight.sum() - baseline) / (0.5 - baseline)
+    support = min(1.0, in_band.sum() / _FULL_SUPPORT)
+    confidence = float(np.clip(share, 0.0, 1.0) * support)
+    return (float(yaw), confidence) if confidence > 0 else (0.0, 0.0)
