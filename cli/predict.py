@@ -32,6 +32,7 @@ is usually wrong (a tilted panorama, several rooms).
 from __future__ import annotations
 
 import sys
+from collections import Counter
 from pathlib import Path
 from typing import Annotated, Optional, Union
 
@@ -156,7 +157,8 @@ def predict(
             failures += _report_failure(image, exc.message)
             continue
         except OSError as exc:
-            failures += _report_failure(image, f"cannot write {written}: {exc.strerror or exc}")
+            reason = exc.strerror or str(exc)
+            failures += _report_failure(image, reason if written is None else f"cannot write {written}: {reason}")
             continue
         typer.echo(
             f"{image} -> {', '.join(map(str, payloads))}: {layout.n_vertices} corners, {layout.area_m2:.2f} m², "
@@ -177,8 +179,8 @@ def _outputs(
 ) -> tuple[Layout, dict[Path, Union[str, bytes]]]:
     """Predict one image and make every requested file's content (nothing is written yet)."""
     needs_pixels = bool({"overlay", "mesh"} & targets.keys()) or (output_format == "horizonnet" and "json" in targets)
-    pixels = read_image(image, predictor.limits) if needs_pixels else None
-    layout = predictor.predict(image if pixels is None else pixels, options)
+    layout = predictor.predict(image, options)  # from the file, so the JSON is the same whatever else is asked
+    pixels = read_image(image, predictor.limits) if needs_pixels else None  # the full resolution
     payloads: dict[Path, Union[str, bytes]] = {}
     if "json" in targets and pixels is not None and output_format == "horizonnet":
         height, width = pixels.shape[:2]
@@ -236,9 +238,9 @@ def _all_targets(
         if "json" not in columns:
             raise fail("--format horizonnet needs --out or --out-dir")
         columns["label_cor"] = [path.parent / LABEL_COR_DIR / f"{path.stem}.txt" for path in columns["json"]]
-    everything = [path.resolve() for paths in columns.values() for path in paths]
-    clashes = sorted({str(path) for path in everything if everything.count(path) > 1})
-    clashes += sorted({str(path) for path in everything if path in {image.resolve() for image in images}})
+    counts = Counter(path.resolve() for paths in columns.values() for path in paths)
+    inputs = {image.resolve() for image in images}
+    clashes = sorted(str(path) for path, count in counts.items() if count > 1 or path in inputs)
     if clashes:
         raise fail(f"several outputs (or an output and an input) would be the same file: {', '.join(clashes)}")
     return [{name: paths[index] for name, paths in columns.items()} for index in range(len(images))]

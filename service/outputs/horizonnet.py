@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry import equirect
 from seg2reg.service.geometry.polygon import orient_counterclockwise
 from seg2reg.service.layout import Layout
@@ -99,10 +100,17 @@ def inference_document(layout: Layout, width: int, height: int) -> dict[str, Any
     Args:
         layout: the room, metres; its height must exceed the camera height.
         width, height: the panorama's size, pixels (the half-pixel convention depends on it).
+
+    Raises:
+        InvalidParameterError: the ceiling is not above the camera (z1 would be undefined).
     """
+    above_camera = layout.layout_height - layout.camera_height
+    if not above_camera > 0:
+        raise InvalidParameterError(
+            f"the ceiling ({layout.layout_height:.3f} m) must be above the camera ({layout.camera_height:.3f} m)"
+        )
     corners = layout_corners(layout, width, height)
     points = np.stack([corners.ceiling, corners.floor], axis=1).reshape(-1, 2) / np.array([width, height])
-    above_camera = layout.layout_height - layout.camera_height
     return {
         "z0": HORIZONNET_CEILING_Z,
         "z1": -HORIZONNET_CEILING_Z * layout.camera_height / above_camera,

@@ -228,7 +228,8 @@ def _texture_image(panorama: NDArray[np.uint8], max_width: int, image_module: An
 
 
 def _finish_tree(tree: dict[str, Any]) -> None:
-    """Unlit material; texture repeating across the seam (s), clamped at the poles (t); linear filters."""
+    """Unlit material; texture repeating across the seam (s), clamped at the poles (t); linear filters;
+    buffer-view targets (what the Khronos glTF validator hints at)."""
     for material in tree.get("materials", []):
         material.setdefault("extensions", {})["KHR_materials_unlit"] = {}
     tree["extensionsUsed"] = sorted({*tree.get("extensionsUsed", []), "KHR_materials_unlit"})
@@ -236,6 +237,11 @@ def _finish_tree(tree: dict[str, Any]) -> None:
     for texture in tree.get("textures", []):
         texture["sampler"] = 0
     tree.setdefault("asset", {})["generator"] = "seg2reg"
+    views, accessors = tree.get("bufferViews", []), tree.get("accessors", [])
+    for primitive in (p for mesh in tree.get("meshes", []) for p in mesh["primitives"]):
+        for index in primitive["attributes"].values():
+            views[accessors[index]["bufferView"]]["target"] = 34962  # ARRAY_BUFFER
+        views[accessors[primitive["indices"]]["bufferView"]]["target"] = 34963  # ELEMENT_ARRAY_BUFFER
 
 
 def layout_mesh_glb(

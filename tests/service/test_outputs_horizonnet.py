@@ -11,6 +11,7 @@ import pytest
 
 from seg2reg.data.horizonnet import corners_to_layout, load_horizonnet_dir, read_label_cor
 from seg2reg.data.registry import build_dataset
+from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.polygon import orient_counterclockwise
 from seg2reg.service.layout import Layout
 from seg2reg.service.outputs.horizonnet import (
@@ -78,6 +79,11 @@ def test_inference_json_is_horizonnets_document() -> None:
     np.testing.assert_allclose(distance * 1.6 / abs(document["z1"]), np.hypot(*in_column_order.T), rtol=1e-9)
     corners = layout_corners(layout, 1024, 512)
     np.testing.assert_allclose(ceiling * [1024, 512], corners.ceiling)
+
+
+def test_a_ceiling_below_the_camera_has_no_horizonnet_json() -> None:
+    with pytest.raises(InvalidParameterError, match="above the camera"):
+        inference_document(make_layout(PENTAGON, layout_height=1.5, camera_height=1.5), 1024, 512)
 
 
 def test_inference_json_uv_read_as_pixels_gives_the_layout() -> None:

@@ -133,6 +133,11 @@ def test_texture_coordinates_are_where_the_camera_sees_each_vertex(glb: bytes) -
         np.testing.assert_allclose(st[regular], expected_st(positions[regular]), atol=1e-6, err_msg=name)
         # No face crosses the seam: each stays on one side of u = ±π.
         assert (np.ptp(st[faces][..., 0], axis=1) < 0.3).all(), name
+    # Not mirrored: ahead of the camera (−Z) is the centre column, to its right (+X) column 3W/4.
+    positions, st, _ = primitives(glb)["walls"]
+    ahead = np.argmin(np.abs(positions[:, 0]) + 10 * (positions[:, 2] > 0))
+    right = np.argmin(np.abs(positions[:, 2]) + 10 * (positions[:, 0] < 0))
+    assert st[ahead, 0] == pytest.approx(0.5, abs=0.01) and st[right, 0] == pytest.approx(0.75, abs=0.01)
 
 
 def test_linear_texture_interpolation_stays_close_to_the_projection(glb: bytes) -> None:
