@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Annotated, Optional, Union
 
 import typer
+from rich.markup import escape
 
 from seg2reg.cli.console import (
     EXIT_BAD_INPUT,
@@ -109,7 +110,8 @@ def predict(
         Optional[Path], typer.Option(help="SVG floor plan with wall lengths (folder: <stem>.plan.svg).")
     ] = None,
     mesh: Annotated[
-        Optional[Path], typer.Option(help=f"Textured glTF mesh, GLB (folder: <stem>.glb); needs {INSTALL_HINT}.")
+        Optional[Path],
+        typer.Option(help=f"Textured glTF mesh, GLB (folder: <stem>.glb); needs {escape(INSTALL_HINT)}."),
     ] = None,
     output_format: Annotated[str, typer.Option("--format", help=FORMAT_HELP, callback=_check_format)] = "json",
     model: Annotated[

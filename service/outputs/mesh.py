@@ -85,7 +85,7 @@ def paper_to_gltf(points: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def _floor_triangles(polygon: NDArray[np.float64], grid_m: float) -> NDArray[np.float64]:
     """(T, 3, 2) counter-clockwise triangles covering ``polygon``, cut along a grid through the origin."""
-    shape = shapely.Polygon(polygon)
+    shape = shapely.make_valid(shapely.Polygon(polygon))  # a no-op for the engine's simple polygons
     low, high = np.floor(polygon.min(axis=0) / grid_m), np.ceil(polygon.max(axis=0) / grid_m)
     xs, ys = np.meshgrid(np.arange(low[0], high[0]) * grid_m, np.arange(low[1], high[1]) * grid_m, indexing="ij")
     cells = shapely.box(xs.ravel(), ys.ravel(), xs.ravel() + grid_m, ys.ravel() + grid_m)
@@ -107,7 +107,7 @@ def _edge_samples(start: NDArray[np.float64], end: NDArray[np.float64], step: fl
     n = max(1, int(np.ceil(span / step)))
     angles = np.linspace(0.0, 1.0, n + 1)
     delta = end - start
-    if abs(cross) > _EPS:  # parameter of the point at each equal azimuth step (tan of the swept angle)
+    if abs(cross) > _EPS:  # where the rays at equal azimuth steps meet the wall's line
         a0 = np.arctan2(cross, start @ end)
         directions = _rotate(start / np.linalg.norm(start), a0 * angles)
         t = -(directions[:, 0] * start[1] - directions[:, 1] * start[0]) / (
