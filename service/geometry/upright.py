@@ -50,13 +50,15 @@ WORKING_FACE = 192
 """Side (pixels) of each cube face the segments are detected on."""
 
 _VOTE_DEG = 1.0
-_REFINE_DEG = (2.0, 1.0, 0.75)
+_REFINE_DEG = (2.0, 1.5, 1.0)
 _MIN_SEGMENT_DEG = 2.5
-_PAIRS = 400
+_PAIRS = 1000
+_HYPOTHESES = 5
 _FULL_SUPPORT = 12
 _YAW_BAND_DEG = 2.0
 _RETRY_CONFIDENCE = 0.5
 _MARGIN = np.radians(5.0)
+_CHANCE_SHARE = 0.15
 
 
 @dataclass(frozen=True)
@@ -244,38 +246,47 @@ def _estimate_gravity(normals: NDArray, lengths: NDArray, max_tilt: float) -> tu
     if candidate.sum() < 3:
         return none
     cand_n, cand_w = normals[candidate], lengths[candidate]
-    gravity = _ransac_gravity(cand_n, cand_w, max_tilt)
-    if gravity is None:
+    refined = [_refine(cand_n, cand_w, g) for g in _ransac_gravity(cand_n, cand_w, max_tilt)]
+    refined = [g for g in refined if g is not None and np.arccos(min(g[2], 1.0)) <= max_tilt + _MARGIN]
+    if not refined:
         return none
-    for band_deg in _REFINE_DEG:
-        residual = np.abs(cand_n @ gravity) / np.sin(np.radians(band_deg))
-        weight = cand_w * np.clip(1.0 - residual**2, 0.0, None) ** 2
-        if np.count_nonzero(weight) < 3:
-            return none
-        gravity = _smallest_eigenvector(cand_n, weight)
-    inlier = np.abs(normals @ gravity) < np.sin(np.radians(_REFINE_DEG[-1]))
-    inlier &= candidate
-    if np.arccos(min(gravity[2], 1.0)) > max_tilt + _MARGIN:
-        return none
+    band = np.sin(np.radians(_REFINE_DEG[-1]))
+    scores = [cand_w @ np.clip(1.0 - (cand_n @ g / band) ** 2, 0.0, None) for g in refined]
+    gravity = refined[int(np.argmax(scores))]
+    inlier = candidate & (np.abs(normals @ gravity) < band)
     return gravity, _confidence(normals[inlier], lengths[inlier], cand_w.sum()), inlier
 
 
-def _ransac_gravity(normals: NDArray, weights: NDArray, max_tilt: float) -> NDArray | None:
-    """The best-supported g = n_a × n_b over random pairs (seeded: deterministic), or None."""
+def _refine(normals: NDArray, weights: NDArray, gravity: NDArray) -> NDArray | None:
+    """Tukey-reweighted least squares from ``gravity`` over the shrinking bands ``_REFINE_DEG``."""
+    for band_deg in _REFINE_DEG:
+        residual = np.abs(normals @ gravity) / np.sin(np.radians(band_deg))
+        weight = weights * np.clip(1.0 - residual**2, 0.0, None) ** 2
+        if np.count_nonzero(weight) < 3:
+            return None
+        gravity = _smallest_eigenvector(normals, weight)
+    return gravity
+
+
+def _ransac_gravity(normals: NDArray, weights: NDArray, max_tilt: float) -> list[NDArray]:
+    """The ``_HYPOTHESES`` best-supported, mutually distinct g = n_a × n_b over random pairs (seeded)."""
     rng = np.random.default_rng(0)
-    p = weights / weights.sum()
-    pairs = rng.choice(len(weights), size=(_PAIRS, 2), p=p)
+    pairs = rng.choice(len(weights), size=(_PAIRS, 2), p=weights / weights.sum())
     g = np.cross(normals[pairs[:, 0]], normals[pairs[:, 1]])
     sine = np.linalg.norm(g, axis=1)
     ok = sine > np.sin(np.radians(5.0))
     g = g[ok] / sine[ok, None]
     g *= np.sign(g[:, 2:3] + 1e-300)
     g = g[g[:, 2] > np.cos(max_tilt)]
-    if len(g) == 0:
-        return None
     residual = np.abs(normals @ g.T) / np.sin(np.radians(_VOTE_DEG))
-    score = weights @ np.clip(1.0 - residual**2, 0.0, None)
-    return g[int(np.argmax(score))]
+    order = np.argsort(-(weights @ np.clip(1.0 - residual**2, 0.0, None)))
+    best: list[NDArray] = []
+    for candidate in g[order]:
+        if all(candidate @ other < np.cos(np.radians(2.0)) for other in best):
+            best.append(candidate)
+        if len(best) == _HYPOTHESES:
+            break
+    return best
 
 
 def _smallest_eigenvector(normals: NDArray, weights: NDArray) -> NDArray:
@@ -288,6 +299,9 @@ def _smallest_eigenvector(normals: NDArray, weights: NDArray) -> NDArray:
 def _confidence(normals: NDArray, lengths: NDArray, candidate_length: float) -> float:
     """In [0, 1]: inlier share of the candidates' length × support (count) × spread of azimuths.
 
+    The share is rescaled from ``_CHANCE_SHARE`` (0) to 0.5 (1): on noise images the best
+    great-circle bundle holds 9–13 % of the candidates' length, on rooms 30–65 %.
+
     The spread is λ₂/λ₃ of the inliers' scatter Σ w n nᵀ: near 0 when all vertical lines share one
     azimuth (gravity then is free about it), 1 when they surround the camera evenly.
     """
@@ -297,7 +311,8 @@ def _confidence(normals: NDArray, lengths: NDArray, candidate_length: float) -> 
     support = min(1.0, len(lengths) / _FULL_SUPPORT)
     eig = np.linalg.eigvalsh((normals * lengths[:, None]).T @ normals)
     spread = min(1.0, 4.0 * eig[1] / max(eig[2], 1e-300))
-    return float(np.clip(np.sqrt(share) * support * spread, 0.0, 1.0))
+    share_term = np.clip((share - _CHANCE_SHARE) / (0.5 - _CHANCE_SHARE), 0.0, 1.0)
+    return float(np.clip(share_term * support * spread, 0.0, 1.0))
 
 
 def _estimate_yaw(normals: NDArray, lengths: NDArray, gravity: NDArray, level: NDArray) -> tuple[float, float]:
