@@ -1,0 +1,98 @@
+"""Benchmark of the upright alignment: ``estimate_alignment`` + ``rectify_panorama``.
+
+Renders one synthetic room, tilts it by 12° (pitch and roll mixed) and times, at 512×1024 and
+1024×2048, the estimate (on a downscaled copy: faces of ``WORKING_FACE`` pixels), the remap
+and both together: median and minimum over ``--runs`` runs after one warm-up (which also builds
+the cached remap tables). "cpu" is the process CPU time of the pair (all threads).
+
+The anchor is HorizonNet's preprocessing (``preprocess.py``: ``pano_lsd_align`` vanishing-point
+alignment), which takes about 4.5 s per 512×1024 panorama on this project's CPU.
+
+    python bench/bench_alignment.py [--runs 15]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from seg2reg.data.synth import generate_sample
+from seg2reg.service.geometry.rectify import gravity_to_rotation, rectify_panorama
+from seg2reg.service.geometry.upright import WORKING_FACE, estimate_alignment
+
+HORIZONNET_ALIGN_S = 4.5
+"""HorizonNet's pano_lsd_align per 512×1024 panorama on this CPU, seconds (the anchor)."""
+TILT_DEG = 12.0
+BUDGET_MS = {512: 100.0, 1024: 300.0}
+
+
+def cpu_description() -> str:
+    """The CPU model and its SIMD flags (AVX2, AVX-512, VNNI, AMX), from /proc/cpuinfo."""
+    model, flags = "unknown CPU", set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name") and model == "unknown CPU":
+                model = line.split(":", 1)[1].strip()
+            if line.startswith("flags"):
+                flags = set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    shown = sorted(f for f in flags if f.startswith(("avx", "amx")) or "vnni" in f)
+    return f"{model}, {os.cpu_count()} cores, flags {' '.join(shown) or 'none listed'}"
+
+
+def _thread_report() -> str:
+    env = {name: os.environ.get(name, "unset") for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+    env_text = " ".join(f"{k}={v}" for k, v in env.items())
+    load = " ".join(f"{x:.1f}" for x in os.getloadavg())
+    return f"cv2.getNumThreads()={cv2.getNumThreads()} {env_text} loadavg={load} nice={os.nice(0)}"
+
+
+def tilted_room(height: int) -> np.ndarray:
+    """A synthetic room (seed 7) seen by a camera tilted ``TILT_DEG``, (H, 2H, 3) uint8."""
+    t, azimuth = np.radians(TILT_DEG), 0.6
+    gravity = [np.sin(t) * np.cos(azimuth), np.sin(t) * np.sin(azimuth), np.cos(t)]
+    return rectify_panorama(generate_sample(7, height, 2 * height).image, gravity_to_rotation(gravity).T)
+
+
+def bench(height: int, runs: int) -> dict[str, tuple[float, float]]:
+    """Median and minimum ms of the estimate, the remap, both ("total") and the CPU time of both."""
+    image = tilted_room(height)
+    rectify_panorama(image, estimate_alignment(image).rotation)
+    samples: dict[str, list[float]] = {"estimate": [], "rectify": [], "total": [], "cpu": []}
+    for _ in range(runs):
+        start, cpu_start = time.perf_counter(), time.process_time()
+        alignment = estimate_alignment(image)
+        middle = time.perf_counter()
+        rectify_panorama(image, alignment.rotation)
+        end = time.perf_counter()
+        samples["estimate"].append((middle - start) * 1e3)
+        samples["rectify"].append((end - middle) * 1e3)
+        samples["total"].append((end - start) * 1e3)
+        samples["cpu"].append((time.process_time() - cpu_start) * 1e3)
+    return {name: (float(np.median(v)), float(np.min(v))) for name, v in samples.items()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=15, help="timed runs per size (≥ 5)")
+    args = parser.parse_args()
+    print(cpu_description())
+    print(_thread_report())
+    print(f"tilt {TILT_DEG}°, cube faces {WORKING_FACE}² px; [median (min) ms]")
+    print(f"{'size':<10} {'estimate':>16} {'rectify':>16} {'total':>16} {'cpu':>16}   budget   vs HorizonNet")
+    for height in (512, 1024):
+        result = bench(height, max(args.runs, 5))
+        cells = " ".join(f"{m:8.1f} ({n:5.1f})" for m, n in result.values())
+        ratio = HORIZONNET_ALIGN_S * 1e3 / result["total"][0]
+        anchor = f"{ratio:6.0f}× faster" if height == 512 else "     (anchor is 512×1024)"
+        print(f"{height}x{2 * height:<5} {cells}   {BUDGET_MS[height]:5.0f}   {anchor}")
+
+
+if __name__ == "__main__":
+    main()
