@@ -1,8 +1,10 @@
 """Upright alignment: gravity and the Manhattan yaw of a tilted panorama, from its line segments.
 
 Phone and handheld captures are rarely level; the network expects an upright panorama. The
-estimate works on six 90° perspective (cube) faces of a grey, downscaled copy, where straight
-world lines stay straight, and detects segments there with OpenCV's LSD.
+estimate works on the 90° perspective faces of two cube maps 45° apart in yaw (twelve faces) of a
+grey, downscaled copy, where straight world lines stay straight, and detects segments there with
+OpenCV's LSD. The second cube catches whole the lines that the first one's face edges cut (on the
+synthetic test rooms it halved the 95th percentile error; the double count weighs all lines alike).
 
 A segment whose endpoint rays are p, q spans the great circle of normal n = p × q / |p × q|. A
 *vertical* world line lies in a plane through the camera and the gravity direction g, so n ⟂ g.
@@ -58,6 +60,7 @@ _FULL_SUPPORT = 12
 _YAW_BAND_DEG = 2.0
 _RETRY_CONFIDENCE = 0.5
 _MARGIN = np.radians(5.0)
+_CUBE_YAWS = (0.0, 0.25 * np.pi)
 _CHANCE_SHARE = 0.15
 
 
@@ -161,15 +164,19 @@ def _grey(image: NDArray) -> NDArray[np.uint8]:
     return np.ascontiguousarray(image)
 
 
+@lru_cache(maxsize=1)
 def _face_frames() -> NDArray[np.float64]:
-    """(6, 3, 3): per cube face the camera-frame (right, down, forward) axes as rows."""
+    """(F, 3, 3): per face the camera-frame (right, down, forward) axes as rows; a cube per ``_CUBE_YAWS``."""
     frames = []
-    for u0 in (0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi):
-        forward = np.array([np.sin(u0), np.cos(u0), 0.0])
-        frames.append([[np.cos(u0), -np.sin(u0), 0.0], [0.0, 0.0, 1.0], forward])
-    frames.append([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]])  # looking down
-    frames.append([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])  # looking up
-    return np.asarray(frames)
+    for yaw in _CUBE_YAWS:
+        right, ahead = np.array([np.cos(yaw), -np.sin(yaw), 0.0]), np.array([np.sin(yaw), np.cos(yaw), 0.0])
+        for u0 in yaw + np.arange(4) * (0.5 * np.pi):
+            frames.append([[np.cos(u0), -np.sin(u0), 0.0], [0.0, 0.0, 1.0], [np.sin(u0), np.cos(u0), 0.0]])
+        frames.append([right, -ahead, [0.0, 0.0, 1.0]])  # looking down
+        frames.append([right, ahead, [0.0, 0.0, -1.0]])  # looking up
+    frames = np.asarray(frames)
+    frames.setflags(write=False)
+    return frames
 
 
 def face_points_to_rays(points_xy: NDArray, face_index: NDArray, face: int) -> NDArray[np.float64]:
@@ -190,20 +197,20 @@ def face_points_to_rays(points_xy: NDArray, face_index: NDArray, face: int) -> N
 
 @lru_cache(maxsize=8)
 def _face_tables(face: int, height: int, width: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """``cv2.remap`` tables (6·face, face) float32 drawing the six faces stacked vertically."""
+    """``cv2.remap`` tables (F·face, face) float32 drawing the F faces stacked vertically."""
+    count = len(_face_frames())
     y, x = np.meshgrid(np.arange(face, dtype=np.float64), np.arange(face, dtype=np.float64), indexing="ij")
-    xy = np.broadcast_to(np.stack([x, y], axis=-1), (6, face, face, 2))
-    index = np.broadcast_to(np.arange(6)[:, None, None], (6, face, face))
+    xy = np.broadcast_to(np.stack([x, y], axis=-1), (count, face, face, 2))
+    index = np.broadcast_to(np.arange(count)[:, None, None], (count, face, face))
     rows, cols = xyz_to_pixel(face_points_to_rays(xy, index, face), height, width)
-    return cols.reshape(6 * face, face).astype(np.float32), np.clip(rows, 0, height - 1).reshape(6 * face, face).astype(
-        np.float32
-    )
+    rows = np.clip(rows, 0, height - 1)
+    return cols.reshape(count * face, face).astype(np.float32), rows.reshape(count * face, face).astype(np.float32)
 
 
 def detect_segment_normals(
     grey: NDArray[np.uint8], face: int = WORKING_FACE, equalize: bool = False
 ) -> tuple[NDArray, NDArray]:
-    """LSD segments of the six cube faces of a grey panorama, as great circles.
+    """LSD segments of the twelve cube faces (``_face_frames``) of a grey panorama, as great circles.
 
     Args:
         grey: (H, W) uint8 equirectangular image.
@@ -222,7 +229,7 @@ def detect_segment_normals(
     faces = cv2.remap(grey, map_cols, map_rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
     detector = cv2.createLineSegmentDetector()
     found, index = [], []
-    for k in range(6):
+    for k in range(len(_face_frames())):
         lines = detector.detect(np.ascontiguousarray(faces[k * face : (k + 1) * face]))[0]
         if lines is not None:
             found.append(lines.reshape(-1, 4).astype(np.float64))

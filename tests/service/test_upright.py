@@ -229,8 +229,9 @@ def _read_rgb(path: Path) -> np.ndarray:
     return cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
 
 
-# The "aligned" images are the authors' own vanishing-point alignments, not ground truth: on
-# LayoutNet's ours disagrees by 1.45°, with two line bundles 1.3° apart scoring alike.
+# The "aligned" images are the authors' own vanishing-point alignments, not ground truth. On
+# LayoutNet's, two line bundles score alike (the left window's curtains against the door frame and
+# mirror): our estimate there moves between 0.3° and 1.4° with the face size, hence 2°.
 @pytest.mark.parametrize(("name", "aligned_bound_deg"), [("horizonnet", 1.0), ("layoutnet", 2.0)])
 def test_demo_panoramas(shared_data_dir: Path, name: str, aligned_bound_deg: float) -> None:
     folder = shared_data_dir / "demo_panos" / "no_gt"
