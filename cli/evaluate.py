@@ -1,4 +1,5 @@
-"""``seg2reg evaluate``: mean 2D/3D IoU and height error of a model on a labelled dataset."""
+"""``seg2reg evaluate``: mean 2D/3D IoU, height error, corner counts, corner and pixel error of a
+model on a labelled dataset, scoring the raw merged polygon or its wall-line regularisation."""
 
 from __future__ import annotations
 
@@ -10,13 +11,14 @@ import typer
 
 from seg2reg.cli.console import PLAN_SOURCE_HELP, VIEWS_HELP, check_plan_source, check_views, exit_on_error, fail
 from seg2reg.service.files import write_atomically
-from seg2reg.service.options import DEFAULT_PLAN_SOURCE
+from seg2reg.service.options import DEFAULT_PLAN_SOURCE, POLYGON_KINDS
 
 if TYPE_CHECKING:
     from seg2reg.data.sample import LayoutSample
     from seg2reg.evaluation.evaluate import SampleResult
 
 DATASET_HELP = "synthetic (seg2reg synth output), zind, horizonnet (img/ + label_cor/) or mp3d-json."
+POLYGON_HELP = "Polygon scored: raw (the merged polygon, the paper's evaluation) or walls (its straight walls)."
 
 
 def register(app: typer.Typer) -> None:
@@ -38,6 +40,7 @@ def evaluate(
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
     views: Annotated[int, typer.Option(help=VIEWS_HELP, callback=check_views)] = 1,
     plan_source: Annotated[str, typer.Option(help=PLAN_SOURCE_HELP, callback=check_plan_source)] = DEFAULT_PLAN_SOURCE,
+    polygon: Annotated[str, typer.Option(help=POLYGON_HELP)] = "raw",
 ) -> None:
     """Score a model: overall and per corner count, with and without secondary cameras."""
     from seg2reg.evaluation import evaluate as evaluation
@@ -45,11 +48,13 @@ def evaluate(
 
     if dataset not in evaluation.DATASET_KINDS:
         raise fail(f"--dataset must be one of {', '.join(evaluation.DATASET_KINDS)}, got {dataset!r}")
+    if polygon not in POLYGON_KINDS:
+        raise fail(f"--polygon must be one of {', '.join(POLYGON_KINDS)}, got {polygon!r}")
     if not root.exists():
         raise fail(f"{root}: no such file or directory")
     with exit_on_error():
         predictor = LayoutPredictor(model, intra_op_threads=threads)
-        options = evaluation.SCORING_OPTIONS.replace(plan_source=plan_source, test_time_views=views)
+        options = evaluation.SCORING_OPTIONS.replace(plan_source=plan_source, test_time_views=views, polygon=polygon)
         samples = evaluation.load_dataset(dataset, root, zind_layout=zind_layout, zind_all_panos=zind_all_panos)
         results = evaluation.evaluate(predictor, samples, _visualiser(viz), limit=limit, options=options)
     if not results:
@@ -60,6 +65,7 @@ def evaluate(
         "model": predictor.metadata.name,
         "test_time_views": views,
         "plan_source": plan_source,
+        "polygon": polygon,
     }
     report = evaluation.summarise(results, header)
     _print_report(report)
@@ -81,7 +87,8 @@ def _print_report(report: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"{report['dataset']}: {report['n']} images, model {report['model']}")
+    polygon = report.get("polygon", "raw")
+    table = Table(title=f"{report['dataset']}: {report['n']} images, model {report['model']}, {polygon} polygon")
     for column in ("mode", "corners", "n", "2D IoU", "3D IoU", "height err", "height bias", "invalid"):
         table.add_column(column, justify="right")
     for mode, summary in report["modes"].items():
@@ -98,7 +105,27 @@ def _print_report(report: dict[str, Any]) -> None:
                 str(stats["n_invalid"]),
             )
     Console().print(table)
+    Console().print(_corner_table(report, Table))
     Console().print(_visibility_table(report, Table))
+
+
+def _corner_table(report: dict[str, Any], table_type: Any) -> Any:
+    """Corner-count accuracy (exact, within ±1) and HorizonNet's corner and pixel errors per bucket."""
+    table = table_type(title="corner count right (exact, ±1): share; corner and pixel error: %")
+    for column in ("mode", "corners", "n", "exact", "±1", "CE %", "PE %"):
+        table.add_column(column, justify="right")
+    for mode, summary in report["modes"].items():
+        for bucket, stats in [("all", summary), *summary["by_corners"].items()]:
+            table.add_row(
+                mode,
+                bucket,
+                str(stats["n"]),
+                _fmt(stats["corners_exact"], 3),
+                _fmt(stats["corners_within_1"], 3),
+                _fmt(stats["corner_error_pct"], 3),
+                _fmt(stats["pixel_error_pct"], 3),
+            )
+    return table
 
 
 def _visibility_table(report: dict[str, Any], table_type: Any) -> Any:
@@ -119,8 +146,8 @@ def _visibility_table(report: dict[str, Any], table_type: Any) -> Any:
     return table
 
 
-def _fmt(value: Optional[float]) -> str:
-    return "-" if value is None else f"{value:.4f}"
+def _fmt(value: Optional[float], digits: int = 4) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
 
 
 def _write_json(path: Path, report: dict[str, Any]) -> None:

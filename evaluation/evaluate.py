@@ -1,8 +1,16 @@
-"""``seg2reg evaluate``: score an ONNX model on a labelled dataset (2D/3D IoU, height error).
+"""``seg2reg evaluate``: score an ONNX model on a labelled dataset (2D/3D IoU, height error,
+corner count, corner and pixel error).
 
 Every prediction is made at the canonical camera height 1.6, so predicted and
 ground-truth layouts share units. Each image is scored twice from one network pass:
-primary polygon only, and merged with secondary cameras (the default pipeline).
+primary polygon only, and merged with secondary cameras (the default pipeline). The polygon
+scored is the raw merged one by default (``SCORING_OPTIONS``, the paper's evaluation) or, with
+``polygon="walls"``, its wall-line regularisation (``service.geometry.walls``).
+
+Besides the IoUs: the corner count (``service.metrics.corner_count``) against the truth's —
+the share of images with exactly the true count and within ±1 — and HorizonNet's corner error
+(CE) and pixel error (PE) in the 512 × 1024 panorama (``service.metrics_image``, after
+LayoutNet, Zou et al. CVPR 2018, and HorizonNet, Sun et al. CVPR 2019).
 
 A prediction the engine cannot turn into a valid polygon is **reported** (``n_invalid``
 and the per-sample ``invalid_reason``) and scores 0 in the means — never silently.
@@ -26,6 +34,7 @@ from seg2reg.data.sample import LayoutSample
 from seg2reg.service.errors import InvalidParameterError, NoValidLayoutError
 from seg2reg.service.layout import Layout, density_to_layout
 from seg2reg.service.metrics import corner_count, score_layout, visible_iou_2d
+from seg2reg.service.metrics_image import corner_error_pct, pixel_error_pct
 from seg2reg.service.options import LayoutOptions
 from seg2reg.service.predictor import LayoutPredictor
 
@@ -53,6 +62,10 @@ class ModeResult:
         plan_source: the plane the plan was traced from ("ceiling" or "floor"); None when the
             engine found no room.
         plane_agreement: the layout's IoU of its floor and ceiling reads, None likewise.
+        corners: the predicted polygon's corner count (``corner_count``), None when invalid.
+        corner_count_error: predicted − true corner count, None when invalid.
+        corner_error_pct: CE, % of the image diagonal (``metrics_image``), None when invalid.
+        pixel_error_pct: PE, % of the pixels (``metrics_image``), None when invalid.
     """
 
     iou_2d: float
@@ -63,6 +76,10 @@ class ModeResult:
     invalid_reason: Optional[str] = None
     plan_source: Optional[str] = None
     plane_agreement: Optional[float] = None
+    corners: Optional[int] = None
+    corner_count_error: Optional[int] = None
+    corner_error_pct: Optional[float] = None
+    pixel_error_pct: Optional[float] = None
 
 
 @dataclass(frozen=True)
@@ -131,12 +148,20 @@ def score_mode(layout: Optional[Layout], sample: LayoutSample, invalid: Optional
     plan = {"plan_source": layout.plan_source, "plane_agreement": float(layout.plane_agreement)}
     if not score.valid:
         return ModeResult(0.0, 0.0, *heights, score.invalid_reason, **plan)
-    return ModeResult(float(score.iou_2d), float(score.iou_3d), *heights, **plan)
+    true_args = (sample.floor_polygon, sample.layout_height)
+    image = {
+        "corners": score.corner_count_pred,
+        "corner_count_error": int(score.corner_count_pred) - score.corner_count_true,
+        "corner_error_pct": corner_error_pct(layout.floor_polygon, layout.layout_height, *true_args),
+        "pixel_error_pct": pixel_error_pct(layout.floor_polygon, layout.layout_height, *true_args),
+    }
+    return ModeResult(float(score.iou_2d), float(score.iou_3d), *heights, **plan, **image)
 
 
-SCORING_OPTIONS = LayoutOptions(simplify_m=0.0)
-"""How layouts are scored: every rendered vertex kept, as the paper evaluates, at the canonical
-1.6 m camera (labels are in canonical units)."""
+SCORING_OPTIONS = LayoutOptions(simplify_m=0.0, polygon="raw")
+"""How layouts are scored: the raw merged polygon with every rendered vertex kept, as the paper
+evaluates, at the canonical 1.6 m camera (labels are in canonical units). Training validation
+and the ONNX parity check score with it too; ``replace(polygon="walls")`` scores the walls."""
 
 
 def evaluate_sample(
@@ -170,6 +195,7 @@ def _means(results: Sequence[ModeResult]) -> dict[str, object]:
     heights = [r.height_abs_error for r in results if r.height_abs_error is not None]
     relative = [r.height_rel_error for r in results if r.height_rel_error is not None]
     agreements = [r.plane_agreement for r in results if r.plane_agreement is not None]
+    count_errors = [r.corner_count_error for r in results]
     return {
         "n": len(results),
         "n_invalid": sum(r.invalid_reason is not None for r in results),
@@ -180,7 +206,17 @@ def _means(results: Sequence[ModeResult]) -> dict[str, object]:
         "height_rel_error": float(np.mean(relative)) if relative else None,
         "plane_agreement": float(np.mean(agreements)) if agreements else None,
         "n_ceiling_plans": sum(r.plan_source == "ceiling" for r in results),
+        # Invalid predictions count as wrong corner counts; CE and PE average the valid ones.
+        "corners_exact": float(np.mean([e == 0 for e in count_errors])) if results else None,
+        "corners_within_1": float(np.mean([e is not None and abs(e) <= 1 for e in count_errors])) if results else None,
+        "corner_error_pct": _mean_of([r.corner_error_pct for r in results]),
+        "pixel_error_pct": _mean_of([r.pixel_error_pct for r in results]),
     }
+
+
+def _mean_of(values: Sequence[Optional[float]]) -> Optional[float]:
+    known = [v for v in values if v is not None]
+    return float(np.mean(known)) if known else None
 
 
 def _mean_visible(samples: Sequence[SampleResult]) -> Optional[float]:
@@ -208,8 +244,9 @@ def _mode_summary(samples: Sequence[SampleResult], mode: str) -> dict[str, objec
 
 
 def summarise(samples: Sequence[SampleResult], header: dict[str, object]) -> dict[str, object]:
-    """The report: top-level ``n``, ``iou_2d``, ``iou_3d`` (secondary mode), the mean ground-truth
-    ``visible_iou_2d``, plus breakdowns by corner count and by visibility in both modes."""
+    """The report: top-level ``n``, ``iou_2d``, ``iou_3d``, corner-count accuracy, CE and PE
+    (secondary mode), the mean ground-truth ``visible_iou_2d``, plus breakdowns by corner count
+    and by visibility in both modes."""
     primary, secondary = _mode_summary(samples, "primary"), _mode_summary(samples, "secondary")
     return {
         **header,
@@ -217,6 +254,7 @@ def summarise(samples: Sequence[SampleResult], header: dict[str, object]) -> dic
         "iou_2d": secondary["iou_2d"],
         "iou_3d": secondary["iou_3d"],
         "height_abs_error": secondary["height_abs_error"],
+        **{key: secondary[key] for key in ("corners_exact", "corners_within_1", "corner_error_pct", "pixel_error_pct")},
         "visible_iou_2d": _mean_visible(samples),
         "modes": {"primary": primary, "secondary": secondary},
         "samples": [

@@ -21,6 +21,10 @@ Stages (each timed in ``Layout.timings_ms``):
    diameter (``merge="mst"``, supplementary E) or by polygon union (``merge="union"``);
    secondary rays that reach ``far`` without meeting a wall contribute no vertex. An
    optional Douglas–Peucker pass (``LayoutOptions.simplify_m``) reduces the vertex count.
+5. **walls** — with ``polygon="walls"`` (default) the simplified polygon is fitted
+   with straight walls (Manhattan where the evidence supports it, Atlanta walls kept, doorway
+   spikes dropped) and replaced by the room's corners (``geometry.walls.regularize_walls``;
+   the Douglas–Peucker polygon when the fit fails). ``polygon="raw"`` keeps the merged polygon.
 
 A map is rejected with ``NoValidLayoutError`` when it does not describe a room around the
 camera: more than half of the primary rays cross the whole floor half without meeting a
@@ -48,6 +52,7 @@ from seg2reg.service.geometry.merge import merge_mst, merge_union, simplify_poly
 from seg2reg.service.geometry.polygon import orient_counterclockwise, signed_area
 from seg2reg.service.geometry.raymarch import FAR_CANONICAL
 from seg2reg.service.geometry.secondary import sample_secondary_cameras
+from seg2reg.service.geometry.walls import edge_lengths, regularize_walls
 from seg2reg.service.metrics import iou_2d
 from seg2reg.service.options import LayoutOptions
 
@@ -72,7 +77,8 @@ class Layout:
     """A reconstructed room layout (paper axes: x = r·sin u, y = r·cos u; camera at the origin).
 
     Attributes:
-        floor_polygon: (K, 2) float64 metres, counter-clockwise, the merged floor plan.
+        floor_polygon: (K, 2) float64 metres, counter-clockwise, the floor plan: the room's
+            corners (``polygon="walls"``) or the merged polygon (``polygon="raw"``).
         layout_height: floor-to-ceiling height, metres.
         camera_height: camera-to-floor height the caller gave, metres.
         primary_polygon: (W, 2) float64 metres, one vertex per image column (camera rays only,
@@ -84,7 +90,10 @@ class Layout:
             (``PLAN_SOURCES``; "floor" also when the ceiling was asked for but disagreed).
         plane_agreement: IoU in [0, 1] of the floor and scaled ceiling primary polygons — two
             independent reads of the same room; low values flag an unreliable layout.
-        timings_ms: per-stage wall time, ms: "primary", "height", "secondary", "merge", "total".
+        timings_ms: per-stage wall time, ms: "primary", "height", "secondary", "merge", "walls"
+            (the regularisation; ≈ 0 for "raw"), "total".
+        wall_lengths_m: (K,) float64 metres, edge i of ``floor_polygon`` (vertex i → i + 1);
+            empty when the ``Layout`` was built without it.
 
     The arrays are stored as read-only float64 copies, so a ``Layout`` is immutable.
     """
@@ -98,9 +107,10 @@ class Layout:
     plan_source: str
     plane_agreement: float
     timings_ms: Mapping[str, float] = field(default_factory=dict)
+    wall_lengths_m: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
-        for name in ("floor_polygon", "primary_polygon", "ceiling_polygon", "secondary_cameras"):
+        for name in ("floor_polygon", "primary_polygon", "ceiling_polygon", "secondary_cameras", "wall_lengths_m"):
             array = np.array(getattr(self, name), dtype=np.float64)
             array.flags.writeable = False
             object.__setattr__(self, name, array)
@@ -241,7 +251,7 @@ def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None
 
     Args:
         logits: (H, W) float density logits, W = 2H (upper half ceiling, lower half floor).
-        options: camera height, secondary cameras, merge, simplification and plan source
+        options: camera height, secondary cameras, merge, simplification, plan source and polygon kind
             (``LayoutOptions``; default: its defaults, a 1.6 m camera).
 
     Returns:
@@ -268,10 +278,18 @@ def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None
     mark = time.perf_counter()
     floor = _merge(plan.primary, polygons, options)
     timings["merge"] = _elapsed_ms(mark)
-    timings["total"] = _elapsed_ms(start)
 
     def to_metres(lengths: ArrayLike) -> NDArray[np.float64]:
         return equirect.canonical_to_metres(lengths, options.camera_height_m)
+
+    mark = time.perf_counter()
+    if options.polygon == "walls":
+        walls = regularize_walls(floor)
+        floor, wall_lengths = walls.corners, walls.wall_lengths
+    else:
+        wall_lengths = edge_lengths(floor)
+    timings["walls"] = _elapsed_ms(mark)
+    timings["total"] = _elapsed_ms(start)
 
     return Layout(
         floor_polygon=to_metres(floor),
@@ -283,6 +301,7 @@ def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None
         plan_source=plan.source,
         plane_agreement=plan.agreement,
         timings_ms=MappingProxyType(timings),
+        wall_lengths_m=to_metres(wall_lengths),
     )
 
 

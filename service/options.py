@@ -71,6 +71,13 @@ PlanSource = Literal["ceiling", "floor"]
 PLAN_SOURCES: tuple[str, ...] = get_args(PlanSource)
 DEFAULT_PLAN_SOURCE: PlanSource = "ceiling"
 
+PolygonKind = Literal["walls", "raw"]
+"""The floor polygon returned: straight walls and the room's corners (``geometry.walls``, default)
+or the merged rendered boundary as the paper evaluates it (``raw``, after ``simplify_m``)."""
+
+POLYGON_KINDS: tuple[str, ...] = get_args(PolygonKind)
+DEFAULT_POLYGON: PolygonKind = "walls"
+
 MergeMethod = Literal["mst", "union"]
 MERGE_METHODS: tuple[str, ...] = get_args(MergeMethod)
 
@@ -98,6 +105,8 @@ class LayoutOptions:
         dedup_grid_canonical: grid cell of the vertex de-duplication before the MST merge (> 0).
         simplify_m: Douglas–Peucker tolerance of the floor polygon, metres, in [0, ``MAX_SIMPLIFY_M``].
         plan_source: "ceiling" or "floor" (``PLAN_SOURCES``).
+        polygon: "walls" (the simplified polygon fitted with straight walls, its corners) or
+            "raw" (the simplified merged polygon) (``POLYGON_KINDS``).
         min_plane_agreement: in [0, 1]; a ceiling plan whose primary polygon agrees less with
             the floor's falls back to the floor (0: never).
         test_time_views: 1, 2 or 4 network runs averaged (``TEST_TIME_VIEWS``; predictor only).
@@ -119,6 +128,7 @@ class LayoutOptions:
     dedup_grid_canonical: float = DEFAULT_DEDUP_GRID_CANONICAL
     simplify_m: float = DEFAULT_SIMPLIFY_M
     plan_source: PlanSource = DEFAULT_PLAN_SOURCE
+    polygon: PolygonKind = DEFAULT_POLYGON
     min_plane_agreement: float = DEFAULT_MIN_PLANE_AGREEMENT
     test_time_views: int = 1
     include_primary: bool = False
@@ -151,6 +161,7 @@ class LayoutOptions:
             f"simplify must be 0–{MAX_SIMPLIFY_M} metres, got {self.simplify_m}": _finite(self.simplify_m)
             and 0 <= self.simplify_m <= MAX_SIMPLIFY_M,
             f"plan_source must be one of {PLAN_SOURCES}, got {self.plan_source!r}": self.plan_source in PLAN_SOURCES,
+            f"polygon must be one of {POLYGON_KINDS}, got {self.polygon!r}": self.polygon in POLYGON_KINDS,
             f"min_plane_agreement must be in [0, 1], got {self.min_plane_agreement}": _finite(self.min_plane_agreement)
             and 0 <= self.min_plane_agreement <= 1,
             f"test_time_views must be one of {TEST_TIME_VIEWS}, got {self.test_time_views}": self.test_time_views

@@ -118,6 +118,15 @@ def test_height_errors_by_hand() -> None:
     assert means["height_bias"] == pytest.approx((0.5 - 0.3) / 2)
     assert means["height_abs_error"] == pytest.approx((0.5 + 0.3) / 2)
     assert means["n_invalid"] == 1 and means["iou_2d"] == pytest.approx(2 / 3)
+    # The same square: right corner count; only the ceiling line moves (CE, PE > 0), none at 2.5.
+    assert (tall.corners, tall.corner_count_error) == (4, 0)
+    assert tall.corner_error_pct > 0 and tall.pixel_error_pct > 0
+    exact = scored(2.5)
+    assert exact.corner_error_pct == pytest.approx(0.0, abs=1e-12) and exact.pixel_error_pct == 0.0
+    # The invalid prediction counts as a wrong corner count; CE and PE average the valid two.
+    assert means["corners_exact"] == pytest.approx(2 / 3) and means["corners_within_1"] == pytest.approx(2 / 3)
+    assert means["corner_error_pct"] == pytest.approx((tall.corner_error_pct + low.corner_error_pct) / 2)
+    assert means["pixel_error_pct"] == pytest.approx((tall.pixel_error_pct + low.pixel_error_pct) / 2)
 
 
 def test_evaluate_reports_known_ious(synthetic_dir: Path, oracle_model_path: Path, tmp_path: Path) -> None:
@@ -190,6 +199,38 @@ def test_evaluate_with_the_floor_plan(synthetic_dir: Path, oracle_model_path: Pa
     assert report["plan_source"] == "floor" and report["modes"]["secondary"]["n_ceiling_plans"] == 0
     assert [s["secondary"]["plan_source"] for s in report["samples"]] == ["floor", "floor"]
     assert report["samples"][0]["secondary"]["iou_2d"] >= 0.97
+
+
+def test_evaluate_scores_the_wall_polygon(synthetic_dir: Path, oracle_model_path: Path, tmp_path: Path) -> None:
+    reports = {}
+    for polygon in ("raw", "walls"):
+        report_path = tmp_path / f"{polygon}.json"
+        arguments = ["evaluate", "--dataset", "synthetic", "--root", str(synthetic_dir)]
+        arguments += ["--model", str(oracle_model_path), "--json", str(report_path), "--polygon", polygon]
+        result = CliRunner().invoke(app, arguments)
+        assert result.exit_code == 0, result.output
+        reports[polygon] = json.loads(report_path.read_text())
+    raw, walls = reports["raw"], reports["walls"]
+    assert raw["polygon"] == "raw" and walls["polygon"] == "walls"
+    # The oracle pentagons come back with their 5 corners; the raw polygon keeps every rendered vertex.
+    assert walls["corners_exact"] == 1.0 and raw["corners_exact"] == 0.0
+    assert [s["secondary"]["corners"] for s in walls["samples"]] == [5, 5]
+    assert walls["iou_2d"] >= raw["iou_2d"] - 0.005 and walls["iou_3d"] >= raw["iou_3d"] - 0.005
+    # The first ground truth is the oracle room itself: its corners land within a pixel or two.
+    first = walls["samples"][0]["secondary"]
+    assert first["corner_error_pct"] < 0.2 and first["pixel_error_pct"] < 1.0
+    assert walls["corner_error_pct"] > first["corner_error_pct"]
+    assert "CE %" in result.output
+
+
+def test_evaluate_rejects_unknown_polygon(oracle_model_path: Path, tmp_path: Path) -> None:
+    result = CliRunner().invoke(
+        app,
+        ["evaluate", "--dataset", "synthetic", "--root", str(tmp_path), "--model", str(oracle_model_path)]
+        + ["--polygon", "dense"],
+    )
+    assert result.exit_code == 2
+    assert "--polygon must be one of" in result.output
 
 
 def test_evaluate_rejects_unknown_dataset(oracle_model_path: Path, tmp_path: Path) -> None:

@@ -82,7 +82,7 @@ def test_output_is_a_simple_ccw_polygon_with_inside_cameras(maps: dict[str, np.n
     assert layout.primary_polygon.shape == (W, 2) and layout.ceiling_polygon.shape == (W, 2)
     assert layout.secondary_cameras.shape == (12, 2)
     assert points_in_polygon(layout.secondary_cameras, layout.primary_polygon).all()
-    assert set(layout.timings_ms) == {"primary", "height", "secondary", "merge", "total"}
+    assert set(layout.timings_ms) == {"primary", "height", "secondary", "merge", "walls", "total"}
     assert layout.area_m2 == pytest.approx(abs(signed_area(layout.floor_polygon)))
     with pytest.raises(dataclasses.FrozenInstanceError):
         layout.layout_height = 1.0  # type: ignore[misc]
@@ -91,7 +91,7 @@ def test_output_is_a_simple_ccw_polygon_with_inside_cameras(maps: dict[str, np.n
 
 
 def test_primary_only_layout(maps: dict[str, np.ndarray]) -> None:
-    layout = density_to_layout(maps["cuboid"], LayoutOptions(simplify_m=0.0, secondary=False))
+    layout = density_to_layout(maps["cuboid"], LayoutOptions(simplify_m=0.0, secondary=False, polygon="raw"))
     assert layout.secondary_cameras.shape == (0, 2)
     assert layout.n_vertices == W and signed_area(layout.floor_polygon) > 0
     np.testing.assert_array_equal(layout.floor_polygon, layout.primary_polygon[::-1])

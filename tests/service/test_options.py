@@ -10,7 +10,7 @@ import pytest
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.layout_maps import density_logits_from_layout
 from seg2reg.service.layout import density_to_layout
-from seg2reg.service.options import CAMERA_HEIGHT_RANGE_M, MAX_SIMPLIFY_M, LayoutOptions
+from seg2reg.service.options import CAMERA_HEIGHT_RANGE_M, MAX_SIMPLIFY_M, POLYGON_KINDS, LayoutOptions
 
 
 @pytest.mark.parametrize(
@@ -35,6 +35,8 @@ from seg2reg.service.options import CAMERA_HEIGHT_RANGE_M, MAX_SIMPLIFY_M, Layou
         {"simplify_m": -1.0},
         {"simplify_m": 1e9},
         {"plan_source": "wall"},
+        {"polygon": "dense"},
+        {"polygon": None},
         {"min_plane_agreement": 1.5},
         {"min_plane_agreement": float("nan")},
         {"test_time_views": 3},
@@ -53,6 +55,8 @@ def test_range_ends_are_accepted() -> None:
     assert LayoutOptions(camera_height_m=low).camera_height_m == low
     assert LayoutOptions(camera_height_m=high, simplify_m=MAX_SIMPLIFY_M).simplify_m == MAX_SIMPLIFY_M
     assert LayoutOptions(n_secondary=0, min_plane_agreement=0.0).n_secondary == 0
+    assert POLYGON_KINDS == ("walls", "raw") and LayoutOptions().polygon == "walls"
+    assert [LayoutOptions(polygon=kind).polygon for kind in POLYGON_KINDS] == ["walls", "raw"]
 
 
 def test_keyword_only_frozen_and_replace_validates_again() -> None:
@@ -77,8 +81,9 @@ def test_simplify_in_metres_gives_the_same_plan_shape_at_any_camera_height() -> 
     heights, the plans differ by the scale alone (tolerance scaled with the room)."""
     box = np.array([[-2.0, -1.5], [3.0, -1.5], [3.0, 2.5], [-2.0, 2.5]])
     logits = density_logits_from_layout(box, 2.8, 128, 256).astype(np.float32)
-    low = density_to_layout(logits, LayoutOptions(camera_height_m=1.6, simplify_m=0.05, secondary=False))
-    high = density_to_layout(logits, LayoutOptions(camera_height_m=3.2, simplify_m=0.10, secondary=False))
+    options = LayoutOptions(secondary=False, polygon="raw")
+    low = density_to_layout(logits, options.replace(camera_height_m=1.6, simplify_m=0.05))
+    high = density_to_layout(logits, options.replace(camera_height_m=3.2, simplify_m=0.10))
     np.testing.assert_allclose(high.floor_polygon, 2 * low.floor_polygon, rtol=1e-9, atol=1e-9)
-    raw = density_to_layout(logits, LayoutOptions(simplify_m=0.0, secondary=False))
+    raw = density_to_layout(logits, options.replace(simplify_m=0.0))
     assert 2 * low.n_vertices < raw.n_vertices

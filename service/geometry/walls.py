@@ -1,0 +1,487 @@
+"""Wall-line regularisation: a dense floor polygon → straight walls and the room's corners.
+
+The merged floor polygon of the layout engine follows the rendered boundary vertex by vertex
+(tens to hundreds of vertices on a room with 4–12 corners). ``regularize_walls`` replaces it
+by straight walls:
+
+1. **runs** — the closed ring is split recursively where it leaves the chord between two
+   breakpoints by more than ``tolerance`` (split step of split-and-merge, Douglas–Peucker);
+   runs whose chord is shorter than ``MIN_RUN`` are dropped (noise at corners).
+2. **lines** — each run gets the total-least-squares line of its polyline, treated as a
+   continuous curve (each segment weighted by its length, so uneven vertex spacing does not
+   bias the fit). The sufficient statistics (length, first and second moments) add up, so
+   merged runs are refitted exactly without going back to the points.
+3. **Manhattan frame** — the dominant direction α (mod 90°) is the peak of a length-weighted
+   histogram of run directions, refined by the weighted mean of the runs near it. When at
+   least ``MIN_MANHATTAN_FRACTION`` of the run length lies within ``SNAP_ANGLE_DEG`` of the
+   axes α + k·90°, every run that close is snapped onto its axis (through its centroid,
+   the least-squares offset for a fixed direction); the others keep their own direction
+   (Atlanta walls).
+4. **merge** — consecutive walls with nearly the same direction whose lines lie within
+   ``tolerance`` of each other become one wall.
+5. **excursions** — a short detour between two collinear walls (a spike through a doorway, a
+   notch) and walls shorter than ``MIN_WALL`` are removed, smallest area change first, while
+   the area changes by less than ``SPIKE_AREA_FRACTION`` (``SHORT_WALL_AREA_FRACTION``) each.
+6. **corners** — consecutive wall lines are intersected; between two (nearly) parallel walls,
+   or where the intersection lies more than ``MAX_EXTENSION`` from where the walls meet, a
+   connecting wall is inserted (perpendicular to parallel walls).
+
+The result must be a simple, counter-clockwise polygon covering the input (IoU ≥
+``MIN_FIT_IOU``); otherwise ``regularize_walls`` returns the Douglas–Peucker polygon of the
+input (``WallPolygon.fallback``). It never raises on a polygon with positive area.
+
+Lengths are canonical units, the camera 1.6 above the floor (``equirect``; metres for a 1.6 m
+camera), so that the walls of a room scale exactly with the camera height; the camera is at
+the origin of the paper's frame (the tolerance grows with the distance from it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+
+from seg2reg.service.errors import NoValidLayoutError
+from seg2reg.service.geometry.merge import simple_polygon, simplify_polygon
+from seg2reg.service.geometry.polygon import signed_area
+
+DEFAULT_TOLERANCE = 0.08
+"""Largest distance of the boundary from its wall line near the camera: a rendered wall 3–4 m from a
+1.6 m camera wanders by about one 256-row pixel's footprint (≈ 5–10 cm) around its line."""
+
+REFERENCE_DISTANCE = 2.0
+"""Walls farther than this from the camera (at the origin) get a tolerance growing as the squared
+distance: a pixel's footprint on a plane grows as r² / (plane distance)."""
+
+MAX_TOLERANCE_FACTOR = 2.0
+"""The tolerance grows at most to this multiple (walls 4 m away and beyond)."""
+
+MERGE_RESIDUAL = 0.5
+"""Two walls are one when the RMS distance of both runs from their common line is below this
+share of the tolerance (a noise-free step of one tolerance between equal halves has 0.5)."""
+
+MIN_RUN = 0.3
+"""Runs whose chord is shorter than this are noise where the boundary turns a corner;
+the walls on either side meet without them (≈ 2 tolerances)."""
+
+MIN_WALL = 0.3
+"""Walls shorter than this after intersection are candidates for removal (a real step
+that short, e.g. a pilaster, changes the area little; on the bundled model's synthetic test set
+0.3 gave 35 % exact corner counts against 30 % with 0.15, the 2D IoU 0.1 point higher)."""
+
+SNAP_ANGLE_DEG = 12.0
+"""Runs within this of a Manhattan axis are snapped onto it: the direction of a 1 m run with
+5 cm noise is uncertain by ≈ 3–6°, while few real walls meet at less than 78°."""
+
+REFINE_ANGLE_DEG = 3.0
+"""The histogram peak is refined by the weighted mean of the directions within this of it: wider,
+an 82° wall of a non-Manhattan room pulled the frame of its 0° and 90° walls by 2°."""
+
+MIN_MANHATTAN_FRACTION = 0.5
+"""The Manhattan frame is used only when at least this share of the run length is near its axes."""
+
+MERGE_ANGLE_DEG = 10.0
+"""Consecutive (or spike-separated) walls closer than this in direction may be one wall."""
+
+PARALLEL_ANGLE_DEG = 20.0
+"""Consecutive walls closer than this in direction meet through a connecting wall, not at their
+intersection (which would lie far away or be ill-conditioned)."""
+
+MAX_EXTENSION = 1.0
+"""An intersection further than this from where two walls' runs meet is not trusted: the walls
+are joined by a connecting wall instead."""
+
+SPIKE_AREA_FRACTION = 0.03
+"""An excursion (doorway spike, notch) is removed while that changes the area by less than this
+share: a 0.9 m doorway seen 1 m deep in a 30 m² room is 3 %."""
+
+SHORT_WALL_AREA_FRACTION = 0.01
+"""A wall shorter than ``MIN_WALL`` is removed while that changes the area by less than this share:
+a noise wall cutting a corner changes it by ≈ 0.2 %, a 20 cm step along a 2.5 m wall by 2.5 %."""
+
+MAX_SPIKE_WALLS = 3
+"""Walls an excursion between two collinear walls may have (out, across, back). Removing longer
+or larger excursions (5 walls, 6 % of the area) lowered the 2D IoU on synthetic and ZInD sets
+by 0.2–0.3 point: what the model sees through a doorway is mostly floor of the room."""
+
+MIN_FIT_IOU = 0.8
+"""The walls must keep this IoU with the input polygon, else the fit is rejected (fallback)."""
+
+_HISTOGRAM_BINS = 90
+"""Bins of the direction histogram over [0°, 90°): 1° each."""
+
+_HISTOGRAM_KERNEL = np.array([1.0, 2.0, 3.0, 2.0, 1.0])
+"""Circular smoothing of the histogram (±2°), so a wall split over two bins still peaks."""
+
+_MAX_PASSES = 200
+"""Bound on merge / removal iterations (each removes one wall, so never reached in practice)."""
+
+_STRAIGHT_TURN_RAD = 1e-6
+"""Corners turning by less than this are not corners (connectors of zero length, collinear walls)."""
+
+
+@dataclass(frozen=True)
+class WallPolygon:
+    """The regularised floor polygon.
+
+    Attributes:
+        corners: (K, 2) float64, units of the input, counter-clockwise, simple (shapely-valid), K ≥ 3.
+        wall_lengths: (K,) float64, same units; wall i runs from corner i to corner i + 1 (mod K).
+        manhattan: every wall lies along the dominant axes (α + k·90°).
+        dominant_angle_rad: α in [0, π/2), the direction of the Manhattan frame in the (x, y)
+            plane from the x axis (counter-clockwise); estimated even when not used.
+        fallback: the fit was rejected and ``corners`` is the Douglas–Peucker polygon.
+    """
+
+    corners: NDArray[np.float64]
+    wall_lengths: NDArray[np.float64]
+    manhattan: bool
+    dominant_angle_rad: float
+    fallback: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("corners", "wall_lengths"):
+            array = np.array(getattr(self, name), dtype=np.float64)
+            array.flags.writeable = False
+            object.__setattr__(self, name, array)
+
+
+@dataclass(frozen=True)
+class _Walls:
+    """Walls in boundary order: (W, 6) float64 moments [length, Σx, Σy, Σxx, Σxy, Σyy] of their
+    runs (length-weighted integrals), and (W, 2) first and last boundary points."""
+
+    stats: NDArray[np.float64]
+    starts: NDArray[np.float64]
+    ends: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return len(self.stats)
+
+    def take(self, index: NDArray[np.int64]) -> "_Walls":
+        return _Walls(*(array[index] for array in self.arrays()))
+
+    def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        return self.stats, self.starts, self.ends
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """The Manhattan frame (α radians in [0, π/2), whether runs snap to it) and the tolerance."""
+
+    alpha: float
+    snap: bool
+    tolerance: float
+
+    def tolerances(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
+        return _tolerances(points, self.tolerance)
+
+
+def _tolerances(points: NDArray[np.float64], tolerance: float) -> NDArray[np.float64]:
+    """(P,) tolerance at (P, 2) points: it grows as the squared distance from the camera."""
+    squared = (points[:, 0] ** 2 + points[:, 1] ** 2) / REFERENCE_DISTANCE**2
+    return tolerance * np.clip(squared, 1.0, MAX_TOLERANCE_FACTOR)
+
+
+def edge_lengths(polygon: ArrayLike) -> NDArray[np.float64]:
+    """(K, 2) polygon → (K,) float64 lengths of its closed edges (i → i + 1), polygon units."""
+    p = np.asarray(polygon, dtype=np.float64)
+    return np.hypot(*(np.roll(p, -1, axis=0) - p).T)
+
+
+def _split_breaks(ring: NDArray[np.float64], tolerance: float) -> NDArray[np.int64]:
+    """Sorted (R,) vertex indices where the closed (N, 2) ring is split into straight runs: where
+    it leaves the chord by more than the tolerance there (``_tolerances``)."""
+    n = len(ring)
+    closed = np.vstack([ring, ring[:1]])
+    allowed = _tolerances(closed, tolerance)
+    far = int(np.argmax(np.hypot(*(ring - ring[0]).T)))
+    stack, breaks = [(0, far), (far, n)] if far > 0 else [(0, n)], []
+    while stack:
+        a, b = stack.pop()
+        if b - a >= 2:
+            chord, points = closed[b] - closed[a], closed[a + 1 : b] - closed[a]
+            norm = np.hypot(*chord)
+            cross = np.abs(chord[0] * points[:, 1] - chord[1] * points[:, 0])
+            excess = (cross / norm if norm > 0 else np.hypot(*points.T)) / allowed[a + 1 : b]
+            k = int(np.argmax(excess))
+            if excess[k] > 1.0:
+                stack += [(a, a + 1 + k), (a + 1 + k, b)]
+                continue
+        breaks.append(a)
+    return np.unique(np.asarray(breaks, dtype=np.int64))
+
+
+def _runs(ring: NDArray[np.float64], breaks: NDArray[np.int64]) -> _Walls:
+    """The runs between consecutive breaks as ``_Walls`` (moments of each polyline)."""
+    ring = np.roll(ring, -int(breaks[0]), axis=0)
+    breaks = breaks - breaks[0]
+    start, vector = ring, np.roll(ring, -1, axis=0) - ring
+    length = np.hypot(*vector.T)
+    mid = start + 0.5 * vector
+    # ∫ over a segment of p pᵀ = L (m mᵀ + v vᵀ / 12) for p uniform on it.
+    second = mid[:, [0, 0, 1]] * mid[:, [0, 1, 1]] + vector[:, [0, 0, 1]] * vector[:, [0, 1, 1]] / 12.0
+    moments = np.column_stack([length, length[:, None] * mid, length[:, None] * second])
+    stats = np.add.reduceat(moments, breaks, axis=0)
+    return _Walls(stats, ring[breaks], ring[np.roll(breaks, -1)])
+
+
+def _moments(walls: _Walls) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Centroids (W, 2) and covariances (W, 3) [cxx, cxy, cyy] of the runs (units, units²)."""
+    s = walls.stats
+    mean = s[:, 1:3] / s[:, :1]
+    return mean, s[:, 3:6] / s[:, :1] - mean[:, [0, 0, 1]] * mean[:, [0, 1, 1]]
+
+
+def _rms_distance(covariance: NDArray[np.float64], angle: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(W,) RMS distance of runs from the lines through their centroids at ``angle``."""
+    sin, cos = np.sin(angle), np.cos(angle)
+    cxx, cxy, cyy = covariance.T
+    return np.sqrt(np.maximum(cxx * sin**2 - 2.0 * cxy * sin * cos + cyy * cos**2, 0.0))
+
+
+def _fitted_lines(walls: _Walls) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Centroids (W, 2) and total-least-squares directions (W,) radians, oriented along the boundary."""
+    mean, (cxx, cxy, cyy) = _moments(walls)[0], _moments(walls)[1].T
+    angle = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)
+    chord = walls.ends - walls.starts
+    backwards = chord[:, 0] * np.cos(angle) + chord[:, 1] * np.sin(angle) < 0
+    return mean, np.where(backwards, angle + np.pi, angle)
+
+
+def _wrap(angle: ArrayLike, period: float) -> NDArray[np.float64]:
+    """Angles wrapped into [−period/2, period/2)."""
+    return (np.asarray(angle, dtype=np.float64) + period / 2) % period - period / 2
+
+
+def dominant_angle(angles: ArrayLike, weights: ArrayLike) -> tuple[float, float]:
+    """The Manhattan direction of a set of wall directions.
+
+    Args:
+        angles: (R,) wall directions, radians (any range; only mod 90° matters).
+        weights: (R,) non-negative weights, e.g. wall lengths.
+
+    Returns:
+        (α in [0, π/2) radians, share of the weight within ``SNAP_ANGLE_DEG`` of the axes α + k·90°).
+    """
+    folded = np.asarray(angles, dtype=np.float64) % (np.pi / 2)
+    weights = np.asarray(weights, dtype=np.float64)
+    bins = np.minimum((folded / (np.pi / 2) * _HISTOGRAM_BINS).astype(np.int64), _HISTOGRAM_BINS - 1)
+    histogram = np.bincount(bins, weights=weights, minlength=_HISTOGRAM_BINS)
+    half = len(_HISTOGRAM_KERNEL) // 2
+    padded = np.concatenate([histogram[-half:], histogram, histogram[:half]])
+    smooth = np.convolve(padded, _HISTOGRAM_KERNEL, mode="valid")
+    peak = (int(np.argmax(smooth)) + 0.5) * (np.pi / 2) / _HISTOGRAM_BINS
+    deviation = _wrap(folded - peak, np.pi / 2)
+    near = np.abs(deviation) <= np.deg2rad(REFINE_ANGLE_DEG)
+    alpha = (peak + np.average(deviation[near], weights=weights[near] + 1e-12)) % (np.pi / 2)
+    aligned = np.abs(_wrap(folded - alpha, np.pi / 2)) <= np.deg2rad(SNAP_ANGLE_DEG)
+    return float(alpha), float(weights[aligned].sum() / max(weights.sum(), 1e-12))
+
+
+def _lines(walls: _Walls, frame: _Frame) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Each wall's line: a point (W, 2), a unit direction (W, 2), (W,) the RMS distance of its run
+    from it over the tolerance there, and (W,) bool whether it is snapped: onto the nearest
+    Manhattan axis when the frame is in use, the axis is within ``SNAP_ANGLE_DEG`` and fits the
+    run (ratio ≤ ``MERGE_RESIDUAL``)."""
+    point, angle = _fitted_lines(walls)
+    covariance, tolerance = _moments(walls)[1], frame.tolerances(point)
+    ratio, use = _rms_distance(covariance, angle) / tolerance, np.zeros(len(walls), bool)
+    if frame.snap:
+        turn = _wrap(angle - frame.alpha, np.pi / 2)
+        snapped = angle - turn
+        snapped_ratio = _rms_distance(covariance, snapped) / tolerance
+        # Half the run's extent (√(12 λ) for a uniform segment) times the turn moves its ends.
+        half_extent = 0.5 * np.sqrt(12.0 * (covariance[:, 0] + covariance[:, 2]))
+        use = (np.abs(turn) <= np.deg2rad(SNAP_ANGLE_DEG)) & (half_extent * np.abs(np.sin(turn)) <= frame.tolerance)
+        angle, ratio = np.where(use, snapped, angle), np.where(use, snapped_ratio, ratio)
+    return point, np.column_stack([np.cos(angle), np.sin(angle)]), ratio, use
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _collinear(walls: _Walls, frame: _Frame, shift: int) -> NDArray[np.float64]:
+    """(W,) how well wall w and wall w + shift (mod W) fit one line: the RMS distance of both runs
+    from their common line over the tolerance (``inf`` where their directions, or either and the
+    common line's, differ by more than ``MERGE_ANGLE_DEG``); one wall where ≤ ``MERGE_RESIDUAL``."""
+    _, direction, _, snapped = _lines(walls, frame)
+    other, limit = np.roll(direction, -shift, axis=0), np.cos(np.deg2rad(MERGE_ANGLE_DEG))
+    merged = _Walls(walls.stats + np.roll(walls.stats, -shift, axis=0), walls.starts, np.roll(walls.ends, -shift, 0))
+    _, joint, fit, joint_snapped = _lines(merged, frame)
+    # Two parallel walls a step apart have a common line tilted across the step: not one wall.
+    dots = [np.einsum("ij,ij->i", a, b) for a, b in ((direction, other), (joint, direction), (joint, other))]
+    keeps_axis = joint_snapped | ~(snapped & np.roll(snapped, -shift))
+    return np.where(np.all(np.array(dots) > limit, axis=0) & keeps_axis, fit, np.inf)
+
+
+def _join(walls: _Walls, first: int, last: int, keep_between: bool) -> _Walls:
+    """Walls ``first`` and ``last`` (cyclic, ``last`` after ``first``) as one wall, with the walls
+    between them absorbed (``keep_between``) or dropped (an excursion)."""
+    order = np.roll(np.arange(len(walls)), -first)
+    span = (last - first) % len(walls)
+    inside = order[: span + 1] if keep_between else order[[0, span]]
+    stats = walls.stats[inside].sum(axis=0, keepdims=True)
+    joined = _Walls(stats, walls.starts[order[:1]], walls.ends[order[span : span + 1]])
+    rest = walls.take(order[span + 1 :])
+    return _Walls(*(np.concatenate([a, b]) for a, b in zip(joined.arrays(), rest.arrays())))
+
+
+def _merge_collinear(walls: _Walls, frame: _Frame) -> _Walls:
+    """Join consecutive walls on one line, best fit first, until none are left (≥ 3 walls stay)."""
+    for _ in range(_MAX_PASSES):
+        if len(walls) <= 3:
+            break
+        fit = _collinear(walls, frame, 1)
+        best = int(np.argmin(fit))
+        if not fit[best] <= MERGE_RESIDUAL:
+            break
+        walls = _join(walls, best, (best + 1) % len(walls), keep_between=True)
+    return walls
+
+
+def _corners(walls: _Walls, frame: _Frame) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Corners (K, 2) of consecutive wall lines, and (K,) the wall of edge k → k + 1 (−1: connector)."""
+    point, direction, _, _ = _lines(walls, frame)
+    next_point, next_direction = np.roll(point, -1, axis=0), np.roll(direction, -1, axis=0)
+    meet = 0.5 * (walls.ends + np.roll(walls.starts, -1, axis=0))
+    denominator = _cross(direction, next_direction)
+    parallel = np.abs(denominator) < np.sin(np.deg2rad(PARALLEL_ANGLE_DEG))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = _cross(next_point - point, next_direction) / denominator
+    crossing = point + t[:, None] * direction
+    connector = parallel | ~(np.hypot(*(crossing - meet).T) <= MAX_EXTENSION)
+    on_this = point + np.einsum("ij,ij->i", meet - point, direction)[:, None] * direction
+    on_next = next_point + np.einsum("ij,ij->i", meet - next_point, next_direction)[:, None] * next_direction
+    pairs = np.stack([np.where(connector[:, None], on_this, crossing), on_next], axis=1)  # (W, 2, 2)
+    keep = np.column_stack([np.ones(len(walls), bool), connector])
+    following = np.roll(np.arange(len(walls)), -1)
+    source = np.column_stack([np.where(connector, -1, following), following])
+    return pairs[keep], source[keep]
+
+
+def _drop_straight(corners: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The corners without repeated points and without vertices that do not turn."""
+    corners = corners[np.hypot(*(corners - np.roll(corners, 1, axis=0)).T) > 1e-9]
+    incoming, outgoing = corners - np.roll(corners, 1, axis=0), np.roll(corners, -1, axis=0) - corners
+    turn = np.arctan2(_cross(incoming, outgoing), np.einsum("ij,ij->i", incoming, outgoing))
+    return corners[np.abs(turn) > _STRAIGHT_TURN_RAD]
+
+
+def _candidates(walls: _Walls, frame: _Frame) -> list[tuple[_Walls, float]]:
+    """Walls with one excursion removed, and the largest relative area change allowed for it: a
+    detour between two collinear walls (``SPIKE_AREA_FRACTION``), or a short wall
+    (``SHORT_WALL_AREA_FRACTION``)."""
+    count, found = len(walls), []
+    for shift in range(2, MAX_SPIKE_WALLS + 2):
+        if count - shift >= 3:
+            for first in np.flatnonzero(_collinear(walls, frame, shift) <= MERGE_RESIDUAL):
+                joined = _join(walls, int(first), int(first + shift) % count, keep_between=False)
+                found.append((joined, SPIKE_AREA_FRACTION))
+    if count > 3:
+        corners, source = _corners(walls, frame)
+        short = edge_lengths(corners) < MIN_WALL
+        # A short connector is removed with the wall before or after it.
+        near = np.concatenate([source[short], np.roll(source, 1)[short & (source < 0)], np.roll(source, -1)[short]])
+        for wall in np.unique(near[near >= 0]):
+            found.append((walls.take(np.delete(np.arange(count), wall)), SHORT_WALL_AREA_FRACTION))
+    return found
+
+
+def _valid_ring(corners: NDArray[np.float64]) -> bool:
+    return len(corners) >= 3 and signed_area(corners) > 0 and shapely.Polygon(corners).is_valid
+
+
+def _remove_excursions(walls: _Walls, frame: _Frame) -> _Walls:
+    """Remove excursions (``_candidates``), smallest area change first, while one is allowed."""
+    for _ in range(_MAX_PASSES):
+        area = signed_area(_corners(walls, frame)[0])
+        scored = []
+        for candidate, allowed in _candidates(walls, frame):
+            corners = _corners(candidate, frame)[0]
+            change = abs(signed_area(corners) - area) / max(abs(area), 1e-12)
+            if change < allowed:
+                scored.append((change, len(scored), candidate, corners))
+        accepted = next((c for _, _, c, corners in sorted(scored, key=lambda s: s[:2]) if _valid_ring(corners)), None)
+        if accepted is None:
+            return walls
+        walls = _merge_collinear(accepted, frame)
+    return walls
+
+
+def _fit(ring: NDArray[np.float64], tolerance: float) -> WallPolygon | None:
+    """The wall polygon of a clean counter-clockwise (N, 2) ring, or None when the fit fails."""
+    walls = _runs(ring, _split_breaks(ring, tolerance))
+    long_enough = np.hypot(*(walls.ends - walls.starts).T) >= MIN_RUN
+    if np.count_nonzero(long_enough) >= 3:
+        walls = walls.take(np.flatnonzero(long_enough))
+    if len(walls) < 3:
+        return None
+    _, angle = _fitted_lines(walls)
+    alpha, aligned = dominant_angle(angle, walls.stats[:, 0])
+    frame = _Frame(alpha, aligned >= MIN_MANHATTAN_FRACTION, tolerance)
+    walls = _remove_excursions(_merge_collinear(walls, frame), frame)
+    corners = _drop_straight(_corners(walls, frame)[0])
+    if not (np.isfinite(corners).all() and _valid_ring(corners)):
+        return None
+    fitted, dense = shapely.Polygon(corners), shapely.Polygon(ring)
+    shared = fitted.intersection(dense).area
+    if shared < MIN_FIT_IOU * (fitted.area + dense.area - shared):
+        return None
+    return WallPolygon(corners, edge_lengths(corners), _is_manhattan(corners, frame), alpha)
+
+
+def _is_manhattan(corners: NDArray[np.float64], frame: _Frame) -> bool:
+    """Every edge lies along an axis of the frame (and the frame is in use)."""
+    vector = np.roll(corners, -1, axis=0) - corners
+    deviation = _wrap(np.arctan2(vector[:, 1], vector[:, 0]) - frame.alpha, np.pi / 2)
+    return bool(frame.snap and np.all(np.abs(deviation) < 1e-6))
+
+
+def _clean_ring(polygon: ArrayLike) -> NDArray[np.float64]:
+    """The polygon simple and counter-clockwise, without repeated consecutive vertices."""
+    ring = np.asarray(polygon, dtype=np.float64)
+    if ring.ndim != 2 or ring.shape[1] != 2 or len(ring) < 3 or not np.isfinite(ring).all():
+        raise ValueError(f"expected a finite (K ≥ 3, 2) polygon, got shape {ring.shape}")
+    ring = simple_polygon(ring)
+    return ring[np.any(ring != np.roll(ring, 1, axis=0), axis=1)]
+
+
+def regularize_walls(polygon: ArrayLike, tolerance: float = DEFAULT_TOLERANCE) -> WallPolygon:
+    """Fit a dense floor polygon with straight walls and return the room's corners (module docstring).
+
+    Args:
+        polygon: (N, 2) float floor polygon, canonical units, camera at the origin, any
+            orientation, no closing vertex; a self-crossing ring is first repaired
+            (``merge.simple_polygon``).
+        tolerance: largest distance of the boundary from its wall near the camera (> 0), canonical.
+
+    Returns:
+        The ``WallPolygon``: corners counter-clockwise; on a failed fit the Douglas–Peucker
+        polygon of the input at ``tolerance`` (``fallback=True``, ``manhattan=False``).
+
+    Raises:
+        ValueError: not a finite (N ≥ 3, 2) array, or ``tolerance`` ≤ 0.
+        NoValidLayoutError: the polygon has no area.
+    """
+    if not tolerance > 0:
+        raise ValueError(f"tolerance must be > 0, got {tolerance}")
+    ring = _clean_ring(polygon)
+    try:
+        fitted = _fit(ring, tolerance)
+    except (ValueError, FloatingPointError, np.linalg.LinAlgError, shapely.errors.GEOSException, NoValidLayoutError):
+        fitted = None
+    if fitted is not None:
+        return fitted
+    corners = simplify_polygon(ring, tolerance)
+    alpha = dominant_angle(*_edge_angles(corners))[0]
+    return WallPolygon(corners, edge_lengths(corners), False, alpha, fallback=True)
+
+
+def _edge_angles(polygon: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(K,) edge directions, radians, and (K,) edge lengths of a polygon."""
+    vector = np.roll(polygon, -1, axis=0) - polygon
+    return np.arctan2(vector[:, 1], vector[:, 0]), np.hypot(*vector.T)
