@@ -64,12 +64,12 @@ _CUBE_YAWS = (0.0, 0.25 * np.pi)
 _CHANCE_SHARE = 0.15
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Alignment:
     """How a panorama is tilted, and the rotation that levels it.
 
     Attributes:
-        rotation: (3, 3) float64, maps a ray of the input camera frame to the gravity-aligned
+        rotation: (3, 3) float64 (read-only), maps a ray of the input camera frame to the gravity-aligned
             frame (``p_aligned = rotation @ p_input``, both in the ``equirect`` frame, z down).
             It is the smallest levelling rotation (``gravity_to_rotation``): it does not turn
             the panorama about the vertical; ``manhattan_rotation`` also removes the yaw.
@@ -127,6 +127,8 @@ def estimate_alignment(image: NDArray, max_tilt_deg: float = MAX_TILT_DEG, face:
     """
     if not 0.0 < max_tilt_deg < 60.0:
         raise InvalidParameterError(f"max_tilt_deg must be in (0, 60), got {max_tilt_deg}")
+    if not 16 <= face <= 1024:
+        raise InvalidParameterError(f"face must be 16 to 1024 pixels, got {face}")
     grey = _grey(image)
     alignment = _estimate(grey, np.radians(max_tilt_deg), face, equalize=False)
     if alignment.confidence < _RETRY_CONFIDENCE:
@@ -138,10 +140,23 @@ def estimate_alignment(image: NDArray, max_tilt_deg: float = MAX_TILT_DEG, face:
 
 
 def _estimate(grey: NDArray[np.uint8], max_tilt: float, face: int, equalize: bool) -> Alignment:
+    """One pass: segments, gravity hypotheses, each checked against the horizontal lines."""
     normals, lengths = detect_segment_normals(grey, face, equalize)
-    gravity, confidence, inliers = _estimate_gravity(normals, lengths, max_tilt)
+    candidate = np.abs(normals[:, 2]) < np.sin(max_tilt + _MARGIN)
+    gravity, confidence, yaw, yaw_confidence, best = np.array([0.0, 0.0, 1.0]), 0.0, 0.0, 0.0, -1.0
+    band = np.sin(np.radians(_REFINE_DEG[-1]))
+    for hypothesis, vertical_score in _gravity_hypotheses(normals[candidate], lengths[candidate], max_tilt):
+        vertical = np.abs(normals @ hypothesis) < band
+        level = gravity_to_rotation(hypothesis)
+        found_yaw, found_confidence, share = _estimate_yaw(normals[~vertical], lengths[~vertical], hypothesis, level)
+        # A wrong gravity bends the horizontal lines' directions and spreads their Manhattan peak.
+        if vertical_score * (1.0 + share) > best:
+            best, gravity, yaw, yaw_confidence = vertical_score * (1.0 + share), hypothesis, found_yaw, found_confidence
+            confidence = _confidence(
+                normals[vertical & candidate], lengths[vertical & candidate], lengths[candidate].sum()
+            )
     level = gravity_to_rotation(gravity)
-    yaw, yaw_confidence = _estimate_yaw(normals[~inliers], lengths[~inliers], gravity, level)
+    level.setflags(write=False)
     return Alignment(
         rotation=level,
         pitch_deg=float(np.degrees(np.arcsin(np.clip(-gravity[1], -1.0, 1.0)))),
@@ -246,22 +261,23 @@ def detect_segment_normals(
     return cross[keep] / sine[keep, None], lengths[keep]
 
 
-def _estimate_gravity(normals: NDArray, lengths: NDArray, max_tilt: float) -> tuple[NDArray, float, NDArray]:
-    """(gravity (3,), confidence, inlier mask (N,) bool) from great-circle normals and lengths."""
-    none = (np.array([0.0, 0.0, 1.0]), 0.0, np.zeros(len(lengths), bool))
-    candidate = np.abs(normals[:, 2]) < np.sin(max_tilt + _MARGIN)
-    if candidate.sum() < 3:
-        return none
-    cand_n, cand_w = normals[candidate], lengths[candidate]
-    refined = [_refine(cand_n, cand_w, g) for g in _ransac_gravity(cand_n, cand_w, max_tilt)]
+def _gravity_hypotheses(normals: NDArray, weights: NDArray, max_tilt: float) -> list[tuple[NDArray, float]]:
+    """Refined gravity hypotheses (3,) within the prior, each with its vertical score.
+
+    Args:
+        normals: (N, 3) great-circle normals of the candidate (vertical-ish) segments.
+        weights: (N,) their lengths, radians.
+        max_tilt: the prior, radians.
+
+    Returns:
+        Up to ``_HYPOTHESES`` (gravity, score): score = Σ w (1 − (n·g / sin 1°)²)₊.
+    """
+    if len(weights) < 3:
+        return []
+    refined = [_refine(normals, weights, g) for g in _ransac_gravity(normals, weights, max_tilt)]
     refined = [g for g in refined if g is not None and np.arccos(min(g[2], 1.0)) <= max_tilt + _MARGIN]
-    if not refined:
-        return none
     band = np.sin(np.radians(_REFINE_DEG[-1]))
-    scores = [cand_w @ np.clip(1.0 - (cand_n @ g / band) ** 2, 0.0, None) for g in refined]
-    gravity = refined[int(np.argmax(scores))]
-    inlier = candidate & (np.abs(normals @ gravity) < band)
-    return gravity, _confidence(normals[inlier], lengths[inlier], cand_w.sum()), inlier
+    return [(g, float(weights @ np.clip(1.0 - (normals @ g / band) ** 2, 0.0, None))) for g in refined]
 
 
 def _refine(normals: NDArray, weights: NDArray, gravity: NDArray) -> NDArray | None:
@@ -322,13 +338,16 @@ def _confidence(normals: NDArray, lengths: NDArray, candidate_length: float) -> 
     return float(np.clip(share_term * support * spread, 0.0, 1.0))
 
 
-def _estimate_yaw(normals: NDArray, lengths: NDArray, gravity: NDArray, level: NDArray) -> tuple[float, float]:
-    """(yaw radians in [−π/4, π/4), yaw confidence) from the non-vertical segments."""
+def _estimate_yaw(normals: NDArray, lengths: NDArray, gravity: NDArray, level: NDArray) -> tuple[float, float, float]:
+    """(yaw radians in [−π/4, π/4), yaw confidence, raw share) from the non-vertical segments.
+
+    The raw share (in [0, 1]) is the weight within ±``_YAW_BAND_DEG`` of the yaw, modulo 90°.
+    """
     direction = np.cross(gravity, normals)
     sine = np.linalg.norm(direction, axis=1)
     keep = sine > np.sin(np.radians(10.0))
     if keep.sum() < 3:
-        return 0.0, 0.0
+        return 0.0, 0.0, 0.0
     d = (direction[keep] / sine[keep, None]) @ level.T
     weight = lengths[keep] * sine[keep] ** 2
     quad = 4.0 * np.arctan2(d[:, 0], d[:, 1])  # azimuth × 4: the Manhattan period becomes 2π
@@ -342,7 +361,7 @@ def _estimate_yaw(normals: NDArray, lengths: NDArray, gravity: NDArray, level: N
     yaw = (np.angle(np.exp(1j * mean)) / 4.0 + np.pi / 4) % (np.pi / 2) - np.pi / 4
     in_band = np.abs(np.angle(np.exp(1j * (quad - 4 * yaw)))) < 4 * np.radians(_YAW_BAND_DEG)
     baseline = 2 * _YAW_BAND_DEG / 90.0
-    share = (weight[in_band].sum() / weight.sum() - baseline) / (0.5 - baseline)
+    raw = float(weight[in_band].sum() / weight.sum())
     support = min(1.0, in_band.sum() / _FULL_SUPPORT)
-    confidence = float(np.clip(share, 0.0, 1.0) * support)
-    return (float(yaw), confidence) if confidence > 0 else (0.0, 0.0)
+    confidence = float(np.clip((raw - baseline) / (0.5 - baseline), 0.0, 1.0) * support)
+    return (float(yaw), confidence, raw) if confidence > 0 else (0.0, 0.0, raw)
