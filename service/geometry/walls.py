@@ -1,38 +1,36 @@
 """Wall-line regularisation: a dense floor polygon → straight walls and the room's corners.
 
-The merged floor polygon of the layout engine follows the rendered boundary vertex by vertex
-(tens to hundreds of vertices on a room with 4–12 corners). ``regularize_walls`` replaces it
-by straight walls:
+The merged floor polygon follows the rendered boundary vertex by vertex (tens to hundreds of
+vertices on a room with 4–12 corners). ``regularize_walls`` replaces it by straight walls:
 
-1. **runs** — the closed ring is split recursively where it leaves the chord between two
-   breakpoints by more than ``tolerance`` (split step of split-and-merge, Douglas–Peucker);
-   runs whose chord is shorter than ``MIN_RUN`` are dropped (noise at corners).
-2. **lines** — each run gets the total-least-squares line of its polyline, treated as a
-   continuous curve (each segment weighted by its length, so uneven vertex spacing does not
-   bias the fit). The sufficient statistics (length, first and second moments) add up, so
-   merged runs are refitted exactly without going back to the points.
-3. **Manhattan frame** — the dominant direction α (mod 90°) is the peak of a length-weighted
-   histogram of run directions, refined by the weighted mean of the runs near it. When at
-   least ``MIN_MANHATTAN_FRACTION`` of the run length lies within ``SNAP_ANGLE_DEG`` of the
-   axes α + k·90°, every run that close is snapped onto its axis (through its centroid,
-   the least-squares offset for a fixed direction); the others keep their own direction
-   (Atlanta walls).
-4. **merge** — consecutive walls with nearly the same direction whose lines lie within
-   ``tolerance`` of each other become one wall.
-5. **excursions** — a short detour between two collinear walls (a spike through a doorway, a
-   notch) and walls shorter than ``MIN_WALL`` are removed, smallest area change first, while
-   the area changes by less than ``SPIKE_AREA_FRACTION`` (``SHORT_WALL_AREA_FRACTION``) each.
-6. **corners** — consecutive wall lines are intersected; between two (nearly) parallel walls,
-   or where the intersection lies more than ``MAX_EXTENSION`` from where the walls meet, a
-   connecting wall is inserted (perpendicular to parallel walls).
+1. **runs** — the ring is split recursively where it leaves the chord between two breakpoints
+   by more than the tolerance (the split step of split-and-merge); runs whose chord is shorter
+   than ``MIN_RUN`` are dropped (noise where the boundary turns a corner).
+2. **lines** — each run's total-least-squares line, the polyline taken as a continuous curve
+   (segments weighted by length). Its moments (length, first, second) add up, so merged runs
+   are refitted exactly without their points.
+3. **Manhattan frame** — α (mod 90°) is the peak of a length-weighted histogram of run
+   directions, refined by the mean of the runs within ``REFINE_ANGLE_DEG``. When at least
+   ``MIN_MANHATTAN_FRACTION`` of the length lies near the axes α + k·90°, a run within
+   ``SNAP_ANGLE_DEG`` of one whose ends snapping moves by at most the tolerance is snapped
+   onto it (through its centroid); other runs keep their direction (Atlanta walls).
+4. **merge** — consecutive walls become one, best fit first, while the RMS distance of both
+   runs from their common line is ≤ ``MERGE_RESIDUAL`` tolerances and that line turns neither
+   by more than ``MERGE_ANGLE_DEG`` (two snapped walls merge only onto their axis).
+5. **excursions** — a detour of ≤ ``MAX_SPIKE_WALLS`` walls between two collinear walls (a
+   doorway spike, a notch) and a wall shorter than ``MIN_WALL`` are removed, smallest area
+   change first, while it is below ``SPIKE_AREA_FRACTION`` (``SHORT_WALL_AREA_FRACTION``).
+6. **corners** — consecutive lines are intersected; between (nearly) parallel walls, or where
+   the crossing lies more than ``MAX_EXTENSION`` from where their runs meet, a connecting wall
+   is inserted (perpendicular to parallel walls).
 
-The result must be a simple, counter-clockwise polygon covering the input (IoU ≥
-``MIN_FIT_IOU``); otherwise ``regularize_walls`` returns the Douglas–Peucker polygon of the
-input (``WallPolygon.fallback``). It never raises on a polygon with positive area.
+The result must be simple, counter-clockwise and keep an IoU ≥ ``MIN_FIT_IOU`` with the input;
+otherwise the Douglas–Peucker polygon of the input is returned (``WallPolygon.fallback``). It
+never raises on a polygon with positive area.
 
-Lengths are canonical units, the camera 1.6 above the floor (``equirect``; metres for a 1.6 m
-camera), so that the walls of a room scale exactly with the camera height; the camera is at
-the origin of the paper's frame (the tolerance grows with the distance from it).
+Lengths are canonical units (camera 1.6 above the floor, ``equirect``; metres at a 1.6 m
+camera), so walls scale exactly with the camera height. The camera is at the origin: the
+tolerance grows with the distance from it, as a pixel's footprint on a plane (r² / z).
 """
 
 from __future__ import annotations
@@ -48,58 +46,48 @@ from seg2reg.service.geometry.merge import simple_polygon, simplify_polygon
 from seg2reg.service.geometry.polygon import signed_area
 
 DEFAULT_TOLERANCE = 0.08
-"""Largest distance of the boundary from its wall line near the camera: a rendered wall 3–4 m from a
-1.6 m camera wanders by about one 256-row pixel's footprint (≈ 5–10 cm) around its line."""
+"""Largest distance of the boundary from its wall within ``REFERENCE_DISTANCE``: a wall 2 m away
+wanders by about a 256-row pixel's footprint (≈ 5–8 cm) around its line."""
 
 REFERENCE_DISTANCE = 2.0
-"""Walls farther than this from the camera (at the origin) get a tolerance growing as the squared
-distance: a pixel's footprint on a plane grows as r² / (plane distance)."""
+"""Beyond this distance from the camera the tolerance grows as the squared distance."""
 
 MAX_TOLERANCE_FACTOR = 2.0
-"""The tolerance grows at most to this multiple (walls 4 m away and beyond)."""
+"""At most to this multiple (from 2.8 m): 4× merged a 30 cm doorway step into a wall 4 m away."""
 
 MERGE_RESIDUAL = 0.5
-"""Two walls are one when the RMS distance of both runs from their common line is below this
-share of the tolerance (a noise-free step of one tolerance between equal halves has 0.5)."""
+"""Walls are one below this RMS distance from their line, in tolerances (a step of one: 0.5)."""
 
 MIN_RUN = 0.3
-"""Runs whose chord is shorter than this are noise where the boundary turns a corner;
-the walls on either side meet without them (≈ 2 tolerances)."""
+"""Shorter runs are noise where the boundary turns a corner (≈ 4 tolerances); their neighbours meet."""
 
 MIN_WALL = 0.3
-"""Walls shorter than this after intersection are candidates for removal (a real step
-that short, e.g. a pilaster, changes the area little; on the bundled model's synthetic test set
-0.3 gave 35 % exact corner counts against 30 % with 0.15, the 2D IoU 0.1 point higher)."""
+"""Shorter walls may be removed: on the bundled model's synthetic test set 0.3 gave 35 % exact
+corner counts against 30 % with 0.15, the 2D IoU 0.1 point higher."""
 
 SNAP_ANGLE_DEG = 12.0
-"""Runs within this of a Manhattan axis are snapped onto it: the direction of a 1 m run with
-5 cm noise is uncertain by ≈ 3–6°, while few real walls meet at less than 78°."""
+"""Runs within this of an axis may snap: a 1 m run with 5 cm noise is uncertain by 3–6°."""
 
 REFINE_ANGLE_DEG = 3.0
-"""The histogram peak is refined by the weighted mean of the directions within this of it: wider,
-an 82° wall of a non-Manhattan room pulled the frame of its 0° and 90° walls by 2°."""
+"""Refinement window of the peak: at 12° an 82° wall pulled the frame of 0° and 90° walls by 2°."""
 
 MIN_MANHATTAN_FRACTION = 0.5
-"""The Manhattan frame is used only when at least this share of the run length is near its axes."""
+"""The frame is used when at least this share of the run length is near its axes (most walls)."""
 
 MERGE_ANGLE_DEG = 10.0
-"""Consecutive (or spike-separated) walls closer than this in direction may be one wall."""
+"""Walls closer than this in direction may be one (noise on 1 m runs stays below it)."""
 
 PARALLEL_ANGLE_DEG = 20.0
-"""Consecutive walls closer than this in direction meet through a connecting wall, not at their
-intersection (which would lie far away or be ill-conditioned)."""
+"""Closer walls meet through a connecting wall: their crossing would be far or ill-conditioned."""
 
 MAX_EXTENSION = 1.0
-"""An intersection further than this from where two walls' runs meet is not trusted: the walls
-are joined by a connecting wall instead."""
+"""A crossing farther than this from where the runs meet is not trusted (a connector instead)."""
 
 SPIKE_AREA_FRACTION = 0.03
-"""An excursion (doorway spike, notch) is removed while that changes the area by less than this
-share: a 0.9 m doorway seen 1 m deep in a 30 m² room is 3 %."""
+"""Largest area share of a removed excursion: a 0.9 m doorway seen 1 m deep in a 30 m² room."""
 
 SHORT_WALL_AREA_FRACTION = 0.01
-"""A wall shorter than ``MIN_WALL`` is removed while that changes the area by less than this share:
-a noise wall cutting a corner changes it by ≈ 0.2 %, a 20 cm step along a 2.5 m wall by 2.5 %."""
+"""Of a removed short wall: a noise wall at a corner ≈ 0.2 %, a 20 cm step of a 2.5 m wall 2.5 %."""
 
 MAX_SPIKE_WALLS = 3
 """Walls an excursion between two collinear walls may have (out, across, back). Removing longer
@@ -107,7 +95,7 @@ or larger excursions (5 walls, 6 % of the area) lowered the 2D IoU on synthetic 
 by 0.2–0.3 point: what the model sees through a doorway is mostly floor of the room."""
 
 MIN_FIT_IOU = 0.8
-"""The walls must keep this IoU with the input polygon, else the fit is rejected (fallback)."""
+"""A fit keeping less IoU with the input lost or crossed a wall: it is rejected."""
 
 _HISTOGRAM_BINS = 90
 """Bins of the direction histogram over [0°, 90°): 1° each."""
@@ -116,7 +104,7 @@ _HISTOGRAM_KERNEL = np.array([1.0, 2.0, 3.0, 2.0, 1.0])
 """Circular smoothing of the histogram (±2°), so a wall split over two bins still peaks."""
 
 _MAX_PASSES = 200
-"""Bound on merge / removal iterations (each removes one wall, so never reached in practice)."""
+"""Bound on merge / removal iterations (each removes a wall: never reached)."""
 
 _STRAIGHT_TURN_RAD = 1e-6
 """Corners turning by less than this are not corners (connectors of zero length, collinear walls)."""
@@ -175,8 +163,13 @@ class _Frame:
     snap: bool
     tolerance: float
 
-    def tolerances(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
-        return _tolerances(points, self.tolerance)
+
+def _shift(array: NDArray, shift: int = 1) -> NDArray:
+    """``np.roll(array, -shift, axis=0)``: row i holds row i + shift (mod n), without its overhead."""
+    if not len(array):
+        return array
+    shift %= len(array)
+    return np.concatenate([array[shift:], array[:shift]])
 
 
 def _tolerances(points: NDArray[np.float64], tolerance: float) -> NDArray[np.float64]:
@@ -188,7 +181,7 @@ def _tolerances(points: NDArray[np.float64], tolerance: float) -> NDArray[np.flo
 def edge_lengths(polygon: ArrayLike) -> NDArray[np.float64]:
     """(K, 2) polygon → (K,) float64 lengths of its closed edges (i → i + 1), polygon units."""
     p = np.asarray(polygon, dtype=np.float64)
-    return np.hypot(*(np.roll(p, -1, axis=0) - p).T)
+    return np.hypot(*(_shift(p) - p).T)
 
 
 def _split_breaks(ring: NDArray[np.float64], tolerance: float) -> NDArray[np.int64]:
@@ -218,14 +211,14 @@ def _runs(ring: NDArray[np.float64], breaks: NDArray[np.int64]) -> _Walls:
     """The runs between consecutive breaks as ``_Walls`` (moments of each polyline)."""
     ring = np.roll(ring, -int(breaks[0]), axis=0)
     breaks = breaks - breaks[0]
-    start, vector = ring, np.roll(ring, -1, axis=0) - ring
+    start, vector = ring, _shift(ring) - ring
     length = np.hypot(*vector.T)
     mid = start + 0.5 * vector
     # ∫ over a segment of p pᵀ = L (m mᵀ + v vᵀ / 12) for p uniform on it.
     second = mid[:, [0, 0, 1]] * mid[:, [0, 1, 1]] + vector[:, [0, 0, 1]] * vector[:, [0, 1, 1]] / 12.0
     moments = np.column_stack([length, length[:, None] * mid, length[:, None] * second])
     stats = np.add.reduceat(moments, breaks, axis=0)
-    return _Walls(stats, ring[breaks], ring[np.roll(breaks, -1)])
+    return _Walls(stats, ring[breaks], ring[_shift(breaks)])
 
 
 def _moments(walls: _Walls) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -242,13 +235,15 @@ def _rms_distance(covariance: NDArray[np.float64], angle: NDArray[np.float64]) -
     return np.sqrt(np.maximum(cxx * sin**2 - 2.0 * cxy * sin * cos + cyy * cos**2, 0.0))
 
 
-def _fitted_lines(walls: _Walls) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Centroids (W, 2) and total-least-squares directions (W,) radians, oriented along the boundary."""
-    mean, (cxx, cxy, cyy) = _moments(walls)[0], _moments(walls)[1].T
+def _fitted_lines(walls: _Walls) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Centroids (W, 2), total-least-squares directions (W,) radians oriented along the boundary,
+    and the covariances (W, 3) of ``_moments``."""
+    mean, covariance = _moments(walls)
+    cxx, cxy, cyy = covariance.T
     angle = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)
     chord = walls.ends - walls.starts
     backwards = chord[:, 0] * np.cos(angle) + chord[:, 1] * np.sin(angle) < 0
-    return mean, np.where(backwards, angle + np.pi, angle)
+    return mean, np.where(backwards, angle + np.pi, angle), covariance
 
 
 def _wrap(angle: ArrayLike, period: float) -> NDArray[np.float64]:
@@ -286,8 +281,8 @@ def _lines(walls: _Walls, frame: _Frame) -> tuple[NDArray, NDArray, NDArray, NDA
     from it over the tolerance there, and (W,) bool whether it is snapped: onto the nearest
     Manhattan axis when the frame is in use, the axis is within ``SNAP_ANGLE_DEG`` and fits the
     run (ratio ≤ ``MERGE_RESIDUAL``)."""
-    point, angle = _fitted_lines(walls)
-    covariance, tolerance = _moments(walls)[1], frame.tolerances(point)
+    point, angle, covariance = _fitted_lines(walls)
+    tolerance = _tolerances(point, frame.tolerance)
     ratio, use = _rms_distance(covariance, angle) / tolerance, np.zeros(len(walls), bool)
     if frame.snap:
         turn = _wrap(angle - frame.alpha, np.pi / 2)
@@ -309,19 +304,19 @@ def _collinear(walls: _Walls, frame: _Frame, shift: int) -> NDArray[np.float64]:
     from their common line over the tolerance (``inf`` where their directions, or either and the
     common line's, differ by more than ``MERGE_ANGLE_DEG``); one wall where ≤ ``MERGE_RESIDUAL``."""
     _, direction, _, snapped = _lines(walls, frame)
-    other, limit = np.roll(direction, -shift, axis=0), np.cos(np.deg2rad(MERGE_ANGLE_DEG))
-    merged = _Walls(walls.stats + np.roll(walls.stats, -shift, axis=0), walls.starts, np.roll(walls.ends, -shift, 0))
+    other, limit = _shift(direction, shift), np.cos(np.deg2rad(MERGE_ANGLE_DEG))
+    merged = _Walls(walls.stats + _shift(walls.stats, shift), walls.starts, _shift(walls.ends, shift))
     _, joint, fit, joint_snapped = _lines(merged, frame)
     # Two parallel walls a step apart have a common line tilted across the step: not one wall.
     dots = [np.einsum("ij,ij->i", a, b) for a, b in ((direction, other), (joint, direction), (joint, other))]
-    keeps_axis = joint_snapped | ~(snapped & np.roll(snapped, -shift))
+    keeps_axis = joint_snapped | ~(snapped & _shift(snapped, shift))
     return np.where(np.all(np.array(dots) > limit, axis=0) & keeps_axis, fit, np.inf)
 
 
 def _join(walls: _Walls, first: int, last: int, keep_between: bool) -> _Walls:
     """Walls ``first`` and ``last`` (cyclic, ``last`` after ``first``) as one wall, with the walls
     between them absorbed (``keep_between``) or dropped (an excursion)."""
-    order = np.roll(np.arange(len(walls)), -first)
+    order = _shift(np.arange(len(walls)), first)
     span = (last - first) % len(walls)
     inside = order[: span + 1] if keep_between else order[[0, span]]
     stats = walls.stats[inside].sum(axis=0, keepdims=True)
@@ -346,8 +341,8 @@ def _merge_collinear(walls: _Walls, frame: _Frame) -> _Walls:
 def _corners(walls: _Walls, frame: _Frame) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """Corners (K, 2) of consecutive wall lines, and (K,) the wall of edge k → k + 1 (−1: connector)."""
     point, direction, _, _ = _lines(walls, frame)
-    next_point, next_direction = np.roll(point, -1, axis=0), np.roll(direction, -1, axis=0)
-    meet = 0.5 * (walls.ends + np.roll(walls.starts, -1, axis=0))
+    next_point, next_direction = _shift(point), _shift(direction)
+    meet = 0.5 * (walls.ends + _shift(walls.starts))
     denominator = _cross(direction, next_direction)
     parallel = np.abs(denominator) < np.sin(np.deg2rad(PARALLEL_ANGLE_DEG))
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -358,23 +353,25 @@ def _corners(walls: _Walls, frame: _Frame) -> tuple[NDArray[np.float64], NDArray
     on_next = next_point + np.einsum("ij,ij->i", meet - next_point, next_direction)[:, None] * next_direction
     pairs = np.stack([np.where(connector[:, None], on_this, crossing), on_next], axis=1)  # (W, 2, 2)
     keep = np.column_stack([np.ones(len(walls), bool), connector])
-    following = np.roll(np.arange(len(walls)), -1)
+    following = _shift(np.arange(len(walls)))
     source = np.column_stack([np.where(connector, -1, following), following])
     return pairs[keep], source[keep]
 
 
 def _drop_straight(corners: NDArray[np.float64]) -> NDArray[np.float64]:
     """The corners without repeated points and without vertices that do not turn."""
-    corners = corners[np.hypot(*(corners - np.roll(corners, 1, axis=0)).T) > 1e-9]
-    incoming, outgoing = corners - np.roll(corners, 1, axis=0), np.roll(corners, -1, axis=0) - corners
+    corners = corners[np.hypot(*(corners - _shift(corners, -1)).T) > 1e-9]
+    incoming, outgoing = corners - _shift(corners, -1), _shift(corners) - corners
     turn = np.arctan2(_cross(incoming, outgoing), np.einsum("ij,ij->i", incoming, outgoing))
     return corners[np.abs(turn) > _STRAIGHT_TURN_RAD]
 
 
-def _candidates(walls: _Walls, frame: _Frame) -> list[tuple[_Walls, float]]:
+def _candidates(
+    walls: _Walls, frame: _Frame, corners: NDArray[np.float64], source: NDArray[np.int64]
+) -> list[tuple[_Walls, float]]:
     """Walls with one excursion removed, and the largest relative area change allowed for it: a
     detour between two collinear walls (``SPIKE_AREA_FRACTION``), or a short wall
-    (``SHORT_WALL_AREA_FRACTION``)."""
+    (``SHORT_WALL_AREA_FRACTION``). ``corners``, ``source``: ``_corners(walls, frame)``."""
     count, found = len(walls), []
     for shift in range(2, MAX_SPIKE_WALLS + 2):
         if count - shift >= 3:
@@ -382,10 +379,9 @@ def _candidates(walls: _Walls, frame: _Frame) -> list[tuple[_Walls, float]]:
                 joined = _join(walls, int(first), int(first + shift) % count, keep_between=False)
                 found.append((joined, SPIKE_AREA_FRACTION))
     if count > 3:
-        corners, source = _corners(walls, frame)
         short = edge_lengths(corners) < MIN_WALL
         # A short connector is removed with the wall before or after it.
-        near = np.concatenate([source[short], np.roll(source, 1)[short & (source < 0)], np.roll(source, -1)[short]])
+        near = np.concatenate([source[short], _shift(source, -1)[short & (source < 0)], _shift(source)[short]])
         for wall in np.unique(near[near >= 0]):
             found.append((walls.take(np.delete(np.arange(count), wall)), SHORT_WALL_AREA_FRACTION))
     return found
@@ -398,9 +394,9 @@ def _valid_ring(corners: NDArray[np.float64]) -> bool:
 def _remove_excursions(walls: _Walls, frame: _Frame) -> _Walls:
     """Remove excursions (``_candidates``), smallest area change first, while one is allowed."""
     for _ in range(_MAX_PASSES):
-        area = signed_area(_corners(walls, frame)[0])
-        scored = []
-        for candidate, allowed in _candidates(walls, frame):
+        corners, source = _corners(walls, frame)
+        area, scored = signed_area(corners), []
+        for candidate, allowed in _candidates(walls, frame, corners, source):
             corners = _corners(candidate, frame)[0]
             change = abs(signed_area(corners) - area) / max(abs(area), 1e-12)
             if change < allowed:
@@ -420,13 +416,17 @@ def _fit(ring: NDArray[np.float64], tolerance: float) -> WallPolygon | None:
         walls = walls.take(np.flatnonzero(long_enough))
     if len(walls) < 3:
         return None
-    _, angle = _fitted_lines(walls)
+    angle = _fitted_lines(walls)[1]
     alpha, aligned = dominant_angle(angle, walls.stats[:, 0])
     frame = _Frame(alpha, aligned >= MIN_MANHATTAN_FRACTION, tolerance)
     walls = _remove_excursions(_merge_collinear(walls, frame), frame)
     corners = _drop_straight(_corners(walls, frame)[0])
-    if not (np.isfinite(corners).all() and _valid_ring(corners)):
+    if not np.isfinite(corners).all() or len(corners) < 3:
         return None
+    if not _valid_ring(corners):  # walls crossing near a corner: keep the largest simple part
+        corners = _drop_straight(simple_polygon(corners))
+        if not _valid_ring(corners):
+            return None
     fitted, dense = shapely.Polygon(corners), shapely.Polygon(ring)
     shared = fitted.intersection(dense).area
     if shared < MIN_FIT_IOU * (fitted.area + dense.area - shared):
@@ -436,7 +436,7 @@ def _fit(ring: NDArray[np.float64], tolerance: float) -> WallPolygon | None:
 
 def _is_manhattan(corners: NDArray[np.float64], frame: _Frame) -> bool:
     """Every edge lies along an axis of the frame (and the frame is in use)."""
-    vector = np.roll(corners, -1, axis=0) - corners
+    vector = _shift(corners) - corners
     deviation = _wrap(np.arctan2(vector[:, 1], vector[:, 0]) - frame.alpha, np.pi / 2)
     return bool(frame.snap and np.all(np.abs(deviation) < 1e-6))
 
@@ -447,7 +447,7 @@ def _clean_ring(polygon: ArrayLike) -> NDArray[np.float64]:
     if ring.ndim != 2 or ring.shape[1] != 2 or len(ring) < 3 or not np.isfinite(ring).all():
         raise ValueError(f"expected a finite (K ≥ 3, 2) polygon, got shape {ring.shape}")
     ring = simple_polygon(ring)
-    return ring[np.any(ring != np.roll(ring, 1, axis=0), axis=1)]
+    return ring[np.any(ring != _shift(ring, -1), axis=1)]
 
 
 def regularize_walls(polygon: ArrayLike, tolerance: float = DEFAULT_TOLERANCE) -> WallPolygon:
@@ -477,11 +477,6 @@ def regularize_walls(polygon: ArrayLike, tolerance: float = DEFAULT_TOLERANCE) -
     if fitted is not None:
         return fitted
     corners = simplify_polygon(ring, tolerance)
-    alpha = dominant_angle(*_edge_angles(corners))[0]
+    vector = _shift(corners) - corners
+    alpha = dominant_angle(np.arctan2(vector[:, 1], vector[:, 0]), np.hypot(*vector.T))[0]
     return WallPolygon(corners, edge_lengths(corners), False, alpha, fallback=True)
-
-
-def _edge_angles(polygon: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """(K,) edge directions, radians, and (K,) edge lengths of a polygon."""
-    vector = np.roll(polygon, -1, axis=0) - polygon
-    return np.arctan2(vector[:, 1], vector[:, 0]), np.hypot(*vector.T)

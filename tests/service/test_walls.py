@@ -168,3 +168,18 @@ def test_dominant_angle_is_robust_to_a_minority_of_other_directions() -> None:
     alpha, aligned = dominant_angle(angles, weights)
     assert alpha == pytest.approx(np.deg2rad(10.0), abs=1e-9)
     assert aligned == pytest.approx(14.0 / 16.0)
+
+
+def test_random_noisy_rooms_always_give_a_simple_counter_clockwise_polygon() -> None:
+    rng = np.random.default_rng(11)
+    for _ in range(40):
+        # Star-shaped rooms around the camera with radial noise: spikes, notches, jagged walls.
+        angles = np.sort(rng.uniform(0, 2 * np.pi, rng.integers(8, 300)))
+        radius = rng.uniform(1.0, 5.0) * (1 + rng.normal(0, rng.uniform(0.0, 0.2), len(angles)))
+        ring = np.column_stack([radius * np.cos(angles), radius * np.sin(angles)])
+        if not shapely.Polygon(ring).is_valid:
+            continue
+        fitted = regularize_walls(ring)
+        assert len(fitted.corners) >= 3 and np.isfinite(fitted.corners).all()
+        assert shapely.Polygon(fitted.corners).is_valid and signed_area(fitted.corners) > 0
+        np.testing.assert_allclose(fitted.wall_lengths, edge_lengths(fitted.corners))
