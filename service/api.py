@@ -22,7 +22,7 @@ import logging
 from typing import Annotated, Optional
 
 from fastapi import APIRouter, Depends, File, Form, Header, Request, UploadFile
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 
 from seg2reg.service.errors import (
     ImageTooLargeError,
@@ -32,7 +32,10 @@ from seg2reg.service.errors import (
     Seg2RegError,
     UnauthorizedError,
 )
+from seg2reg.service.health import ModelHealth
 from seg2reg.service.image_io import decoded_bytes
+from seg2reg.service.layout import Layout
+from seg2reg.service.negotiation import OUTPUT_FORMATS, OutputFormat, OutputName, choose_output, render_output
 from seg2reg.service.options import (
     CAMERA_HEIGHT_RANGE_M,
     DEFAULT_CAMERA_HEIGHT_M,
@@ -47,8 +50,16 @@ from seg2reg.service.settings import ServiceSettings
 
 logger = logging.getLogger(__name__)
 
-ERROR_RESPONSES = {status: {"model": ErrorResponse} for status in (401, 413, 422, 500, 503)}
-LAYOUT_FIELDS = frozenset({"image", "camera_height", "secondary", "plan_source", "include_primary", "simplify"})
+ERROR_RESPONSES = {status: {"model": ErrorResponse} for status in (401, 406, 413, 422, 500, 501, 503)}
+LAYOUT_FIELDS = frozenset(
+    {"image", "camera_height", "secondary", "plan_source", "include_primary", "simplify", "format"}
+)
+OUTPUT_RESPONSES = {
+    200: {
+        "description": "the layout in the negotiated format (JSON by default)",
+        "content": {f.media_type: {} for f in OUTPUT_FORMATS.values() if f.media_type != "application/json"},
+    }
+}
 
 router = APIRouter()
 
@@ -156,10 +167,24 @@ def readyz(request: Request) -> JSONResponse:
     return JSONResponse(HealthResponse(status="ok", model=ModelInfo.from_metadata(predictor.metadata)).model_dump())
 
 
+def output_format(
+    format: Annotated[
+        OutputName,
+        Form(
+            description="answer format: json (default), overlay (PNG), plan (SVG), mesh (GLB) or horizonnet "
+            "(HorizonNet's JSON); without it the Accept header chooses"
+        ),
+    ] = None,  # type: ignore[assignment]
+    accept: Annotated[Optional[str], Header(include_in_schema=False)] = None,
+) -> OutputFormat:
+    """The request's answer format (``seg2reg.service.negotiation``); 406 when none is acceptable."""
+    return choose_output(accept, format)
+
+
 @router.post(
     "/layout",
     response_model=LayoutResponse,
-    responses=ERROR_RESPONSES,
+    responses={**ERROR_RESPONSES, **OUTPUT_RESPONSES},
     dependencies=[Depends(require_api_key), Depends(known_form_fields)],
 )
 async def post_layout(
@@ -167,24 +192,40 @@ async def post_layout(
     image: Annotated[UploadFile, File(description="equirectangular panorama, 2:1, at least 64×128")],
     predictor: Annotated[LayoutPredictor, Depends(get_predictor)],
     options: Annotated[LayoutOptions, Depends(layout_options)],
+    output: Annotated[OutputFormat, Depends(output_format)],
     settings: Annotated[ServiceSettings, Depends(get_settings_dependency)],
-) -> LayoutResponse:
-    """Room layout of the uploaded panorama (metres, camera at the origin)."""
+) -> Response:
+    """Room layout of the uploaded panorama (metres, camera at the origin), as JSON or, by ``format``
+    or ``Accept``, as an overlay PNG, a plan SVG, a GLB mesh or HorizonNet's JSON."""
     if image.size is not None and image.size > settings.max_upload_bytes:
         raise ImageTooLargeError(f"upload of {image.size} bytes exceeds the limit of {settings.max_upload_bytes}")
     data = await image.read(settings.max_upload_bytes + 1)
     cost = decoded_bytes(data, predictor.limits, predictor.metadata.input_height)
-    admission, health = request.app.state.admission, request.app.state.health
+    if output.needs_panorama:
+        cost += decoded_bytes(data, predictor.limits)
+    admission = request.app.state.admission
     async with admission.slot(cost):
-        try:
-            layout = await admission.run(predictor.predict, data, options)
-        except Seg2RegError as exc:
-            if isinstance(exc, InvalidModelError):
-                health.failed()
-            raise
-        except Exception:
-            health.failed()
-            raise
-        health.succeeded()
+        layout, body = await admission.run(_answer, predictor, request.app.state.health, data, options, output)
+    if body is not None:
+        return Response(body, media_type=output.media_type)
     model = ModelInfo.from_metadata(predictor.metadata)
-    return LayoutResponse.from_layout(layout, model, include_primary=options.include_primary)
+    document = LayoutResponse.from_layout(layout, model, include_primary=options.include_primary)
+    return JSONResponse(document.model_dump(mode="json"))
+
+
+def _answer(
+    predictor: LayoutPredictor, health: ModelHealth, data: bytes, options: LayoutOptions, output: OutputFormat
+) -> tuple[Layout, Optional[bytes]]:
+    """On an inference thread: the layout, and the body of a non-JSON output. Only the model's own
+    failures count against readiness, not bad input nor the rendering of an output."""
+    try:
+        layout = predictor.predict(data, options)
+    except Seg2RegError as exc:
+        if isinstance(exc, InvalidModelError):
+            health.failed()
+        raise
+    except Exception:
+        health.failed()
+        raise
+    health.succeeded()
+    return layout, None if output.name == "json" else render_output(output, layout, data, predictor.limits)

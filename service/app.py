@@ -66,6 +66,7 @@ HTTP_STATUS: dict[type[errors.Seg2RegError], int] = {
     errors.ImageTooLargeError: 413,
     errors.UnauthorizedError: 401,
     errors.NotAcceptableError: 406,
+    errors.MissingDependencyError: 501,
     errors.ModelNotReadyError: 503,
     errors.OverloadedError: 503,
     errors.InvalidModelError: 500,
@@ -172,7 +173,8 @@ def _add_exception_handlers(app: FastAPI) -> None:
     async def seg2reg_error(request: Request, exc: errors.Seg2RegError) -> JSONResponse:
         status = http_status(exc)
         headers = {"Retry-After": str(exc.retry_after_s)} if isinstance(exc, errors.OverloadedError) else None
-        if status < 500 or isinstance(exc, (errors.OverloadedError, errors.ModelNotReadyError)):
+        passed_on = (errors.OverloadedError, errors.ModelNotReadyError, errors.MissingDependencyError)
+        if status < 500 or isinstance(exc, passed_on):
             return _error(status, exc.code, exc.message, headers)
         logger.error("request %s: %s: %s", _request_id(request), exc.code, exc.message)
         return _error(status, exc.code, _server_side(request, "the model failed on this request"))

@@ -73,6 +73,12 @@ class UnauthorizedError(Seg2RegError):
     code = "unauthorized"
 
 
+class MissingDependencyError(Seg2RegError):
+    """An optional library that the request needs is not installed (the message names the extra)."""
+
+    code = "missing_dependency"
+
+
 class NotAcceptableError(Seg2RegError):
     """The client accepts none of the output formats (``Accept`` header or ``format`` field)."""
 

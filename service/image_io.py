@@ -93,7 +93,7 @@ def read_image(
         InvalidImageError: missing file, unsupported format, undecodable, or not 2:1.
     """
     data, name = _read_bytes(source, limits.max_bytes)
-    width, height = _header_size(data, name)
+    width, height = header_size(data, name)
     _check_size(width, height, limits, name)
     scale, flags = _jpeg_reduction(data, height, min_height)
     try:
@@ -146,7 +146,7 @@ def decoded_bytes(data: bytes, limits: ImageLimits, min_height: Optional[int] = 
         raise ImageTooLargeError(f"image: {len(data)} bytes exceeds the limit of {limits.max_bytes} bytes")
     if not data:
         raise InvalidImageError("image: empty file")
-    width, height = _header_size(data, "image")
+    width, height = header_size(data, "image")
     _check_size(width, height, limits, "image")
     scale, _ = _jpeg_reduction(data, height, min_height)
     return 3 * -(-height // scale) * -(-width // scale) + len(data)
@@ -179,8 +179,8 @@ def _jpeg_reduction(data: bytes, height: int, min_height: Optional[int]) -> tupl
     return 1, cv2.IMREAD_COLOR
 
 
-def _header_size(data: bytes, name: str) -> tuple[int, int]:
-    """(width, height) in pixels from the file header; refuses unknown formats."""
+def header_size(data: bytes, name: str = "image") -> tuple[int, int]:
+    """(width, height) in pixels from the file header; refuses unknown formats (``InvalidImageError``)."""
     for magic, parser in _PARSERS:
         if data.startswith(magic):
             try:

@@ -22,6 +22,12 @@ from dataclasses import dataclass
 from typing import Literal, Optional, get_args
 
 from seg2reg.service.errors import NotAcceptableError
+from seg2reg.service.image_io import ImageLimits, header_size, read_image
+from seg2reg.service.layout import Layout
+from seg2reg.service.outputs.horizonnet import inference_json
+from seg2reg.service.outputs.mesh import layout_mesh_glb
+from seg2reg.service.outputs.overlay import overlay_png
+from seg2reg.service.outputs.plan_svg import plan_svg
 
 OutputName = Literal["json", "overlay", "plan", "mesh", "horizonnet"]
 OUTPUT_NAMES: tuple[str, ...] = get_args(OutputName)
@@ -64,6 +70,21 @@ def choose_output(accept: Optional[str], format_name: Optional[str]) -> OutputFo
         offered = ", ".join(f.media_type for f in OUTPUT_FORMATS.values() if f.negotiable)
         raise NotAcceptableError(f"none of the accepted media types ({accept}) is offered; offered: {offered}")
     return best[1]
+
+
+def render_output(output: OutputFormat, layout: Layout, image: bytes, limits: ImageLimits) -> bytes:
+    """The body of a non-JSON ``output`` of ``layout``, made from the uploaded ``image`` file
+    (decoded again at its own resolution for the overlay and the mesh; its header gives the size
+    HorizonNet's pixel coordinates refer to)."""
+    if output.name == "plan":
+        return plan_svg(layout).encode()
+    if output.name == "horizonnet":
+        width, height = header_size(image)
+        return inference_json(layout, width, height).encode()
+    if output.name not in ("overlay", "mesh"):
+        raise ValueError(f"{output.name} is not a rendered output")
+    panorama = read_image(image, limits)
+    return overlay_png(layout, panorama) if output.name == "overlay" else layout_mesh_glb(layout, panorama)
 
 
 def _media_ranges(accept: str) -> list[tuple[str, float]]:

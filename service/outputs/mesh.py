@@ -44,7 +44,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from seg2reg.service.errors import Seg2RegError
+from seg2reg.service.errors import MissingDependencyError, Seg2RegError
 from seg2reg.service.layout import Layout
 from seg2reg.service.outputs._common import check_panorama
 
@@ -61,19 +61,19 @@ _EPS = 1e-9
 
 
 def _import_mesh_libraries() -> tuple[Any, Any]:
-    """(trimesh, PIL.Image), or ``Seg2RegError`` naming the extra to install."""
+    """(trimesh, PIL.Image), or ``MissingDependencyError`` naming the extra to install."""
     try:
         import trimesh
         from PIL import Image
     except ImportError as exc:
-        raise Seg2RegError(
+        raise MissingDependencyError(
             f"writing a GLB mesh needs trimesh and Pillow, which are not installed ({exc.name}): {INSTALL_HINT}"
         ) from None
     return trimesh, Image
 
 
 def check_mesh_support() -> None:
-    """Raise ``Seg2RegError`` (with the ``pip install`` line) when the ``mesh`` extra is missing."""
+    """Raise ``MissingDependencyError`` (with the ``pip install`` line) when the ``mesh`` extra is missing."""
     _import_mesh_libraries()
 
 
@@ -267,7 +267,7 @@ def layout_mesh_glb(
         The ``.glb`` file content.
 
     Raises:
-        Seg2RegError: trimesh or Pillow is missing (``pip install "seg2reg[mesh]"``).
+        MissingDependencyError: trimesh or Pillow is missing (``pip install "seg2reg[mesh]"``).
         InvalidImageError: ``panorama`` is not an (H, W, 3) uint8 array.
     """
     trimesh, image_module = _import_mesh_libraries()

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import shapely
 
-from seg2reg.service.errors import Seg2RegError
+from seg2reg.service.errors import MissingDependencyError, Seg2RegError
 from seg2reg.service.geometry.polygon import orient_counterclockwise
 from seg2reg.service.layout import Layout
 from seg2reg.service.outputs import mesh
@@ -170,7 +170,7 @@ def test_a_wide_panorama_is_downscaled_for_the_texture() -> None:
 
 def test_without_trimesh_the_error_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "trimesh", None)
-    with pytest.raises(Seg2RegError, match=r'pip install "seg2reg\[mesh\]"'):
+    with pytest.raises(MissingDependencyError, match=r'pip install "seg2reg\[mesh\]"'):
         mesh.check_mesh_support()
     with pytest.raises(Seg2RegError, match="trimesh"):
         mesh.layout_mesh_glb(make_layout(), panorama(64))
