@@ -1,36 +1,32 @@
 """Wall-line regularisation: a dense floor polygon → straight walls and the room's corners.
 
-The merged floor polygon follows the rendered boundary vertex by vertex (tens to hundreds of
-vertices on a room with 4–12 corners). ``regularize_walls`` replaces it by straight walls:
+``regularize_walls`` replaces the merged polygon (tens to hundreds of vertices on a room with
+4–12 corners) by straight walls, in six steps:
 
-1. **runs** — the ring is split recursively where it leaves the chord between two breakpoints
-   by more than the tolerance (the split step of split-and-merge); runs whose chord is shorter
-   than ``MIN_RUN`` are dropped (noise where the boundary turns a corner).
-2. **lines** — each run's total-least-squares line, the polyline taken as a continuous curve
-   (segments weighted by length). Its moments (length, first, second) add up, so merged runs
-   are refitted exactly without their points.
-3. **Manhattan frame** — α (mod 90°) is the peak of a length-weighted histogram of run
-   directions, refined by the mean of the runs within ``REFINE_ANGLE_DEG``. When at least
-   ``MIN_MANHATTAN_FRACTION`` of the length lies near the axes α + k·90°, a run within
-   ``SNAP_ANGLE_DEG`` of one whose ends snapping moves by at most the tolerance is snapped
-   onto it (through its centroid); other runs keep their direction (Atlanta walls).
-4. **merge** — consecutive walls become one, best fit first, while the RMS distance of both
-   runs from their common line is ≤ ``MERGE_RESIDUAL`` tolerances and that line turns neither
-   by more than ``MERGE_ANGLE_DEG`` (two snapped walls merge only onto their axis).
-5. **excursions** — a detour of ≤ ``MAX_SPIKE_WALLS`` walls between two collinear walls (a
-   doorway spike, a notch) and a wall shorter than ``MIN_WALL`` are removed, smallest area
-   change first, while it is below ``SPIKE_AREA_FRACTION`` (``SHORT_WALL_AREA_FRACTION``).
-6. **corners** — consecutive lines are intersected; between (nearly) parallel walls, or where
-   the crossing lies more than ``MAX_EXTENSION`` from where their runs meet, a connecting wall
-   is inserted (perpendicular to parallel walls).
+1. **runs** — the ring is split where it leaves the chord between two breakpoints by more than
+   the tolerance (split-and-merge); runs with a chord under ``MIN_RUN`` are dropped.
+2. **lines** — each run's total-least-squares line, its polyline taken as a continuous curve;
+   the moments add up, so merged runs are refitted exactly without their points.
+3. **frame** — α (mod 90°): the peak of a length-weighted histogram of run directions, refined
+   within ``REFINE_ANGLE_DEG``. When ≥ ``MIN_MANHATTAN_FRACTION`` of the length lies near the
+   axes α + k·90°, a run within ``SNAP_ANGLE_DEG`` whose ends move by at most the tolerance is
+   snapped onto its axis (through its centroid); the others keep their direction (Atlanta).
+4. **merge** — consecutive walls become one, best first, while both runs lie within
+   ``MERGE_RESIDUAL`` tolerances (RMS) of a common line turning neither by ``MERGE_ANGLE_DEG``
+   (two snapped walls only onto their axis).
+5. **excursions** — a detour of ≤ ``MAX_SPIKE_WALLS`` walls between collinear walls (a doorway
+   spike, a notch) or a wall under ``MIN_WALL`` is removed, smallest area change first, while
+   that change is below ``SPIKE_AREA_FRACTION`` (``SHORT_WALL_AREA_FRACTION``).
+6. **corners** — consecutive lines are intersected; (nearly) parallel walls, or a crossing
+   farther than ``MAX_EXTENSION`` from where the runs meet, get a connecting wall between them.
 
-The result must be simple, counter-clockwise and keep an IoU ≥ ``MIN_FIT_IOU`` with the input;
-otherwise the Douglas–Peucker polygon of the input is returned (``WallPolygon.fallback``). It
-never raises on a polygon with positive area.
+A self-crossing result keeps its largest simple part; one that is still invalid or keeps an IoU
+below ``MIN_FIT_IOU`` with the input gives way to the input's Douglas–Peucker polygon
+(``WallPolygon.fallback``). Nothing raises on a polygon with positive area.
 
-Lengths are canonical units (camera 1.6 above the floor, ``equirect``; metres at a 1.6 m
-camera), so walls scale exactly with the camera height. The camera is at the origin: the
-tolerance grows with the distance from it, as a pixel's footprint on a plane (r² / z).
+Lengths are canonical units (camera 1.6 above the floor, ``equirect``), so walls scale exactly
+with the camera height. The camera is at the origin: the tolerance grows with the distance
+from it, as a pixel's footprint on a plane does (r² / z).
 """
 
 from __future__ import annotations

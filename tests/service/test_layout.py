@@ -173,3 +173,29 @@ def test_simplification_keeps_the_room_with_few_corners(maps: dict[str, np.ndarr
     assert corner_count(layout.floor_polygon) <= 8
     assert shapely.Polygon(layout.floor_polygon).is_valid and signed_area(layout.floor_polygon) > 0
     assert _canonical_iou(layout, CONVEX["cuboid"]) >= 0.98
+
+
+@pytest.mark.parametrize("name, corners", [("cuboid", 4), ("skewed", 4), ("L", 6), ("T", 8)])
+def test_wall_polygons_have_the_rooms_corners(maps: dict[str, np.ndarray], name: str, corners: int) -> None:
+    truth = {**CONVEX, **OCCLUDED}[name]
+    walls = density_to_layout(maps[name], LayoutOptions(camera_height_m=2.4))
+    assert walls.n_vertices == corners == corner_count(walls.floor_polygon)
+    assert shapely.Polygon(walls.floor_polygon).is_valid and signed_area(walls.floor_polygon) > 0
+    # Every true corner within 6 canonical cm of a fitted one (the oracle's walls land ≈ ½ pixel out).
+    fitted = walls.floor_polygon * (1.6 / 2.4)
+    assert np.hypot(*(fitted[None] - truth[:, None]).transpose(2, 0, 1)).min(axis=1).max() < 0.06
+    edges = np.hypot(*(np.roll(walls.floor_polygon, -1, axis=0) - walls.floor_polygon).T)
+    np.testing.assert_allclose(walls.wall_lengths_m, edges, rtol=1e-12)
+    assert walls.timings_ms["walls"] > 0 and _canonical_iou(walls, truth) >= 0.97
+
+
+def test_raw_polygon_is_the_merged_polygon_with_its_edge_lengths(maps: dict[str, np.ndarray]) -> None:
+    options = LayoutOptions(simplify_m=0.0, polygon="raw")
+    raw = density_to_layout(maps["L"], options)
+    assert raw.n_vertices > 100
+    edges = np.hypot(*(np.roll(raw.floor_polygon, -1, axis=0) - raw.floor_polygon).T)
+    np.testing.assert_allclose(raw.wall_lengths_m, edges, rtol=1e-12)
+    # The wall fit of the same merged polygon is its regularisation; the raw one is untouched by it.
+    walls = density_to_layout(maps["L"], options.replace(polygon="walls"))
+    np.testing.assert_array_equal(raw.primary_polygon, walls.primary_polygon)
+    assert walls.n_vertices == 6 and _canonical_iou(walls, OCCLUDED["L"]) >= _canonical_iou(raw, OCCLUDED["L"]) - 0.005
