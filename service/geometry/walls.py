@@ -42,8 +42,8 @@ from seg2reg.service.geometry.merge import simple_polygon, simplify_polygon
 from seg2reg.service.geometry.polygon import signed_area
 
 DEFAULT_TOLERANCE = 0.08
-"""Largest distance of the boundary from its wall within ``REFERENCE_DISTANCE``: a wall 2 m away
-wanders by about a 256-row pixel's footprint (≈ 5–8 cm) around its line."""
+"""Largest distance of the boundary from its wall within ``REFERENCE_DISTANCE``: a wall 2 m away is
+rendered to a 256-row pixel's footprint, (r² + z²)/z · π/256 ≈ 5 cm, so 8 cm holds its noise."""
 
 REFERENCE_DISTANCE = 2.0
 """Beyond this distance from the camera the tolerance grows as the squared distance."""
