@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import sys
-from typing import Iterator, Optional
+from typing import Iterator, Literal, Optional, get_args
 
 import typer
 
@@ -40,7 +40,17 @@ def exit_on_error() -> Iterator[None]:
         raise fail(f"{exc.filename or ''}: {exc.strerror or exc}") from exc
 
 
+Views = Literal[1, 2, 4]
+"""``--views`` as a typer choice (its help then lists 1|2|4): ``TEST_TIME_VIEWS``."""
+if get_args(Views) != TEST_TIME_VIEWS:
+    raise ImportError(f"cli.console.Views {get_args(Views)} differs from TEST_TIME_VIEWS {TEST_TIME_VIEWS}")
+
 VIEWS_HELP = "Network runs averaged per panorama: 1, 2 (+ mirror) or 4 (+ both turned by π)."
+
+PLAN_SOURCE_HELP = (
+    "Trace the floor plan from the ceiling line (default; the floor line when the two disagree) "
+    "or from the floor line (the paper's)."
+)
 
 
 def check_views(views: Optional[int]) -> Optional[int]:
@@ -48,12 +58,6 @@ def check_views(views: Optional[int]) -> Optional[int]:
     if views is not None and views not in TEST_TIME_VIEWS:
         raise typer.BadParameter(f"must be one of {', '.join(map(str, TEST_TIME_VIEWS))}, got {views}")
     return views
-
-
-PLAN_SOURCE_HELP = (
-    "Trace the floor plan from the ceiling line (default; the floor line when the two disagree) "
-    "or from the floor line (the paper's)."
-)
 
 
 def check_plan_source(source: Optional[str]) -> Optional[str]:

@@ -24,9 +24,9 @@ The writers live in ``seg2reg.service.outputs``.
 Every file is written atomically (temporary file in the same directory, then
 ``os.replace``) once all of an image's outputs are made; an image that fails gets an
 ``error: ...`` line on stderr and no file, the others are still processed, and the exit
-status is non-zero. A layout whose floor and ceiling reads disagree (``plane_agreement``
-below ``DEFAULT_MIN_PLANE_AGREEMENT``) is written with a ``warning: ...`` line on stderr: it
-is usually wrong (a tilted panorama, several rooms).
+status is non-zero. A layout with reasons for doubt (``seg2reg.service.quality``: e.g. floor and ceiling reads
+that disagree, usually a tilted panorama or several rooms) is written with one
+``warning: ...`` line on stderr per reason, the same as the JSON's ``warnings`` list.
 """
 
 from __future__ import annotations
@@ -43,8 +43,7 @@ from seg2reg.cli.console import (
     EXIT_BAD_INPUT,
     PLAN_SOURCE_HELP,
     VIEWS_HELP,
-    check_plan_source,
-    check_views,
+    Views,
     exit_on_error,
     fail,
 )
@@ -54,16 +53,17 @@ from seg2reg.service.image_io import read_image
 from seg2reg.service.layout import Layout
 from seg2reg.service.options import (
     DEFAULT_CAMERA_HEIGHT_M,
-    DEFAULT_MIN_PLANE_AGREEMENT,
     DEFAULT_PLAN_SOURCE,
     DEFAULT_SIMPLIFY_M,
     LayoutOptions,
+    PlanSource,
 )
 from seg2reg.service.outputs import horizonnet
 from seg2reg.service.outputs.mesh import INSTALL_HINT, check_mesh_support, layout_mesh_glb
 from seg2reg.service.outputs.overlay import overlay_png
 from seg2reg.service.outputs.plan_svg import plan_svg
 from seg2reg.service.predictor import LayoutPredictor
+from seg2reg.service.quality import layout_warnings
 from seg2reg.service.schemas import LayoutResponse, ModelInfo
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp", ".bmp", ".tif", ".tiff")
@@ -123,8 +123,8 @@ def predict(
     secondary: Annotated[
         bool, typer.Option("--secondary/--no-secondary", help="Render secondary cameras (hidden walls).")
     ] = True,
-    views: Annotated[int, typer.Option(help=VIEWS_HELP, callback=check_views)] = 1,
-    plan_source: Annotated[str, typer.Option(help=PLAN_SOURCE_HELP, callback=check_plan_source)] = DEFAULT_PLAN_SOURCE,
+    views: Annotated[Views, typer.Option(help=VIEWS_HELP)] = 1,
+    plan_source: Annotated[PlanSource, typer.Option(help=PLAN_SOURCE_HELP)] = DEFAULT_PLAN_SOURCE,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
     include_primary: Annotated[bool, typer.Option(help="Add the primary-camera polygon to the JSON.")] = False,
     simplify: Annotated[
@@ -166,7 +166,7 @@ def predict(
             f"{image} -> {', '.join(map(str, payloads))}: {layout.n_vertices} corners, {layout.area_m2:.2f} m², "
             f"height {layout.layout_height:.2f} m"
         )
-        _warn_if_unreliable(image, layout)
+        _print_warnings(image, layout)
     if failures:
         raise typer.Exit(EXIT_BAD_INPUT)
 
@@ -261,15 +261,10 @@ def _output_paths(images: list[Path], out: Path, option: str, suffix: str, alway
     return [out / f"{stem}{suffix}" for stem in stems]
 
 
-def _warn_if_unreliable(image: Path, layout: Layout) -> None:
-    """A ``warning:`` line on stderr when the floor and ceiling reads of the room disagree."""
-    if layout.plane_agreement < DEFAULT_MIN_PLANE_AGREEMENT:
-        print(
-            f"warning: {image}: the floor and ceiling lines disagree (plane agreement {layout.plane_agreement:.2f} "
-            f"< {DEFAULT_MIN_PLANE_AGREEMENT}), so this layout is unreliable; is the panorama upright (level "
-            "horizon) and of one room?",
-            file=sys.stderr,
-        )
+def _print_warnings(image: Path, layout: Layout) -> None:
+    """One ``warning: <image>: <message>`` line on stderr per ``layout_warnings`` (the JSON's list)."""
+    for warning in layout_warnings(layout):
+        print(f"warning: {image}: {warning.message}", file=sys.stderr)
 
 
 def _report_failure(image: Path, message: str) -> int:

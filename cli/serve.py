@@ -15,7 +15,8 @@ from typing import Annotated, Optional
 import typer
 from pydantic import ValidationError
 
-from seg2reg.cli.console import PLAN_SOURCE_HELP, VIEWS_HELP, check_plan_source, check_views, fail
+from seg2reg.cli.console import PLAN_SOURCE_HELP, VIEWS_HELP, Views, fail
+from seg2reg.service.options import PlanSource
 from seg2reg.service.settings import ENV_PREFIX, ServiceSettings
 
 APP_FACTORY = "seg2reg.service.app:app_from_environment"
@@ -36,14 +37,10 @@ def serve(
     workers: Annotated[int, typer.Option(min=1, help="Worker processes, each with its own model.")] = 1,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads per worker.")] = None,
     views: Annotated[
-        Optional[int],
-        typer.Option(help=f"{VIEWS_HELP} Else ${ENV_PREFIX}TEST_TIME_VIEWS, else 1.", callback=check_views),
+        Optional[Views], typer.Option(help=f"{VIEWS_HELP} Else ${ENV_PREFIX}TEST_TIME_VIEWS, else 1.")
     ] = None,
     plan_source: Annotated[
-        Optional[str],
-        typer.Option(
-            help=f"{PLAN_SOURCE_HELP} Else ${ENV_PREFIX}PLAN_SOURCE, else ceiling.", callback=check_plan_source
-        ),
+        Optional[PlanSource], typer.Option(help=f"{PLAN_SOURCE_HELP} Else ${ENV_PREFIX}PLAN_SOURCE, else ceiling.")
     ] = None,
     log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "info",
 ) -> None:

@@ -39,10 +39,12 @@ from seg2reg.service.negotiation import OUTPUT_FORMATS, OutputFormat, OutputName
 from seg2reg.service.options import (
     CAMERA_HEIGHT_RANGE_M,
     DEFAULT_CAMERA_HEIGHT_M,
+    DEFAULT_POLYGON,
     DEFAULT_SIMPLIFY_M,
     MAX_SIMPLIFY_M,
     LayoutOptions,
     PlanSource,
+    PolygonKind,
 )
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.schemas import ErrorResponse, HealthResponse, LayoutResponse, ModelInfo
@@ -52,7 +54,7 @@ logger = logging.getLogger(__name__)
 
 ERROR_RESPONSES = {status: {"model": ErrorResponse} for status in (401, 406, 413, 422, 500, 501, 503)}
 LAYOUT_FIELDS = frozenset(
-    {"image", "camera_height", "secondary", "plan_source", "include_primary", "simplify", "format"}
+    {"image", "camera_height", "secondary", "plan_source", "include_primary", "simplify", "polygon", "format"}
 )
 OUTPUT_RESPONSES = {
     200: {
@@ -134,6 +136,10 @@ def layout_options(
             description="polygon simplification tolerance, metres (0: every rendered vertex)",
         ),
     ] = DEFAULT_SIMPLIFY_M,
+    polygon: Annotated[
+        PolygonKind,
+        Form(description="walls: the room's corners, fitted with straight walls (default); raw: the rendered polygon"),
+    ] = DEFAULT_POLYGON,
 ) -> LayoutOptions:
     """The ``LayoutOptions`` of one request (validated there: out-of-range values are 422)."""
     return LayoutOptions(
@@ -142,6 +148,7 @@ def layout_options(
         plan_source=settings.plan_source if plan_source is None else plan_source,
         include_primary=include_primary,
         simplify_m=simplify,
+        polygon=polygon,
         test_time_views=settings.test_time_views,
     )
 

@@ -49,10 +49,10 @@ from numpy.typing import ArrayLike, NDArray
 from seg2reg.service.errors import InvalidDensityError, NoValidLayoutError
 from seg2reg.service.geometry import equirect, raymarch
 from seg2reg.service.geometry.merge import merge_mst, merge_union, simplify_polygon
-from seg2reg.service.geometry.polygon import orient_counterclockwise, signed_area
+from seg2reg.service.geometry.polygon import edge_lengths, orient_counterclockwise, signed_area
 from seg2reg.service.geometry.raymarch import FAR_CANONICAL
 from seg2reg.service.geometry.secondary import sample_secondary_cameras
-from seg2reg.service.geometry.walls import edge_lengths, regularize_walls
+from seg2reg.service.geometry.walls import regularize_walls
 from seg2reg.service.metrics import iou_2d
 from seg2reg.service.options import LayoutOptions
 
@@ -92,8 +92,6 @@ class Layout:
             independent reads of the same room; low values flag an unreliable layout.
         timings_ms: per-stage wall time, ms: "primary", "height", "secondary", "merge", "walls"
             (the regularisation; ≈ 0 for "raw"), "total".
-        wall_lengths_m: (K,) float64 metres, edge i of ``floor_polygon`` (vertex i → i + 1);
-            empty when the ``Layout`` was built without it.
 
     The arrays are stored as read-only float64 copies, so a ``Layout`` is immutable.
     """
@@ -107,10 +105,9 @@ class Layout:
     plan_source: str
     plane_agreement: float
     timings_ms: Mapping[str, float] = field(default_factory=dict)
-    wall_lengths_m: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
-        for name in ("floor_polygon", "primary_polygon", "ceiling_polygon", "secondary_cameras", "wall_lengths_m"):
+        for name in ("floor_polygon", "primary_polygon", "ceiling_polygon", "secondary_cameras"):
             array = np.array(getattr(self, name), dtype=np.float64)
             array.flags.writeable = False
             object.__setattr__(self, name, array)
@@ -119,6 +116,11 @@ class Layout:
     def area_m2(self) -> float:
         """Floor area of ``floor_polygon``, m²."""
         return abs(signed_area(self.floor_polygon))
+
+    @property
+    def wall_lengths_m(self) -> NDArray[np.float64]:
+        """(K,) float64 metres: wall i runs from ``floor_polygon`` vertex i to vertex i + 1."""
+        return edge_lengths(self.floor_polygon)
 
     @property
     def n_vertices(self) -> int:
@@ -284,10 +286,7 @@ def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None
 
     mark = time.perf_counter()
     if options.polygon == "walls":
-        walls = regularize_walls(floor)
-        floor, wall_lengths = walls.corners, walls.wall_lengths
-    else:
-        wall_lengths = edge_lengths(floor)
+        floor = regularize_walls(floor).corners
     timings["walls"] = _elapsed_ms(mark)
     timings["total"] = _elapsed_ms(start)
 
@@ -301,7 +300,6 @@ def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None
         plan_source=plan.source,
         plane_agreement=plan.agreement,
         timings_ms=MappingProxyType(timings),
-        wall_lengths_m=to_metres(wall_lengths),
     )
 
 

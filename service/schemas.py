@@ -11,6 +11,7 @@ camera at the origin: x = r·sin u, y = r·cos u, see ``seg2reg.service.geometry
       "camera_height": 1.6,               # camera-to-floor (the scale the caller gave)
       "area_m2": 17.5,
       "num_corners": 4,
+      "wall_lengths_m": [4.2, 3.5, ...],  # wall i runs from corner i to corner i + 1
       "plan_source": "ceiling",           # the boundary the plan was traced from: "ceiling" or "floor"
       "plane_agreement": 0.93,            # IoU of the floor and ceiling reads of the room (low: unreliable)
       "primary_polygon": null | [[x, y], ...],   # one vertex per image column, on request
@@ -78,6 +79,9 @@ class LayoutResponse(BaseModel):
     camera_height: float = Field(description="camera-to-floor height, metres")
     area_m2: float = Field(description="floor area, square metres")
     num_corners: int
+    wall_lengths_m: list[float] = Field(
+        description="length of wall i, from floor_polygon corner i to corner i + 1 (the last closes the room), metres"
+    )
     plan_source: PlanSource = Field(description="the boundary the floor plan was traced from")
     plane_agreement: float = Field(
         ge=0,
@@ -102,6 +106,7 @@ class LayoutResponse(BaseModel):
             camera_height=float(layout.camera_height),
             area_m2=round(layout.area_m2, _COORDINATE_DECIMALS),
             num_corners=layout.n_vertices,
+            wall_lengths_m=np.round(layout.wall_lengths_m, _COORDINATE_DECIMALS).tolist(),
             plan_source=layout.plan_source,
             plane_agreement=round(float(layout.plane_agreement), _COORDINATE_DECIMALS),
             primary_polygon=_points(layout.primary_polygon) if include_primary else None,

@@ -23,6 +23,12 @@ def polygon_edges(polygon: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.f
     return starts, np.roll(starts, -1, axis=0) - starts
 
 
+def edge_lengths(polygon: ArrayLike) -> NDArray[np.float64]:
+    """(K, 2) polygon → (K,) float64 lengths of its closed edges (vertex i → i + 1), polygon units."""
+    _, vectors = polygon_edges(polygon)
+    return np.hypot(vectors[:, 0], vectors[:, 1])
+
+
 def signed_area(polygon: ArrayLike) -> float:
     """Shoelace area of a (K, 2) polygon; positive when counter-clockwise in (x, y)."""
     p = np.asarray(polygon, dtype=np.float64)

@@ -20,7 +20,8 @@
 6. **corners** — consecutive lines are intersected; (nearly) parallel walls, or a crossing
    farther than ``MAX_EXTENSION`` from where the runs meet, get a connecting wall between them.
 
-A self-crossing result keeps its largest simple part; one that is still invalid or keeps an IoU
+Steps 1–3 (runs, lines, the dominant direction) are in ``wall_runs``. A self-crossing result
+keeps its largest simple part; one that is still invalid or keeps an IoU
 below ``MIN_FIT_IOU`` with the input gives way to the input's Douglas–Peucker polygon
 (``WallPolygon.fallback``). Nothing raises on a polygon with positive area.
 
@@ -39,17 +40,20 @@ from numpy.typing import ArrayLike, NDArray
 
 from seg2reg.service.errors import NoValidLayoutError
 from seg2reg.service.geometry.merge import simple_polygon, simplify_polygon
-from seg2reg.service.geometry.polygon import signed_area
-
-DEFAULT_TOLERANCE = 0.08
-"""Largest distance of the boundary from its wall within ``REFERENCE_DISTANCE``: a wall 2 m away is
-rendered to a 256-row pixel's footprint, (r² + z²)/z · π/256 ≈ 5 cm, so 8 cm holds its noise."""
-
-REFERENCE_DISTANCE = 2.0
-"""Beyond this distance from the camera the tolerance grows as the squared distance."""
-
-MAX_TOLERANCE_FACTOR = 2.0
-"""At most to this multiple (from 2.8 m): 4× merged a 30 cm doorway step into a wall 4 m away."""
+from seg2reg.service.geometry.polygon import edge_lengths, signed_area
+from seg2reg.service.geometry.wall_runs import (
+    DEFAULT_TOLERANCE,
+    SNAP_ANGLE_DEG,
+    Runs,
+    dominant_angle,
+    fitted_lines,
+    rms_distance,
+    runs_between,
+    shift_rows,
+    split_breaks,
+    tolerances,
+    wrap_angle,
+)
 
 MERGE_RESIDUAL = 0.5
 """Walls are one below this RMS distance from their line, in tolerances (a step of one: 0.5)."""
@@ -60,12 +64,6 @@ MIN_RUN = 0.3
 MIN_WALL = 0.3
 """Shorter walls may be removed: on the bundled model's synthetic test set 0.3 gave 35 % exact
 corner counts against 30 % with 0.15, the 2D IoU 0.1 point higher."""
-
-SNAP_ANGLE_DEG = 12.0
-"""Runs within this of an axis may snap: a 1 m run with 5 cm noise is uncertain by 3–6°."""
-
-REFINE_ANGLE_DEG = 3.0
-"""Refinement window of the peak: at 12° an 82° wall pulled the frame of 0° and 90° walls by 2°."""
 
 MIN_MANHATTAN_FRACTION = 0.5
 """The frame is used when at least this share of the run length is near its axes (most walls)."""
@@ -92,12 +90,6 @@ by 0.2–0.3 point: what the model sees through a doorway is mostly floor of the
 
 MIN_FIT_IOU = 0.8
 """A fit keeping less IoU with the input lost or crossed a wall: it is rejected."""
-
-_HISTOGRAM_BINS = 90
-"""Bins of the direction histogram over [0°, 90°): 1° each."""
-
-_HISTOGRAM_KERNEL = np.array([1.0, 2.0, 3.0, 2.0, 1.0])
-"""Circular smoothing of the histogram (±2°), so a wall split over two bins still peaks."""
 
 _MAX_PASSES = 200
 """Bound on merge / removal iterations (each removes a wall: never reached)."""
@@ -133,25 +125,6 @@ class WallPolygon:
 
 
 @dataclass(frozen=True)
-class _Walls:
-    """Walls in boundary order: (W, 6) float64 moments [length, Σx, Σy, Σxx, Σxy, Σyy] of their
-    runs (length-weighted integrals), and (W, 2) first and last boundary points."""
-
-    stats: NDArray[np.float64]
-    starts: NDArray[np.float64]
-    ends: NDArray[np.float64]
-
-    def __len__(self) -> int:
-        return len(self.stats)
-
-    def take(self, index: NDArray[np.int64]) -> "_Walls":
-        return _Walls(*(array[index] for array in self.arrays()))
-
-    def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        return self.stats, self.starts, self.ends
-
-
-@dataclass(frozen=True)
 class _Frame:
     """The Manhattan frame (α radians in [0, π/2), whether runs snap to it) and the tolerance."""
 
@@ -160,130 +133,18 @@ class _Frame:
     tolerance: float
 
 
-def _shift(array: NDArray, shift: int = 1) -> NDArray:
-    """``np.roll(array, -shift, axis=0)``: row i holds row i + shift (mod n), without its overhead."""
-    if not len(array):
-        return array
-    shift %= len(array)
-    return np.concatenate([array[shift:], array[:shift]])
-
-
-def _tolerances(points: NDArray[np.float64], tolerance: float) -> NDArray[np.float64]:
-    """(P,) tolerance at (P, 2) points: it grows as the squared distance from the camera."""
-    squared = (points[:, 0] ** 2 + points[:, 1] ** 2) / REFERENCE_DISTANCE**2
-    return tolerance * np.clip(squared, 1.0, MAX_TOLERANCE_FACTOR)
-
-
-def edge_lengths(polygon: ArrayLike) -> NDArray[np.float64]:
-    """(K, 2) polygon → (K,) float64 lengths of its closed edges (i → i + 1), polygon units."""
-    p = np.asarray(polygon, dtype=np.float64)
-    return np.hypot(*(_shift(p) - p).T)
-
-
-def _split_breaks(ring: NDArray[np.float64], tolerance: float) -> NDArray[np.int64]:
-    """Sorted (R,) vertex indices where the closed (N, 2) ring is split into straight runs: where
-    it leaves the chord by more than the tolerance there (``_tolerances``)."""
-    n = len(ring)
-    closed = np.vstack([ring, ring[:1]])
-    allowed = _tolerances(closed, tolerance)
-    far = int(np.argmax(np.hypot(*(ring - ring[0]).T)))
-    stack, breaks = [(0, far), (far, n)] if far > 0 else [(0, n)], []
-    while stack:
-        a, b = stack.pop()
-        if b - a >= 2:
-            chord, points = closed[b] - closed[a], closed[a + 1 : b] - closed[a]
-            norm = np.hypot(*chord)
-            cross = np.abs(chord[0] * points[:, 1] - chord[1] * points[:, 0])
-            excess = (cross / norm if norm > 0 else np.hypot(*points.T)) / allowed[a + 1 : b]
-            k = int(np.argmax(excess))
-            if excess[k] > 1.0:
-                stack += [(a, a + 1 + k), (a + 1 + k, b)]
-                continue
-        breaks.append(a)
-    return np.unique(np.asarray(breaks, dtype=np.int64))
-
-
-def _runs(ring: NDArray[np.float64], breaks: NDArray[np.int64]) -> _Walls:
-    """The runs between consecutive breaks as ``_Walls`` (moments of each polyline)."""
-    ring = np.roll(ring, -int(breaks[0]), axis=0)
-    breaks = breaks - breaks[0]
-    start, vector = ring, _shift(ring) - ring
-    length = np.hypot(*vector.T)
-    mid = start + 0.5 * vector
-    # ∫ over a segment of p pᵀ = L (m mᵀ + v vᵀ / 12) for p uniform on it.
-    second = mid[:, [0, 0, 1]] * mid[:, [0, 1, 1]] + vector[:, [0, 0, 1]] * vector[:, [0, 1, 1]] / 12.0
-    moments = np.column_stack([length, length[:, None] * mid, length[:, None] * second])
-    stats = np.add.reduceat(moments, breaks, axis=0)
-    return _Walls(stats, ring[breaks], ring[_shift(breaks)])
-
-
-def _moments(walls: _Walls) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Centroids (W, 2) and covariances (W, 3) [cxx, cxy, cyy] of the runs (units, units²)."""
-    s = walls.stats
-    mean = s[:, 1:3] / s[:, :1]
-    return mean, s[:, 3:6] / s[:, :1] - mean[:, [0, 0, 1]] * mean[:, [0, 1, 1]]
-
-
-def _rms_distance(covariance: NDArray[np.float64], angle: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(W,) RMS distance of runs from the lines through their centroids at ``angle``."""
-    sin, cos = np.sin(angle), np.cos(angle)
-    cxx, cxy, cyy = covariance.T
-    return np.sqrt(np.maximum(cxx * sin**2 - 2.0 * cxy * sin * cos + cyy * cos**2, 0.0))
-
-
-def _fitted_lines(walls: _Walls) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Centroids (W, 2), total-least-squares directions (W,) radians oriented along the boundary,
-    and the covariances (W, 3) of ``_moments``."""
-    mean, covariance = _moments(walls)
-    cxx, cxy, cyy = covariance.T
-    angle = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)
-    chord = walls.ends - walls.starts
-    backwards = chord[:, 0] * np.cos(angle) + chord[:, 1] * np.sin(angle) < 0
-    return mean, np.where(backwards, angle + np.pi, angle), covariance
-
-
-def _wrap(angle: ArrayLike, period: float) -> NDArray[np.float64]:
-    """Angles wrapped into [−period/2, period/2)."""
-    return (np.asarray(angle, dtype=np.float64) + period / 2) % period - period / 2
-
-
-def dominant_angle(angles: ArrayLike, weights: ArrayLike) -> tuple[float, float]:
-    """The Manhattan direction of a set of wall directions.
-
-    Args:
-        angles: (R,) wall directions, radians (any range; only mod 90° matters).
-        weights: (R,) non-negative weights, e.g. wall lengths.
-
-    Returns:
-        (α in [0, π/2) radians, share of the weight within ``SNAP_ANGLE_DEG`` of the axes α + k·90°).
-    """
-    folded = np.asarray(angles, dtype=np.float64) % (np.pi / 2)
-    weights = np.asarray(weights, dtype=np.float64)
-    bins = np.minimum((folded / (np.pi / 2) * _HISTOGRAM_BINS).astype(np.int64), _HISTOGRAM_BINS - 1)
-    histogram = np.bincount(bins, weights=weights, minlength=_HISTOGRAM_BINS)
-    half = len(_HISTOGRAM_KERNEL) // 2
-    padded = np.concatenate([histogram[-half:], histogram, histogram[:half]])
-    smooth = np.convolve(padded, _HISTOGRAM_KERNEL, mode="valid")
-    peak = (int(np.argmax(smooth)) + 0.5) * (np.pi / 2) / _HISTOGRAM_BINS
-    deviation = _wrap(folded - peak, np.pi / 2)
-    near = np.abs(deviation) <= np.deg2rad(REFINE_ANGLE_DEG)
-    alpha = (peak + np.average(deviation[near], weights=weights[near] + 1e-12)) % (np.pi / 2)
-    aligned = np.abs(_wrap(folded - alpha, np.pi / 2)) <= np.deg2rad(SNAP_ANGLE_DEG)
-    return float(alpha), float(weights[aligned].sum() / max(weights.sum(), 1e-12))
-
-
-def _lines(walls: _Walls, frame: _Frame) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+def _lines(walls: Runs, frame: _Frame) -> tuple[NDArray, NDArray, NDArray, NDArray]:
     """Each wall's line: a point (W, 2), a unit direction (W, 2), (W,) the RMS distance of its run
     from it over the tolerance there, and (W,) bool whether it is snapped: onto the nearest
     Manhattan axis when the frame is in use, the axis is within ``SNAP_ANGLE_DEG`` and fits the
     run (ratio ≤ ``MERGE_RESIDUAL``)."""
-    point, angle, covariance = _fitted_lines(walls)
-    tolerance = _tolerances(point, frame.tolerance)
-    ratio, use = _rms_distance(covariance, angle) / tolerance, np.zeros(len(walls), bool)
+    point, angle, covariance = fitted_lines(walls)
+    tolerance = tolerances(point, frame.tolerance)
+    ratio, use = rms_distance(covariance, angle) / tolerance, np.zeros(len(walls), bool)
     if frame.snap:
-        turn = _wrap(angle - frame.alpha, np.pi / 2)
+        turn = wrap_angle(angle - frame.alpha, np.pi / 2)
         snapped = angle - turn
-        snapped_ratio = _rms_distance(covariance, snapped) / tolerance
+        snapped_ratio = rms_distance(covariance, snapped) / tolerance
         # Half the run's extent (√(12 λ) for a uniform segment) times the turn moves its ends.
         half_extent = 0.5 * np.sqrt(12.0 * (covariance[:, 0] + covariance[:, 2]))
         use = (np.abs(turn) <= np.deg2rad(SNAP_ANGLE_DEG)) & (half_extent * np.abs(np.sin(turn)) <= frame.tolerance)
@@ -295,33 +156,33 @@ def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
-def _collinear(walls: _Walls, frame: _Frame, shift: int) -> NDArray[np.float64]:
+def _collinear(walls: Runs, frame: _Frame, shift: int) -> NDArray[np.float64]:
     """(W,) how well wall w and wall w + shift (mod W) fit one line: the RMS distance of both runs
     from their common line over the tolerance (``inf`` where their directions, or either and the
     common line's, differ by more than ``MERGE_ANGLE_DEG``); one wall where ≤ ``MERGE_RESIDUAL``."""
     _, direction, _, snapped = _lines(walls, frame)
-    other, limit = _shift(direction, shift), np.cos(np.deg2rad(MERGE_ANGLE_DEG))
-    merged = _Walls(walls.stats + _shift(walls.stats, shift), walls.starts, _shift(walls.ends, shift))
+    other, limit = shift_rows(direction, shift), np.cos(np.deg2rad(MERGE_ANGLE_DEG))
+    merged = Runs(walls.stats + shift_rows(walls.stats, shift), walls.starts, shift_rows(walls.ends, shift))
     _, joint, fit, joint_snapped = _lines(merged, frame)
     # Two parallel walls a step apart have a common line tilted across the step: not one wall.
     dots = [np.einsum("ij,ij->i", a, b) for a, b in ((direction, other), (joint, direction), (joint, other))]
-    keeps_axis = joint_snapped | ~(snapped & _shift(snapped, shift))
+    keeps_axis = joint_snapped | ~(snapped & shift_rows(snapped, shift))
     return np.where(np.all(np.array(dots) > limit, axis=0) & keeps_axis, fit, np.inf)
 
 
-def _join(walls: _Walls, first: int, last: int, keep_between: bool) -> _Walls:
+def _join(walls: Runs, first: int, last: int, keep_between: bool) -> Runs:
     """Walls ``first`` and ``last`` (cyclic, ``last`` after ``first``) as one wall, with the walls
     between them absorbed (``keep_between``) or dropped (an excursion)."""
-    order = _shift(np.arange(len(walls)), first)
+    order = shift_rows(np.arange(len(walls)), first)
     span = (last - first) % len(walls)
     inside = order[: span + 1] if keep_between else order[[0, span]]
     stats = walls.stats[inside].sum(axis=0, keepdims=True)
-    joined = _Walls(stats, walls.starts[order[:1]], walls.ends[order[span : span + 1]])
+    joined = Runs(stats, walls.starts[order[:1]], walls.ends[order[span : span + 1]])
     rest = walls.take(order[span + 1 :])
-    return _Walls(*(np.concatenate([a, b]) for a, b in zip(joined.arrays(), rest.arrays())))
+    return Runs(*(np.concatenate([a, b]) for a, b in zip(joined.arrays(), rest.arrays())))
 
 
-def _merge_collinear(walls: _Walls, frame: _Frame) -> _Walls:
+def _merge_collinear(walls: Runs, frame: _Frame) -> Runs:
     """Join consecutive walls on one line, best fit first, until none are left (≥ 3 walls stay)."""
     for _ in range(_MAX_PASSES):
         if len(walls) <= 3:
@@ -334,11 +195,11 @@ def _merge_collinear(walls: _Walls, frame: _Frame) -> _Walls:
     return walls
 
 
-def _corners(walls: _Walls, frame: _Frame) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+def _corners(walls: Runs, frame: _Frame) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """Corners (K, 2) of consecutive wall lines, and (K,) the wall of edge k → k + 1 (−1: connector)."""
     point, direction, _, _ = _lines(walls, frame)
-    next_point, next_direction = _shift(point), _shift(direction)
-    meet = 0.5 * (walls.ends + _shift(walls.starts))
+    next_point, next_direction = shift_rows(point), shift_rows(direction)
+    meet = 0.5 * (walls.ends + shift_rows(walls.starts))
     denominator = _cross(direction, next_direction)
     parallel = np.abs(denominator) < np.sin(np.deg2rad(PARALLEL_ANGLE_DEG))
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -349,22 +210,22 @@ def _corners(walls: _Walls, frame: _Frame) -> tuple[NDArray[np.float64], NDArray
     on_next = next_point + np.einsum("ij,ij->i", meet - next_point, next_direction)[:, None] * next_direction
     pairs = np.stack([np.where(connector[:, None], on_this, crossing), on_next], axis=1)  # (W, 2, 2)
     keep = np.column_stack([np.ones(len(walls), bool), connector])
-    following = _shift(np.arange(len(walls)))
+    following = shift_rows(np.arange(len(walls)))
     source = np.column_stack([np.where(connector, -1, following), following])
     return pairs[keep], source[keep]
 
 
 def _drop_straight(corners: NDArray[np.float64]) -> NDArray[np.float64]:
     """The corners without repeated points and without vertices that do not turn."""
-    corners = corners[np.hypot(*(corners - _shift(corners, -1)).T) > 1e-9]
-    incoming, outgoing = corners - _shift(corners, -1), _shift(corners) - corners
+    corners = corners[np.hypot(*(corners - shift_rows(corners, -1)).T) > 1e-9]
+    incoming, outgoing = corners - shift_rows(corners, -1), shift_rows(corners) - corners
     turn = np.arctan2(_cross(incoming, outgoing), np.einsum("ij,ij->i", incoming, outgoing))
     return corners[np.abs(turn) > _STRAIGHT_TURN_RAD]
 
 
 def _candidates(
-    walls: _Walls, frame: _Frame, corners: NDArray[np.float64], source: NDArray[np.int64]
-) -> list[tuple[_Walls, float]]:
+    walls: Runs, frame: _Frame, corners: NDArray[np.float64], source: NDArray[np.int64]
+) -> list[tuple[Runs, float]]:
     """Walls with one excursion removed, and the largest relative area change allowed for it: a
     detour between two collinear walls (``SPIKE_AREA_FRACTION``), or a short wall
     (``SHORT_WALL_AREA_FRACTION``). ``corners``, ``source``: ``_corners(walls, frame)``."""
@@ -377,7 +238,7 @@ def _candidates(
     if count > 3:
         short = edge_lengths(corners) < MIN_WALL
         # A short connector is removed with the wall before or after it.
-        near = np.concatenate([source[short], _shift(source, -1)[short & (source < 0)], _shift(source)[short]])
+        near = np.concatenate([source[short], shift_rows(source, -1)[short & (source < 0)], shift_rows(source)[short]])
         for wall in np.unique(near[near >= 0]):
             found.append((walls.take(np.delete(np.arange(count), wall)), SHORT_WALL_AREA_FRACTION))
     return found
@@ -387,7 +248,7 @@ def _valid_ring(corners: NDArray[np.float64]) -> bool:
     return len(corners) >= 3 and signed_area(corners) > 0 and shapely.Polygon(corners).is_valid
 
 
-def _remove_excursions(walls: _Walls, frame: _Frame) -> _Walls:
+def _remove_excursions(walls: Runs, frame: _Frame) -> Runs:
     """Remove excursions (``_candidates``), smallest area change first, while one is allowed."""
     for _ in range(_MAX_PASSES):
         corners, source = _corners(walls, frame)
@@ -406,13 +267,13 @@ def _remove_excursions(walls: _Walls, frame: _Frame) -> _Walls:
 
 def _fit(ring: NDArray[np.float64], tolerance: float) -> WallPolygon | None:
     """The wall polygon of a clean counter-clockwise (N, 2) ring, or None when the fit fails."""
-    walls = _runs(ring, _split_breaks(ring, tolerance))
+    walls = runs_between(ring, split_breaks(ring, tolerance))
     long_enough = np.hypot(*(walls.ends - walls.starts).T) >= MIN_RUN
     if np.count_nonzero(long_enough) >= 3:
         walls = walls.take(np.flatnonzero(long_enough))
     if len(walls) < 3:
         return None
-    angle = _fitted_lines(walls)[1]
+    angle = fitted_lines(walls)[1]
     alpha, aligned = dominant_angle(angle, walls.stats[:, 0])
     frame = _Frame(alpha, aligned >= MIN_MANHATTAN_FRACTION, tolerance)
     walls = _remove_excursions(_merge_collinear(walls, frame), frame)
@@ -432,8 +293,8 @@ def _fit(ring: NDArray[np.float64], tolerance: float) -> WallPolygon | None:
 
 def _is_manhattan(corners: NDArray[np.float64], frame: _Frame) -> bool:
     """Every edge lies along an axis of the frame (and the frame is in use)."""
-    vector = _shift(corners) - corners
-    deviation = _wrap(np.arctan2(vector[:, 1], vector[:, 0]) - frame.alpha, np.pi / 2)
+    vector = shift_rows(corners) - corners
+    deviation = wrap_angle(np.arctan2(vector[:, 1], vector[:, 0]) - frame.alpha, np.pi / 2)
     return bool(frame.snap and np.all(np.abs(deviation) < 1e-6))
 
 
@@ -443,7 +304,7 @@ def _clean_ring(polygon: ArrayLike) -> NDArray[np.float64]:
     if ring.ndim != 2 or ring.shape[1] != 2 or len(ring) < 3 or not np.isfinite(ring).all():
         raise ValueError(f"expected a finite (K ≥ 3, 2) polygon, got shape {ring.shape}")
     ring = simple_polygon(ring)
-    return ring[np.any(ring != _shift(ring, -1), axis=1)]
+    return ring[np.any(ring != shift_rows(ring, -1), axis=1)]
 
 
 def regularize_walls(polygon: ArrayLike, tolerance: float = DEFAULT_TOLERANCE) -> WallPolygon:
@@ -473,6 +334,6 @@ def regularize_walls(polygon: ArrayLike, tolerance: float = DEFAULT_TOLERANCE) -
     if fitted is not None:
         return fitted
     corners = simplify_polygon(ring, tolerance)
-    vector = _shift(corners) - corners
+    vector = shift_rows(corners) - corners
     alpha = dominant_angle(np.arctan2(vector[:, 1], vector[:, 0]), np.hypot(*vector.T))[0]
     return WallPolygon(corners, edge_lengths(corners), False, alpha, fallback=True)

@@ -198,8 +198,8 @@ def test_a_bad_model_fails_before_any_output(images: dict[str, Path], tmp_path: 
         (["--camera-height", "nan"], "camera_height must be 0.2–10.0 metres, got nan"),
         (["--camera-height", "1e9"], "camera_height must be 0.2–10.0 metres"),
         (["--simplify", "1e9"], "simplify must be 0–1.0 metres"),
-        (["--views", "3"], "Invalid value for '--views': must be one of 1, 2, 4, got 3"),
-        (["--plan-source", "wall"], "Invalid value for '--plan-source': must be one of ceiling, floor, got 'wall'"),
+        (["--views", "3"], "Invalid value for '--views': Value error, '3' is not one of '1', '2', '4'"),
+        (["--plan-source", "wall"], "Invalid value for '--plan-source': Value error, 'wall' is not one of"),
     ],
 )
 def test_bad_options_are_refused(
@@ -302,7 +302,7 @@ def test_serve_refuses_a_missing_model(tmp_path: Path, service_environment: pyte
 
 def test_serve_refuses_an_unknown_view_count(service_environment: pytest.MonkeyPatch) -> None:
     result = runner.invoke(app, ["serve", "--views", "0"])
-    assert result.exit_code == 2 and "must be one of 1, 2, 4, got 0" in result.stderr
+    assert result.exit_code == 2 and "'0' is not one of '1', '2', '4'" in result.stderr
     assert "SEG2REG_TEST_TIME_VIEWS" not in os.environ
 
 

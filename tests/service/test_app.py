@@ -62,10 +62,13 @@ def test_layout_of_an_upload(client: TestClient, panorama_png: bytes) -> None:
 
 
 def test_form_fields_reach_the_predictor(client: TestClient, panorama_png: bytes) -> None:
-    response = _post(client, panorama_png, camera_height="2.0", secondary="false", include_primary="true", simplify="0")
+    form = {"camera_height": "2.0", "secondary": "false", "include_primary": "true", "simplify": "0", "polygon": "raw"}
+    response = _post(client, panorama_png, **form)
     assert response.status_code == 200, response.text
     document = LayoutResponse.model_validate(response.json())
-    expected = density_to_layout(oracle_logits(), LayoutOptions(simplify_m=0.0, camera_height_m=2.0, secondary=False))
+    expected = density_to_layout(
+        oracle_logits(), LayoutOptions(simplify_m=0.0, camera_height_m=2.0, secondary=False, polygon="raw")
+    )
     np.testing.assert_allclose(document.floor_polygon, expected.floor_polygon, atol=5e-5)
     assert document.camera_height == 2.0 and document.num_corners == 256
     assert document.primary_polygon is not None and len(document.primary_polygon) == 256

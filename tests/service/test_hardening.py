@@ -288,7 +288,7 @@ def test_a_stalled_body_is_cut_off_with_408() -> None:
 
 def test_oracle_logits_stay_the_reference(client: TestClient) -> None:
     """The hardening leaves the happy path alone: a textured panorama still gets the oracle room."""
-    response = _post(client, encode_image(random_panorama(64)), simplify="0", secondary="false")
+    response = _post(client, encode_image(random_panorama(64)), simplify="0", secondary="false", polygon="raw")
     assert response.status_code == 200
     assert response.json()["num_corners"] == oracle_logits().shape[1]
 

@@ -31,7 +31,7 @@ from tests.service.oracle_model import (
     write_oracle_model,
 )
 
-ORACLE_STAGES = ["decode", "preprocess", "network", "primary", "height", "secondary", "merge", "total"]
+ORACLE_STAGES = ["decode", "preprocess", "network", "primary", "height", "secondary", "merge", "walls", "total"]
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -70,8 +70,8 @@ def test_prediction_is_the_engine_on_the_oracle_map(
 def test_default_polygons_are_simplified_within_the_tolerance(
     predictor: LayoutPredictor, panorama_png: bytes, camera_height: float
 ) -> None:
-    raw = predictor.predict(panorama_png, LayoutOptions(camera_height_m=camera_height, simplify_m=0.0))
-    simple = predictor.predict(panorama_png, LayoutOptions(camera_height_m=camera_height))
+    raw = predictor.predict(panorama_png, LayoutOptions(camera_height_m=camera_height, simplify_m=0.0, polygon="raw"))
+    simple = predictor.predict(panorama_png, LayoutOptions(camera_height_m=camera_height, polygon="raw"))
     assert 20 * simple.n_vertices < raw.n_vertices
     # Douglas–Peucker keeps every removed vertex within the tolerance (metres) of the result.
     distance = shapely.Polygon(raw.floor_polygon).hausdorff_distance(shapely.Polygon(simple.floor_polygon))

@@ -9,13 +9,12 @@ import pytest
 import shapely
 
 from seg2reg.service.errors import NoValidLayoutError
-from seg2reg.service.geometry.polygon import signed_area
+from seg2reg.service.geometry.polygon import edge_lengths, signed_area
 from seg2reg.service.geometry.walls import (
     MIN_RUN,
     SPIKE_AREA_FRACTION,
     WallPolygon,
     dominant_angle,
-    edge_lengths,
     regularize_walls,
 )
 
