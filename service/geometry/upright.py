@@ -11,13 +11,22 @@ A segment whose endpoint rays are p, q spans the great circle of normal n = p ×
 Gravity is therefore the direction most orthogonal to the normals of the vertical segments:
 
 1. candidates are the segments with |n_z| < sin(max tilt + 5°) (the prior: g near +z);
-2. a RANSAC vote over pairs of candidate normals (g = n_a × n_b, within the prior cone), each
-   candidate scored by the length of the segments within ``_VOTE_DEG`` of its great circles;
-3. a least-squares refinement: g is the smallest eigenvector of Σ w n nᵀ over the inliers,
-   re-weighted (Tukey) twice with a shrinking band.
+2. a RANSAC vote over 1000 length-weighted pairs of candidate normals (g = n_a × n_b, within the
+   prior cone), each scored by the length of the segments within ``_VOTE_DEG`` of its great
+   circle; the ``_HYPOTHESES`` best distinct ones go on;
+3. a least-squares refinement of each: g is the smallest eigenvector of Σ w n nᵀ over the
+   inliers, re-weighted (Tukey) over the shrinking bands ``_REFINE_DEG``;
+4. the hypothesis with the best vertical score × spread × exp(``_SHARE_GAIN`` · Manhattan share)
+   wins (spread and share below).
 
-Horizontal world lines then vote for the yaw: the line of a segment that is not vertical runs
-along d = g × n; levelled, its azimuth modulo 90° peaks at the Manhattan yaw.
+Horizontal world lines vote for the yaw: the line of a segment that is not vertical runs along
+d = g × n; levelled, its azimuth modulo 90° peaks at the Manhattan yaw. The share of the
+horizontal lines' weight in that peak also checks a gravity hypothesis: a wrong g bends the
+directions and spreads the peak. The spread (λ₂/λ₃ of the inliers' Σ w n nᵀ) rejects bundles of
+near-parallel normals, which fit many g. Both turned confident 13° and 51° errors on synthetic rooms
+(low contrast; one brick wall) into right or unconfident answers.
+A pass whose confidence is under ``_RETRY_CONFIDENCE`` is repeated on a CLAHE-equalised copy and
+the more confident of the two is kept.
 
 All angles are radians inside; ``Alignment`` reports degrees.
 """
@@ -36,11 +45,15 @@ from seg2reg.service.geometry.equirect import xyz_to_pixel
 from seg2reg.service.geometry.rectify import gravity_to_rotation, yaw_rotation
 
 TILT_THRESHOLD_DEG = 1.0
-"""Tilts at or below this are left alone: on upright synthetic rooms the estimated tilt stays
-under 0.5° in 95 % of rooms (``tests/service/test_upright.py``), so a larger estimate is a real tilt."""
+"""Tilts at or below this are left alone (degrees). On upright synthetic rooms (256×512) the
+estimated tilt has median 0.07° and 95th percentile 0.22° (``tests/service/test_upright.py``),
+and on the upright real demo panoramas it stays under 0.35°, so a larger estimate is a real tilt;
+correcting a tilt under 1° would only resample the image."""
 
 MIN_CONFIDENCE = 0.3
-"""Below this ``confidence`` the estimate is not trusted (too few or too scattered vertical lines)."""
+"""Below this ``confidence`` the estimate is not trusted (too few, too scattered or too one-sided
+vertical lines). Blank and noise images score 0; the synthetic rooms where gravity came out more
+than 1.5° off scored under 0.1; real rooms score 0.4–1."""
 
 MAX_TILT_DEG = 30.0
 """The prior: RANSAC draws gravity within this angle of +z, the refinement may leave it by 5°.
@@ -55,13 +68,14 @@ _VOTE_DEG = 1.0
 _REFINE_DEG = (2.0, 1.5, 1.0)
 _MIN_SEGMENT_DEG = 2.5
 _PAIRS = 1000
-_HYPOTHESES = 5
+_HYPOTHESES = 8
 _FULL_SUPPORT = 12
 _YAW_BAND_DEG = 2.0
 _RETRY_CONFIDENCE = 0.5
 _MARGIN = np.radians(5.0)
 _CUBE_YAWS = (0.0, 0.25 * np.pi)
 _CHANCE_SHARE = 0.15
+_SHARE_GAIN = 3.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -149,12 +163,13 @@ def _estimate(grey: NDArray[np.uint8], max_tilt: float, face: int, equalize: boo
         vertical = np.abs(normals @ hypothesis) < band
         level = gravity_to_rotation(hypothesis)
         found_yaw, found_confidence, share = _estimate_yaw(normals[~vertical], lengths[~vertical], hypothesis, level)
-        # A wrong gravity bends the horizontal lines' directions and spreads their Manhattan peak.
-        if vertical_score * (1.0 + share) > best:
-            best, gravity, yaw, yaw_confidence = vertical_score * (1.0 + share), hypothesis, found_yaw, found_confidence
-            confidence = _confidence(
-                normals[vertical & candidate], lengths[vertical & candidate], lengths[candidate].sum()
-            )
+        inlier = vertical & candidate
+        # A wrong gravity bends the horizontal lines' directions and spreads their Manhattan peak;
+        # a bundle of near-parallel normals (one wall's brick courses) fits many g: low spread.
+        score = vertical_score * _spread(normals[inlier], lengths[inlier]) * np.exp(_SHARE_GAIN * share)
+        if score > best:
+            best, gravity, yaw, yaw_confidence = score, hypothesis, found_yaw, found_confidence
+            confidence = _confidence(normals[inlier], lengths[inlier], lengths[candidate].sum())
     level = gravity_to_rotation(gravity)
     level.setflags(write=False)
     return Alignment(
@@ -332,10 +347,17 @@ def _confidence(normals: NDArray, lengths: NDArray, candidate_length: float) -> 
         return 0.0
     share = lengths.sum() / candidate_length
     support = min(1.0, len(lengths) / _FULL_SUPPORT)
-    eig = np.linalg.eigvalsh((normals * lengths[:, None]).T @ normals)
-    spread = min(1.0, 4.0 * eig[1] / max(eig[2], 1e-300))
+    spread = _spread(normals, lengths)
     share_term = np.clip((share - _CHANCE_SHARE) / (0.5 - _CHANCE_SHARE), 0.0, 1.0)
     return float(np.clip(share_term * support * spread, 0.0, 1.0))
+
+
+def _spread(normals: NDArray, lengths: NDArray) -> float:
+    """min(1, 4 λ₂/λ₃) of Σ w n nᵀ over (N, 3) normals: 0 for parallel normals, 1 for well spread."""
+    if len(lengths) < 3:
+        return 0.0
+    eig = np.linalg.eigvalsh((normals * lengths[:, None]).T @ normals)
+    return float(min(1.0, 4.0 * eig[1] / max(eig[2], 1e-300)))
 
 
 def _estimate_yaw(normals: NDArray, lengths: NDArray, gravity: NDArray, level: NDArray) -> tuple[float, float, float]:
