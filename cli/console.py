@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import contextlib
 import sys
-from typing import Iterator, Literal, Optional, get_args
+from typing import Iterator, Literal, get_args
 
 import typer
 
 from seg2reg.service.errors import Seg2RegError
-from seg2reg.service.options import PLAN_SOURCES, TEST_TIME_VIEWS
+from seg2reg.service.options import TEST_TIME_VIEWS
 
 EXIT_BAD_INPUT = 2
 
@@ -51,17 +51,3 @@ PLAN_SOURCE_HELP = (
     "Trace the floor plan from the ceiling line (default; the floor line when the two disagree) "
     "or from the floor line (the paper's)."
 )
-
-
-def check_views(views: Optional[int]) -> Optional[int]:
-    """``--views`` callback: refuse counts other than ``TEST_TIME_VIEWS`` as a usage error."""
-    if views is not None and views not in TEST_TIME_VIEWS:
-        raise typer.BadParameter(f"must be one of {', '.join(map(str, TEST_TIME_VIEWS))}, got {views}")
-    return views
-
-
-def check_plan_source(source: Optional[str]) -> Optional[str]:
-    """``--plan-source`` callback: refuse names other than ``PLAN_SOURCES`` as a usage error."""
-    if source is not None and source not in PLAN_SOURCES:
-        raise typer.BadParameter(f"must be one of {', '.join(PLAN_SOURCES)}, got {source!r}")
-    return source

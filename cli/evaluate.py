@@ -3,21 +3,28 @@ model on a labelled dataset, scoring the raw merged polygon or its wall-line reg
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Callable, Optional
+from typing import TYPE_CHECKING, Annotated, Any, Callable, Iterator, Literal, Optional, Sequence
 
 import typer
+from rich.console import Console
+from rich.progress import MofNCompleteColumn, Progress
 
-from seg2reg.cli.console import PLAN_SOURCE_HELP, VIEWS_HELP, check_plan_source, check_views, exit_on_error, fail
+from seg2reg.cli.console import PLAN_SOURCE_HELP, VIEWS_HELP, Views, exit_on_error, fail
+from seg2reg.evaluation.evaluate import DATASET_KINDS
 from seg2reg.service.files import write_atomically
-from seg2reg.service.options import DEFAULT_PLAN_SOURCE, POLYGON_KINDS
+from seg2reg.service.options import DEFAULT_PLAN_SOURCE, PlanSource, PolygonKind
 
 if TYPE_CHECKING:
     from seg2reg.data.sample import LayoutSample
     from seg2reg.evaluation.evaluate import SampleResult
 
 DATASET_HELP = "synthetic (seg2reg synth output), zind, horizonnet (img/ + label_cor/) or mp3d-json."
+DatasetKind = Literal[DATASET_KINDS]  # type: ignore[valid-type]
+"""``--dataset`` as a typer choice, so that its help lists the kinds."""
+ZindLayout = Literal["raw", "complete", "visible"]
 POLYGON_HELP = "Polygon scored: raw (the merged polygon, the paper's evaluation) or walls (its straight walls)."
 
 
@@ -27,36 +34,34 @@ def register(app: typer.Typer) -> None:
 
 
 def evaluate(
-    dataset: Annotated[str, typer.Option(help=DATASET_HELP)],
+    dataset: Annotated[DatasetKind, typer.Option(help=DATASET_HELP)],
     root: Annotated[Path, typer.Option(help="Dataset folder (mp3d-json: also a single .json label).")],
     model: Annotated[
         Optional[Path], typer.Option("--model", "-m", help="Seg2Reg ONNX model (default: the bundled one).")
     ] = None,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="Write the full report here.")] = None,
     viz: Annotated[Optional[Path], typer.Option(help="Write per-image pictures into this folder.")] = None,
-    zind_layout: Annotated[str, typer.Option(help="ZInD polygon: raw, complete or visible.")] = "raw",
+    zind_layout: Annotated[ZindLayout, typer.Option(help="ZInD polygon: raw, complete or visible.")] = "raw",
     zind_all_panos: Annotated[bool, typer.Option(help="ZInD: secondary panos too (not only primary).")] = False,
     limit: Annotated[Optional[int], typer.Option(min=1, help="Score at most this many images.")] = None,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
-    views: Annotated[int, typer.Option(help=VIEWS_HELP, callback=check_views)] = 1,
-    plan_source: Annotated[str, typer.Option(help=PLAN_SOURCE_HELP, callback=check_plan_source)] = DEFAULT_PLAN_SOURCE,
-    polygon: Annotated[str, typer.Option(help=POLYGON_HELP)] = "raw",
+    views: Annotated[Views, typer.Option(help=VIEWS_HELP)] = 1,
+    plan_source: Annotated[PlanSource, typer.Option(help=PLAN_SOURCE_HELP)] = DEFAULT_PLAN_SOURCE,
+    polygon: Annotated[PolygonKind, typer.Option(help=POLYGON_HELP)] = "raw",
 ) -> None:
     """Score a model: overall and per corner count, with and without secondary cameras."""
     from seg2reg.evaluation import evaluate as evaluation
     from seg2reg.service.predictor import LayoutPredictor
 
-    if dataset not in evaluation.DATASET_KINDS:
-        raise fail(f"--dataset must be one of {', '.join(evaluation.DATASET_KINDS)}, got {dataset!r}")
-    if polygon not in POLYGON_KINDS:
-        raise fail(f"--polygon must be one of {', '.join(POLYGON_KINDS)}, got {polygon!r}")
     if not root.exists():
         raise fail(f"{root}: no such file or directory")
     with exit_on_error():
         predictor = LayoutPredictor(model, intra_op_threads=threads)
         options = evaluation.SCORING_OPTIONS.replace(plan_source=plan_source, test_time_views=views, polygon=polygon)
         samples = evaluation.load_dataset(dataset, root, zind_layout=zind_layout, zind_all_panos=zind_all_panos)
-        results = evaluation.evaluate(predictor, samples, _visualiser(viz), limit=limit, options=options)
+        with _progress(samples, limit) as advance:
+            on_sample = _visualiser(viz, advance)
+            results = evaluation.evaluate(predictor, samples, on_sample, limit=limit, options=options)
     if not results:
         raise fail(f"{root}: the dataset holds no samples")
     header = {
@@ -73,18 +78,28 @@ def evaluate(
         _write_json(json_out, report)
 
 
-def _visualiser(viz: Optional[Path]) -> Callable[["LayoutSample", "SampleResult"], None]:
+@contextlib.contextmanager
+def _progress(samples: Sequence[Any], limit: Optional[int]) -> Iterator[Callable[[], None]]:
+    """A rich progress bar on stderr (images scored, rate, time left); yields its ``advance``."""
+    total = len(samples) if limit is None else min(len(samples), limit)
+    columns = (*Progress.get_default_columns(), MofNCompleteColumn())
+    with Progress(*columns, console=Console(stderr=True), transient=True) as progress:
+        task = progress.add_task("scoring", total=total)
+        yield lambda: progress.advance(task)
+
+
+def _visualiser(viz: Optional[Path], advance: Callable[[], None]) -> Callable[["LayoutSample", "SampleResult"], None]:
     from seg2reg.evaluation.visualization import write_visualisation
 
     def write(sample: "LayoutSample", result: "SampleResult") -> None:
         if viz is not None:
             write_visualisation(viz, sample, result.layouts)
+        advance()
 
     return write
 
 
 def _print_report(report: dict[str, Any]) -> None:
-    from rich.console import Console
     from rich.table import Table
 
     polygon = report.get("polygon", "raw")

@@ -54,9 +54,11 @@ from seg2reg.service.layout import Layout
 from seg2reg.service.options import (
     DEFAULT_CAMERA_HEIGHT_M,
     DEFAULT_PLAN_SOURCE,
+    DEFAULT_POLYGON,
     DEFAULT_SIMPLIFY_M,
     LayoutOptions,
     PlanSource,
+    PolygonKind,
 )
 from seg2reg.service.outputs import horizonnet
 from seg2reg.service.outputs.mesh import INSTALL_HINT, check_mesh_support, layout_mesh_glb
@@ -130,6 +132,10 @@ def predict(
     simplify: Annotated[
         float, typer.Option(min=0.0, help="Floor-polygon simplification tolerance, metres (0: every vertex).")
     ] = DEFAULT_SIMPLIFY_M,
+    polygon: Annotated[
+        PolygonKind,
+        typer.Option(help="walls: the room's corners, fitted with straight walls; raw: the rendered polygon."),
+    ] = DEFAULT_POLYGON,
 ) -> None:
     """Write the room layout (floor polygon and height, metres) of each panorama as JSON, overlay, plan or mesh."""
     with exit_on_error():
@@ -137,6 +143,7 @@ def predict(
             camera_height_m=camera_height,
             secondary=secondary,
             simplify_m=simplify,
+            polygon=polygon,
             plan_source=plan_source,
             test_time_views=views,
             include_primary=include_primary,

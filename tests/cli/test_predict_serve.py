@@ -69,6 +69,31 @@ def test_one_image_writes_the_json_file(oracle_model_path: Path, images: dict[st
     assert f"-> {out}" in result.stdout
 
 
+def test_the_polygon_option_gives_raw_or_wall_corners(
+    oracle_model_path: Path, images: dict[str, Path], tmp_path: Path
+) -> None:
+    documents = {}
+    for polygon in ("raw", "walls"):
+        out = tmp_path / f"{polygon}.json"
+        result = _predict(images["good"], "--out", out, "--model", oracle_model_path, "--polygon", polygon)
+        assert result.exit_code == 0, result.output
+        documents[polygon] = LayoutResponse.model_validate_json(out.read_text())
+    expected = density_to_layout(oracle_logits(), LayoutOptions(polygon="raw"))
+    np.testing.assert_allclose(documents["raw"].floor_polygon, expected.floor_polygon, atol=5e-5)
+    assert documents["walls"].num_corners < documents["raw"].num_corners
+    for document in documents.values():
+        polygon = np.array(document.floor_polygon)
+        edges = np.linalg.norm(np.roll(polygon, -1, axis=0) - polygon, axis=1)
+        np.testing.assert_allclose(document.wall_lengths_m, edges, atol=2e-4)
+
+
+def test_predict_help_lists_the_choices() -> None:
+    result = CliRunner().invoke(app, ["predict", "--help"], env={"COLUMNS": "200"})
+    assert result.exit_code == 0
+    for choices in ("<1|2|4>", "<ceiling|floor>", "<walls|raw>"):
+        assert choices in result.output
+
+
 def test_camera_height_and_primary_options(oracle_model_path: Path, images: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "layout.json"
     result = _predict(
