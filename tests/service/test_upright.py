@@ -177,8 +177,10 @@ def test_pitch_and_roll_signs() -> None:
 def test_manhattan_yaw_of_box_rooms() -> None:
     checked = 0
     for seed in range(40, 70):
+        if checked == 6:
+            break
         sample = generate_sample(seed, H, W)
-        if sample.extra["room_kind"] not in ("cuboid", "manhattan") or checked == 6:
+        if sample.extra["room_kind"] not in ("cuboid", "manhattan"):
             continue
         rot = gravity_to_rotation(_gravity(8.0, seed))
         estimate = estimate_alignment(rectify_panorama(sample.image, rot.T))
