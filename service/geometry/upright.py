@@ -209,7 +209,7 @@ def _face_frames() -> NDArray[np.float64]:
     return frames
 
 
-def face_points_to_rays(points_xy: NDArray, face_index: NDArray, face: int) -> NDArray[np.float64]:
+def _face_points_to_rays(points_xy: NDArray, face_index: NDArray, face: int) -> NDArray[np.float64]:
     """Face pixel coordinates (..., 2) as (x, y), centres at integers, of faces ``face_index`` (...)
     → unit camera-frame rays (..., 3). Each face is a 90° pinhole of side ``face`` pixels."""
     scale = 2.0 / face
@@ -232,7 +232,7 @@ def _face_tables(face: int, height: int, width: int) -> tuple[NDArray[np.float32
     y, x = np.meshgrid(np.arange(face, dtype=np.float64), np.arange(face, dtype=np.float64), indexing="ij")
     xy = np.broadcast_to(np.stack([x, y], axis=-1), (count, face, face, 2))
     index = np.broadcast_to(np.arange(count)[:, None, None], (count, face, face))
-    rows, cols = xyz_to_pixel(face_points_to_rays(xy, index, face), height, width)
+    rows, cols = xyz_to_pixel(_face_points_to_rays(xy, index, face), height, width)
     rows = np.clip(rows, 0, height - 1)
     return cols.reshape(count * face, face).astype(np.float32), rows.reshape(count * face, face).astype(np.float32)
 
@@ -268,7 +268,7 @@ def detect_segment_normals(
         return np.zeros((0, 3)), np.zeros(0)
     # OpenCV's LSD (scale 0.8) reports coordinates 1/8 pixel short of pixel-centre coordinates.
     ends = np.concatenate(found).reshape(-1, 2, 2) + 0.125
-    rays = face_points_to_rays(ends, np.concatenate(index)[:, None], face)
+    rays = _face_points_to_rays(ends, np.concatenate(index)[:, None], face)
     cross = np.cross(rays[:, 0], rays[:, 1])
     sine = np.linalg.norm(cross, axis=1)
     lengths = np.arctan2(sine, np.einsum("nc,nc->n", rays[:, 0], rays[:, 1]))

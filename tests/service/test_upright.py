@@ -247,3 +247,17 @@ def test_demo_panoramas(shared_data_dir: Path, name: str, aligned_bound_deg: flo
     # Our rectification of the tilted photo reproduces the authors' aligned one.
     ours = rectify_panorama(tilted, estimate.rotation).astype(float)
     assert np.abs(ours - aligned).mean() < 0.2 * np.abs(tilted.astype(float) - aligned).mean()
+
+
+@pytest.mark.parametrize(
+    "relative",
+    [
+        *(f"no_gt/dulanet_fig_00{k}.jpg" for k in range(1, 5)),
+        "no_gt/panocontext_pano_asmasuxybohhcj.png",
+        "with_gt/mp3d_1LXtFkjw3qL_4b77e304d83943999198c3cd4457512c.png",
+    ],
+)
+def test_upright_real_panoramas_stay_level(shared_data_dir: Path, relative: str) -> None:
+    # Measured: DuLa-Net 0.05–0.11°, PanoContext 0.14°, the Matterport bathroom 0.68°.
+    estimate = estimate_alignment(_read_rgb(shared_data_dir / "demo_panos" / relative))
+    assert estimate.tilt_deg < 1.0 and estimate.confidence >= MIN_CONFIDENCE
