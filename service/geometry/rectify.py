@@ -85,7 +85,7 @@ def rectify_panorama(image: NDArray, rotation: ArrayLike, interpolation: int = c
 
     Args:
         image: (H, W) or (H, W, C) equirectangular array, W = 2H, any dtype ``cv2.remap`` takes
-            (uint8, float32, …; C ≤ 4).
+            (uint8, uint16, int16, float32, float64).
         rotation: (3, 3) rotation from the input frame to the aligned frame.
         interpolation: a ``cv2.INTER_*`` flag (``INTER_NEAREST`` for label maps).
 
@@ -96,7 +96,8 @@ def rectify_panorama(image: NDArray, rotation: ArrayLike, interpolation: int = c
     if image.ndim not in (2, 3) or image.shape[1] != 2 * image.shape[0] or image.shape[0] < 2:
         raise InvalidParameterError(f"panorama must be H × 2H (× C), got shape {image.shape}")
     map_cols, map_rows = remap_tables(rotation, image.shape[0], image.shape[1])
-    return cv2.remap(image, map_cols, map_rows, interpolation, borderMode=cv2.BORDER_WRAP)
+    out = cv2.remap(image, map_cols, map_rows, interpolation, borderMode=cv2.BORDER_WRAP)
+    return out.reshape(image.shape)  # cv2 drops a single channel axis
 
 
 def aligned_to_input_pixels(points_ij: ArrayLike, rotation: ArrayLike, height: int, width: int) -> NDArray[np.float64]:

@@ -88,6 +88,14 @@ def test_identity_and_composition() -> None:
     assert np.abs(back - image)[8:-8].mean() < 1.5
 
 
+@pytest.mark.parametrize("shape", [(H, W), (H, W, 1), (H, W, 5)])
+@pytest.mark.parametrize("dtype", [np.uint8, np.float32])
+def test_rectify_keeps_shape_and_dtype(shape: tuple[int, ...], dtype: type) -> None:
+    image = np.random.default_rng(0).integers(0, 200, shape).astype(dtype)
+    out = rectify_panorama(image, gravity_to_rotation(_gravity(5.0, 1.0)), interpolation=cv2.INTER_NEAREST)
+    assert out.shape == image.shape and out.dtype == image.dtype
+
+
 def test_pixel_mappings_are_inverse() -> None:
     rng = np.random.default_rng(0)
     points = np.stack([rng.uniform(5, H - 5, 200), rng.uniform(-0.5, W - 0.5, 200)], axis=-1)
