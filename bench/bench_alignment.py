@@ -8,7 +8,11 @@ the cached remap tables). "cpu" is the process CPU time of the pair (all threads
 The anchor is HorizonNet's preprocessing (``preprocess.py``: ``pano_lsd_align`` vanishing-point
 alignment), which takes about 4.5 s per 512×1024 panorama on this project's CPU.
 
-    python bench/bench_alignment.py [--runs 15]
+    python bench/bench_alignment.py [--runs 15] [--image PANORAMA]
+
+``--image`` times a real panorama instead (resized to each size), e.g. HorizonNet's tilted demo
+``../shared/data/demo_panos/no_gt/horizonnet_demo_unaligned.png``, whose confidence under 0.5
+makes the estimate run its second (equalised) pass: the slow path.
 """
 
 from __future__ import annotations
@@ -60,9 +64,12 @@ def tilted_room(height: int) -> np.ndarray:
     return rectify_panorama(generate_sample(7, height, 2 * height).image, gravity_to_rotation(gravity).T)
 
 
-def bench(height: int, runs: int) -> dict[str, tuple[float, float]]:
+def bench(height: int, runs: int, path: Path | None = None) -> dict[str, tuple[float, float]]:
     """Median and minimum ms of the estimate, the remap, both ("total") and the CPU time of both."""
-    image = tilted_room(height)
+    if path is None:
+        image = tilted_room(height)
+    else:
+        image = cv2.resize(cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB), (2 * height, height))
     rectify_panorama(image, estimate_alignment(image).rotation)
     samples: dict[str, list[float]] = {"estimate": [], "rectify": [], "total": [], "cpu": []}
     for _ in range(runs):
@@ -81,13 +88,15 @@ def bench(height: int, runs: int) -> dict[str, tuple[float, float]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=15, help="timed runs per size (≥ 5)")
+    parser.add_argument("--image", type=Path, default=None, help="a real panorama instead of the synthetic room")
     args = parser.parse_args()
     print(cpu_description())
     print(_thread_report())
-    print(f"tilt {TILT_DEG}°, cube faces {WORKING_FACE}² px; [median (min) ms]")
+    source = str(args.image) if args.image else f"synthetic room tilted {TILT_DEG}°"
+    print(f"{source}, cube faces {WORKING_FACE}² px; [median (min) ms]")
     print(f"{'size':<10} {'estimate':>16} {'rectify':>16} {'total':>16} {'cpu':>16}   budget   vs HorizonNet")
     for height in (512, 1024):
-        result = bench(height, max(args.runs, 5))
+        result = bench(height, max(args.runs, 5), args.image)
         cells = " ".join(f"{m:8.1f} ({n:5.1f})" for m, n in result.values())
         ratio = HORIZONNET_ALIGN_S * 1e3 / result["total"][0]
         anchor = f"{ratio:6.0f}× faster" if height == 512 else "     (anchor is 512×1024)"
