@@ -1,11 +1,11 @@
-# seg2reg REST service: POST /layout, GET /healthz on port 8000.
+# seg2reg REST service: POST /layout, the web page at /, GET /healthz and /readyz on port 8000.
 #
 #   docker build -t seg2reg .
 #   docker run -p 8000:8000 seg2reg                                       # the bundled model
 #   docker run -p 8000:8000 -v "$PWD/m.onnx:/models/m.onnx:ro" -e SEG2REG_MODEL_PATH=/models/m.onnx seg2reg
 #
-# The runtime is torch-free, so the image installs the base package only: the same
-# `pip install .` as .ci/run, without the train/test extras. With an unusable model the
+# The runtime is torch-free, so the image installs the base package and the `mesh` extra (GLB
+# answers) only, without the train/test extras. With an unusable model the
 # service starts, answers 503 and Docker reports it unhealthy.
 FROM python:3.11-slim
 
@@ -21,7 +21,7 @@ COPY data ./data
 COPY evaluation ./evaluation
 COPY model ./model
 COPY cli ./cli
-RUN python -m pip install . && rm -rf /src
+RUN python -m pip install ".[mesh]" && rm -rf /src
 
 RUN useradd --create-home --uid 10001 seg2reg
 USER seg2reg
