@@ -47,6 +47,11 @@ if get_args(Views) != TEST_TIME_VIEWS:
 
 VIEWS_HELP = "Network runs averaged per panorama: 1, 2 (+ mirror) or 4 (+ both turned by π)."
 
+ALIGN_HELP = (
+    "Level a tilted panorama before the network: auto (when the estimated tilt is trusted and over 1°), "
+    "on (whenever the estimate is trusted), off (no estimate)."
+)
+
 PLAN_SOURCE_HELP = (
     "Trace the floor plan from the ceiling line (default; the floor line when the two disagree) "
     "or from the floor line (the paper's)."

@@ -25,8 +25,13 @@ Every file is written atomically (temporary file in the same directory, then
 ``os.replace``) once all of an image's outputs are made; an image that fails gets an
 ``error: ...`` line on stderr and no file, the others are still processed, and the exit
 status is non-zero. A layout with reasons for doubt (``seg2reg.service.quality``: e.g. floor and ceiling reads
-that disagree, usually a tilted panorama or several rooms) is written with one
-``warning: ...`` line on stderr per reason, the same as the JSON's ``warnings`` list.
+that disagree, usually a tilted panorama or several rooms, or a panorama whose tilt could not be
+checked) is written with one ``warning: ...`` line on stderr per reason, the same as the JSON's
+``warnings`` list.
+
+``--align auto`` (default) levels a tilted panorama before the network (``on``: also small tilts;
+``off``: no estimate); the layout is then a level floor plan, and the overlay, mesh and HorizonNet
+outputs are mapped back onto the panorama as given.
 """
 
 from __future__ import annotations
@@ -40,6 +45,7 @@ import typer
 from rich.markup import escape
 
 from seg2reg.cli.console import (
+    ALIGN_HELP,
     EXIT_BAD_INPUT,
     PLAN_SOURCE_HELP,
     VIEWS_HELP,
@@ -52,10 +58,12 @@ from seg2reg.service.files import write_atomically
 from seg2reg.service.image_io import read_image
 from seg2reg.service.layout import Layout
 from seg2reg.service.options import (
+    DEFAULT_ALIGN,
     DEFAULT_CAMERA_HEIGHT_M,
     DEFAULT_PLAN_SOURCE,
     DEFAULT_POLYGON,
     DEFAULT_SIMPLIFY_M,
+    AlignMode,
     LayoutOptions,
     PlanSource,
     PolygonKind,
@@ -136,6 +144,7 @@ def predict(
         PolygonKind,
         typer.Option(help="walls: the room's corners, fitted with straight walls; raw: the rendered polygon."),
     ] = DEFAULT_POLYGON,
+    align: Annotated[AlignMode, typer.Option(help=ALIGN_HELP)] = DEFAULT_ALIGN,
 ) -> None:
     """Write the room layout (floor polygon and height, metres) of each panorama as JSON, overlay, plan or mesh."""
     with exit_on_error():
@@ -147,6 +156,7 @@ def predict(
             plan_source=plan_source,
             test_time_views=views,
             include_primary=include_primary,
+            align=align,
         )
     images = _expand_folders(images)
     targets = _all_targets(images, out, out_dir, {"overlay": overlay, "plan": plan, "mesh": mesh}, output_format)

@@ -15,8 +15,8 @@ from typing import Annotated, Optional
 import typer
 from pydantic import ValidationError
 
-from seg2reg.cli.console import PLAN_SOURCE_HELP, VIEWS_HELP, Views, fail
-from seg2reg.service.options import PlanSource
+from seg2reg.cli.console import ALIGN_HELP, PLAN_SOURCE_HELP, VIEWS_HELP, Views, fail
+from seg2reg.service.options import AlignMode, PlanSource
 from seg2reg.service.settings import ENV_PREFIX, ServiceSettings
 
 APP_FACTORY = "seg2reg.service.app:app_from_environment"
@@ -42,6 +42,9 @@ def serve(
     plan_source: Annotated[
         Optional[PlanSource], typer.Option(help=f"{PLAN_SOURCE_HELP} Else ${ENV_PREFIX}PLAN_SOURCE, else ceiling.")
     ] = None,
+    align: Annotated[
+        Optional[AlignMode], typer.Option(help=f"{ALIGN_HELP} Else ${ENV_PREFIX}ALIGN, else auto.")
+    ] = None,
     log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "info",
 ) -> None:
     """Serve POST /layout and GET /healthz over HTTP."""
@@ -56,6 +59,7 @@ def serve(
         "intra_op_threads": threads,
         "test_time_views": views,
         "plan_source": plan_source,
+        "align": align,
     }
     overrides = {name: value for name, value in overrides.items() if value is not None}
     try:

@@ -158,10 +158,11 @@ def score_mode(layout: Optional[Layout], sample: LayoutSample, invalid: Optional
     return ModeResult(float(score.iou_2d), float(score.iou_3d), *heights, **plan, **image)
 
 
-SCORING_OPTIONS = LayoutOptions(simplify_m=0.0, polygon="raw")
+SCORING_OPTIONS = LayoutOptions(simplify_m=0.0, polygon="raw", align="off")
 """How layouts are scored: the raw merged polygon with every rendered vertex kept, as the paper
-evaluates, at the canonical 1.6 m camera (labels are in canonical units). Training validation
-and the ONNX parity check score with it too; ``replace(polygon="walls")`` scores the walls."""
+evaluates, at the canonical 1.6 m camera (labels are in canonical units), on the image as given
+(no upright alignment: the labels are in the image's own frame). Training validation and the ONNX
+parity check score with it too; ``replace(polygon="walls")`` scores the walls."""
 
 
 def evaluate_sample(

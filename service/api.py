@@ -42,6 +42,7 @@ from seg2reg.service.options import (
     DEFAULT_POLYGON,
     DEFAULT_SIMPLIFY_M,
     MAX_SIMPLIFY_M,
+    AlignMode,
     LayoutOptions,
     PlanSource,
     PolygonKind,
@@ -54,7 +55,7 @@ logger = logging.getLogger(__name__)
 
 ERROR_RESPONSES = {status: {"model": ErrorResponse} for status in (401, 406, 413, 422, 500, 501, 503)}
 LAYOUT_FIELDS = frozenset(
-    {"image", "camera_height", "secondary", "plan_source", "include_primary", "simplify", "polygon", "format"}
+    {"image", "camera_height", "secondary", "plan_source", "include_primary", "simplify", "polygon", "align", "format"}
 )
 OUTPUT_RESPONSES = {
     200: {
@@ -140,6 +141,13 @@ def layout_options(
         PolygonKind,
         Form(description="walls: the room's corners, fitted with straight walls (default); raw: the rendered polygon"),
     ] = DEFAULT_POLYGON,
+    align: Annotated[
+        AlignMode,
+        Form(
+            description="level a tilted panorama first: auto (when the tilt is trusted and over 1°), on (whenever "
+            "trusted), off (no estimate) (default: SEG2REG_ALIGN)"
+        ),
+    ] = None,  # type: ignore[assignment]
 ) -> LayoutOptions:
     """The ``LayoutOptions`` of one request (validated there: out-of-range values are 422)."""
     return LayoutOptions(
@@ -150,6 +158,7 @@ def layout_options(
         simplify_m=simplify,
         polygon=polygon,
         test_time_views=settings.test_time_views,
+        align=settings.align if align is None else align,
     )
 
 

@@ -52,6 +52,7 @@ from seg2reg.service.geometry.merge import merge_mst, merge_union, simplify_poly
 from seg2reg.service.geometry.polygon import edge_lengths, orient_counterclockwise, signed_area
 from seg2reg.service.geometry.raymarch import FAR_CANONICAL
 from seg2reg.service.geometry.secondary import sample_secondary_cameras
+from seg2reg.service.geometry.upright import Alignment
 from seg2reg.service.geometry.walls import regularize_walls
 from seg2reg.service.metrics import iou_2d
 from seg2reg.service.options import LayoutOptions
@@ -92,6 +93,13 @@ class Layout:
             independent reads of the same room; low values flag an unreliable layout.
         timings_ms: per-stage wall time, ms: "primary", "height", "secondary", "merge", "walls"
             (the regularisation; ≈ 0 for "raw"), "total".
+        alignment: the upright-alignment estimate of the panorama (``geometry.upright``), set
+            by ``LayoutPredictor``; None when none was made (``align="off"``, or a layout made
+            from a density map).
+        alignment_applied: the network saw the panorama levelled by ``alignment.rotation``: the
+            layout is in the gravity-aligned frame (same azimuth origin, the Manhattan yaw is only
+            reported), and outputs drawn on the input image map its pixels back
+            (``geometry.rectify.aligned_to_input_pixels``).
 
     The arrays are stored as read-only float64 copies, so a ``Layout`` is immutable.
     """
@@ -105,12 +113,16 @@ class Layout:
     plan_source: str
     plane_agreement: float
     timings_ms: Mapping[str, float] = field(default_factory=dict)
+    alignment: Optional[Alignment] = None
+    alignment_applied: bool = False
 
     def __post_init__(self) -> None:
         for name in ("floor_polygon", "primary_polygon", "ceiling_polygon", "secondary_cameras"):
             array = np.array(getattr(self, name), dtype=np.float64)
             array.flags.writeable = False
             object.__setattr__(self, name, array)
+        if self.alignment_applied and self.alignment is None:
+            raise ValueError("alignment_applied needs the alignment that was applied")
 
     @property
     def area_m2(self) -> float:

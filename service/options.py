@@ -81,6 +81,15 @@ DEFAULT_POLYGON: PolygonKind = "walls"
 MergeMethod = Literal["mst", "union"]
 MERGE_METHODS: tuple[str, ...] = get_args(MergeMethod)
 
+AlignMode = Literal["auto", "on", "off"]
+"""Upright alignment of the panorama before the network (``geometry.upright``): "auto" (default)
+estimates the tilt and levels the panorama when it is trusted and beyond ``TILT_THRESHOLD_DEG``;
+"on" levels it whenever the estimate is trusted (``MIN_CONFIDENCE``), small tilts too; "off"
+estimates nothing (no cost)."""
+
+ALIGN_MODES: tuple[str, ...] = get_args(AlignMode)
+DEFAULT_ALIGN: AlignMode = "auto"
+
 TEST_TIME_VIEWS = (1, 2, 4)
 """Network runs averaged per panorama: the image, + its mirror, + both turned by π."""
 
@@ -110,6 +119,8 @@ class LayoutOptions:
         min_plane_agreement: in [0, 1]; a ceiling plan whose primary polygon agrees less with
             the floor's falls back to the floor (0: never).
         test_time_views: 1, 2 or 4 network runs averaged (``TEST_TIME_VIEWS``; predictor only).
+        align: "auto", "on" or "off" (``ALIGN_MODES``; predictor only): level a tilted panorama
+            before the network (``AlignMode``); the layout is then in the gravity-aligned frame.
         include_primary: also return the primary-camera polygon (JSON outputs only).
 
     Raises:
@@ -131,6 +142,7 @@ class LayoutOptions:
     polygon: PolygonKind = DEFAULT_POLYGON
     min_plane_agreement: float = DEFAULT_MIN_PLANE_AGREEMENT
     test_time_views: int = 1
+    align: AlignMode = DEFAULT_ALIGN
     include_primary: bool = False
 
     def __post_init__(self) -> None:
@@ -166,6 +178,7 @@ class LayoutOptions:
             and 0 <= self.min_plane_agreement <= 1,
             f"test_time_views must be one of {TEST_TIME_VIEWS}, got {self.test_time_views}": self.test_time_views
             in TEST_TIME_VIEWS,
+            f"align must be one of {ALIGN_MODES}, got {self.align!r}": self.align in ALIGN_MODES,
         }
 
     def replace(self, **changes: object) -> "LayoutOptions":

@@ -10,6 +10,12 @@ Example::
     layout = predictor.predict("pano.jpg", LayoutOptions(camera_height_m=1.5))
     layout.floor_polygon, layout.layout_height, layout.timings_ms
 
+Upright alignment (``LayoutOptions.align``, ``seg2reg.service.geometry.upright``): unless it is
+"off", the tilt is estimated on the decoded image and, when it is to be corrected, the
+network-size image is levelled (one ``cv2.remap``) before the network and its test-time views,
+so the layout is a level floor plan in the gravity-aligned frame with the input's azimuth origin.
+``Layout.alignment`` / ``alignment_applied`` say what was found and done.
+
 A predictor is safe to share between threads: ``onnxruntime.InferenceSession.run`` is.
 """
 
@@ -28,6 +34,8 @@ from numpy.typing import NDArray
 
 from seg2reg.service.errors import InvalidImageError, InvalidModelError, InvalidParameterError, UninformativeImageError
 from seg2reg.service.geometry.equirect import mirror_columns, rotate_half_turn
+from seg2reg.service.geometry.rectify import rectify_panorama
+from seg2reg.service.geometry.upright import MIN_CONFIDENCE, Alignment, estimate_alignment
 from seg2reg.service.image_io import (
     DEFAULT_ASPECT_TOLERANCE,
     DEFAULT_MAX_BYTES,
@@ -41,7 +49,7 @@ from seg2reg.service.image_io import (
 from seg2reg.service.layout import Layout, density_to_layout
 from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
 from seg2reg.service.onnx_runtime import ort
-from seg2reg.service.options import LayoutOptions
+from seg2reg.service.options import AlignMode, LayoutOptions
 
 PredictorInput = Union[ImageSource, NDArray[np.uint8]]
 """An image path, encoded image bytes, or a decoded (H, W, 3) uint8 RGB array."""
@@ -63,13 +71,18 @@ class DensityPrediction:
     """The network output for one panorama.
 
     Attributes:
-        logits: (h, w) float32 density logits (pre-softplus), w = 2h.
-        timings_ms: wall time per stage (``decode``, ``preprocess``, ``network``: every
-            test-time view), ms.
+        logits: (h, w) float32 density logits (pre-softplus), w = 2h, in the gravity-aligned
+            frame when ``alignment_applied``.
+        timings_ms: wall time per stage (``decode``, ``align`` unless ``align="off"``: the
+            estimate and the levelling, ``preprocess``, ``network``: every test-time view), ms.
+        alignment: the upright-alignment estimate; None with ``align="off"``.
+        alignment_applied: the network saw the panorama levelled by ``alignment.rotation``.
     """
 
     logits: NDArray[np.float32]
     timings_ms: dict[str, float]
+    alignment: Optional[Alignment] = None
+    alignment_applied: bool = False
 
 
 class LayoutPredictor:
@@ -117,34 +130,43 @@ class LayoutPredictor:
 
         Args:
             image: path, encoded bytes, or (H, W, 3) uint8 RGB array (W ≈ 2H).
-            options: only ``test_time_views`` is read: network runs averaged, 1 the image as
-                given; 2 also its mirror; 4 also both turned by π. Each view's logits are mapped
-                back to the original columns before the mean, so the output is the same map, at
-                2 or 4 times the network time.
+            options: only ``align`` and ``test_time_views`` are read. ``align`` (see the module
+                docstring) may level the image first. ``test_time_views``: network runs averaged,
+                1 the (levelled) image; 2 also its mirror; 4 also both turned by π. Each view's
+                logits are mapped back to the original columns before the mean, so the output is
+                the same map, at 2 or 4 times the network time.
 
         Returns:
-            The (h, 2h) float32 logit map and the stage timings.
+            The (h, 2h) float32 logit map, the stage timings and the alignment.
 
         Raises:
             InvalidImageError, ImageTooLargeError: bad input image.
             InvalidModelError: the network returned an unexpected output.
         """
-        views = 1 if options is None else options.test_time_views
+        options = LayoutOptions() if options is None else options
         start = time.perf_counter()
         rgb = self._decode(image)
         decoded = time.perf_counter()
         resized = _resize(rgb, self.input_size)
         _check_contrast(resized)
+        checked = aligned = time.perf_counter()
+        timings = {"decode": 1e3 * (decoded - start)}
+        alignment, applied = None, False
+        if options.align != "off":
+            # On the decoded image (it downscales internally), unless that is not exactly 2:1.
+            alignment = estimate_alignment(rgb if rgb.shape[1] == 2 * rgb.shape[0] else resized)
+            applied = _should_apply(alignment, options.align)
+            if applied:  # levelled at the network's size: one remap
+                resized = rectify_panorama(resized, alignment.rotation)
+            aligned = time.perf_counter()
+            timings["align"] = 1e3 * (aligned - checked)
         tensor = self._preprocess(resized)
         preprocessed = time.perf_counter()
-        logits = self._run_views(resized, tensor, views)
+        logits = self._run_views(resized, tensor, options.test_time_views)
         finished = time.perf_counter()
-        timings = {
-            "decode": 1e3 * (decoded - start),
-            "preprocess": 1e3 * (preprocessed - decoded),
-            "network": 1e3 * (finished - preprocessed),
-        }
-        return DensityPrediction(logits=logits, timings_ms=timings)
+        timings["preprocess"] = 1e3 * ((checked - decoded) + (preprocessed - aligned))
+        timings["network"] = 1e3 * (finished - preprocessed)
+        return DensityPrediction(logits=logits, timings_ms=timings, alignment=alignment, alignment_applied=applied)
 
     def predict(self, image: PredictorInput, options: Optional[LayoutOptions] = None) -> Layout:
         """Room layout of one panorama.
@@ -155,8 +177,10 @@ class LayoutPredictor:
                 source and test-time views (``LayoutOptions``; default: its defaults).
 
         Returns:
-            The ``Layout``; its ``timings_ms`` (ms) holds ``decode``, ``preprocess`` and
-            ``network``, then the layout engine's stages, then ``total`` for the whole call.
+            The ``Layout`` (in the gravity-aligned frame when ``alignment_applied``); its
+            ``timings_ms`` (ms) holds ``decode``, ``align`` (unless ``align="off"``),
+            ``preprocess`` and ``network``, then the layout engine's stages, then ``total`` for
+            the whole call; ``alignment`` the estimate (None with ``align="off"``).
 
         Raises:
             InvalidImageError, ImageTooLargeError: bad input image.
@@ -168,7 +192,12 @@ class LayoutPredictor:
         layout = density_to_layout(density.logits, options)
         engine_stages = {stage: ms for stage, ms in layout.timings_ms.items() if stage != "total"}
         timings = {**density.timings_ms, **engine_stages, "total": 1e3 * (time.perf_counter() - start)}
-        return dataclasses.replace(layout, timings_ms=MappingProxyType(timings))
+        return dataclasses.replace(
+            layout,
+            timings_ms=MappingProxyType(timings),
+            alignment=density.alignment,
+            alignment_applied=density.alignment_applied,
+        )
 
     def _run_views(
         self, resized: NDArray[np.uint8], tensor: NDArray[np.generic], test_time_views: int
@@ -205,6 +234,14 @@ class LayoutPredictor:
         scale = np.asarray(1.0 / (255.0 * np.asarray(self.metadata.std)), dtype=np.float32)
         normalised = (rgb.astype(np.float32) * scale) - mean * (255.0 * scale)
         return np.ascontiguousarray(normalised.transpose(2, 0, 1)[None])
+
+
+def _should_apply(alignment: Alignment, mode: AlignMode) -> bool:
+    """Level the panorama? "auto": ``alignment.should_rectify`` (trusted and tilted beyond the
+    threshold); "on": whenever the estimate is trusted (``MIN_CONFIDENCE``); "off": never."""
+    if mode == "auto":
+        return alignment.should_rectify
+    return mode == "on" and alignment.confidence >= MIN_CONFIDENCE
 
 
 def _check_contrast(rgb: NDArray[np.uint8]) -> None:

@@ -14,13 +14,17 @@ camera at the origin: x = r·sin u, y = r·cos u, see ``seg2reg.service.geometry
       "wall_lengths_m": [4.2, 3.5, ...],  # wall i runs from corner i to corner i + 1
       "plan_source": "ceiling",           # the boundary the plan was traced from: "ceiling" or "floor"
       "plane_agreement": 0.93,            # IoU of the floor and ceiling reads of the room (low: unreliable)
+      "alignment": null | {"pitch_deg": 4.2, "roll_deg": -1.3, "yaw_deg": 12.5, "confidence": 0.81,
+                           "applied": true},  # the upright alignment (null with align "off")
       "primary_polygon": null | [[x, y], ...],   # one vertex per image column, on request
       "model": {"name": ..., "input_height": 512, "input_width": 1024},
-      "timing_ms": {"decode": ..., "preprocess": ..., "network": ..., <layout stages>...},
+      "timing_ms": {"decode": ..., "align": ..., "preprocess": ..., "network": ..., <layout stages>...},
       "warnings": [{"code": "low_plane_agreement", "message": ...}, ...]   # seg2reg.service.quality
     }
 
-Coordinates are rounded to 0.1 mm and timings to 1 µs.
+Coordinates are rounded to 0.1 mm, timings to 1 µs, alignment angles to 0.01° and its confidence
+to 0.001. With ``alignment.applied`` the network saw the panorama levelled: the floor plan is in the
+gravity-aligned frame (level, the input's azimuth origin; ``yaw_deg`` is only reported).
 """
 
 from __future__ import annotations
@@ -39,6 +43,8 @@ from seg2reg.service.quality import layout_warnings
 SCHEMA_VERSION = "1"
 _COORDINATE_DECIMALS = 4
 _TIMING_DECIMALS = 3
+_ANGLE_DECIMALS = 2
+_CONFIDENCE_DECIMALS = 3
 
 Point = tuple[float, float]
 
@@ -67,6 +73,40 @@ class WarningDetail(BaseModel):
     message: str
 
 
+class AlignmentInfo(BaseModel):
+    """The upright alignment of the panorama (``seg2reg.service.geometry.upright.Alignment``)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    pitch_deg: float = Field(
+        allow_inf_nan=False, description="elevation of the centre column's direction above the horizon, degrees"
+    )
+    roll_deg: float = Field(
+        allow_inf_nan=False, description="elevation of the right-hand axis (column 3W/4) above the horizon, degrees"
+    )
+    yaw_deg: float = Field(
+        allow_inf_nan=False,
+        description="azimuth of the Manhattan wall direction nearest the centre column, degrees in [-45, 45) "
+        "(reported only: the floor plan keeps the input's azimuth origin)",
+    )
+    confidence: float = Field(ge=0, le=1, allow_inf_nan=False, description="trust in the estimate, 0 to 1")
+    applied: bool = Field(description="the panorama was levelled before the network")
+
+    @classmethod
+    def from_layout(cls, layout: Layout) -> Optional["AlignmentInfo"]:
+        """The alignment of ``layout``; None when none was estimated."""
+        found = layout.alignment
+        if found is None:
+            return None
+        return cls(
+            pitch_deg=round(float(found.pitch_deg), _ANGLE_DECIMALS),
+            roll_deg=round(float(found.roll_deg), _ANGLE_DECIMALS),
+            yaw_deg=round(float(found.yaw_deg), _ANGLE_DECIMALS),
+            confidence=round(float(found.confidence), _CONFIDENCE_DECIMALS),
+            applied=layout.alignment_applied,
+        )
+
+
 class LayoutResponse(BaseModel):
     """One room layout (see the module docstring for the document)."""
 
@@ -87,6 +127,9 @@ class LayoutResponse(BaseModel):
         ge=0,
         le=1,
         description="IoU of the floor-line and ceiling-line reads of the room; low values flag an unreliable layout",
+    )
+    alignment: Optional[AlignmentInfo] = Field(
+        default=None, description="the upright alignment of the panorama; null when not estimated (align off)"
     )
     primary_polygon: Optional[list[Point]] = Field(
         default=None, description="primary-camera polygon [x, y], metres (one vertex per image column)"
@@ -109,6 +152,7 @@ class LayoutResponse(BaseModel):
             wall_lengths_m=np.round(layout.wall_lengths_m, _COORDINATE_DECIMALS).tolist(),
             plan_source=layout.plan_source,
             plane_agreement=round(float(layout.plane_agreement), _COORDINATE_DECIMALS),
+            alignment=AlignmentInfo.from_layout(layout),
             primary_polygon=_points(layout.primary_polygon) if include_primary else None,
             model=model,
             timing_ms={stage: round(float(ms), _TIMING_DECIMALS) for stage, ms in layout.timings_ms.items()},

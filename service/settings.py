@@ -16,6 +16,7 @@
 ``SEG2REG_SECONDARY``              default of the ``secondary`` form field (true/false)
 ``SEG2REG_TEST_TIME_VIEWS``        network runs averaged per panorama: 1, 2 or 4 (``LayoutOptions``)
 ``SEG2REG_PLAN_SOURCE``            default of the ``plan_source`` form field: ceiling or floor
+``SEG2REG_ALIGN``                  default of the ``align`` form field: auto, on or off (upright alignment)
 ``SEG2REG_API_KEY``                when set, ``POST /layout`` needs it in ``X-API-Key`` (401 otherwise)
 ``SEG2REG_CORS_ORIGINS``           JSON list of origins allowed by CORS (default: none, CORS off)
 ``SEG2REG_READY_AFTER_FAILURES``   consecutive model failures after which ``/readyz`` is 503 (3)
@@ -33,7 +34,7 @@ from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from seg2reg.service.image_io import DEFAULT_ASPECT_TOLERANCE, DEFAULT_MAX_BYTES, DEFAULT_MAX_PIXELS
-from seg2reg.service.options import DEFAULT_PLAN_SOURCE, TEST_TIME_VIEWS, PlanSource
+from seg2reg.service.options import DEFAULT_ALIGN, DEFAULT_PLAN_SOURCE, TEST_TIME_VIEWS, AlignMode, PlanSource
 
 ENV_PREFIX = "SEG2REG_"
 QUEUE_PER_INFERENCE = 3
@@ -55,6 +56,7 @@ class ServiceSettings(BaseSettings):
     secondary: bool = True
     test_time_views: int = 1
     plan_source: PlanSource = DEFAULT_PLAN_SOURCE
+    align: AlignMode = DEFAULT_ALIGN
     max_concurrent: Optional[int] = Field(default=None, ge=1)
     max_queue: Optional[int] = Field(default=None, ge=0)
     queue_timeout_s: float = Field(default=10.0, gt=0, allow_inf_nan=False)

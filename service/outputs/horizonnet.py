@@ -24,6 +24,13 @@ Inference JSON (what HorizonNet's ``inference.py`` writes, ``layout_viewer.py`` 
 
 Neither format carries a metric scale: the corners are angles, and the writers here take
 the ``Layout`` in metres only to place them.
+
+A layout made from a levelled panorama (``Layout.alignment_applied``) is in the gravity-aligned
+frame; its corners are placed there and mapped back to the input image's pixels
+(``geometry.rectify.aligned_to_input_pixels``), so they sit on the tilted panorama as given. A
+pair then no longer shares one column, which HorizonNet's format assumes (it expects upright
+panoramas, and ``seg2reg.data.horizonnet`` refuses such a pair): to build a dataset from tilted
+panoramas, level them first or predict with ``align="off"``.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ from numpy.typing import NDArray
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry import equirect
 from seg2reg.service.geometry.polygon import orient_counterclockwise
+from seg2reg.service.geometry.rectify import aligned_to_input_pixels
 from seg2reg.service.layout import Layout
 from seg2reg.service.outputs._common import canonical_layout
 
@@ -76,9 +84,21 @@ def layout_to_corners(polygon: NDArray[np.float64], layout_height: float, width:
 
 
 def layout_corners(layout: Layout, width: int, height: int) -> CornerLabel:
-    """The corner pixels of a ``Layout`` (metres) in a ``width`` × ``height`` panorama."""
+    """The corner pixels of a ``Layout`` (metres) in a ``width`` × ``height`` panorama.
+
+    With ``layout.alignment_applied`` they are the input panorama's pixels (the corners placed in
+    the aligned frame, then mapped back; the order stays the aligned one).
+    """
     polygon, layout_height = canonical_layout(layout)
-    return layout_to_corners(polygon, layout_height, width, height)
+    corners = layout_to_corners(polygon, layout_height, width, height)
+    if not layout.alignment_applied or layout.alignment is None:
+        return corners
+    rotation = layout.alignment.rotation
+
+    def to_input(xy: NDArray[np.float64]) -> NDArray[np.float64]:
+        return aligned_to_input_pixels(xy[:, ::-1], rotation, height, width)[:, ::-1]
+
+    return CornerLabel(ceiling=to_input(corners.ceiling), floor=to_input(corners.floor))
 
 
 def format_label_cor(corners: CornerLabel) -> str:

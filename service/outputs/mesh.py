@@ -45,6 +45,7 @@ import shapely
 from numpy.typing import NDArray
 
 from seg2reg.service.errors import MissingDependencyError, Seg2RegError
+from seg2reg.service.geometry.rectify import rectify_panorama
 from seg2reg.service.layout import Layout
 from seg2reg.service.outputs._common import check_panorama
 
@@ -256,7 +257,8 @@ def layout_mesh_glb(
 
     Args:
         layout: the room, metres; the camera at the origin (module docstring for the frame).
-        panorama: (H, W, 3) uint8 RGB, the input image (the texture).
+        panorama: (H, W, 3) uint8 RGB, the input image (the texture; levelled first by the
+            layout's alignment when ``layout.alignment_applied``, as the room is in that frame).
         max_angle_deg: largest azimuth / elevation step of a wall face, degrees.
         grid_m: floor and ceiling grid step, metres; default 2·max_angle (radians) × the
             smaller of the camera's distances to floor and ceiling, coarser for large rooms
@@ -271,7 +273,10 @@ def layout_mesh_glb(
         InvalidImageError: ``panorama`` is not an (H, W, 3) uint8 array.
     """
     trimesh, image_module = _import_mesh_libraries()
-    texture = _texture_image(check_panorama(panorama), max_texture_width, image_module)
+    panorama = check_panorama(panorama)
+    if layout.alignment_applied and layout.alignment is not None:  # the mesh is in the aligned frame
+        panorama = rectify_panorama(panorama, layout.alignment.rotation)
+    texture = _texture_image(panorama, max_texture_width, image_module)
     material = trimesh.visual.material.PBRMaterial(
         name="panorama", baseColorTexture=texture, metallicFactor=0.0, roughnessFactor=1.0, doubleSided=False
     )

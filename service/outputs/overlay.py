@@ -4,6 +4,11 @@
 and the loaders' checks use it through ``seg2reg.data.overlay``); ``render_overlay`` and
 ``overlay_png`` take a ``Layout`` in metres and the input panorama at its own resolution.
 Lines are anti-aliased, sub-pixel exact and continuous across the column 0 / W seam.
+
+A layout made from a levelled panorama (``Layout.alignment_applied``) lies in the gravity-aligned
+frame; its lines are computed there (boundary rows per column, corner edges sampled as points),
+and every point is taken to the input image's pixels (``geometry.rectify.aligned_to_input_pixels``),
+so the overlay is drawn on the original, tilted panorama. Any other layout draws as before.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from seg2reg.service.errors import InvalidImageError
 from seg2reg.service.geometry import equirect
 from seg2reg.service.geometry.layout_maps import boundary_rows
 from seg2reg.service.geometry.polygon import ray_polygon_intersection
+from seg2reg.service.geometry.rectify import aligned_to_input_pixels
 from seg2reg.service.layout import Layout
 from seg2reg.service.outputs._common import canonical_layout, check_panorama
 
@@ -82,6 +88,87 @@ def _corner_segments(polygon: NDArray[np.float64], layout_height: float, height:
     return segments
 
 
+def _corner_edges(polygon: NDArray[np.float64], layout_height: float, height: int, width: int) -> list:
+    """Per visible corner, its vertical edge as (n, 2) (row, column) points of the H × W panorama,
+    ceiling to floor, about one per row (a straight column in this frame; a curve once rotated)."""
+    corners = _visible_corners(polygon)
+    cols = equirect.u_to_col(equirect.xy_to_u(corners), width)
+    r = np.hypot(corners[:, 0], corners[:, 1])
+    top = equirect.v_to_row(equirect.plane_distance_to_v(r, equirect.CANONICAL_CAMERA_HEIGHT - layout_height), height)
+    bottom = equirect.v_to_row(equirect.plane_distance_to_v(r, equirect.CANONICAL_CAMERA_HEIGHT), height)
+    edges = []
+    for col, y0, y1 in zip(cols, top, bottom):
+        if np.isfinite(y0) and np.isfinite(y1):
+            rows = np.linspace(y0, y1, max(2, int(np.ceil(abs(y1 - y0))) + 1))
+            edges.append(np.stack([rows, np.full_like(rows, col)], axis=1))
+    return edges
+
+
+def _rotated_polylines(
+    points_ij: NDArray[np.float64], rotation: ArrayLike, height: int, width: int, pad: int
+) -> list[NDArray[np.int32]]:
+    """Points (N, 2) (row, column) of one curve in the aligned panorama, non-finite rows breaking
+    it → its polylines in the input panorama, fixed-point pixels of a canvas padded by ``pad``.
+
+    Each finite run is mapped with ``aligned_to_input_pixels``. Where consecutive mapped points'
+    columns differ by more than W / 2 the curve crossed the u seam: the run is unwrapped there
+    (the later points shifted by ±W) so that it stays one continuous line, and it is drawn once
+    per shift k·W that brings part of it onto the canvas (the drawing clips the rest).
+    """
+    rows = points_ij[:, 0]
+    finite = np.isfinite(rows) & (rows > -height) & (rows < 2 * height) & np.isfinite(points_ij[:, 1])
+    breaks = np.flatnonzero(np.diff(finite.astype(np.int8)) != 0) + 1
+    scale = 1 << _SUBPIXEL_BITS
+    lines = []
+    for piece in np.split(np.arange(len(rows)), breaks):
+        if not finite[piece[0]] or len(piece) < 2:
+            continue
+        mapped = aligned_to_input_pixels(points_ij[piece], rotation, height, width)
+        step = np.diff(mapped[:, 1])
+        step -= width * np.round(step / width)  # a jump across the seam becomes the short way round
+        cols = mapped[0, 1] + np.concatenate([[0.0], np.cumsum(step)])
+        low = int(np.floor((-pad - cols.max()) / width))
+        high = int(np.ceil((width + pad - cols.min()) / width))
+        for shift in range(low, high + 1):
+            xy = np.stack([cols + shift * width + pad, mapped[:, 0]], axis=1)
+            if xy[:, 0].max() >= 0 and xy[:, 0].min() <= width + 2 * pad:
+                lines.append(np.round(xy * scale).astype(np.int32))
+    return lines
+
+
+def _draw_rotated(
+    canvas: NDArray[np.uint8],
+    polygon: NDArray[np.float64],
+    layout_height: float,
+    rotation: ArrayLike,
+    color: tuple[int, int, int],
+    thickness: int,
+    pad: int,
+    draw_corners: bool,
+) -> None:
+    """``draw_layout``'s lines of a layout in the aligned frame, drawn on the padded input canvas."""
+    height, width = canvas.shape[0], canvas.shape[1] - 2 * pad
+    columns = np.arange(width + 1, dtype=np.float64)  # column W closes the loop (it is column 0 again)
+    for rows in boundary_rows(polygon, layout_height, height, width):
+        curve = np.stack([rows[np.arange(width + 1) % width], columns], axis=1)
+        cv2.polylines(
+            canvas,
+            _rotated_polylines(curve, rotation, height, width, pad),
+            False,
+            color,
+            thickness,
+            cv2.LINE_AA,
+            _SUBPIXEL_BITS,
+        )
+    if draw_corners:
+        edges = [
+            line
+            for edge in _corner_edges(polygon, layout_height, height, width)
+            for line in _rotated_polylines(edge, rotation, height, width, pad)
+        ]
+        cv2.polylines(canvas, edges, False, color, thickness, cv2.LINE_AA, _SUBPIXEL_BITS)
+
+
 def draw_layout(
     image: NDArray[np.uint8],
     polygon: ArrayLike,
@@ -90,6 +177,7 @@ def draw_layout(
     *,
     thickness: Optional[int] = None,
     draw_corners: bool = True,
+    rotation: Optional[ArrayLike] = None,
 ) -> NDArray[np.uint8]:
     """Draw the ceiling–wall and floor–wall boundaries of a layout on a copy of ``image``.
 
@@ -101,6 +189,9 @@ def draw_layout(
         color: line colour, one value per channel.
         thickness: line width in pixels; default ``default_thickness(W)``.
         draw_corners: also draw the vertical wall–wall edge at every corner the camera sees.
+        rotation: (3, 3) from ``image``'s camera frame to the frame of ``polygon`` (an upright
+            alignment's ``rotation``): the lines are computed in that frame and drawn at the
+            ``image`` pixels showing them. None: the layout is in ``image``'s own frame.
 
     Returns:
         (H, W, 3) uint8, a new image.
@@ -112,6 +203,9 @@ def draw_layout(
     thickness = default_thickness(width) if thickness is None else thickness
     pad = thickness + 2
     canvas = np.ascontiguousarray(np.concatenate([image[:, width - pad :], image, image[:, :pad]], axis=1))
+    if rotation is not None:
+        _draw_rotated(canvas, polygon, layout_height, rotation, color, thickness, pad, draw_corners)
+        return np.ascontiguousarray(canvas[:, pad : pad + width])
     for rows in boundary_rows(polygon, layout_height, height, width):
         lines = _wrapped_polyline(rows, height, pad)
         cv2.polylines(canvas, lines, False, color, thickness, cv2.LINE_AA, _SUBPIXEL_BITS)
@@ -132,7 +226,8 @@ def render_overlay(
     """The layout's boundaries (and wall corners) drawn on a copy of the panorama.
 
     Args:
-        layout: the room, metres (its camera height converts it to the image's angles).
+        layout: the room, metres (its camera height converts it to the image's angles); with
+            ``alignment_applied`` its lines are mapped from the aligned frame onto ``panorama``.
         panorama: (H, W, 3) uint8 RGB, the input image at its own resolution.
         color: RGB line colour.
         thickness: line width in pixels; default ``default_thickness(W)``.
@@ -145,7 +240,16 @@ def render_overlay(
         InvalidImageError: ``panorama`` is not an (H, W, 3) uint8 array.
     """
     polygon, height = canonical_layout(layout)
-    return draw_layout(check_panorama(panorama), polygon, height, color, thickness=thickness, draw_corners=draw_corners)
+    rotation = layout.alignment.rotation if layout.alignment_applied and layout.alignment is not None else None
+    return draw_layout(
+        check_panorama(panorama),
+        polygon,
+        height,
+        color,
+        thickness=thickness,
+        draw_corners=draw_corners,
+        rotation=rotation,
+    )
 
 
 def overlay_png(layout: Layout, panorama: NDArray[np.uint8], **style: object) -> bytes:

@@ -90,7 +90,7 @@ def test_the_polygon_option_gives_raw_or_wall_corners(
 def test_predict_help_lists_the_choices() -> None:
     result = CliRunner().invoke(app, ["predict", "--help"], env={"COLUMNS": "200"})
     assert result.exit_code == 0
-    for choices in ("<1|2|4>", "<ceiling|floor>", "<walls|raw>"):
+    for choices in ("<1|2|4>", "<ceiling|floor>", "<walls|raw>", "<auto|on|off>"):
         assert choices in result.output
 
 
@@ -141,9 +141,37 @@ def test_a_layout_whose_floor_and_ceiling_disagree_comes_with_a_warning(
         f"warning: {images['good']}: the floor and ceiling lines disagree (plane agreement "
         f"{expected.plane_agreement:.2f} < {DEFAULT_MIN_PLANE_AGREEMENT})" in result.stderr
     )
-    consistent = _predict(images["good"], "-o", out, "-m", oracle_model_path)
+    consistent = _predict(images["good"], "-o", out, "-m", oracle_model_path, "--align", "off")
     assert consistent.exit_code == 0 and "warning" not in consistent.stderr
     assert LayoutResponse.model_validate_json(out.read_text()).plane_agreement > 0.9
+
+
+def test_the_align_option(oracle_model_path: Path, images: dict[str, Path], tmp_path: Path) -> None:
+    from seg2reg.data.synth import generate_sample
+    from seg2reg.service.geometry.rectify import gravity_to_rotation, rectify_panorama
+
+    up = np.radians(10.0)
+    levelling = gravity_to_rotation([0.0, -np.sin(up), np.cos(up)])
+    tilted = tmp_path / "in" / "tilted.png"
+    tilted.write_bytes(encode_image(rectify_panorama(generate_sample(3, 256, 512).image, levelling.T)))
+    out = tmp_path / "layout.json"
+    documents = {}
+    for align in ("auto", "off"):
+        result = _predict(tilted, "-o", out, "-m", oracle_model_path, "--align", align, "--no-secondary")
+        assert result.exit_code == 0, result.output
+        documents[align] = LayoutResponse.model_validate_json(out.read_text())
+    assert documents["off"].alignment is None
+    alignment = documents["auto"].alignment
+    assert alignment is not None and alignment.applied and alignment.pitch_deg == pytest.approx(10.0, abs=1.5)
+    # The noise panorama has no vertical lines: the default (auto) says it could not level it.
+    result = _predict(images["good"], "-o", out, "-m", oracle_model_path)
+    assert result.exit_code == 0, result.output
+    assert f"warning: {images['good']}: no reliable vertical lines" in result.stderr
+    document = LayoutResponse.model_validate_json(out.read_text())
+    assert document.alignment is not None and not document.alignment.applied
+    assert [w.code for w in document.warnings] == ["alignment_uncertain"]
+    refused = _predict(images["good"], "-o", out, "-m", oracle_model_path, "--align", "sometimes")
+    assert refused.exit_code == 2 and "'--align'" in refused.stderr
 
 
 def test_one_image_into_an_existing_directory(oracle_model_path: Path, images: dict[str, Path], tmp_path: Path) -> None:
@@ -263,7 +291,7 @@ def test_version() -> None:
 def test_serve_help_lists_its_options() -> None:
     result = runner.invoke(app, ["serve", "--help"])
     assert result.exit_code == 0
-    for option in ("--host", "--port", "--model", "--workers", "--threads", "--views", "--plan-source"):
+    for option in ("--host", "--port", "--model", "--workers", "--threads", "--views", "--plan-source", "--align"):
         assert option in result.stdout
 
 
@@ -275,6 +303,7 @@ def service_environment(monkeypatch: pytest.MonkeyPatch) -> pytest.MonkeyPatch:
         "SEG2REG_INTRA_OP_THREADS",
         "SEG2REG_TEST_TIME_VIEWS",
         "SEG2REG_PLAN_SOURCE",
+        "SEG2REG_ALIGN",
     ]:
         monkeypatch.setenv(name, "")
         monkeypatch.delenv(name)
@@ -288,6 +317,7 @@ def _serve(monkeypatch: pytest.MonkeyPatch, model: Path, *extra: str) -> list[tu
     calls: list[tuple[tuple, dict]] = []
     monkeypatch.setattr(uvicorn, "run", lambda *args, **kwargs: calls.append((args, kwargs)))
     options = ["--model", str(model), "--port", "8123", "--threads", "3", "--views", "2", "--plan-source", "floor"]
+    options += ["--align", "off"]
     result = runner.invoke(app, ["serve", *options, *extra])
     assert result.exit_code == 0, result.output
     return calls
@@ -300,7 +330,7 @@ def test_serve_hands_its_settings_to_the_app_it_runs(
     assert kwargs == {"host": "127.0.0.1", "port": 8123, "log_level": "info"}
     settings = args[0].state.settings
     assert (settings.model_path, settings.intra_op_threads) == (oracle_model_path.resolve(), 3)
-    assert (settings.test_time_views, settings.plan_source) == (2, "floor")
+    assert (settings.test_time_views, settings.plan_source, settings.align) == (2, "floor", "off")
     assert not [name for name in os.environ if name.startswith("SEG2REG_")]
 
 
@@ -318,6 +348,7 @@ def test_serve_with_several_workers_passes_its_options_through_the_environment(
     assert os.environ["SEG2REG_INTRA_OP_THREADS"] == "3"
     assert os.environ["SEG2REG_TEST_TIME_VIEWS"] == "2"
     assert os.environ["SEG2REG_PLAN_SOURCE"] == "floor"
+    assert os.environ["SEG2REG_ALIGN"] == "off"
 
 
 def test_serve_refuses_a_missing_model(tmp_path: Path, service_environment: pytest.MonkeyPatch) -> None:
@@ -335,6 +366,12 @@ def test_serve_refuses_an_unknown_plan_source(service_environment: pytest.Monkey
     result = runner.invoke(app, ["serve", "--plan-source", "walls"])
     assert result.exit_code == 2 and "'--plan-source'" in result.stderr and "'walls'" in result.stderr
     assert "SEG2REG_PLAN_SOURCE" not in os.environ
+
+
+def test_serve_refuses_an_unknown_align_mode(service_environment: pytest.MonkeyPatch) -> None:
+    result = runner.invoke(app, ["serve", "--align", "sometimes"])
+    assert result.exit_code == 2 and "'--align'" in result.stderr and "'sometimes'" in result.stderr
+    assert "SEG2REG_ALIGN" not in os.environ
 
 
 def test_serve_without_a_model_leaves_the_bundled_default(service_environment: pytest.MonkeyPatch) -> None:

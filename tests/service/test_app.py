@@ -107,6 +107,56 @@ def test_the_plan_source_field_and_setting_reach_the_predictor(oracle_model_path
         np.testing.assert_allclose(document["floor_polygon"], expected.floor_polygon, atol=5e-5)
 
 
+def _tilted_room_png() -> bytes:
+    """A synthetic room photographed 10° nose-up: the alignment levels it (the oracle ignores pixels)."""
+    from seg2reg.data.synth import generate_sample
+    from seg2reg.service.geometry.rectify import gravity_to_rotation, rectify_panorama
+
+    up = np.radians(10.0)
+    levelling = gravity_to_rotation([0.0, -np.sin(up), np.cos(up)])
+    return encode_image(rectify_panorama(generate_sample(3, 256, 512).image, levelling.T))
+
+
+def test_the_align_field_and_setting_reach_the_predictor(client: TestClient, oracle_model_path: Path) -> None:
+    tilted = _tilted_room_png()
+    by_default = _post_ok(client, tilted)
+    assert by_default["alignment"]["applied"] is True
+    assert by_default["alignment"]["pitch_deg"] == pytest.approx(10.0, abs=1.5)
+    assert 0.3 <= by_default["alignment"]["confidence"] <= 1 and "align" in by_default["timing_ms"]
+    with _client(model_path=oracle_model_path, intra_op_threads=1, align="off") as unaligned:
+        by_setting = _post_ok(unaligned, tilted)
+        by_field = _post_ok(unaligned, tilted, align="auto")
+    assert by_setting["alignment"] is None and "align" not in by_setting["timing_ms"]
+    assert by_field["alignment"]["applied"] is True
+    # The oracle's map ignores the image: the floor plan is the same, levelled or not.
+    np.testing.assert_allclose(by_field["floor_polygon"], by_setting["floor_polygon"])
+
+
+def test_a_panorama_without_lines_is_answered_with_an_alignment_warning(
+    client: TestClient, panorama_png: bytes
+) -> None:
+    document = _post_ok(client, panorama_png, align="on")
+    assert document["alignment"]["applied"] is False and document["alignment"]["confidence"] < 0.3
+    assert [w["code"] for w in document["warnings"]] == ["alignment_uncertain"]
+    assert _post_ok(client, panorama_png, align="off")["warnings"] == []
+
+
+def test_seg2reg_align_is_read_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("SEG2REG_ALIGN", "off")
+    assert ServiceSettings().align == "off"
+    monkeypatch.setenv("SEG2REG_ALIGN", "sometimes")
+    with pytest.raises(ValueError, match="align"):
+        ServiceSettings()
+    monkeypatch.delenv("SEG2REG_ALIGN")
+    assert ServiceSettings().align == "auto"
+
+
+def _post_ok(client: TestClient, image: bytes, **form: str) -> dict:
+    response = _post(client, image, **form)
+    assert response.status_code == 200, response.text
+    return response.json()
+
+
 def test_healthz_reports_the_model(client: TestClient) -> None:
     response = client.get("/healthz")
     assert response.status_code == 200
@@ -129,6 +179,7 @@ def test_healthz_reports_the_model(client: TestClient) -> None:
         ({"simplify": "-0.1"}, "invalid_request", "simplify: Input should be greater than or equal to 0"),
         ({"simplify": "1e9"}, "invalid_request", "simplify: Input should be less than or equal to 1"),
         ({"plan_source": "wall"}, "invalid_request", "plan_source: Input should be 'ceiling' or 'floor'"),
+        ({"align": "yes"}, "invalid_request", "align: Input should be 'auto', 'on' or 'off'"),
     ],
 )
 def test_bad_form_fields_are_422(client: TestClient, panorama_png: bytes, form: dict, code: str, message: str) -> None:

@@ -40,6 +40,8 @@ from seg2reg.service.options import CAMERA_HEIGHT_RANGE_M, MAX_SIMPLIFY_M, POLYG
         {"min_plane_agreement": 1.5},
         {"min_plane_agreement": float("nan")},
         {"test_time_views": 3},
+        {"align": "yes"},
+        {"align": None},
         {"seed": True},
     ],
     ids=lambda changes: "-".join(f"{k}={v}" for k, v in changes.items()),

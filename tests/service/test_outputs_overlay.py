@@ -45,3 +45,26 @@ def test_png_bytes_decode_to_the_rgb_overlay() -> None:
 def test_a_bad_panorama_is_an_invalid_image(bad: np.ndarray) -> None:
     with pytest.raises(InvalidImageError, match="uint8 RGB"):
         overlay_png(make_layout(1.0), bad)
+
+
+def test_an_identity_rotation_draws_the_same_lines() -> None:
+    # The rotated path (boundary and corner points mapped to the input image one by one) with
+    # nothing to rotate: the same lines, up to the anti-aliasing of the sampled corner edges.
+    image = panorama(100)
+    plain = draw_layout(image, ROOM_CANONICAL, 2.8).astype(int)
+    mapped = draw_layout(image, ROOM_CANONICAL, 2.8, rotation=np.eye(3)).astype(int)
+    assert np.abs(mapped - plain).max() <= 32
+    assert (np.abs(mapped - plain) > 0).any(axis=-1).mean() < 0.03
+
+
+def test_a_layout_estimated_but_not_levelled_draws_as_before() -> None:
+    import dataclasses
+
+    from seg2reg.service.geometry.upright import Alignment
+
+    image = panorama(64)
+    tilt = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(0.2), -np.sin(0.2)], [0.0, np.sin(0.2), np.cos(0.2)]])
+    estimated = dataclasses.replace(make_layout(1.0), alignment=Alignment(tilt, 11.5, 0.0, 0.0, 0.9, 50))
+    assert overlay_png(estimated, image) == overlay_png(make_layout(1.0), image)
+    levelled = dataclasses.replace(estimated, alignment_applied=True)
+    assert overlay_png(levelled, image) != overlay_png(make_layout(1.0), image)

@@ -31,7 +31,18 @@ from tests.service.oracle_model import (
     write_oracle_model,
 )
 
-ORACLE_STAGES = ["decode", "preprocess", "network", "primary", "height", "secondary", "merge", "walls", "total"]
+ORACLE_STAGES = [
+    "decode",
+    "align",
+    "preprocess",
+    "network",
+    "primary",
+    "height",
+    "secondary",
+    "merge",
+    "walls",
+    "total",
+]
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -105,12 +116,31 @@ def test_timings_cover_every_stage(predictor: LayoutPredictor, panorama_png: byt
     assert list(timings) == ORACLE_STAGES
     assert all(ms >= 0 for ms in timings.values())
     assert sum(ms for stage, ms in timings.items() if stage != "total") <= timings["total"]
+    unaligned = predictor.predict(panorama_png, LayoutOptions(align="off")).timings_ms
+    assert list(unaligned) == [stage for stage in ORACLE_STAGES if stage != "align"]
 
 
 def test_predict_logits_returns_the_oracle_map(predictor: LayoutPredictor, panorama_png: bytes) -> None:
     density = predictor.predict_logits(panorama_png)
     np.testing.assert_array_equal(density.logits, oracle_logits())
-    assert list(density.timings_ms) == ["decode", "preprocess", "network"]
+    assert list(density.timings_ms) == ["decode", "align", "preprocess", "network"]
+    # Noise has no vertical lines: estimated, untrusted, not applied.
+    assert density.alignment is not None and density.alignment.confidence < 0.3 and not density.alignment_applied
+    off = predictor.predict_logits(panorama_png, LayoutOptions(align="off"))
+    assert list(off.timings_ms) == ["decode", "preprocess", "network"] and off.alignment is None
+
+
+def test_the_layout_carries_the_alignment(predictor: LayoutPredictor, panorama_png: bytes) -> None:
+    layout = predictor.predict(panorama_png, LayoutOptions(secondary=False))
+    assert layout.alignment is not None and not layout.alignment_applied
+    unaligned = predictor.predict(panorama_png, LayoutOptions(secondary=False, align="off"))
+    assert unaligned.alignment is None and not unaligned.alignment_applied
+    np.testing.assert_array_equal(layout.floor_polygon, unaligned.floor_polygon)
+
+
+def test_a_panorama_not_exactly_two_to_one_is_aligned_at_the_network_size(predictor: LayoutPredictor) -> None:
+    rgb = random_panorama(64)[:, :-1]  # 64 × 127: within the aspect tolerance
+    assert predictor.predict_logits(rgb).alignment is not None
 
 
 def test_float_input_models_work_too(tmp_path: Path, panorama_png: bytes) -> None:

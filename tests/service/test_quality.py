@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Optional
 
 import numpy as np
 
+from seg2reg.service.geometry.upright import MIN_CONFIDENCE, Alignment
 from seg2reg.service.layout import Layout
 from seg2reg.service.options import DEFAULT_MIN_PLANE_AGREEMENT
 from seg2reg.service.quality import layout_warnings
@@ -14,7 +16,11 @@ from seg2reg.service.schemas import LayoutResponse, ModelInfo
 SQUARE = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 
 
-def _layout(plane_agreement: float) -> Layout:
+def _alignment(confidence: float) -> Alignment:
+    return Alignment(np.eye(3), 0.0, 0.0, 0.0, confidence, 10)
+
+
+def _layout(plane_agreement: float, alignment: Optional[Alignment] = None) -> Layout:
     return Layout(
         floor_polygon=SQUARE,
         layout_height=2.5,
@@ -24,6 +30,7 @@ def _layout(plane_agreement: float) -> Layout:
         secondary_cameras=np.zeros((0, 2)),
         plan_source="ceiling",
         plane_agreement=plane_agreement,
+        alignment=alignment,
     )
 
 
@@ -44,3 +51,17 @@ def test_the_json_document_carries_the_same_warnings() -> None:
     assert [dataclasses.asdict(w) for w in layout_warnings(layout)] == [w.model_dump() for w in document.warnings]
     ok = LayoutResponse.from_layout(_layout(0.9), ModelInfo(name="m", input_height=64, input_width=128))
     assert ok.model_dump()["warnings"] == []
+
+
+def test_an_alignment_without_trust_gives_a_warning() -> None:
+    (warning,) = layout_warnings(_layout(0.93, _alignment(0.12)))
+    assert warning.code == "alignment_uncertain"
+    assert "no reliable vertical lines" in warning.message and "0.12" in warning.message
+    assert layout_warnings(_layout(0.93, _alignment(MIN_CONFIDENCE))) == ()
+    assert layout_warnings(_layout(0.93)) == ()  # align "off": no estimate, no warning
+    codes = [w.code for w in layout_warnings(_layout(0.03, _alignment(0.0)))]
+    assert codes == ["low_plane_agreement", "alignment_uncertain"]
+    document = LayoutResponse.from_layout(
+        _layout(0.93, _alignment(0.0)), ModelInfo(name="m", input_height=64, input_width=128)
+    )
+    assert [w.code for w in document.warnings] == ["alignment_uncertain"]
