@@ -1,69 +1,212 @@
-"""Benchmark of ``density_to_layout``.
+"""Benchmark of ``density_to_layout`` over a fixed set of rooms (issue 24).
 
-Runs the layout engine on the oracle logit map of a synthetic L-shaped room (6 × 5 m,
-camera 1.6 m high in one arm) at 256×512 and 512×1024, with and without secondary cameras,
-and prints the median and minimum wall time of each stage over ``--runs`` runs after one
-warm-up, with the thread settings in effect. "cpu" is the process CPU time of the call
-(all threads): on a shared, busy VM it shows what the engine itself needs.
+Runs the layout engine, default options (32 secondary cameras, MST merge, walls), on the exact
+logit maps (``density_logits_from_layout``) of ``ROOMS``: 16 seeded floor plans — boxes, L, T
+and U shapes, long corridors — from 3 m to 12 m across, each with the camera at a seeded
+position inside, at 256×512 and 512×1024. For each room the median of ``--runs`` runs (after a
+warm-up) of three engines, timed in the same run, interleaved room by room:
 
-    python bench/bench_layout.py [--runs 15]
+- **engine**: ``density_to_layout`` as it is;
+- **primary**: the same with ``secondary=False`` (the floor the cost is measured against);
+- **reference**: the engine with its secondary cameras, marching and MST merge frozen as they were
+  at commit efdcd34 (``bench/reference_engine.py``), so a speed-up is measured against today's
+  engine on the same CPU and load.
+
+It prints per stage the median and maximum over the rooms, the IoU of each engine's floor
+polygon against the room's truth (and the largest |ΔIoU| between engine and reference), and
+the ratios engine / primary and engine / reference, per room then median and max. The CPU, its
+SIMD flags, the thread settings and the load average are printed first: on a busy or different
+machine the absolute times move, the ratios measured in the same run much less. ``--clock cpu``
+times every stage by the process CPU time instead of the wall clock (the engine's own
+``time.perf_counter`` is swapped for ``time.process_time``): on a shared machine whose other
+jobs preempt this one, that is what the engine itself needs (all threads summed).
+
+    python bench/bench_layout.py [--runs 5] [--sizes 256 512] [--per-room] [--clock cpu]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
+import types
+from pathlib import Path
 
 import cv2
 import numpy as np
+import shapely
 
-from seg2reg.service.geometry.layout_maps import density_logits_from_layout
-from seg2reg.service.layout import density_to_layout
-from seg2reg.service.options import DEFAULT_SECONDARY_SAMPLES, LayoutOptions
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # for the sibling modules below
 
-ROOM = np.array([[-1.5, -1.5], [1.5, -1.5], [1.5, 1.0], [4.5, 1.0], [4.5, 3.5], [-1.5, 3.5]])
-"""Floor polygon, canonical units (= metres for a 1.6 m camera)."""
-LAYOUT_HEIGHT = 2.8
-STAGES = ("primary", "height", "secondary", "merge", "total")
-COLUMNS = (*STAGES, "wall", "cpu")
+from bench_service import cpu_description  # noqa: E402
+from reference_engine import reference_engine  # noqa: E402
+
+from seg2reg.service import layout as layout_module  # noqa: E402
+from seg2reg.service.geometry.layout_maps import density_logits_from_layout  # noqa: E402
+from seg2reg.service.layout import density_to_layout  # noqa: E402
+from seg2reg.service.metrics import iou_2d  # noqa: E402
+from seg2reg.service.options import DEFAULT_SECONDARY_SAMPLES, LayoutOptions  # noqa: E402
+
+STAGES = ("primary", "height", "secondary", "merge", "walls", "total")
+
+
+def _box(w: float, d: float) -> np.ndarray:
+    return np.array([[0, 0], [w, 0], [w, d], [0, d]], dtype=np.float64)
+
+
+def _l_shape(w: float, d: float, arm_w: float, arm_d: float) -> np.ndarray:
+    return np.array([[0, 0], [w, 0], [w, arm_d], [arm_w, arm_d], [arm_w, d], [0, d]], dtype=np.float64)
+
+
+def _t_shape(w: float, bar: float, stem_w: float, stem_d: float) -> np.ndarray:
+    a, b = (w - stem_w) / 2, (w + stem_w) / 2
+    return np.array(
+        [[a, 0], [b, 0], [b, stem_d], [w, stem_d], [w, stem_d + bar], [0, stem_d + bar], [0, stem_d], [a, stem_d]],
+        dtype=np.float64,
+    )
+
+
+def _u_shape(w: float, d: float, arm: float, base: float) -> np.ndarray:
+    return np.array(
+        [[0, 0], [w, 0], [w, d], [w - arm, d], [w - arm, base], [arm, base], [arm, d], [0, d]], dtype=np.float64
+    )
+
+
+_SHAPES = (
+    ("box 3×3", _box(3.0, 3.0)),
+    ("box 4×3.2", _box(4.0, 3.2)),
+    ("box 6×5", _box(6.0, 5.0)),
+    ("box 8×7", _box(8.0, 7.0)),
+    ("box 10×8", _box(10.0, 8.0)),
+    ("box 12×9", _box(12.0, 9.0)),
+    ("L 6×5", _l_shape(6.0, 5.0, 3.0, 2.5)),
+    ("L 9×8", _l_shape(9.0, 8.0, 4.0, 3.5)),
+    ("L 12×10", _l_shape(12.0, 10.0, 5.0, 4.0)),
+    ("T 8×6", _t_shape(8.0, 3.0, 3.0, 3.0)),
+    ("T 12×9", _t_shape(12.0, 4.0, 4.0, 5.0)),
+    ("U 7×6", _u_shape(7.0, 6.0, 2.5, 2.5)),
+    ("U 11×9", _u_shape(11.0, 9.0, 3.5, 3.5)),
+    ("corridor 8×1.6", _box(8.0, 1.6)),
+    ("corridor 12×2", _box(12.0, 2.0)),
+    ("L corridor 10×9", _l_shape(10.0, 9.0, 2.0, 2.0)),
+)
+
+
+def _rooms(seed: int = 24) -> list[tuple[str, np.ndarray, float]]:
+    """(name, floor polygon around a camera at the origin, layout height), canonical units = metres.
+
+    The camera is drawn (seeded) inside the part of the room at least 0.4 m from every wall.
+    """
+    rng = np.random.default_rng(seed)
+    rooms = []
+    for name, polygon in _SHAPES:
+        core = shapely.Polygon(polygon).buffer(-min(0.4, 0.3 * _narrowest(polygon)))
+        x0, y0, x1, y1 = core.bounds
+        while True:
+            camera = rng.uniform((x0, y0), (x1, y1))
+            if core.contains(shapely.Point(camera)):
+                break
+        rooms.append((name, polygon - camera, float(rng.uniform(2.5, 3.2))))
+    return rooms
+
+
+def _narrowest(polygon: np.ndarray) -> float:
+    return float(np.ptp(polygon, axis=0).min())
+
+
+ROOMS = _rooms()
+"""The fixed room set (seeded)."""
 
 
 def _thread_report() -> str:
     env = {name: os.environ.get(name, "unset") for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
     env_text = " ".join(f"{k}={v}" for k, v in env.items())
     load = " ".join(f"{x:.1f}" for x in os.getloadavg())
-    return f"cpus={os.cpu_count()} cv2.getNumThreads()={cv2.getNumThreads()} {env_text} loadavg={load}"
+    return f"threads: cv2.getNumThreads()={cv2.getNumThreads()} {env_text}; loadavg {load}"
 
 
-def bench(height: int, secondary: bool, runs: int) -> dict[str, tuple[float, float]]:
-    """Median and minimum ms per stage, the end-to-end wall time ("wall") and CPU time ("cpu")."""
-    logits = density_logits_from_layout(ROOM, LAYOUT_HEIGHT, height, 2 * height)
-    density_to_layout(logits, LayoutOptions(secondary=secondary, simplify_m=0.0))
-    samples: dict[str, list[float]] = {stage: [] for stage in COLUMNS}
+def _time(logits: np.ndarray, options: LayoutOptions, runs: int) -> tuple[dict[str, float], np.ndarray]:
+    """Median ms per stage over ``runs`` runs after a warm-up, and the floor polygon."""
+    layout = density_to_layout(logits, options)
+    samples: dict[str, list[float]] = {stage: [] for stage in STAGES}
     for _ in range(runs):
-        start, cpu_start = time.perf_counter(), time.process_time()
-        layout = density_to_layout(logits, LayoutOptions(secondary=secondary, simplify_m=0.0))
-        samples["wall"].append((time.perf_counter() - start) * 1e3)
-        samples["cpu"].append((time.process_time() - cpu_start) * 1e3)
+        layout = density_to_layout(logits, options)
         for stage in STAGES:
             samples[stage].append(layout.timings_ms[stage])
-    return {stage: (float(np.median(v)), float(np.min(v))) for stage, v in samples.items()}
+    return {stage: float(np.median(v)) for stage, v in samples.items()}, layout.floor_polygon
+
+
+def bench_size(height: int, runs: int, per_room: bool) -> None:
+    options = LayoutOptions()
+    primary_only = options.replace(secondary=False)
+    rows: dict[str, list[dict[str, float]]] = {"engine": [], "primary": [], "reference": []}
+    ious: dict[str, list[float]] = {"engine": [], "reference": []}
+    started = time.perf_counter()
+    for name, polygon, layout_height in ROOMS:
+        logits = density_logits_from_layout(polygon, layout_height, height, 2 * height)
+        timing, floor = _time(logits, options, runs)
+        rows["engine"].append(timing)
+        ious["engine"].append(iou_2d(floor, polygon))
+        rows["primary"].append(_time(logits, primary_only, runs)[0])
+        with reference_engine():
+            timing, floor = _time(logits, options, runs)
+        rows["reference"].append(timing)
+        ious["reference"].append(iou_2d(floor, polygon))
+        if per_room:
+            e, p, r = (rows[k][-1]["total"] for k in ("engine", "primary", "reference"))
+            print(
+                f"  {name:<16} engine {e:6.1f} ms (secondary {rows['engine'][-1]['secondary']:5.1f}, merge "
+                f"{rows['engine'][-1]['merge']:5.1f})  primary {p:5.1f}  reference {r:6.1f} "
+                f"(secondary {rows['reference'][-1]['secondary']:5.1f}, merge {rows['reference'][-1]['merge']:5.1f})"
+                f"  IoU {ious['engine'][-1]:.4f} / ref {ious['reference'][-1]:.4f}"
+            )
+    print(
+        f"{height}×{2 * height}: {len(ROOMS)} rooms, per room the median of {runs} runs; "
+        f"median / max over the rooms, ms ({time.perf_counter() - started:.0f} s)"
+    )
+    print("  " + "engine".ljust(10) + "".join(f"{s:>16}" for s in STAGES))
+    for engine in ("engine", "primary", "reference"):
+        cells = "".join(
+            f"{np.median([r[s] for r in rows[engine]]):7.1f} /{max(r[s] for r in rows[engine]):6.1f}" for s in STAGES
+        )
+        print(f"  {engine:<10}{cells}")
+    total = {k: np.array([r["total"] for r in v]) for k, v in rows.items()}
+    to_primary = total["engine"] / total["primary"]
+    to_reference = total["engine"] / total["reference"]
+    print(
+        f"  ratio engine/primary   median {np.median(to_primary):.2f}  max {to_primary.max():.2f};  "
+        f"engine/reference median {np.median(to_reference):.2f}  max {to_reference.max():.2f} "
+        f"(reference/engine median {np.median(1 / to_reference):.2f}×)"
+    )
+    delta = np.abs(np.array(ious["engine"]) - np.array(ious["reference"]))
+    print(
+        f"  IoU vs truth: engine median {np.median(ious['engine']):.4f} min {min(ious['engine']):.4f}; "
+        f"reference median {np.median(ious['reference']):.4f} min {min(ious['reference']):.4f}; "
+        f"max |ΔIoU| {delta.max():.4f} ({ROOMS[int(delta.argmax())][0]})"
+    )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=15, help="timed runs per configuration (≥ 7)")
+    parser.add_argument("--runs", type=int, default=5, help="timed runs per room and engine")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[256, 512], help="logit map heights H (W = 2H)")
+    parser.add_argument("--per-room", action="store_true", help="print every room's totals")
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall", help="stage timer: wall or process CPU")
     args = parser.parse_args()
+    if args.clock == "cpu":
+        layout_module.time = types.SimpleNamespace(perf_counter=time.process_time)
+    print(f"clock: {args.clock}")
+    print(cpu_description())
     print(_thread_report())
-    print(f"defaults: 32 secondary cameras × 256 rays × {DEFAULT_SECONDARY_SAMPLES} samples, far 16, MST merge")
-    header = "size       secondary " + " ".join(f"{s:>16}" for s in COLUMNS)
-    print(header + "   [median (min) ms]")
-    for height in (256, 512):
-        for secondary in (False, True):
-            result = bench(height, secondary, max(args.runs, 7))
-            cells = " ".join(f"{m:8.1f} ({n:5.1f})" for m, n in (result[s] for s in COLUMNS))
-            print(f"{height}x{2 * height:<6} {str(secondary):>9} {cells}")
+    print(
+        f"default options: {LayoutOptions().n_secondary} secondary cameras × {LayoutOptions().secondary_rays} rays × "
+        f"{DEFAULT_SECONDARY_SAMPLES} samples, far 16, MST merge, walls"
+    )
+    sizes = ", ".join(f"{np.ptp(p, axis=0).max():.1f}" for _, p, _ in ROOMS)
+    print(f"rooms ({len(ROOMS)}), largest extent m: {sizes}")
+    for height in args.sizes:
+        bench_size(height, max(args.runs, 1), args.per_room)
 
 
 if __name__ == "__main__":

@@ -20,6 +20,16 @@ after one warm-up, and the thread settings in effect.
 ``--images`` times many panoramas (files, or folders of .jpg/.png) instead of one: each image's
 median over ``--runs`` runs, then the median, 90th percentile and maximum of those over the
 images, per stage: the budget margin over a range of rooms rather than one example.
+
+**Anchor** (issue 24): the same run then times HorizonNet's published architecture (ResNet-50 +
+height compression + 2-layer bi-LSTM, 512×1024 input, random weights; ``horizonnet_anchor.py``),
+exported once to ONNX (cached in the temp folder) and run in onnxruntime with the same
+``--threads``, and prints seg2reg's end-to-end median (``total``, secondary cameras on) as a
+ratio to that network alone: HorizonNet ms / seg2reg ms, so > 1 means seg2reg is that many times
+faster. When the model's input is not 512×1024, seg2reg at 512×1024 is also timed with the
+oracle model (decode + resize + a near-free network + the layout engine on a 512×1024 map),
+because no 512×1024 seg2reg model is bundled; the line says so. The anchor needs torch (for the
+one export; ``--no-anchor`` skips it) and is skipped with a message when torch is absent.
 """
 
 from __future__ import annotations
@@ -35,6 +45,7 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for tests.service.oracle_model
+sys.path.insert(1, str(Path(__file__).resolve().parent))  # for horizonnet_anchor
 
 from seg2reg.service.options import TEST_TIME_VIEWS, LayoutOptions  # noqa: E402
 from seg2reg.service.predictor import LayoutPredictor  # noqa: E402
@@ -106,6 +117,8 @@ def main() -> None:
         help="several panoramas (files or folders) for --model/--bundled: spread over images",
     )
     parser.add_argument("--views", type=int, default=1, choices=TEST_TIME_VIEWS, help="test-time views per panorama")
+    parser.add_argument("--no-anchor", action="store_true", help="skip the HorizonNet anchor")
+    parser.add_argument("--anchor-runs", type=int, default=5, help="timed runs of the HorizonNet anchor")
     args = parser.parse_args()
     if args.images and args.model is None and not args.bundled:
         parser.error("--images needs --model or --bundled (the oracle model has one fixed room)")
@@ -126,6 +139,7 @@ def main() -> None:
         image = _panorama_jpeg(args.image_height)
         described = f"image {args.image_height}×{2 * args.image_height} JPEG ({len(image)} B)"
     meta = predictor.metadata
+    args._input_512 = (meta.input_height, meta.input_width) == (512, 1024)
     options = LayoutOptions(test_time_views=args.views)
     print(
         f"threads: onnxruntime intra-op {args.threads}, cv2 {cv2.getNumThreads()}, "
@@ -141,6 +155,47 @@ def main() -> None:
         samples = _run(predictor, image, options.replace(secondary=secondary), args.runs)
         cells = [f"{stage} {statistics.median(ms):.1f} ({min(ms):.1f})" for stage, ms in samples.items()]
         print(f"secondary={secondary!s:5}  " + "  ".join(cells))
+    if not args.no_anchor:
+        total = statistics.median(samples["total"])
+        _anchor(args, f"seg2reg {meta.input_height}×{meta.input_width} ({meta.name})", total, options)
+
+
+def _seg2reg_at_512(args: argparse.Namespace, options: LayoutOptions) -> float:
+    """Median end-to-end ms of the oracle predictor at 512×1024 (see the module docstring)."""
+    metadata = oracle_metadata(input_height=512, input_width=1024)
+    with tempfile.TemporaryDirectory() as scratch:
+        model = write_oracle_model(Path(scratch) / "oracle.onnx", oracle_logits(512), metadata=metadata)
+        predictor = LayoutPredictor(model, intra_op_threads=args.threads)
+    samples = _run(predictor, _panorama_jpeg(1024), options, args.runs)
+    return statistics.median(samples["total"])
+
+
+def _anchor(args: argparse.Namespace, described: str, seg2reg_ms: float, options: LayoutOptions) -> None:
+    """Time HorizonNet (ResNet-50 + bi-LSTM, 512×1024) and print seg2reg's ratios to it."""
+    try:
+        import torch  # noqa: F401  (only the one-time export needs it)
+    except ImportError:
+        print("anchor: skipped — torch is not installed (it exports HorizonNet to ONNX once)")
+        return
+    import horizonnet_anchor
+
+    path = horizonnet_anchor.export()
+    times = horizonnet_anchor.time_onnx(path, args.threads, max(args.anchor_runs, 1))
+    anchor = statistics.median(times)
+    print(
+        f"anchor: HorizonNet ResNet-50 + bi-LSTM 512×1024, onnxruntime {args.threads} thread(s), random weights: "
+        f"median {anchor:.0f} ms (min {min(times):.0f}) over {len(times)} runs"
+    )
+    ratio = anchor / seg2reg_ms
+    print(f"  {described}, end to end, secondary on: {seg2reg_ms:.1f} ms → HorizonNet / seg2reg = {ratio:.1f}×")
+    if getattr(args, "_input_512", False):
+        return
+    at_512 = _seg2reg_at_512(args, options)
+    print(
+        f"  no 512×1024 seg2reg model is bundled; measured instead: the oracle predictor at 512×1024 "
+        f"(decode + resize + near-free network + engine on a 512×1024 map) {at_512:.1f} ms "
+        f"→ HorizonNet / that = {anchor / at_512:.1f}× (a 512×1024 seg2reg network's own time would add to it)"
+    )
 
 
 if __name__ == "__main__":
