@@ -9,6 +9,7 @@ from typing import Iterator, Literal, get_args
 import typer
 
 from seg2reg.service.errors import Seg2RegError
+from seg2reg.service.geometry.upright import TILT_THRESHOLD_DEG
 from seg2reg.service.options import TEST_TIME_VIEWS
 
 EXIT_BAD_INPUT = 2
@@ -48,8 +49,8 @@ if get_args(Views) != TEST_TIME_VIEWS:
 VIEWS_HELP = "Network runs averaged per panorama: 1, 2 (+ mirror) or 4 (+ both turned by π)."
 
 ALIGN_HELP = (
-    "Level a tilted panorama before the network: auto (when the estimated tilt is trusted and over 1°), "
-    "on (whenever the estimate is trusted), off (no estimate)."
+    f"Level a tilted panorama before the network: auto (when the estimated tilt is trusted and over "
+    f"{TILT_THRESHOLD_DEG:g}°), on (whenever the estimate is trusted), off (no estimate)."
 )
 
 PLAN_SOURCE_HELP = (

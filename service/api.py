@@ -32,6 +32,7 @@ from seg2reg.service.errors import (
     Seg2RegError,
     UnauthorizedError,
 )
+from seg2reg.service.geometry.upright import TILT_THRESHOLD_DEG
 from seg2reg.service.health import ModelHealth
 from seg2reg.service.image_io import decoded_bytes
 from seg2reg.service.layout import Layout
@@ -144,8 +145,9 @@ def layout_options(
     align: Annotated[
         AlignMode,
         Form(
-            description="level a tilted panorama first: auto (when the tilt is trusted and over 1°), on (whenever "
-            "trusted), off (no estimate) (default: SEG2REG_ALIGN)"
+            description=f"level a tilted panorama first: auto (when the estimated tilt is trusted and over "
+            f"{TILT_THRESHOLD_DEG:g}°), on (whenever the estimate is trusted), off (no estimate); the floor plan is "
+            "then level (default: SEG2REG_ALIGN)"
         ),
     ] = None,  # type: ignore[assignment]
 ) -> LayoutOptions:

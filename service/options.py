@@ -85,7 +85,9 @@ AlignMode = Literal["auto", "on", "off"]
 """Upright alignment of the panorama before the network (``geometry.upright``): "auto" (default)
 estimates the tilt and levels the panorama when it is trusted and beyond ``TILT_THRESHOLD_DEG``;
 "on" levels it whenever the estimate is trusted (``MIN_CONFIDENCE``), small tilts too; "off"
-estimates nothing (no cost)."""
+estimates nothing (no cost). "auto" is the default: on the tilted demo panoramas levelling lifts
+the plane agreement from 0.00 to 0.77 and leaves upright ones alone (``docs/measured-facts.md``,
+"Upright alignment")."""
 
 ALIGN_MODES: tuple[str, ...] = get_args(AlignMode)
 DEFAULT_ALIGN: AlignMode = "auto"

@@ -327,3 +327,11 @@ def test_before_start_up_the_service_is_not_ready(panorama_png: bytes) -> None:
     not_started = TestClient(create_app(ServiceSettings()))  # no `with`: the lifespan never runs
     _assert_error(_post(not_started, panorama_png), 503, "model_not_ready", "no model is ready")
     assert not_started.get("/readyz").json()["message"] == "the service has not started"
+
+
+def test_the_openapi_schema_offers_the_align_field(client: TestClient) -> None:
+    spec = client.get("/openapi.json").json()
+    reference = spec["paths"]["/layout"]["post"]["requestBody"]["content"]["multipart/form-data"]["schema"]["$ref"]
+    field = spec["components"]["schemas"][reference.rsplit("/", 1)[-1]]["properties"]["align"]
+    assert field["enum"] == ["auto", "on", "off"] and "SEG2REG_ALIGN" in field["description"]
+    assert "alignment" in spec["components"]["schemas"]["LayoutResponse"]["properties"]
