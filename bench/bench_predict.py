@@ -172,14 +172,13 @@ def _seg2reg_at_512(args: argparse.Namespace, options: LayoutOptions) -> float:
 
 def _anchor(args: argparse.Namespace, described: str, seg2reg_ms: float, options: LayoutOptions) -> None:
     """Time HorizonNet (ResNet-50 + bi-LSTM, 512×1024) and print seg2reg's ratios to it."""
-    try:
-        import torch  # noqa: F401  (only the one-time export needs it)
-    except ImportError:
-        print("anchor: skipped — torch is not installed (it exports HorizonNet to ONNX once)")
-        return
     import horizonnet_anchor
 
-    path = horizonnet_anchor.export()
+    try:
+        path = horizonnet_anchor.export()  # torch only for the one-time export
+    except ImportError:
+        print("anchor: skipped — torch is not installed (it exports HorizonNet to ONNX once) and no export is cached")
+        return
     times = horizonnet_anchor.time_onnx(path, args.threads, max(args.anchor_runs, 1))
     anchor = statistics.median(times)
     print(

@@ -121,12 +121,16 @@ def build(height: int = 512, width: int = 1024):  # noqa: ANN201 (torch is impor
 
 
 def export(height: int = 512, width: int = 1024) -> Path:
-    """The ONNX file of ``build(height, width)``, exported once into ``CACHE``."""
-    import torch
+    """The ONNX file of ``build(height, width)``, exported once into ``CACHE`` (needs torch then).
 
+    Raises:
+        ImportError: torch is absent and nothing is cached yet.
+    """
     path = CACHE / f"horizonnet_resnet50_{height}x{width}.onnx"
     if path.exists():
         return path
+    import torch
+
     CACHE.mkdir(parents=True, exist_ok=True)
     model = build(height, width)
     scratch = path.with_suffix(".partial.onnx")
