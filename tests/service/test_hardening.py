@@ -194,7 +194,8 @@ def test_decoded_bytes_come_from_the_header_before_decoding() -> None:
 def test_requests_beyond_the_queue_are_refused_at_once_with_retry_after(
     oracle_model_path: Path, panorama_png: bytes, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    with _client(model_path=oracle_model_path, intra_op_threads=1, max_concurrent=1, max_queue=0) as service:
+    settings = {"intra_op_threads": 1, "max_concurrent": 1, "max_queue": 0, "align": "off"}
+    with _client(model_path=oracle_model_path, **settings) as service:
         predictor = service.app.state.predictor
         real_predict = predictor.predict
 
