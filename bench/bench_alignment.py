@@ -19,35 +19,25 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from seg2reg.data.synth import generate_sample
-from seg2reg.service.geometry.rectify import gravity_to_rotation, rectify_panorama
-from seg2reg.service.geometry.upright import WORKING_FACE, estimate_alignment
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # for bench_service below
+
+from bench_service import cpu_description  # noqa: E402
+
+from seg2reg.data.synth import generate_sample  # noqa: E402
+from seg2reg.service.geometry.rectify import gravity_to_rotation, rectify_panorama  # noqa: E402
+from seg2reg.service.geometry.upright import WORKING_FACE, estimate_alignment  # noqa: E402
 
 HORIZONNET_ALIGN_S = 4.5
 """HorizonNet's pano_lsd_align per 512×1024 panorama on this CPU, seconds (the anchor)."""
 TILT_DEG = 12.0
 BUDGET_MS = {512: 100.0, 1024: 300.0}
-
-
-def cpu_description() -> str:
-    """The CPU model and its SIMD flags (AVX2, AVX-512, VNNI, AMX), from /proc/cpuinfo."""
-    model, flags = "unknown CPU", set()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name") and model == "unknown CPU":
-                model = line.split(":", 1)[1].strip()
-            if line.startswith("flags"):
-                flags = set(line.split(":", 1)[1].split())
-    except OSError:
-        pass
-    shown = sorted(f for f in flags if f.startswith(("avx", "amx")) or "vnni" in f)
-    return f"{model}, {os.cpu_count()} cores, flags {' '.join(shown) or 'none listed'}"
 
 
 def _thread_report() -> str:
