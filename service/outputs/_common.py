@@ -26,9 +26,3 @@ def canonical_layout(layout: Layout) -> tuple[NDArray[np.float64], float]:
     """The layout's floor polygon (K, 2) and floor-to-ceiling height in canonical units (camera 1.6 high)."""
     polygon = equirect.metres_to_canonical(layout.floor_polygon, layout.camera_height)
     return polygon, float(equirect.metres_to_canonical(layout.layout_height, layout.camera_height))
-
-
-def wall_lengths(polygon: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Length of each edge k → k + 1 (the last closes the polygon) of a (K, 2) polygon, its units."""
-    polygon = np.asarray(polygon, dtype=np.float64)
-    return np.hypot(*(np.roll(polygon, -1, axis=0) - polygon).T)

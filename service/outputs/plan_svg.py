@@ -29,8 +29,8 @@ from typing import Optional
 import numpy as np
 from numpy.typing import NDArray
 
+from seg2reg.service.geometry.polygon import edge_lengths
 from seg2reg.service.layout import Layout
-from seg2reg.service.outputs._common import wall_lengths
 
 SVG_NAMESPACE = "http://www.w3.org/2000/svg"
 DEFAULT_PLAN_WIDTH_PX = 800
@@ -102,7 +102,7 @@ def _plan_group(root: ET.Element, polygon: NDArray[np.float64], frame: _Frame) -
 def _wall_labels(root: ET.Element, polygon: NDArray[np.float64], frame: _Frame, min_label_m: float) -> None:
     """Each wall's length in metres, outside the (counter-clockwise) polygon beside the wall's middle."""
     group = ET.SubElement(root, "g", id="wall-lengths")
-    lengths = wall_lengths(polygon)
+    lengths = edge_lengths(polygon)
     ends = np.roll(polygon, -1, axis=0)
     for index, (start, end, length) in enumerate(zip(polygon, ends, lengths)):
         if length < min_label_m:
@@ -151,7 +151,7 @@ def plan_svg(
         The SVG document; the ``polygon#floor`` points are ``layout.floor_polygon`` in metres.
     """
     polygon = np.asarray(layout.floor_polygon, dtype=np.float64)
-    perimeter = float(wall_lengths(polygon).sum())
+    perimeter = float(edge_lengths(polygon).sum())
     min_label_m = max(0.25, 0.02 * perimeter) if min_label_m is None else min_label_m
     frame = _Frame(np.vstack([polygon, np.zeros((1, 2))]), size_px)
     height = size_px + _LEGEND_PX
