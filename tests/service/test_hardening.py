@@ -329,23 +329,32 @@ def test_predicting_leaves_no_onnxruntime_telemetry_files(
     tmp_path: Path, oracle_model_path: Path, panorama_png: bytes
 ) -> None:
     """A fresh interpreter with its own HOME and TMPDIR: loading and running a model writes neither
-    onnxruntime's ``$TMPDIR/.ses`` nor ``~/.cache/Microsoft``; a bare ``import onnxruntime``
-    writes both (so the check can fail)."""
+    onnxruntime's ``$TMPDIR/.ses`` nor ``~/.cache/Microsoft``. A bare ``import onnxruntime`` is the
+    control: where it writes those files the check can fail; some machines' onnxruntime writes none
+    (seen on CI), and there the test reports a skip after its own assertion has passed."""
     image = tmp_path / "pano.png"
     image.write_bytes(panorama_png)
     script = (
         "from seg2reg.service.predictor import LayoutPredictor\n"
         f"LayoutPredictor({str(oracle_model_path)!r}, intra_op_threads=1).predict({str(image)!r})\n"
     )
-    for name, code in (("seg2reg", script), ("bare", "import onnxruntime\n")):
-        home, temp = tmp_path / name / "home", tmp_path / name / "tmp"
-        home.mkdir(parents=True)
-        temp.mkdir()
-        env = {k: v for k, v in os.environ.items() if k != "ORT_DISABLE_TELEMETRY"}
-        env.update(HOME=str(home), TMPDIR=str(temp))
-        subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=120)
-        written = sorted(p.relative_to(tmp_path / name).as_posix() for p in (tmp_path / name).rglob("*") if p.is_file())
-        if name == "seg2reg":
-            assert written == []
-        else:
-            assert "tmp/.ses" in written and any(p.startswith("home/.cache/Microsoft/") for p in written)
+    written = {
+        name: _files_written_by(code, tmp_path / name)
+        for name, code in (("seg2reg", script), ("bare", "import onnxruntime\n"))
+    }
+    assert written["seg2reg"] == []
+    if not written["bare"]:
+        pytest.skip("onnxruntime on this machine writes no telemetry files even unguarded: the check cannot fail here")
+    assert "tmp/.ses" in written["bare"] and any(p.startswith("home/.cache/Microsoft/") for p in written["bare"])
+
+
+def _files_written_by(code: str, root: Path) -> list[str]:
+    """Runs ``code`` in a fresh interpreter whose HOME and TMPDIR lie under ``root`` (telemetry opt-out
+    unset) and returns the files it left there, relative to ``root``."""
+    home, temp = root / "home", root / "tmp"
+    home.mkdir(parents=True)
+    temp.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "ORT_DISABLE_TELEMETRY"}
+    env.update(HOME=str(home), TMPDIR=str(temp))
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=120)
+    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
