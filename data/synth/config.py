@@ -53,6 +53,9 @@ class SynthConfig:
         closet_probability: the scene is a walk-in closet (``special_rooms``: a small box with
             one door, its other walls lined with shelving and hanging clothes). The two are
             exclusive (their sum is at most 1) and default to 0, which draws nothing.
+        plain_closet_probability: a closet scene is a plain closet as real tours have them
+            (``special_rooms``: one opening across most of a wall, plain white walls without
+            decor, white wire shelving). Drawn only in closet scenes; 0, the default, draws nothing.
         night_probability: windows are dark and only the ceiling lights shine.
         sun_probability: a daylight scene has sunlight patches below its windows.
         nadir_blob_probability: a dark blurred tripod blob covers the bottom rows.
@@ -90,6 +93,7 @@ class SynthConfig:
     adjacent_wall_probability: float = 0.0
     hallway_probability: float = 0.0
     closet_probability: float = 0.0
+    plain_closet_probability: float = 0.0
     night_probability: float = 0.12
     sun_probability: float = 0.45
     nadir_blob_probability: float = 0.6
@@ -137,6 +141,7 @@ class SynthConfig:
             "adjacent_room_probability",
             "adjacent_floor_probability",
             "adjacent_wall_probability",
+            "plain_closet_probability",
             "night_probability",
             "sun_probability",
             "nadir_blob_probability",

@@ -11,14 +11,23 @@ from seg2reg.data.synth import photo
 from seg2reg.data.synth.adjacent import BeyondSurfaces, sample_adjacent_rooms
 from seg2reg.data.synth.config import GENERATOR_VERSION, SynthConfig
 from seg2reg.data.synth.decor import Rug, WallItem, sample_rugs, sample_wall_decor
-from seg2reg.data.synth.furniture import sample_furniture
+from seg2reg.data.synth.furniture import Solid, sample_furniture
 from seg2reg.data.synth.furniture_render import trace_furniture
 from seg2reg.data.synth.lighting import Lighting, sample_lighting
 from seg2reg.data.synth.openings import Opening, sample_openings, wall_frames
 from seg2reg.data.synth.planes import build_ceiling, build_floor
 from seg2reg.data.synth.render import RoomRender, ViewRays, render_room, sample_exterior
 from seg2reg.data.synth.rooms import RoomGeometry, sample_room
-from seg2reg.data.synth.special_rooms import CLOSET_DOORS, HALLWAY_DOORS, closet_fittings, draw_room_type
+from seg2reg.data.synth.special_rooms import (
+    CLOSET_DOORS,
+    HALLWAY_DOORS,
+    PLAIN_CLOSET_FLOOR,
+    PLAIN_CLOSET_WALLS,
+    closet_fittings,
+    draw_room_type,
+    plain_closet_opening,
+    wire_shelving,
+)
 from seg2reg.data.synth.walls import build_walls
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.equirect import metres_to_canonical
@@ -74,12 +83,9 @@ def _render_scene(
 ) -> tuple[RoomRender, dict[str, object]]:
     """Openings, lights, furniture and surfaces of the room, rendered to linear radiance."""
     local = room.local_polygon_m
-    doors, windows = {"hallway": (HALLWAY_DOORS, (0, 1)), "closet": (CLOSET_DOORS, (0, 0))}.get(
-        room.kind, (config.doors_per_room, config.windows_per_room)
-    )
     closet = room.kind == "closet"
-    open_probability = 1.0 if closet else config.open_doorway_probability  # a closet opens onto its room
-    openings = sample_openings(rng, local, room.ceiling_height_m, doors, windows, open_probability)
+    plain = closet and config.plain_closet_probability > 0 and rng.random() < config.plain_closet_probability
+    openings = _sample_openings(rng, room, config, plain)
     lighting, fixtures = sample_lighting(
         rng,
         local,
@@ -89,22 +95,17 @@ def _render_scene(
         config.night_probability,
         config.sun_probability,
     )
-    solids = ()
-    if config.furniture and room.kind == "closet":
-        solids = closet_fittings(rng, local, room.ceiling_height_m, room.camera_local_m, openings)
-    elif config.furniture:
-        solids = sample_furniture(
-            rng, local, room.ceiling_height_m, room.camera_local_m, openings, config.furniture_per_room
-        )
-    wall_items, rugs = _sample_decor(rng, local, room.ceiling_height_m, openings, config)
-    walls = build_walls(rng, local, room.ceiling_height_m, openings, lighting, solids, wall_items)
-    floor = build_floor(rng, local, openings, lighting, [s.footprint() for s in solids], rugs)
+    solids = _sample_solids(rng, room, config, openings, plain)
+    wall_items, rugs = ((), ()) if plain else _sample_decor(rng, local, room.ceiling_height_m, openings, config)
+    surfaces = (PLAIN_CLOSET_WALLS, PLAIN_CLOSET_FLOOR if rng.random() < 0.7 else None) if plain else (None, None)
+    walls = build_walls(rng, local, room.ceiling_height_m, openings, lighting, solids, wall_items, surfaces[0])
+    floor = build_floor(rng, local, openings, lighting, [s.footprint() for s in solids], rugs, surfaces[1])
     ceiling = build_ceiling(rng, local, room.ceiling_height_m, lighting, fixtures)
     rays = ViewRays.create(height, width)
     exterior = sample_exterior(rng, lighting.night)
     adjacent = sample_adjacent_rooms(rng, openings, 1.0 if closet else config.adjacent_room_probability)
-    surfaces = _beyond_surfaces(rng, local, room.ceiling_height_m, lighting, config) if adjacent else BeyondSurfaces()
-    rendered = render_room(room, rays, walls, floor, ceiling, exterior, adjacent, surfaces)
+    beyond = _beyond_surfaces(rng, local, room.ceiling_height_m, lighting, config) if adjacent else BeyondSurfaces()
+    rendered = render_room(room, rays, walls, floor, ceiling, exterior, adjacent, beyond)
     trace_furniture(solids, room, rays, lighting, rendered)
     extra = {
         "wall_material": walls.material,
@@ -112,13 +113,41 @@ def _render_scene(
         "night": lighting.night,
         "openings": len(openings),
         "adjacent_rooms": len(adjacent),
-        "adjacent_floor_material": surfaces.floor.material if surfaces.floor else None,
-        "adjacent_wall_material": surfaces.walls.material if surfaces.walls else None,
+        "adjacent_floor_material": beyond.floor.material if beyond.floor else None,
+        "adjacent_wall_material": beyond.walls.material if beyond.walls else None,
+        "plain_closet": plain,
         "furniture": len(solids),
         "wall_decor": len(wall_items),
         "rugs": len(rugs),
     }
     return rendered, extra
+
+
+def _sample_openings(
+    rng: np.random.Generator, room: RoomGeometry, config: SynthConfig, plain_closet: bool
+) -> tuple[Opening, ...]:
+    """Doors, doorways and windows by room kind: a hallway's many doors, a closet's one open doorway
+    (a plain closet's one wide opening), a room's ``config`` counts."""
+    if plain_closet:
+        return (plain_closet_opening(rng, room.local_polygon_m, room.ceiling_height_m),)
+    doors, windows = {"hallway": (HALLWAY_DOORS, (0, 1)), "closet": (CLOSET_DOORS, (0, 0))}.get(
+        room.kind, (config.doors_per_room, config.windows_per_room)
+    )
+    open_probability = 1.0 if room.kind == "closet" else config.open_doorway_probability  # a closet opens onto its room
+    return sample_openings(rng, room.local_polygon_m, room.ceiling_height_m, doors, windows, open_probability)
+
+
+def _sample_solids(
+    rng: np.random.Generator, room: RoomGeometry, config: SynthConfig, openings: tuple[Opening, ...], plain_closet: bool
+) -> tuple[Solid, ...]:
+    """Furniture by room kind (none when ``config.furniture`` is off): a closet's shelving and
+    clothes (a plain closet's wire shelving), a room's furniture."""
+    if not config.furniture:
+        return ()
+    args = (rng, room.local_polygon_m, room.ceiling_height_m, room.camera_local_m, openings)
+    if room.kind == "closet":
+        return wire_shelving(*args) if plain_closet else closet_fittings(*args)
+    return sample_furniture(*args, config.furniture_per_room)
 
 
 def _beyond_surfaces(

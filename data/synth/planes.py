@@ -117,10 +117,12 @@ def build_floor(
     lighting: Lighting,
     footprints: Sequence[NDArray[np.float64]],
     rugs: Sequence[Rug] = (),
+    material: textures.Material | None = None,
 ) -> PlaneRaster:
-    """Floor radiance: material, ``rugs``, direct light, sun patches, occlusion."""
+    """Floor radiance: material (``material``, else a random ``textures.floor_material``), ``rugs``,
+    direct light, sun patches, occlusion."""
     origin, texel, shape = _frame(polygon_m, 600_000, 0.015)
-    material, make = textures.floor_material(rng)
+    name, make = material or textures.floor_material(rng)
     albedo = make(rng, shape, texel)
     paint_rugs(albedo, rugs, origin, texel)
     light = _coarse_irradiance(lighting, origin, shape, texel, 0.0, 1.0)
@@ -130,9 +132,9 @@ def build_floor(
     if lighting.sun_direction is not None:
         light += _sun_patches(lighting, openings, origin, texel, shape)[..., None] * lighting.sun_colour
     gloss = {"carpet": 0.0, "wood": rng.uniform(0.1, 0.7), "tiles": rng.uniform(0.3, 0.9)}.get(
-        material, rng.uniform(0.1, 0.6)
+        name, rng.uniform(0.1, 0.6)
     )
-    return PlaneRaster(albedo * light, origin, texel, material, float(gloss), float(rng.uniform(0.04, 0.25)))
+    return PlaneRaster(albedo * light, origin, texel, name, float(gloss), float(rng.uniform(0.04, 0.25)))
 
 
 def _draw_fixture(rng: np.random.Generator, radiance: NDArray[np.float32], centre_px: NDArray, texel: float) -> None:

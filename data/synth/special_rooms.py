@@ -14,11 +14,18 @@ nothing is drawn and the generator renders what generator 3 did).
   a walk-in closet are read as the bedroom seen through its opening (pano_26, pano_29: 2D IoU
   under 0.11). The layout label is the closet's walls, closed across the opening; shelves, like
   all furniture, never change it.
+* **Plain closet** (``SynthConfig.plain_closet_probability`` of the closets): what the closets of
+  the ZInD tour look like beside the renders above, which had their opening as a small door at
+  the far end and coloured, decorated walls. Here the one opening spans 60–90 % of a wall and
+  reaches 2.0–2.4 m or the ceiling (``plain_closet_opening``), so the lit room beyond fills a
+  third of the view; the walls are plain white paint without decor (``PLAIN_CLOSET_WALLS``), the
+  floor mostly carpet, and the shelving is white wire shelving (``wire_shelving``): thin boards
+  high on the walls that leave the wall–floor line in view.
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import shapely
@@ -40,6 +47,14 @@ _CLOTHES_DEPTH_M = (0.45, 0.6)
 _BOARD_M = 0.025
 _CAMERA_CLEARANCE_M = 0.3
 _DOOR_CLEARANCE_M = 0.15
+_PLAIN_OPENING_FRACTION = (0.6, 0.9)
+_CASING_M = 0.12
+_WIRE_DEPTH_M = (0.3, 0.4)
+_WIRE_DOOR_REACH_M = 0.1
+
+PLAIN_CLOSET_WALLS: textures.Material = ("paint", lambda r, s, t: textures.paint(r, s, t, textures.WALL_WHITES))
+"""Plain white or off-white paint, the walls of the closets in real tours."""
+PLAIN_CLOSET_FLOOR: textures.Material = ("carpet", textures.carpet)
 
 
 def draw_room_type(rng: np.random.Generator, hallway_probability: float, closet_probability: float) -> str:
@@ -80,31 +95,136 @@ def closet_fittings(
     clothes (a fabric block from 0.9–1.1 m up to 1.8–1.95 m above a shoe shelf). A unit that
     would come within 0.3 m of the camera is made shallower, or left out.
     """
+
+    def fitted_unit(rng: np.random.Generator) -> tuple[float, UnitMaker]:
+        hanging = rng.random() < 0.5
+        return rng.uniform(*(_CLOTHES_DEPTH_M if hanging else _SHELF_DEPTH_M)), (
+            _hanging_clothes if hanging else _shelving
+        )
+
+    return _line_walls(rng, polygon_m, min(2.1, ceiling_m - 0.1), camera_m, openings, fitted_unit, None)
+
+
+def plain_closet_opening(rng: np.random.Generator, polygon_m: NDArray[np.float64], ceiling_m: float) -> Opening:
+    """The one wide opening of a plain closet: 60–90 % of a wall (chosen in proportion to its length squared),
+    a cased doorway up to 2.0–2.4 m or an uncased opening up to the ceiling or a 10–35 cm soffit."""
+    starts, directions, lengths, inward = wall_frames(polygon_m)
+    k = int(rng.choice(len(lengths), p=lengths**2 / (lengths**2).sum()))
+    width = float(np.clip(rng.uniform(*_PLAIN_OPENING_FRACTION) * lengths[k], 0.8, lengths[k] - 2 * _CASING_M))
+    start = rng.uniform(_CASING_M, lengths[k] - width - _CASING_M)
+    if rng.random() < 0.5:
+        kind, top = "doorway", min(rng.uniform(2.0, 2.4), ceiling_m - 0.08)
+    else:
+        kind, top = "opening", ceiling_m if rng.random() < 0.4 else ceiling_m - rng.uniform(0.1, 0.35)
+    centre = starts[k] + directions[k] * (start + width / 2)
+    return Opening(kind, k, float(start), float(start + width), 0.0, float(top), centre, inward[k])
+
+
+def wire_shelving(
+    rng: np.random.Generator,
+    polygon_m: NDArray[np.float64],
+    ceiling_m: float,
+    camera_m: NDArray[np.float64],
+    openings: Sequence[Opening],
+) -> tuple[Solid, ...]:
+    """White wire shelving along the walls without the opening, as in the walk-in closets of real
+    tours: per wall (each with probability 0.8), a top shelf at 1.55–1.85 m, often a second at
+    0.95–1.1 m and sometimes a shoe shelf, each a 2 cm board with a 5 cm front lip, 30–40 cm deep,
+    nearly empty. The boards hide little of the wall–floor line, unlike ``closet_fittings``."""
+
+    def wire_unit(rng: np.random.Generator) -> tuple[float, UnitMaker] | None:
+        return (rng.uniform(*_WIRE_DEPTH_M), _wire_unit) if rng.random() < 0.8 else None
+
+    return _line_walls(rng, polygon_m, min(1.85, ceiling_m - 0.3), camera_m, openings, wire_unit, _WIRE_DOOR_REACH_M)
+
+
+UnitMaker = Callable[[np.random.Generator, NDArray, NDArray, NDArray, float, float, float], list[Solid]]
+"""Builds one unit along a wall: (rng, start, direction, inward, length, depth, top_m) → solids."""
+
+
+def _line_walls(
+    rng: np.random.Generator,
+    polygon_m: NDArray[np.float64],
+    top_m: float,
+    camera_m: NDArray[np.float64],
+    openings: Sequence[Opening],
+    draw_unit: Callable[[np.random.Generator], tuple[float, UnitMaker] | None],
+    door_reach_m: float | None,
+) -> tuple[Solid, ...]:
+    """One unit (``draw_unit``: its depth and maker, or None for a bare wall) along every wall of at
+    least 0.5 m without a door, made 10 cm shallower until it keeps 0.3 m from the camera and clear
+    of the doors, or left out below 0.2 m deep. A door's clear zone reaches ``door_reach_m`` into
+    the room (None: its width + 0.15 m, a door leaf's swing)."""
     starts, directions, lengths, inward = wall_frames(polygon_m)
     door_walls = {o.edge for o in openings if o.kind != "window"}
     camera_zone = shapely.Point(camera_m).buffer(_CAMERA_CLEARANCE_M)
-    doors = shapely.union_all([_door_clearance(o) for o in openings if o.kind != "window"] or [Polygon()])
+    doors = shapely.union_all([_door_clearance(o, door_reach_m) for o in openings if o.kind != "window"] or [Polygon()])
     solids: list[Solid] = []
     for k in range(len(lengths)):
         if k in door_walls or lengths[k] < 0.5:
             continue
-        hanging = rng.random() < 0.5
-        depth = rng.uniform(*(_CLOTHES_DEPTH_M if hanging else _SHELF_DEPTH_M))
+        unit = draw_unit(rng)
+        if unit is None:
+            continue
+        depth, maker = unit
         while depth >= 0.2:
             frame = (starts[k], directions[k], inward[k], lengths[k], depth)
             footprint = _unit_footprint(*frame)
             if not footprint.intersects(camera_zone) and not footprint.intersects(doors):
-                maker = _hanging_clothes if hanging else _shelving
-                solids.extend(maker(rng, *frame, min(2.1, ceiling_m - 0.1)))
+                solids.extend(maker(rng, *frame, top_m))
                 break
             depth -= 0.1
     return tuple(solids)
 
 
-def _door_clearance(opening: Opening) -> Polygon:
+def _wire_unit(
+    rng: np.random.Generator,
+    start: NDArray,
+    direction: NDArray,
+    inward: NDArray,
+    length: float,
+    depth: float,
+    top_m: float,
+) -> list[Solid]:
+    white, ends = textures.pick_colour(rng, ((238, 238, 234), (226, 226, 222)), jitter=0.03), (0.05, length - 0.05)
+    heights = [min(top_m, rng.uniform(1.55, 1.85))]
+    if rng.random() < 0.6:
+        heights.append(rng.uniform(0.95, 1.1))
+    if rng.random() < 0.3:
+        heights.append(rng.uniform(0.25, 0.35))
+    solids = []
+    for height in heights:
+        solids.append(
+            _box_along(start, direction, inward, ends, (0.0, depth), (height, height + 0.02), white, (0.01, 0.1))
+        )
+        solids.append(
+            _box_along(
+                start, direction, inward, ends, (depth - 0.015, depth), (height - 0.05, height), white, (0.01, 0.1)
+            )
+        )
+    if rng.random() < 0.3:
+        position = rng.uniform(ends[0], max(ends[0], ends[1] - 0.5))
+        colour = textures.pick_colour(rng, FABRICS + ((210, 190, 150),), 0.15)
+        low = heights[0] + 0.02
+        solids.append(
+            _box_along(
+                start,
+                direction,
+                inward,
+                (position, position + rng.uniform(0.25, 0.5)),
+                (0.02, depth * 0.9),
+                (low, low + rng.uniform(0.15, 0.35)),
+                colour,
+                (0.01, 0.15),
+            )
+        )
+    return solids
+
+
+def _door_clearance(opening: Opening, reach_m: float | None) -> Polygon:
     along = np.array([opening.inward_normal[1], -opening.inward_normal[0]])
     half = (opening.end_m - opening.start_m) / 2 + _DOOR_CLEARANCE_M
-    reach = (opening.end_m - opening.start_m) + _DOOR_CLEARANCE_M
+    reach = (opening.end_m - opening.start_m) + _DOOR_CLEARANCE_M if reach_m is None else reach_m
     return Polygon(
         [
             opening.centre_xy + s * half * along + d * opening.inward_normal

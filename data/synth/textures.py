@@ -193,9 +193,11 @@ def concrete(rng: np.random.Generator, shape: tuple[int, int], texel_m: float) -
 
 
 WallMaterial = Callable[[np.random.Generator, tuple[int, int], float], Albedo]
+Material = tuple[str, WallMaterial]
+"""A material's name and the generator of its albedo raster."""
 
 
-def wall_material(rng: np.random.Generator) -> tuple[str, WallMaterial]:
+def wall_material(rng: np.random.Generator) -> Material:
     """A random wall material name and generator (plain paint dominates, as in real homes)."""
     options: list[tuple[str, float, WallMaterial]] = [
         ("paint", 0.62, paint),
@@ -210,7 +212,7 @@ def wall_material(rng: np.random.Generator) -> tuple[str, WallMaterial]:
     return name, make
 
 
-def floor_material(rng: np.random.Generator) -> tuple[str, WallMaterial]:
+def floor_material(rng: np.random.Generator) -> Material:
     """A random floor material name and generator."""
     options: list[tuple[str, float, WallMaterial]] = [
         ("wood", 0.38, lambda r, s, t: wood_planks(r, s, t, along_rows=bool(r.random() < 0.5))),

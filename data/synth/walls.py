@@ -56,14 +56,16 @@ def build_walls(
     lighting: Lighting,
     solids: Sequence[Solid] = (),
     decor: Sequence[WallItem] = (),
+    material: textures.Material | None = None,
 ) -> WallRaster:
     """Texture, decorate (``decor`` items) and light every wall of the local-frame CCW polygon
-    (darkened behind ``solids``)."""
+    (darkened behind ``solids``); ``material`` (name, generator) replaces the random draw of
+    ``textures.wall_material``."""
     starts, directions, lengths, inward = wall_frames(polygon_m)
     offsets = np.concatenate([[0.0], np.cumsum(lengths)])
     texel = max(0.018, float(np.sqrt(offsets[-1] * ceiling_m / _MAX_TEXELS)))
     shape = (int(np.ceil(ceiling_m / texel)), int(np.ceil(offsets[-1] / texel)) + 1)
-    material, make = textures.wall_material(rng)
+    name, make = material or textures.wall_material(rng)
     albedo = make(rng, shape, texel)
     _accent_wall(rng, albedo, offsets, texel)
     trim = textures.pick_colour(rng, TRIM, jitter=0.03)
@@ -80,7 +82,7 @@ def build_walls(
         ]
     if lighting.sun_direction is not None:
         light += _wall_sun(lighting, openings, starts, directions, lengths, inward, offsets, texel, shape, ceiling_m)
-    return WallRaster(albedo * light, portal, texel, offsets, ceiling_m, material)
+    return WallRaster(albedo * light, portal, texel, offsets, ceiling_m, name)
 
 
 def _span(offset_m: float, a_m: float, b_m: float, texel: float) -> slice:

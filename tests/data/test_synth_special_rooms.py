@@ -11,7 +11,13 @@ import shapely
 from seg2reg.data.synth import SynthConfig, generate_sample
 from seg2reg.data.synth.openings import sample_openings
 from seg2reg.data.synth.rooms import sample_room
-from seg2reg.data.synth.special_rooms import CLOSET_DOORS, closet_fittings, draw_room_type
+from seg2reg.data.synth.special_rooms import (
+    CLOSET_DOORS,
+    closet_fittings,
+    draw_room_type,
+    plain_closet_opening,
+    wire_shelving,
+)
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.equirect import metres_to_canonical
 
@@ -86,3 +92,60 @@ def test_closet_fittings_hide_the_floor_line_but_never_change_the_label() -> Non
         assert not np.array_equal(fitted.image, empty.image)
     side = np.sqrt(shapely.Polygon(with_fittings[0].floor_polygon).area)
     assert side < metres_to_canonical(2.6, with_fittings[0].camera_height_m)
+
+
+PLAIN_CLOSETS = SynthConfig(closet_probability=1.0, plain_closet_probability=1.0)
+
+
+def test_plain_closets_are_drawn_only_in_closet_scenes_when_asked() -> None:
+    off = [generate_sample(seed, 32, 64, CLOSETS).extra["plain_closet"] for seed in range(6)]
+    half = [
+        generate_sample(seed, 32, 64, dataclasses.replace(CLOSETS, plain_closet_probability=0.5)).extra["plain_closet"]
+        for seed in range(40)
+    ]
+    rooms = [generate_sample(seed, 32, 64, SynthConfig(plain_closet_probability=1.0)) for seed in range(4)]
+    assert not any(off)
+    assert 10 <= sum(half) <= 30
+    assert all(s.extra["room_kind"] != "closet" and not s.extra["plain_closet"] for s in rooms)
+    with pytest.raises(InvalidParameterError, match="plain_closet_probability"):
+        SynthConfig(plain_closet_probability=1.5)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_a_plain_closet_opening_spans_most_of_one_wall(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    room = sample_room(rng, PLAIN_CLOSETS, "closet")
+    opening = plain_closet_opening(rng, room.local_polygon_m, room.ceiling_height_m)
+    wall = np.diff(np.vstack([room.local_polygon_m, room.local_polygon_m[:1]]), axis=0)[opening.edge]
+    length, width = float(np.hypot(*wall)), opening.end_m - opening.start_m
+    assert opening.kind in ("doorway", "opening") and opening.bottom_m == 0.0
+    assert 0.12 - 1e-9 <= opening.start_m and opening.end_m <= length - 0.12 + 1e-9
+    assert width >= min(0.6 * length, 0.8) - 1e-9 or width == pytest.approx(length - 0.24)
+    assert 2.0 - 0.36 <= opening.top_m <= room.ceiling_height_m
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_wire_shelving_keeps_the_wall_floor_line_in_view(seed: int) -> None:
+    rng = np.random.default_rng(200 + seed)
+    room = sample_room(rng, PLAIN_CLOSETS, "closet")
+    polygon = room.local_polygon_m
+    openings = (plain_closet_opening(rng, polygon, room.ceiling_height_m),)
+    solids = wire_shelving(rng, polygon, room.ceiling_height_m, room.camera_local_m, openings)
+    inside = shapely.Polygon(polygon).buffer(1e-6)
+    for solid in solids:
+        footprint = shapely.Polygon(solid.footprint())
+        assert inside.contains(footprint)
+        assert footprint.distance(shapely.Point(room.camera_local_m)) >= 0.3 - 1e-9
+        assert 0.2 - 1e-9 <= solid.bottom_m < solid.top_m <= room.ceiling_height_m
+
+
+def test_plain_closets_are_plain_and_keep_their_label() -> None:
+    plain = [generate_sample(seed, 64, 128, PLAIN_CLOSETS) for seed in range(6)]
+    bare = [generate_sample(seed, 64, 128, dataclasses.replace(PLAIN_CLOSETS, furniture=False)) for seed in range(6)]
+    assert sum(s.extra["furniture"] for s in plain) > 0
+    for fitted, empty in zip(plain, bare):
+        assert fitted.extra["plain_closet"] and fitted.extra["wall_material"] == "paint"
+        assert fitted.extra["wall_decor"] == 0 and fitted.extra["rugs"] == 0
+        assert fitted.extra["openings"] == 1 and fitted.extra["adjacent_rooms"] == 1
+        np.testing.assert_array_equal(fitted.floor_polygon, empty.floor_polygon)
+        assert fitted.layout_height == empty.layout_height
