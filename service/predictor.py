@@ -91,8 +91,9 @@ class LayoutPredictor:
     Args:
         model_path: the ``.onnx`` file (exported by ``seg2reg export-onnx``); ``None``
             uses the bundled default model (``BUNDLED_MODEL_PATH``).
-        intra_op_threads: onnxruntime intra-op threads; ``None`` lets onnxruntime decide
-            (one per physical core).
+        intra_op_threads: onnxruntime intra-op threads, and the threads of the layout engine's
+            secondary rays (``density_to_layout``); ``None`` lets onnxruntime decide (one per
+            physical core) and gives the engine one per logical core (``os.cpu_count()``).
         aspect_tolerance: accepted |W − 2H| / 2H of input images.
         max_pixels: largest accepted input image H·W, checked before decoding.
         max_bytes: largest accepted encoded image, bytes.
@@ -114,6 +115,7 @@ class LayoutPredictor:
         self.model_path = BUNDLED_MODEL_PATH if model_path is None else Path(model_path)
         self.limits = ImageLimits(max_bytes=max_bytes, max_pixels=max_pixels, aspect_tolerance=aspect_tolerance)
         self._session = _open_session(self.model_path, intra_op_threads)
+        self.engine_threads = intra_op_threads or os.cpu_count() or 1
         source = str(self.model_path)
         self.metadata = ModelMetadata.from_metadata_props(
             self._session.get_modelmeta().custom_metadata_map, source=source
@@ -189,7 +191,7 @@ class LayoutPredictor:
         start = time.perf_counter()
         options = LayoutOptions() if options is None else options
         density = self.predict_logits(image, options)
-        layout = density_to_layout(density.logits, options)
+        layout = density_to_layout(density.logits, options, threads=self.engine_threads)
         engine_stages = {stage: ms for stage, ms in layout.timings_ms.items() if stage != "total"}
         timings = {**density.timings_ms, **engine_stages, "total": 1e3 * (time.perf_counter() - start)}
         return dataclasses.replace(
