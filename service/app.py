@@ -17,8 +17,9 @@ to arrive → 408 ``request_timeout``. A 5xx never shows a path or a library's m
 message names the request id (``X-Request-ID``), under which the server log has the details.
 
 Load (``seg2reg.service.admission``). At most ``settings.concurrency`` inferences run at once
-and ``settings.queue_length`` wait; the decoded images of admitted requests stay within
-``settings.memory_budget_bytes``; beyond either, 503 ``overloaded`` at once.
+and ``settings.queue_length`` wait (``settings.overload_queue_length`` while refusals go on);
+the decoded images of admitted requests stay within ``settings.memory_budget_bytes``; beyond
+either, 503 ``overloaded`` at once.
 """
 
 from __future__ import annotations
@@ -110,7 +111,12 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
     app.state.health = ModelHealth(settings.ready_after_failures)
     app.state.health.not_ready("the service has not started")
     app.state.admission = Admission(
-        settings.concurrency, settings.queue_length, settings.memory_budget_bytes, settings.queue_timeout_s
+        settings.concurrency,
+        settings.queue_length,
+        settings.memory_budget_bytes,
+        settings.queue_timeout_s,
+        overload_queue=settings.overload_queue_length,
+        overload_window_s=settings.overload_window_s,
     )
     app.add_middleware(LoadShedding, admission=app.state.admission, path="/layout")
     app.add_middleware(

@@ -7,6 +7,8 @@
 ``SEG2REG_MAX_CONCURRENT``         inferences run at once (default: the number of cores)
 ``SEG2REG_MAX_QUEUE``              admitted requests waiting for an inference (default 3 per concurrent
                                    inference); beyond → 503
+``SEG2REG_OVERLOAD_QUEUE``         queue places while refusals go on (default 1 per concurrent inference)
+``SEG2REG_OVERLOAD_WINDOW_S``      how long a refusal keeps the queue short, seconds (2)
 ``SEG2REG_QUEUE_TIMEOUT_S``        longest wait for an inference, seconds (10) → 503 ``overloaded``
 ``SEG2REG_MEMORY_BUDGET_BYTES``    decoded image bytes of all admitted requests together (256 MiB)
 ``SEG2REG_BODY_TIMEOUT_S``         longest time to receive a request body, seconds (30) → 408
@@ -38,9 +40,12 @@ from seg2reg.service.options import DEFAULT_ALIGN, DEFAULT_PLAN_SOURCE, TEST_TIM
 
 ENV_PREFIX = "SEG2REG_"
 QUEUE_PER_INFERENCE = 3
-"""Default queue places per concurrent inference. An admitted request then waits at most about
-3 inference times before its own (``bench/bench_service.py`` overload: accepted p99 ≤ 4× the
-unloaded p50), and 4 clients per core that wait for their answers are never refused."""
+"""Default queue places per concurrent inference: 4 clients per core that wait for their answers
+are never refused."""
+OVERLOAD_QUEUE_PER_INFERENCE = 1
+"""Default queue places per concurrent inference while refusals go on (``admission``): an admitted
+request then waits at most about one inference time before its own (``bench/bench_service.py``
+overload: accepted p99 ≤ 4× the unloaded p50)."""
 
 
 class ServiceSettings(BaseSettings):
@@ -59,6 +64,8 @@ class ServiceSettings(BaseSettings):
     align: AlignMode = DEFAULT_ALIGN
     max_concurrent: Optional[int] = Field(default=None, ge=1)
     max_queue: Optional[int] = Field(default=None, ge=0)
+    overload_queue: Optional[int] = Field(default=None, ge=0)
+    overload_window_s: float = Field(default=2.0, ge=0, allow_inf_nan=False)
     queue_timeout_s: float = Field(default=10.0, gt=0, allow_inf_nan=False)
     memory_budget_bytes: int = Field(default=256 * 1024 * 1024, gt=0)
     body_timeout_s: float = Field(default=30.0, gt=0, allow_inf_nan=False)
@@ -75,6 +82,15 @@ class ServiceSettings(BaseSettings):
     def queue_length(self) -> int:
         """Admitted requests that may wait: ``max_queue``, else ``QUEUE_PER_INFERENCE`` × concurrency."""
         return self.max_queue if self.max_queue is not None else QUEUE_PER_INFERENCE * self.concurrency
+
+    @property
+    def overload_queue_length(self) -> int:
+        """Queue places while refusals go on: ``overload_queue``, else ``OVERLOAD_QUEUE_PER_INFERENCE``
+        × concurrency; never more than ``queue_length``."""
+        length = (
+            self.overload_queue if self.overload_queue is not None else OVERLOAD_QUEUE_PER_INFERENCE * self.concurrency
+        )
+        return min(length, self.queue_length)
 
     @property
     def threads_per_inference(self) -> int:

@@ -3,6 +3,7 @@ request ids, what responses never show, the API key, CORS, admission and body ti
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -184,6 +185,37 @@ def test_admission_bounds_running_queued_and_decoded_bytes() -> None:
     assert "decoding budget of 1000 bytes in use" in anyio.run(budget)
 
 
+def test_the_queue_shortens_for_a_window_after_each_refusal() -> None:
+    """3 queue places normally, 1 for 2 s after a refusal (a fake clock), places already taken kept."""
+    now = [100.0]
+    admission = Admission(1, 3, 1000, 1.0, overload_queue=1, overload_window_s=2.0, clock=lambda: now[0])
+
+    async def scenario() -> list[object]:
+        seen: list[object] = [admission.queue_limit()]
+        async with contextlib.AsyncExitStack() as held:
+            for _ in range(4):
+                await held.enter_async_context(admission.slot(1))
+            seen.append(admission.full())
+            with pytest.raises(OverloadedError, match="1 running and 3 queued"):
+                await held.enter_async_context(admission.slot(1))
+            seen += [admission.queue_limit(), admission.admitted]  # the 4 places taken stay
+        async with admission.slot(1), admission.slot(1):
+            seen.append(admission.full())  # 2 ≥ 1 running + 1 queued
+            now[0] += 1.5
+            with pytest.raises(OverloadedError, match="1 running and 1 queued"):
+                async with admission.slot(1):
+                    pass
+            now[0] += 1.9  # 1.9 s after the last refusal: still short
+            seen.append(admission.queue_limit())
+            now[0] += 0.2
+            seen += [admission.queue_limit(), admission.full()]
+        return seen
+
+    assert anyio.run(scenario) == [3, True, 1, 4, True, 1, 3, False]
+    with_default = Admission(2, 6, 1000, 1.0)
+    assert with_default.overload_queue == 6 and Admission(2, 6, 1000, 1.0, overload_queue=9).overload_queue == 6
+
+
 def test_decoded_bytes_come_from_the_header_before_decoding() -> None:
     png = encode_image(random_panorama(64))
     assert decoded_bytes(png, ImageLimits()) == 3 * 64 * 128 + len(png)
@@ -258,14 +290,26 @@ def test_a_full_service_refuses_before_reading_the_body() -> None:
 
 
 @pytest.mark.parametrize(
-    ("cores", "max_concurrent", "max_queue", "expected"), [(2, None, None, 6), (2, 1, None, 3), (2, None, 5, 5)]
+    ("cores", "max_concurrent", "max_queue", "overload_queue", "expected"),
+    [
+        (2, None, None, None, (6, 2)),
+        (2, 1, None, None, (3, 1)),
+        (2, None, 5, None, (5, 2)),
+        (2, None, 1, None, (1, 1)),
+        (2, None, None, 4, (6, 4)),
+    ],
 )
-def test_the_default_queue_holds_three_requests_per_inference(
-    monkeypatch: pytest.MonkeyPatch, cores: int, max_concurrent: int | None, max_queue: int | None, expected: int
+def test_the_default_queue_holds_three_requests_per_inference_and_one_under_overload(
+    monkeypatch: pytest.MonkeyPatch,
+    cores: int,
+    max_concurrent: int | None,
+    max_queue: int | None,
+    overload_queue: int | None,
+    expected: tuple[int, int],
 ) -> None:
     monkeypatch.setattr(os, "cpu_count", lambda: cores)
-    settings = ServiceSettings(max_concurrent=max_concurrent, max_queue=max_queue)
-    assert settings.queue_length == expected
+    settings = ServiceSettings(max_concurrent=max_concurrent, max_queue=max_queue, overload_queue=overload_queue)
+    assert (settings.queue_length, settings.overload_queue_length) == expected
 
 
 def test_a_stalled_body_is_cut_off_with_408() -> None:
