@@ -32,7 +32,7 @@ import numpy as np
 from seg2reg.data.registry import build_dataset
 from seg2reg.data.sample import LayoutSample
 from seg2reg.service.errors import InvalidParameterError, NoValidLayoutError
-from seg2reg.service.layout import Layout, density_to_layout
+from seg2reg.service.layout import Layout
 from seg2reg.service.metrics import corner_count, score_layout, visible_iou_2d
 from seg2reg.service.metrics_image import corner_error_pct, pixel_error_pct
 from seg2reg.service.options import LayoutOptions
@@ -61,7 +61,8 @@ class ModeResult:
         invalid_reason: why no valid polygon came out, else None.
         plan_source: the plane the plan was traced from ("ceiling" or "floor"); None when the
             engine found no room.
-        plane_agreement: the layout's IoU of its floor and ceiling reads, None likewise.
+        plane_agreement: the layout's IoU of its floor and ceiling reads, None likewise (and for a
+            decoder with one read, ``led2``).
         corners: the predicted polygon's corner count (``corner_count``), None when invalid.
         corner_count_error: predicted − true corner count, None when invalid.
         corner_error_pct: CE, % of the image diagonal (``metrics_image``), None when invalid.
@@ -145,7 +146,8 @@ def score_mode(layout: Optional[Layout], sample: LayoutSample, invalid: Optional
     score = score_layout(layout.floor_polygon, layout.layout_height, sample.floor_polygon, sample.layout_height)
     error = layout.layout_height - sample.layout_height
     heights = (error, abs(error), abs(error) / sample.layout_height)
-    plan = {"plan_source": layout.plan_source, "plane_agreement": float(layout.plane_agreement)}
+    agreement = None if layout.plane_agreement is None else float(layout.plane_agreement)
+    plan = {"plan_source": layout.plan_source, "plane_agreement": agreement}
     if not score.valid:
         return ModeResult(0.0, 0.0, *heights, score.invalid_reason, **plan)
     true_args = (sample.floor_polygon, sample.layout_height)
@@ -169,13 +171,16 @@ def evaluate_sample(
     predictor: LayoutPredictor, sample: LayoutSample, options: LayoutOptions = SCORING_OPTIONS
 ) -> SampleResult:
     """Run the network once (``options.test_time_views`` views) and score the primary-only and
-    secondary-camera layouts (``options`` with ``secondary`` off and on)."""
-    logits = predictor.predict_logits(sample.image, options).logits
+    secondary-camera layouts (``options`` with ``secondary`` off and on). A baseline decoder
+    (``seg2reg.service.decoders``) has no secondary cameras: its two modes are the same layout."""
+    outputs = predictor.predict_outputs(sample.image, options).outputs
     results: dict[str, ModeResult] = {}
     layouts: dict[str, Optional[Layout]] = {}
     for mode in MODES:
         try:
-            layout: Optional[Layout] = density_to_layout(logits, options.replace(secondary=mode == "secondary"))
+            layout: Optional[Layout] = predictor.layout_from_outputs(
+                outputs, options.replace(secondary=mode == "secondary")
+            )
             reason = None
         except NoValidLayoutError as exc:
             layout, reason = None, f"no_valid_layout: {exc.message}"

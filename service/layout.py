@@ -90,7 +90,9 @@ class Layout:
         plan_source: the plane the floor plan was traced from, "ceiling" or "floor"
             (``PLAN_SOURCES``; "floor" also when the ceiling was asked for but disagreed).
         plane_agreement: IoU in [0, 1] of the floor and scaled ceiling primary polygons — two
-            independent reads of the same room; low values flag an unreliable layout.
+            independent reads of the same room; low values flag an unreliable layout. None when
+            the decoder reads the room once (``"led2"``: one horizon depth per column serves
+            floor and ceiling alike, so there is nothing to compare).
         timings_ms: per-stage wall time, ms: "primary", "height", "secondary", "merge", "walls"
             (the regularisation; ≈ 0 for "raw"), "total".
         alignment: the upright-alignment estimate of the panorama (``geometry.upright``), set
@@ -100,6 +102,9 @@ class Layout:
             layout is in the gravity-aligned frame (same azimuth origin, the Manhattan yaw is only
             reported), and outputs drawn on the input image map its pixels back
             (``geometry.rectify.aligned_to_input_pixels``).
+        decoder: the decoder whose outputs made the layout (``model_metadata.DECODERS``):
+            ``"seg2reg"`` (this module), or a baseline (``seg2reg.service.decoders``), which has no
+            secondary cameras and its own ``timings_ms`` stages.
 
     The arrays are stored as read-only float64 copies, so a ``Layout`` is immutable.
     """
@@ -111,10 +116,11 @@ class Layout:
     ceiling_polygon: NDArray[np.float64]
     secondary_cameras: NDArray[np.float64]
     plan_source: str
-    plane_agreement: float
+    plane_agreement: Optional[float]
     timings_ms: Mapping[str, float] = field(default_factory=dict)
     alignment: Optional[Alignment] = None
     alignment_applied: bool = False
+    decoder: str = "seg2reg"
 
     def __post_init__(self) -> None:
         for name in ("floor_polygon", "primary_polygon", "ceiling_polygon", "secondary_cameras"):

@@ -1,8 +1,11 @@
-"""``LayoutPredictor``: panorama → ONNX density logits → ``Layout``, with onnxruntime.
+"""``LayoutPredictor``: panorama → ONNX network outputs → ``Layout``, with onnxruntime.
 
-The model is any ONNX graph honouring ``seg2reg.service.model_metadata``: input ``image``,
-output ``logits`` (1, 1, h, 2h) and a ``seg2reg`` metadata entry. The predictor refuses a
-model without that metadata, or whose graph contradicts it, with ``InvalidModelError``.
+The model is any ONNX graph honouring ``seg2reg.service.model_metadata``: input ``image``, the
+outputs of the decoder it declares (``DECODER_OUTPUTS``: ``logits`` (1, 1, h, 2h) for Seg2Reg,
+per-column outputs for the HorizonNet- and LED²-Net-style baselines) and a ``seg2reg`` metadata
+entry. The predictor refuses a model without that metadata, or whose graph contradicts it, with
+``InvalidModelError``, and turns the outputs into a ``Layout`` with the declared decoder's
+post-processing (``seg2reg.service.decoders.decode_layout``).
 
 Example::
 
@@ -32,6 +35,14 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from seg2reg.service.decoders import decode_layout
+from seg2reg.service.decoders.outputs import (
+    NetworkOutputs,
+    check_graph_outputs,
+    check_outputs,
+    mean_outputs,
+    view_outputs,
+)
 from seg2reg.service.errors import InvalidImageError, InvalidModelError, InvalidParameterError, UninformativeImageError
 from seg2reg.service.geometry.equirect import mirror_columns, rotate_half_turn
 from seg2reg.service.geometry.rectify import rectify_panorama
@@ -46,8 +57,8 @@ from seg2reg.service.image_io import (
     check_min_height,
     read_image,
 )
-from seg2reg.service.layout import Layout, density_to_layout
-from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
+from seg2reg.service.layout import Layout
+from seg2reg.service.model_metadata import DECODER_OUTPUTS, INPUT_NAME, OUTPUT_NAME, ModelMetadata
 from seg2reg.service.onnx_runtime import ort
 from seg2reg.service.options import AlignMode, LayoutOptions
 
@@ -80,6 +91,23 @@ class DensityPrediction:
     """
 
     logits: NDArray[np.float32]
+    timings_ms: dict[str, float]
+    alignment: Optional[Alignment] = None
+    alignment_applied: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class NetworkPrediction:
+    """The network outputs for one panorama, whatever the decoder.
+
+    Attributes:
+        outputs: ``NetworkOutputs`` (``seg2reg.service.decoders.outputs``): each output of the
+            decoder without its batch axis, averaged over the test-time views, in the
+            gravity-aligned frame when ``alignment_applied``.
+        timings_ms, alignment, alignment_applied: as ``DensityPrediction``'s.
+    """
+
+    outputs: NetworkOutputs
     timings_ms: dict[str, float]
     alignment: Optional[Alignment] = None
     alignment_applied: bool = False
@@ -121,13 +149,30 @@ class LayoutPredictor:
             self._session.get_modelmeta().custom_metadata_map, source=source
         )
         _check_graph(self._session, self.metadata, source)
+        self._output_names = [spec.name for spec in DECODER_OUTPUTS[self.metadata.decoder]]
 
     @property
     def input_size(self) -> tuple[int, int]:
         """(H, W) of the network input, pixels."""
         return self.metadata.input_height, self.metadata.input_width
 
+    @property
+    def decoder(self) -> str:
+        """The model's decoder (``model_metadata.DECODERS``)."""
+        return self.metadata.decoder
+
     def predict_logits(self, image: PredictorInput, options: Optional[LayoutOptions] = None) -> DensityPrediction:
+        """The density logits of a Seg2Reg model (``predict_outputs`` for any decoder).
+
+        Raises:
+            InvalidModelError: the model's decoder is not ``"seg2reg"`` (it has no density map).
+        """
+        if self.decoder != "seg2reg":
+            raise InvalidModelError(f"{self.model_path}: a {self.decoder} model has no density logits")
+        found = self.predict_outputs(image, options)
+        return DensityPrediction(found.outputs[OUTPUT_NAME], found.timings_ms, found.alignment, found.alignment_applied)
+
+    def predict_outputs(self, image: PredictorInput, options: Optional[LayoutOptions] = None) -> NetworkPrediction:
         """Decode, resize, normalise and run the network.
 
         Args:
@@ -139,7 +184,8 @@ class LayoutPredictor:
                 the same map, at 2 or 4 times the network time.
 
         Returns:
-            The (h, 2h) float32 logit map, the stage timings and the alignment.
+            The decoder's outputs (a Seg2Reg model: ``logits``, the (h, 2h) float32 map), the
+            stage timings and the alignment.
 
         Raises:
             InvalidImageError, ImageTooLargeError: bad input image.
@@ -164,11 +210,19 @@ class LayoutPredictor:
             timings["align"] = 1e3 * (aligned - checked)
         tensor = self._preprocess(resized)
         preprocessed = time.perf_counter()
-        logits = self._run_views(resized, tensor, options.test_time_views)
+        outputs = self._run_views(resized, tensor, options.test_time_views)
         finished = time.perf_counter()
         timings["preprocess"] = 1e3 * ((checked - decoded) + (preprocessed - aligned))
         timings["network"] = 1e3 * (finished - preprocessed)
-        return DensityPrediction(logits=logits, timings_ms=timings, alignment=alignment, alignment_applied=applied)
+        return NetworkPrediction(outputs=outputs, timings_ms=timings, alignment=alignment, alignment_applied=applied)
+
+    def layout_from_outputs(self, outputs: NetworkOutputs, options: Optional[LayoutOptions] = None) -> Layout:
+        """The layout of this model's ``outputs`` (``predict_outputs``) by its decoder's post-processing.
+
+        Raises:
+            NoValidLayoutError: the outputs describe no room around the camera.
+        """
+        return decode_layout(self.decoder, outputs, options, threads=self.engine_threads)
 
     def predict(self, image: PredictorInput, options: Optional[LayoutOptions] = None) -> Layout:
         """Room layout of one panorama.
@@ -186,12 +240,12 @@ class LayoutPredictor:
 
         Raises:
             InvalidImageError, ImageTooLargeError: bad input image.
-            NoValidLayoutError: the density map describes no room around the camera.
+            NoValidLayoutError: the network's outputs describe no room around the camera.
         """
         start = time.perf_counter()
         options = LayoutOptions() if options is None else options
-        density = self.predict_logits(image, options)
-        layout = density_to_layout(density.logits, options, threads=self.engine_threads)
+        density = self.predict_outputs(image, options)
+        layout = self.layout_from_outputs(density.outputs, options)
         engine_stages = {stage: ms for stage, ms in layout.timings_ms.items() if stage != "total"}
         timings = {**density.timings_ms, **engine_stages, "total": 1e3 * (time.perf_counter() - start)}
         return dataclasses.replace(
@@ -203,21 +257,22 @@ class LayoutPredictor:
 
     def _run_views(
         self, resized: NDArray[np.uint8], tensor: NDArray[np.generic], test_time_views: int
-    ) -> NDArray[np.float32]:
-        """Mean (h, w) logits over ``test_time_views`` views of the (h, w, 3) ``resized``
-        image, whose own network input is ``tensor``."""
-        logits = self._run_network(tensor)
+    ) -> NetworkOutputs:
+        """Mean outputs over ``test_time_views`` views of the (h, w, 3) ``resized`` image, whose
+        own network input is ``tensor``; each view's column outputs are mapped back first."""
+        outputs = self._run_network(tensor)
         if test_time_views == 1:
-            return logits
+            return outputs
         views = [mirror_columns, rotate_half_turn, _mirror_and_turn][: test_time_views - 1]
-        total = logits.astype(np.float64)
+        seen = [outputs]
         for view in views:  # every view is its own inverse
-            total += view(self._run_network(self._preprocess(np.ascontiguousarray(view(resized)))))
-        return (total / test_time_views).astype(np.float32)
+            found = self._run_network(self._preprocess(np.ascontiguousarray(view(resized))))
+            seen.append(view_outputs(found, view))
+        return mean_outputs(seen)
 
-    def _run_network(self, tensor: NDArray[np.generic]) -> NDArray[np.float32]:
-        (raw,) = self._session.run([OUTPUT_NAME], {INPUT_NAME: tensor})
-        return _check_logits(raw, str(self.model_path))
+    def _run_network(self, tensor: NDArray[np.generic]) -> NetworkOutputs:
+        raw = self._session.run(self._output_names, {INPUT_NAME: tensor})
+        return check_outputs(raw, self.metadata, str(self.model_path))
 
     def _decode(self, image: PredictorInput) -> NDArray[np.uint8]:
         if not isinstance(image, np.ndarray):
@@ -291,12 +346,11 @@ def _dims_match(actual: Sequence[object], expected: Sequence[int]) -> bool:
 
 
 def _check_graph(session: ort.InferenceSession, meta: ModelMetadata, source: str) -> None:
-    """The graph's ``image``/``logits`` names, types and static dims must honour ``meta``."""
-    inputs, outputs = session.get_inputs(), session.get_outputs()
-    if [i.name for i in inputs] != [INPUT_NAME] or OUTPUT_NAME not in [o.name for o in outputs]:
+    """The graph's ``image`` input and its decoder's outputs: names, types and static dims must honour ``meta``."""
+    inputs = session.get_inputs()
+    if [i.name for i in inputs] != [INPUT_NAME]:
         raise InvalidModelError(
-            f"{source}: graph must have the single input '{INPUT_NAME}' and an output '{OUTPUT_NAME}', "
-            f"has inputs {[i.name for i in inputs]} and outputs {[o.name for o in outputs]}"
+            f"{source}: graph must have the single input '{INPUT_NAME}', has inputs {[i.name for i in inputs]}"
         )
     height, width = meta.input_height, meta.input_width
     expected_shape = (1, height, width, 3) if meta.input_format == "uint8_rgb_nhwc" else (1, 3, height, width)
@@ -306,24 +360,4 @@ def _check_graph(session: ort.InferenceSession, meta: ModelMetadata, source: str
             f"{source}: input '{INPUT_NAME}' is {image.type} {image.shape}, metadata declares "
             f"{meta.input_format} {list(expected_shape)}"
         )
-    logits = next(o for o in outputs if o.name == OUTPUT_NAME)
-    shape = logits.shape
-    static_hw = len(shape) == 4 and all(isinstance(d, int) for d in shape[2:])
-    if (
-        logits.type != "tensor(float)"
-        or not _dims_match(shape[:2], (1, 1))
-        or len(shape) != 4
-        or (static_hw and (shape[3] != 2 * shape[2] or shape[2] > height))
-    ):
-        raise InvalidModelError(
-            f"{source}: output '{OUTPUT_NAME}' must be float32 (1, 1, h, 2h) with h ≤ {height}, "
-            f"is {logits.type} {shape}"
-        )
-
-
-def _check_logits(raw: np.ndarray, source: str) -> NDArray[np.float32]:
-    if raw.dtype != np.float32 or raw.ndim != 4 or raw.shape[:2] != (1, 1) or raw.shape[3] != 2 * raw.shape[2]:
-        raise InvalidModelError(f"{source}: network returned {raw.dtype} {raw.shape}, expected float32 (1, 1, h, 2h)")
-    if not np.isfinite(raw).all():
-        raise InvalidModelError(f"{source}: network returned NaN or infinite logits")
-    return raw[0, 0]
+    check_graph_outputs(session.get_outputs(), meta, source)

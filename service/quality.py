@@ -6,6 +6,7 @@ and what ``POST /layout`` returns in its ``warnings`` list, so both say the same
 * ``low_plane_agreement``: the floor and ceiling lines give two independent reads of the room;
   when their IoU (``Layout.plane_agreement``) is below ``DEFAULT_MIN_PLANE_AGREEMENT`` the layout
   is usually wrong: a tilted panorama (not level), several rooms, or a view the model cannot read.
+  A decoder with a single read (``Layout.plane_agreement`` None, ``"led2"``) is never so warned.
 * ``alignment_uncertain``: the upright alignment was asked for (``LayoutOptions.align`` "auto" or
   "on") but found no reliable vertical lines (``Layout.alignment.confidence`` below
   ``MIN_CONFIDENCE``), so the panorama could be neither checked for tilt nor levelled.
@@ -31,7 +32,7 @@ class LayoutWarning:
 def layout_warnings(layout: Layout) -> tuple[LayoutWarning, ...]:
     """The warnings ``layout`` deserves, in a fixed order; empty when nothing is suspect."""
     found: list[LayoutWarning] = []
-    if layout.plane_agreement < DEFAULT_MIN_PLANE_AGREEMENT:
+    if layout.plane_agreement is not None and layout.plane_agreement < DEFAULT_MIN_PLANE_AGREEMENT:
         found.append(
             LayoutWarning(
                 "low_plane_agreement",

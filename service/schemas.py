@@ -13,11 +13,12 @@ camera at the origin: x = r·sin u, y = r·cos u, see ``seg2reg.service.geometry
       "num_corners": 4,
       "wall_lengths_m": [4.2, 3.5, ...],  # wall i runs from corner i to corner i + 1
       "plan_source": "ceiling",           # the boundary the plan was traced from: "ceiling" or "floor"
-      "plane_agreement": 0.93,            # IoU of the floor and ceiling reads of the room (low: unreliable)
+      "plane_agreement": 0.93,            # IoU of the floor and ceiling reads of the room (low: unreliable);
+                                          # null for a decoder that reads the room once (led2)
       "alignment": null | {"pitch_deg": 4.2, "roll_deg": -1.3, "yaw_deg": 12.5, "confidence": 0.81,
                            "applied": true},  # the upright alignment (null with align "off")
       "primary_polygon": null | [[x, y], ...],   # one vertex per image column, on request
-      "model": {"name": ..., "input_height": 512, "input_width": 1024},
+      "model": {"name": ..., "input_height": 512, "input_width": 1024, "decoder": "seg2reg"},
       "timing_ms": {"decode": ..., "align": ..., "preprocess": ..., "network": ..., <layout stages>...},
       "warnings": [{"code": "low_plane_agreement", "message": ...}, ...]   # seg2reg.service.quality
     }
@@ -36,7 +37,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
 from seg2reg.service.layout import Layout
-from seg2reg.service.model_metadata import ModelMetadata
+from seg2reg.service.model_metadata import DEFAULT_DECODER, ModelMetadata
 from seg2reg.service.options import PlanSource
 from seg2reg.service.quality import layout_warnings
 
@@ -57,11 +58,20 @@ class ModelInfo(BaseModel):
     name: str
     input_height: int = Field(description="network input height, pixels")
     input_width: int = Field(description="network input width, pixels")
+    decoder: str = Field(
+        default=DEFAULT_DECODER,
+        description="the network's decoder: seg2reg (density + volume rendering), or a baseline: horizonnet, led2",
+    )
 
     @classmethod
     def from_metadata(cls, metadata: ModelMetadata) -> "ModelInfo":
         """The public part of a model's metadata."""
-        return cls(name=metadata.name, input_height=metadata.input_height, input_width=metadata.input_width)
+        return cls(
+            name=metadata.name,
+            input_height=metadata.input_height,
+            input_width=metadata.input_width,
+            decoder=metadata.decoder,
+        )
 
 
 class WarningDetail(BaseModel):
@@ -123,10 +133,11 @@ class LayoutResponse(BaseModel):
         description="length of wall i, from floor_polygon corner i to corner i + 1 (the last closes the room), metres"
     )
     plan_source: PlanSource = Field(description="the boundary the floor plan was traced from")
-    plane_agreement: float = Field(
+    plane_agreement: Optional[float] = Field(
         ge=0,
         le=1,
-        description="IoU of the floor-line and ceiling-line reads of the room; low values flag an unreliable layout",
+        description="IoU of the floor-line and ceiling-line reads of the room; low values flag an unreliable layout; "
+        "null for a model that reads the room once (decoder led2)",
     )
     alignment: Optional[AlignmentInfo] = Field(
         default=None, description="the upright alignment of the panorama; null when not estimated (align off)"
@@ -151,7 +162,9 @@ class LayoutResponse(BaseModel):
             num_corners=layout.n_vertices,
             wall_lengths_m=np.round(layout.wall_lengths_m, _COORDINATE_DECIMALS).tolist(),
             plan_source=layout.plan_source,
-            plane_agreement=round(float(layout.plane_agreement), _COORDINATE_DECIMALS),
+            plane_agreement=None
+            if layout.plane_agreement is None
+            else round(float(layout.plane_agreement), _COORDINATE_DECIMALS),
             alignment=AlignmentInfo.from_layout(layout),
             primary_polygon=_points(layout.primary_polygon) if include_primary else None,
             model=model,

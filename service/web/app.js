@@ -52,7 +52,7 @@ function showNumbers(layout) {
   $("area").textContent = `${layout.area_m2.toFixed(2)} m²`;
   $("height").textContent = `${layout.layout_height.toFixed(2)} m`;
   $("corners").textContent = String(layout.num_corners);
-  $("agreement").textContent = layout.plane_agreement.toFixed(2);
+  $("agreement").textContent = layout.plane_agreement === null ? "n/a" : layout.plane_agreement.toFixed(2);
   $("warnings").replaceChildren(...layout.warnings.map((warning) => {
     const item = document.createElement("li");
     item.textContent = warning.message;

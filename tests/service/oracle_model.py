@@ -184,3 +184,29 @@ def oracle_model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def panorama_png() -> bytes:
     """A 64×128 PNG panorama (its pixels do not matter to the oracle)."""
     return encode_image(random_panorama(64))
+
+
+def write_constant_model(path: Path, outputs: dict[str, NDArray[np.float32]], metadata: ModelMetadata) -> Path:
+    """Save a model whose outputs are the given constants (each with its batch axis) plus 0 × mean(input),
+    in the given order: the oracle of a baseline decoder (``model_metadata.DECODER_OUTPUTS``)."""
+    shape = (1, metadata.input_height, metadata.input_width, 3)
+    nodes = [
+        helper.make_node("Cast", [INPUT_NAME], ["as_float"], to=TensorProto.FLOAT),
+        helper.make_node("ReduceMean", ["as_float"], ["input_mean"], keepdims=0),
+        helper.make_node("Mul", ["input_mean", "zero"], ["input_term"]),
+    ]
+    initializers = [numpy_helper.from_array(np.zeros((), dtype=np.float32), name="zero")]
+    results = []
+    for name, value in outputs.items():
+        initializers.append(numpy_helper.from_array(value.astype(np.float32), name=f"{name}_constant"))
+        nodes.append(helper.make_node("Add", [f"{name}_constant", "input_term"], [name]))
+        results.append(helper.make_tensor_value_info(name, TensorProto.FLOAT, value.shape))
+    graph = helper.make_graph(
+        nodes,
+        "seg2reg_constant",
+        [helper.make_tensor_value_info(INPUT_NAME, TensorProto.UINT8, shape)],
+        results,
+        initializer=initializers,
+    )
+    onnx.save(_finish(graph, metadata), str(path))
+    return path

@@ -56,7 +56,12 @@ def test_layout_of_an_upload(client: TestClient, panorama_png: bytes) -> None:
     assert document.area_m2 == pytest.approx(expected.area_m2, abs=1e-4)
     assert document.layout_height == pytest.approx(expected.layout_height, abs=1e-4)
     assert (document.schema_version, document.units, document.camera_height) == (SCHEMA_VERSION, "m", 1.6)
-    assert document.model.model_dump() == {"name": "oracle-uint8_rgb_nhwc", "input_height": 256, "input_width": 512}
+    assert document.model.model_dump() == {
+        "name": "oracle-uint8_rgb_nhwc",
+        "input_height": 256,
+        "input_width": 512,
+        "decoder": "seg2reg",
+    }
     assert document.primary_polygon is None
     assert {"decode", "network", "secondary", "merge", "total"} <= set(document.timing_ms)
 
@@ -162,7 +167,7 @@ def test_healthz_reports_the_model(client: TestClient) -> None:
     assert response.status_code == 200
     assert response.json() == {
         "status": "ok",
-        "model": {"name": "oracle-uint8_rgb_nhwc", "input_height": 256, "input_width": 512},
+        "model": {"name": "oracle-uint8_rgb_nhwc", "input_height": 256, "input_width": 512, "decoder": "seg2reg"},
         "message": None,
     }
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import shapely
 
+from seg2reg.service.decoders.outputs import check_outputs
 from seg2reg.service.errors import (
     ImageTooLargeError,
     InvalidImageError,
@@ -16,8 +17,9 @@ from seg2reg.service.errors import (
     NoValidLayoutError,
 )
 from seg2reg.service.layout import density_to_layout
+from seg2reg.service.model_metadata import ModelMetadata
 from seg2reg.service.options import DEFAULT_SIMPLIFY_M, LayoutOptions
-from seg2reg.service.predictor import LayoutPredictor, _check_logits
+from seg2reg.service.predictor import LayoutPredictor
 from tests.service.oracle_model import (
     INPUT_HEIGHT,
     INPUT_WIDTH,
@@ -228,10 +230,13 @@ def test_graphs_contradicting_their_metadata_are_refused(tmp_path: Path, options
 def test_a_wrong_runtime_output_is_an_invalid_model() -> None:
     # A graph with symbolic output dims passes the load-time check; its actual output is checked.
     good = np.zeros((1, 1, 16, 32), np.float32)
-    np.testing.assert_array_equal(_check_logits(good, "m.onnx"), good[0, 0])
+    meta = ModelMetadata(name="m", input_height=16, input_width=32)
+    np.testing.assert_array_equal(check_outputs([good], meta, "m.onnx")["logits"], good[0, 0])
     for bad in (np.zeros((1, 1, 16, 16), np.float32), np.zeros((1, 1, 16, 32)), np.zeros((1, 16, 32), np.float32)):
-        with pytest.raises(InvalidModelError, match="m.onnx: network returned"):
-            _check_logits(bad, "m.onnx")
+        with pytest.raises(InvalidModelError, match="m.onnx: output 'logits' is"):
+            check_outputs([bad], meta, "m.onnx")
+    with pytest.raises(InvalidModelError, match="NaN or infinite"):
+        check_outputs([np.full((1, 1, 16, 32), np.nan, np.float32)], meta, "m.onnx")
 
 
 def test_missing_and_unreadable_files_are_invalid_models(tmp_path: Path) -> None:

@@ -1,0 +1,61 @@
+"""From a model's outputs to a ``Layout``, whichever decoder the model declares.
+
+The decoders (``model_metadata.DECODERS``; their graph outputs: ``DECODER_OUTPUTS``):
+
+* ``seg2reg`` — the density map and its flattened volume rendering, the paper's method
+  (``seg2reg.service.layout.density_to_layout``).
+* ``horizonnet`` — the HorizonNet-style baseline: per column the ceiling and floor boundary
+  latitudes and a corner probability (``horizonnet``).
+* ``led2`` — the LED²-Net-style baseline: per column the horizon depth, and one room height
+  (``led2``).
+
+All return the same ``Layout`` (``Layout.decoder`` names the one used), so the predictor, the
+CLI, the REST service and the evaluation take any of them alike. The baselines have no secondary
+cameras and report what only they can (``Layout.plane_agreement`` is None for ``led2``); each
+module's docstring says what it reads of ``LayoutOptions``.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+from seg2reg.service.decoders.horizonnet import horizonnet_to_layout
+from seg2reg.service.decoders.led2 import led2_to_layout
+from seg2reg.service.decoders.outputs import NetworkOutputs
+from seg2reg.service.errors import InvalidModelError
+from seg2reg.service.layout import Layout, density_to_layout
+from seg2reg.service.options import LayoutOptions
+
+
+def decode_layout(
+    decoder: str, outputs: NetworkOutputs, options: Optional[LayoutOptions] = None, *, threads: int = 1
+) -> Layout:
+    """The layout of one panorama's network outputs.
+
+    Args:
+        decoder: one of ``model_metadata.DECODERS``.
+        outputs: ``NetworkOutputs`` of that decoder (``decoders.outputs``): ``logits`` (h, 2h);
+            ``boundaries`` (2, W) and ``corners`` (1, W); or ``horizon_depth`` (1, W) and
+            ``layout_height`` (1,).
+        options: ``LayoutOptions`` (default: its defaults).
+        threads: threads of the Seg2Reg engine's secondary rays (``density_to_layout``); the
+            baselines' post-processing is single-threaded.
+
+    Raises:
+        InvalidModelError: an unknown decoder, or outputs lacking one of its names.
+        InvalidDensityError: malformed outputs.
+        NoValidLayoutError: the outputs describe no room around the camera.
+    """
+    try:
+        if decoder == "seg2reg":
+            return density_to_layout(outputs["logits"], options, threads=threads)
+        if decoder == "horizonnet":
+            return horizonnet_to_layout(outputs["boundaries"], outputs["corners"][0], options)
+        if decoder == "led2":
+            return led2_to_layout(outputs["horizon_depth"][0], float(outputs["layout_height"][0]), options)
+    except KeyError as exc:
+        raise InvalidModelError(f"the {decoder} outputs lack {exc.args[0]!r}") from exc
+    raise InvalidModelError(f"unknown decoder {decoder!r}")
+
+
+__all__ = ["NetworkOutputs", "decode_layout"]
