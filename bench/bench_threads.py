@@ -1,7 +1,7 @@
 """Where one prediction's time goes with 1 and 2 threads: wall and CPU time per stage.
 
 For each thread count T (``--threads``, default 1 and 2) a fresh ``LayoutPredictor`` with
-``intra_op_threads=T`` (onnxruntime's pool and the layout engine's secondary rays) and
+``intra_op_threads=T`` (onnxruntime's pool) and
 ``cv2.setNumThreads(T)`` (OpenCV's pool: decoding, resizing, LSD, remaps) times every panorama
 (``--images``: files or folders; default the shipped example) ``--runs`` times after one warm-up.
 Each stage is run on its own, between two readings of the wall clock and of the process's CPU
@@ -68,8 +68,7 @@ def _one_run(predictor: LayoutPredictor, path: Path, options: LayoutOptions) -> 
     _, *aligned = _clocked(align)
     unaligned = LayoutOptions(align="off")
     density, *network = _clocked(lambda: predictor.predict_logits(rgb, unaligned))
-    threads = predictor.engine_threads
-    layout, *engine = _clocked(lambda: density_to_layout(density.logits, options, threads=threads))
+    layout, *engine = _clocked(lambda: density_to_layout(density.logits, options))
     _, *whole = _clocked(lambda: predictor.predict(path, options))
     secondary = layout.timings_ms["secondary"]
     return {

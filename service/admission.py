@@ -16,9 +16,10 @@ a full queue are refused anyway). So for ``overload_window_s`` after any refusal
 ``overload_queue`` places instead of ``max_queue``. Load that the service keeps up with, such as
 clients that wait for each answer, never meets a refusal and keeps the full queue for its
 bursts; sustained overload keeps the short one, which bounds an admitted request's wait to about
-``overload_queue / max_concurrent`` inference times (``bench/bench_service.py`` overload). The
-places already taken are kept when the queue shortens. (CoDel-style load shedding: the queue
-limit follows whether the queue drains, not a fixed depth.) The checks run on the event
+``overload_queue / max_concurrent`` inference times (``bench/bench_service.py`` overload). When
+the queue shortens, the requests that joined it last and still wait beyond its new length are
+refused too (they would wait longest; nothing has run for them). CoDel-style load shedding:
+the queue's length follows whether it drains, not a fixed depth. The checks run on the event
 loop, so a refusal costs no thread and no decoding. While the service is ``full()``,
 ``middleware.LoadShedding`` refuses ``POST /layout`` before its body is even read, so that a flood
 of refused requests costs the admitted ones as little CPU as possible.
@@ -30,6 +31,7 @@ its sessions, plus ``memory_budget_bytes``.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import AsyncIterator, Callable
@@ -80,6 +82,8 @@ class Admission:
         self.bytes_in_flight = 0
         self._clock = clock
         self._last_refusal = -math.inf
+        self._waiting: dict[int, anyio.CancelScope] = {}  # requests waiting for a thread, oldest first
+        self._tickets = itertools.count()
 
     def queue_limit(self) -> int:
         """Queue places now: ``overload_queue`` within ``overload_window_s`` of a refusal, else ``max_queue``."""
@@ -96,6 +100,8 @@ class Admission:
 
     def _refuse(self, why: str) -> OverloadedError:
         self._last_refusal = self._clock()
+        for scope in list(self._waiting.values())[self.overload_queue :]:
+            scope.cancel()  # the newest waiters beyond the short queue
         return OverloadedError(
             f"the service is overloaded ({why}); retry in {self.retry_after_s} s", self.retry_after_s
         )
@@ -118,12 +124,19 @@ class Admission:
             self.bytes_in_flight -= cost_bytes
 
     async def run(self, function: Callable[..., T], *args: object) -> T:
-        """``function(*args)`` on an inference thread, once one is free within ``queue_timeout_s``."""
+        """``function(*args)`` on an inference thread, once one is free within ``queue_timeout_s``;
+        ``OverloadedError`` when none is, or when the queue shortens with this request beyond it."""
+        ticket, scope = next(self._tickets), anyio.CancelScope()
+        self._waiting[ticket] = scope
         try:
-            with anyio.fail_after(self.queue_timeout_s):
+            with scope, anyio.fail_after(self.queue_timeout_s):
                 await self.limiter.acquire()
         except TimeoutError as exc:
             raise self._refuse(f"no inference thread free within {self.queue_timeout_s:g} s") from exc
+        finally:
+            del self._waiting[ticket]
+        if scope.cancelled_caught:
+            raise self._refuse("the queue shortened under overload")
         try:
             return await anyio.to_thread.run_sync(function, *args, limiter=_UNLIMITED)
         finally:

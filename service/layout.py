@@ -212,7 +212,7 @@ def _choose_plan(floor_depth: NDArray[np.float64], ceiling_depth: NDArray[np.flo
 
 
 def _secondary_polygons(
-    logits: NDArray[np.floating], plan: _Plan, options: LayoutOptions, threads: int
+    logits: NDArray[np.floating], plan: _Plan, options: LayoutOptions
 ) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]]:
     """Secondary cameras (N, 2) and their rendered polygons (≤ M, 2), canonical units.
 
@@ -227,13 +227,7 @@ def _secondary_polygons(
     )
     directions = raymarch.ray_directions(options.secondary_rays)
     depths = raymarch.render_rays(
-        logits,
-        cameras / plan.scale,
-        directions,
-        options.secondary_samples,
-        FAR_CANONICAL / plan.scale,
-        plan.plane_z,
-        threads=threads,
+        logits, cameras / plan.scale, directions, options.secondary_samples, FAR_CANONICAL / plan.scale, plan.plane_z
     )
     depths = depths.astype(np.float64) * plan.scale
     polygons = []
@@ -272,15 +266,13 @@ def _merge(
     return simplify_polygon(merged, options.simplify_canonical)
 
 
-def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None, *, threads: int = 1) -> Layout:
+def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None) -> Layout:
     """Reconstruct the layout from a density logit map (see the module docstring).
 
     Args:
         logits: (H, W) float density logits, W = 2H (upper half ceiling, lower half floor).
         options: camera height, secondary cameras, merge, simplification, plan source and polygon kind
             (``LayoutOptions``; default: its defaults, a 1.6 m camera).
-        threads: threads marching the secondary rays (``raymarch.render_rays``); the result is
-            the same for any count.
 
     Returns:
         The ``Layout`` in metres.
@@ -301,7 +293,7 @@ def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None
     plan = _choose_plan(floor_depth, ceiling_depth, options)
     timings["height"] = _elapsed_ms(mark)
     mark = time.perf_counter()
-    cameras, polygons = _secondary_polygons(logits, plan, options, threads)
+    cameras, polygons = _secondary_polygons(logits, plan, options)
     timings["secondary"] = _elapsed_ms(mark)
     mark = time.perf_counter()
     floor = _merge(plan.primary, polygons, options)

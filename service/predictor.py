@@ -119,9 +119,9 @@ class LayoutPredictor:
     Args:
         model_path: the ``.onnx`` file (exported by ``seg2reg export-onnx``); ``None``
             uses the bundled default model (``BUNDLED_MODEL_PATH``).
-        intra_op_threads: onnxruntime intra-op threads, and the threads of the layout engine's
-            secondary rays (``density_to_layout``); ``None`` lets onnxruntime decide (one per
-            physical core) and gives the engine one per logical core (``os.cpu_count()``).
+        intra_op_threads: onnxruntime intra-op threads; ``None`` lets onnxruntime decide
+            (one per physical core). The layout engine runs on the calling thread
+            (``bench/bench_threads.py``: its NumPy steps are too small to gain from a second one).
         aspect_tolerance: accepted |W − 2H| / 2H of input images.
         max_pixels: largest accepted input image H·W, checked before decoding.
         max_bytes: largest accepted encoded image, bytes.
@@ -143,7 +143,6 @@ class LayoutPredictor:
         self.model_path = BUNDLED_MODEL_PATH if model_path is None else Path(model_path)
         self.limits = ImageLimits(max_bytes=max_bytes, max_pixels=max_pixels, aspect_tolerance=aspect_tolerance)
         self._session = _open_session(self.model_path, intra_op_threads)
-        self.engine_threads = intra_op_threads or os.cpu_count() or 1
         source = str(self.model_path)
         self.metadata = ModelMetadata.from_metadata_props(
             self._session.get_modelmeta().custom_metadata_map, source=source
@@ -222,7 +221,7 @@ class LayoutPredictor:
         Raises:
             NoValidLayoutError: the outputs describe no room around the camera.
         """
-        return decode_layout(self.decoder, outputs, options, threads=self.engine_threads)
+        return decode_layout(self.decoder, outputs, options)
 
     def predict(self, image: PredictorInput, options: Optional[LayoutOptions] = None) -> Layout:
         """Room layout of one panorama.

@@ -28,7 +28,7 @@ from seg2reg.service.options import LayoutOptions
 
 
 def decode_layout(
-    decoder: str, outputs: NetworkOutputs, options: Optional[LayoutOptions] = None, *, threads: int = 1
+    decoder: str, outputs: NetworkOutputs, options: Optional[LayoutOptions] = None
 ) -> Layout:
     """The layout of one panorama's network outputs.
 
@@ -38,8 +38,6 @@ def decode_layout(
             ``boundaries`` (2, W) and ``corners`` (1, W); or ``horizon_depth`` (1, W) and
             ``layout_height`` (1,).
         options: ``LayoutOptions`` (default: its defaults).
-        threads: threads of the Seg2Reg engine's secondary rays (``density_to_layout``); the
-            baselines' post-processing is single-threaded.
 
     Raises:
         InvalidModelError: an unknown decoder, or outputs lacking one of its names.
@@ -48,7 +46,7 @@ def decode_layout(
     """
     try:
         if decoder == "seg2reg":
-            return density_to_layout(outputs["logits"], options, threads=threads)
+            return density_to_layout(outputs["logits"], options)
         if decoder == "horizonnet":
             return horizonnet_to_layout(outputs["boundaries"], outputs["corners"][0], options)
         if decoder == "led2":

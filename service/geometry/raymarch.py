@@ -43,8 +43,6 @@ axis) or a BLAS product (which stalls when OpenBLAS threads compete for busy cor
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -287,7 +285,6 @@ def render_rays(
     *,
     stop_transmittance: float = DEFAULT_STOP_TRANSMITTANCE,
     chunk_samples: int = DEFAULT_CHUNK_SAMPLES,
-    threads: int = 1,
 ) -> FloatArray:
     """Depths of every direction from every origin on the plane z = plane_z (secondary cameras).
 
@@ -298,12 +295,6 @@ def render_rays(
     sample after its last marched one, which changes its depth by less than ε·far;
     ``stop_transmittance=0`` marches every ray to the end (exact).
 
-    With ``threads`` > 1 the rays are split into that many interleaved blocks marched on a
-    thread pool (NumPy and OpenCV release the GIL inside each array operation); every ray is
-    marched alone, so the depths equal one thread's up to float rounding (a ray's place in a
-    block decides whether NumPy's vectorised exp/arctan take it in a SIMD lane or the tail loop:
-    seen at 1 ulp).
-
     Args:
         logits: (H, W) density logits (float32 fast path, float64 exact path).
         origins: (N, 2) camera positions on the plan, canonical units.
@@ -311,7 +302,6 @@ def render_rays(
         n_samples: K samples per ray.
         far: distance of the last sample.
         plane_z: the plane (> 0 floor half of the map, < 0 ceiling half).
-        threads: blocks marched at once (≥ 1).
 
     Returns:
         (N, M) depths along each direction, canonical units, logits' dtype.
@@ -321,7 +311,7 @@ def render_rays(
         InvalidParameterError: non-positive counts or ``far``, ``plane_z`` = 0, negative ε.
     """
     logits = _float_array(logits)
-    _check_ray_arguments(logits, n_samples, far, plane_z, stop_transmittance, chunk_samples, threads)
+    _check_ray_arguments(logits, n_samples, far, plane_z, stop_transmittance, chunk_samples)
     dtype = logits.dtype
     origins = np.asarray(origins, dtype=np.float64).reshape(-1, 2)
     directions = np.asarray(directions, dtype=np.float64).reshape(-1, 2)
@@ -329,39 +319,17 @@ def render_rays(
     t_all = uniform_sample_distances(n_samples, far).astype(dtype)
     ray_o = np.repeat(origins, len(directions), axis=0)
     ray_d = np.tile(directions, (len(origins), 1))
-    blocks = _ray_blocks(len(ray_o), threads)
     depth = np.empty(len(ray_o), dtype=dtype)
-
-    def march(block: NDArray[np.intp]) -> None:
+    for start in range(0, len(ray_o), _RAY_BLOCK):
+        block = slice(start, start + _RAY_BLOCK)
         depth[block] = _march_block(
             lookup, ray_o[block], ray_d[block], t_all, plane_z, stop_transmittance, chunk_samples
         )
-
-    if threads == 1 or len(blocks) == 1:
-        for block in blocks:
-            march(block)
-    else:
-        with ThreadPoolExecutor(threads) as pool:
-            list(pool.map(march, blocks))
     return depth.reshape(len(origins), len(directions))
 
 
-def _ray_blocks(n_rays: int, threads: int) -> list[NDArray[np.intp]]:
-    """Indices of the blocks of ``n_rays`` rays: at least ``threads`` of them (while rays last), each of
-    at most ``_RAY_BLOCK``, interleaved (ray r goes to block r mod n) so that near and far walls, whose
-    rays stop at different samples, are shared evenly between threads."""
-    n_blocks = max(threads, -(-n_rays // _RAY_BLOCK), 1)
-    return [block for block in (np.arange(k, n_rays, n_blocks) for k in range(n_blocks)) if len(block)]
-
-
 def _check_ray_arguments(
-    logits: FloatArray,
-    n_samples: int,
-    far: float,
-    plane_z: float,
-    stop_transmittance: float,
-    chunk_samples: int,
-    threads: int,
+    logits: FloatArray, n_samples: int, far: float, plane_z: float, stop_transmittance: float, chunk_samples: int
 ) -> None:
     """Raise typed errors for arguments ``render_rays`` cannot march."""
     if logits.ndim != 2 or logits.shape[0] < 4:
@@ -371,8 +339,6 @@ def _check_ray_arguments(
             "render_rays needs n_samples ≥ 1, chunk_samples ≥ 1, far > 0, plane_z ≠ 0 and "
             f"stop_transmittance ≥ 0; got {n_samples}, {chunk_samples}, {far}, {plane_z}, {stop_transmittance}"
         )
-    if not (isinstance(threads, int) and threads >= 1):
-        raise InvalidParameterError(f"render_rays needs threads ≥ 1, got {threads!r}")
 
 
 def _march_block(

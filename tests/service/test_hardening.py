@@ -216,6 +216,33 @@ def test_the_queue_shortens_for_a_window_after_each_refusal() -> None:
     assert with_default.overload_queue == 6 and Admission(2, 6, 1000, 1.0, overload_queue=9).overload_queue == 6
 
 
+def test_when_the_queue_shortens_its_newest_waiters_are_refused() -> None:
+    """1 thread busy, 3 waiting; a refusal shortens the queue to 1: the 2 newest get 503, the oldest runs."""
+    admission = Admission(1, 3, 1000, 5.0, overload_queue=1)
+    outcomes: dict[str, str] = {}
+
+    async def request(name: str, seconds: float) -> None:
+        try:
+            await admission.run(time.sleep, seconds)
+            outcomes[name] = "ran"
+        except OverloadedError as exc:
+            outcomes[name] = exc.message.split("(")[1].split(")")[0]
+
+    async def scenario() -> None:
+        async with anyio.create_task_group() as tasks:
+            tasks.start_soon(request, "running", 0.3)
+            for name in ("first", "second", "third"):
+                await anyio.sleep(0.02)
+                tasks.start_soon(request, name, 0.0)
+            await anyio.sleep(0.05)
+            admission.refusal()
+
+    anyio.run(scenario)
+    shortened = "the queue shortened under overload"
+    assert outcomes == {"running": "ran", "first": "ran", "second": shortened, "third": shortened}
+    assert admission.limiter.borrowed_tokens == 0
+
+
 def test_decoded_bytes_come_from_the_header_before_decoding() -> None:
     png = encode_image(random_panorama(64))
     assert decoded_bytes(png, ImageLimits()) == 3 * 64 * 128 + len(png)

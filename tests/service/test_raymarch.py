@@ -157,22 +157,6 @@ def test_early_termination_changes_depth_by_less_than_eps_far() -> None:
     assert not np.array_equal(exact, early)
 
 
-@pytest.mark.parametrize("threads", [2, 3, 7])
-def test_threaded_marching_equals_one_thread(monkeypatch: pytest.MonkeyPatch, threads: int) -> None:
-    """Blocks of 50 rays, so 32 cameras × 24 rays make 16 blocks; every ray keeps its own depth (to
-    float32 rounding: SIMD lanes and tail loops differ by an ulp)."""
-    monkeypatch.setattr(raymarch, "_RAY_BLOCK", 50)
-    logits = np.clip(layout_maps.density_logits_from_layout(BOX, 2.8, 64, 128), -4.0, 4.0).astype(np.float32)
-    origins = np.random.default_rng(3).uniform(-0.5, 0.5, (32, 2))
-    directions = raymarch.ray_directions(24)
-    single = raymarch.render_rays(logits, origins, directions, 256, threads=1)
-    blocks = raymarch._ray_blocks(32 * 24, threads)
-    assert sorted(np.concatenate(blocks).tolist()) == list(range(32 * 24))
-    assert len(blocks) == max(threads, 16) and max(len(b) for b in blocks) <= 50
-    threaded = raymarch.render_rays(logits, origins, directions, 256, threads=threads)
-    np.testing.assert_allclose(threaded, single, rtol=1e-6, atol=0)
-
-
 def test_height_formula_recovers_a_known_ceiling() -> None:
     layout_height = 2.9  # the true ceiling is z = 1.6 − 2.9 = −1.3
     floor = np.array([1.0, 2.5, 3.2, 1.7])
@@ -207,16 +191,7 @@ def test_height_from_rendered_box() -> None:
 
 
 @pytest.mark.parametrize(
-    "kwargs",
-    [
-        {"n_samples": 0},
-        {"far": 0.0},
-        {"plane_z": 0.0},
-        {"stop_transmittance": -1.0},
-        {"chunk_samples": 0},
-        {"threads": 0},
-        {"threads": 1.5},
-    ],
+    "kwargs", [{"n_samples": 0}, {"far": 0.0}, {"plane_z": 0.0}, {"stop_transmittance": -1.0}, {"chunk_samples": 0}]
 )
 def test_render_rays_rejects_bad_arguments(kwargs: dict) -> None:
     with pytest.raises(InvalidParameterError):
