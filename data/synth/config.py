@@ -56,6 +56,9 @@ class SynthConfig:
         plain_closet_probability: a closet scene is a plain closet as real tours have them
             (``special_rooms``: one opening across most of a wall, plain white walls without
             decor, white wire shelving). Drawn only in closet scenes; 0, the default, draws nothing.
+        sliding_closet_probability: a plain closet's longest wall is all opening, its sliding door
+            leaves stacked at one end (``special_rooms.sliding_closet_openings``). Drawn only in
+            plain closets; 0, the default, draws nothing.
         night_probability: windows are dark and only the ceiling lights shine.
         sun_probability: a daylight scene has sunlight patches below its windows.
         nadir_blob_probability: a dark blurred tripod blob covers the bottom rows.
@@ -94,6 +97,7 @@ class SynthConfig:
     hallway_probability: float = 0.0
     closet_probability: float = 0.0
     plain_closet_probability: float = 0.0
+    sliding_closet_probability: float = 0.0
     night_probability: float = 0.12
     sun_probability: float = 0.45
     nadir_blob_probability: float = 0.6
@@ -142,6 +146,7 @@ class SynthConfig:
             "adjacent_floor_probability",
             "adjacent_wall_probability",
             "plain_closet_probability",
+            "sliding_closet_probability",
             "night_probability",
             "sun_probability",
             "nadir_blob_probability",

@@ -26,6 +26,7 @@ from seg2reg.data.synth.special_rooms import (
     closet_fittings,
     draw_room_type,
     plain_closet_opening,
+    sliding_closet_openings,
     wire_shelving,
 )
 from seg2reg.data.synth.walls import build_walls
@@ -127,8 +128,11 @@ def _sample_openings(
     rng: np.random.Generator, room: RoomGeometry, config: SynthConfig, plain_closet: bool
 ) -> tuple[Opening, ...]:
     """Doors, doorways and windows by room kind: a hallway's many doors, a closet's one open doorway
-    (a plain closet's one wide opening), a room's ``config`` counts."""
+    (a plain closet's one wide opening, or its wall of sliding doors), a room's ``config`` counts."""
     if plain_closet:
+        sliding = config.sliding_closet_probability > 0 and rng.random() < config.sliding_closet_probability
+        if sliding:
+            return sliding_closet_openings(rng, room.local_polygon_m, room.ceiling_height_m)
         return (plain_closet_opening(rng, room.local_polygon_m, room.ceiling_height_m),)
     doors, windows = {"hallway": (HALLWAY_DOORS, (0, 1)), "closet": (CLOSET_DOORS, (0, 0))}.get(
         room.kind, (config.doors_per_room, config.windows_per_room)

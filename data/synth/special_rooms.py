@@ -20,7 +20,9 @@ nothing is drawn and the generator renders what generator 3 did).
   reaches 2.0–2.4 m or the ceiling (``plain_closet_opening``), so the lit room beyond fills a
   third of the view; the walls are plain white paint without decor (``PLAIN_CLOSET_WALLS``), the
   floor mostly carpet, and the shelving is white wire shelving (``wire_shelving``): thin boards
-  high on the walls that leave the wall–floor line in view.
+  high on the walls that leave the wall–floor line in view. With ``sliding_closet_probability``
+  a plain closet's longest wall is all opening instead, its sliding leaves stacked at one end
+  (``sliding_closet_openings``), as in the ZInD closets, whose plan then runs into the bedroom.
 """
 
 from __future__ import annotations
@@ -118,6 +120,29 @@ def plain_closet_opening(rng: np.random.Generator, polygon_m: NDArray[np.float64
         kind, top = "opening", ceiling_m if rng.random() < 0.4 else ceiling_m - rng.uniform(0.1, 0.35)
     centre = starts[k] + directions[k] * (start + width / 2)
     return Opening(kind, k, float(start), float(start + width), 0.0, float(top), centre, inward[k])
+
+
+def sliding_closet_openings(
+    rng: np.random.Generator, polygon_m: NDArray[np.float64], ceiling_m: float
+) -> tuple[Opening, Opening]:
+    """A closet whose longest wall is all opening, as with sliding or bifold doors: from 5–15 cm
+    returns at each end, floor to a header 5–30 cm below the ceiling, the door leaves (30–50 % of
+    the width, a closed ``door``) stacked at one end and the rest an uncased ``opening``."""
+    starts, directions, lengths, inward = wall_frames(polygon_m)
+    k = int(np.argmax(lengths))
+    return_m, top = rng.uniform(0.05, 0.15), ceiling_m - rng.uniform(0.05, 0.3)
+    low, high = return_m, float(lengths[k]) - return_m
+    split = low + (high - low) * rng.uniform(0.3, 0.5)
+    if rng.random() < 0.5:  # the leaves at the wall's end instead of its start
+        split = low + high - split
+        parts = (("opening", low, split), ("door", split, high))
+    else:
+        parts = (("door", low, split), ("opening", split, high))
+    door, opening = sorted(
+        (Opening(kind, k, a, b, 0.0, top, starts[k] + directions[k] * (a + b) / 2, inward[k]) for kind, a, b in parts),
+        key=lambda o: o.kind,
+    )
+    return door, opening
 
 
 def wire_shelving(

@@ -16,6 +16,7 @@ from seg2reg.data.synth.special_rooms import (
     closet_fittings,
     draw_room_type,
     plain_closet_opening,
+    sliding_closet_openings,
     wire_shelving,
 )
 from seg2reg.service.errors import InvalidParameterError
@@ -149,3 +150,29 @@ def test_plain_closets_are_plain_and_keep_their_label() -> None:
         assert fitted.extra["openings"] == 1 and fitted.extra["adjacent_rooms"] == 1
         np.testing.assert_array_equal(fitted.floor_polygon, empty.floor_polygon)
         assert fitted.layout_height == empty.layout_height
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_a_sliding_closet_opens_its_longest_wall_but_for_the_stacked_leaves(seed: int) -> None:
+    rng = np.random.default_rng(300 + seed)
+    room = sample_room(rng, PLAIN_CLOSETS, "closet")
+    door, opening = sliding_closet_openings(rng, room.local_polygon_m, room.ceiling_height_m)
+    lengths = np.hypot(*np.diff(np.vstack([room.local_polygon_m, room.local_polygon_m[:1]]), axis=0).T)
+    k = int(np.argmax(lengths))
+    assert (door.kind, opening.kind) == ("door", "opening") and door.edge == opening.edge == k
+    spans = sorted([(door.start_m, door.end_m), (opening.start_m, opening.end_m)])
+    assert spans[0][1] == pytest.approx(spans[1][0])  # the leaves and the opening meet
+    assert 0.05 - 1e-9 <= spans[0][0] <= 0.15 + 1e-9 and spans[0][0] == pytest.approx(lengths[k] - spans[1][1])
+    width = lengths[k] - 2 * spans[0][0]
+    assert 0.3 * width - 1e-9 <= door.end_m - door.start_m <= 0.5 * width + 1e-9
+    assert door.top_m == opening.top_m and room.ceiling_height_m - 0.3 <= door.top_m <= room.ceiling_height_m - 0.05
+
+
+def test_sliding_closets_keep_their_label() -> None:
+    config = dataclasses.replace(PLAIN_CLOSETS, sliding_closet_probability=1.0)
+    sliding = [generate_sample(seed, 64, 128, config) for seed in range(4)]
+    plain = [generate_sample(seed, 64, 128, PLAIN_CLOSETS) for seed in range(4)]
+    for slid, unslid in zip(sliding, plain):
+        assert slid.extra["openings"] == 2 and slid.extra["adjacent_rooms"] == 1
+        np.testing.assert_array_equal(slid.floor_polygon, unslid.floor_polygon)
+        assert slid.layout_height == unslid.layout_height
