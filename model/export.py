@@ -1,7 +1,9 @@
 """Export a ``DensityNet`` to the ONNX contract of ``seg2reg.service.model_metadata``.
 
 The graph takes ``image``: uint8 (1, H, W, 3) RGB and returns ``logits``: float32
-(1, 1, H, W); the conversion to float, the NHWC→NCHW transpose and the mean/std
+(1, 1, H, W), or a baseline decoder's outputs (``DECODER_OUTPUTS``: ``boundaries`` and
+``corners``, or ``horizon_depth`` and ``layout_height``), the decoder named in the metadata's
+``decoder``; the conversion to float, the NHWC→NCHW transpose and the mean/std
 normalisation run inside the graph (``docs/measured-facts.md``, "Normalisation inside the graph": in NumPy
 they cost ~10 ms at 512×1024). The exporter is torch's ``dynamo=True`` path (opset 18), which gives a
 static, shape-free graph (no ``Shape``/``Slice`` chains) with the weights embedded in the
@@ -24,6 +26,11 @@ the logit tolerance (``parity.layout_stability``), and the export need only keep
 as close as such noise does: IoU ≥ min(0.999, stability). A wrong graph still fails: it moves
 the logits beyond the tolerance.
 A failing export is not written. ``--int8`` adds a static QDQ model (``seg2reg.model.quantize``).
+
+A baseline's outputs are checked the same way, over all of them at once: |Δ| ≤ 1e-4 + 1e-5·max|output|
+(radians and probabilities, or canonical depths and height), and the layouts of its own
+post-processing (``seg2reg.service.decoders``) to 2D IoU ≥ 0.999, or to the stability of the
+reference outputs under ± the tolerance. int8 is offered for Seg2Reg models only.
 """
 
 from __future__ import annotations
@@ -45,12 +52,13 @@ from numpy.typing import NDArray
 from torch import nn
 
 from seg2reg.model.checkpoint import Checkpoint, load_checkpoint
+from seg2reg.model.decoders import runtime_outputs
 from seg2reg.model.network import DensityNet, check_input_size
-from seg2reg.model.onnx_file import ExportError, ort_logit_function, write_metadata
+from seg2reg.model.onnx_file import ExportError, ort_output_function, write_metadata
 from seg2reg.model.parity import ParityCase, compare_models, layout_stability, synthetic_inputs
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.files import atomic_path
-from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
+from seg2reg.service.model_metadata import DECODER_OUTPUTS, INPUT_NAME, ModelMetadata
 
 EXPORT_OPSET = 18
 PARITY_ATOL = 1e-4
@@ -64,19 +72,21 @@ ModelSource = Union[Checkpoint, DensityNet, str, "os.PathLike[str]"]
 
 
 class UInt8DensityModel(nn.Module):
-    """The exported computation: uint8 (B, H, W, 3) RGB → float32 (B, 1, H, W) logits."""
+    """The exported computation: uint8 (B, H, W, 3) RGB → float32 (B, 1, H, W) logits (a
+    baseline: its graph outputs, ``decoders.runtime_outputs``)."""
 
     def __init__(self, network: DensityNet) -> None:
         super().__init__()
         self.network = network
+        self.decoder = network.config.decoder
         mean = torch.tensor(network.config.mean, dtype=torch.float32).view(1, 3, 1, 1)
         std = torch.tensor(network.config.std, dtype=torch.float32).view(1, 3, 1, 1)
         self.register_buffer("scale", 1.0 / (255.0 * std))
         self.register_buffer("offset", -mean / std)
 
-    def forward(self, image: torch.Tensor) -> torch.Tensor:
+    def forward(self, image: torch.Tensor) -> torch.Tensor | tuple[torch.Tensor, ...]:
         x = image.permute(0, 3, 1, 2).to(self.scale.dtype) * self.scale + self.offset
-        return self.network(x)
+        return runtime_outputs(self.decoder, self.network(x))
 
 
 @dataclass(frozen=True)
@@ -110,9 +120,9 @@ class ExportReport:
         lines = [
             f"{self.path} ({self.size_bytes / 1e6:.1f} MB, opset {EXPORT_OPSET}, "
             f"exported in {self.export_seconds:.1f} s)",
-            f"  model {meta.name}: backbone {meta.backbone}, head {meta.head}, "
+            f"  model {meta.name}: backbone {meta.backbone}, decoder {meta.decoder}, head {meta.head}, "
             f"input uint8 1×{meta.input_height}×{meta.input_width}×3",
-            f"parity torch vs onnxruntime fp32 (tolerance |Δ| ≤ {PARITY_ATOL:g} + {PARITY_RTOL:g}·max|logit|, "
+            f"parity torch vs onnxruntime fp32 (tolerance |Δ| ≤ {PARITY_ATOL:g} + {PARITY_RTOL:g}·max|output|, "
             f"layout 2D IoU ≥ {LAYOUT_IOU_MIN}): {'PASS' if self.passed else 'FAIL'}",
         ]
         lines += ["  " + case.describe() for case in self.parity]
@@ -170,7 +180,7 @@ def _export_graph(wrapper: UInt8DensityModel, path: Path, height: int, width: in
                 (example,),
                 str(path),
                 input_names=[INPUT_NAME],
-                output_names=[OUTPUT_NAME],
+                output_names=[spec.name for spec in DECODER_OUTPUTS[wrapper.decoder]],
                 opset_version=EXPORT_OPSET,
                 dynamo=True,
                 external_data=False,
@@ -184,11 +194,20 @@ def _export_graph(wrapper: UInt8DensityModel, path: Path, height: int, width: in
 
 
 def _torch_logit_function(wrapper: UInt8DensityModel):
-    def run(image: NDArray[np.uint8]) -> NDArray[np.float32]:
+    """(H, W, 3) uint8 → the wrapper's outputs by name, batch axis dropped (a map also its channel)."""
+    specs = DECODER_OUTPUTS[wrapper.decoder]
+
+    def run(image: NDArray[np.uint8]) -> dict[str, NDArray]:
         with torch.no_grad():
-            return wrapper(torch.from_numpy(np.ascontiguousarray(image))[None])[0, 0].numpy()
+            found = wrapper(torch.from_numpy(np.ascontiguousarray(image))[None])
+        tensors = (found,) if isinstance(found, torch.Tensor) else found
+        return {spec.name: (t[0, 0] if spec.kind == "map" else t[0]).numpy() for spec, t in zip(specs, tensors)}
 
     return run
+
+
+def _max_difference(a: dict[str, NDArray], b: dict[str, NDArray]) -> float:
+    return max(float(np.abs(a[name] - b[name]).max()) for name in a)
 
 
 def _with_float32_noise(
@@ -201,8 +220,7 @@ def _with_float32_noise(
     reference64 = _torch_logit_function(copy.deepcopy(wrapper).double())
     reference32 = _torch_logit_function(wrapper)
     noise = {
-        case.name: float(np.abs(reference32(images[case.name]) - reference64(images[case.name])).max())
-        for case in failing
+        case.name: _max_difference(reference32(images[case.name]), reference64(images[case.name])) for case in failing
     }
     return tuple(
         dataclasses.replace(case, float32_noise=noise[case.name]) if case.name in noise else case for case in cases
@@ -217,7 +235,7 @@ def _with_layout_stability(
     updated = []
     for case in cases:
         if case.layout_iou_2d is not None and case.layout_iou_2d < LAYOUT_IOU_MIN:
-            stability = layout_stability(reference(images[case.name]), logit_tolerance(case))
+            stability = layout_stability(reference(images[case.name]), logit_tolerance(case), decoder=wrapper.decoder)
             case = dataclasses.replace(case, layout_stability=stability)
         updated.append(case)
     return tuple(updated)
@@ -230,6 +248,11 @@ def _input_size(network: DensityNet, height: Optional[int], width: Optional[int]
         check_input_size(height, width)
     except ValueError as exc:
         raise InvalidParameterError(str(exc)) from exc
+    if network.config.decoder != "seg2reg" and height != network.config.input_height:
+        raise InvalidParameterError(
+            f"a {network.config.decoder} network takes its training height {network.config.input_height} only, "
+            f"not {height}"
+        )
     return height, width
 
 
@@ -242,12 +265,33 @@ def _write_checked(wrapper: UInt8DensityModel, out_path: Path, metadata: ModelMe
         export_seconds = time.perf_counter() - start
         write_metadata(temporary, metadata)
         images = synthetic_inputs(height, width)
-        parity = compare_models(_torch_logit_function(wrapper), ort_logit_function(temporary), images)
+        ort_outputs = ort_output_function(temporary, wrapper.decoder)
+        parity = compare_models(_torch_logit_function(wrapper), ort_outputs, images, wrapper.decoder)
         parity = _with_layout_stability(_with_float32_noise(parity, wrapper, images), wrapper, images)
         report = ExportReport(out_path, metadata, temporary.stat().st_size, export_seconds, parity)
         if not report.passed:
             raise ExportError("parity check failed, nothing written:\n" + report.format())
     return report
+
+
+def _metadata(
+    network: DensityNet, height: int, width: int, name: Optional[str], training: dict[str, Any]
+) -> ModelMetadata:
+    """The ``ModelMetadata`` of an export (default name ``seg2reg-[<decoder>-]<backbone>-<H>x<W>``)."""
+    config = network.config
+    tag = "" if config.decoder == "seg2reg" else f"{config.decoder}-"
+    return ModelMetadata(
+        name=name or f"seg2reg-{tag}{config.backbone}-{height}x{width}",
+        input_height=height,
+        input_width=width,
+        input_format="uint8_rgb_nhwc",
+        mean=config.mean,
+        std=config.std,
+        backbone=config.backbone,
+        head=network.head.describe(),
+        training=training,
+        decoder=config.decoder,
+    )
 
 
 def export_onnx(
@@ -271,28 +315,21 @@ def export_onnx(
         int8_calibration_dir: folder of 2:1 panoramas for static int8 quantisation (read
             before exporting, so a bad folder fails fast).
         int8_out_path: where the int8 model goes (default ``<out stem>.int8.onnx``).
-        name: model name in the metadata (default ``seg2reg-<backbone>-<H>x<W>``).
+        name: model name in the metadata (default ``seg2reg-<backbone>-<H>x<W>``, a baseline
+            ``seg2reg-<decoder>-<backbone>-<H>x<W>``).
         prefer_swa: export the SWA weights when the checkpoint has them.
 
     Raises:
-        InvalidCheckpointError, InvalidParameterError: bad checkpoint or size.
+        InvalidCheckpointError, InvalidParameterError: bad checkpoint or size, or int8 asked of a
+            baseline.
         ExportError: export failed or the parity check failed (nothing is written).
     """
     network, training = _resolve_model(checkpoint_or_model, prefer_swa)
     height, width = _input_size(network, height, width)
     out_path = Path(out_path)
-    config = network.config
-    metadata = ModelMetadata(
-        name=name or f"seg2reg-{config.backbone}-{height}x{width}",
-        input_height=height,
-        input_width=width,
-        input_format="uint8_rgb_nhwc",
-        mean=config.mean,
-        std=config.std,
-        backbone=config.backbone,
-        head=network.head.describe(),
-        training=training,
-    )
+    if int8_calibration_dir is not None and network.config.decoder != "seg2reg":
+        raise InvalidParameterError(f"int8 export is for seg2reg models only, this one is {network.config.decoder}")
+    metadata = _metadata(network, height, width, name, training)
     calibration = None
     if int8_calibration_dir is not None:
         from seg2reg.model.quantize import load_calibration_images, quantize_int8

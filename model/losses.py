@@ -112,11 +112,22 @@ def ray_cross_entropy(rays: render.RenderedRays, target: CompactWeights) -> torc
 
 @dataclass(frozen=True)
 class LossWeights:
-    """w1, w2, w3 of the total loss (supplementary E)."""
+    """The weights of the loss terms, the ``loss`` section of a training config; each decoder
+    (``model.decoder``) reads its own.
+
+    Attributes:
+        primary, secondary, segmentation: Seg2Reg's w1, w2, w3 (supplementary E).
+        boundary: HorizonNet's L1 of the boundary latitudes (``model.decoders.horizonnet``).
+        corner: HorizonNet's BCE of the corner map.
+        layout_depth: LED²-Net's L1 of the rendered layout depth (``model.decoders.led2``).
+    """
 
     primary: float = 1.0
     secondary: float = 0.1
     segmentation: float = 1.0
+    boundary: float = 1.0
+    corner: float = 1.0
+    layout_depth: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -152,6 +163,9 @@ class LayoutTargets:
         camera_origins: (B, N, 2) secondary cameras inside the ground-truth floor polygon.
         secondary_depth: (B, N, M) distance from each camera to the polygon along
             ``render.ray_directions(M)`` (inf where a ray misses it).
+        layout_height: (B,) floor-to-ceiling height, canonical units (the baselines' targets).
+        corner_map: (B, W) HorizonNet's corner target (``geometry.boundary.corner_probability_map``),
+            None unless the decoder needs it.
     """
 
     exterior_mask: torch.Tensor
@@ -159,10 +173,13 @@ class LayoutTargets:
     ceiling_depth: torch.Tensor
     camera_origins: torch.Tensor
     secondary_depth: torch.Tensor
+    layout_height: Optional[torch.Tensor] = None
+    corner_map: Optional[torch.Tensor] = None
 
     def to(self, device: torch.device | str) -> "LayoutTargets":
         """The same targets on ``device``."""
-        return LayoutTargets(*(getattr(self, name).to(device) for name in self.__dataclass_fields__))
+        moved = {name: getattr(self, name) for name in self.__dataclass_fields__}
+        return LayoutTargets(**{name: None if value is None else value.to(device) for name, value in moved.items()})
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,8 @@
-"""``DensityNet``: backbone + Seg2Reg head, normalised image → density logits (paper §3.2).
+"""``DensityNet``: backbone + a decoder head, normalised image → density logits (paper §3.2).
+
+The head is the Seg2Reg density head unless ``DensityNetConfig.decoder`` names a baseline
+(``seg2reg.model.decoders``: ``horizonnet``, ``led2``), whose forward returns its per-column
+outputs instead, on the same backbone.
 
 Example:
     >>> net = build_network(DensityNetConfig(backbone="resnet18", input_height=64, input_width=128))
@@ -17,7 +21,9 @@ from torch import nn
 
 from seg2reg.model.backbones import create_backbone, list_backbones
 from seg2reg.model.backbones.weights import load_backbone_weights
-from seg2reg.model.head import HEAD_STRIDES, Seg2RegHead
+from seg2reg.model.decoders import build_head
+from seg2reg.model.head import HEAD_STRIDES
+from seg2reg.service.model_metadata import DECODERS
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -38,6 +44,13 @@ class DensityNetConfig:
         input_width: W = 2H, pixels.
         mean: RGB mean on the 0–1 scale used to normalise the input.
         std: RGB std on the 0–1 scale.
+        decoder: the head on the backbone (``seg2reg.model.decoders``): ``seg2reg`` (the paper's;
+            ``head_dim`` and ``head_stride`` size it), or a baseline, ``horizonnet`` or ``led2``,
+            sized by ``column_dim`` (``head_dim``/``head_stride`` unused). A baseline network takes
+            only its ``input_height`` (its column features flatten the rows: no export at another
+            size, no warm start from another resolution).
+        column_dim: width D of a baseline's 1-D column decoder (a multiple of 8; each pyramid
+            level is squeezed to D/8 channels).
     """
 
     backbone: str = "resnet34"
@@ -47,6 +60,8 @@ class DensityNetConfig:
     input_width: int = 512
     mean: tuple[float, float, float] = IMAGENET_MEAN
     std: tuple[float, float, float] = IMAGENET_STD
+    decoder: str = "seg2reg"
+    column_dim: int = 256
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mean", tuple(float(m) for m in self.mean))
@@ -57,6 +72,10 @@ class DensityNetConfig:
             raise ValueError(f"head_stride must be one of {HEAD_STRIDES}, got {self.head_stride}")
         if self.head_dim <= 0:
             raise ValueError(f"head_dim must be positive, got {self.head_dim}")
+        if self.decoder not in DECODERS:
+            raise ValueError(f"unknown decoder {self.decoder!r}; valid: {', '.join(DECODERS)}")
+        if self.column_dim <= 0 or self.column_dim % 8:
+            raise ValueError(f"column_dim must be a positive multiple of 8, got {self.column_dim}")
         check_input_size(self.input_height, self.input_width)
         if len(self.mean) != 3 or len(self.std) != 3 or min(self.std) <= 0:
             raise ValueError(f"mean/std must be 3 values with std > 0, got {self.mean}, {self.std}")
@@ -84,22 +103,24 @@ def check_input_size(height: int, width: int) -> None:
 
 
 class DensityNet(nn.Module):
-    """Backbone pyramid → ``Seg2RegHead`` → density logits.
+    """Backbone pyramid → the configured head → density logits (or a baseline's column outputs).
 
-    Any H×2H input with H a multiple of 32 works, not only the configured size.
+    With the Seg2Reg head any H×2H input with H a multiple of 32 works, not only the configured
+    size; a baseline head takes its configured height only.
     """
 
     def __init__(self, config: DensityNetConfig) -> None:
         super().__init__()
         self.config = config
         self.backbone = create_backbone(config.backbone)
-        self.head = Seg2RegHead(self.backbone.feature_info, dim=config.head_dim, out_stride=config.head_stride)
+        self.head = build_head(config, self.backbone.feature_info)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, 3, H, W) float32 normalised RGB → (B, 1, H, W) float32 logits (pre-softplus).
+        """(B, 3, H, W) float32 normalised RGB → (B, 1, H, W) float32 logits (pre-softplus); a
+        baseline's tuple of per-column outputs instead (``seg2reg.model.decoders``).
 
         Raises:
-            ValueError: not (B, 3, H, 2H) with H a multiple of 32.
+            ValueError: not (B, 3, H, 2H) with H a multiple of 32 (a baseline: not its height).
         """
         if x.ndim != 4 or x.shape[1] != 3:
             raise ValueError(f"expected a (B, 3, H, W) image batch, got shape {tuple(x.shape)}")

@@ -11,7 +11,7 @@ import onnx
 from numpy.typing import NDArray
 
 from seg2reg.service.errors import InvalidModelError
-from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
+from seg2reg.service.model_metadata import DECODER_OUTPUTS, INPUT_NAME, OUTPUT_NAME, ModelMetadata
 from seg2reg.service.onnx_runtime import ort
 
 
@@ -44,5 +44,21 @@ def ort_logit_function(path: Path, threads: Optional[int] = None):
 
     def run(image: NDArray[np.uint8]) -> NDArray[np.float32]:
         return session.run([OUTPUT_NAME], {INPUT_NAME: image[None]})[0][0, 0]
+
+    return run
+
+
+def ort_output_function(path: Path, decoder: str, threads: Optional[int] = None):
+    """(H, W, 3) uint8 → ``decoder``'s outputs by name (batch axis dropped; a map also its channel)
+    with an onnxruntime CPU session on ``path``."""
+    options = ort.SessionOptions()
+    if threads:
+        options.intra_op_num_threads = threads
+    session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    specs = DECODER_OUTPUTS[decoder]
+
+    def run(image: NDArray[np.uint8]) -> dict[str, NDArray[np.float32]]:
+        found = session.run([spec.name for spec in specs], {INPUT_NAME: image[None]})
+        return {spec.name: value[0, 0] if spec.kind == "map" else value[0] for spec, value in zip(specs, found)}
 
     return run

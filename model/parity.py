@@ -1,25 +1,31 @@
-"""Compare two density models on the same panoramas: logits and the layouts derived from them.
+"""Compare two models on the same panoramas: their outputs and the layouts derived from them.
 
 Used by ``seg2reg export-onnx`` to check torch against onnxruntime (fp32) and fp32 against
-int8. Layouts come from the runtime's own engine (``seg2reg.service.layout``) and are
-compared by floor-plan 2D IoU (``seg2reg.service.metrics.iou_2d``).
+int8. A model's outputs are a Seg2Reg logit map, or any decoder's ``NetworkOutputs`` (a mapping
+of its output names, ``seg2reg.service.decoders.outputs``); the differences are taken over all
+of them. Layouts come from the runtime's own post-processing of the decoder
+(``seg2reg.service.decoders.decode_layout``) and are compared by floor-plan 2D IoU
+(``seg2reg.service.metrics.iou_2d``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import Callable, Mapping, Optional, Union
 
 import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.evaluation.evaluate import SCORING_OPTIONS
+from seg2reg.service.decoders import decode_layout
 from seg2reg.service.errors import NoValidLayoutError
-from seg2reg.service.layout import density_to_layout
 from seg2reg.service.metrics import InvalidPolygonError, iou_2d
 
-LogitFunction = Callable[[NDArray[np.uint8]], NDArray[np.float32]]
-"""(H, W, 3) uint8 RGB → (h, w) float32 logits."""
+Outputs = Union[NDArray[np.float32], Mapping[str, NDArray[np.float32]]]
+"""A Seg2Reg (h, w) logit map, or a decoder's ``NetworkOutputs``."""
+
+LogitFunction = Callable[[NDArray[np.uint8]], Outputs]
+"""(H, W, 3) uint8 RGB → the model's ``Outputs`` (a Seg2Reg model: (h, w) float32 logits)."""
 
 
 @dataclass(frozen=True)
@@ -28,9 +34,9 @@ class ParityCase:
 
     Attributes:
         name: input name (``"random"``, ``"smooth"``, ``"synthetic_room"``, a file stem).
-        max_abs_diff: max |candidate − reference| over the logit map.
+        max_abs_diff: max |candidate − reference| over the logit map (over every output).
         max_abs_logit: max |reference| (the scale the difference is relative to).
-        correlation: Pearson correlation of the two logit maps.
+        correlation: Pearson correlation of the two logit maps (of all outputs, concatenated).
         layout_iou_2d: floor-plan IoU of the two layouts; ``None`` when the reference
             logits describe no valid room (see ``layout_note``).
         layout_note: why the layout was not compared, else ``""``.
@@ -83,13 +89,20 @@ def synthetic_inputs(height: int, width: int, seed: int = 0) -> dict[str, NDArra
     }
 
 
-def _layout_iou(reference: NDArray[np.float32], candidate: NDArray[np.float32]) -> tuple[Optional[float], str]:
+def as_outputs(outputs: Outputs) -> dict[str, NDArray[np.float32]]:
+    """``outputs`` as a mapping (a bare logit map becomes ``{"logits": map}``)."""
+    return {"logits": outputs} if isinstance(outputs, np.ndarray) else dict(outputs)
+
+
+def _layout_iou(
+    reference: Mapping[str, NDArray[np.float32]], candidate: Mapping[str, NDArray[np.float32]], decoder: str
+) -> tuple[Optional[float], str]:
     try:
-        reference_layout = density_to_layout(reference, SCORING_OPTIONS)
+        reference_layout = decode_layout(decoder, reference, SCORING_OPTIONS)
     except NoValidLayoutError as exc:
-        return None, f"layout n/a (reference logits give no room: {exc.message})"
+        return None, f"layout n/a (reference outputs give no room: {exc.message})"
     try:
-        candidate_layout = density_to_layout(candidate, SCORING_OPTIONS)
+        candidate_layout = decode_layout(decoder, candidate, SCORING_OPTIONS)
     except NoValidLayoutError:
         return 0.0, "candidate logits give no room"
     try:
@@ -102,44 +115,59 @@ STABILITY_DRAWS = 3
 """Noise draws per input in ``layout_stability`` (the lowest IoU over them is kept)."""
 
 
-def layout_stability(reference: NDArray[np.float32], amplitude: float, seed: int = 0) -> Optional[float]:
-    """The lowest 2D IoU between the layout of ``reference`` (h, w) logits and those of
-    ``reference + amplitude · s``, s a random ±1 map, over ``STABILITY_DRAWS`` draws.
+def layout_stability(reference: Outputs, amplitude: float, seed: int = 0, decoder: str = "seg2reg") -> Optional[float]:
+    """The lowest 2D IoU between the layout of the ``reference`` outputs (a Seg2Reg (h, w) logit
+    map) and those of ``reference + amplitude · s``, s random ±1 values on every output, over
+    ``STABILITY_DRAWS`` draws.
 
     Returns:
         The IoU, or None when ``reference`` gives no room.
     """
+    outputs = as_outputs(reference)
     try:
-        base = density_to_layout(reference, SCORING_OPTIONS).floor_polygon
+        base = decode_layout(decoder, outputs, SCORING_OPTIONS).floor_polygon
     except NoValidLayoutError:
         return None
     rng = np.random.default_rng(seed)
     ious = []
     for _ in range(STABILITY_DRAWS):
-        signs = rng.choice(np.array([-1.0, 1.0], dtype=np.float32), size=reference.shape)
+        moved_outputs = {
+            name: (value + amplitude * rng.choice(np.array([-1.0, 1.0], dtype=np.float32), size=value.shape)).astype(
+                np.float32
+            )
+            for name, value in outputs.items()
+        }
         try:
-            moved = density_to_layout((reference + amplitude * signs).astype(np.float32), SCORING_OPTIONS).floor_polygon
+            moved = decode_layout(decoder, moved_outputs, SCORING_OPTIONS).floor_polygon
             ious.append(iou_2d(moved, base))
         except (NoValidLayoutError, InvalidPolygonError):
             ious.append(0.0)
     return float(min(ious))
 
 
-def compare(name: str, reference: NDArray[np.float32], candidate: NDArray[np.float32]) -> ParityCase:
-    """Compare two (h, w) logit maps of the same input."""
-    reference = np.asarray(reference, dtype=np.float64)
-    candidate = np.asarray(candidate, dtype=np.float64)
-    if reference.shape != candidate.shape:
-        raise ValueError(f"{name}: logit shapes differ: {reference.shape} vs {candidate.shape}")
-    if reference.std() > 0 and candidate.std() > 0:
-        correlation = float(np.corrcoef(reference.ravel(), candidate.ravel())[0, 1])
+def compare(name: str, reference: Outputs, candidate: Outputs, decoder: str = "seg2reg") -> ParityCase:
+    """Compare two models' outputs of the same input: (h, w) logit maps, or ``decoder``'s outputs."""
+    reference_outputs, candidate_outputs = as_outputs(reference), as_outputs(candidate)
+    if reference_outputs.keys() != candidate_outputs.keys():
+        raise ValueError(f"{name}: output names differ: {sorted(reference_outputs)} vs {sorted(candidate_outputs)}")
+    for key, value in reference_outputs.items():
+        if value.shape != candidate_outputs[key].shape:
+            raise ValueError(f"{name}: {key} shapes differ: {value.shape} vs {candidate_outputs[key].shape}")
+    flat_reference = np.concatenate([np.asarray(v, np.float64).ravel() for v in reference_outputs.values()])
+    flat_candidate = np.concatenate([np.asarray(candidate_outputs[k], np.float64).ravel() for k in reference_outputs])
+    if flat_reference.std() > 0 and flat_candidate.std() > 0:
+        correlation = float(np.corrcoef(flat_reference, flat_candidate)[0, 1])
     else:
-        correlation = 1.0 if np.array_equal(reference, candidate) else 0.0
-    iou, note = _layout_iou(reference.astype(np.float32), candidate.astype(np.float32))
+        correlation = 1.0 if np.array_equal(flat_reference, flat_candidate) else 0.0
+
+    def float32(outputs: Mapping[str, NDArray]) -> dict[str, NDArray[np.float32]]:
+        return {k: np.asarray(v, dtype=np.float32) for k, v in outputs.items()}
+
+    iou, note = _layout_iou(float32(reference_outputs), float32(candidate_outputs), decoder)
     return ParityCase(
         name=name,
-        max_abs_diff=float(np.abs(candidate - reference).max()),
-        max_abs_logit=float(np.abs(reference).max()),
+        max_abs_diff=float(np.abs(flat_candidate - flat_reference).max()),
+        max_abs_logit=float(np.abs(flat_reference).max()),
         correlation=correlation,
         layout_iou_2d=iou,
         layout_note=note,
@@ -147,7 +175,7 @@ def compare(name: str, reference: NDArray[np.float32], candidate: NDArray[np.flo
 
 
 def compare_models(
-    reference: LogitFunction, candidate: LogitFunction, images: dict[str, NDArray[np.uint8]]
+    reference: LogitFunction, candidate: LogitFunction, images: dict[str, NDArray[np.uint8]], decoder: str = "seg2reg"
 ) -> tuple[ParityCase, ...]:
     """Run both models on every image and compare (see ``compare``)."""
-    return tuple(compare(name, reference(image), candidate(image)) for name, image in images.items())
+    return tuple(compare(name, reference(image), candidate(image), decoder) for name, image in images.items())

@@ -242,6 +242,43 @@ def layout_height_from_depths(
     return floor_z - ceiling_z * scale
 
 
+def boundary_latitudes(horizon_depth: torch.Tensor, layout_height: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Ceiling and floor boundary latitudes of columns; twin of ``geometry.boundary.boundary_latitudes``.
+
+    Args:
+        horizon_depth: (..., W) horizontal distance r to the wall per column, canonical units.
+        layout_height: (...) floor-to-ceiling height h, canonical units.
+
+    Returns:
+        (ceiling_v, floor_v), each (..., W) radians: atan2(1.6 − h, r) and atan2(1.6, r).
+    """
+    floor_v = torch.atan2(torch.full_like(horizon_depth, FLOOR_Z), horizon_depth)
+    ceiling_z = (FLOOR_Z - layout_height)[..., None].expand_as(horizon_depth)
+    return torch.atan2(ceiling_z, horizon_depth), floor_v
+
+
+def column_layout_depth(horizon_depth: torch.Tensor, layout_height: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """LED²-Net's layout depth along rays of elevations ``v`` in every column; twin of
+    ``geometry.boundary.column_layout_depth``: min(r / cos v, 1.6 / sin v, (h − 1.6) / −sin v),
+    the floor term where v > 0, the ceiling term where v < 0. Differentiable in r and h.
+
+    Args:
+        horizon_depth: (..., W) r > 0, canonical units.
+        layout_height: (...) h > 1.6, canonical units.
+        v: (R,) ray elevations, radians, none exactly 0.
+
+    Returns:
+        (..., R, W) distances from the camera, canonical units.
+    """
+    r = horizon_depth[..., None, :]
+    above = (layout_height - FLOOR_Z)[..., None, None]
+    sin_v, cos_v = torch.sin(v)[:, None], torch.cos(v)[:, None]
+    inf = torch.full_like(sin_v, math.inf)
+    floor = torch.where(sin_v > 0, FLOOR_Z / sin_v.abs().clamp_min(1e-12), inf)
+    ceiling = torch.where(sin_v < 0, above / sin_v.abs().clamp_min(1e-12), inf)
+    return torch.minimum(r / cos_v, torch.minimum(floor, ceiling))
+
+
 def _check_logits(logits: torch.Tensor) -> tuple[int, int, int]:
     if logits.ndim != 3:
         raise InvalidDensityError(f"logits must be (B, H, W), got shape {tuple(logits.shape)}")

@@ -21,7 +21,7 @@ from seg2reg.data.sample import LayoutSample
 from seg2reg.model.losses import LayoutTargets
 from seg2reg.model.training.config import AugmentConfig
 from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry import equirect, layout_maps
+from seg2reg.service.geometry import boundary, equirect, layout_maps
 from seg2reg.service.geometry.polygon import ray_polygon_intersection
 from seg2reg.service.geometry.secondary import sample_secondary_cameras
 
@@ -38,6 +38,8 @@ class SampleTargets:
         ceiling_depth: (W,) float64, on the temporary ceiling plane z = −1.
         camera_origins: (N, 2) float64 cameras inside the floor polygon.
         secondary_depth: (N, M) float64 (inf where a ray misses the polygon).
+        layout_height: floor-to-ceiling height, canonical units.
+        corner_map: (W,) float64 HorizonNet's corner target, when asked for.
     """
 
     exterior_mask: NDArray[np.bool_]
@@ -45,6 +47,8 @@ class SampleTargets:
     ceiling_depth: NDArray[np.float64]
     camera_origins: NDArray[np.float64]
     secondary_depth: NDArray[np.float64]
+    layout_height: float = 0.0
+    corner_map: Optional[NDArray[np.float64]] = None
 
 
 def secondary_directions(n_rays: int) -> NDArray[np.float64]:
@@ -52,8 +56,11 @@ def secondary_directions(n_rays: int) -> NDArray[np.float64]:
     return equirect.u_to_direction(equirect.col_to_u(np.arange(n_rays), n_rays))
 
 
-def prepare_targets(sample: LayoutSample, n_cameras: int, n_rays: int, rng: np.random.Generator) -> SampleTargets:
-    """The exterior mask, primary depths, secondary cameras and their depths of one sample.
+def prepare_targets(
+    sample: LayoutSample, n_cameras: int, n_rays: int, rng: np.random.Generator, corner_map: bool = False
+) -> SampleTargets:
+    """The exterior mask, primary depths, secondary cameras and their depths of one sample, its
+    layout height and, with ``corner_map``, HorizonNet's corner target.
 
     The ceiling target is the floor depth scaled by 1 / (h − 1.6), the camera-to-ceiling
     distance (``seg2reg.model.losses`` derives it).
@@ -78,6 +85,8 @@ def prepare_targets(sample: LayoutSample, n_cameras: int, n_rays: int, rng: np.r
         ceiling_depth=floor_depth * abs(equirect.TEMPORARY_CEILING_Z) / camera_to_ceiling,
         camera_origins=cameras,
         secondary_depth=secondary.reshape(n_cameras, n_rays),
+        layout_height=float(layout_height),
+        corner_map=boundary.corner_probability_map(polygon, width) if corner_map else None,
     )
 
 
@@ -148,6 +157,7 @@ class LayoutTrainingSet(torch.utils.data.Dataset):
         n_cameras, n_rays: secondary cameras per image and rays per camera.
         seed: base seed of every random draw.
         augment: ``(sample, rng) -> sample`` applied before the targets, or None.
+        corner_map: also prepare HorizonNet's corner target (``decoders.needs_corner_map``).
         length: virtual length of one epoch: in epoch e index i reads sample
             (e · length + i) mod len(samples), so successive epochs walk on through a long
             source instead of rereading its first ``length`` samples; None: len(samples).
@@ -162,8 +172,9 @@ class LayoutTrainingSet(torch.utils.data.Dataset):
         seed: int,
         augment: Optional[Augmentation] = None,
         length: Optional[int] = None,
+        corner_map: bool = False,
     ) -> None:
-        self.samples, self.image_height = samples, image_height
+        self.samples, self.image_height, self.corner_map = samples, image_height, corner_map
         self.n_cameras, self.n_rays, self.seed, self.augment = n_cameras, n_rays, seed, augment
         self.length = len(samples) if length is None else length
         self.epoch = 0
@@ -185,7 +196,7 @@ class LayoutTrainingSet(torch.utils.data.Dataset):
         rng = np.random.default_rng([self.seed, self.epoch, index])
         if self.augment is not None:
             sample = self.augment(sample, rng)
-        return TrainingItem(sample, prepare_targets(sample, self.n_cameras, self.n_rays, rng))
+        return TrainingItem(sample, prepare_targets(sample, self.n_cameras, self.n_rays, rng, self.corner_map))
 
 
 def collate(items: Sequence[TrainingItem]) -> Batch:
@@ -200,6 +211,8 @@ def collate(items: Sequence[TrainingItem]) -> Batch:
         ceiling_depth=stacked("ceiling_depth"),
         camera_origins=stacked("camera_origins"),
         secondary_depth=stacked("secondary_depth"),
+        layout_height=stacked("layout_height"),
+        corner_map=None if any(item.targets.corner_map is None for item in items) else stacked("corner_map"),
     )
     images = torch.as_tensor(np.stack([item.sample.image for item in items]))
     return Batch(images=images, targets=targets, samples=tuple(item.sample for item in items))

@@ -29,7 +29,7 @@ from torch.optim.swa_utils import AveragedModel
 from torch.utils.data import BatchSampler, DataLoader, DistributedSampler, Sampler
 
 from seg2reg.data.registry import build_dataset
-from seg2reg.model import losses
+from seg2reg.model import decoders
 from seg2reg.model.checkpoint import load_checkpoint
 from seg2reg.model.network import build_network
 from seg2reg.model.training import distributed, finetune, state
@@ -127,14 +127,15 @@ def to_training_layout(
 
 def forward_logits(
     network: torch.nn.Module, images: torch.Tensor, precision: str, memory_format: torch.memory_format = MEMORY_FORMAT
-) -> torch.Tensor:
-    """Density logits (B, 1, H, W) float32 of normalised (B, 3, H, W) ``images``, fed in
-    ``memory_format`` (that of the network's weights); the forward under bfloat16 autocast when
-    ``precision`` is ``bf16`` (the volume-rendering losses need float32)."""
+) -> decoders.Outputs:
+    """Density logits (B, 1, H, W) float32 of normalised (B, 3, H, W) ``images`` (a baseline
+    decoder: its tuple of float32 outputs), fed in ``memory_format`` (that of the network's
+    weights); the forward under bfloat16 autocast when ``precision`` is ``bf16`` (the
+    volume-rendering losses need float32)."""
     images = images.contiguous(memory_format=memory_format)
     with torch.autocast(images.device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
         logits = network(images)
-    return logits.float()
+    return decoders.float_outputs(logits)
 
 
 class _Trainer:
@@ -185,16 +186,18 @@ class _Trainer:
     def _datasets(self) -> tuple[LayoutTrainingSet, Optional[LayoutTrainingSet]]:
         config, height = self.config, self.config.model.input_height
         rays = config.rendering.secondary_rays or config.model.input_width
-        cameras = config.rendering.n_secondary
+        decoder = config.model.decoder
+        cameras = config.rendering.n_secondary if decoders.uses_secondary_cameras(decoder) else 0
+        corners = decoders.needs_corner_map(decoder)
         augment = build_augmentation(config.augment)
         samples = build_dataset(config.data.train.kind, config.data.train.options, height)
         iterations = config.schedule.iterations_per_epoch
         length = None if iterations is None else iterations * config.schedule.batch_size * self.context.world_size
-        train_set = LayoutTrainingSet(samples, height, cameras, rays, config.seed, augment, length)
+        train_set = LayoutTrainingSet(samples, height, cameras, rays, config.seed, augment, length, corners)
         val_set = None
         if config.data.val is not None:
             val_samples = build_dataset(config.data.val.kind, config.data.val.options, height)
-            val_set = LayoutTrainingSet(val_samples, height, cameras, rays, config.seed + 1)
+            val_set = LayoutTrainingSet(val_samples, height, cameras, rays, config.seed + 1, corner_map=corners)
         return train_set, val_set
 
     def fit(self, resume: bool) -> TrainResult:
@@ -282,7 +285,8 @@ class _Trainer:
         rates = finetune.set_learning_rates(self.optimizer, learning_rate)
         images = self.model.normalize(batch.images.to(self.device))  # move uint8, 4× less than float32
         logits = forward_logits(self.network, images, self.config.precision)
-        result = losses.seg2reg_losses(logits, batch.targets.to(self.device), self.config.loss, self.settings)
+        targets = batch.targets.to(self.device)
+        result = decoders.decoder_losses(self.config.model.decoder, logits, targets, self.config.loss, self.settings)
         self.optimizer.zero_grad(set_to_none=True)
         result.total.backward()
         self.optimizer.step()
@@ -324,7 +328,9 @@ class _Trainer:
             collate_fn=collate,
             num_workers=self.config.workers,
         )
-        metrics = validate(model, self.model.normalize, loader, self.config.loss, self.settings, self.device)
+        metrics = validate(
+            model, self.model.normalize, loader, self.config.loss, self.settings, self.device, self.config.model.decoder
+        )
         self._set_training_mode()
         return metrics
 

@@ -89,9 +89,8 @@ def _oracle_logits(samples, scale: float = 1.0) -> torch.Tensor:
 def _batch(n_cameras: int = 6) -> tuple:
     dataset = LayoutTrainingSet(PaintedRooms(2, seed=3, height=64), 64, n_cameras, 128, seed=0)
     batch = collate([dataset[0], dataset[1]])
-    targets = losses.LayoutTargets(
-        *(getattr(batch.targets, f).double() for f in losses.LayoutTargets.__dataclass_fields__)
-    )
+    fields = {f: getattr(batch.targets, f) for f in losses.LayoutTargets.__dataclass_fields__}
+    targets = losses.LayoutTargets(**{f: None if v is None else v.double() for f, v in fields.items()})
     return batch, targets
 
 

@@ -316,7 +316,7 @@ def test_bf16_precision_changes_the_forward_only_and_keeps_float32_losses(
         dtypes.append(logits.dtype)
         return original(logits, *args, **kwargs)
 
-    monkeypatch.setattr(trainer.losses, "seg2reg_losses", recording)
+    monkeypatch.setattr(losses, "seg2reg_losses", recording)
     first_losses = {}
     for precision in ("fp32", "bf16"):
         trainer.train(_config(precision=precision), tmp_path / precision, show_progress=False)
