@@ -9,11 +9,11 @@ clock (all its threads):
 
 * ``decode``: ``read_image`` of the file (reduced-scale JPEG decoding where it applies);
 * ``align``: ``estimate_alignment`` (LSD line segments and the vote) plus the remap when the
-  estimate says to level the image;
+  estimate says to level the image (with one BLAS thread, as the predictor runs it);
 * ``network``: resize, normalise and the onnxruntime run (``predict_logits`` of the decoded
   array, alignment off);
 * ``engine``: ``density_to_layout`` with the default options (32 secondary cameras, wall
-  polygon), its ``secondary`` part (the rays, ``timings_ms``) printed beside it;
+  polygon; one BLAS thread), its ``secondary`` part (the rays, ``timings_ms``) printed beside it;
 * ``predict``: the whole ``LayoutPredictor.predict`` of the file, as users call it.
 
 Prints, per stage and T, the median wall ms, the median CPU ms, and CPU ÷ wall (about 1 for a
@@ -39,6 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # for bench_service.cp
 
 from bench_service import cpu_description  # noqa: E402
 
+from seg2reg.service.blas import one_blas_thread  # noqa: E402
 from seg2reg.service.geometry.rectify import rectify_panorama  # noqa: E402
 from seg2reg.service.geometry.upright import estimate_alignment  # noqa: E402
 from seg2reg.service.image_io import read_image  # noqa: E402
@@ -57,18 +58,27 @@ def _clocked(function: Callable[[], object]) -> tuple[object, float, float]:
     return result, 1e3 * (time.perf_counter() - wall), 1e3 * (time.process_time() - cpu)
 
 
+def _one_blas_thread_call(function: Callable[..., object], *args: object) -> object:
+    with one_blas_thread():
+        return function(*args)
+
+
 def _one_run(predictor: LayoutPredictor, path: Path, options: LayoutOptions) -> dict[str, tuple[float, float]]:
     """(wall ms, CPU ms) of every stage of one prediction of ``path``."""
     rgb, *decode = _clocked(lambda: read_image(path, predictor.limits, min_height=predictor.input_size[0]))
 
     def align() -> object:
+        with one_blas_thread():  # as the predictor runs it
+            return _align()
+
+    def _align() -> object:
         alignment = estimate_alignment(rgb if rgb.shape[1] == 2 * rgb.shape[0] else cv2.resize(rgb, (2 * 512, 512)))
         return rectify_panorama(rgb, alignment.rotation) if alignment.should_rectify else alignment
 
     _, *aligned = _clocked(align)
     unaligned = LayoutOptions(align="off")
     density, *network = _clocked(lambda: predictor.predict_logits(rgb, unaligned))
-    layout, *engine = _clocked(lambda: density_to_layout(density.logits, options))
+    layout, *engine = _clocked(lambda: _one_blas_thread_call(density_to_layout, density.logits, options))
     _, *whole = _clocked(lambda: predictor.predict(path, options))
     secondary = layout.timings_ms["secondary"]
     return {

@@ -39,6 +39,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from seg2reg.service import errors
 from seg2reg.service.admission import Admission
 from seg2reg.service.api import router
+from seg2reg.service.blas import limit_blas_threads
 from seg2reg.service.health import NOT_LOADED, ModelHealth, warm_up
 from seg2reg.service.middleware import BodyLimits, LoadShedding, RequestId
 from seg2reg.service.pages import add_pages
@@ -94,6 +95,7 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         cv2.setNumThreads(settings.threads_per_inference)  # OpenCV's pool, too, within one core per inference
+        limit_blas_threads()  # and NumPy's BLAS, whose idle threads would spin (service/blas.py)
         app.state.predictor = _load_predictor(settings, app.state.health)
         if app.state.predictor is not None:
             warm_up(app.state.predictor, app.state.health)

@@ -35,6 +35,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from seg2reg.service.blas import one_blas_thread
 from seg2reg.service.decoders import decode_layout
 from seg2reg.service.decoders.outputs import (
     NetworkOutputs,
@@ -200,11 +201,12 @@ class LayoutPredictor:
         timings = {"decode": 1e3 * (decoded - start)}
         alignment, applied = None, False
         if options.align != "off":
-            # On the decoded image (it downscales internally), unless that is not exactly 2:1.
-            alignment = estimate_alignment(rgb if rgb.shape[1] == 2 * rgb.shape[0] else resized)
-            applied = _should_apply(alignment, options.align)
-            if applied:  # levelled at the network's size: one remap
-                resized = rectify_panorama(resized, alignment.rotation)
+            with one_blas_thread():  # its small matrix products
+                # On the decoded image (it downscales internally), unless that is not exactly 2:1.
+                alignment = estimate_alignment(rgb if rgb.shape[1] == 2 * rgb.shape[0] else resized)
+                applied = _should_apply(alignment, options.align)
+                if applied:  # levelled at the network's size: one remap
+                    resized = rectify_panorama(resized, alignment.rotation)
             aligned = time.perf_counter()
             timings["align"] = 1e3 * (aligned - checked)
         tensor = self._preprocess(resized)
@@ -221,7 +223,8 @@ class LayoutPredictor:
         Raises:
             NoValidLayoutError: the outputs describe no room around the camera.
         """
-        return decode_layout(self.decoder, outputs, options)
+        with one_blas_thread():
+            return decode_layout(self.decoder, outputs, options)
 
     def predict(self, image: PredictorInput, options: Optional[LayoutOptions] = None) -> Layout:
         """Room layout of one panorama.
@@ -331,6 +334,9 @@ def _open_session(path: Path, intra_op_threads: Optional[int]) -> ort.InferenceS
     options = ort.SessionOptions()
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     options.inter_op_num_threads = 1
+    # Idle pool threads sleep instead of spinning after a run: spinning burnt the second core
+    # during the layout engine (bench/bench_threads.py).
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     if intra_op_threads is not None:
         options.intra_op_num_threads = intra_op_threads
     try:

@@ -27,9 +27,7 @@ from seg2reg.service.layout import Layout, density_to_layout
 from seg2reg.service.options import LayoutOptions
 
 
-def decode_layout(
-    decoder: str, outputs: NetworkOutputs, options: Optional[LayoutOptions] = None
-) -> Layout:
+def decode_layout(decoder: str, outputs: NetworkOutputs, options: Optional[LayoutOptions] = None) -> Layout:
     """The layout of one panorama's network outputs.
 
     Args:
