@@ -98,8 +98,14 @@ class ModelMetadata:
     decoder: str = DEFAULT_DECODER
 
     def to_metadata_props(self) -> dict[str, str]:
-        """Serialise for ``onnx.helper.set_model_props`` / ``model.metadata_props``."""
-        return {METADATA_KEY: json.dumps(asdict(self), sort_keys=True)}
+        """Serialise for ``onnx.helper.set_model_props`` / ``model.metadata_props``.
+
+        A Seg2Reg model's entry leaves ``decoder`` out, so it is what it was before the baselines
+        and seg2reg versions without them still read it; a baseline's names its decoder."""
+        fields = asdict(self)
+        if fields["decoder"] == DEFAULT_DECODER:
+            del fields["decoder"]
+        return {METADATA_KEY: json.dumps(fields, sort_keys=True)}
 
     @classmethod
     def from_metadata_props(cls, props: Mapping[str, str], source: str) -> "ModelMetadata":

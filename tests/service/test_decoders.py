@@ -217,6 +217,14 @@ def test_the_predictor_dispatches_on_the_model_decoder(tmp_path: Path, decoder: 
         predictor.predict_logits(image)
 
 
+def test_the_metadata_names_a_baseline_decoder_and_leaves_seg2reg_as_it_was() -> None:
+    for decoder in ("seg2reg", "horizonnet", "led2"):
+        meta = ModelMetadata(name="m", input_height=64, input_width=WIDTH, decoder=decoder)
+        props = meta.to_metadata_props()
+        assert ('"decoder"' in props["seg2reg"]) == (decoder != "seg2reg")
+        assert ModelMetadata.from_metadata_props(props, "m.onnx") == meta
+
+
 def test_a_baseline_graph_lacking_its_outputs_is_refused(tmp_path: Path) -> None:
     metadata = ModelMetadata(name="m", input_height=64, input_width=WIDTH, decoder="led2")
     depth_only = {"horizon_depth": _exact_outputs(BOX, BOX_HEIGHT)["led2"]["horizon_depth"][None]}
