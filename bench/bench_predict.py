@@ -72,7 +72,7 @@ def _run(
     return samples
 
 
-def _image_files(paths: list[Path]) -> list[Path]:
+def image_files(paths: list[Path]) -> list[Path]:
     files: list[Path] = []
     for path in paths:
         files.extend(
@@ -126,7 +126,7 @@ def main() -> None:
     if args.model is not None or args.bundled:
         predictor = LayoutPredictor(args.model, intra_op_threads=args.threads)
         image: "bytes | Path" = args.image
-        files = _image_files(args.images) if args.images else None
+        files = image_files(args.images) if args.images else None
         described = (
             f"{len(files)} images from {', '.join(map(str, args.images))}" if files else f"image {args.image.name}"
         )

@@ -35,8 +35,9 @@ from typing import Callable
 
 import cv2
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # for bench_service.cpu_description
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # for bench_service and bench_predict
 
+from bench_predict import image_files  # noqa: E402
 from bench_service import cpu_description  # noqa: E402
 
 from seg2reg.service.blas import one_blas_thread  # noqa: E402
@@ -105,17 +106,6 @@ def _medians(predictor: LayoutPredictor, path: Path, runs: int) -> dict[str, tup
     }
 
 
-def _image_files(paths: list[Path]) -> list[Path]:
-    files: list[Path] = []
-    for path in paths:
-        files.extend(
-            sorted(p for p in path.iterdir() if p.suffix.lower() in (".jpg", ".jpeg", ".png"))
-            if path.is_dir()
-            else [path]
-        )
-    return files
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", type=Path, default=None, help="ONNX model (default: the bundled one)")
@@ -123,7 +113,7 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=5, help="timed runs per image and thread count")
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts to compare")
     args = parser.parse_args()
-    files = _image_files(args.images)
+    files = image_files(args.images)
     print(f"CPU: {cpu_description()}; {len(files)} image(s), median of {args.runs} runs each")
     results: dict[int, list[dict[str, tuple[float, float]]]] = {}
     for threads in args.threads:
