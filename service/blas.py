@@ -15,7 +15,6 @@ for the duration of a ``with`` block; ``limit_blas_threads()`` does so for the r
 
 from __future__ import annotations
 
-import contextlib
 from functools import lru_cache
 from typing import ContextManager
 
@@ -30,10 +29,7 @@ def _controller() -> ThreadpoolController:
 
 def one_blas_thread() -> ContextManager[object]:
     """A context in which BLAS calls run on the calling thread alone."""
-    controller = _controller()
-    if not controller.select(user_api="blas").lib_controllers:
-        return contextlib.nullcontext()
-    return controller.limit(limits=1, user_api="blas")
+    return _controller().limit(limits=1, user_api="blas")
 
 
 def limit_blas_threads() -> None:

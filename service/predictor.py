@@ -29,7 +29,7 @@ import os
 import time
 from pathlib import Path
 from types import MappingProxyType
-from typing import Optional, Sequence, Union
+from typing import Optional, Union
 
 import cv2
 import numpy as np
@@ -41,6 +41,7 @@ from seg2reg.service.decoders.outputs import (
     NetworkOutputs,
     check_graph_outputs,
     check_outputs,
+    dims_match,
     mean_outputs,
     view_outputs,
 )
@@ -345,11 +346,6 @@ def _open_session(path: Path, intra_op_threads: Optional[int]) -> ort.InferenceS
         raise InvalidModelError(f"{path}: not a loadable ONNX model: {exc}") from exc
 
 
-def _dims_match(actual: Sequence[object], expected: Sequence[int]) -> bool:
-    """True when ranks agree and every static dim equals the expected one."""
-    return len(actual) == len(expected) and all(not isinstance(a, int) or a == e for a, e in zip(actual, expected))
-
-
 def _check_graph(session: ort.InferenceSession, meta: ModelMetadata, source: str) -> None:
     """The graph's ``image`` input and its decoder's outputs: names, types and static dims must honour ``meta``."""
     inputs = session.get_inputs()
@@ -360,7 +356,7 @@ def _check_graph(session: ort.InferenceSession, meta: ModelMetadata, source: str
     height, width = meta.input_height, meta.input_width
     expected_shape = (1, height, width, 3) if meta.input_format == "uint8_rgb_nhwc" else (1, 3, height, width)
     image = inputs[0]
-    if image.type != _ORT_ELEMENT_TYPES[meta.input_format] or not _dims_match(image.shape, expected_shape):
+    if image.type != _ORT_ELEMENT_TYPES[meta.input_format] or not dims_match(image.shape, expected_shape):
         raise InvalidModelError(
             f"{source}: input '{INPUT_NAME}' is {image.type} {image.shape}, metadata declares "
             f"{meta.input_format} {list(expected_shape)}"

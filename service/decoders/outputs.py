@@ -32,7 +32,7 @@ def output_specs(decoder: str) -> tuple[OutputSpec, ...]:
         raise InvalidModelError(f"unknown decoder {decoder!r}; known: {', '.join(DECODER_OUTPUTS)}") from exc
 
 
-def _dims_match(actual: Sequence[object], expected: Sequence[int]) -> bool:
+def dims_match(actual: Sequence[object], expected: Sequence[int]) -> bool:
     """True when ranks agree and every static dim equals the expected one (symbolic dims pass)."""
     return len(actual) == len(expected) and all(not isinstance(a, int) or a == e for a, e in zip(actual, expected))
 
@@ -42,12 +42,12 @@ def _graph_shape_ok(spec: OutputSpec, shape: Sequence[object], meta: ModelMetada
         static = len(shape) == 4 and all(isinstance(d, int) for d in shape[2:])
         return (
             len(shape) == 4
-            and _dims_match(shape[:2], (1, 1))
+            and dims_match(shape[:2], (1, 1))
             and (not static or (shape[3] == 2 * shape[2] and shape[2] <= meta.input_height))  # type: ignore[operator]
         )
     if spec.kind == "columns":
-        return _dims_match(shape, (1, spec.channels, meta.input_width))
-    return _dims_match(shape, (1, spec.channels))
+        return dims_match(shape, (1, spec.channels, meta.input_width))
+    return dims_match(shape, (1, spec.channels))
 
 
 def _describe(spec: OutputSpec, meta: ModelMetadata) -> str:
