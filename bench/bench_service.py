@@ -16,7 +16,7 @@ Scenarios (each bounded in requests and time; only the loopback address is conta
   against the memory budget;
 * ``soak``: ``--soak`` requests at concurrency 8: RSS after warm-up and at the end.
 
-    python bench/bench_service.py [--image examples/synthetic_room.jpg] [--model M.onnx]
+    python bench/bench_service.py [--image examples/synthetic_room.jpg] [--model M.onnx] [--rounds 5]
         [--requests 200] [--soak 0] [--scenarios baseline load overload bomb soak]
 
 Prints the CPU model and flags, the thread settings and one line per scenario.
@@ -212,19 +212,55 @@ def overload(url: str, image: bytes, requests: int) -> None:
         )
 
 
-def baseline(image: bytes, model: Path | None, runs: int = 15) -> float:
-    """Median CPU-seconds of one prediction in this process with one onnxruntime thread."""
-    from seg2reg.service.predictor import LayoutPredictor
+class Baseline:
+    """One in-process ``LayoutPredictor`` with one onnxruntime thread, and OpenCV and BLAS on one
+    thread as in the server: ``cpu_s()`` is the median CPU-seconds of one prediction of the image."""
 
-    predictor = LayoutPredictor(model, intra_op_threads=1)
-    predictor.predict(image)
-    cpu = []
-    for _ in range(runs):
-        before = resource.getrusage(resource.RUSAGE_SELF)
-        predictor.predict(image)
-        after = resource.getrusage(resource.RUSAGE_SELF)
-        cpu.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
-    return statistics.median(cpu)
+    def __init__(self, image: bytes, model: Path | None) -> None:
+        from seg2reg.service.blas import limit_blas_threads
+        from seg2reg.service.predictor import LayoutPredictor
+
+        cv2.setNumThreads(1)
+        limit_blas_threads()
+        self.image = image
+        self.predictor = LayoutPredictor(model, intra_op_threads=1)
+        self.predictor.predict(image)
+
+    def cpu_s(self, runs: int) -> float:
+        cpu = []
+        for _ in range(runs):
+            before = resource.getrusage(resource.RUSAGE_SELF)
+            self.predictor.predict(self.image)
+            after = resource.getrusage(resource.RUSAGE_SELF)
+            cpu.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+        return statistics.median(cpu)
+
+
+def load(url: str, image: bytes, requests: int, rounds: int, reference: Baseline | None) -> None:
+    """Print the concurrency-8 scenario: ``requests`` requests in ``rounds`` rounds, each after a
+    baseline measurement when there is one (the efficiency of a round is its throughput over the
+    ceiling ``cores ÷ CPU-seconds`` measured just before it, so that a virtual machine whose speed
+    drifts from minute to minute still compares like with like)."""
+    cores = os.cpu_count() or 1
+    latencies, statuses, efficiencies, served, wall = [], {}, [], 0, 0.0
+    for _ in range(rounds):
+        ceiling = cores / reference.cpu_s(8) if reference else None
+        run = fire(url, image, requests // rounds, 8)
+        ok = [t for s, t in run["results"] if s == 200]
+        latencies += ok
+        served, wall = served + len(ok), wall + run["wall"]
+        for status, count in run["statuses"].items():
+            statuses[status] = statuses.get(status, 0) + count
+        if ceiling:
+            efficiencies.append(len(ok) / run["wall"] / ceiling)
+    share = ""
+    if efficiencies:
+        rounds_text = ", ".join(f"{e:.0%}" for e in efficiencies)
+        share = f" = {statistics.median(efficiencies):.0%} of the ceiling (median of rounds {rounds_text})"
+    print(
+        f"load, concurrency 8, {served} requests: {served / wall:.1f} req/s{share}; "
+        f"{_percentiles(latencies)}; statuses {dict(sorted(statuses.items()))}"
+    )
 
 
 def bomb_png() -> bytes:
@@ -239,32 +275,30 @@ def main() -> None:
     parser.add_argument("--image", type=Path, default=ROOT / "examples" / "synthetic_room.jpg")
     parser.add_argument("--model", type=Path, default=None, help="default: the bundled model")
     parser.add_argument("--requests", type=int, default=200)
+    parser.add_argument("--rounds", type=int, default=5, help="rounds of the load scenario, each after a baseline")
     parser.add_argument("--soak", type=int, default=0, help="requests of the soak scenario (0: skip it)")
     parser.add_argument("--scenarios", nargs="+", default=["baseline", "load", "overload", "bomb", "soak"])
     args = parser.parse_args()
     image = args.image.read_bytes()
     print(f"CPU: {cpu_description()}; load average {os.getloadavg()[0]:.2f}")
     print("server: seg2reg serve with default settings (one inference per core, one onnxruntime thread each)")
-    ceiling = None
-    if "baseline" in args.scenarios:
-        cpu_s = baseline(image, args.model)
-        ceiling = (os.cpu_count() or 1) / cpu_s
-        print(f"baseline: {cpu_s * 1e3:.0f} ms CPU per in-process prediction (1 thread): ceiling {ceiling:.1f} req/s")
+    reference = Baseline(image, args.model) if "baseline" in args.scenarios else None
+    if reference:
+        cpu_s = reference.cpu_s(15)
+        print(
+            f"baseline: {cpu_s * 1e3:.0f} ms CPU per in-process prediction (1 thread): "
+            f"ceiling {(os.cpu_count() or 1) / cpu_s:.1f} req/s"
+        )
     server = Server(args.model, {})
     try:
         if "load" in args.scenarios:
             single = fire(server.url, image, 20, 1)
             print(f"concurrency 1: {_percentiles([t for s, t in single['results'] if s == 200])}")
             cpu_before = server.cpu_seconds()
-            run = fire(server.url, image, args.requests, 8)
-            served = run["statuses"].get(200, 0)
-            rate = served / run["wall"]
-            server_cpu_ms = (server.cpu_seconds() - cpu_before) / max(served, 1) * 1e3
-            share = f" = {rate / ceiling:.0%} of the ceiling" if ceiling else ""
+            load(server.url, image, args.requests, args.rounds, reference)
             print(
-                f"load, concurrency 8, {args.requests} requests: {rate:.1f} req/s{share}; "
-                f"{_percentiles([t for s, t in run['results'] if s == 200])}; statuses {run['statuses']}; "
-                f"server CPU {server_cpu_ms:.0f} ms per request; peak RSS {server.peak_rss_mib:.0f} MiB"
+                f"  server CPU {(server.cpu_seconds() - cpu_before) / args.requests * 1e3:.0f} ms per request; "
+                f"peak RSS {server.peak_rss_mib:.0f} MiB"
             )
         if "overload" in args.scenarios:
             overload(server.url, image, max(args.requests, 256))
