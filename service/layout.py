@@ -245,7 +245,8 @@ def _beyond_primary(secondary: list[NDArray[np.float64]], primary: NDArray[np.fl
     ``_INTERIOR_MARGIN`` inside it come from spurious density and would give the MST a
     shortcut across the room; they are dropped before the merge.
     """
-    interior = shapely.buffer(shapely.Polygon(primary), -_INTERIOR_MARGIN)
+    outline = shapely.simplify(shapely.Polygon(primary), _INTERIOR_MARGIN / 10)  # GEOS buffers cost per vertex
+    interior = shapely.buffer(outline, -_INTERIOR_MARGIN)
     if interior.is_empty:
         return secondary
     return [points[~shapely.contains_xy(interior, points[:, 0], points[:, 1])] for points in secondary]

@@ -5,7 +5,8 @@ Euclidean minimum spanning tree and take the tree's diameter path (the longest p
 by two shortest-path searches) as the polygon. Instead of the paper's dense distance matrix
 (O(n²)), the MST is built on the Delaunay triangulation, which contains the exact Euclidean
 MST (O(n log n)). Vertices are first merged on a fine grid (each occupied cell becomes the
-mean of its vertices), which removes duplicates and thins oversampled walls.
+mean of its vertices), which removes duplicates and thins oversampled walls; the cell grows
+where more than ``MAX_MERGE_VERTICES`` would remain, which bounds the merge's cost.
 
 ``merge_union`` — the simple alternative: the union of the polygons' areas.
 
@@ -30,6 +31,11 @@ from seg2reg.service.geometry.polygon import orient_counterclockwise
 
 DEFAULT_DEDUP_GRID = 2e-2
 """Cell size of the vertex grid merge (canonical units: 2 cm for a 1.6 m camera height)."""
+
+MAX_MERGE_VERTICES = 1024
+"""Cap on the vertices the Delaunay triangulation and MST see (their cost, about 7 µs per vertex,
+is then bounded whatever the room): where the grid merge leaves more, it is redone on a cell
+that grows in proportion (the vertices lie along walls, whose cell count goes as 1 / cell)."""
 
 
 def deduplicate_on_grid(vertices: ArrayLike, cell: float) -> NDArray[np.float64]:
@@ -118,7 +124,8 @@ def merge_mst(vertices: ArrayLike, dedup_grid: float = DEFAULT_DEDUP_GRID) -> ND
 
     Args:
         vertices: (P, 2) all rendered vertices (primary and secondary), any order.
-        dedup_grid: cell size > 0 of the grid merge done first.
+        dedup_grid: cell size > 0 of the grid merge done first; larger where more than
+            ``MAX_MERGE_VERTICES`` cells would remain.
 
     Returns:
         (K, 2) float64 simple counter-clockwise polygon, units of the input.
@@ -127,6 +134,8 @@ def merge_mst(vertices: ArrayLike, dedup_grid: float = DEFAULT_DEDUP_GRID) -> ND
         NoValidLayoutError: fewer than 3 distinct vertices, or they are collinear.
     """
     points = deduplicate_on_grid(vertices, dedup_grid)
+    if len(points) > MAX_MERGE_VERTICES:  # points on walls thin as 1 / cell: about the cap remain
+        points = deduplicate_on_grid(vertices, dedup_grid * len(points) / MAX_MERGE_VERTICES)
     if len(points) < 3:
         raise NoValidLayoutError("fewer than 3 distinct layout vertices were rendered")
     path = tree_diameter_path(_delaunay_mst(points))

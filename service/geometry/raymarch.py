@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from seg2reg.service.errors import InvalidDensityError, InvalidParameterError
-from seg2reg.service.geometry import equirect
+from seg2reg.service.geometry import equirect, vector_math
 
 FloatArray = NDArray[np.floating]
 
@@ -76,11 +76,15 @@ def _float_array(x: ArrayLike) -> FloatArray:
 def softplus(x: ArrayLike) -> FloatArray:
     """Numerically stable softplus log(1 + eˣ) = max(x, 0) + log1p(exp(−|x|)); keeps float dtype."""
     x = _float_array(x)
+    if x.dtype == np.float32:
+        return vector_math.softplus_in_place(x.copy())
     return np.maximum(x, 0) + np.log1p(np.exp(-np.abs(x)))
 
 
 def _softplus_in_place(x: FloatArray) -> FloatArray:
     """``softplus`` of an (n ≥ 1)-D float array, computed in its own memory (returned)."""
+    if x.dtype == np.float32:
+        return vector_math.softplus_in_place(x)
     tail = np.abs(x)
     np.negative(tail, out=tail)
     np.exp(tail, out=tail)
@@ -398,15 +402,27 @@ class _RayBlock:
         x += ox
         y = dy * t[:, None]
         y += oy
-        azimuth = np.arctan2(x, y)
-        elevation = np.arctan2(self.plane_z, cv2.magnitude(x, y, magnitude=x), out=x)
+        if x.dtype == np.float32:
+            azimuth = vector_math.azimuth(x, y)
+            elevation = vector_math.elevation(cv2.magnitude(x, y, magnitude=x), float(self.plane_z))
+        else:
+            azimuth = np.arctan2(x, y)
+            elevation = np.arctan2(self.plane_z, cv2.magnitude(x, y, magnitude=x), out=x)
         rho = _softplus_in_place(lookup.sample_in_place(azimuth, elevation))
-        theta = np.concatenate([[t_before], t]).astype(t.dtype)[:, None] + along
-        theta *= inv_offset
-        np.arctan(theta, out=theta)  # (C + 1, A) angles seen from the camera
-        rho *= np.subtract(theta[1:], theta[:-1], out=y)
+        tangent = np.concatenate([[t_before], t]).astype(t.dtype)[:, None] + along
+        tangent *= inv_offset  # (C + 1, A) tan θ of the angles seen from the camera
+        rho *= _angle_steps(tangent)
         rho *= lookup.row_scale  # Δ in pixels: H/π per radian
         return _prefix_sum_rows(rho)
+
+
+def _angle_steps(tangent: FloatArray) -> FloatArray:
+    """(C, A) differences along axis 0 of arctan(tangent); ``tangent`` may be overwritten."""
+    steps = vector_math.angle_steps(tangent) if tangent.dtype == np.float32 else None
+    if steps is None:
+        theta = np.arctan(tangent, out=tangent)
+        steps = theta[1:] - theta[:-1]
+    return steps
 
 
 def _prefix_sum_rows(x: FloatArray) -> FloatArray:

@@ -14,6 +14,9 @@ corridor narrower than the lobes), the scaled polygon is used.
 
 from __future__ import annotations
 
+from typing import Optional
+
+import cv2
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
@@ -30,6 +33,13 @@ _MIN_OPENED_FRACTION = 0.3
 """The opened region is used only if it keeps at least this fraction of the scaled area."""
 
 _MAX_ROUNDS = 64
+
+_CELLS_PER_RADIUS = 16
+"""Raster cells per opening radius: cells of 0.03 canonical units at the default radius."""
+
+_SHIFT = 4
+_SUBCELL = 1 << _SHIFT
+"""``cv2.fillPoly`` takes vertices in fixed point with ``_SHIFT`` fractional bits."""
 
 
 def sample_secondary_cameras(
@@ -61,9 +71,9 @@ def sample_secondary_cameras(
     region = shapely.Polygon(np.asarray(primary_polygon, dtype=np.float64) * shrink)
     if not region.is_valid or region.area <= 0.0:
         raise NoValidLayoutError("the primary layout polygon has no interior to place secondary cameras in")
-    region = _without_narrow_lobes(region, lobe_radius)
     shapely.prepare(region)
-    x_min, y_min, x_max, y_max = region.bounds
+    core = _OpenedCore.of(region, lobe_radius)
+    x_min, y_min, x_max, y_max = core.bounds if core else region.bounds
     batch = max(4 * n_cameras, 64)
     accepted: list[NDArray[np.float64]] = []
     n_accepted = 0
@@ -71,27 +81,75 @@ def sample_secondary_cameras(
         if n_accepted >= n_cameras:
             break
         candidates = rng.uniform((x_min, y_min), (x_max, y_max), size=(batch, 2))
-        inside = candidates[shapely.contains_xy(region, candidates[:, 0], candidates[:, 1])]
-        accepted.append(inside)
-        n_accepted += len(inside)
+        inside = shapely.contains_xy(region, candidates[:, 0], candidates[:, 1])
+        if core:
+            inside &= core.contains(candidates)
+        accepted.append(candidates[inside])
+        n_accepted += int(inside.sum())
     if n_accepted < n_cameras:
         raise NoValidLayoutError("the primary layout polygon is too thin to place secondary cameras in")
     return np.concatenate(accepted)[:n_cameras] if accepted else np.empty((0, 2))
 
 
-def _without_narrow_lobes(region: shapely.Polygon, radius: float) -> shapely.Geometry:
-    """The part of the morphological opening of ``region`` (by a disc of ``radius``) that holds
-    the camera (else its largest part), or ``region`` itself when that part keeps less than
-    ``_MIN_OPENED_FRACTION`` of its area.
+class _OpenedCore:
+    """The part of the morphological opening of a region (by a disc) that holds the camera (else
+    its largest part), rasterised on cells of ``radius / _CELLS_PER_RADIUS``.
 
     Keeping one part drops what lies past a narrow neck, e.g. the floor of the next room seen
-    through a doorway, even where that floor is wider than the lobes."""
-    if radius <= 0.0:
-        return region
-    opened = region.buffer(-radius).buffer(radius)
-    parts = list(getattr(opened, "geoms", [opened]))
-    holding_camera = [part for part in parts if part.contains(shapely.Point(0.0, 0.0))]
-    core = holding_camera[0] if holding_camera else max(parts, key=lambda part: part.area)
-    if core.is_empty or core.area < _MIN_OPENED_FRACTION * region.area:
-        return region
-    return core
+    through a doorway, even where that floor is wider than the lobes. The opening is two
+    thresholded Euclidean distance transforms of the rasterised region (points farther than the
+    radius from its outside, then everything within the radius of those), linear in the cells:
+    GEOS's buffers of the 1,024-vertex primary polygon took 20–200 ms and varied with its shape.
+    """
+
+    def __init__(self, mask: NDArray[np.bool_], origin: NDArray[np.float64], cell: float) -> None:
+        self.mask, self.origin, self.cell = mask, origin, cell
+        rows, cols = np.nonzero(mask)
+        low = origin + cell * np.array([cols.min(), rows.min()])
+        high = origin + cell * np.array([cols.max() + 1, rows.max() + 1])
+        self.bounds = (*low, *high)
+
+    @classmethod
+    def of(cls, region: shapely.Polygon, radius: float) -> Optional[_OpenedCore]:
+        """The opened core of ``region``, or None when ``radius`` ≤ 0 or the core keeps less than
+        ``_MIN_OPENED_FRACTION`` of the region's area (then the region itself is sampled)."""
+        if radius <= 0.0:
+            return None
+        cell = radius / _CELLS_PER_RADIUS
+        x_min, y_min, x_max, y_max = region.bounds
+        origin = np.array([x_min, y_min]) - cell
+        shape = (int(np.ceil((y_max - y_min) / cell)) + 3, int(np.ceil((x_max - x_min) / cell)) + 3)
+        inside = np.zeros(shape, dtype=np.uint8)
+        vertices = np.round((np.asarray(region.exterior.coords) - origin) / cell * _SUBCELL - _SUBCELL / 2)
+        cv2.fillPoly(inside, [vertices.astype(np.int32)], 1, lineType=cv2.LINE_8, shift=_SHIFT)
+        # Distances run between cell centres; cv2.fillPoly fills the cells whose centres lie within
+        # about half a cell of the polygon, so the opening is exact to about a cell.
+        eroded = cv2.distanceTransform(inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) > _CELLS_PER_RADIUS
+        outside_eroded = (~eroded).astype(np.uint8)
+        opened = cv2.distanceTransform(outside_eroded, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) <= _CELLS_PER_RADIUS
+        core = _part_holding(opened, (-origin / cell).astype(int))
+        if core is None or core.sum() * cell**2 < _MIN_OPENED_FRACTION * region.area:
+            return None
+        return cls(core, origin, cell)
+
+    def contains(self, points: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """(N,) whether each (N, 2) point lies in a cell of the core."""
+        cols, rows = np.floor((points - self.origin) / self.cell).astype(np.intp).T
+        height, width = self.mask.shape
+        valid = (rows >= 0) & (rows < height) & (cols >= 0) & (cols < width)
+        result = np.zeros(len(points), dtype=bool)
+        result[valid] = self.mask[rows[valid], cols[valid]]
+        return result
+
+
+def _part_holding(mask: NDArray[np.bool_], camera_cell: NDArray[np.intp]) -> Optional[NDArray[np.bool_]]:
+    """The 8-connected part of ``mask`` holding cell (col, row) ``camera_cell``, else its largest
+    part; None when ``mask`` is empty."""
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    if count < 2:
+        return None
+    col, row = camera_cell
+    label = labels[row, col] if 0 <= row < mask.shape[0] and 0 <= col < mask.shape[1] else 0
+    if label == 0:
+        label = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    return labels == label

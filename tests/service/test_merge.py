@@ -142,7 +142,10 @@ def test_secondary_cameras_stay_on_the_camera_side_of_a_narrow_neck() -> None:
     kept = sample_secondary_cameras(beyond, 1000, np.random.default_rng(1), shrink=1.0, lobe_radius=0.0)
     assert np.mean(kept[:, 0] > 3) > 0.25  # 9 of the 25.6 area units
     opened = sample_secondary_cameras(beyond, 1000, np.random.default_rng(1), shrink=1.0, lobe_radius=0.5)
-    assert opened[:, 0].max() <= 2.1 + 1e-9
+    # The opening's exact reach into the neck is x = 2.1 (a disc of 0.5 through the neck's corners
+    # (2, ±0.3) has its centre at x = 1.6); it is rasterised on cells of 0.5 / 16, whose diagonal
+    # bounds the error.
+    assert opened[:, 0].max() <= 2.1 + np.sqrt(2) * 0.5 / 16
 
 
 def test_secondary_cameras_fill_a_corridor_narrower_than_the_lobes() -> None:
