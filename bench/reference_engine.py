@@ -31,21 +31,13 @@ from seg2reg.service.geometry.raymarch import (
     _float_array,
     uniform_sample_distances,
 )
+from seg2reg.service.geometry.raymarch import (
+    numpy_softplus_in_place as _softplus_in_place,  # that day's softplus (the engine's float32 path now uses OpenCV)
+)
 
 FloatArray = NDArray[np.floating]
 
 _RAY_BLOCK = 8192
-
-
-def _softplus_in_place(x: FloatArray) -> FloatArray:
-    """NumPy's softplus, computed in ``x``'s memory (the engine's float32 path now uses OpenCV)."""
-    tail = np.abs(x)
-    np.negative(tail, out=tail)
-    np.exp(tail, out=tail)
-    np.log1p(tail, out=tail)
-    np.maximum(x, 0, out=x)
-    x += tail
-    return x
 
 
 class _PlaneLookup:

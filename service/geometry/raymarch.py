@@ -85,6 +85,11 @@ def _softplus_in_place(x: FloatArray) -> FloatArray:
     """``softplus`` of an (n ≥ 1)-D float array, computed in its own memory (returned)."""
     if x.dtype == np.float32:
         return vector_math.softplus_in_place(x)
+    return numpy_softplus_in_place(x)
+
+
+def numpy_softplus_in_place(x: FloatArray) -> FloatArray:
+    """``softplus`` in NumPy alone (the float64 path's), computed in ``x``'s memory (returned)."""
     tail = np.abs(x)
     np.negative(tail, out=tail)
     np.exp(tail, out=tail)
