@@ -11,10 +11,11 @@ itself needs), and the thread settings.
 ``--precisions fp32 bf16`` times each backbone with the forward in float32 and under bfloat16
 autocast (``precision: bf16`` in a training config; the losses stay float32).
 ``--memory-formats channels_last contiguous`` times the weights and images in NHWC (what the
-trainer uses) against NCHW.
+trainer uses) against NCHW. ``--frozen-stages 0 3`` times the step with the backbone's leading
+stages frozen (``finetune.frozen_stages``: no gradient into them, so no backward pass through them).
 
     python bench/bench_train.py [--backbones resnet18 resnet34] [--precisions fp32 bf16]
-        [--memory-formats channels_last contiguous] [--height 256] [--batch 2] [--runs 5] [--threads N]
+        [--memory-formats channels_last contiguous] [--frozen-stages 0 3] [--height 256] [--batch 2] [--runs 5] [--threads N]
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from seg2reg.model import losses
 from seg2reg.model.network import DensityNetConfig, build_network
 from seg2reg.model.training.config import PRECISIONS
 from seg2reg.model.training.data import TrainingItem, collate, prepare_targets
+from seg2reg.model.training.finetune import freeze_stages
 from seg2reg.model.training.trainer import forward_logits, to_training_layout
 
 MEMORY_FORMATS = {"channels_last": torch.channels_last, "contiguous": torch.contiguous_format}
@@ -65,13 +67,15 @@ def bench(
     n_cameras: int,
     warmup: int,
     runs: int,
+    frozen_stages: int = 0,
 ) -> dict[str, float]:
     """Median/min step seconds, per-phase medians (s), CPU s per step and images/s."""
     torch.manual_seed(0)
     layout = MEMORY_FORMATS[memory_format]
     network = build_network(DensityNetConfig(backbone=backbone, input_height=height, input_width=2 * height))
     network = to_training_layout(network, torch.device("cpu"), layout)
-    optimizer = torch.optim.Adam(network.parameters(), lr=1e-4)
+    freeze_stages(network.backbone, frozen_stages)
+    optimizer = torch.optim.Adam([p for p in network.parameters() if p.requires_grad], lr=1e-4)
     batch, target_ms = _batch(height, batch_size, n_cameras)
     phases: dict[str, list[float]] = {"forward": [], "loss": [], "backward": [], "step": [], "cpu": []}
     for run in range(warmup + runs):
@@ -104,6 +108,9 @@ def main() -> None:
     parser.add_argument("--height", type=int, default=256, help="input height H (width 2H)")
     parser.add_argument("--batch", type=int, default=2, help="images per step")
     parser.add_argument("--cameras", type=int, default=32, help="secondary cameras per image")
+    parser.add_argument(
+        "--frozen-stages", type=int, nargs="+", default=[0], help="finetune.frozen_stages values to time"
+    )
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--runs", type=int, default=5, help="timed steps (median reported)")
     parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
@@ -116,14 +123,15 @@ def main() -> None:
         f"{2 * args.height} rays × 1024 samples, far 16; {args.runs} timed steps after {args.warmup} warm-up"
     )
     print(
-        f"{'backbone':<10} {'prec':<5} {'layout':<13} {'img/s':>7} {'step s median (min)':>20} "
+        f"{'backbone':<10} {'prec':<5} {'layout':<13} {'frozen':>6} {'img/s':>7} {'step s median (min)':>20} "
         f"{'fwd':>6} {'loss':>6} {'bwd':>6} "
         f"{'adam':>6} {'cpu s':>6} {'targets ms/img':>15}"
     )
-    for backbone, precision, layout in itertools.product(args.backbones, args.precisions, args.memory_formats):
-        r = bench(backbone, precision, layout, args.height, args.batch, args.cameras, args.warmup, args.runs)
+    grid = itertools.product(args.backbones, args.precisions, args.memory_formats, args.frozen_stages)
+    for backbone, precision, layout, frozen in grid:
+        r = bench(backbone, precision, layout, args.height, args.batch, args.cameras, args.warmup, args.runs, frozen)
         print(
-            f"{backbone:<10} {precision:<5} {layout:<13} {r['images_per_s']:>7.3f} "
+            f"{backbone:<10} {precision:<5} {layout:<13} {frozen:>6} {r['images_per_s']:>7.3f} "
             f"{r['median']:>12.2f} ({r['min']:.2f}) {r['forward']:>6.2f} "
             f"{r['loss']:>6.2f} {r['backward']:>6.2f} {r['step']:>6.2f} {r['cpu']:>6.2f} {r['targets_ms']:>15.1f}"
         )
