@@ -18,7 +18,6 @@ from collections.abc import Iterable
 
 import torch
 from torch import nn
-from torch.optim.swa_utils import update_bn
 
 from seg2reg.model.training.config import FinetuneConfig, OptimConfig
 from seg2reg.service.errors import InvalidParameterError
@@ -92,16 +91,33 @@ def update_swa_batchnorm(
     """Recompute the BatchNorm statistics of ``swa_model`` (a ``DensityNet``) on ``images``,
     leaving the frozen ones (``frozen_batchnorms``) as they are.
 
+    The frozen layers stay in eval mode while the batches pass, so the layers after them see
+    the features they see at inference (normalised with the frozen statistics); torch's
+    ``update_bn`` would put the whole model in training mode, and a head's BatchNorm after a
+    frozen backbone would then learn statistics of features that inference never produces.
+    Each recomputed layer ends with the plain average of its batch statistics (momentum None).
+
     Returns:
         Whether any statistics were recomputed (False when every BatchNorm is frozen, and
         ``images`` was not read).
     """
-    frozen = frozen_batchnorms(swa_model.backbone, config)
-    frozen_ids = {id(m) for m in frozen}
-    if not any(isinstance(m, nn.modules.batchnorm._BatchNorm) and id(m) not in frozen_ids for m in swa_model.modules()):
+    frozen_ids = {id(m) for m in frozen_batchnorms(swa_model.backbone, config)}
+    updated = [
+        m for m in swa_model.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm) and id(m) not in frozen_ids
+    ]
+    if not updated:
         return False
-    saved = [{k: v.clone() for k, v in m.state_dict().items()} for m in frozen]
-    update_bn(images, swa_model, device)
-    for module, state in zip(frozen, saved):
-        module.load_state_dict(state)
+    momenta = [m.momentum for m in updated]
+    was_training = swa_model.training
+    set_training_mode(swa_model, swa_model.backbone, config)
+    for module in updated:
+        module.reset_running_stats()
+        module.momentum = None
+        module.train()
+    with torch.no_grad():
+        for batch in images:
+            swa_model(batch.to(device))
+    for module, momentum in zip(updated, momenta):
+        module.momentum = momentum
+    swa_model.train(was_training)
     return True

@@ -13,6 +13,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+from torch import nn  # noqa: E402
+
 from seg2reg.model.backbones.efficientnet_lite import LITE_MEAN, LITE_STD  # noqa: E402
 from seg2reg.model.checkpoint import load_checkpoint  # noqa: E402
 from seg2reg.model.network import DensityNetConfig, build_network  # noqa: E402
@@ -88,6 +90,37 @@ def test_swa_batchnorm_update_keeps_frozen_statistics_and_recomputes_the_rest() 
     assert not finetune.update_swa_batchnorm(
         model, iter(()), torch.device("cpu"), FinetuneConfig(freeze_batchnorm=True)
     )
+
+
+class _BackboneAndHead(nn.Module):
+    """A backbone with a BatchNorm of known statistics, and a head with a BatchNorm of its own."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.backbone = nn.Sequential(nn.Conv2d(3, 4, 3, padding=1), nn.BatchNorm2d(4))
+        self.head = nn.Sequential(nn.Conv2d(4, 2, 1), nn.BatchNorm2d(2))
+        self.backbone[1].running_mean.fill_(5.0)
+        self.backbone[1].running_var.fill_(0.25)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(self.backbone(x))
+
+
+def test_swa_batchnorm_update_feeds_the_head_the_features_of_inference() -> None:
+    torch.manual_seed(0)
+    model = _BackboneAndHead()
+    batches = [torch.randn(3, 3, 8, 8) * 2 + 1 for _ in range(3)]
+    with torch.no_grad():
+        model.eval()
+        inference_features = [model.head[0](model.backbone(b)) for b in batches]
+    expected_mean = torch.stack([f.mean(dim=(0, 2, 3)) for f in inference_features]).mean(dim=0)
+    expected_var = torch.stack([f.var(dim=(0, 2, 3), unbiased=True) for f in inference_features]).mean(dim=0)
+    frozen = _batchnorm_buffers(model.backbone)
+    assert finetune.update_swa_batchnorm(model, batches, torch.device("cpu"), FinetuneConfig(freeze_batchnorm=True))
+    torch.testing.assert_close(model.head[1].running_mean, expected_mean)
+    torch.testing.assert_close(model.head[1].running_var, expected_var)
+    assert all(torch.equal(v, _batchnorm_buffers(model.backbone)[k]) for k, v in frozen.items())
+    assert model.head[1].momentum == 0.1 and not model.training  # back in eval mode, as it came
 
 
 def test_frozen_stages_need_a_backbone_that_lists_them() -> None:
