@@ -15,7 +15,8 @@ trainer uses) against NCHW. ``--frozen-stages 0 3`` times the step with the back
 stages frozen (``finetune.frozen_stages``: no gradient into them, so no backward pass through them).
 
     python bench/bench_train.py [--backbones resnet18 resnet34] [--precisions fp32 bf16]
-        [--memory-formats channels_last contiguous] [--frozen-stages 0 3] [--height 256] [--batch 2] [--runs 5] [--threads N]
+        [--memory-formats channels_last contiguous] [--frozen-stages 0 3] [--height 256] [--batch 2]
+        [--runs 5] [--threads N]
 """
 
 from __future__ import annotations
