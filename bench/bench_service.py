@@ -6,7 +6,8 @@ Scenarios (each bounded in requests and time; only the loopback address is conta
 * ``baseline``: CPU-seconds of one in-process ``LayoutPredictor.predict`` of the image with one
   onnxruntime thread, hence the throughput ceiling ``cores ÷ CPU-seconds``;
 * ``load``: ``--requests`` requests at concurrency ``--concurrency`` (default 8): throughput, its
-  ratio to the ceiling, p50/p99 latency, status counts, peak server RSS;
+  ratio to the ceiling, p50/p99 latency, status counts, peak server RSS (the server's process and
+  its inference workers together, as is its CPU time);
 * ``overload``: the same at concurrency 64: how many were refused (503 with ``Retry-After``) and
   how fast, and the p99 of the accepted ones against the concurrency-1 p50. Twice: with clients
   that wait the ``Retry-After`` they were given before their next request, as HTTP clients
@@ -18,6 +19,7 @@ Scenarios (each bounded in requests and time; only the loopback address is conta
 
     python bench/bench_service.py [--image examples/synthetic_room.jpg] [--model M.onnx] [--rounds 5]
         [--requests 200] [--soak 0] [--scenarios baseline load overload bomb soak]
+        [--inference processes threads]
 
 Prints the CPU model and flags, the thread settings and one line per scenario.
 """
@@ -66,11 +68,31 @@ def _free_port() -> int:
         return int(probe.getsockname()[1])
 
 
+def _process_tree(pid: int) -> list[int]:
+    """``pid`` and its descendants (the server and its inference workers), from /proc."""
+    parents: dict[int, int] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                parents[int(entry.name)] = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+    tree = [pid]
+    for member in tree:
+        tree += [child for child, parent in parents.items() if parent == member]
+    return tree
+
+
 def _rss_mib(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    return float("nan")
+    """Resident memory of ``pid`` and its descendants, MiB (shared pages counted in each)."""
+    total = 0.0
+    for member in _process_tree(pid):
+        try:
+            lines = Path(f"/proc/{member}/status").read_text().splitlines()
+        except OSError:
+            continue
+        total += sum(int(line.split()[1]) / 1024 for line in lines if line.startswith("VmRSS:"))
+    return total
 
 
 class Server:
@@ -115,9 +137,15 @@ class Server:
             time.sleep(0.05)
 
     def cpu_seconds(self) -> float:
-        """User + system CPU time the server process has used so far, seconds."""
-        fields = Path(f"/proc/{self.process.pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        """User + system CPU time the server and its workers have used so far, seconds."""
+        ticks = 0
+        for member in _process_tree(self.process.pid):
+            try:
+                fields = Path(f"/proc/{member}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            ticks += int(fields[11]) + int(fields[12])
+        return ticks / os.sysconf("SC_CLK_TCK")
 
     def rss_mib(self) -> float:
         return _rss_mib(self.process.pid)
@@ -278,6 +306,10 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5, help="rounds of the load scenario, each after a baseline")
     parser.add_argument("--soak", type=int, default=0, help="requests of the soak scenario (0: skip it)")
     parser.add_argument("--scenarios", nargs="+", default=["baseline", "load", "overload", "bomb", "soak"])
+    parser.add_argument(
+        "--inference", nargs="+", choices=["processes", "threads"], default=["processes"],
+        help="SEG2REG_INFERENCE of the server; several: each in turn, against the same baseline",
+    )  # fmt: skip
     args = parser.parse_args()
     image = args.image.read_bytes()
     print(f"CPU: {cpu_description()}; load average {os.getloadavg()[0]:.2f}")
@@ -289,7 +321,13 @@ def main() -> None:
             f"baseline: {cpu_s * 1e3:.0f} ms CPU per in-process prediction (1 thread): "
             f"ceiling {(os.cpu_count() or 1) / cpu_s:.1f} req/s"
         )
-    server = Server(args.model, {})
+    for inference in args.inference:
+        print(f"server: SEG2REG_INFERENCE={inference}")
+        _scenarios(args, image, reference, Server(args.model, {"SEG2REG_INFERENCE": inference}))
+
+
+def _scenarios(args: argparse.Namespace, image: bytes, reference: Baseline | None, server: Server) -> None:
+    """Every scenario of ``args.scenarios`` but the baseline, against ``server`` (closed at the end)."""
     try:
         if "load" in args.scenarios:
             single = fire(server.url, image, 20, 1)

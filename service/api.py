@@ -12,13 +12,17 @@ Each route gets what it needs through FastAPI dependencies, which tests replace 
 
 ``POST /layout`` passes admission (``seg2reg.service.admission``) before anything heavy runs: the
 image header gives the decoded size, which must fit the memory budget, and the request must
-find a place among the running and queued inferences, else 503 ``overloaded``.
+find a place among the running and queued inferences, else 503 ``overloaded``. The inference runs
+in one of the app's worker processes (``seg2reg.service.workers``) or, with
+``SEG2REG_INFERENCE=threads``, on the inference thread itself.
 """
 
 from __future__ import annotations
 
 import hmac
 import logging
+from collections.abc import Callable
+from functools import partial
 from typing import Annotated, Optional
 
 from fastapi import APIRouter, Depends, File, Form, Header, Request, UploadFile
@@ -51,6 +55,7 @@ from seg2reg.service.options import (
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.schemas import ErrorResponse, HealthResponse, LayoutResponse, ModelInfo
 from seg2reg.service.settings import ServiceSettings
+from seg2reg.service.workers import WorkerPool
 
 logger = logging.getLogger(__name__)
 
@@ -222,8 +227,13 @@ async def post_layout(
     if output.needs_panorama:
         cost += decoded_bytes(data, predictor.limits)
     admission = request.app.state.admission
+    workers: Optional[WorkerPool] = request.app.state.workers
+    if workers is not None and predictor is request.app.state.predictor:
+        compute = partial(workers.answer, data, options, output)
+    else:  # threads, or a predictor a test put in place of the app's
+        compute = partial(_compute_here, predictor, data, options, output)
     async with admission.slot(cost):
-        layout, body = await admission.run(_answer, predictor, request.app.state.health, data, options, output)
+        layout, body = await admission.run(_answer, compute, request.app.state.health)
     if body is not None:
         return Response(body, media_type=output.media_type)
     model = ModelInfo.from_metadata(predictor.metadata)
@@ -231,13 +241,20 @@ async def post_layout(
     return JSONResponse(document.model_dump(mode="json"))
 
 
-def _answer(
-    predictor: LayoutPredictor, health: ModelHealth, data: bytes, options: LayoutOptions, output: OutputFormat
-) -> tuple[Layout, Optional[bytes]]:
-    """On an inference thread: the layout, and the body of a non-JSON output. Only the model's own
+Answer = tuple[Layout, Optional[bytes]]
+"""The layout of a request, and the body of its non-JSON output (None for JSON)."""
+
+
+def _compute_here(predictor: LayoutPredictor, data: bytes, options: LayoutOptions, output: OutputFormat) -> Answer:
+    layout = predictor.predict(data, options)
+    return layout, None if output.name == "json" else render_output(output, layout, data, predictor.limits)
+
+
+def _answer(compute: Callable[[], Answer], health: ModelHealth) -> Answer:
+    """On an inference thread: ``compute()``, here or in a worker process. Only the model's own
     failures count against readiness, not bad input nor the rendering of an output."""
     try:
-        layout = predictor.predict(data, options)
+        answer = compute()
     except Seg2RegError as exc:
         if isinstance(exc, InvalidModelError):
             health.failed()
@@ -246,4 +263,4 @@ def _answer(
         health.failed()
         raise
     health.succeeded()
-    return layout, None if output.name == "json" else render_output(output, layout, data, predictor.limits)
+    return answer

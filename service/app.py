@@ -4,7 +4,10 @@ Run it with ``seg2reg serve`` or ``uvicorn --factory seg2reg.service.app:app_fro
 
 Start-up (lifespan). The model named by ``settings.model_path`` (default: the bundled model) is
 loaded once, with ``settings.threads_per_inference`` onnxruntime threads, and runs one warm-up
-inference (``seg2reg.service.health``). If it cannot be loaded or fails its warm-up, the service
+inference (``seg2reg.service.health``). With ``settings.inference == "processes"`` (the default)
+``settings.concurrency`` worker processes then load it too and run their own warm-up
+(``seg2reg.service.workers``); requests run there, and the parent's copy gives the model's
+metadata and image limits. If it cannot be loaded or fails its warm-up, the service
 still starts: ``GET /healthz`` (liveness) answers 200, ``GET /readyz`` (readiness, what Docker's
 ``HEALTHCHECK`` asks) and ``POST /layout`` answer 503 ``model_not_ready``.
 
@@ -29,6 +32,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Optional
 
+import anyio.to_thread
 import cv2
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -46,6 +50,7 @@ from seg2reg.service.pages import add_pages
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.schemas import ErrorResponse
 from seg2reg.service.settings import ServiceSettings, get_settings
+from seg2reg.service.workers import WorkerConfig, WorkerPool
 
 logger = logging.getLogger(__name__)
 
@@ -99,7 +104,15 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
         app.state.predictor = _load_predictor(settings, app.state.health)
         if app.state.predictor is not None:
             warm_up(app.state.predictor, app.state.health)
-        yield
+        if app.state.health.ready and settings.inference == "processes":
+            app.state.workers = WorkerPool(_worker_config(settings), settings.concurrency)
+            await anyio.to_thread.run_sync(app.state.workers.warm_up, app.state.health)
+        try:
+            yield
+        finally:
+            if app.state.workers is not None:
+                await anyio.to_thread.run_sync(app.state.workers.close)
+                app.state.workers = None
 
     app = FastAPI(
         title="seg2reg",
@@ -110,6 +123,7 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.predictor = None
+    app.state.workers = None
     app.state.health = ModelHealth(settings.ready_after_failures)
     app.state.health.not_ready("the service has not started")
     app.state.admission = Admission(
@@ -162,6 +176,16 @@ def _load_predictor(settings: ServiceSettings, health: ModelHealth) -> Optional[
         return None
     logger.info("loaded model %s from %s", predictor.metadata.name, predictor.model_path)
     return predictor
+
+
+def _worker_config(settings: ServiceSettings) -> WorkerConfig:
+    return WorkerConfig(
+        model_path=settings.model_path,
+        intra_op_threads=settings.threads_per_inference,
+        aspect_tolerance=settings.aspect_tolerance,
+        max_pixels=settings.max_pixels,
+        max_bytes=settings.max_upload_bytes,
+    )
 
 
 def _request_id(request: Request) -> str:

@@ -79,6 +79,12 @@ class MissingDependencyError(Seg2RegError):
     code = "missing_dependency"
 
 
+class WorkerCrashedError(InvalidModelError):
+    """The worker process that ran an inference died during it (``seg2reg.service.workers``)."""
+
+    code = "worker_crashed"
+
+
 class NotAcceptableError(Seg2RegError):
     """The client accepts none of the output formats (``Accept`` header or ``format`` field)."""
 

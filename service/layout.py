@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from types import MappingProxyType
 from typing import Optional
 
@@ -130,6 +130,13 @@ class Layout:
         if self.alignment_applied and self.alignment is None:
             raise ValueError("alignment_applied needs the alignment that was applied")
 
+    def __reduce__(self) -> tuple[object, tuple[dict[str, object]]]:
+        """Pickled with the timings as a plain dict (a mappingproxy cannot be pickled): layouts come
+        back from the service's inference processes (``seg2reg.service.workers``)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values["timings_ms"] = dict(self.timings_ms)
+        return _unpickle_layout, (values,)
+
     @property
     def area_m2(self) -> float:
         """Floor area of ``floor_polygon``, m²."""
@@ -144,6 +151,11 @@ class Layout:
     def n_vertices(self) -> int:
         """Number of vertices of ``floor_polygon``."""
         return int(len(self.floor_polygon))
+
+
+def _unpickle_layout(values: dict[str, object]) -> Layout:
+    """The ``Layout`` of ``Layout.__reduce__``'s field values, its timings read-only again."""
+    return Layout(**{**values, "timings_ms": MappingProxyType(dict(values["timings_ms"]))})  # type: ignore[arg-type]
 
 
 def validate_logits(logits: ArrayLike) -> NDArray[np.floating]:

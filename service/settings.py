@@ -30,7 +30,7 @@ from __future__ import annotations
 import os
 from functools import lru_cache
 from pathlib import Path
-from typing import Optional
+from typing import Literal, Optional
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -72,6 +72,7 @@ class ServiceSettings(BaseSettings):
     api_key: Optional[SecretStr] = None
     cors_origins: list[str] = Field(default_factory=list)
     ready_after_failures: int = Field(default=3, ge=1)
+    inference: Literal["processes", "threads"] = "processes"
 
     @property
     def concurrency(self) -> int:

@@ -22,7 +22,9 @@ SVG = "{http://www.w3.org/2000/svg}"
 
 @pytest.fixture(scope="module")
 def client(oracle_model_path: Path) -> Iterator[TestClient]:
-    with TestClient(create_app(ServiceSettings(model_path=oracle_model_path, intra_op_threads=1))) as test_client:
+    with TestClient(
+        create_app(ServiceSettings(model_path=oracle_model_path, intra_op_threads=1, inference="threads"))
+    ) as test_client:
         yield test_client
 
 

@@ -25,6 +25,7 @@ from tests.service.oracle_model import encode_image, oracle_logits, write_oracle
 
 
 def _client(**settings: object) -> TestClient:
+    settings.setdefault("inference", "threads")  # the worker processes have tests of their own
     return TestClient(create_app(ServiceSettings(**settings)))  # type: ignore[arg-type]
 
 
@@ -288,14 +289,14 @@ class _ExplodingPredictor:
 
 
 def test_unexpected_failures_are_500_in_the_error_schema(oracle_model_path: Path, panorama_png: bytes) -> None:
-    app = create_app(ServiceSettings(model_path=oracle_model_path))
+    app = create_app(ServiceSettings(model_path=oracle_model_path, inference="threads"))
     app.dependency_overrides[get_predictor] = _ExplodingPredictor
     with TestClient(app, raise_server_exceptions=False) as failing:
         _assert_error(_post(failing, panorama_png), 500, "internal_error", "internal server error")
 
 
 def test_the_options_dependency_is_what_the_predictor_receives(oracle_model_path: Path, panorama_png: bytes) -> None:
-    app = create_app(ServiceSettings(model_path=oracle_model_path, intra_op_threads=1))
+    app = create_app(ServiceSettings(model_path=oracle_model_path, intra_op_threads=1, inference="threads"))
     app.dependency_overrides[layout_options] = lambda: LayoutOptions(
         camera_height_m=3.2, simplify_m=0.0, secondary=False
     )

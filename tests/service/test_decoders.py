@@ -236,7 +236,7 @@ def test_a_baseline_graph_lacking_its_outputs_is_refused(tmp_path: Path) -> None
 
 def test_the_rest_service_answers_for_a_baseline_model(tmp_path: Path) -> None:
     path = _oracle(tmp_path, "led2", BOX, BOX_HEIGHT)
-    with TestClient(create_app(ServiceSettings(model_path=path, intra_op_threads=1))) as client:  # type: ignore[call-arg]
+    with TestClient(create_app(ServiceSettings(model_path=path, intra_op_threads=1, inference="threads"))) as client:  # type: ignore[call-arg]
         image = ("pano.png", encode_image(random_panorama(64)), "image/png")
         response = client.post("/layout", files={"image": image}, data={"align": "off"})
     assert response.status_code == 200, response.text

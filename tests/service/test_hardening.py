@@ -30,6 +30,7 @@ from tests.service.oracle_model import encode_image, oracle_logits, oracle_metad
 
 
 def _client(**settings: object) -> TestClient:
+    settings.setdefault("inference", "threads")  # the worker processes have tests of their own
     return TestClient(create_app(ServiceSettings(**settings)))  # type: ignore[arg-type]
 
 
@@ -335,7 +336,9 @@ def test_the_default_queue_holds_three_requests_per_inference_and_one_under_over
     expected: tuple[int, int],
 ) -> None:
     monkeypatch.setattr(os, "cpu_count", lambda: cores)
-    settings = ServiceSettings(max_concurrent=max_concurrent, max_queue=max_queue, overload_queue=overload_queue)
+    settings = ServiceSettings(
+        max_concurrent=max_concurrent, max_queue=max_queue, overload_queue=overload_queue, inference="threads"
+    )
     assert (settings.queue_length, settings.overload_queue_length) == expected
 
 

@@ -19,7 +19,7 @@ from seg2reg.service.settings import ServiceSettings  # noqa: E402
 
 @pytest.fixture(scope="module")
 def served_app(oracle_model_path: Path) -> Iterator[FastAPI]:
-    app = create_app(ServiceSettings(model_path=oracle_model_path, intra_op_threads=1))
+    app = create_app(ServiceSettings(model_path=oracle_model_path, intra_op_threads=1, inference="threads"))
     with TestClient(app):  # runs the lifespan: model loaded and warmed up
         yield app
 

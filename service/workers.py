@@ -1,0 +1,165 @@
+"""Inference in worker processes: one ``LayoutPredictor`` per process, no shared interpreter lock.
+
+The layout engine is NumPy, OpenCV and GEOS, whose calls release Python's global interpreter
+lock, but the Python between them does not: two inferences on threads of one process wait for
+each other there. On 2 cores that cost the service 6–16 % of its throughput against the
+in-process ceiling (``bench/bench_service.py``). With ``SEG2REG_INFERENCE=processes`` (the
+default) each of the ``concurrency`` inferences runs in a process of its own, started with
+``spawn`` (a fork of a process that already runs threads may inherit held locks), which loads the
+model once and answers requests one at a time.
+
+``WorkerPool.answer`` is called from the service's inference threads (``admission``), which
+bound how many run at once to the number of workers, so a free worker is always there; the
+thread then waits, without the lock, while its worker computes. The upload's bytes go to the
+worker, and the ``Layout`` and the rendered body (overlay, plan, mesh) come back pickled. The
+worker's own errors (bad image, no layout) come back as the same exceptions. A worker that dies
+(killed, out of memory) during a request fails that request with ``WorkerCrashedError`` (HTTP
+500, counted against readiness); one found dead while idle is replaced and the request runs on
+its successor. A replacement loads the model on its first request.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import queue
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+import cv2
+
+from seg2reg.service.blas import limit_blas_threads
+from seg2reg.service.errors import WorkerCrashedError
+from seg2reg.service.health import NOT_LOADED, WARM_UP_FAILED, ModelHealth, warm_up
+from seg2reg.service.layout import Layout
+from seg2reg.service.negotiation import OutputFormat, render_output
+from seg2reg.service.options import LayoutOptions
+from seg2reg.service.predictor import LayoutPredictor
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class WorkerConfig:
+    """What a worker process needs to load its predictor (``ServiceSettings`` stays in the parent).
+
+    Attributes:
+        model_path: the ONNX model, or None for the bundled one.
+        intra_op_threads: onnxruntime and OpenCV threads of the worker.
+        aspect_tolerance, max_pixels, max_bytes: the image limits (``ImageLimits``).
+    """
+
+    model_path: Optional[Path]
+    intra_op_threads: int
+    aspect_tolerance: float
+    max_pixels: int
+    max_bytes: int
+
+
+_predictor: Optional[LayoutPredictor] = None
+"""The worker process's own predictor, set by ``_start_worker`` (unused in the parent)."""
+
+
+def _start_worker(config: WorkerConfig) -> None:
+    """Initializer of a worker process: thread limits as the parent's, then the model."""
+    global _predictor
+    cv2.setNumThreads(config.intra_op_threads)
+    limit_blas_threads()
+    _predictor = LayoutPredictor(
+        config.model_path,
+        intra_op_threads=config.intra_op_threads,
+        aspect_tolerance=config.aspect_tolerance,
+        max_pixels=config.max_pixels,
+        max_bytes=config.max_bytes,
+    )
+
+
+def _worker_predictor() -> LayoutPredictor:
+    if _predictor is None:
+        raise RuntimeError("not in an inference worker: _start_worker has not run in this process")
+    return _predictor
+
+
+def _warm_up_worker() -> bool:
+    """In a worker: the warm-up inference of ``health.warm_up``; whether it passed."""
+    health = ModelHealth(ready_after_failures=1)
+    warm_up(_worker_predictor(), health)
+    return health.ready
+
+
+def _answer_in_worker(data: bytes, options: LayoutOptions, output: OutputFormat) -> tuple[Layout, Optional[bytes]]:
+    """In a worker: the layout of the upload, and the body of a non-JSON ``output``."""
+    predictor = _worker_predictor()
+    layout = predictor.predict(data, options)
+    return layout, None if output.name == "json" else render_output(output, layout, data, predictor.limits)
+
+
+class WorkerPool:
+    """``size`` worker processes, each a one-process executor with its own model.
+
+    Args:
+        config: how each worker loads its predictor.
+        size: number of workers (the service's concurrency).
+    """
+
+    def __init__(self, config: WorkerConfig, size: int) -> None:
+        self.config = config
+        self._context = multiprocessing.get_context("spawn")
+        self._free: queue.SimpleQueue[ProcessPoolExecutor] = queue.SimpleQueue()
+        self._workers = [self._spawn() for _ in range(size)]
+        for worker in self._workers:
+            self._free.put(worker)
+
+    def _spawn(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(1, mp_context=self._context, initializer=_start_worker, initargs=(self.config,))
+
+    def warm_up(self, health: ModelHealth) -> None:
+        """Start every worker and run its warm-up inference; ``health`` turns not ready if one fails."""
+        futures = [worker.submit(_warm_up_worker) for worker in self._workers]
+        for future in futures:
+            try:
+                passed = future.result()
+            except BrokenProcessPool:
+                logger.error("an inference worker died while loading its model")
+                health.not_ready(NOT_LOADED)
+                return
+            if not passed:
+                health.not_ready(WARM_UP_FAILED)
+                return
+
+    def answer(self, data: bytes, options: LayoutOptions, output: OutputFormat) -> tuple[Layout, Optional[bytes]]:
+        """The layout and rendered body of one request, computed by a free worker (blocks until done).
+
+        Raises:
+            WorkerCrashedError: the worker died during the request.
+            Seg2RegError: the worker's own error for this request.
+        """
+        worker = self._free.get_nowait()  # the admission limiter leaves one free per running call
+        try:
+            try:
+                future = worker.submit(_answer_in_worker, data, options, output)
+            except BrokenProcessPool:  # it died while idle: nothing of this request has run
+                worker = self._replace(worker)
+                future = worker.submit(_answer_in_worker, data, options, output)
+            try:
+                return future.result()
+            except BrokenProcessPool as exc:
+                worker = self._replace(worker)
+                raise WorkerCrashedError("the inference worker stopped during this request") from exc
+        finally:
+            self._free.put(worker)
+
+    def _replace(self, dead: ProcessPoolExecutor) -> ProcessPoolExecutor:
+        logger.error("an inference worker died; starting another")
+        dead.shutdown(wait=False)
+        fresh = self._spawn()
+        self._workers[self._workers.index(dead)] = fresh
+        return fresh
+
+    def close(self) -> None:
+        """Stop every worker (waits for running requests)."""
+        for worker in self._workers:
+            worker.shutdown(wait=True, cancel_futures=True)
