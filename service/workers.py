@@ -22,7 +22,10 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 import queue
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -63,9 +66,23 @@ _predictor: Optional[LayoutPredictor] = None
 """The worker process's own predictor, set by ``_start_worker`` (unused in the parent)."""
 
 
+PARENT_CHECK_S = 1.0
+"""How often a worker checks that the process that started it is alive, seconds."""
+
+
+def _exit_with_parent(parent: int) -> None:
+    """Exit this worker as soon as ``parent`` is gone (killed with SIGKILL, say, so it could not stop
+    its workers): an orphan would hold its model's memory for ever."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_CHECK_S)
+    os._exit(1)
+
+
 def _start_worker(config: WorkerConfig) -> None:
-    """Initializer of a worker process: thread limits as the parent's, then the model."""
+    """Initializer of a worker process: a watch on the parent, thread limits as the parent's, then
+    the model."""
     global _predictor
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
     cv2.setNumThreads(config.intra_op_threads)
     limit_blas_threads()
     _predictor = LayoutPredictor(

@@ -6,6 +6,8 @@ from __future__ import annotations
 import os
 import pickle
 import signal
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -22,7 +24,7 @@ from seg2reg.service.negotiation import OUTPUT_FORMATS
 from seg2reg.service.options import LayoutOptions
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.settings import ServiceSettings
-from seg2reg.service.workers import WorkerConfig, WorkerPool
+from seg2reg.service.workers import PARENT_CHECK_S, WorkerConfig, WorkerPool
 from tests.service.oracle_model import encode_image, random_panorama
 
 JSON, PLAN = OUTPUT_FORMATS["json"], OUTPUT_FORMATS["plan"]
@@ -116,3 +118,28 @@ def test_the_app_runs_requests_in_its_workers(oracle_model_path: Path, panorama_
             assert again.status_code == 200 and again.json()["area_m2"] == response.json()["area_m2"]
         assert len(_children() - before - workers) == 2
     assert not (_children() - before), "the workers outlive the app"
+
+
+_ORPHAN_SCRIPT = """
+import sys
+from pathlib import Path
+from seg2reg.service.workers import PARENT_CHECK_S, WorkerConfig, WorkerPool
+from seg2reg.service.health import ModelHealth
+if __name__ == "__main__":
+    config = WorkerConfig(Path(sys.argv[1]), 1, 0.02, 10**7, 10**7)
+    pool = WorkerPool(config, size=1)
+    pool.warm_up(ModelHealth(1))
+    print(*pool._workers[0]._processes, flush=True)
+    import os; os._exit(0)  # as if killed: the pool is never closed
+"""
+
+
+def test_workers_exit_when_their_parent_dies_without_closing_them(oracle_model_path: Path, tmp_path: Path) -> None:
+    script = tmp_path / "orphan.py"
+    script.write_text(_ORPHAN_SCRIPT)
+    done = subprocess.run([sys.executable, str(script), str(oracle_model_path)], capture_output=True, timeout=120)
+    worker = int(done.stdout.split()[0])
+    deadline = time.monotonic() + 10 * PARENT_CHECK_S
+    while Path(f"/proc/{worker}").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not Path(f"/proc/{worker}").exists(), "an orphaned worker kept running"
