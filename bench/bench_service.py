@@ -6,16 +6,16 @@ Scenarios (each bounded in requests and time; only the loopback address is conta
 * ``baseline``: CPU-seconds of one in-process ``LayoutPredictor.predict`` of the image with one
   onnxruntime thread, hence the throughput ceiling ``cores ÷ CPU-seconds``;
 * ``load``: ``--requests`` requests at concurrency ``--concurrency`` (default 8): throughput, its
-  ratio to the ceiling, p50/p99 latency, status counts, peak server RSS (the server's process and
-  its inference workers together, as is its CPU time);
+  ratio to the ceiling, p50/p99 latency, status counts, peak server memory (the proportional set
+  sizes of the server's process and its inference workers, summed; their CPU time too);
 * ``overload``: the same at concurrency 64: how many were refused (503 with ``Retry-After``) and
   how fast, and the p99 of the accepted ones against the concurrency-1 p50. Twice: with clients
   that wait the ``Retry-After`` they were given before their next request, as HTTP clients
   should, and with greedy ones that retry at once (on 2 cores their own loop then competes with
   the server for the CPU);
-* ``bomb``: 16 PNGs of 8192×4096 pixels (about 100 KB each) at concurrency 8: peak server RSS
+* ``bomb``: 16 PNGs of 8192×4096 pixels (about 100 KB each) at concurrency 8: peak server memory
   against the memory budget;
-* ``soak``: ``--soak`` requests at concurrency 8: RSS after warm-up and at the end.
+* ``soak``: ``--soak`` requests at concurrency 8: memory after warm-up and at the end.
 
     python bench/bench_service.py [--image examples/synthetic_room.jpg] [--model M.onnx] [--rounds 5]
         [--requests 200] [--soak 0] [--scenarios baseline load overload bomb soak]
@@ -84,14 +84,16 @@ def _process_tree(pid: int) -> list[int]:
 
 
 def _rss_mib(pid: int) -> float:
-    """Resident memory of ``pid`` and its descendants, MiB (shared pages counted in each)."""
+    """Resident memory of ``pid`` and its descendants, MiB: their proportional set sizes (Pss: a
+    page shared by k of them, a library's code say, counts 1/k in each), so the sum is the
+    memory the tree holds; for one process it is its RSS less the pages other processes share."""
     total = 0.0
     for member in _process_tree(pid):
         try:
-            lines = Path(f"/proc/{member}/status").read_text().splitlines()
+            lines = Path(f"/proc/{member}/smaps_rollup").read_text().splitlines()
         except OSError:
             continue
-        total += sum(int(line.split()[1]) / 1024 for line in lines if line.startswith("VmRSS:"))
+        total += sum(int(line.split()[1]) / 1024 for line in lines if line.startswith("Pss:"))
     return total
 
 
@@ -336,7 +338,7 @@ def _scenarios(args: argparse.Namespace, image: bytes, reference: Baseline | Non
             load(server.url, image, args.requests, args.rounds, reference)
             print(
                 f"  server CPU {(server.cpu_seconds() - cpu_before) / args.requests * 1e3:.0f} ms per request; "
-                f"peak RSS {server.peak_rss_mib:.0f} MiB"
+                f"peak memory (Pss) {server.peak_rss_mib:.0f} MiB"
             )
         if "overload" in args.scenarios:
             overload(server.url, image, max(args.requests, 256))
@@ -344,7 +346,7 @@ def _scenarios(args: argparse.Namespace, image: bytes, reference: Baseline | Non
             before = server.rss_mib()
             run = fire(server.url, bomb_png(), 16, 8)
             print(
-                f"bomb, 16 × 8192×4096 PNG at concurrency 8: statuses {run['statuses']}; RSS {before:.0f} MiB "
+                f"bomb, 16 × 8192×4096 PNG at concurrency 8: statuses {run['statuses']}; memory (Pss) {before:.0f} MiB "
                 f"before, peak {server.peak_rss_mib:.0f} MiB (memory budget 256 MiB)"
             )
         if "soak" in args.scenarios and args.soak:
@@ -352,7 +354,7 @@ def _scenarios(args: argparse.Namespace, image: bytes, reference: Baseline | Non
             warm = server.rss_mib()
             run = fire(server.url, image, args.soak, 8)
             print(
-                f"soak, {args.soak} requests at concurrency 8: statuses {run['statuses']}; RSS after warm-up "
+                f"soak, {args.soak} requests at concurrency 8: statuses {run['statuses']}; memory (Pss) after warm-up "
                 f"{warm:.0f} MiB, at the end {server.rss_mib():.0f} MiB (growth {server.rss_mib() - warm:+.0f} MiB)"
             )
     finally:
