@@ -4,9 +4,13 @@
 VNNI/AMX; dynamic int8 (ConvInteger) is several times *slower*, so it is never used.
 Activations are calibrated (min/max) on real panoramas from a folder, resized to the
 model input with area interpolation exactly as the runtime does; activations are uint8,
-weights int8 per output channel; the head's last convolution and the logit upsample stay
-float (``logit_tail_nodes``). The report compares int8 with fp32 logits (Pearson
-correlation) and layouts (2D IoU) on the calibration images and the synthetic inputs.
+weights int8 per output channel in 7 bits (``reduce_range``): onnxruntime's uint8 × int8 kernels
+add pairs of products in 16 bits on x86 CPUs without VNNI (AVX2, AVX-512F), which overflows
+with 8-bit weights. With the previous bundled model that moved the logits by 0.2–1.1 on average
+(up to 14) on an AVX2-only CPU against the same graph run without fused int8 kernels; the
+head's last convolution and the logit upsample stay float (``logit_tail_nodes``). The report
+compares int8 with fp32 logits (Pearson correlation) and layouts (2D IoU) on the calibration
+images and the synthetic inputs.
 """
 
 from __future__ import annotations
@@ -162,11 +166,12 @@ def quantize_int8(fp32_path: Path, out_path: Path, calibration: CalibrationSet, 
             per_channel=True,
             activation_type=QuantType.QUInt8,
             weight_type=QuantType.QInt8,
+            reduce_range=True,  # 7-bit weights: U8S8 kernels do not saturate on AVX2 without VNNI
             nodes_to_exclude=logit_tail_nodes(onnx.load(str(prepared))),
         )
         training = {
             **metadata.training,
-            "quantization": f"int8 static QDQ per-channel, {len(calibration.images)} calibration images",
+            "quantization": f"int8 static QDQ per-channel, 7-bit weights, {len(calibration.images)} calibration images",
         }
         write_metadata(quantized, dataclasses.replace(metadata, name=f"{metadata.name}-int8", training=training))
         os.chmod(quantized, 0o644)

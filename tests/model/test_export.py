@@ -13,6 +13,7 @@ import pytest
 torch = pytest.importorskip("torch")
 onnx = pytest.importorskip("onnx")
 import cv2  # noqa: E402
+from onnx import numpy_helper  # noqa: E402
 from typer.testing import CliRunner  # noqa: E402
 
 from seg2reg.cli.main import app  # noqa: E402
@@ -112,6 +113,23 @@ def test_int8_model_is_static_qdq_and_tracks_fp32(exported: dict) -> None:
     image = generate_sample(6, 64, 128).image[None]
     a, b = (s.run(["logits"], {"image": image})[0].ravel() for s in (fp32, int8))
     assert np.corrcoef(a, b)[0, 1] > 0.95
+
+
+def test_int8_kernels_compute_the_quantized_graph_on_this_cpu(exported: dict) -> None:
+    """Fused int8 kernels (the runtime's) against the same QDQ graph run op by op in float: with
+    7-bit weights no 16-bit sum overflows, on CPUs with VNNI or without."""
+    int8_path = exported["out"].with_suffix(".int8.onnx")
+    graph = onnx.load(str(int8_path)).graph
+    weights = [numpy_helper.to_array(t) for t in graph.initializer if t.data_type == onnx.TensorProto.INT8]
+    assert weights and all(np.abs(w.astype(np.int16)).max() <= 64 for w in weights)  # 255 · 64 · 2 < 2¹⁵
+    unfused = ort.SessionOptions()
+    unfused.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
+    fused = ort.InferenceSession(str(int8_path), providers=["CPUExecutionProvider"])
+    reference = ort.InferenceSession(str(int8_path), sess_options=unfused, providers=["CPUExecutionProvider"])
+    for seed in (6, 7):
+        image = generate_sample(seed, 64, 128).image[None]
+        a, b = (s.run(["logits"], {"image": image})[0] for s in (fused, reference))
+        assert np.abs(a - b).max() <= 0.02 * np.abs(b).max() + 1e-3
 
 
 def test_layout_predictor_runs_the_exported_model(exported: dict) -> None:
