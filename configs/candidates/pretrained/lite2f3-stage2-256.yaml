@@ -1,7 +1,7 @@
-# Stage 2 of the frozen-stem Lite2 recipe (about 75 min on the 2-core CPU): 256×512 from stage 1's
+# Stage 2 of the frozen-stem Lite2 recipe (about 65 min on the 2-core CPU): 256×512 from stage 1's
 # weights with strides 2–8 still frozen, one stage on the data of lite2-stage3-256-closets.yaml
 # (rooms behind 80 % of the openings, hallways 8 %, closets 12 % of the scenes of which 75 % plain)
-# in place of that recipe's stages 2 and 3 (18,000 rooms against their 22,880).
+# in place of that recipe's stages 2 and 3 (15,000 rooms against their 22,880).
 #   seg2reg train --config configs/candidates/pretrained/lite2f3-128.yaml --out runs/lite2f3-128
 #   seg2reg train --config configs/candidates/pretrained/lite2f3-stage2-256.yaml --out runs/lite2f3-stage2
 model:
@@ -16,7 +16,7 @@ init_checkpoint: runs/lite2f3-128/last.pt
 finetune: {freeze_batchnorm: true, frozen_stages: 3}
 optim: {lr: 0.0004, backbone_lr_scale: 0.5, warmup_steps: 100, lr_schedule: cosine, min_lr: 0.000001}
 precision: fp32
-schedule: {epochs: 18, iterations_per_epoch: 250, batch_size: 4, swa_fraction: 0.2, log_every: 10}
+schedule: {epochs: 15, iterations_per_epoch: 250, batch_size: 4, swa_fraction: 0.2, log_every: 10}
 data:
   train: {kind: generator, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8,
           adjacent_floor_probability: 0.5, adjacent_wall_probability: 0.3, hallway_probability: 0.08,
