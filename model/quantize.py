@@ -31,6 +31,7 @@ from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantTy
 from seg2reg.model.onnx_file import ort_logit_function, write_metadata
 from seg2reg.model.parity import ParityCase, compare_models, synthetic_inputs
 from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.int8_kernels import SEVEN_BIT_WEIGHTS
 from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff")
@@ -171,7 +172,9 @@ def quantize_int8(fp32_path: Path, out_path: Path, calibration: CalibrationSet, 
         )
         training = {
             **metadata.training,
-            "quantization": f"int8 static QDQ per-channel, 7-bit weights, {len(calibration.images)} calibration images",
+            "quantization": (
+                f"int8 static QDQ per-channel, {SEVEN_BIT_WEIGHTS}, {len(calibration.images)} calibration images"
+            ),
         }
         write_metadata(quantized, dataclasses.replace(metadata, name=f"{metadata.name}-int8", training=training))
         os.chmod(quantized, 0o644)

@@ -59,6 +59,7 @@ from seg2reg.service.image_io import (
     check_min_height,
     read_image,
 )
+from seg2reg.service.int8_kernels import fused_int8_overflows
 from seg2reg.service.layout import Layout
 from seg2reg.service.model_metadata import DECODER_OUTPUTS, INPUT_NAME, OUTPUT_NAME, ModelMetadata
 from seg2reg.service.onnx_runtime import ort
@@ -149,6 +150,8 @@ class LayoutPredictor:
         self.metadata = ModelMetadata.from_metadata_props(
             self._session.get_modelmeta().custom_metadata_map, source=source
         )
+        if fused_int8_overflows(str(self.metadata.training.get("quantization", ""))):
+            self._session = _open_session(self.model_path, intra_op_threads, fuse_int8=False)
         _check_graph(self._session, self.metadata, source)
         self._output_names = [spec.name for spec in DECODER_OUTPUTS[self.metadata.decoder]]
 
@@ -327,7 +330,9 @@ def _resize(rgb: NDArray[np.uint8], size: tuple[int, int]) -> NDArray[np.uint8]:
     return cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
 
 
-def _open_session(path: Path, intra_op_threads: Optional[int]) -> ort.InferenceSession:
+def _open_session(path: Path, intra_op_threads: Optional[int], fuse_int8: bool = True) -> ort.InferenceSession:
+    """A CPU session of ``path``; ``fuse_int8=False`` runs a QDQ model's int8 ops unfused
+    (``seg2reg.service.int8_kernels``)."""
     if not path.is_file():
         raise InvalidModelError(f"{path}: model file not found")
     if intra_op_threads is not None and intra_op_threads < 1:
@@ -338,6 +343,8 @@ def _open_session(path: Path, intra_op_threads: Optional[int]) -> ort.InferenceS
     # Idle pool threads sleep instead of spinning after a run: spinning burnt the second core
     # during the layout engine (bench/bench_threads.py).
     options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    if not fuse_int8:
+        options.add_session_config_entry("session.disable_quant_qdq", "1")
     if intra_op_threads is not None:
         options.intra_op_num_threads = intra_op_threads
     try:
