@@ -183,3 +183,49 @@ def quantize_int8(fp32_path: Path, out_path: Path, calibration: CalibrationSet, 
     compared.update(synthetic_inputs(metadata.input_height, metadata.input_width))
     cases = compare_models(ort_logit_function(fp32_path), ort_logit_function(out_path), compared)
     return Int8Report(out_path, out_path.stat().st_size, calibration, cases)
+
+
+def requantize_seven_bit(source: Path, out_path: Path) -> int:
+    """Write ``source``, an int8 QDQ model with 8-bit symmetric weights, with 7-bit weights instead.
+
+    Each weight w becomes round(w / 2), clipped to [−64, 64], and its scale doubles: the weights
+    move by at most half a new step, and the fused int8 kernels no longer overflow on CPUs
+    without VNNI (module docstring). For a model quantized before 7-bit weights were the rule
+    (the bundled model of earlier releases) whose fp32 original is gone; a new export quantizes
+    with 7 bits directly. The metadata's ``quantization`` note gains ``SEVEN_BIT_WEIGHTS``.
+
+    Returns:
+        The number of weight tensors rewritten.
+
+    Raises:
+        InvalidParameterError: ``source`` has no int8 weights, or weights with non-zero zero points.
+    """
+    model = onnx.load(str(source))
+    tensors = {t.name: t for t in model.graph.initializer}
+    done: set[str] = set()
+    for node in model.graph.node:
+        weights = tensors.get(node.input[0]) if node.op_type == "DequantizeLinear" else None
+        if weights is None or weights.data_type != onnx.TensorProto.INT8 or weights.name in done:
+            continue
+        zero_point = tensors.get(node.input[2]) if len(node.input) > 2 else None
+        if zero_point is not None and onnx.numpy_helper.to_array(zero_point).any():
+            raise InvalidParameterError(f"{source}: weights {weights.name} are not symmetric (non-zero zero point)")
+        values = onnx.numpy_helper.to_array(weights).astype(np.float32)
+        scale = tensors[node.input[1]]
+        halved = np.clip(np.round(values / 2), -64, 64).astype(np.int8)
+        weights.CopyFrom(onnx.numpy_helper.from_array(halved, weights.name))
+        scale.CopyFrom(onnx.numpy_helper.from_array(onnx.numpy_helper.to_array(scale) * 2, scale.name))
+        done.update((weights.name, scale.name))
+    if not done:
+        raise InvalidParameterError(f"{source}: no int8 weights to requantize")
+    props = {p.key: p.value for p in model.metadata_props}
+    metadata = ModelMetadata.from_metadata_props(props, source=str(source))
+    note = f"{metadata.training.get('quantization', 'int8')}; {SEVEN_BIT_WEIGHTS} (re-rounded from 8 bits)"
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out_path.parent, prefix=".int8-") as scratch:
+        written = Path(scratch) / "seven-bit.onnx"
+        onnx.save(model, str(written))
+        write_metadata(written, dataclasses.replace(metadata, training={**metadata.training, "quantization": note}))
+        os.chmod(written, 0o644)
+        os.replace(written, out_path)
+    return len(done) // 2

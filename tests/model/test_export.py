@@ -238,3 +238,38 @@ def test_layout_stability_separates_a_room_from_noise() -> None:
     assert layout_stability(room, 2e-4) > 0.9999
     noise = np.random.default_rng(3).normal(0.0, 3.0, size=(64, 128)).astype(np.float32)
     assert layout_stability(noise, 2e-4) < 0.999
+
+
+def test_an_8_bit_model_requantized_to_7_bits_keeps_its_weights_and_runs_exactly(tmp_path: Path) -> None:
+    from seg2reg.model.quantize import requantize_seven_bit
+    from seg2reg.service.int8_kernels import SEVEN_BIT_WEIGHTS, fused_int8_overflows
+    from seg2reg.service.predictor import BUNDLED_MODEL_PATH, LayoutPredictor
+
+    out = tmp_path / "seven.onnx"
+    assert requantize_seven_bit(BUNDLED_MODEL_PATH, out) > 0
+    source = {t.name: t for t in onnx.load(str(BUNDLED_MODEL_PATH)).graph.initializer}
+    graph = onnx.load(str(out)).graph
+    for node in (n for n in graph.node if n.op_type == "DequantizeLinear"):
+        tensor = next((t for t in graph.initializer if t.name == node.input[0]), None)
+        if tensor is None or tensor.data_type != onnx.TensorProto.INT8:
+            continue
+        new = numpy_helper.to_array(tensor).astype(np.float32)
+        scale = numpy_helper.to_array(next(t for t in graph.initializer if t.name == node.input[1]))
+        old = numpy_helper.to_array(source[tensor.name]).astype(np.float32)
+        old_scale = numpy_helper.to_array(source[node.input[1]])
+        assert np.abs(new).max() <= 64
+        axis = [1] * new.ndim
+        axis[0] = -1
+        shape = axis if scale.ndim else []
+        dequantized, original = new * scale.reshape(shape), old * old_scale.reshape(shape)
+        assert np.all(np.abs(dequantized - original) <= scale.reshape(shape) / 2 + 1e-7)
+    predictor = LayoutPredictor(out, intra_op_threads=1)
+    assert SEVEN_BIT_WEIGHTS in predictor.metadata.training["quantization"]
+    assert not fused_int8_overflows(predictor.metadata.training["quantization"], "x86_64", frozenset({"avx2"}))
+    unfused = ort.SessionOptions()
+    unfused.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
+    fused = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    reference = ort.InferenceSession(str(out), sess_options=unfused, providers=["CPUExecutionProvider"])
+    image = generate_sample(11, 256, 512).image[None]
+    a, b = (s.run(["logits"], {"image": image})[0] for s in (fused, reference))
+    assert np.abs(a - b).max() <= 0.05 * np.abs(b).max()
