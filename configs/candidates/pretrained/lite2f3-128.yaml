@@ -1,5 +1,5 @@
-# Stage 1 of the frozen-stem Lite2 recipe (about 25 min on the 2-core CPU): lite2-128.yaml with the
-# stem and pyramid levels 1–2 (strides 2–8) frozen at their ImageNet weights (finetune.frozen_stages 3).
+# Short-budget candidate: lite2-128.yaml (the same 12,600 rooms) with the stem and pyramid levels
+# 1–2 (strides 2–8) frozen at their ImageNet weights (finetune.frozen_stages 3); scored in MODEL_CARD.md.
 # Frozen, they cost no backward pass (1.43× the images/s of Lite2 at 256×512 in
 # `bench/bench_train.py --backbones efficientnet_lite2 --frozen-stages 0 3 --height 256 --batch 4
 # --cameras 8`), and their photo-level filters cannot drift towards rendered textures.
