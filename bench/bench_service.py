@@ -15,7 +15,8 @@ Scenarios (each bounded in requests and time; only the loopback address is conta
   the server for the CPU);
 * ``bomb``: 16 PNGs of 8192×4096 pixels (about 100 KB each) at concurrency 8: peak server memory
   against the memory budget;
-* ``soak``: ``--soak`` requests at concurrency 8: memory after warm-up and at the end.
+* ``soak``: ``--soak`` requests at concurrency 8 from clients that wait a refusal's ``Retry-After``,
+  once the bomb's refusals no longer keep the queue short: memory after warm-up and at the end.
 
     python bench/bench_service.py [--image examples/synthetic_room.jpg] [--model M.onnx] [--rounds 5]
         [--requests 200] [--soak 0] [--scenarios baseline load overload bomb soak]
@@ -43,8 +44,12 @@ import cv2
 import httpx
 import numpy as np
 
+from seg2reg.service.settings import ServiceSettings
+
 ROOT = Path(__file__).resolve().parents[1]
 HOST = "127.0.0.1"
+OVERLOAD_WINDOW_S = ServiceSettings.model_fields["overload_window_s"].default
+"""How long the server's queue stays short after a refusal (its default ``SEG2REG_OVERLOAD_WINDOW_S``)."""
 
 
 def cpu_description() -> str:
@@ -350,9 +355,10 @@ def _scenarios(args: argparse.Namespace, image: bytes, reference: Baseline | Non
                 f"before, peak {server.peak_rss_mib:.0f} MiB (memory budget 256 MiB)"
             )
         if "soak" in args.scenarios and args.soak:
-            fire(server.url, image, 200, 8)
+            time.sleep(OVERLOAD_WINDOW_S + 1)  # the bomb's refusals keep the queue short this long
+            fire(server.url, image, 200, 8, polite=True)
             warm = server.rss_mib()
-            run = fire(server.url, image, args.soak, 8)
+            run = fire(server.url, image, args.soak, 8, polite=True)
             print(
                 f"soak, {args.soak} requests at concurrency 8: statuses {run['statuses']}; memory (Pss) after warm-up "
                 f"{warm:.0f} MiB, at the end {server.rss_mib():.0f} MiB (growth {server.rss_mib() - warm:+.0f} MiB)"
