@@ -163,13 +163,7 @@ def app_from_environment() -> FastAPI:
 def _load_predictor(settings: ServiceSettings, health: ModelHealth) -> Optional[LayoutPredictor]:
     """The predictor, or None (``health`` says the model could not be loaded; the log says why)."""
     try:
-        predictor = LayoutPredictor(
-            settings.model_path,
-            intra_op_threads=settings.threads_per_inference,
-            aspect_tolerance=settings.aspect_tolerance,
-            max_pixels=settings.max_pixels,
-            max_bytes=settings.max_upload_bytes,
-        )
+        predictor = _worker_config(settings).load_predictor()
     except errors.Seg2RegError as exc:
         logger.error("model not loaded: %s", exc.message)
         health.not_ready(NOT_LOADED)
@@ -179,6 +173,7 @@ def _load_predictor(settings: ServiceSettings, health: ModelHealth) -> Optional[
 
 
 def _worker_config(settings: ServiceSettings) -> WorkerConfig:
+    """How the parent and each worker load the model: the settings' path, threads and image limits."""
     return WorkerConfig(
         model_path=settings.model_path,
         intra_op_threads=settings.threads_per_inference,

@@ -61,6 +61,16 @@ class WorkerConfig:
     max_pixels: int
     max_bytes: int
 
+    def load_predictor(self) -> LayoutPredictor:
+        """The predictor these settings describe (the parent's own, or a worker's)."""
+        return LayoutPredictor(
+            self.model_path,
+            intra_op_threads=self.intra_op_threads,
+            aspect_tolerance=self.aspect_tolerance,
+            max_pixels=self.max_pixels,
+            max_bytes=self.max_bytes,
+        )
+
 
 _predictor: Optional[LayoutPredictor] = None
 """The worker process's own predictor, set by ``_start_worker`` (unused in the parent)."""
@@ -85,13 +95,7 @@ def _start_worker(config: WorkerConfig) -> None:
     threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
     cv2.setNumThreads(config.intra_op_threads)
     limit_blas_threads()
-    _predictor = LayoutPredictor(
-        config.model_path,
-        intra_op_threads=config.intra_op_threads,
-        aspect_tolerance=config.aspect_tolerance,
-        max_pixels=config.max_pixels,
-        max_bytes=config.max_bytes,
-    )
+    _predictor = config.load_predictor()
 
 
 def _worker_predictor() -> LayoutPredictor:
