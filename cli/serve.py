@@ -34,8 +34,15 @@ def serve(
         Optional[Path],
         typer.Option("--model", "-m", help=f"Seg2Reg ONNX model (else ${ENV_PREFIX}MODEL_PATH, else the bundled one)."),
     ] = None,
-    workers: Annotated[int, typer.Option(min=1, help="Worker processes, each with its own model.")] = 1,
-    threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads per worker.")] = None,
+    workers: Annotated[
+        int,
+        typer.Option(
+            min=1,
+            help="uvicorn server processes, each with its own queue and inference processes "
+            f"(${ENV_PREFIX}INFERENCE); one already uses every core.",
+        ),
+    ] = 1,
+    threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads per inference.")] = None,
     views: Annotated[
         Optional[Views], typer.Option(help=f"{VIEWS_HELP} Else ${ENV_PREFIX}TEST_TIME_VIEWS, else 1.")
     ] = None,
