@@ -39,8 +39,7 @@ from seg2reg.service.errors import (
 from seg2reg.service.geometry.upright import TILT_THRESHOLD_DEG
 from seg2reg.service.health import ModelHealth
 from seg2reg.service.image_io import decoded_bytes
-from seg2reg.service.layout import Layout
-from seg2reg.service.negotiation import OUTPUT_FORMATS, OutputFormat, OutputName, choose_output, render_output
+from seg2reg.service.negotiation import OUTPUT_FORMATS, OutputFormat, OutputName, choose_output
 from seg2reg.service.options import (
     CAMERA_HEIGHT_RANGE_M,
     DEFAULT_CAMERA_HEIGHT_M,
@@ -55,7 +54,7 @@ from seg2reg.service.options import (
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.schemas import ErrorResponse, HealthResponse, LayoutResponse, ModelInfo
 from seg2reg.service.settings import ServiceSettings
-from seg2reg.service.workers import WorkerPool
+from seg2reg.service.workers import Answer, WorkerPool, compute_answer
 
 logger = logging.getLogger(__name__)
 
@@ -231,7 +230,7 @@ async def post_layout(
     if workers is not None and predictor is request.app.state.predictor:
         compute = partial(workers.answer, data, options, output)
     else:  # threads, or a predictor a test put in place of the app's
-        compute = partial(_compute_here, predictor, data, options, output)
+        compute = partial(compute_answer, predictor, data, options, output)
     async with admission.slot(cost):
         layout, body = await admission.run(_answer, compute, request.app.state.health)
     if body is not None:
@@ -239,15 +238,6 @@ async def post_layout(
     model = ModelInfo.from_metadata(predictor.metadata)
     document = LayoutResponse.from_layout(layout, model, include_primary=options.include_primary)
     return JSONResponse(document.model_dump(mode="json"))
-
-
-Answer = tuple[Layout, Optional[bytes]]
-"""The layout of a request, and the body of its non-JSON output (None for JSON)."""
-
-
-def _compute_here(predictor: LayoutPredictor, data: bytes, options: LayoutOptions, output: OutputFormat) -> Answer:
-    layout = predictor.predict(data, options)
-    return layout, None if output.name == "json" else render_output(output, layout, data, predictor.limits)
 
 
 def _answer(compute: Callable[[], Answer], health: ModelHealth) -> Answer:

@@ -111,11 +111,20 @@ def _warm_up_worker() -> bool:
     return health.ready
 
 
-def _answer_in_worker(data: bytes, options: LayoutOptions, output: OutputFormat) -> tuple[Layout, Optional[bytes]]:
-    """In a worker: the layout of the upload, and the body of a non-JSON ``output``."""
-    predictor = _worker_predictor()
+Answer = tuple[Layout, Optional[bytes]]
+"""The layout of a request, and the body of its non-JSON output (None for JSON)."""
+
+
+def compute_answer(predictor: LayoutPredictor, data: bytes, options: LayoutOptions, output: OutputFormat) -> Answer:
+    """The work of one ``POST /layout``, wherever it runs: the layout of the upload ``data``, and the
+    body of a non-JSON ``output``."""
     layout = predictor.predict(data, options)
     return layout, None if output.name == "json" else render_output(output, layout, data, predictor.limits)
+
+
+def _answer_in_worker(data: bytes, options: LayoutOptions, output: OutputFormat) -> Answer:
+    """``compute_answer`` with this worker's predictor."""
+    return compute_answer(_worker_predictor(), data, options, output)
 
 
 class WorkerPool:
@@ -151,7 +160,7 @@ class WorkerPool:
                 health.not_ready(WARM_UP_FAILED)
                 return
 
-    def answer(self, data: bytes, options: LayoutOptions, output: OutputFormat) -> tuple[Layout, Optional[bytes]]:
+    def answer(self, data: bytes, options: LayoutOptions, output: OutputFormat) -> Answer:
         """The layout and rendered body of one request, computed by a free worker (blocks until done).
 
         Raises:
