@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import http.client
+import itertools
 import os
 import resource
 import socket
@@ -88,12 +89,12 @@ def _process_tree(pid: int) -> list[int]:
     return tree
 
 
-def _rss_mib(pid: int) -> float:
-    """Resident memory of ``pid`` and its descendants, MiB: their proportional set sizes (Pss: a
-    page shared by k of them, a library's code say, counts 1/k in each), so the sum is the
-    memory the tree holds; for one process it is its RSS less the pages other processes share."""
+def _rss_mib(pids: list[int]) -> float:
+    """Resident memory of the processes ``pids``, MiB: their proportional set sizes (Pss: a page
+    shared by k of them, a library's code say, counts 1/k in each), so the sum is the memory the
+    tree holds; for one process it is its RSS less the pages other processes share."""
     total = 0.0
-    for member in _process_tree(pid):
+    for member in pids:
         try:
             lines = Path(f"/proc/{member}/smaps_rollup").read_text().splitlines()
         except OSError:
@@ -103,7 +104,8 @@ def _rss_mib(pid: int) -> float:
 
 
 class Server:
-    """``seg2reg serve`` in a subprocess; ``peak_rss_mib`` is sampled every 50 ms."""
+    """``seg2reg serve`` in a subprocess; ``peak_rss_mib`` is sampled every 50 ms (the process tree
+    is read from /proc once a second: scanning it every sample would take CPU from the server)."""
 
     def __init__(self, model: Path | None, env: dict[str, str]) -> None:
         self.port = _free_port()
@@ -139,8 +141,12 @@ class Server:
         threading.Thread(target=self._sample, daemon=True).start()
 
     def _sample(self) -> None:
-        while self._sampling and self.process.poll() is None:
-            self.peak_rss_mib = max(self.peak_rss_mib, _rss_mib(self.process.pid))
+        for sample in itertools.count():
+            if not self._sampling or self.process.poll() is not None:
+                return
+            if sample % 20 == 0:
+                tree = _process_tree(self.process.pid)
+            self.peak_rss_mib = max(self.peak_rss_mib, _rss_mib(tree))
             time.sleep(0.05)
 
     def cpu_seconds(self) -> float:
@@ -155,7 +161,7 @@ class Server:
         return ticks / os.sysconf("SC_CLK_TCK")
 
     def rss_mib(self) -> float:
-        return _rss_mib(self.process.pid)
+        return _rss_mib(_process_tree(self.process.pid))
 
     def close(self) -> None:
         self._sampling = False
