@@ -31,7 +31,7 @@ from seg2reg.service.geometry.raymarch import (
     _float_array,
     uniform_sample_distances,
 )
-from seg2reg.service.geometry.raymarch import (
+from seg2reg.service.geometry.vector_math import (
     numpy_softplus_in_place as _softplus_in_place,  # that day's softplus (the engine's float32 path now uses OpenCV)
 )
 

@@ -16,7 +16,8 @@ Stages (each timed in ``Layout.timings_ms``):
 3. **secondary** — N cameras drawn inside the primary polygon (seeded) away from its narrow
    lobes (``secondary.sample_secondary_cameras``), each rendering ``secondary_rays`` rays of
    ``secondary_samples`` samples up to ``far`` on the plan's source plane (on the ceiling
-   plane at the cameras' positions / s, the depths × s).
+   plane at the cameras' positions / s, the depths × s), the free floor before each wall at
+   every 4th sample (``raymarch.DEFAULT_COARSE``, ``geometry.marching``).
 4. **merge** — primary and secondary vertices merged into one simple polygon by MST + tree
    diameter (``merge="mst"``, supplementary E) or by polygon union (``merge="union"``);
    secondary rays that reach ``far`` without meeting a wall contribute no vertex. An
@@ -239,7 +240,13 @@ def _secondary_polygons(
     )
     directions = raymarch.ray_directions(options.secondary_rays)
     depths = raymarch.render_rays(
-        logits, cameras / plan.scale, directions, options.secondary_samples, FAR_CANONICAL / plan.scale, plan.plane_z
+        logits,
+        cameras / plan.scale,
+        directions,
+        options.secondary_samples,
+        FAR_CANONICAL / plan.scale,
+        plan.plane_z,
+        coarse=raymarch.DEFAULT_COARSE,
     )
     depths = depths.astype(np.float64) * plan.scale
     polygons = []

@@ -15,6 +15,9 @@ Accuracy (``tests/service/test_vector_math.py`` checks each against float64 NumP
 * ``angle_steps`` (the segment angles Δθ, whose errors would add up along a ray) is exact to
   float32 rounding, relative error ≤ 5·10⁻⁷ per step;
 * ``softplus_in_place`` is within 10⁻⁶ of log(1 + eˣ) (absolute, as a density).
+
+``softplus_any_in_place`` and ``prefix_sum_rows`` take either float dtype: float32 goes to the
+kernels above, float64 stays in NumPy.
 """
 
 from __future__ import annotations
@@ -121,3 +124,43 @@ def softplus_in_place(x: F32) -> F32:
     np.maximum(x, 0, out=x)
     x += tail
     return x
+
+
+def numpy_softplus_in_place(x: NDArray[np.floating]) -> NDArray[np.floating]:
+    """log(1 + eˣ) in NumPy alone (the float64 path's), computed in ``x``'s memory (returned)."""
+    tail = np.abs(x)
+    np.negative(tail, out=tail)
+    np.exp(tail, out=tail)
+    np.log1p(tail, out=tail)
+    np.maximum(x, 0, out=x)
+    x += tail
+    return x
+
+
+def softplus_any_in_place(x: NDArray[np.floating]) -> NDArray[np.floating]:
+    """Softplus of an (n ≥ 1)-D float32 (``softplus_in_place``) or float64 array, in its memory."""
+    return softplus_in_place(x) if x.dtype == np.float32 else numpy_softplus_in_place(x)
+
+
+def prefix_sum_rows(x: NDArray[np.floating]) -> NDArray[np.floating]:
+    """In-place inclusive prefix sum along axis 0 (Hillis–Steele: log₂(C) vectorised passes),
+    rather than ``np.cumsum`` (slow along either axis) or a BLAS product (which stalls when
+    OpenBLAS threads compete for busy cores)."""
+    shift = 1
+    while shift < len(x):
+        x[shift:] += x[:-shift]
+        shift *= 2
+    return x
+
+
+def rows_from_first_true(mask: NDArray[np.bool_]) -> NDArray[np.int16]:
+    """(A,) how many rows of a (C, A) boolean array, C < 2¹⁵, lie at or after each column's first
+    True (0 where it has none): ``np.logical_or.accumulate(mask, axis=0).sum(axis=0)``, whose
+    strided loop took 1.5 ms for 16 × 8192 against 55 µs for these row passes."""
+    running = mask.view(np.uint8).copy()
+    for row in range(1, len(running)):
+        np.bitwise_or(running[row], running[row - 1], out=running[row])
+    count = running[0].astype(np.int16)
+    for row in running[1:]:
+        count += row
+    return count

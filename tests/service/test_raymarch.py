@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from seg2reg.service.errors import InvalidDensityError, InvalidParameterError
-from seg2reg.service.geometry import equirect, layout_maps, raymarch
+from seg2reg.service.geometry import equirect, layout_maps, marching, raymarch
 from seg2reg.service.geometry.polygon import ray_polygon_intersection
 
 BOX = np.array([[-2.0, -1.5], [3.0, -1.5], [3.0, 2.5], [-2.0, 2.5]])
@@ -114,7 +114,7 @@ def test_bilinear_lookup_is_exact_on_a_linear_map() -> None:
     height, width = 16, 32
     rows, cols = np.mgrid[0:height, 0:width].astype(np.float64)
     logits = 0.3 * rows + 0.05 * cols
-    lookup = raymarch._PlaneLookup(logits, 1.6)
+    lookup = marching.PlaneLookup(logits, 1.6)
     v = np.array([0.2, 0.7, 1.1])  # floor rows strictly inside the lower half
     u = np.array([-2.0, 0.1, 2.5])  # columns away from the wrap seam
     expected = 0.3 * equirect.v_to_row(v, height) + 0.05 * equirect.u_to_col(u, width)
@@ -157,6 +157,52 @@ def test_early_termination_changes_depth_by_less_than_eps_far() -> None:
     assert not np.array_equal(exact, early)
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_coarse_march_of_a_thin_uniform_density_matches_the_sphere_geometry(dtype: type) -> None:
+    """A faint fog never rises: the coarse pass alone integrates it (trapezoid over 4 samples)."""
+    height, logit, n_samples, far = 64, -4.0, 256, 5.0
+    origin, direction = np.array([0.7, -0.4]), np.array([0.6, 0.8])
+    t = raymarch.uniform_sample_distances(n_samples, far)
+    rho_delta = np.log1p(np.exp(logit)) * _sphere_angles(origin, direction, t, 1.6) * height / np.pi
+    assert rho_delta.max() * 4 < marching.RISE_OPTICAL_DEPTH  # no coarse interval rises
+    logits = np.full((height, 2 * height), logit, dtype=dtype)
+    coarse = raymarch.render_rays(logits, [origin], [direction], n_samples, far, stop_transmittance=0.0, coarse=4)
+    assert coarse[0, 0] == pytest.approx(_direct_depth(rho_delta, t), rel=1e-4)
+
+
+def test_coarse_march_finds_the_walls_of_a_box_as_the_fine_march_does() -> None:
+    """Every ray of a convex room ends on its wall: coarse and fine depths agree to a fraction of
+    a sample step, with ~1/3 of the fine march's samples."""
+    height, n_samples, far = 256, 512, 16.0
+    logits = layout_maps.density_logits_from_layout(BOX, 2.8, height, 2 * height)
+    origins = np.array([[0.0, 0.0], [1.5, 1.0], [-1.0, -0.8], [2.5, 2.0]])
+    directions = raymarch.ray_directions(256)
+    fine = raymarch.render_rays(logits, origins, directions, n_samples, far)
+    coarse = raymarch.render_rays(logits, origins, directions, n_samples, far, coarse=4)
+    error_in_steps = np.abs(coarse - fine) / (far / n_samples)
+    assert np.percentile(error_in_steps, 99) < 0.05
+    assert error_in_steps.max() < 0.5
+
+
+def test_coarse_march_starts_one_interval_early_where_a_sample_falls_in_a_dip() -> None:
+    """A wall whose first dense sample is followed by transparent ones (a dip of the map at its
+    edge) stops the ray at that first sample, though the coarse sample after it sees nothing and
+    the coarse pass sees the rise one interval later."""
+    height, n_samples, far = 512, 64, 8.0
+    t = raymarch.uniform_sample_distances(n_samples, far)
+    rows = equirect.v_to_row(np.arctan2(1.6, t), height)  # fractional floor rows, farther = higher up
+    first, dip, coarse_in_dip, wall = 21, 22, 23, 24  # 0-based; coarse samples are 3, 7, …, 23, 27
+    assert np.ceil(rows[dip]) < np.floor(rows[first]) and np.floor(rows[coarse_in_dip]) > np.ceil(rows[wall])
+    logits = np.full((height, 2 * height), -60.0)
+    logits[int(np.floor(rows[first])) : int(np.ceil(rows[first])) + 1] = 60.0
+    logits[height // 2 : int(np.ceil(rows[wall])) + 1] = 60.0
+    origin, direction = np.array([0.0, 0.0]), np.array([0.0, 1.0])
+    fine = raymarch.render_rays(logits, [origin], [direction], n_samples, far)
+    coarse = raymarch.render_rays(logits, [origin], [direction], n_samples, far, coarse=4)
+    assert fine[0, 0] == pytest.approx(t[first], abs=1e-9)
+    assert coarse[0, 0] == pytest.approx(fine[0, 0], abs=1e-9)
+
+
 def test_height_formula_recovers_a_known_ceiling() -> None:
     layout_height = 2.9  # the true ceiling is z = 1.6 − 2.9 = −1.3
     floor = np.array([1.0, 2.5, 3.2, 1.7])
@@ -191,7 +237,15 @@ def test_height_from_rendered_box() -> None:
 
 
 @pytest.mark.parametrize(
-    "kwargs", [{"n_samples": 0}, {"far": 0.0}, {"plane_z": 0.0}, {"stop_transmittance": -1.0}, {"chunk_samples": 0}]
+    "kwargs",
+    [
+        {"n_samples": 0},
+        {"far": 0.0},
+        {"plane_z": 0.0},
+        {"stop_transmittance": -1.0},
+        {"chunk_samples": 0},
+        {"coarse": 0},
+    ],
 )
 def test_render_rays_rejects_bad_arguments(kwargs: dict) -> None:
     with pytest.raises(InvalidParameterError):
