@@ -50,12 +50,11 @@ from numpy.typing import ArrayLike, NDArray
 from seg2reg.service.errors import InvalidDensityError, NoValidLayoutError
 from seg2reg.service.geometry import equirect, raymarch
 from seg2reg.service.geometry.merge import merge_mst, merge_union, simplify_polygon
-from seg2reg.service.geometry.polygon import edge_lengths, orient_counterclockwise, signed_area
+from seg2reg.service.geometry.polygon import edge_lengths, orient_counterclockwise, signed_area, star_polygon_iou
 from seg2reg.service.geometry.raymarch import FAR_CANONICAL
 from seg2reg.service.geometry.secondary import sample_secondary_cameras
 from seg2reg.service.geometry.upright import Alignment
 from seg2reg.service.geometry.walls import regularize_walls
-from seg2reg.service.metrics import iou_2d
 from seg2reg.service.options import LayoutOptions
 
 MIN_HEIGHT = 16
@@ -216,7 +215,7 @@ def _choose_plan(floor_depth: NDArray[np.float64], ceiling_depth: NDArray[np.flo
     floor_primary = directions * floor_depth[:, None]
     scale = raymarch.median_ceiling_scale(floor_depth, ceiling_depth)
     ceiling_primary = directions * (scale * ceiling_depth)[:, None]
-    agreement = iou_2d(floor_primary, ceiling_primary)  # both star-shaped around the camera, so simple
+    agreement = star_polygon_iou(directions, floor_depth, scale * ceiling_depth)
     if options.plan_source == "ceiling" and agreement >= options.min_plane_agreement:
         height = raymarch.height_from_ceiling_scale(scale)
         return _Plan("ceiling", equirect.TEMPORARY_CEILING_Z, scale, ceiling_primary, height, agreement)

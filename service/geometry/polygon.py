@@ -115,3 +115,38 @@ def visibility_polygon(
     if not np.all(np.isfinite(distance)):
         raise ValueError("visibility_polygon: the origin is not inside the polygon (a ray meets no wall)")
     return np.asarray(origin, dtype=np.float64) + directions * distance[:, None]
+
+
+def star_polygon_iou(directions: ArrayLike, radii_a: ArrayLike, radii_b: ArrayLike) -> float:
+    """Exact IoU of two polygons star-shaped around the origin with vertices on the same rays.
+
+    Polygon A has vertex i at ``radii_a[i] · directions[i]`` (B likewise), the rays in angular
+    order around the full circle (e.g. ``raymarch.ray_directions``), each wedge between
+    consecutive rays under a half turn. In a wedge both polygons are triangles with the origin;
+    where their far edges cross, the intersection is the two triangles on either side of the
+    crossing point X = p·d_i + q·d_{i+1} (from p/a_i + q/a_{i+1} = 1 = p/b_i + q/b_{i+1}), else
+    the triangle of the nearer ends. O(K), no polygon library (what the plane agreement needs for
+    its 1,024-vertex polygons: shapely took 2–3 ms).
+
+    Args:
+        directions: (K, 2) unit ray directions, K ≥ 3.
+        radii_a, radii_b: (K,) distances > 0 along them.
+
+    Returns:
+        |A ∩ B| / |A ∪ B| in [0, 1].
+    """
+    d = np.asarray(directions, dtype=np.float64)
+    a, b = np.asarray(radii_a, dtype=np.float64), np.asarray(radii_b, dtype=np.float64)
+    a_next, b_next = np.roll(a, -1), np.roll(b, -1)
+    d_next = np.roll(d, -1, axis=0)
+    half_sine = 0.5 * np.abs(d[:, 0] * d_next[:, 1] - d[:, 1] * d_next[:, 0])  # triangle area per r·r'
+    near, near_next = np.minimum(a, b), np.minimum(a_next, b_next)
+    crossing = (a - b) * (a_next - b_next) < 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        determinant = 1.0 / (a * b_next) - 1.0 / (a_next * b)
+        p = (1.0 / b_next - 1.0 / a_next) / determinant
+        q = (1.0 / a - 1.0 / b) / determinant
+        wedge = np.where(crossing, near * q + p * near_next, near * near_next)  # NaN only where unused
+    intersection = float(np.dot(half_sine, wedge))
+    union = float(np.dot(half_sine, a * a_next + b * b_next)) - intersection
+    return intersection / union
