@@ -369,9 +369,13 @@ def reference_engine() -> Iterator[None]:
     from seg2reg.service import layout
     from seg2reg.service.geometry import raymarch
 
+    def every_sample(*args: object, coarse: int = 1, **kwargs: object) -> FloatArray:
+        """That day's marching knew no coarse pass: it marched every sample."""
+        return render_rays(*args, **kwargs)  # type: ignore[arg-type]
+
     saved = raymarch.render_rays, layout.merge_mst, layout.sample_secondary_cameras
     raymarch.render_rays, layout.merge_mst, layout.sample_secondary_cameras = (
-        render_rays,
+        every_sample,
         merge_mst,
         sample_secondary_cameras,
     )

@@ -263,7 +263,9 @@ def _beyond_primary(secondary: list[NDArray[np.float64]], primary: NDArray[np.fl
     ``_INTERIOR_MARGIN`` inside it come from spurious density and would give the MST a
     shortcut across the room; they are dropped before the merge.
     """
-    outline = shapely.simplify(shapely.Polygon(primary), _INTERIOR_MARGIN / 10)  # GEOS buffers cost per vertex
+    # GEOS buffers cost per vertex; the topology-preserving simplification cost 5× the plain one,
+    # whose output is the same for a star-shaped ring this finely sampled.
+    outline = shapely.simplify(shapely.Polygon(primary), _INTERIOR_MARGIN / 10, preserve_topology=False)
     interior = shapely.buffer(outline, -_INTERIOR_MARGIN)
     if interior.is_empty:
         return secondary

@@ -32,10 +32,12 @@ from seg2reg.service.geometry.polygon import orient_counterclockwise
 DEFAULT_DEDUP_GRID = 2e-2
 """Cell size of the vertex grid merge (canonical units: 2 cm for a 1.6 m camera height)."""
 
-MAX_MERGE_VERTICES = 1024
+MAX_MERGE_VERTICES = 512
 """Cap on the vertices the Delaunay triangulation and MST see (their cost, about 7 µs per vertex,
 is then bounded whatever the room): where the grid merge leaves more, it is redone on a cell
-that grows in proportion (the vertices lie along walls, whose cell count goes as 1 / cell)."""
+that grows in proportion (the vertices lie along walls, whose cell count goes as 1 / cell). At
+512 instead of 1,024 the bench rooms' merge took 9.0 against 12.5 ms (median) and their IoU
+moved by −0.0001 (``bench/bench_layout.py``, mean over 4 camera seeds of the median)."""
 
 
 def deduplicate_on_grid(vertices: ArrayLike, cell: float) -> NDArray[np.float64]:

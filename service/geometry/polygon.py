@@ -20,7 +20,7 @@ DEFAULT_VISIBILITY_RAYS = 4096
 def polygon_edges(polygon: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(K, 2) polygon → (starts (K, 2), vectors (K, 2)) of its closed edges."""
     starts = np.asarray(polygon, dtype=np.float64)
-    return starts, np.roll(starts, -1, axis=0) - starts
+    return starts, np.concatenate([starts[1:], starts[:1]]) - starts  # np.roll, without its overhead
 
 
 def edge_lengths(polygon: ArrayLike) -> NDArray[np.float64]:
@@ -33,7 +33,8 @@ def signed_area(polygon: ArrayLike) -> float:
     """Shoelace area of a (K, 2) polygon; positive when counter-clockwise in (x, y)."""
     p = np.asarray(polygon, dtype=np.float64)
     x, y = p[:, 0], p[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    closing = x[-1] * y[0] - x[0] * y[-1]  # the edge from the last vertex back to the first
+    return 0.5 * float(np.dot(x[:-1], y[1:]) - np.dot(x[1:], y[:-1]) + closing)
 
 
 def orient_counterclockwise(polygon: ArrayLike) -> NDArray[np.float64]:

@@ -7,7 +7,7 @@ distance from it, as a pixel's footprint on a plane does (r² / z).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -38,11 +38,17 @@ _HISTOGRAM_KERNEL = np.array([1.0, 2.0, 3.0, 2.0, 1.0])
 @dataclass(frozen=True)
 class Runs:
     """Walls in boundary order: (W, 6) float64 moments [length, Σx, Σy, Σxx, Σxy, Σyy] of their
-    runs (length-weighted integrals), and (W, 2) first and last boundary points."""
+    runs (length-weighted integrals), and (W, 2) first and last boundary points.
+
+    ``memo`` holds what is derived from these walls alone (``walls._lines`` per frame), so the
+    regularisation's passes, which ask for it several times, compute it once; the arrays are
+    never modified.
+    """
 
     stats: NDArray[np.float64]
     starts: NDArray[np.float64]
     ends: NDArray[np.float64]
+    memo: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __len__(self) -> int:
         return len(self.stats)

@@ -137,7 +137,14 @@ def _lines(walls: Runs, frame: _Frame) -> tuple[NDArray, NDArray, NDArray, NDArr
     """Each wall's line: a point (W, 2), a unit direction (W, 2), (W,) the RMS distance of its run
     from it over the tolerance there, and (W,) bool whether it is snapped: onto the nearest
     Manhattan axis when the frame is in use, the axis is within ``SNAP_ANGLE_DEG`` and fits the
-    run (ratio ≤ ``MERGE_RESIDUAL``)."""
+    run (ratio ≤ ``MERGE_RESIDUAL``). Computed once per walls and frame (``Runs.memo``)."""
+    if frame not in walls.memo:
+        walls.memo[frame] = _fit_lines(walls, frame)
+    return walls.memo[frame]
+
+
+def _fit_lines(walls: Runs, frame: _Frame) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """``_lines`` of ``walls``, computed."""
     point, angle, covariance = fitted_lines(walls)
     tolerance = tolerances(point, frame.tolerance)
     ratio, use = rms_distance(covariance, angle) / tolerance, np.zeros(len(walls), bool)
