@@ -185,6 +185,27 @@ def quantize_int8(fp32_path: Path, out_path: Path, calibration: CalibrationSet, 
     return Int8Report(out_path, out_path.stat().st_size, calibration, cases)
 
 
+def _halve(values: onnx.TensorProto, scale: onnx.TensorProto, low: int, high: int) -> None:
+    """Quantized ``values`` become round(values / 2) clipped to [low, high]; ``scale`` doubles."""
+    array = onnx.numpy_helper.to_array(values)
+    halved = np.clip(np.round(array.astype(np.float64) / 2), low, high).astype(array.dtype)
+    values.CopyFrom(onnx.numpy_helper.from_array(halved, values.name))
+    scale.CopyFrom(onnx.numpy_helper.from_array(onnx.numpy_helper.to_array(scale) * 2, scale.name))
+
+
+def _halve_biases(model: onnx.ModelProto, tensors: dict[str, onnx.TensorProto], weight_names: set[str]) -> None:
+    """Halve the int32 bias (and double its scale) of every Conv whose weights were halved."""
+    dequantized_by = {node.output[0]: node for node in model.graph.node if node.op_type == "DequantizeLinear"}
+    for node in model.graph.node:
+        if node.op_type != "Conv" or len(node.input) < 3:
+            continue
+        weight_dq, bias_dq = dequantized_by.get(node.input[1]), dequantized_by.get(node.input[2])
+        bias = tensors.get(bias_dq.input[0]) if bias_dq is not None else None
+        halved_weights = weight_dq is not None and weight_dq.input[0] in weight_names
+        if halved_weights and bias is not None and bias.data_type == onnx.TensorProto.INT32:
+            _halve(bias, tensors[bias_dq.input[1]], np.iinfo(np.int32).min, np.iinfo(np.int32).max)
+
+
 def requantize_seven_bit(source: Path, out_path: Path) -> int:
     """Write ``source``, an int8 QDQ model with 8-bit symmetric weights, with 7-bit weights instead.
 
@@ -193,6 +214,10 @@ def requantize_seven_bit(source: Path, out_path: Path) -> int:
     without VNNI (module docstring). For a model quantized before 7-bit weights were the rule
     (the bundled model of earlier releases) whose fp32 original is gone; a new export quantizes
     with 7 bits directly. The metadata's ``quantization`` note gains ``SEVEN_BIT_WEIGHTS``.
+
+    The int32 biases of the rewritten convolutions halve too, their scales doubling with the
+    weights': onnxruntime fuses a QDQ convolution into its int8 kernel only while the bias scale is
+    the input scale × the weight scale, and runs it in float otherwise (slower than unfused).
 
     Returns:
         The number of weight tensors rewritten.
@@ -210,14 +235,11 @@ def requantize_seven_bit(source: Path, out_path: Path) -> int:
         zero_point = tensors.get(node.input[2]) if len(node.input) > 2 else None
         if zero_point is not None and onnx.numpy_helper.to_array(zero_point).any():
             raise InvalidParameterError(f"{source}: weights {weights.name} are not symmetric (non-zero zero point)")
-        values = onnx.numpy_helper.to_array(weights).astype(np.float32)
-        scale = tensors[node.input[1]]
-        halved = np.clip(np.round(values / 2), -64, 64).astype(np.int8)
-        weights.CopyFrom(onnx.numpy_helper.from_array(halved, weights.name))
-        scale.CopyFrom(onnx.numpy_helper.from_array(onnx.numpy_helper.to_array(scale) * 2, scale.name))
-        done.update((weights.name, scale.name))
+        _halve(weights, tensors[node.input[1]], -64, 64)
+        done.update((weights.name, node.input[1]))
     if not done:
         raise InvalidParameterError(f"{source}: no int8 weights to requantize")
+    _halve_biases(model, tensors, done)
     props = {p.key: p.value for p in model.metadata_props}
     metadata = ModelMetadata.from_metadata_props(props, source=str(source))
     note = f"{metadata.training.get('quantization', 'int8')}; {SEVEN_BIT_WEIGHTS} (re-rounded from 8 bits)"

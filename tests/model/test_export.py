@@ -132,6 +132,16 @@ def test_int8_kernels_compute_the_quantized_graph_on_this_cpu(exported: dict) ->
         assert np.abs(a - b).max() <= 0.02 * np.abs(b).max() + 1e-3
 
 
+def test_int8_export_fuses_its_convolutions(exported: dict, tmp_path: Path) -> None:
+    """Each quantized convolution becomes one fused int8 kernel (none is left to run in float)."""
+    int8_path = exported["out"].with_suffix(".int8.onnx")
+    quantized_convs = sum(
+        node.op_type == "Conv" and any(i.endswith("_DequantizeLinear_Output") for i in node.input[1:2])
+        for node in onnx.load(str(int8_path)).graph.node
+    )
+    assert quantized_convs > 0 and _fused_convolutions(int8_path, tmp_path) == quantized_convs
+
+
 def test_layout_predictor_runs_the_exported_model(exported: dict) -> None:
     predictor_module = pytest.importorskip("seg2reg.service.predictor")
     predictor = predictor_module.LayoutPredictor(exported["out"], intra_op_threads=1)
@@ -273,3 +283,15 @@ def test_an_8_bit_model_requantized_to_7_bits_keeps_its_weights_and_runs_exactly
     image = generate_sample(11, 256, 512).image[None]
     a, b = (s.run(["logits"], {"image": image})[0] for s in (fused, reference))
     assert np.abs(a - b).max() <= 0.05 * np.abs(b).max()
+    # onnxruntime fuses a convolution only while its bias scale is input × weight scale: the
+    # requantized model must fuse as many as the source does (else it runs them in float).
+    assert _fused_convolutions(out, tmp_path) == _fused_convolutions(BUNDLED_MODEL_PATH, tmp_path) > 0
+
+
+def _fused_convolutions(model: Path, scratch: Path) -> int:
+    """QLinearConv nodes in onnxruntime's optimised graph of ``model`` (fused int8 convolutions)."""
+    options = ort.SessionOptions()
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED
+    options.optimized_model_filepath = str(scratch / f"optimised-{model.name}")
+    ort.InferenceSession(str(model), sess_options=options, providers=["CPUExecutionProvider"])
+    return sum(node.op_type == "QLinearConv" for node in onnx.load(options.optimized_model_filepath).graph.node)
