@@ -1,8 +1,8 @@
-# Stage 2 after the 128×256 budget probe (about 75 min on the 2-core CPU): 256×512 from
+# Stage 2 after the 128×256 budget probe (about 60 min on the 2-core CPU): 256×512 from
 # lite2-128-long's SWA weights (twice lite2-128's rooms, about 55 min), on stage 3's data (rooms
 # behind 80 % of the openings, hallways 5 %, closets 12 % of which 75 % plain: special_rooms.py)
 # with stage 2's learning rate and schedule shape. The two stages spend the budget of the
-# three-stage recipe (about 150 min) with more of it in the cheap 128×256 stage.
+# three-stage recipe (about 150 min) in 115 min, more of it in the cheap 128×256 stage.
 #   seg2reg train --config configs/candidates/pretrained/lite2-128-long.yaml --out runs/lite2-128-long
 #   seg2reg train --config configs/candidates/pretrained/lite2-long-stage2-256.yaml --out runs/lite2-long-stage2
 model:
@@ -17,7 +17,7 @@ init_checkpoint: runs/lite2-128-long/last.pt
 finetune: {freeze_batchnorm: true, frozen_stages: 0}
 optim: {lr: 0.0004, backbone_lr_scale: 0.5, warmup_steps: 100, lr_schedule: cosine, min_lr: 0.00001}
 precision: fp32
-schedule: {epochs: 15, iterations_per_epoch: 220, batch_size: 4, swa_fraction: 0.2, log_every: 10}
+schedule: {epochs: 12, iterations_per_epoch: 220, batch_size: 4, swa_fraction: 0.2, log_every: 10}
 data:
   train: {kind: generator, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8,
           adjacent_floor_probability: 0.5, adjacent_wall_probability: 0.3, hallway_probability: 0.05,
