@@ -1,8 +1,8 @@
 # Stage 2 after the 128×256 budget probe (about 60 min on the 2-core CPU): 256×512 from
 # lite2-128-long's SWA weights (twice lite2-128's rooms, about 55 min), on stage 3's data (rooms
 # behind 80 % of the openings, hallways 5 %, closets 12 % of which 75 % plain: special_rooms.py)
-# with stage 2's learning rate and schedule shape. The two stages spend the budget of the
-# three-stage recipe (about 150 min) in 115 min, more of it in the cheap 128×256 stage.
+# with stage 2's learning rate and schedule shape. The two stages take about 115 min against the
+# three-stage recipe's 150, with more of it in the cheap 128×256 stage.
 #   seg2reg train --config configs/candidates/pretrained/lite2-128-long.yaml --out runs/lite2-128-long
 #   seg2reg train --config configs/candidates/pretrained/lite2-long-stage2-256.yaml --out runs/lite2-long-stage2
 model:
