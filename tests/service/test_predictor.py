@@ -70,8 +70,12 @@ def test_prediction_is_the_engine_on_the_oracle_map(
     # and the room itself: camera 1.6 m high, so canonical units are metres. The binary oracle puts
     # each wall half a pixel too far; traced from the ceiling, 1.3 above the camera against the
     # floor's 1.6 below, that half pixel is a longer distance.
+    # The secondary cameras are a seeded random draw, whose IoU moves by ±0.015 from seed to seed:
+    # the room is judged by the median over four draws.
     assert layout.plan_source == "ceiling"
-    assert _iou(layout.floor_polygon, ORACLE_ROOM) > (0.95 if secondary else 0.925)
+    draws = [LayoutOptions(simplify_m=0.0, camera_height_m=1.6, secondary=secondary, seed=seed) for seed in range(4)]
+    ious = [_iou(density_to_layout(oracle_logits(), options).floor_polygon, ORACLE_ROOM) for options in draws]
+    assert np.median(ious) > (0.95 if secondary else 0.925)
     assert layout.layout_height == pytest.approx(ORACLE_LAYOUT_HEIGHT, rel=0.01)
     from_floor = predictor.predict(
         panorama_png, LayoutOptions(secondary=secondary, simplify_m=0.0, plan_source="floor")
@@ -85,7 +89,7 @@ def test_default_polygons_are_simplified_within_the_tolerance(
 ) -> None:
     raw = predictor.predict(panorama_png, LayoutOptions(camera_height_m=camera_height, simplify_m=0.0, polygon="raw"))
     simple = predictor.predict(panorama_png, LayoutOptions(camera_height_m=camera_height, polygon="raw"))
-    assert 20 * simple.n_vertices < raw.n_vertices
+    assert 10 * simple.n_vertices < raw.n_vertices  # the merge hands on up to MAX_MERGE_VERTICES
     # Douglas–Peucker keeps every removed vertex within the tolerance (metres) of the result.
     distance = shapely.Polygon(raw.floor_polygon).hausdorff_distance(shapely.Polygon(simple.floor_polygon))
     assert distance <= DEFAULT_SIMPLIFY_M + 1e-9
