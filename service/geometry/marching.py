@@ -17,10 +17,10 @@ terms T_k as the trapezoid between the transmittances at its ends. A ray leaves 
 first coarse interval whose optical depth exceeds ``RISE_OPTICAL_DEPTH`` (where its
 transmittance starts to fall by more than a few per cent); the fine pass then marches it from
 the first sample of the interval before that one (a coarse sample can fall in a dip of the
-density at the wall's edge, so the rise can show one interval late). Its cost follows the wall distance / r plus a few fine samples
-at the wall, not the wall distance. What is given up: density that rises and falls again
-between two coarse samples (an occluder thinner than r·h) is integrated at the coarse
-samples only; ``coarse=1`` marches every sample finely (exact).
+density at the wall's edge, so the rise can show one interval late). Its cost follows the wall
+distance / r plus a few fine samples at the wall, not the wall distance. What is given up:
+density that rises and falls again between two coarse samples (an occluder thinner than r·h)
+is integrated at the coarse samples only; ``coarse=1`` marches every sample finely (exact).
 """
 
 from __future__ import annotations
