@@ -112,8 +112,9 @@ def plain_closet_opening(rng: np.random.Generator, polygon_m: NDArray[np.float64
     a cased doorway up to 2.0–2.4 m or an uncased opening up to the ceiling or a 10–35 cm soffit."""
     starts, directions, lengths, inward = wall_frames(polygon_m)
     k = int(rng.choice(len(lengths), p=lengths**2 / (lengths**2).sum()))
-    width = float(np.clip(rng.uniform(*_PLAIN_OPENING_FRACTION) * lengths[k], 0.8, lengths[k] - 2 * _CASING_M))
-    start = rng.uniform(_CASING_M, lengths[k] - width - _CASING_M)
+    widest = float(lengths[k]) - 2 * _CASING_M
+    width = min(max(rng.uniform(*_PLAIN_OPENING_FRACTION) * float(lengths[k]), 0.8), widest)
+    start = _CASING_M + (widest - width) * rng.random()
     if rng.random() < 0.5:
         kind, top = "doorway", min(rng.uniform(2.0, 2.4), ceiling_m - 0.08)
     else:

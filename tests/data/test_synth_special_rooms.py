@@ -125,6 +125,14 @@ def test_a_plain_closet_opening_spans_most_of_one_wall(seed: int) -> None:
     assert 2.0 - 0.36 <= opening.top_m <= room.ceiling_height_m
 
 
+def test_a_plain_closet_opening_may_fill_its_wall_to_the_casings() -> None:
+    """A 2.35 m wall drawn at 90 % is clipped to the wall less its casings: seed 4968 (found by
+    search) leaves no room to place it, which raised ``high - low < 0`` from float rounding."""
+    polygon = np.array([[0.0, 0.0], [2.35, 0.0], [2.35, 1.0], [0.0, 1.0]])
+    opening = plain_closet_opening(np.random.default_rng(4968), polygon, 2.5)
+    assert opening.start_m == pytest.approx(0.12) and opening.end_m == pytest.approx(2.35 - 0.12)
+
+
 @pytest.mark.parametrize("seed", range(8))
 def test_wire_shelving_keeps_the_wall_floor_line_in_view(seed: int) -> None:
     rng = np.random.default_rng(200 + seed)
