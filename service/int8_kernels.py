@@ -7,8 +7,9 @@ which overflows with 8-bit weights: 255 · 127 · 2 > 2¹⁵. A model quantized 
 on such a CPU the predictor opens its session with the fusion off (``session.disable_quant_qdq``):
 each convolution then runs in float between its quantize and dequantize steps, which is exactly
 the quantized graph, at about 1.8× the fused time (``docs/measured-facts.md``, "int8 without
-VNNI overflows"). The bundled model of releases up to this one has 8-bit weights; on an AVX2-only
-AMD EPYC the fused kernels cost it 1.4 points of 2D IoU on the synthetic test.
+VNNI overflows"). The int8 model bundled until the float32 Lite2 default has 8-bit weights
+(``tests/assets/resnet18-int8-8bit.onnx``); on an AVX2-only AMD EPYC the fused kernels cost it
+1.4 points of 2D IoU on the synthetic test.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ from tests.bundled import BUNDLED_MODEL_NAME, EXAMPLE_IMAGE, EXAMPLE_LABEL
 
 MAX_MODEL_MB = 30
 MIN_EXAMPLE_IOU = 0.82
-"""Regression floor for the bundled model on the example room (measured: 0.906; MODEL_CARD.md)."""
+"""Regression floor for the bundled model on the example room (measured: 0.889)."""
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 # Candidate (MODEL_CARD.md; scored, not shipped): the whole recipe at 128×256. Stage 2 as
-# configs/default-finetune.yaml (bf16, 24 × 350 × 4 rooms with rooms behind openings in their own
-# materials, cosine decay, SWA) but at 128×256, from the 128×256 stage 1 of configs/default.yaml.
-#   seg2reg train --config configs/default.yaml --out runs/default
+# configs/previous/resnet18-stage2.yaml (bf16, 24 × 350 × 4 rooms with rooms behind openings in their own
+# materials, cosine decay, SWA) but at 128×256, from the 128×256 stage 1 of configs/previous/resnet18-stage1.yaml.
+#   seg2reg train --config configs/previous/resnet18-stage1.yaml --out runs/resnet18-stage1
 #   seg2reg train --config configs/candidates/stage2-128-bf16.yaml --out runs/stage2-128-bf16
 model:
   backbone: resnet18
@@ -9,7 +9,7 @@ model:
   head_stride: 4
   input_height: 128
   input_width: 256
-init_checkpoint: runs/default/last.pt
+init_checkpoint: runs/resnet18-stage1/last.pt
 data:
   train: {kind: generator, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8,
           adjacent_floor_probability: 0.5, adjacent_wall_probability: 0.3}}}

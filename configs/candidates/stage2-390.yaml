@@ -1,8 +1,8 @@
 # Candidate, not scored (its run was lost with the machine after 14 of 24 epochs; from scratch
 # it takes about 160 min on a quiet machine): the bundled recipe with stage 2 lengthened to fill the 3-hour
-# budget: configs/default-finetune.yaml with 24 × 390 iterations (37,440 rooms instead of 33,600;
-# the cosine decay stretched with it) from the 128×256 stage 1 of configs/default.yaml.
-#   seg2reg train --config configs/default.yaml --out runs/default                    # stage 1, 54.5 min
+# budget: configs/previous/resnet18-stage2.yaml with 24 × 390 iterations (37,440 rooms instead of 33,600;
+# the cosine decay stretched with it) from the 128×256 stage 1 of configs/previous/resnet18-stage1.yaml.
+#   seg2reg train --config configs/previous/resnet18-stage1.yaml --out runs/resnet18-stage1                    # stage 1, 54.5 min
 #   seg2reg train --config configs/candidates/stage2-390.yaml --out runs/stage2-390   # about 119 min
 model:
   backbone: resnet18
@@ -10,7 +10,7 @@ model:
   head_stride: 4
   input_height: 256
   input_width: 512
-init_checkpoint: runs/default/last.pt
+init_checkpoint: runs/resnet18-stage1/last.pt
 data:
   train: {kind: generator, options: {n: 200000, seed: 200000, synth: {adjacent_room_probability: 0.8,
           adjacent_floor_probability: 0.5, adjacent_wall_probability: 0.3}}}

@@ -253,11 +253,12 @@ def test_layout_stability_separates_a_room_from_noise() -> None:
 def test_an_8_bit_model_requantized_to_7_bits_keeps_its_weights_and_runs_exactly(tmp_path: Path) -> None:
     from seg2reg.model.quantize import requantize_seven_bit
     from seg2reg.service.int8_kernels import SEVEN_BIT_WEIGHTS, fused_int8_overflows
-    from seg2reg.service.predictor import BUNDLED_MODEL_PATH, LayoutPredictor
+    from seg2reg.service.predictor import LayoutPredictor
+    from tests.bundled import EIGHT_BIT_MODEL
 
     out = tmp_path / "seven.onnx"
-    assert requantize_seven_bit(BUNDLED_MODEL_PATH, out) > 0
-    source = {t.name: t for t in onnx.load(str(BUNDLED_MODEL_PATH)).graph.initializer}
+    assert requantize_seven_bit(EIGHT_BIT_MODEL, out) > 0
+    source = {t.name: t for t in onnx.load(str(EIGHT_BIT_MODEL)).graph.initializer}
     graph = onnx.load(str(out)).graph
     for node in (n for n in graph.node if n.op_type == "DequantizeLinear"):
         tensor = next((t for t in graph.initializer if t.name == node.input[0]), None)
@@ -285,7 +286,7 @@ def test_an_8_bit_model_requantized_to_7_bits_keeps_its_weights_and_runs_exactly
     assert np.abs(a - b).max() <= 0.05 * np.abs(b).max()
     # onnxruntime fuses a convolution only while its bias scale is input × weight scale: the
     # requantized model must fuse as many as the source does (else it runs them in float).
-    assert _fused_convolutions(out, tmp_path) == _fused_convolutions(BUNDLED_MODEL_PATH, tmp_path) > 0
+    assert _fused_convolutions(out, tmp_path) == _fused_convolutions(EIGHT_BIT_MODEL, tmp_path) > 0
 
 
 def _fused_convolutions(model: Path, scratch: Path) -> int:

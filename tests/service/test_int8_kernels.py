@@ -15,10 +15,11 @@ from seg2reg.service.model_metadata import INPUT_NAME
 from seg2reg.service.onnx_runtime import ort
 from seg2reg.service.options import LayoutOptions
 from seg2reg.service.predictor import LayoutPredictor
+from tests.bundled import EIGHT_BIT_MODEL
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "synthetic_room.jpg"
 
-EIGHT_BIT = "int8 static QDQ per-channel, 32 calibration images"  # the bundled model's note
+EIGHT_BIT = "int8 static QDQ per-channel, 32 calibration images"  # the earlier bundled model's note
 SEVEN_BIT = f"int8 static QDQ per-channel, {SEVEN_BIT_WEIGHTS}, 32 calibration images"
 AVX2 = frozenset({"sse4_2", "avx", "avx2", "fma"})
 VNNI = AVX2 | {"avx512f", "avx512_vnni"}
@@ -58,12 +59,12 @@ def _fusion_disabled(predictor: LayoutPredictor) -> bool:
 
 
 @pytest.mark.parametrize(("flags", "fused"), [(AVX2, False), (VNNI, True)])
-def test_the_bundled_8_bit_model_runs_unfused_without_vnni(
+def test_the_earlier_8_bit_model_runs_unfused_without_vnni(
     monkeypatch: pytest.MonkeyPatch, flags: frozenset[str], fused: bool
 ) -> None:
     monkeypatch.setattr(int8_kernels, "cpu_flags", lambda: flags)
     monkeypatch.setattr(int8_kernels.platform, "machine", lambda: "x86_64")
-    predictor = LayoutPredictor(intra_op_threads=1)
+    predictor = LayoutPredictor(EIGHT_BIT_MODEL, intra_op_threads=1)
     assert SEVEN_BIT_WEIGHTS not in predictor.metadata.training["quantization"]
     assert _fusion_disabled(predictor) is not fused
     if fused:
