@@ -8,7 +8,13 @@ the cached remap tables). "cpu" is the process CPU time of the pair (all threads
 The anchor is HorizonNet's preprocessing (``preprocess.py``: ``pano_lsd_align`` vanishing-point
 alignment), which takes about 4.5 s per 512×1024 panorama on this project's CPU.
 
-    python bench/bench_alignment.py [--runs 15] [--image PANORAMA]
+    python bench/bench_alignment.py [--runs 15] [--image PANORAMA] [--cv2-threads 1 2]
+
+BLAS is held at one thread, as the predictor holds it (``service/blas.py``): OpenBLAS threads
+spinning after the estimate's small products would otherwise compete with the segment detector's
+second thread. ``--cv2-threads 1 2`` times each setting of ``cv2.setNumThreads`` in turn within
+every run (the estimate detects segments on two threads when OpenCV has two), so the rows are
+measured under the same load.
 
 ``--image`` times a real panorama instead (resized to each size), e.g. HorizonNet's tilted demo
 ``../shared/data/demo_panos/no_gt/horizonnet_demo_unaligned.png``, whose confidence under 0.5
@@ -31,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # for bench_service be
 from bench_service import cpu_description  # noqa: E402
 
 from seg2reg.data.synth import generate_sample  # noqa: E402
+from seg2reg.service.blas import limit_blas_threads  # noqa: E402
 from seg2reg.service.geometry.rectify import gravity_to_rotation, rectify_panorama  # noqa: E402
 from seg2reg.service.geometry.upright import WORKING_FACE, estimate_alignment  # noqa: E402
 
@@ -54,43 +61,51 @@ def tilted_room(height: int) -> np.ndarray:
     return rectify_panorama(generate_sample(7, height, 2 * height).image, gravity_to_rotation(gravity).T)
 
 
-def bench(height: int, runs: int, path: Path | None = None) -> dict[str, tuple[float, float]]:
-    """Median and minimum ms of the estimate, the remap, both ("total") and the CPU time of both."""
+def bench(
+    height: int, runs: int, path: Path | None = None, cv2_threads: tuple[int, ...] = (2,)
+) -> dict[int, dict[str, tuple[float, float]]]:
+    """Per OpenCV thread count, the median and minimum ms of the estimate, the remap, both
+    ("total") and the CPU time of both; the thread counts take turns within each run."""
     if path is None:
         image = tilted_room(height)
     else:
         image = cv2.resize(cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB), (2 * height, height))
     rectify_panorama(image, estimate_alignment(image).rotation)
-    samples: dict[str, list[float]] = {"estimate": [], "rectify": [], "total": [], "cpu": []}
+    samples = {t: {"estimate": [], "rectify": [], "total": [], "cpu": []} for t in cv2_threads}
     for _ in range(runs):
-        start, cpu_start = time.perf_counter(), time.process_time()
-        alignment = estimate_alignment(image)
-        middle = time.perf_counter()
-        rectify_panorama(image, alignment.rotation)
-        end = time.perf_counter()
-        samples["estimate"].append((middle - start) * 1e3)
-        samples["rectify"].append((end - middle) * 1e3)
-        samples["total"].append((end - start) * 1e3)
-        samples["cpu"].append((time.process_time() - cpu_start) * 1e3)
-    return {name: (float(np.median(v)), float(np.min(v))) for name, v in samples.items()}
+        for threads in cv2_threads:
+            cv2.setNumThreads(threads)
+            start, cpu_start = time.perf_counter(), time.process_time()
+            alignment = estimate_alignment(image)
+            middle = time.perf_counter()
+            rectify_panorama(image, alignment.rotation)
+            end = time.perf_counter()
+            samples[threads]["estimate"].append((middle - start) * 1e3)
+            samples[threads]["rectify"].append((end - middle) * 1e3)
+            samples[threads]["total"].append((end - start) * 1e3)
+            samples[threads]["cpu"].append((time.process_time() - cpu_start) * 1e3)
+    return {t: {name: (float(np.median(v)), float(np.min(v))) for name, v in s.items()} for t, s in samples.items()}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=15, help="timed runs per size (≥ 5)")
     parser.add_argument("--image", type=Path, default=None, help="a real panorama instead of the synthetic room")
+    parser.add_argument("--cv2-threads", type=int, nargs="+", default=[2], help="cv2.setNumThreads settings to compare")
     args = parser.parse_args()
+    limit_blas_threads()
     print(cpu_description())
     print(_thread_report())
     source = str(args.image) if args.image else f"synthetic room tilted {TILT_DEG}°"
     print(f"{source}, cube faces {WORKING_FACE}² px; [median (min) ms]")
-    print(f"{'size':<10} {'estimate':>16} {'rectify':>16} {'total':>16} {'cpu':>16}   budget   vs HorizonNet")
+    columns = " ".join(f"{name:>16}" for name in ("estimate", "rectify", "total", "cpu"))
+    print(f"{'size':<10} {'cv2':>3} {columns}   budget   vs HorizonNet")
     for height in (512, 1024):
-        result = bench(height, max(args.runs, 5), args.image)
-        cells = " ".join(f"{m:8.1f} ({n:5.1f})" for m, n in result.values())
-        ratio = HORIZONNET_ALIGN_S * 1e3 / result["total"][0]
-        anchor = f"{ratio:6.0f}× faster" if height == 512 else "     (anchor is 512×1024)"
-        print(f"{height}x{2 * height:<5} {cells}   {BUDGET_MS[height]:5.0f}   {anchor}")
+        for threads, result in bench(height, max(args.runs, 5), args.image, tuple(args.cv2_threads)).items():
+            cells = " ".join(f"{m:8.1f} ({n:5.1f})" for m, n in result.values())
+            ratio = HORIZONNET_ALIGN_S * 1e3 / result["total"][0]
+            anchor = f"{ratio:6.0f}× faster" if height == 512 else "     (anchor is 512×1024)"
+            print(f"{height}x{2 * height:<5} {threads:>3} {cells}   {BUDGET_MS[height]:5.0f}   {anchor}")
 
 
 if __name__ == "__main__":

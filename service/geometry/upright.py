@@ -33,6 +33,7 @@ All angles are radians inside; ``Alignment`` reports degrees.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -257,10 +258,8 @@ def detect_segment_normals(
         grey = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(4, 8)).apply(grey)
     map_cols, map_rows = _face_tables(face, grey.shape[0], grey.shape[1])
     faces = cv2.remap(grey, map_cols, map_rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-    detector = cv2.createLineSegmentDetector()
     found, index = [], []
-    for k in range(len(_face_frames())):
-        lines = detector.detect(np.ascontiguousarray(faces[k * face : (k + 1) * face]))[0]
+    for k, lines in enumerate(_detect_faces(faces.reshape(-1, face, face))):
         if lines is not None:
             found.append(lines.reshape(-1, 4).astype(np.float64))
             index.append(np.full(len(found[-1]), k))
@@ -274,6 +273,25 @@ def detect_segment_normals(
     lengths = np.arctan2(sine, np.einsum("nc,nc->n", rays[:, 0], rays[:, 1]))
     keep = lengths >= np.radians(_MIN_SEGMENT_DEG)
     return cross[keep] / sine[keep, None], lengths[keep]
+
+
+def _detect_faces(faces: NDArray[np.uint8]) -> list[NDArray | None]:
+    """LSD lines (n, 1, 4) float32, or None, of each (F, face, face) face, in face order.
+
+    OpenCV's LSD runs on one thread and releases the GIL, so with ``cv2.getNumThreads()`` ≥ 2
+    (the CLI and Python API; the service sets 1 per inference) the faces are split between two
+    threads, each with its own detector: the same lines, in about half the time."""
+    workers = min(2, cv2.getNumThreads(), len(faces))
+
+    def detect(block: NDArray[np.uint8]) -> list[NDArray | None]:
+        detector = cv2.createLineSegmentDetector()
+        return [detector.detect(np.ascontiguousarray(one))[0] for one in block]
+
+    if workers < 2:
+        return detect(faces)
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        blocks = list(pool.map(detect, np.array_split(faces, workers)))
+    return [lines for block in blocks for lines in block]
 
 
 def _gravity_hypotheses(normals: NDArray, weights: NDArray, max_tilt: float) -> list[tuple[NDArray, float]]:

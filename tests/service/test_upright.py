@@ -23,7 +23,13 @@ from seg2reg.service.geometry.rectify import (
     rectify_panorama,
     yaw_rotation,
 )
-from seg2reg.service.geometry.upright import MIN_CONFIDENCE, TILT_THRESHOLD_DEG, Alignment, estimate_alignment
+from seg2reg.service.geometry.upright import (
+    MIN_CONFIDENCE,
+    TILT_THRESHOLD_DEG,
+    Alignment,
+    detect_segment_normals,
+    estimate_alignment,
+)
 
 H, W = 256, 512
 QUARTER_TURN_ABOUT_Y = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
@@ -165,6 +171,23 @@ def test_upright_rooms_stay_under_the_tilt_threshold() -> None:
     tilts = [estimate_alignment(generate_sample(500 + k, H, W).image).tilt_deg for k in range(12)]
     print(f"upright rooms: median tilt {np.median(tilts):.3f}°, p95 {np.percentile(tilts, 95):.3f}°")
     assert np.percentile(tilts, 95) < TILT_THRESHOLD_DEG / 2
+
+
+def test_segments_on_two_threads_are_those_of_one() -> None:
+    """The cube faces' LSD runs split between two threads when OpenCV has two; the segments, their
+    order and so every estimate must be those of the one-thread pass."""
+    grey = cv2.cvtColor(generate_sample(77, H, W).image, cv2.COLOR_RGB2GRAY)
+    threads = cv2.getNumThreads()
+    try:
+        cv2.setNumThreads(1)
+        one = detect_segment_normals(grey)
+        cv2.setNumThreads(2)
+        two = detect_segment_normals(grey)
+    finally:
+        cv2.setNumThreads(threads)
+    assert len(one[1]) > 50
+    np.testing.assert_array_equal(two[0], one[0])
+    np.testing.assert_array_equal(two[1], one[1])
 
 
 def test_pitch_and_roll_signs() -> None:
