@@ -42,7 +42,8 @@ class Runs:
 
     ``memo`` holds what is derived from these walls alone (``walls._lines`` per frame), so the
     regularisation's passes, which ask for it several times, compute it once; the arrays are
-    never modified.
+    never modified. Each memo entry is a tuple of arrays with one row per wall, computed wall by
+    wall, so ``take`` and ``concatenate`` carry it over to the walls they keep.
     """
 
     stats: NDArray[np.float64]
@@ -54,7 +55,17 @@ class Runs:
         return len(self.stats)
 
     def take(self, index: NDArray[np.int64]) -> "Runs":
-        return Runs(*(array[index] for array in self.arrays()))
+        memo = {key: tuple(rows[index] for rows in value) for key, value in self.memo.items()}
+        return Runs(*(array[index] for array in self.arrays()), memo=memo)
+
+    def concatenate(self, other: "Runs") -> "Runs":
+        """These walls, then ``other``'s; memo entries that both hold are joined row by row."""
+        memo = {
+            key: tuple(np.concatenate([a, b]) for a, b in zip(value, other.memo[key]))
+            for key, value in self.memo.items()
+            if key in other.memo
+        }
+        return Runs(*(np.concatenate([a, b]) for a, b in zip(self.arrays(), other.arrays())), memo=memo)
 
     def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         return self.stats, self.starts, self.ends

@@ -186,7 +186,9 @@ def _join(walls: Runs, first: int, last: int, keep_between: bool) -> Runs:
     stats = walls.stats[inside].sum(axis=0, keepdims=True)
     joined = Runs(stats, walls.starts[order[:1]], walls.ends[order[span : span + 1]])
     rest = walls.take(order[span + 1 :])
-    return Runs(*(np.concatenate([a, b]) for a, b in zip(joined.arrays(), rest.arrays())))
+    for frame in rest.memo:  # the joined wall's lines, so the result's memo covers every wall
+        _lines(joined, frame)
+    return joined.concatenate(rest)
 
 
 def _merge_collinear(walls: Runs, frame: _Frame) -> Runs:

@@ -182,3 +182,22 @@ def test_random_noisy_rooms_always_give_a_simple_counter_clockwise_polygon() -> 
         assert len(fitted.corners) >= 3 and np.isfinite(fitted.corners).all()
         assert shapely.Polygon(fitted.corners).is_valid and signed_area(fitted.corners) > 0
         np.testing.assert_allclose(fitted.wall_lengths, edge_lengths(fitted.corners))
+
+
+def test_lines_carried_over_by_take_and_join_equal_lines_fitted_afresh() -> None:
+    """``Runs.take`` and the join of two walls carry the per-wall lines over instead of fitting them
+    again: they must equal a fresh fit of the walls they keep (a line that depended on another
+    wall would differ)."""
+    from seg2reg.service.geometry import walls as w
+    from seg2reg.service.geometry.wall_runs import Runs, runs_between, split_breaks
+
+    ring = dense_ring(L_ROOM, seed=3, spikes=((4, 1.0, 0.9, 0.4),))
+    runs = runs_between(ring, split_breaks(ring, w.DEFAULT_TOLERANCE))
+    frame = w._Frame(0.0, True, w.DEFAULT_TOLERANCE)
+    w._lines(runs, frame)
+    kept, joined = runs.take(np.array([0, 2, 3, 5])), w._join(runs, 1, 4, keep_between=False)
+    for carried in (kept, joined):
+        fresh = w._fit_lines(Runs(*carried.arrays()), frame)
+        assert len(carried) < len(runs)
+        for a, b in zip(carried.memo[frame], fresh):
+            np.testing.assert_array_equal(a, b)
