@@ -63,7 +63,7 @@ MAX_SIMPLIFY_M = 1.0
 DEFAULT_MIN_PLANE_AGREEMENT = 0.5
 """Below this IoU of the floor and scaled ceiling primary polygons the plan falls back to the floor.
 On 300 synthetic test rooms (three sets) the previous bundled model's agreement was never below 0.556;
-the current one falls below it for 2 of 200 (minimum 0.355), so the fallback acts mostly on panoramas
+the current one is below 0.5 for 2 of 200 (minimum 0.355), so the fallback acts mostly on panoramas
 unlike any training room, where the ceiling line is least trusted."""
 
 PlanSource = Literal["ceiling", "floor"]

@@ -280,7 +280,8 @@ def _detect_faces(faces: NDArray[np.uint8]) -> list[NDArray | None]:
 
     OpenCV's LSD runs on one thread and releases the GIL, so with ``cv2.getNumThreads()`` ≥ 2
     (the CLI and Python API; the service sets 1 per inference) the faces are split between two
-    threads, each with its own detector: the same lines, in about half the time."""
+    threads, each with its own detector: the same lines, and the whole estimate 19–29 % faster on an
+    AVX2 EPYC (``bench/bench_alignment.py --cv2-threads 1 2``)."""
     workers = min(2, cv2.getNumThreads(), len(faces))
 
     def detect(block: NDArray[np.uint8]) -> list[NDArray | None]:
