@@ -255,21 +255,23 @@ def _secondary_polygons(
     return cameras, polygons
 
 
-def _beyond_primary(secondary: list[NDArray[np.float64]], primary: NDArray[np.float64]) -> list[NDArray[np.float64]]:
-    """Secondary vertices that are not deep inside the primary polygon.
+def _beyond_primary(secondary: list[NDArray[np.float64]], primary: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(P, 2) the secondary vertices that are not deep inside the primary polygon, all cameras'.
 
     The primary polygon is the floor the camera itself sees as free, so a true wall met by a
     secondary ray lies outside it or on its boundary. Vertices more than
     ``_INTERIOR_MARGIN`` inside it come from spurious density and would give the MST a
-    shortcut across the room; they are dropped before the merge.
+    shortcut across the room; they are dropped before the merge (one GEOS test for all of them:
+    one per camera cost 1 ms more).
     """
     # GEOS buffers cost per vertex; the topology-preserving simplification cost 5× the plain one,
     # whose output is the same for a star-shaped ring this finely sampled.
+    points = np.concatenate(secondary)
     outline = shapely.simplify(shapely.Polygon(primary), _INTERIOR_MARGIN / 10, preserve_topology=False)
     interior = shapely.buffer(outline, -_INTERIOR_MARGIN)
     if interior.is_empty:
-        return secondary
-    return [points[~shapely.contains_xy(interior, points[:, 0], points[:, 1])] for points in secondary]
+        return points
+    return points[~shapely.contains_xy(interior, points[:, 0], points[:, 1])]
 
 
 def _merge(
@@ -279,9 +281,7 @@ def _merge(
     if not secondary:
         merged = orient_counterclockwise(primary)
     elif options.merge == "mst":
-        merged = merge_mst(
-            np.concatenate([primary, *_beyond_primary(secondary, primary)]), options.dedup_grid_canonical
-        )
+        merged = merge_mst(np.concatenate([primary, _beyond_primary(secondary, primary)]), options.dedup_grid_canonical)
     else:
         merged = merge_union([primary, *secondary])
     return simplify_polygon(merged, options.simplify_canonical)

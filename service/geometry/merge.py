@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import cv2
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
@@ -33,7 +34,7 @@ DEFAULT_DEDUP_GRID = 2e-2
 """Cell size of the vertex grid merge (canonical units: 2 cm for a 1.6 m camera height)."""
 
 MAX_MERGE_VERTICES = 512
-"""Cap on the vertices the Delaunay triangulation and MST see (their cost, about 7 µs per vertex,
+"""Cap on the vertices the Delaunay triangulation and MST see (their cost, about 3 µs per vertex,
 is then bounded whatever the room): where the grid merge leaves more, it is redone on a cell
 that grows in proportion (the vertices lie along walls, whose cell count goes as 1 / cell). At
 512 instead of 1,024 the bench rooms' merge took 9.0 against 12.5 ms (median) and their IoU
@@ -59,8 +60,35 @@ def deduplicate_on_grid(vertices: ArrayLike, cell: float) -> NDArray[np.float64]
     return sums / counts[:, None]
 
 
-def _delaunay_mst(points: NDArray[np.float64]) -> csr_matrix:
-    """Euclidean MST of (n, 2) points as a sparse (n, n) matrix of edge lengths."""
+def euclidean_mst(points: NDArray[np.float64]) -> csr_matrix:
+    """Euclidean MST of (n, 2) points as a sparse (n, n) matrix of edge lengths: the MST of the
+    edges of their Delaunay triangulation, from OpenCV's ``Subdiv2D`` (1.5 against 2.4 ms for
+    Qhull's on the bench rooms' ≤ 512 points, the same trees: ``docs/measured-facts.md``), else
+    from Qhull where that does not connect every point (points that coincide in float32)."""
+    sources, targets = _subdivision_edges(points)
+    tree = _spanning_tree(points, sources, targets)
+    if tree.nnz == len(points) - 1:
+        return tree
+    return _spanning_tree(points, *_qhull_edges(points))
+
+
+def _subdivision_edges(points: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """(E,), (E,) point indices of the Delaunay edges of ``cv2.Subdiv2D`` (float32 coordinates);
+    the edges to its outer bounding vertices are left out."""
+    single = np.ascontiguousarray(points, dtype=np.float32)
+    low, high = single.min(axis=0) - 1.0, single.max(axis=0) + 1.0
+    subdivision = cv2.Subdiv2D((float(low[0]), float(low[1]), float(high[0] - low[0]), float(high[1] - low[1])))
+    subdivision.insert(single)
+    ends = np.ascontiguousarray(subdivision.getEdgeList(), dtype=np.float32).view(np.int64).reshape(-1, 2)
+    keys = single.view(np.int64).ravel()  # a point's two float32 coordinates as one integer
+    order = np.argsort(keys)
+    index = order[np.minimum(np.searchsorted(keys, ends, sorter=order), len(keys) - 1)]
+    known = np.all(keys[index] == ends, axis=1)
+    return index[known, 0], index[known, 1]
+
+
+def _qhull_edges(points: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """(E,), (E,) point indices of the edges of Qhull's Delaunay triangulation."""
     try:
         triangulation = Delaunay(points)
     except QhullError as error:
@@ -68,7 +96,11 @@ def _delaunay_mst(points: NDArray[np.float64]) -> csr_matrix:
     indptr, neighbours = triangulation.vertex_neighbor_vertices
     sources = np.repeat(np.arange(len(points)), np.diff(indptr))
     upper = sources < neighbours
-    sources, targets = sources[upper], neighbours[upper]
+    return sources[upper], neighbours[upper]
+
+
+def _spanning_tree(points: NDArray[np.float64], sources: NDArray[np.intp], targets: NDArray[np.intp]) -> csr_matrix:
+    """Minimum spanning forest of the graph of the given edges, weighted by their lengths."""
     lengths = np.hypot(*(points[sources] - points[targets]).T)
     graph = coo_matrix((lengths, (sources, targets)), shape=(len(points), len(points))).tocsr()
     return minimum_spanning_tree(graph)
@@ -140,7 +172,7 @@ def merge_mst(vertices: ArrayLike, dedup_grid: float = DEFAULT_DEDUP_GRID) -> ND
         points = deduplicate_on_grid(vertices, dedup_grid * len(points) / MAX_MERGE_VERTICES)
     if len(points) < 3:
         raise NoValidLayoutError("fewer than 3 distinct layout vertices were rendered")
-    path = tree_diameter_path(_delaunay_mst(points))
+    path = tree_diameter_path(euclidean_mst(points))
     return simple_polygon(points[path])
 
 

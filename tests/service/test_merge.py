@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 import shapely
 from scipy.sparse import coo_matrix
+from scipy.spatial.distance import pdist, squareform
 
 from seg2reg.service.errors import NoValidLayoutError
 from seg2reg.service.geometry.merge import (
     deduplicate_on_grid,
+    euclidean_mst,
     merge_mst,
     merge_union,
     simple_polygon,
@@ -34,6 +36,37 @@ def test_deduplicate_replaces_each_cell_by_its_mean() -> None:
     points = np.array([[0.01, 0.01], [0.03, 0.05], [0.51, 0.02], [0.52, 0.02]])
     merged = deduplicate_on_grid(points, cell=0.1)
     np.testing.assert_allclose(merged, [[0.02, 0.03], [0.515, 0.02]])
+
+
+def _dense_mst_length(points: np.ndarray) -> float:
+    """The EMST's length by Prim's algorithm on the complete graph (the paper's dense distance matrix)."""
+    distances = squareform(pdist(points))
+    in_tree, nearest, total = np.zeros(len(points), bool), distances[0].copy(), 0.0
+    in_tree[0] = True
+    for _ in range(len(points) - 1):
+        candidate = int(np.argmin(np.where(in_tree, np.inf, nearest)))
+        total += nearest[candidate]
+        in_tree[candidate] = True
+        nearest = np.minimum(nearest, distances[candidate])
+    return total
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_euclidean_mst_is_the_minimum_spanning_tree_of_all_pairs(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    walls = _perimeter_samples(L_ROOM, 0.05) + rng.normal(0.0, 0.01, (len(_perimeter_samples(L_ROOM, 0.05)), 2))
+    for points in (rng.uniform(-5.0, 5.0, (300, 2)), walls):
+        tree = euclidean_mst(points)
+        assert tree.nnz == len(points) - 1
+        assert tree.sum() == pytest.approx(_dense_mst_length(points), rel=1e-12)
+
+
+def test_euclidean_mst_spans_points_that_coincide_in_float32() -> None:
+    # 1 + 1e-9 and 1 are one float32 value: the float32 triangulation misses a point, Qhull's does not.
+    points = np.array([[0.0, 0.0], [2.0, 0.0], [1.0, 1.0], [1.0 + 1e-9, 1.0], [1.0, -1.5]])
+    tree = euclidean_mst(points)
+    assert tree.nnz == len(points) - 1
+    assert tree.sum() == pytest.approx(_dense_mst_length(points), rel=1e-12)
 
 
 def test_tree_diameter_skips_a_spur() -> None:
