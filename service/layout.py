@@ -47,6 +47,7 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
+from seg2reg.service.allocator import retain_freed_memory
 from seg2reg.service.errors import InvalidDensityError, NoValidLayoutError
 from seg2reg.service.geometry import equirect, raymarch
 from seg2reg.service.geometry.merge import merge_mst, merge_union, simplify_polygon
@@ -302,6 +303,7 @@ def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None
         InvalidDensityError: malformed logits.
         NoValidLayoutError: the density does not describe a room around the camera.
     """
+    retain_freed_memory()  # the marcher's arrays reuse freed heap (``seg2reg.service.allocator``)
     start = time.perf_counter()
     options = LayoutOptions() if options is None else options
     logits = validate_logits(logits)

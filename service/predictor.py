@@ -35,6 +35,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from seg2reg.service.allocator import retain_freed_memory
 from seg2reg.service.blas import one_blas_thread
 from seg2reg.service.decoders import decode_layout
 from seg2reg.service.decoders.outputs import (
@@ -143,6 +144,7 @@ class LayoutPredictor:
         max_pixels: int = DEFAULT_MAX_PIXELS,
         max_bytes: int = DEFAULT_MAX_BYTES,
     ) -> None:
+        retain_freed_memory()  # decoding, the network and the engine reuse freed heap (``allocator``)
         self.model_path = BUNDLED_MODEL_PATH if model_path is None else Path(model_path)
         self.limits = ImageLimits(max_bytes=max_bytes, max_pixels=max_pixels, aspect_tolerance=aspect_tolerance)
         self._session = _open_session(self.model_path, intra_op_threads)
