@@ -32,7 +32,9 @@ from it, as a pixel's footprint on a plane does (r² / z).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import shapely
@@ -167,14 +169,22 @@ def _collinear(walls: Runs, frame: _Frame, shift: int) -> NDArray[np.float64]:
     """(W,) how well wall w and wall w + shift (mod W) fit one line: the RMS distance of both runs
     from their common line over the tolerance (``inf`` where their directions, or either and the
     common line's, differ by more than ``MERGE_ANGLE_DEG``); one wall where ≤ ``MERGE_RESIDUAL``."""
+    return _collinear_shifts(walls, frame, np.array([shift]))[0]
+
+
+def _collinear_shifts(walls: Runs, frame: _Frame, shifts: NDArray[np.int64]) -> NDArray[np.float64]:
+    """(S, W) ``_collinear`` of each of the (S,) shifts, computed together."""
     _, direction, _, snapped = _lines(walls, frame)
-    other, limit = shift_rows(direction, shift), np.cos(np.deg2rad(MERGE_ANGLE_DEG))
-    merged = Runs(walls.stats + shift_rows(walls.stats, shift), walls.starts, shift_rows(walls.ends, shift))
+    wall = np.tile(np.arange(len(walls)), len(shifts))
+    other = (wall + np.repeat(shifts, len(walls))) % len(walls)
+    merged = Runs(walls.stats[wall] + walls.stats[other], walls.starts[wall], walls.ends[other])
     _, joint, fit, joint_snapped = _lines(merged, frame)
     # Two parallel walls a step apart have a common line tilted across the step: not one wall.
-    dots = [np.einsum("ij,ij->i", a, b) for a, b in ((direction, other), (joint, direction), (joint, other))]
-    keeps_axis = joint_snapped | ~(snapped & shift_rows(snapped, shift))
-    return np.where(np.all(np.array(dots) > limit, axis=0) & keeps_axis, fit, np.inf)
+    pairs = ((direction[wall], direction[other]), (joint, direction[wall]), (joint, direction[other]))
+    dots = [np.einsum("ij,ij->i", a, b) for a, b in pairs]
+    keeps_axis = joint_snapped | ~(snapped[wall] & snapped[other])
+    limit = np.cos(np.deg2rad(MERGE_ANGLE_DEG))
+    return np.where(np.all(np.array(dots) > limit, axis=0) & keeps_axis, fit, np.inf).reshape(len(shifts), -1)
 
 
 def _join(walls: Runs, first: int, last: int, keep_between: bool) -> Runs:
@@ -206,9 +216,22 @@ def _merge_collinear(walls: Runs, frame: _Frame) -> Runs:
 
 def _corners(walls: Runs, frame: _Frame) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """Corners (K, 2) of consecutive wall lines, and (K,) the wall of edge k → k + 1 (−1: connector)."""
+    following = shift_rows(np.arange(len(walls)))
+    pairs, connector = _pair_corners(walls, frame, np.arange(len(walls)), following)
+    keep = np.column_stack([np.ones(len(walls), bool), connector])
+    source = np.column_stack([np.where(connector, -1, following), following])
+    return pairs[keep], source[keep]
+
+
+def _pair_corners(
+    walls: Runs, frame: _Frame, first: NDArray[np.int64], second: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Where wall ``first[i]`` meets wall ``second[i]`` next: (n, 2, 2) two points, and (n,) whether
+    through a connecting wall (the points on each line nearest where the runs meet; else the lines'
+    crossing, then the second point, on the second line, is not a corner)."""
     point, direction, _, _ = _lines(walls, frame)
-    next_point, next_direction = shift_rows(point), shift_rows(direction)
-    meet = 0.5 * (walls.ends + shift_rows(walls.starts))
+    point, direction, next_point, next_direction = point[first], direction[first], point[second], direction[second]
+    meet = 0.5 * (walls.ends[first] + walls.starts[second])
     denominator = _cross(direction, next_direction)
     parallel = np.abs(denominator) < np.sin(np.deg2rad(PARALLEL_ANGLE_DEG))
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -217,11 +240,23 @@ def _corners(walls: Runs, frame: _Frame) -> tuple[NDArray[np.float64], NDArray[n
     connector = parallel | ~(np.hypot(*(crossing - meet).T) <= MAX_EXTENSION)
     on_this = point + np.einsum("ij,ij->i", meet - point, direction)[:, None] * direction
     on_next = next_point + np.einsum("ij,ij->i", meet - next_point, next_direction)[:, None] * next_direction
-    pairs = np.stack([np.where(connector[:, None], on_this, crossing), on_next], axis=1)  # (W, 2, 2)
-    keep = np.column_stack([np.ones(len(walls), bool), connector])
-    following = shift_rows(np.arange(len(walls)))
-    source = np.column_stack([np.where(connector, -1, following), following])
-    return pairs[keep], source[keep]
+    return np.stack([np.where(connector[:, None], on_this, crossing), on_next], axis=1), connector
+
+
+def _corners_without(walls: Runs, frame: _Frame, removed: NDArray[np.int64]) -> list[NDArray[np.float64]]:
+    """``_corners(walls.take(np.delete(np.arange(W), r)))[0]`` for each wall r of ``removed``: the
+    corners of the walls that stay are the same, and the two walls around r meet instead."""
+    count = len(walls)
+    pairs, connector = _pair_corners(walls, frame, np.arange(count), shift_rows(np.arange(count)))
+    before = (removed - 1) % count
+    joined, joined_connector = _pair_corners(walls, frame, before, (removed + 1) % count)
+    corners = []
+    for wall, previous, pair, through in zip(removed, before, joined, joined_connector):
+        kept, kept_connector = np.delete(pairs, wall, axis=0), np.delete(connector, wall)
+        at = previous if previous < wall else previous - 1
+        kept[at], kept_connector[at] = pair, through
+        corners.append(kept[np.column_stack([np.ones(count - 1, bool), kept_connector])])
+    return corners
 
 
 def _drop_straight(corners: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -233,24 +268,30 @@ def _drop_straight(corners: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def _candidates(
-    walls: Runs, frame: _Frame, corners: NDArray[np.float64], source: NDArray[np.int64]
-) -> list[tuple[Runs, float]]:
-    """Walls with one excursion removed, and the largest relative area change allowed for it: a
-    detour between two collinear walls (``SPIKE_AREA_FRACTION``), or a short wall
-    (``SHORT_WALL_AREA_FRACTION``). ``corners``, ``source``: ``_corners(walls, frame)``."""
+    walls: Runs, frame: _Frame, source: NDArray[np.int64], corners: NDArray[np.float64]
+) -> list[tuple[Callable[[], Runs], float, NDArray[np.float64]]]:
+    """Walls with one excursion removed (made on demand), the largest relative area change allowed
+    for it, and its corners: a detour between two collinear walls (``SPIKE_AREA_FRACTION``), or a
+    short wall (``SHORT_WALL_AREA_FRACTION``). ``corners``, ``source``: ``_corners(walls, frame)``."""
     count, found = len(walls), []
-    for shift in range(2, MAX_SPIKE_WALLS + 2):
-        if count - shift >= 3:
-            for first in np.flatnonzero(_collinear(walls, frame, shift) <= MERGE_RESIDUAL):
-                joined = _join(walls, int(first), int(first + shift) % count, keep_between=False)
-                found.append((joined, SPIKE_AREA_FRACTION))
+    shifts = np.arange(2, min(MAX_SPIKE_WALLS + 1, count - 3) + 1)
+    fits = _collinear_shifts(walls, frame, shifts) if len(shifts) else np.empty((0, count))
+    for shift, fit in zip(shifts, fits):
+        for first in np.flatnonzero(fit <= MERGE_RESIDUAL):
+            joined = _join(walls, int(first), int(first + shift) % count, keep_between=False)
+            found.append((partial(_same, joined), SPIKE_AREA_FRACTION, _corners(joined, frame)[0]))
     if count > 3:
         short = edge_lengths(corners) < MIN_WALL
         # A short connector is removed with the wall before or after it.
         near = np.concatenate([source[short], shift_rows(source, -1)[short & (source < 0)], shift_rows(source)[short]])
-        for wall in np.unique(near[near >= 0]):
-            found.append((walls.take(np.delete(np.arange(count), wall)), SHORT_WALL_AREA_FRACTION))
+        removed = np.unique(near[near >= 0])
+        for wall, without in zip(removed, _corners_without(walls, frame, removed)):
+            found.append((partial(walls.take, np.delete(np.arange(count), wall)), SHORT_WALL_AREA_FRACTION, without))
     return found
+
+
+def _same(walls: Runs) -> Runs:
+    return walls
 
 
 def _valid_ring(corners: NDArray[np.float64]) -> bool:
@@ -262,12 +303,12 @@ def _remove_excursions(walls: Runs, frame: _Frame) -> Runs:
     for _ in range(_MAX_PASSES):
         corners, source = _corners(walls, frame)
         area, scored = signed_area(corners), []
-        for candidate, allowed in _candidates(walls, frame, corners, source):
-            corners = _corners(candidate, frame)[0]
-            change = abs(signed_area(corners) - area) / max(abs(area), 1e-12)
+        for make, allowed, removed in _candidates(walls, frame, source, corners):
+            change = abs(signed_area(removed) - area) / max(abs(area), 1e-12)
             if change < allowed:
-                scored.append((change, len(scored), candidate, corners))
-        accepted = next((c for _, _, c, corners in sorted(scored, key=lambda s: s[:2]) if _valid_ring(corners)), None)
+                scored.append((change, len(scored), make, removed))
+        ranked = sorted(scored, key=lambda s: s[:2])
+        accepted = next((make() for _, _, make, removed in ranked if _valid_ring(removed)), None)
         if accepted is None:
             return walls
         walls = _merge_collinear(accepted, frame)

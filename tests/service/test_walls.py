@@ -201,3 +201,23 @@ def test_lines_carried_over_by_take_and_join_equal_lines_fitted_afresh() -> None
         assert len(carried) < len(runs)
         for a, b in zip(carried.memo[frame], fresh):
             np.testing.assert_array_equal(a, b)
+
+
+def test_corners_without_a_wall_and_batched_collinearity_equal_their_direct_computation() -> None:
+    """The excursion search takes the corners of the walls less one wall from the walls' own corners
+    and tests every spike width in one batch: both must equal computing each case afresh (the same
+    arithmetic per corner, so exactly)."""
+    from seg2reg.service.geometry import walls as w
+    from seg2reg.service.geometry.wall_runs import runs_between, split_breaks
+
+    ring = dense_ring(L_ROOM, seed=5, spikes=((4, 1.0, 0.9, 0.4), (1, 0.5, 0.6, 0.3)))
+    runs = runs_between(ring, split_breaks(ring, w.DEFAULT_TOLERANCE))
+    frame = w._Frame(0.0, True, w.DEFAULT_TOLERANCE)
+    removed = np.arange(len(runs))
+    for wall, corners in zip(removed, w._corners_without(runs, frame, removed)):
+        expected = w._corners(runs.take(np.delete(np.arange(len(runs)), wall)), frame)[0]
+        np.testing.assert_array_equal(corners, expected)
+    shifts = np.array([1, 2, 3, 4])
+    batched = w._collinear_shifts(runs, frame, shifts)
+    for shift, row in zip(shifts, batched):
+        np.testing.assert_array_equal(row, w._collinear(runs.take(np.arange(len(runs))), frame, int(shift)))
