@@ -291,6 +291,9 @@ def _merge(
 def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None) -> Layout:
     """Reconstruct the layout from a density logit map (see the module docstring).
 
+    On glibc the first call fixes the process's malloc thresholds so the engine's arrays reuse
+    freed heap (``seg2reg.service.allocator``: at most 32 MiB of free heap is then kept).
+
     Args:
         logits: (H, W) float density logits, W = 2H (upper half ceiling, lower half floor).
         options: camera height, secondary cameras, merge, simplification, plan source and polygon kind
