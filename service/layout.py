@@ -17,7 +17,9 @@ Stages (each timed in ``Layout.timings_ms``):
    lobes (``secondary.sample_secondary_cameras``), each rendering ``secondary_rays`` rays of
    ``secondary_samples`` samples up to ``far`` on the plan's source plane (on the ceiling
    plane at the cameras' positions / s, the depths × s), the free floor before each wall at
-   every 4th sample (``raymarch.DEFAULT_COARSE``, ``geometry.marching``).
+   every 4th sample (``raymarch.DEFAULT_COARSE``, ``geometry.marching``), each ray stopped once
+   its transmittance is below 10⁻² and the rest of its depth extrapolated
+   (``raymarch.LAYOUT_STOP_TRANSMITTANCE``).
 4. **merge** — primary and secondary vertices merged into one simple polygon by MST + tree
    diameter (``merge="mst"``, supplementary E) or by polygon union (``merge="union"``);
    secondary rays that reach ``far`` without meeting a wall contribute no vertex. An
@@ -246,6 +248,7 @@ def _secondary_polygons(
         options.secondary_samples,
         FAR_CANONICAL / plan.scale,
         plan.plane_z,
+        stop_transmittance=raymarch.LAYOUT_STOP_TRANSMITTANCE,
         coarse=raymarch.DEFAULT_COARSE,
     )
     depths = depths.astype(np.float64) * plan.scale

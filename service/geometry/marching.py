@@ -6,8 +6,13 @@ docstring of ``raymarch``)::
     depth = h · Σ_{k=1}^{K} T_k,    T_k = exp(−Σ_{j<k} ρ_j Δ_j)
 
 **Fine pass.** Samples are taken ``chunk`` at a time as (samples, rays) arrays; a ray whose
-transmittance has fallen below ε leaves between chunks, its remaining transmittance (< ε)
-uncounted, which changes its depth by less than ε·far.
+transmittance T has fallen below ε leaves between chunks. The terms it did not march are
+extrapolated as if the density stayed at its last sample's, a geometric series: h·T / (1 − e^−τ)
+for that sample's optical depth τ, at most T times the distance left. Its depth is then within
+ε·far of the full march whatever the density beyond (the terms left sum to between 0 and T·far),
+and much closer where the density behind the wall stays level: on the bundled model's real maps,
+ε = 10⁻² with the tail moved the p99 depth error against the exact march from 0.0186 to 0.0193
+(0.0256 without it) for 11 % less time (``LAYOUT_STOP_TRANSMITTANCE``).
 
 **Coarse pass** (``coarse`` = r > 1). Most of a secondary ray crosses free floor, where ρ is
 small and smooth, before it meets the wall where its transmittance is spent. The coarse pass
@@ -263,10 +268,24 @@ def _fine_pass(lookup: PlaneLookup, rays: _Rays, settings: MarchSettings, depth:
         rays.depth += step * rays.transmittance * (1.0 + decay[:-1].sum(axis=0))
         rays.transmittance *= decay[-1]
         rays.done += chunk
-        ended = (rays.transmittance < settings.stop_transmittance) | (rays.done >= settings.n_samples)
+        spent = rays.transmittance < settings.stop_transmittance
+        rays.depth[spent] += _tail(rays.subset(spent), optical[:, spent], settings)
+        ended = spent | (rays.done >= settings.n_samples)
         depth[rays.index[ended]] = rays.depth[ended]
         rays = rays.subset(~ended)
         chunk = settings.chunk
+
+
+def _tail(rays: _Rays, optical: FloatArray, settings: MarchSettings) -> FloatArray:
+    """(A,) the depth terms h·Σ T_k beyond the marched samples of spent rays, extrapolated at the
+    optical depth of each one's last sample (its (C, A) running sums ``optical``), at most the
+    transmittance times the distance left."""
+    last = optical[-1] - optical[-2] if len(optical) > 1 else optical[-1]
+    np.maximum(last, 0.0, out=last)  # a difference of running sums: rounding can make it < 0
+    step, left = rays.depth.dtype.type(settings.step), (settings.n_samples - rays.done).clip(0) * settings.step
+    with np.errstate(divide="ignore"):
+        series = step / -np.expm1(-last)  # h / (1 − e^−τ); inf where τ = 0
+    return rays.transmittance * np.minimum(series, left.astype(rays.depth.dtype))
 
 
 def _angle_steps(tangent: FloatArray) -> FloatArray:

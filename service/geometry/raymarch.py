@@ -64,6 +64,11 @@ DEFAULT_COARSE = 4
 """Coarse factor of the layout engine's secondary rays (``marching``): every 4th sample until the
 density rises. ``render_rays`` itself defaults to 1 (every sample, exact)."""
 
+LAYOUT_STOP_TRANSMITTANCE = 1e-2
+"""ε of the layout engine's secondary rays: they stop at T < 10⁻² and the rest of their depth is
+extrapolated (``marching``, fine pass); ``render_rays`` itself defaults to
+``DEFAULT_STOP_TRANSMITTANCE``."""
+
 _RAY_BLOCK = 8192
 """Rays marched together (keeps the per-chunk arrays cache-sized and OpenCV maps < 32767 wide)."""
 
@@ -231,8 +236,8 @@ def render_rays(
     Samples t_k = far·k/K (``uniform_sample_distances``), bilinear logits of the plane's half
     of the map, Δ from the exact segment angles (module docstring). Rays are marched in
     chunks of ``chunk_samples``; a ray whose transmittance has fallen below
-    ``stop_transmittance`` is dropped and its remaining transmittance (< ε) is put at the
-    sample after its last marched one, which changes its depth by less than ε·far;
+    ``stop_transmittance`` is dropped and the terms it did not march are extrapolated at its
+    last sample's density (``marching``), which changes its depth by less than ε·far;
     ``stop_transmittance=0`` marches every ray to the end (exact). With ``coarse`` = r > 1 the
     free floor before each ray's wall is marched at every r-th sample (``marching``): about
     1 / r of the samples, depths within a fraction of a sample step of the fine march.

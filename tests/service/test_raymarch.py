@@ -157,6 +157,33 @@ def test_early_termination_changes_depth_by_less_than_eps_far() -> None:
     assert not np.array_equal(exact, early)
 
 
+def test_the_extrapolated_tail_of_a_stopped_ray_is_close_to_the_full_march() -> None:
+    # Behind the walls of this soft map the density stays level: stopping at ε = 10⁻² and
+    # extrapolating the rest at the last sample's density leaves 2.5·10⁻⁵ of the ε·far = 0.16
+    # bound; leaving the rest uncounted left 6.4·10⁻⁴.
+    height = 128
+    logits = layout_maps.density_logits_from_layout(BOX, 2.8, height, 2 * height).astype(np.float64)
+    logits = np.clip(logits, -3.0, 3.0)
+    origins, directions = np.array([[0.4, 0.3]]), raymarch.ray_directions(32)
+    exact = raymarch.render_rays(logits, origins, directions, stop_transmittance=0.0)
+    early = raymarch.render_rays(logits, origins, directions, stop_transmittance=1e-2, chunk_samples=16)
+    assert np.max(np.abs(exact - early)) < 1e-4
+
+
+def test_rays_stopped_past_a_thin_ring_stay_between_zero_and_far() -> None:
+    # A ring of logit 2, 0.4 wide: a ray spends its transmittance in it and is stopped in the empty
+    # floor beyond, where float32 running sums can make the last sample's optical depth a hair
+    # below 0; that once gave the geometric tail a negative denominator and depths of −19,000.
+    height = 128
+    radius = np.abs(equirect.v_to_plane_distance(equirect.row_to_v(np.arange(height), height), 1.6))
+    ring = (np.arange(height) >= height // 2) & (radius > 2.0) & (radius < 2.4)
+    logits = np.repeat(np.where(ring, 2.0, -20.0)[:, None], 2 * height, axis=1).astype(np.float32)
+    origins = np.random.default_rng(0).uniform(-0.8, 0.8, (32, 2))
+    directions = raymarch.ray_directions(64)
+    depth = raymarch.render_rays(logits, origins, directions, 512, 16.0, stop_transmittance=1e-2, coarse=4)
+    assert np.isfinite(depth).all() and depth.min() >= 0.0 and depth.max() <= 16.0
+
+
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_coarse_march_of_a_thin_uniform_density_matches_the_sphere_geometry(dtype: type) -> None:
     """A faint fog never rises: the coarse pass alone integrates it (trapezoid over 4 samples)."""
