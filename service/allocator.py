@@ -5,9 +5,10 @@ glibc serves a request above its mmap threshold with fresh pages of its own mapp
 free memory at the top of the heap to the system above its trim threshold; both thresholds start
 at 128 KiB and glibc raises them only after it frees such a mapping, so what a process allocated
 before decides whether the next array of the same size is faulted in again, page by page (the
-kernel zeroes every 4 KiB page). On an AVX2 AMD EPYC, a process making layouts of 256×512 maps
-took 2,290–2,390 minor page faults a layout; with the thresholds fixed it took 0–11, and its
-secondary rays took 26–29 % less time (``bench/bench_layout.py``; ``docs/measured-facts.md``).
+kernel zeroes every 4 KiB page). On an AVX2 AMD EPYC, most fresh processes making layouts of
+256×512 maps took 2,240–2,390 minor page faults a layout (one took 25), about 11,000 with the
+thresholds held at 128 KiB and 0–21 with them fixed, and with them fixed the secondary rays took
+26–29 % less time (``bench/bench_layout.py``; ``docs/measured-facts.md``).
 
 ``retain_freed_memory()`` fixes both thresholds once for the process: requests under
 ``MMAP_THRESHOLD_BYTES`` come from the heap, and up to ``TRIM_THRESHOLD_BYTES`` of free heap is
