@@ -12,7 +12,8 @@ for that sample's optical depth τ, at most T times the distance left. Its depth
 ε·far of the full march whatever the density beyond (the terms left sum to between 0 and T·far),
 and much closer where the density behind the wall stays level: on the bundled model's real maps,
 ε = 10⁻² with the tail moved the p99 depth error against the exact march from 0.0186 to 0.0193
-(0.0256 without it) for 11 % less time (``LAYOUT_STOP_TRANSMITTANCE``).
+(0.0256 without it) for 11 % less time (``LAYOUT_STOP_TRANSMITTANCE``). A ray spent in the coarse
+pass gets the same tail, at its last coarse interval's optical depth per fine sample.
 
 **Coarse pass** (``coarse`` = r > 1). Most of a secondary ray crosses free floor, where ρ is
 small and smooth, before it meets the wall where its transmittance is spent. The coarse pass
@@ -201,14 +202,18 @@ def _coarse_pass(lookup: PlaneLookup, rays: _Rays, settings: MarchSettings, dept
         count = min(_COARSE_CHUNK, n_coarse - first)
         last_chunk = first + count == n_coarse
         optical, intervals = _coarse_chunk(lookup, rays, settings, first, count)
-        rises = np.diff(optical, axis=0, prepend=0.0) > RISE_OPTICAL_DEPTH
-        later = vector_math.rows_from_first_true(rises)  # intervals from the first rise on
+        increments = np.diff(optical, axis=0, prepend=0.0)  # (C, A) each interval's optical depth
+        later = vector_math.rows_from_first_true(increments > RISE_OPTICAL_DEPTH)  # from the first rise on
         rose = later > 0
         kept = np.where(rose, np.maximum(count - later - 1, 0), count if last_chunk else count - 1)
         _commit(rays, optical, intervals, kept, settings.coarse)
-        spent = ~rose & (rays.transmittance < settings.stop_transmittance)
-        rays.done[spent] = settings.n_samples  # nothing left to count (< ε·far)
-        leave = rose | spent
+        spent_mask = ~rose & (rays.transmittance < settings.stop_transmittance)
+        spent = np.flatnonzero(spent_mask)
+        if len(spent):  # a spent ray committed ≥ 1 interval: its last one's depth per fine sample
+            per_sample = increments[kept[spent] - 1, spent] / settings.coarse
+            rays.depth[spent] += _tail(rays.transmittance[spent], rays.done[spent], per_sample, settings)
+            rays.done[spent] = settings.n_samples
+        leave = rose | spent_mask
         if leave.any():
             finished.append(rays.subset(leave))
             rays = rays.subset(~leave)
@@ -272,23 +277,24 @@ def _fine_pass(lookup: PlaneLookup, rays: _Rays, settings: MarchSettings, depth:
         rays.transmittance *= decay[-1]
         rays.done += chunk
         spent = rays.transmittance < settings.stop_transmittance
-        rays.depth[spent] += _tail(rays.subset(spent), optical[:, spent], settings)
+        if spent.any():
+            last = optical[-1, spent] - (optical[-2, spent] if chunk > 1 else 0.0)  # the last sample's
+            rays.depth[spent] += _tail(rays.transmittance[spent], rays.done[spent], last, settings)
         ended = spent | (rays.done >= settings.n_samples)
         depth[rays.index[ended]] = rays.depth[ended]
         rays = rays.subset(~ended)
         chunk = settings.chunk
 
 
-def _tail(rays: _Rays, optical: FloatArray, settings: MarchSettings) -> FloatArray:
-    """(A,) the depth terms h·Σ T_k beyond the marched samples of spent rays, extrapolated at the
-    optical depth of each one's last sample (its (C, A) running sums ``optical``), at most the
-    transmittance times the distance left."""
-    last = optical[-1] - optical[-2] if len(optical) > 1 else optical[-1]
-    np.maximum(last, 0.0, out=last)  # a difference of running sums: rounding can make it < 0
-    step, left = rays.depth.dtype.type(settings.step), (settings.n_samples - rays.done).clip(0) * settings.step
+def _tail(transmittance: FloatArray, done: NDArray[np.int64], last: FloatArray, settings: MarchSettings) -> FloatArray:
+    """(S,) the depth terms h·Σ T_k beyond the ``done`` marched samples of S spent rays of
+    transmittance T, extrapolated at ``last``, the optical depth of one fine sample where each
+    stopped: h·T / (1 − e^−τ), at most T times the distance left."""
+    last = np.maximum(last, 0.0)  # a difference of running sums: rounding can make it < 0
+    step, left = transmittance.dtype.type(settings.step), (settings.n_samples - done).clip(0) * settings.step
     with np.errstate(divide="ignore"):
         series = step / -np.expm1(-last)  # h / (1 − e^−τ); inf where τ = 0
-    return rays.transmittance * np.minimum(series, left.astype(rays.depth.dtype))
+    return transmittance * np.minimum(series, left.astype(transmittance.dtype))
 
 
 def _angle_steps(tangent: FloatArray) -> FloatArray:

@@ -170,6 +170,16 @@ def test_the_extrapolated_tail_of_a_stopped_ray_is_close_to_the_full_march() -> 
     assert np.max(np.abs(exact - early)) < 1e-4
 
 
+def test_a_ray_spent_in_a_fog_gets_the_extrapolated_tail_in_the_coarse_pass() -> None:
+    # Logit −2.5 everywhere: no coarse interval gains 0.02 of optical depth, so the rays are spent
+    # in the coarse pass itself; its tail leaves 1.6·10⁻³ of the full march, 8·10⁻³ uncounted.
+    logits = np.full((256, 512), -2.5)
+    origins, directions = np.array([[0.3, -0.2]]), raymarch.ray_directions(16)
+    exact = raymarch.render_rays(logits, origins, directions, 4096, 4.0, stop_transmittance=0.0)
+    early = raymarch.render_rays(logits, origins, directions, 4096, 4.0, stop_transmittance=1e-2, coarse=4)
+    assert np.max(np.abs(exact - early)) < 3e-3
+
+
 def test_rays_stopped_past_a_thin_ring_stay_between_zero_and_far() -> None:
     # A ring of logit 2, 0.4 wide: a ray spends its transmittance in it and is stopped in the empty
     # floor beyond, where float32 running sums can make the last sample's optical depth a hair
