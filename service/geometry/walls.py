@@ -247,9 +247,13 @@ def _corners_without(walls: Runs, frame: _Frame, removed: NDArray[np.int64]) -> 
     """``_corners(walls.take(np.delete(np.arange(W), r)))[0]`` for each wall r of ``removed``: the
     corners of the walls that stay are the same, and the two walls around r meet instead."""
     count = len(walls)
-    pairs, connector = _pair_corners(walls, frame, np.arange(count), shift_rows(np.arange(count)))
     before = (removed - 1) % count
-    joined, joined_connector = _pair_corners(walls, frame, before, (removed + 1) % count)
+    # Every consecutive pair, then the pairs that meet anew, in one batch.
+    first = np.concatenate([np.arange(count), before])
+    second = np.concatenate([shift_rows(np.arange(count)), (removed + 1) % count])
+    all_pairs, all_connector = _pair_corners(walls, frame, first, second)
+    pairs, joined = all_pairs[:count], all_pairs[count:]
+    connector, joined_connector = all_connector[:count], all_connector[count:]
     corners = []
     for wall, previous, pair, through in zip(removed, before, joined, joined_connector):
         kept, kept_connector = np.delete(pairs, wall, axis=0), np.delete(connector, wall)
