@@ -11,6 +11,7 @@ from importlib.metadata import PackageNotFoundError, version
 from typing import Optional
 
 import typer
+import typer.core
 
 COMMAND_MODULES: tuple[str, ...] = ("predict", "evaluate", "compare", "serve", "synth", "export_onnx", "train")
 
@@ -21,6 +22,27 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+
+def _hide_flag_types() -> None:
+    """Rich help without a ``<bool>`` type beside a flag (``--help``, ``--version``, ``--secondary/--no-secondary``).
+
+    typer 0.29 prints every option's type in the rich help, flags included, though a flag takes
+    no value; its plain (click) help already leaves the flags' type out, and so does this.
+    """
+    option = typer.core.TyperOption
+    shown = option.display_type_rich
+    if getattr(shown, "hides_flags", False):
+        return
+
+    def display_type_rich(self: typer.core.TyperOption, ctx: object) -> Optional[str]:
+        return None if self.is_flag else shown(self, ctx)
+
+    display_type_rich.hides_flags = True  # type: ignore[attr-defined]
+    option.display_type_rich = display_type_rich  # type: ignore[method-assign]
+
+
+_hide_flag_types()
 
 
 def _package_version() -> str:

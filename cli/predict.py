@@ -1,7 +1,10 @@
 """``seg2reg predict``: the layout of one or more panoramas, as JSON and as files a person can use.
 
 Inputs: image files and folders (a folder stands for its ``.jpg``, ``.jpeg``, ``.png``,
-``.webp``, ``.bmp``, ``.tif`` and ``.tiff`` files, sorted by name, not recursing).
+``.webp``, ``.bmp``, ``.tif`` and ``.tiff`` files, sorted by name; with ``--recursive`` also those
+of its subfolders, else a folder whose images are all in subfolders is an error naming them).
+With several images, ``--out``, ``--overlay``, ``--plan`` and ``--mesh`` must name an existing
+folder (or the ``--out-dir`` folder, which is created): ``--out x.json`` is then an error.
 
 Outputs, each optional (at least one is needed). Each is a file for one image (or, when the
 path is an existing folder, ``<stem><suffix>`` inside it) and a folder receiving one
@@ -145,6 +148,9 @@ def predict(
         typer.Option(help="walls: the room's corners, fitted with straight walls; raw: the rendered polygon."),
     ] = DEFAULT_POLYGON,
     align: Annotated[AlignMode, typer.Option(help=ALIGN_HELP)] = DEFAULT_ALIGN,
+    recursive: Annotated[
+        bool, typer.Option("--recursive", "-r", help="A folder also stands for the images in its subfolders.")
+    ] = False,
 ) -> None:
     """Write the room layout (floor polygon and height, metres) of each panorama as JSON, overlay, plan or mesh."""
     with exit_on_error():
@@ -158,7 +164,7 @@ def predict(
             include_primary=include_primary,
             align=align,
         )
-    images = _expand_folders(images)
+    images = _expand_folders(images, recursive)
     targets = _all_targets(images, out, out_dir, {"overlay": overlay, "plan": plan, "mesh": mesh}, output_format)
     with exit_on_error():
         if mesh is not None:
@@ -217,18 +223,45 @@ def _outputs(
     return layout, payloads
 
 
-def _expand_folders(images: list[Path]) -> list[Path]:
-    """Each folder replaced by its image files (sorted, not recursing); files and missing paths kept."""
+def _expand_folders(images: list[Path], recursive: bool = False) -> list[Path]:
+    """Each folder replaced by its image files (sorted; also in subfolders if ``recursive``); files kept as given.
+
+    Without ``recursive``, a folder with no image of its own but images in subfolders is an error naming
+    those subfolders; one with images of its own and more in subfolders gets a ``note:`` line on stderr.
+    """
     expanded = []
     for path in images:
         if not path.is_dir():
             expanded.append(path)
             continue
-        found = sorted(child for child in path.iterdir() if child.is_file() and child.suffix.lower() in IMAGE_SUFFIXES)
+        found = _images_in(path, recursive)
+        nested = [] if recursive else _folders_with_images(path)
+        if not found and nested:
+            raise fail(f"{path}: no images in this folder, but {_listed(nested)} hold some: give --recursive")
         if not found:
             raise fail(f"{path}: no {'/'.join(IMAGE_SUFFIXES)} images in this folder")
+        if nested:
+            print(f"note: {path}: skipping the images in {_listed(nested)} (give --recursive)", file=sys.stderr)
         expanded.extend(found)
     return expanded
+
+
+def _images_in(folder: Path, recursive: bool) -> list[Path]:
+    """The image files of ``folder`` (and of every folder below it if ``recursive``), sorted by path."""
+    children = folder.rglob("*") if recursive else folder.iterdir()
+    return sorted(child for child in children if child.is_file() and child.suffix.lower() in IMAGE_SUFFIXES)
+
+
+def _folders_with_images(folder: Path) -> list[Path]:
+    """The subfolders of ``folder`` that hold an image at any depth, sorted."""
+    return sorted(child for child in folder.iterdir() if child.is_dir() and _images_in(child, recursive=True))
+
+
+def _listed(folders: list[Path]) -> str:
+    """``a/, b/ and 3 more``: the first few folders by name."""
+    names = [f"{folder.name}/" for folder in folders[:5]]
+    more = f" and {len(folders) - 5} more" if len(folders) > 5 else ""
+    return ", ".join(names) + more
 
 
 def _all_targets(
@@ -250,7 +283,7 @@ def _all_targets(
         columns["json"] = _output_paths(images, out, "--out", ".json")
     for name, path in extras.items():
         if path is not None:
-            columns[name] = _output_paths(images, path, f"--{name}", OUTPUT_SUFFIXES[name])
+            columns[name] = _output_paths(images, path, f"--{name}", OUTPUT_SUFFIXES[name], created=out_dir)
     if not columns:
         raise fail("nothing to write: give --out, --out-dir, --overlay, --plan or --mesh")
     if output_format == "horizonnet":
@@ -265,13 +298,28 @@ def _all_targets(
     return [{name: paths[index] for name, paths in columns.items()} for index in range(len(images))]
 
 
-def _output_paths(images: list[Path], out: Path, option: str, suffix: str, always_folder: bool = False) -> list[Path]:
-    """The path of one output of each image; raises ``typer.Exit`` on an ambiguous path."""
+def _output_paths(
+    images: list[Path],
+    out: Path,
+    option: str,
+    suffix: str,
+    always_folder: bool = False,
+    created: Optional[Path] = None,
+) -> list[Path]:
+    """The path of one output of each image; raises ``typer.Exit`` on an ambiguous path.
+
+    For several images ``out`` must be an existing folder, or ``created`` (the ``--out-dir`` folder).
+    """
     stems = [image.stem for image in images]
     if len(images) == 1 and not always_folder:
         return [out / f"{stems[0]}{suffix}" if out.is_dir() else out]
     if out.exists() and not out.is_dir():
         raise fail(f"{option} {out} must be a directory when predicting {len(images)} images")
+    if not always_folder and not out.is_dir() and (created is None or out.resolve() != created.resolve()):
+        raise fail(
+            f"{option} {out} must be an existing directory when predicting {len(images)} images "
+            "(create it first, or give --out-dir DIR, which is created)"
+        )
     duplicates = sorted({stem for stem in stems if stems.count(stem) > 1})
     if duplicates:
         raise fail(f"several images would write the same file in {out}: {', '.join(duplicates)}")

@@ -54,7 +54,9 @@ def serve(
     ] = None,
     log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "info",
 ) -> None:
-    """Serve POST /layout and GET /healthz over HTTP."""
+    """Serve the layout service over HTTP: POST /layout (a panorama in, its layout out), GET /healthz (liveness),
+    GET /readyz (200 once the model is warm), the web page at GET /, the API docs at GET /docs
+    (schema: GET /openapi.json)."""
     import uvicorn
 
     from seg2reg.service.app import create_app

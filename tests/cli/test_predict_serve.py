@@ -182,6 +182,7 @@ def test_one_image_into_an_existing_directory(oracle_model_path: Path, images: d
 
 def test_several_images_write_one_file_each(oracle_model_path: Path, images: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "layouts"
+    out.mkdir()
     result = _predict(images["good"], images["other"], "--out", out, "--model", oracle_model_path, "--no-secondary")
     assert result.exit_code == 0, result.output
     assert _files(out) == ["good.json", "other.json"]
@@ -192,6 +193,7 @@ def test_bad_images_fail_alone_and_leave_no_file(
     oracle_model_path: Path, images: dict[str, Path], tmp_path: Path
 ) -> None:
     out = tmp_path / "layouts"
+    out.mkdir()
     missing = tmp_path / "in" / "missing.png"
     result = _predict(
         images["square"], images["good"], images["text"], missing, "--out", out, "--model", oracle_model_path,
@@ -238,7 +240,7 @@ def test_without_a_model_the_bundled_one_predicts(images: dict[str, Path], tmp_p
 def test_a_bad_model_fails_before_any_output(images: dict[str, Path], tmp_path: Path, model: str) -> None:
     (tmp_path / "garbage.onnx").write_bytes(b"garbage")
     out = tmp_path / "out"
-    result = _predict(images["good"], images["other"], "--out", out, "--model", tmp_path / model)
+    result = _predict(images["good"], images["other"], "--out-dir", out, "--model", tmp_path / model)
     assert result.exit_code == 2
     assert result.stderr.startswith(f"error: {tmp_path / model}: ")
     assert not out.exists()
@@ -277,9 +279,10 @@ def test_images_with_the_same_stem_are_refused(
     twin = tmp_path / "elsewhere" / "good.jpg"
     twin.parent.mkdir()
     twin.write_bytes(panorama_png)
+    (tmp_path / "out").mkdir()
     result = _predict(images["good"], twin, "--out", tmp_path / "out", "--model", oracle_model_path)
     assert result.exit_code == 2 and "same file" in result.stderr and "good" in result.stderr
-    assert not (tmp_path / "out").exists()
+    assert _files(tmp_path / "out") == []
 
 
 def test_version() -> None:
