@@ -44,6 +44,7 @@ from seg2reg.service import errors
 from seg2reg.service.admission import Admission
 from seg2reg.service.api import router
 from seg2reg.service.blas import limit_blas_threads
+from seg2reg.service.edit_routes import router as edit_router
 from seg2reg.service.health import NOT_LOADED, ModelHealth, warm_up
 from seg2reg.service.middleware import BodyLimits, LoadShedding, RequestId
 from seg2reg.service.pages import add_pages
@@ -151,6 +152,7 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
     app.add_middleware(RequestId)
     _add_exception_handlers(app)
     app.include_router(router)
+    app.include_router(edit_router)  # POST /layout/export: an edited layout's files
     add_pages(app)
     return app
 
@@ -180,6 +182,7 @@ def _worker_config(settings: ServiceSettings) -> WorkerConfig:
         aspect_tolerance=settings.aspect_tolerance,
         max_pixels=settings.max_pixels,
         max_bytes=settings.max_upload_bytes,
+        image_formats=settings.image_formats,
     )
 
 
