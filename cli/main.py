@@ -13,7 +13,16 @@ from typing import Optional
 import typer
 import typer.core
 
-COMMAND_MODULES: tuple[str, ...] = ("predict", "evaluate", "compare", "serve", "synth", "export_onnx", "train")
+COMMAND_MODULES: tuple[str, ...] = (
+    "predict",
+    "batch",
+    "evaluate",
+    "compare",
+    "serve",
+    "synth",
+    "export_onnx",
+    "train",
+)
 
 app = typer.Typer(
     name="seg2reg",

@@ -1,0 +1,142 @@
+"""``run_batch`` with the local engine: a row per input, the layout JSON's fields, resume, crashes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+pq = pytest.importorskip("pyarrow.parquet")
+
+from seg2reg.service.batch import BatchConfig, LocalEngine, WorkerSetup, read_results, run_batch
+from seg2reg.service.batch.rows import LAYOUT_FIELDS, SCHEMA
+from seg2reg.service.batch.store import JobLockedError, PartStore
+from seg2reg.service.options import LayoutOptions
+from seg2reg.service.predictor import LayoutPredictor
+from seg2reg.service.schemas import LayoutResponse, ModelInfo
+from tests.service.batch_helpers import FAST, children_of, stable_rows, write_panoramas
+
+
+def _config(source: Path, out: Path, model: Path, **changes: object) -> BatchConfig:
+    fields = {"options": LayoutOptions(**FAST), "setup": WorkerSetup(str(model)), "commit_every": 3, **changes}
+    return BatchConfig(str(source), out, **fields)  # type: ignore[arg-type]
+
+
+def test_every_field_of_the_layout_json_is_a_column() -> None:
+    assert set(LayoutResponse.model_fields) <= set(LAYOUT_FIELDS) <= set(SCHEMA.names)
+
+
+def test_one_row_per_input_equal_to_the_in_process_predictor(tmp_path: Path, oracle_model_path: Path) -> None:
+    images = write_panoramas(tmp_path / "in", 5)
+    (tmp_path / "in" / "broken.png").write_bytes(b"\x89PNG not really")
+    config = _config(tmp_path / "in", tmp_path / "out", oracle_model_path, writes=("json", "plan"))
+    report = run_batch(config, LocalEngine(config.setup, workers=2, chunk=2))
+    assert (report.inputs, report.computed, report.failed, report.skipped) == (6, 6, 1, 0)
+    table = pq.read_table(tmp_path / "out")  # the folder is the dataset
+    assert table.num_rows == 6 and len(set(table["input_id"].to_pylist())) == 6
+    rows = {Path(row["input"]).name: row for row in table.to_pylist()}
+    broken = rows.pop("broken.png")
+    assert (broken["status"], broken["error_code"], broken["floor_polygon"]) == ("error", "invalid_image", None)
+    assert "broken.png" in broken["error_message"]
+    predictor = LayoutPredictor(oracle_model_path, intra_op_threads=1)
+    info = ModelInfo.from_metadata(predictor.metadata)
+    for image in images:
+        row = rows[image.name]
+        expected = LayoutResponse.from_layout(predictor.predict(image, config.options), info).model_dump(mode="json")
+        assert row["status"] == "ok" and row["error_code"] is None
+        for name in set(LAYOUT_FIELDS) - {"timing_ms", "floor_polygon", "primary_polygon"}:
+            assert row[name] == expected[name], name
+        assert row["floor_polygon"] == [list(point) for point in expected["floor_polygon"]]
+        assert set(dict(row["timing_ms"])) == set(expected["timing_ms"])
+        assert row["model_name"] == info.name and len(row["model_sha256"]) == 64
+        assert row["size_bytes"] == image.stat().st_size
+        stem = image.relative_to(tmp_path / "in").with_suffix("").as_posix()
+        assert row["files"] == [f"_files/{stem}.json", f"_files/{stem}.plan.svg"]
+        written = json.loads((tmp_path / "out" / row["files"][0]).read_text())
+        assert written["floor_polygon"] == json.loads(row["layout_json"])["floor_polygon"]
+    assert len({row["worker"] for row in rows.values()}) == 2  # both workers computed
+
+
+def test_a_rerun_skips_what_is_done_by_content_and_options(tmp_path: Path, oracle_model_path: Path) -> None:
+    images = write_panoramas(tmp_path / "in", 4)
+    config = _config(tmp_path / "in", tmp_path / "out", oracle_model_path)
+    engine = LocalEngine(config.setup, workers=1)
+    run_batch(config, engine)
+    first = stable_rows(read_results(tmp_path / "out"))
+    os.utime(images[0], ns=(0, 12345))  # touched, same bytes: still done (its hash is checked)
+    images[1].write_bytes(images[2].read_bytes())  # new content: redone
+    again = run_batch(config, engine)
+    assert (again.skipped, again.computed, again.superseded) == (3, 1, 1)
+    table = read_results(tmp_path / "out")
+    assert table.num_rows == 4 and pq.read_table(tmp_path / "out").num_rows == 4  # the parts hold each once
+    changed = {row["input"]: row for row in stable_rows(table)}[str(images[1].resolve())]
+    assert changed["content_sha256"] == {row["input"]: row for row in first}[str(images[2].resolve())]["content_sha256"]
+    other = run_batch(_config(tmp_path / "in", tmp_path / "out", oracle_model_path, options=LayoutOptions(
+        align="off", camera_height_m=2.0)), engine)  # fmt: skip
+    assert (other.skipped, other.computed, other.superseded) == (0, 4, 4)
+    assert {row["camera_height"] for row in read_results(tmp_path / "out").to_pylist()} == {2.0}
+
+
+def test_manifest_rows_with_invalid_options_are_error_rows(tmp_path: Path, oracle_model_path: Path) -> None:
+    images = write_panoramas(tmp_path, 2)
+    manifest = tmp_path / "m.jsonl"
+    lines = [{"path": str(images[0]), "camera_height": 1.2}, {"path": str(images[1]), "camera_height": 99}]
+    manifest.write_text("\n".join(json.dumps(line) for line in lines))
+    config = _config(manifest, tmp_path / "out", oracle_model_path)
+    report = run_batch(config, LocalEngine(config.setup, workers=1))
+    assert (report.computed, report.failed) == (2, 1)
+    rows = {Path(row["input"]).name: row for row in read_results(tmp_path / "out").to_pylist()}
+    assert rows[images[0].name]["camera_height"] == 1.2
+    assert rows[images[1].name]["error_code"] == "invalid_parameter"
+    assert "camera_height" in rows[images[1].name]["error_message"]
+
+
+def test_one_job_at_a_time_per_folder(tmp_path: Path) -> None:
+    first, second = PartStore(tmp_path / "out"), PartStore(tmp_path / "out")
+    first.lock()
+    with pytest.raises(JobLockedError, match="another seg2reg batch job"):
+        second.lock()
+    first.unlock()
+    second.lock()
+    second.unlock()
+
+
+def test_a_killed_worker_has_its_inputs_retried(tmp_path: Path, oracle_model_path: Path) -> None:
+    write_panoramas(tmp_path / "in", 10)
+    config = _config(tmp_path / "in", tmp_path / "out", oracle_model_path)
+    reference = _config(tmp_path / "in", tmp_path / "reference", oracle_model_path)
+    run_batch(reference, LocalEngine(reference.setup, workers=1))
+    killed: list[int] = []
+
+    def kill_a_worker() -> None:
+        deadline = time.monotonic() + 120
+        while not killed and time.monotonic() < deadline:
+            parts = PartStore(tmp_path / "out").parts()
+            workers = [pid for pid in children_of(os.getpid()) if _is_python(pid)]
+            if parts and workers:  # mid-job: a part is committed, workers compute the rest
+                os.kill(workers[0], signal.SIGKILL)
+                killed.append(workers[0])
+            time.sleep(0.05)
+
+    watcher = threading.Thread(target=kill_a_worker)
+    watcher.start()
+    report = run_batch(config, LocalEngine(config.setup, workers=2, chunk=2))
+    watcher.join()
+    assert killed, "no worker was killed"
+    assert report.computed == 10 and report.failed == 0
+    table = read_results(tmp_path / "out")
+    assert table.num_rows == 10 and len(set(table["input_id"].to_pylist())) == 10
+    assert stable_rows(table) == stable_rows(read_results(tmp_path / "reference"))
+
+
+def _is_python(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as stream:
+            return b"spawn_main" in stream.read()
+    except OSError:
+        return False
