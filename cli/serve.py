@@ -53,6 +53,13 @@ def serve(
         Optional[AlignMode], typer.Option(help=f"{ALIGN_HELP} Else ${ENV_PREFIX}ALIGN, else auto.")
     ] = None,
     log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "info",
+    review: Annotated[
+        Optional[Path],
+        typer.Option(
+            help="Serve this folder's panoramas and the layouts predict --out-dir wrote beside them as a review "
+            "queue at /review (least confident first); saving an edit writes <stem>.edited.json beside the image."
+        ),
+    ] = None,
 ) -> None:
     """Serve the layout service over HTTP: POST /layout (a panorama in, its layout out), GET /healthz (liveness),
     GET /readyz (200 once the model is warm), the web page at GET /, the API docs at GET /docs
@@ -75,8 +82,17 @@ def serve(
         settings = ServiceSettings(**overrides)
     except ValidationError as exc:
         raise fail(f"invalid {ENV_PREFIX}* environment: {exc}") from exc
+    if review is not None and workers != 1:
+        raise fail("--review needs --workers 1 (one process owns the folder's edits)")
     if workers == 1:
-        uvicorn.run(create_app(settings), host=host, port=port, log_level=log_level)
+        app = create_app(settings)
+        if review is not None:
+            from seg2reg.service.review import add_review
+
+            if not review.is_dir():
+                raise fail(f"{review}: review folder not found")
+            add_review(app, review)
+        uvicorn.run(app, host=host, port=port, log_level=log_level)
         return
     # uvicorn starts each extra worker as a fresh process that imports the app factory by name,
     # so an app object cannot be passed: the environment is the one channel those processes read.

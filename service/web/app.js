@@ -12,6 +12,7 @@ const SUFFIXES = {
   json: ".edited.json", plan: ".plan.svg", overlay: ".overlay.png", mesh: ".glb",
   horizonnet: ".horizonnet.json", label_cor: ".label_cor.txt",
 };
+const KEY_STORE = "seg2reg-api-key"; // shared with review.js
 const review = new URLSearchParams(window.location.search).get("review");
 let image = null; // the panorama as a Blob, with .name
 let editor = null;
@@ -22,7 +23,7 @@ function setStatus(text, failed = false) {
 }
 
 function headers(extra = {}) {
-  const key = $("api-key").value;
+  const key = $("api-key").value || sessionStorage.getItem(KEY_STORE) || "";
   return key ? { ...extra, "X-API-Key": key } : extra;
 }
 
@@ -151,12 +152,14 @@ async function save() {
 }
 
 async function openReview(name) {
-  $("request").hidden = true;
+  for (const id of ["drop", "camera-label", "run"]) $(id).hidden = true;
   $("review-link").hidden = false;
   setStatus(`Opening ${name} …`);
   try {
     const base = `/review/api/items/${encodeURIComponent(name)}`;
-    const [picture, layout] = await Promise.all([fetch(`${base}/image`).then(checked), fetch(`${base}/layout`).then(checked)]);
+    const [picture, layout] = await Promise.all([
+      fetch(`${base}/image`, { headers: headers() }).then(checked), fetch(`${base}/layout`, { headers: headers() }).then(checked),
+    ]);
     image = new File([await picture.blob()], name, { type: picture.headers.get("content-type") });
     await open(await layout.json());
     setStatus(`${name}: opened from the review queue`);
@@ -183,6 +186,7 @@ function onKey(event) {
 
 function wire() {
   $("request").addEventListener("submit", reconstruct);
+  $("api-key").addEventListener("change", () => sessionStorage.setItem(KEY_STORE, $("api-key").value));
   $("file").addEventListener("change", () => choose($("file").files[0]));
   const drop = $("drop");
   drop.addEventListener("dragover", (event) => { event.preventDefault(); drop.classList.add("over"); });
