@@ -11,6 +11,8 @@
    within ``REFINE_ANGLE_DEG``. When ≥ ``MIN_MANHATTAN_FRACTION`` of the length lies near the
    axes α + k·90°, a run within ``SNAP_ANGLE_DEG`` whose ends move by at most the tolerance is
    snapped onto its axis (through its centroid); the others keep their direction (Atlanta).
+   When ≥ ``MANHATTAN_ROOM_FRACTION`` lies near the axes, steps 4–5 run once more with every
+   wall within ``SNAP_ANGLE_DEG`` snapped, however far its ends move: the room's walls are parallel.
 4. **merge** — consecutive walls become one, best first, while both runs lie within
    ``MERGE_RESIDUAL`` tolerances (RMS) of a common line turning neither by ``MERGE_ANGLE_DEG``
    (two snapped walls only onto their axis).
@@ -18,7 +20,9 @@
    spike, a notch) or a wall under ``MIN_WALL`` is removed, smallest area change first, while
    that change is below ``SPIKE_AREA_FRACTION`` (``SHORT_WALL_AREA_FRACTION``).
 6. **corners** — consecutive lines are intersected; (nearly) parallel walls, or a crossing
-   farther than ``MAX_EXTENSION`` from where the runs meet, get a connecting wall between them.
+   farther than ``MAX_EXTENSION`` from where the runs meet, get a connecting wall between them,
+   unless that wall would lie along one of the two (within the tolerance): then the wall is
+   continued to the crossing, with no corner on its line.
 
 Steps 1–3 (runs, lines, the dominant direction) are in ``wall_runs``. A self-crossing result
 keeps its largest simple part; one that is still invalid or keeps an IoU
@@ -33,7 +37,7 @@ from it, as a pixel's footprint on a plane does (r² / z).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 
 import numpy as np
@@ -69,6 +73,11 @@ corner counts against 30 % with 0.15, the 2D IoU 0.1 point higher."""
 
 MIN_MANHATTAN_FRACTION = 0.5
 """The frame is used when at least this share of the run length is near its axes (most walls)."""
+
+MANHATTAN_ROOM_FRACTION = 0.9
+"""From this share near the axes the room is Manhattan: every run within ``SNAP_ANGLE_DEG`` snaps,
+however far its ends move, so its walls are parallel (a network's boundary of a rectangular room
+may lean 5–7° over a 4.5 m wall, 0.2 m at its ends)."""
 
 MERGE_ANGLE_DEG = 10.0
 """Walls closer than this in direction may be one (noise on 1 m runs stays below it)."""
@@ -128,11 +137,13 @@ class WallPolygon:
 
 @dataclass(frozen=True)
 class _Frame:
-    """The Manhattan frame (α radians in [0, π/2), whether runs snap to it) and the tolerance."""
+    """The Manhattan frame (α radians in [0, π/2), whether runs snap to it, whether every run near
+    an axis does: ``MANHATTAN_ROOM_FRACTION``) and the tolerance."""
 
     alpha: float
     snap: bool
     tolerance: float
+    parallel: bool = False
 
 
 def _lines(walls: Runs, frame: _Frame) -> tuple[NDArray, NDArray, NDArray, NDArray]:
@@ -156,7 +167,8 @@ def _fit_lines(walls: Runs, frame: _Frame) -> tuple[NDArray, NDArray, NDArray, N
         snapped_ratio = rms_distance(covariance, snapped) / tolerance
         # Half the run's extent (√(12 λ) for a uniform segment) times the turn moves its ends.
         half_extent = 0.5 * np.sqrt(12.0 * (covariance[:, 0] + covariance[:, 2]))
-        use = (np.abs(turn) <= np.deg2rad(SNAP_ANGLE_DEG)) & (half_extent * np.abs(np.sin(turn)) <= frame.tolerance)
+        fits = frame.parallel | (half_extent * np.abs(np.sin(turn)) <= frame.tolerance)
+        use = (np.abs(turn) <= np.deg2rad(SNAP_ANGLE_DEG)) & fits
         angle, ratio = np.where(use, snapped, angle), np.where(use, snapped_ratio, ratio)
     return point, np.column_stack([np.cos(angle), np.sin(angle)]), ratio, use
 
@@ -237,9 +249,15 @@ def _pair_corners(
     with np.errstate(divide="ignore", invalid="ignore"):
         t = _cross(next_point - point, next_direction) / denominator
     crossing = point + t[:, None] * direction
-    connector = parallel | ~(np.hypot(*(crossing - meet).T) <= MAX_EXTENSION)
     on_this = point + np.einsum("ij,ij->i", meet - point, direction)[:, None] * direction
     on_next = next_point + np.einsum("ij,ij->i", meet - next_point, next_direction)[:, None] * next_direction
+    # A connector along either wall (its other end within the tolerance of that wall's line) is
+    # that wall continued: the walls meet at their crossing instead, with no corner on one line.
+    allowed = tolerances(meet, frame.tolerance)
+    along = (np.abs(_cross(direction, on_next - point)) <= allowed) | (
+        np.abs(_cross(next_direction, on_this - next_point)) <= allowed
+    )
+    connector = parallel | ~((np.hypot(*(crossing - meet).T) <= MAX_EXTENSION) | along)
     return np.stack([np.where(connector[:, None], on_this, crossing), on_next], axis=1), connector
 
 
@@ -331,6 +349,9 @@ def _fit(ring: NDArray[np.float64], tolerance: float) -> WallPolygon | None:
     alpha, aligned = dominant_angle(angle, walls.stats[:, 0])
     frame = _Frame(alpha, aligned >= MIN_MANHATTAN_FRACTION, tolerance)
     walls = _remove_excursions(_merge_collinear(walls, frame), frame)
+    if aligned >= MANHATTAN_ROOM_FRACTION:  # the merged walls near an axis snap onto it: parallel walls
+        frame = replace(frame, parallel=True)
+        walls = _remove_excursions(_merge_collinear(walls, frame), frame)
     corners = _drop_straight(_corners(walls, frame)[0])
     if not np.isfinite(corners).all() or len(corners) < 3:
         return None
