@@ -1,7 +1,7 @@
 """Export a ``DensityNet`` to the ONNX contract of ``seg2reg.service.model_metadata``.
 
 The graph takes ``image``: uint8 (1, H, W, 3) RGB and returns ``logits``: float32
-(1, 1, H, W), or a baseline decoder's outputs (``DECODER_OUTPUTS``: ``boundaries`` and
+(1, 1, H, W), or a baseline decoder's outputs (``RuntimeDecoder.outputs``: ``boundaries`` and
 ``corners``, or ``horizon_depth`` and ``layout_height``), the decoder named in the metadata's
 ``decoder``; the conversion to float, the NHWC→NCHW transpose and the mean/std
 normalisation run inside the graph (``docs/measured-facts.md``, "Normalisation inside the graph": in NumPy
@@ -52,13 +52,14 @@ from numpy.typing import NDArray
 from torch import nn
 
 from seg2reg.model.checkpoint import Checkpoint, load_checkpoint
-from seg2reg.model.decoders import runtime_outputs
+from seg2reg.model.decoders import DECODERS, runtime_outputs
 from seg2reg.model.network import DensityNet, check_input_size
 from seg2reg.model.onnx_file import ExportError, ort_output_function, write_metadata
 from seg2reg.model.parity import ParityCase, compare_models, layout_stability, synthetic_inputs
+from seg2reg.service import decoders as runtime
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.files import atomic_path
-from seg2reg.service.model_metadata import DECODER_OUTPUTS, INPUT_NAME, ModelMetadata
+from seg2reg.service.model_metadata import INPUT_NAME, ModelMetadata
 
 EXPORT_OPSET = 18
 PARITY_ATOL = 1e-4
@@ -180,7 +181,7 @@ def _export_graph(wrapper: UInt8DensityModel, path: Path, height: int, width: in
                 (example,),
                 str(path),
                 input_names=[INPUT_NAME],
-                output_names=[spec.name for spec in DECODER_OUTPUTS[wrapper.decoder]],
+                output_names=list(runtime.DECODERS.lookup(wrapper.decoder).output_names),
                 opset_version=EXPORT_OPSET,
                 dynamo=True,
                 external_data=False,
@@ -195,13 +196,13 @@ def _export_graph(wrapper: UInt8DensityModel, path: Path, height: int, width: in
 
 def _torch_logit_function(wrapper: UInt8DensityModel):
     """(H, W, 3) uint8 → the wrapper's outputs by name, batch axis dropped (a map also its channel)."""
-    specs = DECODER_OUTPUTS[wrapper.decoder]
+    specs = runtime.DECODERS.lookup(wrapper.decoder).outputs
 
     def run(image: NDArray[np.uint8]) -> dict[str, NDArray]:
         with torch.no_grad():
             found = wrapper(torch.from_numpy(np.ascontiguousarray(image))[None])
         tensors = (found,) if isinstance(found, torch.Tensor) else found
-        return {spec.name: (t[0, 0] if spec.kind == "map" else t[0]).numpy() for spec, t in zip(specs, tensors)}
+        return {spec.name: spec.sample(t).numpy() for spec, t in zip(specs, tensors)}
 
     return run
 
@@ -248,7 +249,7 @@ def _input_size(network: DensityNet, height: Optional[int], width: Optional[int]
         check_input_size(height, width)
     except ValueError as exc:
         raise InvalidParameterError(str(exc)) from exc
-    if network.config.decoder != "seg2reg" and height != network.config.input_height:
+    if not DECODERS.lookup(network.config.decoder).any_input_height and height != network.config.input_height:
         raise InvalidParameterError(
             f"a {network.config.decoder} network takes its training height {network.config.input_height} only, "
             f"not {height}"
@@ -279,7 +280,7 @@ def _metadata(
 ) -> ModelMetadata:
     """The ``ModelMetadata`` of an export (default name ``seg2reg-[<decoder>-]<backbone>-<H>x<W>``)."""
     config = network.config
-    tag = "" if config.decoder == "seg2reg" else f"{config.decoder}-"
+    tag = f"{config.decoder}-" if DECODERS.lookup(config.decoder).names_exports else ""
     return ModelMetadata(
         name=name or f"seg2reg-{tag}{config.backbone}-{height}x{width}",
         input_height=height,
@@ -327,8 +328,11 @@ def export_onnx(
     network, training = _resolve_model(checkpoint_or_model, prefer_swa)
     height, width = _input_size(network, height, width)
     out_path = Path(out_path)
-    if int8_calibration_dir is not None and network.config.decoder != "seg2reg":
-        raise InvalidParameterError(f"int8 export is for seg2reg models only, this one is {network.config.decoder}")
+    if int8_calibration_dir is not None and not DECODERS.lookup(network.config.decoder).int8_export:
+        quantisable = ", ".join(name for name, decoder in DECODERS.items() if decoder.int8_export)
+        raise InvalidParameterError(
+            f"int8 export is for {quantisable} models only, this one is {network.config.decoder}"
+        )
     metadata = _metadata(network, height, width, name, training)
     calibration = None
     if int8_calibration_dir is not None:

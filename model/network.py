@@ -21,9 +21,8 @@ from torch import nn
 
 from seg2reg.model.backbones import create_backbone, list_backbones
 from seg2reg.model.backbones.weights import load_backbone_weights
-from seg2reg.model.decoders import build_head
+from seg2reg.model.decoders import DECODERS, build_head
 from seg2reg.model.head import HEAD_STRIDES
-from seg2reg.service.model_metadata import DECODERS
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)

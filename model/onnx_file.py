@@ -10,8 +10,10 @@ import numpy as np
 import onnx
 from numpy.typing import NDArray
 
+from seg2reg.service.decoders import DECODERS
+from seg2reg.service.decoders.seg2reg import OUTPUT_NAME
 from seg2reg.service.errors import InvalidModelError
-from seg2reg.service.model_metadata import DECODER_OUTPUTS, INPUT_NAME, OUTPUT_NAME, ModelMetadata
+from seg2reg.service.model_metadata import INPUT_NAME, ModelMetadata
 from seg2reg.service.onnx_runtime import ort
 
 
@@ -55,10 +57,10 @@ def ort_output_function(path: Path, decoder: str, threads: Optional[int] = None)
     if threads:
         options.intra_op_num_threads = threads
     session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-    specs = DECODER_OUTPUTS[decoder]
+    specs = DECODERS.lookup(decoder).outputs
 
     def run(image: NDArray[np.uint8]) -> dict[str, NDArray[np.float32]]:
         found = session.run([spec.name for spec in specs], {INPUT_NAME: image[None]})
-        return {spec.name: value[0, 0] if spec.kind == "map" else value[0] for spec, value in zip(specs, found)}
+        return {spec.name: spec.sample(value) for spec, value in zip(specs, found)}
 
     return run

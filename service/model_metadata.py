@@ -9,61 +9,29 @@ Graph interface (both fixed by this contract):
         graph, so the runtime only resizes.
         ``"float32_rgb_nchw"``: float32 (1, 3, H, W) RGB, the runtime computes
         (pixel / 255 − mean) / std with the recorded ``mean``/``std``.
-    outputs — named by the ``decoder`` the model declares (``DECODER_OUTPUTS``):
-        ``"seg2reg"`` (the default, and every model exported before decoders existed):
-            ``logits`` float32 (1, 1, h, w), the Seg2Reg density logits (pre-softplus) with
-            w = 2h (h may be below H when the head runs at lower resolution).
-        ``"horizonnet"`` (the HorizonNet-style baseline):
-            ``boundaries`` float32 (1, 2, W): per column the ceiling–wall then the floor–wall
-            boundary latitude v, radians (``equirect``: positive downward);
-            ``corners`` float32 (1, 1, W): per column the probability in [0, 1] of a wall–wall corner.
-        ``"led2"`` (the LED²-Net-style baseline):
-            ``horizon_depth`` float32 (1, 1, W): per column the horizontal distance from the
-            camera to the wall, canonical units (camera 1.6 above the floor);
-            ``layout_height`` float32 (1, 1): the floor-to-ceiling height, canonical units.
-        The runtime turns them into a ``Layout`` with ``seg2reg.service.decoders.decode_layout``.
+    outputs — those of the ``decoder`` the model declares, in order: ``RuntimeDecoder.outputs`` of
+        its record in ``seg2reg.service.decoders.DECODERS`` (each decoder's module documents
+        them). ``"seg2reg"``, the default and every model exported before decoders existed, has
+        one: ``logits`` float32 (1, 1, h, w), the density logits (pre-softplus) with w = 2h
+        (h may be below H when the head runs at lower resolution). The runtime turns them into a
+        ``Layout`` with ``seg2reg.service.decoders.decode_layout``.
 """
 
 from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass, field
-from types import MappingProxyType
-from typing import Any, Literal, Mapping
+from typing import Any, Mapping
 
+from seg2reg.service.decoders import DECODERS
 from seg2reg.service.errors import InvalidModelError
 from seg2reg.service.geometry.equirect import CONVENTION_VERSION
 
 INPUT_NAME = "image"
-OUTPUT_NAME = "logits"
 INPUT_FORMATS = ("uint8_rgb_nhwc", "float32_rgb_nchw")
 DEFAULT_DECODER = "seg2reg"
 METADATA_KEY = "seg2reg"
 """All metadata lives as one JSON object under this ``metadata_props`` key."""
-
-OutputKind = Literal["map", "columns", "scalar"]
-"""An output's layout: ``map`` (1, 1, h, 2h); ``columns`` (1, C, W), W the input width; ``scalar`` (1, C)."""
-
-
-@dataclass(frozen=True)
-class OutputSpec:
-    """One graph output of a decoder: its name, layout (``OutputKind``) and channels C."""
-
-    name: str
-    kind: OutputKind
-    channels: int = 1
-
-
-DECODER_OUTPUTS: Mapping[str, tuple[OutputSpec, ...]] = MappingProxyType(
-    {
-        "seg2reg": (OutputSpec(OUTPUT_NAME, "map"),),
-        "horizonnet": (OutputSpec("boundaries", "columns", 2), OutputSpec("corners", "columns", 1)),
-        "led2": (OutputSpec("horizon_depth", "columns", 1), OutputSpec("layout_height", "scalar", 1)),
-    }
-)
-"""The graph outputs of each decoder, in the graph's order (module docstring)."""
-
-DECODERS: tuple[str, ...] = tuple(DECODER_OUTPUTS)
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """``LayoutPredictor``: panorama → ONNX network outputs → ``Layout``, with onnxruntime.
 
 The model is any ONNX graph honouring ``seg2reg.service.model_metadata``: input ``image``, the
-outputs of the decoder it declares (``DECODER_OUTPUTS``: ``logits`` (1, 1, h, 2h) for Seg2Reg,
+outputs of the decoder it declares (``RuntimeDecoder.outputs``: ``logits`` (1, 1, h, 2h) for Seg2Reg,
 per-column outputs for the HorizonNet- and LED²-Net-style baselines) and a ``seg2reg`` metadata
 entry. The predictor refuses a model without that metadata, or whose graph contradicts it, with
 ``InvalidModelError``, and turns the outputs into a ``Layout`` with the declared decoder's
@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 
 from seg2reg.service.allocator import retain_freed_memory
 from seg2reg.service.blas import one_blas_thread
-from seg2reg.service.decoders import decode_layout
+from seg2reg.service.decoders import DECODERS, decode_layout
 from seg2reg.service.decoders.outputs import (
     NetworkOutputs,
     check_graph_outputs,
@@ -46,6 +46,8 @@ from seg2reg.service.decoders.outputs import (
     mean_outputs,
     view_outputs,
 )
+from seg2reg.service.decoders.record import OutputSpec
+from seg2reg.service.decoders.seg2reg import OUTPUT_NAME
 from seg2reg.service.errors import InvalidImageError, InvalidModelError, InvalidParameterError, UninformativeImageError
 from seg2reg.service.geometry.equirect import mirror_columns, rotate_half_turn
 from seg2reg.service.geometry.rectify import rectify_panorama
@@ -62,7 +64,7 @@ from seg2reg.service.image_io import (
 )
 from seg2reg.service.int8_kernels import fused_int8_overflows
 from seg2reg.service.layout import Layout
-from seg2reg.service.model_metadata import DECODER_OUTPUTS, INPUT_NAME, OUTPUT_NAME, ModelMetadata
+from seg2reg.service.model_metadata import INPUT_NAME, ModelMetadata
 from seg2reg.service.onnx_runtime import ort
 from seg2reg.service.options import AlignMode, LayoutOptions
 
@@ -154,8 +156,9 @@ class LayoutPredictor:
         )
         if fused_int8_overflows(str(self.metadata.training.get("quantization", ""))):
             self._session = _open_session(self.model_path, intra_op_threads, fuse_int8=False)
-        _check_graph(self._session, self.metadata, source)
-        self._output_names = [spec.name for spec in DECODER_OUTPUTS[self.metadata.decoder]]
+        self._outputs = DECODERS.lookup(self.metadata.decoder).outputs
+        _check_graph(self._session, self.metadata, self._outputs, source)
+        self._output_names = [spec.name for spec in self._outputs]
 
     @property
     def input_size(self) -> tuple[int, int]:
@@ -164,16 +167,16 @@ class LayoutPredictor:
 
     @property
     def decoder(self) -> str:
-        """The model's decoder (``model_metadata.DECODERS``)."""
+        """The model's decoder (a name in ``seg2reg.service.decoders.DECODERS``)."""
         return self.metadata.decoder
 
     def predict_logits(self, image: PredictorInput, options: Optional[LayoutOptions] = None) -> DensityPrediction:
         """The density logits of a Seg2Reg model (``predict_outputs`` for any decoder).
 
         Raises:
-            InvalidModelError: the model's decoder is not ``"seg2reg"`` (it has no density map).
+            InvalidModelError: the model's decoder has no density map (a baseline).
         """
-        if self.decoder != "seg2reg":
+        if OUTPUT_NAME not in self._output_names:
             raise InvalidModelError(f"{self.model_path}: a {self.decoder} model has no density logits")
         found = self.predict_outputs(image, options)
         return DensityPrediction(found.outputs[OUTPUT_NAME], found.timings_ms, found.alignment, found.alignment_applied)
@@ -280,7 +283,7 @@ class LayoutPredictor:
 
     def _run_network(self, tensor: NDArray[np.generic]) -> NetworkOutputs:
         raw = self._session.run(self._output_names, {INPUT_NAME: tensor})
-        return check_outputs(raw, self.metadata, str(self.model_path))
+        return check_outputs(raw, self._outputs, self.metadata, str(self.model_path))
 
     def _decode(self, image: PredictorInput) -> NDArray[np.uint8]:
         if not isinstance(image, np.ndarray):
@@ -355,7 +358,9 @@ def _open_session(path: Path, intra_op_threads: Optional[int], fuse_int8: bool =
         raise InvalidModelError(f"{path}: not a loadable ONNX model: {exc}") from exc
 
 
-def _check_graph(session: ort.InferenceSession, meta: ModelMetadata, source: str) -> None:
+def _check_graph(
+    session: ort.InferenceSession, meta: ModelMetadata, outputs: tuple[OutputSpec, ...], source: str
+) -> None:
     """The graph's ``image`` input and its decoder's outputs: names, types and static dims must honour ``meta``."""
     inputs = session.get_inputs()
     if [i.name for i in inputs] != [INPUT_NAME]:
@@ -370,4 +375,4 @@ def _check_graph(session: ort.InferenceSession, meta: ModelMetadata, source: str
             f"{source}: input '{INPUT_NAME}' is {image.type} {image.shape}, metadata declares "
             f"{meta.input_format} {list(expected_shape)}"
         )
-    check_graph_outputs(session.get_outputs(), meta, source)
+    check_graph_outputs(session.get_outputs(), outputs, meta, source)

@@ -154,3 +154,30 @@ def test_the_cycle_finder_finds_a_cycle() -> None:
 @pytest.mark.parametrize("folder", sorted(PACKAGES))
 def test_every_folder_has_its_test_folder(folder: str) -> None:
     assert (ROOT / "tests" / folder).is_dir()
+
+
+def _decoder_name_comparisons(source: str) -> list[str]:
+    """``line: comparison`` for each comparison of a decoder (an expression naming one) with a string."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Compare) and "decoder" in ast.unparse(node).lower():
+            operands = [node.left, *node.comparators]
+            if any(isinstance(o, ast.Constant) and isinstance(o.value, str) for o in operands):
+                found.append(f"{node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+def test_decoders_are_dispatched_through_their_records_not_by_name() -> None:
+    registries = ("seg2reg.model.decoders", "seg2reg.service.decoders")
+    compared = [
+        f"{path.relative_to(ROOT)}:{line}"
+        for module, path in MODULES.items()
+        if not module.startswith(registries)
+        for line in _decoder_name_comparisons(path.read_text())
+    ]
+    assert compared == []
+
+
+def test_the_decoder_comparison_finder_finds_one() -> None:
+    source = 'if config.decoder != "seg2reg":\n    pass\nif name == "x" or decoder is None:\n    pass\n'
+    assert _decoder_name_comparisons(source) == ["1: config.decoder != 'seg2reg'"]

@@ -29,11 +29,19 @@ predicts 4 columns per LSTM step too). Why not the bi-LSTM itself:
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from seg2reg.model import losses
 from seg2reg.model.backbones.features import PYRAMID_STRIDES, FeatureInfo
+from seg2reg.model.decoders.record import DecoderLosses, Outputs, TrainingDecoder
+
+if TYPE_CHECKING:
+    from seg2reg.model.network import DensityNetConfig
 
 COLUMN_STEP = 4
 """Image columns per position of the 1-D decoder (the finest level's stride)."""
@@ -165,3 +173,27 @@ class ColumnHead(nn.Module):
         if height != self.input_height:
             raise ValueError(f"this column decoder takes {self.input_height}-row inputs only, got {height}")
         return self.decoder(self.features(features, width))
+
+
+def column_decoder(
+    name: str,
+    head: Callable[[FeatureInfo, int, int], ColumnHead],
+    loss: Callable[[Any, losses.LayoutTargets, losses.LossWeights], DecoderLosses],
+    **flags: Any,
+) -> TrainingDecoder:
+    """The ``TrainingDecoder`` of a baseline: its ``head`` class sized by the config's
+    ``input_height`` and ``column_dim``, its ``loss`` (which renders nothing, so it takes no
+    ``RenderingSettings``), and the record's other fields (``flags``)."""
+
+    def build(config: DensityNetConfig, feature_info: FeatureInfo) -> nn.Module:
+        return head(feature_info, config.input_height, config.column_dim)
+
+    def objective(
+        outputs: Outputs,
+        targets: losses.LayoutTargets,
+        weights: losses.LossWeights,
+        settings: losses.RenderingSettings,
+    ) -> DecoderLosses:
+        return loss(outputs, targets, weights)
+
+    return TrainingDecoder(name, build, objective, **flags)

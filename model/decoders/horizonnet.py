@@ -24,7 +24,7 @@ import torch.nn.functional as F
 
 from seg2reg.model import render
 from seg2reg.model.backbones.features import FeatureInfo
-from seg2reg.model.decoders.columns import ColumnHead
+from seg2reg.model.decoders.columns import ColumnHead, column_decoder
 from seg2reg.model.losses import LayoutTargets, LossWeights
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.raymarch import FAR_CANONICAL
@@ -104,3 +104,8 @@ def horizonnet_losses(
     boundary = F.l1_loss(boundaries, target_latitudes(targets).to(boundaries.dtype))
     corner = F.binary_cross_entropy_with_logits(corner_logits[:, 0], targets.corner_map.to(corner_logits.dtype))
     return HorizonNetLosses(weights.boundary * boundary + weights.corner * corner, boundary, corner)
+
+
+DECODER = column_decoder(
+    "horizonnet", HorizonNetHead, horizonnet_losses, runtime_outputs=runtime_outputs, corner_map=True
+)

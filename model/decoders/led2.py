@@ -34,7 +34,7 @@ import torch.nn.functional as F
 
 from seg2reg.model import render
 from seg2reg.model.backbones.features import FeatureInfo
-from seg2reg.model.decoders.columns import ColumnHead
+from seg2reg.model.decoders.columns import ColumnHead, column_decoder
 from seg2reg.model.decoders.horizonnet import target_latitudes
 from seg2reg.model.losses import LayoutTargets, LossWeights
 from seg2reg.service.geometry import equirect
@@ -115,3 +115,6 @@ def led2_losses(
     with torch.no_grad():
         boundary = F.l1_loss(torch.stack(render.boundary_latitudes(depth[:, 0], height[:, 0]), 1), true_latitudes)
     return Led2Losses(weights.layout_depth * layout_depth, layout_depth, boundary)
+
+
+DECODER = column_decoder("led2", Led2Head, led2_losses)

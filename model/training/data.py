@@ -157,7 +157,7 @@ class LayoutTrainingSet(torch.utils.data.Dataset):
         n_cameras, n_rays: secondary cameras per image and rays per camera.
         seed: base seed of every random draw.
         augment: ``(sample, rng) -> sample`` applied before the targets, or None.
-        corner_map: also prepare HorizonNet's corner target (``decoders.needs_corner_map``).
+        corner_map: also prepare HorizonNet's corner target (``TrainingDecoder.corner_map``).
         length: virtual length of one epoch: in epoch e index i reads sample
             (e · length + i) mod len(samples), so successive epochs walk on through a long
             source instead of rereading its first ``length`` samples; None: len(samples).

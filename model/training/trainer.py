@@ -186,9 +186,9 @@ class _Trainer:
     def _datasets(self) -> tuple[LayoutTrainingSet, Optional[LayoutTrainingSet]]:
         config, height = self.config, self.config.model.input_height
         rays = config.rendering.secondary_rays or config.model.input_width
-        decoder = config.model.decoder
-        cameras = config.rendering.n_secondary if decoders.uses_secondary_cameras(decoder) else 0
-        corners = decoders.needs_corner_map(decoder)
+        decoder = decoders.DECODERS.lookup(config.model.decoder)
+        cameras = config.rendering.n_secondary if decoder.secondary_cameras else 0
+        corners = decoder.corner_map
         augment = build_augmentation(config.augment)
         samples = build_dataset(config.data.train.kind, config.data.train.options, height)
         iterations = config.schedule.iterations_per_epoch

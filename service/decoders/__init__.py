@@ -1,6 +1,7 @@
 """From a model's outputs to a ``Layout``, whichever decoder the model declares.
 
-The decoders (``model_metadata.DECODERS``; their graph outputs: ``DECODER_OUTPUTS``):
+Every decoder is one module here defining its ``RuntimeDecoder`` (``record``: graph outputs and
+post-processing), registered in ``DECODERS`` below:
 
 * ``seg2reg`` — the density map and its flattened volume rendering, the paper's method
   (``seg2reg.service.layout.density_to_layout``).
@@ -19,19 +20,24 @@ from __future__ import annotations
 
 from typing import Optional
 
-from seg2reg.service.decoders.horizonnet import horizonnet_to_layout
-from seg2reg.service.decoders.led2 import led2_to_layout
-from seg2reg.service.decoders.outputs import NetworkOutputs
+from seg2reg.service.decoders import horizonnet, led2, seg2reg
+from seg2reg.service.decoders.record import NetworkOutputs, OutputSpec, RuntimeDecoder
 from seg2reg.service.errors import InvalidModelError
-from seg2reg.service.layout import Layout, density_to_layout
+from seg2reg.service.layout import Layout
 from seg2reg.service.options import LayoutOptions
+from seg2reg.service.registry import Registry
+
+DECODERS: Registry[RuntimeDecoder] = Registry(
+    "decoder", (seg2reg.DECODER, horizonnet.DECODER, led2.DECODER), InvalidModelError
+)
+"""The registry: every decoder the runtime knows, by name (``lookup``: ``InvalidModelError``)."""
 
 
 def decode_layout(decoder: str, outputs: NetworkOutputs, options: Optional[LayoutOptions] = None) -> Layout:
     """The layout of one panorama's network outputs.
 
     Args:
-        decoder: one of ``model_metadata.DECODERS``.
+        decoder: one of ``DECODERS``.
         outputs: ``NetworkOutputs`` of that decoder (``decoders.outputs``): ``logits`` (h, 2h);
             ``boundaries`` (2, W) and ``corners`` (1, W); or ``horizon_depth`` (1, W) and
             ``layout_height`` (1,).
@@ -42,16 +48,11 @@ def decode_layout(decoder: str, outputs: NetworkOutputs, options: Optional[Layou
         InvalidDensityError: malformed outputs.
         NoValidLayoutError: the outputs describe no room around the camera.
     """
+    record = DECODERS.lookup(decoder)
     try:
-        if decoder == "seg2reg":
-            return density_to_layout(outputs["logits"], options)
-        if decoder == "horizonnet":
-            return horizonnet_to_layout(outputs["boundaries"], outputs["corners"][0], options)
-        if decoder == "led2":
-            return led2_to_layout(outputs["horizon_depth"][0], float(outputs["layout_height"][0]), options)
+        return record.decode(outputs, options)
     except KeyError as exc:
         raise InvalidModelError(f"the {decoder} outputs lack {exc.args[0]!r}") from exc
-    raise InvalidModelError(f"unknown decoder {decoder!r}")
 
 
-__all__ = ["NetworkOutputs", "decode_layout"]
+__all__ = ["DECODERS", "NetworkOutputs", "OutputSpec", "RuntimeDecoder", "decode_layout"]

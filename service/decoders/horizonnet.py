@@ -48,13 +48,14 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import maximum_filter1d
 
 from seg2reg.service.decoders import columns
+from seg2reg.service.decoders.record import NetworkOutputs, OutputSpec, RuntimeDecoder
 from seg2reg.service.errors import InvalidDensityError, NoValidLayoutError
 from seg2reg.service.geometry import equirect, raymarch
 from seg2reg.service.layout import Layout
 from seg2reg.service.metrics import iou_2d
 from seg2reg.service.options import LayoutOptions
 
-DECODER = "horizonnet"
+NAME = "horizonnet"
 
 CORNER_MIN_PROBABILITY = 0.05
 """A corner peak must exceed this probability (HorizonNet's ``min_v``)."""
@@ -225,4 +226,14 @@ def horizonnet_to_layout(boundaries: ArrayLike, corners: ArrayLike, options: Opt
     floor = columns.finish_polygon(polygon, options)
     timings["walls"] = columns.elapsed_ms(mark)
     timings["total"] = columns.elapsed_ms(start)
-    return columns.build_layout(floor, height, primary, ceiling, agreement, options, timings, DECODER)
+    return columns.build_layout(floor, height, primary, ceiling, agreement, options, timings, NAME)
+
+
+def _decode(outputs: NetworkOutputs, options: Optional[LayoutOptions]) -> Layout:
+    return horizonnet_to_layout(outputs["boundaries"], outputs["corners"][0], options)
+
+
+DECODER = RuntimeDecoder(NAME, (OutputSpec("boundaries", "columns", 2), OutputSpec("corners", "columns", 1)), _decode)
+"""Graph outputs: ``boundaries`` float32 (1, 2, W), per column the ceiling–wall then the floor–wall
+boundary latitude v, radians (``equirect``: positive downward); ``corners`` float32 (1, 1, W), per
+column the probability in [0, 1] of a wall–wall corner."""

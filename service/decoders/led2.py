@@ -30,12 +30,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from seg2reg.service.decoders import columns
+from seg2reg.service.decoders.record import NetworkOutputs, OutputSpec, RuntimeDecoder
 from seg2reg.service.errors import InvalidDensityError, NoValidLayoutError
 from seg2reg.service.geometry import equirect
 from seg2reg.service.layout import Layout
 from seg2reg.service.options import LayoutOptions
 
-DECODER = "led2"
+NAME = "led2"
 
 
 def led2_to_layout(horizon_depth: ArrayLike, layout_height: float, options: Optional[LayoutOptions] = None) -> Layout:
@@ -70,4 +71,16 @@ def led2_to_layout(horizon_depth: ArrayLike, layout_height: float, options: Opti
     timings["walls"] = columns.elapsed_ms(mark)
     timings["total"] = columns.elapsed_ms(start)
     ceiling = primary * (abs(equirect.TEMPORARY_CEILING_Z) / above)
-    return columns.build_layout(floor, height, primary, ceiling, None, options, timings, DECODER)
+    return columns.build_layout(floor, height, primary, ceiling, None, options, timings, NAME)
+
+
+def _decode(outputs: NetworkOutputs, options: Optional[LayoutOptions]) -> Layout:
+    return led2_to_layout(outputs["horizon_depth"][0], float(outputs["layout_height"][0]), options)
+
+
+DECODER = RuntimeDecoder(
+    NAME, (OutputSpec("horizon_depth", "columns", 1), OutputSpec("layout_height", "scalar", 1)), _decode
+)
+"""Graph outputs: ``horizon_depth`` float32 (1, 1, W), per column the horizontal distance from the
+camera to the wall, canonical units (camera 1.6 above the floor); ``layout_height`` float32
+(1, 1), the floor-to-ceiling height, canonical units."""

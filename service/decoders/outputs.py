@@ -1,4 +1,4 @@
-"""The graph outputs of a decoder (``model_metadata.DECODER_OUTPUTS``): checks and test-time views.
+"""The graph outputs of a decoder (``RuntimeDecoder.outputs``): checks and test-time views.
 
 A model's outputs travel through the runtime as ``NetworkOutputs``: a mapping from each output
 name to its float32 array with the batch axis removed, ``map`` (h, 2h), ``columns`` (C, W) and
@@ -9,27 +9,20 @@ are, and leave a ``scalar`` output (a room height) alone.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
+from seg2reg.service.decoders.record import NetworkOutputs, OutputSpec
 from seg2reg.service.errors import InvalidModelError
-from seg2reg.service.model_metadata import DECODER_OUTPUTS, ModelMetadata, OutputSpec
 
-NetworkOutputs = Mapping[str, NDArray[np.float32]]
-"""Output name → float32 array without the batch axis (module docstring)."""
+if TYPE_CHECKING:
+    from seg2reg.service.model_metadata import ModelMetadata
 
 ColumnView = Callable[[NDArray], NDArray]
 """A panorama view acting on axis 1 (``equirect.mirror_columns``, ``rotate_half_turn``)."""
-
-
-def output_specs(decoder: str) -> tuple[OutputSpec, ...]:
-    """The outputs of ``decoder``; ``InvalidModelError`` for an unknown one."""
-    try:
-        return DECODER_OUTPUTS[decoder]
-    except KeyError as exc:
-        raise InvalidModelError(f"unknown decoder {decoder!r}; known: {', '.join(DECODER_OUTPUTS)}") from exc
 
 
 def dims_match(actual: Sequence[object], expected: Sequence[int]) -> bool:
@@ -58,14 +51,17 @@ def _describe(spec: OutputSpec, meta: ModelMetadata) -> str:
     return f"float32 (1, {spec.channels})"
 
 
-def check_graph_outputs(outputs: Sequence[object], meta: ModelMetadata, source: str) -> None:
-    """The session's outputs (``onnxruntime.NodeArg``: name, type, shape) must include the decoder's.
+def check_graph_outputs(
+    outputs: Sequence[object], specs: Sequence[OutputSpec], meta: ModelMetadata, source: str
+) -> None:
+    """The session's outputs (``onnxruntime.NodeArg``: name, type, shape) must include ``specs``,
+    those of the decoder ``meta`` names.
 
     Raises:
         InvalidModelError: an output is missing or has another type or static shape.
     """
     by_name = {o.name: o for o in outputs}  # type: ignore[attr-defined]
-    for spec in output_specs(meta.decoder):
+    for spec in specs:
         found = by_name.get(spec.name)
         if found is None:
             raise InvalidModelError(
@@ -85,21 +81,23 @@ def _value_shape_ok(spec: OutputSpec, raw: np.ndarray, meta: ModelMetadata) -> b
     return raw.shape == (1, spec.channels)
 
 
-def check_outputs(raw: Sequence[np.ndarray], meta: ModelMetadata, source: str) -> dict[str, NDArray[np.float32]]:
-    """The session's results for the decoder's output names, in order → ``NetworkOutputs``.
+def check_outputs(
+    raw: Sequence[np.ndarray], specs: Sequence[OutputSpec], meta: ModelMetadata, source: str
+) -> dict[str, NDArray[np.float32]]:
+    """The session's results for ``specs`` (the decoder's outputs), in order → ``NetworkOutputs``.
 
     Raises:
         InvalidModelError: a value of another dtype or shape, or NaN/infinite values.
     """
     outputs = {}
-    for spec, value in zip(output_specs(meta.decoder), raw):
+    for spec, value in zip(specs, raw):
         if value.dtype != np.float32 or not _value_shape_ok(spec, value, meta):
             raise InvalidModelError(
                 f"{source}: output '{spec.name}' is {value.dtype} {value.shape}, expected {_describe(spec, meta)}"
             )
         if not np.isfinite(value).all():
             raise InvalidModelError(f"{source}: output '{spec.name}' holds NaN or infinite values")
-        outputs[spec.name] = value[0, 0] if spec.kind == "map" else value[0]
+        outputs[spec.name] = spec.sample(value)
     return outputs
 
 

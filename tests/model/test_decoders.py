@@ -23,6 +23,7 @@ from seg2reg.model.network import DensityNetConfig, build_network
 from seg2reg.model.training import state, trainer
 from seg2reg.model.training.config import TrainConfig, load_config, save_config
 from seg2reg.model.training.data import TrainingItem, collate, prepare_targets
+from seg2reg.service import decoders as runtime
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry import boundary, equirect, layout_maps
 
@@ -122,6 +123,22 @@ def test_a_baseline_head_learns_one_room_in_a_few_steps(decoder: str) -> None:
     assert history[-1] < 0.7 * history[0], history
     with pytest.raises(ValueError, match="64-row inputs only"):
         network(torch.zeros(1, 3, 96, 192))
+
+
+@pytest.mark.parametrize("decoder", list(decoders.DECODERS))
+def test_every_training_decoder_returns_its_runtime_twins_outputs(decoder: str) -> None:
+    assert list(decoders.DECODERS) == list(runtime.DECODERS)
+    config = DensityNetConfig(backbone="resnet18", input_height=64, input_width=128, decoder=decoder, column_dim=32)
+    with torch.no_grad():
+        outputs = build_network(config).eval()(torch.zeros(2, 3, 64, 128))
+    found = decoders.numpy_outputs(decoder, outputs, 1)
+    expected = {"map": (64, 128), "columns": (None, 128), "scalar": (None,)}
+    for spec in runtime.DECODERS[decoder].outputs:
+        shape = tuple(spec.channels if size is None else size for size in expected[spec.kind])
+        assert found[spec.name].shape == shape and found[spec.name].dtype == np.float64
+    assert list(found) == list(runtime.DECODERS[decoder].output_names)
+    with pytest.raises(InvalidParameterError, match="unknown decoder 'lstm'"):
+        decoders.DECODERS.lookup("lstm")
 
 
 def _config(decoder: str, **overrides: Any) -> TrainConfig:

@@ -21,8 +21,9 @@ import pytest
 from numpy.typing import NDArray
 from onnx import TensorProto, helper, numpy_helper
 
+from seg2reg.service.decoders.seg2reg import OUTPUT_NAME
 from seg2reg.service.geometry.layout_maps import density_logits_from_layout
-from seg2reg.service.model_metadata import INPUT_NAME, OUTPUT_NAME, ModelMetadata
+from seg2reg.service.model_metadata import INPUT_NAME, ModelMetadata
 
 ORACLE_ROOM = np.array([[-1.4, -1.1], [2.6, -1.1], [2.9, 1.0], [0.4, 2.3], [-1.4, 1.6]])
 """A convex, non-Manhattan pentagon around the camera, canonical units (camera 1.6 high)."""
@@ -188,7 +189,7 @@ def panorama_png() -> bytes:
 
 def write_constant_model(path: Path, outputs: dict[str, NDArray[np.float32]], metadata: ModelMetadata) -> Path:
     """Save a model whose outputs are the given constants (each with its batch axis) plus 0 × mean(input),
-    in the given order: the oracle of a baseline decoder (``model_metadata.DECODER_OUTPUTS``)."""
+    in the given order: the oracle of a baseline decoder (``RuntimeDecoder.outputs``)."""
     shape = (1, metadata.input_height, metadata.input_width, 3)
     nodes = [
         helper.make_node("Cast", [INPUT_NAME], ["as_float"], to=TensorProto.FLOAT),

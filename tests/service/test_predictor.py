@@ -9,6 +9,7 @@ import pytest
 import shapely
 
 from seg2reg.service.decoders.outputs import check_outputs
+from seg2reg.service.decoders.seg2reg import DECODER as SEG2REG
 from seg2reg.service.errors import (
     ImageTooLargeError,
     InvalidImageError,
@@ -237,12 +238,12 @@ def test_a_wrong_runtime_output_is_an_invalid_model() -> None:
     # A graph with symbolic output dims passes the load-time check; its actual output is checked.
     good = np.zeros((1, 1, 16, 32), np.float32)
     meta = ModelMetadata(name="m", input_height=16, input_width=32)
-    np.testing.assert_array_equal(check_outputs([good], meta, "m.onnx")["logits"], good[0, 0])
+    np.testing.assert_array_equal(check_outputs([good], SEG2REG.outputs, meta, "m.onnx")["logits"], good[0, 0])
     for bad in (np.zeros((1, 1, 16, 16), np.float32), np.zeros((1, 1, 16, 32)), np.zeros((1, 16, 32), np.float32)):
         with pytest.raises(InvalidModelError, match="m.onnx: output 'logits' is"):
-            check_outputs([bad], meta, "m.onnx")
+            check_outputs([bad], SEG2REG.outputs, meta, "m.onnx")
     with pytest.raises(InvalidModelError, match="NaN or infinite"):
-        check_outputs([np.full((1, 1, 16, 32), np.nan, np.float32)], meta, "m.onnx")
+        check_outputs([np.full((1, 1, 16, 32), np.nan, np.float32)], SEG2REG.outputs, meta, "m.onnx")
 
 
 def test_missing_and_unreadable_files_are_invalid_models(tmp_path: Path) -> None:
