@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "synth",
     "export_onnx",
     "train",
+    "finetune",
 )
 
 app = typer.Typer(

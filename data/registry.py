@@ -1,10 +1,11 @@
-"""The one registry of datasets: ``kind`` name → factory of a ``LayoutSample`` sequence.
+"""The one registry of datasets: ``kind`` name → a ``DatasetKind`` record.
 
 Training configs name a kind and its options (``data.train: {kind: generator, options: {n: 1000}}``)
 and ``seg2reg evaluate --dataset KIND --root PATH`` names one too; both go through
-``build_dataset``. A factory takes the options mapping and the image height H the samples
-should have (``None``: as stored; rendered kinds then use ``DEFAULT_RENDER_HEIGHT``) and returns
-a map-style sequence of ``LayoutSample`` with H × 2H images. Built-in kinds:
+``build_dataset``, and ``evaluate`` offers exactly the kinds whose record ``reads_root``. A
+factory takes the options mapping and the image height H the samples should have (``None``: as
+stored; rendered kinds then use ``DEFAULT_RENDER_HEIGHT``) and returns a map-style sequence of
+``LayoutSample`` with H × 2H images. Built-in kinds:
 
 ``generator``
     rooms rendered on the fly by the synthetic generator (``SyntheticRoomDataset``): options
@@ -14,28 +15,56 @@ a map-style sequence of ``LayoutSample`` with H × 2H images. Built-in kinds:
     ``PaintedRooms``, flat-coloured box rooms for smoke tests: options ``n`` (16), ``seed`` (0).
 ``synthetic``
     a folder written by ``seg2reg synth``: option ``root``.
-``zind``, ``horizonnet``, ``mp3d-json``
-    dataset folders through ``zind.load_zind``, ``horizonnet.load_horizonnet_dir`` and
-    ``panoannotator.load_panoannotator``: option ``root`` plus that loader's keyword arguments
-    (e.g. ``layout`` and ``primary_only`` for ZInD).
+``zind``, ``horizonnet``, ``mp3d-json``, ``labelled``
+    dataset folders through ``zind.load_zind``, ``horizonnet.load_horizonnet_dir``,
+    ``panoannotator.load_panoannotator`` and ``labelled.load_labelled_dir`` (a user's own
+    panoramas with layout files beside them): option ``root`` plus that loader's keyword
+    arguments (e.g. ``layout`` and ``primary_only`` for ZInD), checked against its signature.
+``mixture``
+    real samples mixed with rendered rooms (``mixture.MixedSamples``): options ``real`` and
+    ``synthetic`` (each ``{kind, options}``), ``synthetic_fraction`` and ``n``.
 
-Other loaders add themselves with ``register_dataset``.
+Other loaders add themselves with ``register_dataset(DatasetKind(...))``.
 """
 
 from __future__ import annotations
 
-import importlib
+import inspect
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional
 
+from seg2reg.data.horizonnet import load_horizonnet_dir
+from seg2reg.data.labelled import load_labelled_dir
+from seg2reg.data.mixture import MixedSamples
 from seg2reg.data.painted import PaintedRooms
+from seg2reg.data.panoannotator import load_panoannotator
 from seg2reg.data.sample import LayoutSample
+from seg2reg.data.zind import load_zind
 from seg2reg.service.errors import InvalidParameterError
 
 DatasetFactory = Callable[[Mapping[str, Any], Optional[int]], Sequence[LayoutSample]]
 DEFAULT_RENDER_HEIGHT = 512
 """Image height of rendered kinds (``generator``, ``painted``) when none is asked for."""
+
+
+@dataclass(frozen=True)
+class DatasetKind:
+    """One registered dataset kind.
+
+    Attributes:
+        name: what configs and ``--dataset`` call it.
+        factory: (options, image height H or None) → the samples.
+        reads_root: it reads a folder or file named by the option ``root`` (``seg2reg
+            evaluate --root`` can score it).
+        description: one line for help texts.
+    """
+
+    name: str
+    factory: DatasetFactory
+    reads_root: bool
+    description: str
 
 
 def _options(options: Mapping[str, Any], kind: str, allowed: Mapping[str, Any]) -> dict[str, Any]:
@@ -68,41 +97,83 @@ def _stored_synthetic(options: Mapping[str, Any], image_height: Optional[int]) -
     return load_synthetic_dir(chosen["root"], image_height)
 
 
-def _directory_loader(kind: str, module: str, function: str) -> DatasetFactory:
-    """A factory calling ``module.function(root, image_height=H, **other options)``."""
+def _source(value: Any, kind: str, which: str) -> tuple[str, Mapping[str, Any]]:
+    if not isinstance(value, Mapping) or "kind" not in value:
+        raise InvalidParameterError(f"dataset {kind!r}: option {which!r} must be {{kind, options}}, got {value!r}")
+    return str(value["kind"]), dict(value.get("options") or {})
+
+
+def _mixture(options: Mapping[str, Any], image_height: Optional[int]) -> Sequence[LayoutSample]:
+    chosen = _options(options, "mixture", {"real": None, "synthetic": None, "synthetic_fraction": 0.25, "n": None})
+    real = build_dataset(*_source(chosen["real"], "mixture", "real"), image_height)
+    synthetic = build_dataset(*_source(chosen["synthetic"], "mixture", "synthetic"), image_height)
+    return MixedSamples(real, synthetic, float(chosen["synthetic_fraction"]), chosen["n"])
+
+
+def directory_factory(kind: str, loader: Callable[..., Sequence[LayoutSample]]) -> DatasetFactory:
+    """A factory calling ``loader(root, image_height=H, **other options)``.
+
+    The options are checked against ``loader``'s signature first, so an unknown or missing one
+    is reported as a bad option, and an error inside the loader is never mistaken for one.
+    """
+    signature = inspect.signature(loader)
 
     def factory(options: Mapping[str, Any], image_height: Optional[int]) -> Sequence[LayoutSample]:
         if "root" not in options:
             raise InvalidParameterError(f"dataset {kind!r} needs the option 'root'")
         chosen = dict(options)
         root = Path(chosen.pop("root"))
-        loader = getattr(importlib.import_module(module), function)
         try:
-            return loader(root, image_height=image_height, **chosen)
+            signature.bind(root, image_height=image_height, **chosen)
         except TypeError as exc:
-            raise InvalidParameterError(f"dataset {kind!r}: {exc}") from exc
+            valid = sorted(name for name in signature.parameters if name not in ("root", "image_height"))
+            raise InvalidParameterError(f"dataset {kind!r}: {exc}; valid options: root, {', '.join(valid)}") from exc
+        return loader(root, image_height=image_height, **chosen)
 
     return factory
 
 
-_DATASETS: dict[str, DatasetFactory] = {
-    "generator": _generator,
-    "painted": _painted,
-    "synthetic": _stored_synthetic,
-    "zind": _directory_loader("zind", "seg2reg.data.zind", "load_zind"),
-    "horizonnet": _directory_loader("horizonnet", "seg2reg.data.horizonnet", "load_horizonnet_dir"),
-    "mp3d-json": _directory_loader("mp3d-json", "seg2reg.data.panoannotator", "load_panoannotator"),
-}
+_DATASETS: dict[str, DatasetKind] = {}
 
 
-def register_dataset(kind: str, factory: DatasetFactory) -> None:
+def register_dataset(kind: DatasetKind) -> None:
     """Make ``kind`` usable in training configs and ``seg2reg evaluate``; re-registering replaces it."""
-    _DATASETS[kind] = factory
+    _DATASETS[kind.name] = kind
 
 
-def list_datasets() -> list[str]:
-    """The registered kinds, sorted."""
-    return sorted(_DATASETS)
+for _kind in (
+    DatasetKind("generator", _generator, False, "rooms rendered on the fly by the synthetic generator"),
+    DatasetKind("painted", _painted, False, "flat-coloured box rooms for smoke tests"),
+    DatasetKind("mixture", _mixture, False, "real samples mixed with rendered rooms at a set fraction"),
+    DatasetKind("synthetic", _stored_synthetic, True, "a folder written by seg2reg synth"),
+    DatasetKind("zind", directory_factory("zind", load_zind), True, "a ZInD tour or dataset folder"),
+    DatasetKind(
+        "horizonnet", directory_factory("horizonnet", load_horizonnet_dir), True, "HorizonNet img/ + label_cor/"
+    ),
+    DatasetKind(
+        "mp3d-json", directory_factory("mp3d-json", load_panoannotator), True, "MatterportLayout / PanoAnnotator JSON"
+    ),
+    DatasetKind(
+        "labelled",
+        directory_factory("labelled", load_labelled_dir),
+        True,
+        "your panoramas with seg2reg layout JSON (or label_cor) beside each",
+    ),
+):
+    register_dataset(_kind)
+
+
+def list_datasets(*, reads_root: Optional[bool] = None) -> list[str]:
+    """The registered kinds, sorted; ``reads_root`` keeps those that do (or do not) read a ``root``."""
+    return sorted(name for name, kind in _DATASETS.items() if reads_root is None or kind.reads_root == reads_root)
+
+
+def dataset_kind(name: str) -> DatasetKind:
+    """The record of ``name``; ``InvalidParameterError`` listing the valid kinds otherwise."""
+    kind = _DATASETS.get(name)
+    if kind is None:
+        raise InvalidParameterError(f"unknown dataset kind {name!r}; valid kinds: {', '.join(list_datasets())}")
+    return kind
 
 
 def build_dataset(kind: str, options: Mapping[str, Any], image_height: Optional[int] = None) -> Sequence[LayoutSample]:
@@ -112,10 +183,7 @@ def build_dataset(kind: str, options: Mapping[str, Any], image_height: Optional[
         InvalidParameterError: unknown kind (the message lists the valid ones), bad options,
             or no samples.
     """
-    factory = _DATASETS.get(kind)
-    if factory is None:
-        raise InvalidParameterError(f"unknown dataset kind {kind!r}; valid kinds: {', '.join(list_datasets())}")
-    samples = factory(options, image_height)
+    samples = dataset_kind(kind).factory(options, image_height)
     if len(samples) == 0:
         raise InvalidParameterError(f"dataset {kind!r} yielded no samples")
     return samples
