@@ -13,7 +13,7 @@ from rich.console import Console
 from rich.progress import MofNCompleteColumn, Progress
 
 from seg2reg.cli.console import PLAN_SOURCE_HELP, VIEWS_HELP, Views, exit_on_error, fail
-from seg2reg.evaluation.evaluate import DATASET_KINDS
+from seg2reg.data.registry import dataset_kind, list_datasets
 from seg2reg.service.files import write_atomically
 from seg2reg.service.options import DEFAULT_PLAN_SOURCE, PlanSource, PolygonKind
 
@@ -21,9 +21,9 @@ if TYPE_CHECKING:
     from seg2reg.data.sample import LayoutSample
     from seg2reg.evaluation.evaluate import SampleResult
 
-DATASET_HELP = "synthetic (seg2reg synth output), zind, horizonnet (img/ + label_cor/) or mp3d-json."
-DatasetKind = Literal[DATASET_KINDS]  # type: ignore[valid-type]
-"""``--dataset`` as a typer choice, so that its help lists the kinds."""
+DATASET_HELP = "A dataset kind of the registry that reads --root: " + "; ".join(
+    f"{name} ({dataset_kind(name).description})" for name in list_datasets(reads_root=True)
+)
 ZindLayout = Literal["raw", "complete", "visible"]
 POLYGON_HELP = "Polygon scored: raw (the merged polygon, the paper's evaluation) or walls (its straight walls)."
 
@@ -34,7 +34,7 @@ def register(app: typer.Typer) -> None:
 
 
 def evaluate(
-    dataset: Annotated[DatasetKind, typer.Option(help=DATASET_HELP)],
+    dataset: Annotated[str, typer.Option(help=DATASET_HELP)],
     root: Annotated[Path, typer.Option(help="Dataset folder (mp3d-json: also a single .json label).")],
     model: Annotated[
         Optional[Path], typer.Option("--model", "-m", help="Seg2Reg ONNX model (default: the bundled one).")
@@ -122,6 +122,8 @@ def _print_report(report: dict[str, Any]) -> None:
     Console().print(table)
     Console().print(_corner_table(report, Table))
     Console().print(_visibility_table(report, Table))
+    if report.get("confidence_quality"):
+        Console().print(_confidence_table(report["confidence_quality"], Table))
 
 
 def _corner_table(report: dict[str, Any], table_type: Any) -> Any:
@@ -158,6 +160,26 @@ def _visibility_table(report: dict[str, Any], table_type: Any) -> Any:
                 _fmt(stats["iou_2d"]),
                 _fmt(stats["iou_3d"]),
             )
+    return table
+
+
+def _confidence_table(quality: dict[str, Any], table_type: Any) -> Any:
+    """The confidence's reliability (bins against mean true 2D IoU), titled with its ρ and AUROC."""
+    title = (
+        f"confidence vs true 2D IoU ({quality['n']} valid layouts): Spearman ρ {_fmt(quality['spearman'], 3)}, "
+        f"AUROC(IoU < 0.7) {_fmt(quality['auroc_iou_below_0.7'], 3)}, mean |error| {_fmt(quality['mean_abs_error'], 3)}"
+    )
+    table = table_type(title=title)
+    for column in ("confidence", "n", "mean confidence", "mean IoU", "IoU < 0.7"):
+        table.add_column(column, justify="right")
+    for row in quality["reliability"]:
+        table.add_row(
+            row["bin"],
+            str(row["n"]),
+            _fmt(row["mean_confidence"], 3),
+            _fmt(row["mean_iou"], 3),
+            _fmt(row["share_below"], 2),
+        )
     return table
 
 

@@ -16,6 +16,11 @@ path is an existing folder, ``<stem><suffix>`` inside it) and a folder receiving
     --plan PATH      SVG floor plan: wall lengths, area, height, camera, scale bar, <stem>.plan.svg
     --mesh PATH      glTF binary textured with the panorama, <stem>.glb (needs the mesh extra)
 
+The flags and their suffixes come from ``seg2reg.service.outputs.OUTPUT_FORMATS`` (one flag per
+format that is not a layout document; the documents are ``--format``'s choices). A file named
+for a format must end in its suffix (``.json``, ``.png``, ``.svg``, ``.glb``, any case):
+``--overlay y.jpg`` is an error, not a PNG under a JPEG name.
+
 ``--format json`` (default) writes ``seg2reg.service.schemas.LayoutResponse``, the document
 ``POST /layout`` returns. ``--format horizonnet`` writes HorizonNet's inference JSON
 (``{"z0", "z1", "uv"}``) in its place, plus the ``label_cor`` corner file in a
@@ -39,8 +44,10 @@ outputs are mapped back onto the panorama as given.
 
 from __future__ import annotations
 
+import inspect
 import sys
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Optional, Union
 
@@ -71,39 +78,63 @@ from seg2reg.service.options import (
     PlanSource,
     PolygonKind,
 )
-from seg2reg.service.outputs import horizonnet
-from seg2reg.service.outputs.mesh import INSTALL_HINT, check_mesh_support, layout_mesh_glb
-from seg2reg.service.outputs.overlay import overlay_png
-from seg2reg.service.outputs.plan_svg import plan_svg
+from seg2reg.service.outputs import OUTPUT_FORMATS, OutputFormat, OutputSource
+from seg2reg.service.outputs.record import Companion
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.quality import layout_warnings
-from seg2reg.service.schemas import LayoutResponse, ModelInfo
+from seg2reg.service.schemas import ModelInfo
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp", ".bmp", ".tif", ".tiff")
 """What a folder given as input stands for: its files with these suffixes (any case)."""
 
-OUTPUT_SUFFIXES = {"overlay": ".overlay.png", "plan": ".plan.svg", "mesh": ".glb"}
-"""``<stem><suffix>`` of each extra output written into a folder."""
+DOCUMENTS = {name: output for name, output in OUTPUT_FORMATS.items() if output.document}
+"""The layout documents ``--out``/``--out-dir`` write, chosen by ``--format``."""
 
-LABEL_COR_DIR = "label_cor"
-"""With ``--format horizonnet``, the folder beside the JSON receiving ``<stem>.txt``."""
+FILE_OUTPUTS = {name: output for name, output in OUTPUT_FORMATS.items() if not output.document}
+"""The other formats, each written by its own flag ``--<name> PATH``."""
 
-OUTPUT_FORMATS = ("json", "horizonnet")
-FORMAT_HELP = (
-    "json: seg2reg's layout document; horizonnet: HorizonNet's inference JSON, plus label_cor/<stem>.txt beside it."
-)
+DEFAULT_DOCUMENT = "json"
+FORMAT_HELP = "; ".join(f"{name}: {output.help}" for name, output in DOCUMENTS.items()) + "."
 
 
 def _check_format(value: str) -> str:
-    """``--format`` callback: refuse names other than ``OUTPUT_FORMATS`` as a usage error."""
-    if value not in OUTPUT_FORMATS:
-        raise typer.BadParameter(f"must be one of {', '.join(OUTPUT_FORMATS)}, got {value!r}")
+    """``--format`` callback: refuse names other than ``DOCUMENTS`` as a usage error."""
+    if value not in DOCUMENTS:
+        raise typer.BadParameter(f"must be one of {', '.join(DOCUMENTS)}, got {value!r}")
     return value
+
+
+def _file_option_help(output: OutputFormat) -> str:
+    needs = f"; needs {escape(_install_hint(output.extra))}" if output.extra else ""
+    return f"{output.help} (folder: <stem>{output.suffix}){needs}."
+
+
+def _install_hint(extra: str) -> str:
+    return f'pip install "seg2reg[{extra}]"'
+
+
+def with_file_options(command: Callable[..., None]) -> Callable[..., None]:
+    """``command`` with one ``--<name> PATH`` option per ``FILE_OUTPUTS`` format in its signature,
+    after ``--out-dir`` (typer reads the signature; the command takes them as ``**files``)."""
+    signature = inspect.signature(command)
+    files = [
+        inspect.Parameter(
+            name,
+            inspect.Parameter.POSITIONAL_OR_KEYWORD,
+            default=None,
+            annotation=Annotated[Optional[Path], typer.Option(f"--{name}", help=_file_option_help(output))],
+        )
+        for name, output in FILE_OUTPUTS.items()
+    ]
+    declared = [p for p in signature.parameters.values() if p.kind is not inspect.Parameter.VAR_KEYWORD]
+    at = [p.name for p in declared].index("out_dir") + 1
+    command.__signature__ = signature.replace(parameters=[*declared[:at], *files, *declared[at:]])  # type: ignore[attr-defined]
+    return command
 
 
 def register(app: typer.Typer) -> None:
     """Add the ``predict`` command to the root app."""
-    app.command("predict")(predict)
+    app.command("predict")(with_file_options(predict))
 
 
 def predict(
@@ -116,17 +147,9 @@ def predict(
     out_dir: Annotated[
         Optional[Path], typer.Option("--out-dir", help="Folder for the layout JSON of every image, <stem>.json.")
     ] = None,
-    overlay: Annotated[
-        Optional[Path], typer.Option(help="Boundaries drawn on the panorama, PNG (folder: <stem>.overlay.png).")
-    ] = None,
-    plan: Annotated[
-        Optional[Path], typer.Option(help="SVG floor plan with wall lengths (folder: <stem>.plan.svg).")
-    ] = None,
-    mesh: Annotated[
-        Optional[Path],
-        typer.Option(help=f"Textured glTF mesh, GLB (folder: <stem>.glb); needs {escape(INSTALL_HINT)}."),
-    ] = None,
-    output_format: Annotated[str, typer.Option("--format", help=FORMAT_HELP, callback=_check_format)] = "json",
+    output_format: Annotated[
+        str, typer.Option("--format", help=FORMAT_HELP, callback=_check_format)
+    ] = DEFAULT_DOCUMENT,
     model: Annotated[
         Optional[Path], typer.Option("--model", "-m", help="Seg2Reg ONNX model (default: the bundled one).")
     ] = None,
@@ -151,6 +174,7 @@ def predict(
     recursive: Annotated[
         bool, typer.Option("--recursive", "-r", help="A folder also stands for the images in its subfolders.")
     ] = False,
+    **files: Optional[Path],
 ) -> None:
     """Write the room layout (floor polygon and height, metres) of each panorama as JSON, overlay, plan or mesh."""
     with exit_on_error():
@@ -165,17 +189,18 @@ def predict(
             align=align,
         )
     images = _expand_folders(images, recursive)
-    targets = _all_targets(images, out, out_dir, {"overlay": overlay, "plan": plan, "mesh": mesh}, output_format)
+    document = DOCUMENTS[output_format]
+    targets = _all_targets(images, out, out_dir, files, document)
     with exit_on_error():
-        if mesh is not None:
-            check_mesh_support()
+        for name in targets[0]:
+            OUTPUT_FORMATS[name].check_support()
         predictor = LayoutPredictor(model, intra_op_threads=threads)
     model_info = ModelInfo.from_metadata(predictor.metadata)
     failures = 0
     for image, image_targets in zip(images, targets):
         written: Optional[Path] = None
         try:
-            layout, payloads = _outputs(predictor, image, image_targets, options, model_info, output_format)
+            layout, payloads = _outputs(predictor, image, image_targets, options, model_info)
             for written, payload in payloads.items():
                 write_atomically(written, payload)
         except Seg2RegError as exc:
@@ -188,6 +213,7 @@ def predict(
         typer.echo(
             f"{image} -> {', '.join(map(str, payloads))}: {layout.n_vertices} corners, {layout.area_m2:.2f} m², "
             f"height {layout.layout_height:.2f} m"
+            + ("" if layout.confidence is None else f", confidence {layout.confidence:.2f}")
         )
         _print_warnings(image, layout)
     if failures:
@@ -200,27 +226,25 @@ def _outputs(
     targets: dict[str, Path],
     options: LayoutOptions,
     model_info: ModelInfo,
-    output_format: str,
 ) -> tuple[Layout, dict[Path, Union[str, bytes]]]:
-    """Predict one image and make every requested file's content (nothing is written yet)."""
-    needs_pixels = bool({"overlay", "mesh"} & targets.keys()) or (output_format == "horizonnet" and "json" in targets)
+    """Predict one image and make the content of the file of every format in ``targets`` (and of
+    its companion), nothing written yet."""
+    formats = [OUTPUT_FORMATS[name] for name in targets]
+    needs_pixels = any(output.needs_panorama or output.needs_size for output in formats)
     layout = predictor.predict(image, options)  # from the file, so the JSON is the same whatever else is asked
     pixels = read_image(image, predictor.limits) if needs_pixels else None  # the full resolution
+    source = OutputSource(pixels, None, image.name, model_info, options.include_primary)
     payloads: dict[Path, Union[str, bytes]] = {}
-    if "json" in targets and pixels is not None and output_format == "horizonnet":
-        height, width = pixels.shape[:2]
-        payloads[targets["json"]] = horizonnet.inference_json(layout, width, height)
-        payloads[targets["label_cor"]] = horizonnet.label_cor_text(layout, width, height)
-    elif "json" in targets:
-        document = LayoutResponse.from_layout(layout, model_info, include_primary=options.include_primary)
-        payloads[targets["json"]] = document.model_dump_json() + "\n"
-    if "overlay" in targets and pixels is not None:
-        payloads[targets["overlay"]] = overlay_png(layout, pixels)
-    if "plan" in targets:
-        payloads[targets["plan"]] = plan_svg(layout, title=image.name)
-    if "mesh" in targets and pixels is not None:
-        payloads[targets["mesh"]] = layout_mesh_glb(layout, pixels)
+    for output in formats:
+        payloads[targets[output.name]] = output.render(layout, source)
+        if output.companion is not None:
+            payloads[companion_path(targets[output.name], output.companion)] = output.companion.write(layout, source)
     return layout, payloads
+
+
+def companion_path(path: Path, companion: Companion) -> Path:
+    """Where ``companion`` of the file ``path`` goes: ``<its folder>/<companion folder>/<its stem><suffix>``."""
+    return path.parent / companion.folder / f"{path.stem}{companion.suffix}"
 
 
 def _expand_folders(images: list[Path], recursive: bool = False) -> list[Path]:
@@ -268,29 +292,32 @@ def _all_targets(
     images: list[Path],
     out: Optional[Path],
     out_dir: Optional[Path],
-    extras: dict[str, Optional[Path]],
-    output_format: str,
+    files: dict[str, Optional[Path]],
+    document: OutputFormat,
 ) -> list[dict[str, Path]]:
-    """Per image, the path of each output ("json", "label_cor", "overlay", "plan", "mesh"); exits on a conflict."""
+    """Per image, the path of each format's file (``document`` for ``--out``/``--out-dir``, a
+    ``FILE_OUTPUTS`` format for its ``files`` flag), by format name; exits on a conflict."""
     if out is not None and out_dir is not None:
         raise fail("give --out or --out-dir, not both")
     if out_dir is not None and out_dir.exists() and not out_dir.is_dir():
         raise fail(f"--out-dir {out_dir} is a file, not a folder")
     columns: dict[str, list[Path]] = {}
     if out_dir is not None:
-        columns["json"] = _output_paths(images, out_dir, "--out-dir", ".json", always_folder=True)
+        columns[document.name] = _output_paths(images, out_dir, "--out-dir", document, always_folder=True)
     elif out is not None:
-        columns["json"] = _output_paths(images, out, "--out", ".json")
-    for name, path in extras.items():
+        columns[document.name] = _output_paths(images, out, "--out", document)
+    for name, path in files.items():
         if path is not None:
-            columns[name] = _output_paths(images, path, f"--{name}", OUTPUT_SUFFIXES[name], created=out_dir)
+            columns[name] = _output_paths(images, path, f"--{name}", FILE_OUTPUTS[name], created=out_dir)
     if not columns:
-        raise fail("nothing to write: give --out, --out-dir, --overlay, --plan or --mesh")
-    if output_format == "horizonnet":
-        if "json" not in columns:
-            raise fail("--format horizonnet needs --out or --out-dir")
-        columns["label_cor"] = [path.parent / LABEL_COR_DIR / f"{path.stem}.txt" for path in columns["json"]]
-    counts = Counter(path.resolve() for paths in columns.values() for path in paths)
+        flags = ", ".join(f"--{name}" for name in FILE_OUTPUTS)
+        raise fail(f"nothing to write: give --out, --out-dir or one of {flags}")
+    if document.name != DEFAULT_DOCUMENT and document.name not in columns:
+        raise fail(f"--format {document.name} needs --out or --out-dir")
+    written = [path for paths in columns.values() for path in paths]
+    if document.companion is not None and document.name in columns:
+        written += [companion_path(path, document.companion) for path in columns[document.name]]
+    counts = Counter(path.resolve() for path in written)
     inputs = {image.resolve() for image in images}
     clashes = sorted(str(path) for path, count in counts.items() if count > 1 or path in inputs)
     if clashes:
@@ -302,17 +329,22 @@ def _output_paths(
     images: list[Path],
     out: Path,
     option: str,
-    suffix: str,
+    output: OutputFormat,
     always_folder: bool = False,
     created: Optional[Path] = None,
 ) -> list[Path]:
-    """The path of one output of each image; raises ``typer.Exit`` on an ambiguous path.
+    """The path of ``output``'s file of each image; raises ``typer.Exit`` on an ambiguous path, or
+    on a file whose suffix is not the format's (``OutputFormat.check_path``).
 
     For several images ``out`` must be an existing folder, or ``created`` (the ``--out-dir`` folder).
     """
     stems = [image.stem for image in images]
     if len(images) == 1 and not always_folder:
-        return [out / f"{stems[0]}{suffix}" if out.is_dir() else out]
+        if out.is_dir():
+            return [out / f"{stems[0]}{output.suffix}"]
+        with exit_on_error():
+            output.check_path(out, option)
+        return [out]
     if out.exists() and not out.is_dir():
         raise fail(f"{option} {out} must be a directory when predicting {len(images)} images")
     if not always_folder and not out.is_dir() and (created is None or out.resolve() != created.resolve()):
@@ -323,7 +355,7 @@ def _output_paths(
     duplicates = sorted({stem for stem in stems if stems.count(stem) > 1})
     if duplicates:
         raise fail(f"several images would write the same file in {out}: {', '.join(duplicates)}")
-    return [out / f"{stem}{suffix}" for stem in stems]
+    return [out / f"{stem}{output.suffix}" for stem in stems]
 
 
 def _print_warnings(image: Path, layout: Layout) -> None:

@@ -19,6 +19,10 @@ second breakdown groups images by how much of the room the camera sees past its 
 (``service.metrics.visible_iou_2d``, the score of a prediction that recovers exactly the
 visible walls): "whole" (≥ 0.999), "most" (0.9–0.999), "part" (< 0.9), "unknown" (camera
 outside the ground-truth polygon).
+
+Each mode's summary also says how well ``Layout.confidence`` (the estimated IoU) ranks and
+predicts the true 2D IoU (``evaluation.reliability``): Spearman's ρ, the AUROC of "IoU < 0.7"
+and a reliability table (confidence bins against mean true IoU), over the valid layouts.
 """
 
 from __future__ import annotations
@@ -29,8 +33,9 @@ from typing import Callable, Iterable, Optional, Sequence
 
 import numpy as np
 
-from seg2reg.data.registry import build_dataset
+from seg2reg.data.registry import build_dataset, list_datasets
 from seg2reg.data.sample import LayoutSample
+from seg2reg.evaluation.reliability import confidence_report
 from seg2reg.service.errors import InvalidParameterError, NoValidLayoutError
 from seg2reg.service.layout import Layout
 from seg2reg.service.metrics import corner_count, score_layout, visible_iou_2d
@@ -38,8 +43,11 @@ from seg2reg.service.metrics_image import corner_error_pct, pixel_error_pct
 from seg2reg.service.options import LayoutOptions
 from seg2reg.service.predictor import LayoutPredictor
 
-DATASET_KINDS = ("synthetic", "zind", "horizonnet", "mp3d-json")
-"""The registry kinds read from a folder or file that ``seg2reg evaluate --root`` names."""
+
+def dataset_kinds() -> list[str]:
+    """The registry kinds read from a folder or file that ``seg2reg evaluate --root`` names
+    (``DatasetKind.reads_root``), those registered with ``register_dataset`` included."""
+    return list_datasets(reads_root=True)
 MODES = ("primary", "secondary")
 """Scoring modes: the primary polygon alone, and merged with secondary cameras."""
 
@@ -67,6 +75,8 @@ class ModeResult:
         corner_count_error: predicted − true corner count, None when invalid.
         corner_error_pct: CE, % of the image diagonal (``metrics_image``), None when invalid.
         pixel_error_pct: PE, % of the pixels (``metrics_image``), None when invalid.
+        confidence: the layout's ``confidence`` (estimated 2D IoU), None when invalid or for a
+            baseline decoder.
     """
 
     iou_2d: float
@@ -81,6 +91,7 @@ class ModeResult:
     corner_count_error: Optional[int] = None
     corner_error_pct: Optional[float] = None
     pixel_error_pct: Optional[float] = None
+    confidence: Optional[float] = None
 
 
 @dataclass(frozen=True)
@@ -121,7 +132,7 @@ def load_dataset(
     through the dataset registry (``seg2reg.data.registry``).
 
     Args:
-        kind: one of ``DATASET_KINDS``.
+        kind: one of ``dataset_kinds()``.
         root: dataset folder (``synthetic``: a ``seg2reg synth`` output; ``zind``: a tour or
             dataset folder; ``horizonnet``: ``img/`` + ``label_cor/``; ``mp3d-json``: a
             ``.json`` label, a folder of labels with images beside them, or ``image/`` +
@@ -131,8 +142,8 @@ def load_dataset(
             panos inside their room.
         image_height: resize images to ``image_height`` × 2·``image_height`` on load.
     """
-    if kind not in DATASET_KINDS:
-        raise InvalidParameterError(f"unknown dataset kind {kind!r}; choose one of {', '.join(DATASET_KINDS)}")
+    if kind not in dataset_kinds():
+        raise InvalidParameterError(f"unknown dataset kind {kind!r}; choose one of {', '.join(dataset_kinds())}")
     options: dict[str, object] = {"root": root}
     if kind == "zind":
         options.update(layout=zind_layout, primary_only=not zind_all_panos, inside_only=True)
@@ -156,6 +167,7 @@ def score_mode(layout: Optional[Layout], sample: LayoutSample, invalid: Optional
         "corner_count_error": int(score.corner_count_pred) - score.corner_count_true,
         "corner_error_pct": corner_error_pct(layout.floor_polygon, layout.layout_height, *true_args),
         "pixel_error_pct": pixel_error_pct(layout.floor_polygon, layout.layout_height, *true_args),
+        "confidence": layout.confidence,
     }
     return ModeResult(float(score.iou_2d), float(score.iou_3d), *heights, **plan, **image)
 
@@ -217,6 +229,7 @@ def _means(results: Sequence[ModeResult]) -> dict[str, object]:
         "corners_within_1": float(np.mean([e is not None and abs(e) <= 1 for e in count_errors])) if results else None,
         "corner_error_pct": _mean_of([r.corner_error_pct for r in results]),
         "pixel_error_pct": _mean_of([r.pixel_error_pct for r in results]),
+        "confidence": _mean_of([r.confidence for r in results]),
     }
 
 
@@ -235,8 +248,10 @@ def _mode_summary(samples: Sequence[SampleResult], mode: str) -> dict[str, objec
     by_visibility = {
         name: [s for s in samples if visibility_bucket(s.visible_iou_2d) == name] for name in VISIBILITY_BUCKETS
     }
+    results = [getattr(s, mode) for s in samples]
     return {
-        **_means([getattr(s, mode) for s in samples]),
+        **_means(results),
+        "confidence_quality": confidence_report([r.confidence for r in results], [r.iou_2d for r in results]),
         "by_corners": {
             bucket: _means([getattr(s, mode) for s in samples if corner_bucket(s.true_corners) == bucket])
             for bucket in buckets
@@ -251,8 +266,9 @@ def _mode_summary(samples: Sequence[SampleResult], mode: str) -> dict[str, objec
 
 def summarise(samples: Sequence[SampleResult], header: dict[str, object]) -> dict[str, object]:
     """The report: top-level ``n``, ``iou_2d``, ``iou_3d``, corner-count accuracy, CE and PE
-    (secondary mode), the mean ground-truth ``visible_iou_2d``, plus breakdowns by corner count
-    and by visibility in both modes."""
+    (secondary mode), the mean ground-truth ``visible_iou_2d``, the confidence's quality
+    (``confidence_quality``: Spearman ρ, AUROC of IoU < 0.7, reliability table), plus breakdowns by
+    corner count and by visibility in both modes."""
     primary, secondary = _mode_summary(samples, "primary"), _mode_summary(samples, "secondary")
     return {
         **header,
@@ -262,6 +278,7 @@ def summarise(samples: Sequence[SampleResult], header: dict[str, object]) -> dic
         "height_abs_error": secondary["height_abs_error"],
         **{key: secondary[key] for key in ("corners_exact", "corners_within_1", "corner_error_pct", "pixel_error_pct")},
         "visible_iou_2d": _mean_visible(samples),
+        "confidence_quality": secondary["confidence_quality"],
         "modes": {"primary": primary, "secondary": secondary},
         "samples": [
             {

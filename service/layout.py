@@ -28,6 +28,8 @@ Stages (each timed in ``Layout.timings_ms``):
    with straight walls (Manhattan where the evidence supports it, Atlanta walls kept, doorway
    spikes dropped) and replaced by the room's corners (``geometry.walls.regularize_walls``;
    the Douglas–Peucker polygon when the fit fails). ``polygon="raw"`` keeps the merged polygon.
+6. **confidence** — the estimated 2D IoU of the layout and the support of each wall from the
+   signals above (``seg2reg.service.confidence``).
 
 A map is rejected with ``NoValidLayoutError`` when it does not describe a room around the
 camera: more than half of the primary rays cross the whole floor half without meeting a
@@ -50,6 +52,7 @@ import shapely
 from numpy.typing import ArrayLike, NDArray
 
 from seg2reg.service.allocator import retain_freed_memory
+from seg2reg.service.confidence import ConfidenceSignals, confidence_signals, estimate_confidence, wall_support
 from seg2reg.service.errors import InvalidDensityError, NoValidLayoutError
 from seg2reg.service.geometry import equirect, raymarch
 from seg2reg.service.geometry.merge import merge_mst, merge_union, simplify_polygon
@@ -108,6 +111,12 @@ class Layout:
         decoder: the decoder whose outputs made the layout (``model_metadata.DECODERS``):
             ``"seg2reg"`` (this module), or a baseline (``seg2reg.service.decoders``), which has no
             secondary cameras and its own ``timings_ms`` stages.
+        confidence: the estimated 2D IoU in [0, 1] with the true room (``service.confidence``);
+            None for a baseline decoder.
+        wall_confidence: (K,) float64 in [0, 1], wall i (``floor_polygon`` vertex i → i + 1): the
+            share of it the camera sees and both reads confirm; None with ``confidence`` and for
+            ``polygon="raw"``.
+        confidence_signals: what ``confidence`` was made from; None with it.
 
     The arrays are stored as read-only float64 copies, so a ``Layout`` is immutable.
     """
@@ -124,9 +133,14 @@ class Layout:
     alignment: Optional[Alignment] = None
     alignment_applied: bool = False
     decoder: str = "seg2reg"
+    confidence: Optional[float] = None
+    wall_confidence: Optional[NDArray[np.float64]] = None
+    confidence_signals: Optional[ConfidenceSignals] = None
 
     def __post_init__(self) -> None:
-        for name in ("floor_polygon", "primary_polygon", "ceiling_polygon", "secondary_cameras"):
+        for name in ("floor_polygon", "primary_polygon", "ceiling_polygon", "secondary_cameras", "wall_confidence"):
+            if getattr(self, name) is None:
+                continue
             array = np.array(getattr(self, name), dtype=np.float64)
             array.flags.writeable = False
             object.__setattr__(self, name, array)
@@ -331,10 +345,18 @@ def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None
     def to_metres(lengths: ArrayLike) -> NDArray[np.float64]:
         return equirect.canonical_to_metres(lengths, options.camera_height_m)
 
+    merged = floor
     mark = time.perf_counter()
     if options.polygon == "walls":
         floor = regularize_walls(floor).corners
     timings["walls"] = _elapsed_ms(mark)
+    mark = time.perf_counter()
+    signals = confidence_signals(logits, floor_depth, ceiling_depth, plan.agreement, plan.primary, merged)
+    walls_confirmed = None
+    if options.polygon == "walls":  # a raw polygon's hundreds of edges are no walls to mark
+        scaled_ceiling = raymarch.median_ceiling_scale(floor_depth, ceiling_depth) * ceiling_depth
+        walls_confirmed = wall_support(floor, floor_depth, scaled_ceiling)
+    timings["confidence"] = _elapsed_ms(mark)
     timings["total"] = _elapsed_ms(start)
 
     return Layout(
@@ -347,6 +369,9 @@ def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None
         plan_source=plan.source,
         plane_agreement=plan.agreement,
         timings_ms=MappingProxyType(timings),
+        confidence=estimate_confidence(signals),
+        wall_confidence=walls_confirmed,
+        confidence_signals=signals,
     )
 
 

@@ -15,6 +15,10 @@ camera at the origin: x = r·sin u, y = r·cos u, see ``seg2reg.service.geometry
       "plan_source": "ceiling",           # the boundary the plan was traced from: "ceiling" or "floor"
       "plane_agreement": 0.93,            # IoU of the floor and ceiling reads of the room (low: unreliable);
                                           # null for a decoder that reads the room once (led2)
+      "confidence": 0.88,                 # estimated 2D IoU with the true room, 0 to 1 (seg2reg.service.confidence);
+                                          # null for a baseline decoder
+      "wall_confidence": [0.97, 0.12, ...],  # per wall (corner i → i + 1): the share the camera sees and
+                                          # both reads confirm; below 0.5 doubtful; null for a raw polygon
       "alignment": null | {"pitch_deg": 4.2, "roll_deg": -1.3, "yaw_deg": 12.5, "confidence": 0.81,
                            "applied": true},  # the upright alignment (null with align "off")
       "primary_polygon": null | [[x, y], ...],   # one vertex per image column, on request
@@ -23,7 +27,7 @@ camera at the origin: x = r·sin u, y = r·cos u, see ``seg2reg.service.geometry
       "warnings": [{"code": "low_plane_agreement", "message": ...}, ...]   # seg2reg.service.quality
     }
 
-Coordinates are rounded to 0.1 mm, timings to 1 µs, alignment angles to 0.01° and its confidence
+Coordinates are rounded to 0.1 mm, timings to 1 µs, alignment angles to 0.01°, the confidences
 to 0.001. With ``alignment.applied`` the network saw the panorama levelled: the floor plan is in the
 gravity-aligned frame (level, the input's azimuth origin; ``yaw_deg`` is only reported).
 """
@@ -139,6 +143,19 @@ class LayoutResponse(BaseModel):
         description="IoU of the floor-line and ceiling-line reads of the room; low values flag an unreliable layout; "
         "null for a model that reads the room once (decoder led2)",
     )
+    confidence: Optional[float] = Field(
+        default=None,
+        ge=0,
+        le=1,
+        allow_inf_nan=False,
+        description="estimated 2D IoU of this layout with the true room (check layouts lowest first); "
+        "null for a baseline decoder",
+    )
+    wall_confidence: Optional[list[float]] = Field(
+        default=None,
+        description="per wall (from floor_polygon corner i to corner i + 1): the share of it the camera sees and "
+        "both the floor and ceiling reads confirm, 0 to 1 (below 0.5: doubtful); null for a raw polygon",
+    )
     alignment: Optional[AlignmentInfo] = Field(
         default=None, description="the upright alignment of the panorama; null when not estimated (align off)"
     )
@@ -165,6 +182,10 @@ class LayoutResponse(BaseModel):
             plane_agreement=None
             if layout.plane_agreement is None
             else round(float(layout.plane_agreement), _COORDINATE_DECIMALS),
+            confidence=None if layout.confidence is None else round(float(layout.confidence), _CONFIDENCE_DECIMALS),
+            wall_confidence=None
+            if layout.wall_confidence is None
+            else np.round(layout.wall_confidence, _CONFIDENCE_DECIMALS).tolist(),
             alignment=AlignmentInfo.from_layout(layout),
             primary_polygon=_points(layout.primary_polygon) if include_primary else None,
             model=model,
