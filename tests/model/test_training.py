@@ -77,7 +77,7 @@ def test_bad_configs_raise_invalid_parameter(tmp_path: Path, text: str, message:
 
 
 def test_unknown_dataset_kind_lists_the_valid_ones() -> None:
-    with pytest.raises(InvalidParameterError, match="generator, horizonnet, mp3d-json, painted, synthetic, zind"):
+    with pytest.raises(InvalidParameterError, match="generator, horizonnet, labelled, mixture, mp3d-json, painted, synthetic, zind"):
         registry.build_dataset("nope", {}, 64)
     with pytest.raises(InvalidParameterError, match="unknown options"):
         registry.build_dataset("painted", {"m": 1}, 64)
