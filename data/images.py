@@ -2,22 +2,19 @@
 
 from __future__ import annotations
 
-import struct
 from pathlib import Path
-from typing import BinaryIO, Optional, Union
+from typing import Optional, Union
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.data.errors import DatasetError
+from seg2reg.service.errors import Seg2RegError
+from seg2reg.service.image_io import file_size
 
 PathLike = Union[str, Path]
 
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-_JPEG_START = b"\xff\xd8"
-# Start-of-frame markers (baseline, progressive, …); C4, C8 and CC are other segments.
-_JPEG_FRAME_MARKERS = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
 _REDUCED_READ_FLAGS = (
     (8, cv2.IMREAD_REDUCED_COLOR_8),
     (4, cv2.IMREAD_REDUCED_COLOR_4),
@@ -25,35 +22,9 @@ _REDUCED_READ_FLAGS = (
 )
 
 
-def _jpeg_size(stream: BinaryIO) -> Optional[tuple[int, int]]:
-    stream.seek(2)
-    while True:
-        byte = stream.read(1)
-        if not byte:
-            return None
-        if byte != b"\xff":
-            continue
-        while byte == b"\xff":
-            byte = stream.read(1)
-        if not byte:
-            return None
-        marker = byte[0]
-        if marker in _JPEG_FRAME_MARKERS:
-            header = stream.read(7)
-            if len(header) < 7:
-                return None
-            height, width = struct.unpack(">HH", header[3:7])
-            return height, width
-        if marker == 0x01 or 0xD0 <= marker <= 0xD9:
-            continue
-        length_bytes = stream.read(2)
-        if len(length_bytes) < 2:
-            return None
-        stream.seek(struct.unpack(">H", length_bytes)[0] - 2, 1)
-
-
 def image_size(path: PathLike) -> tuple[int, int]:
-    """(height, width) in pixels of a PNG or JPEG from its header; other formats are decoded.
+    """(height, width) in pixels from the header, as the service reads it (``image_io.file_size``: JPEG,
+    PNG, WebP, TIFF, BMP, PNM); other formats are decoded.
 
     Raises:
         DatasetError: the file is missing or not a readable image.
@@ -61,15 +32,12 @@ def image_size(path: PathLike) -> tuple[int, int]:
     path = Path(path)
     if not path.is_file():
         raise DatasetError(path, "image file not found")
-    with path.open("rb") as stream:
-        head = stream.read(24)
-        if head.startswith(_PNG_SIGNATURE) and head[12:16] == b"IHDR":
-            width, height = struct.unpack(">II", head[16:24])
-            return int(height), int(width)
-        if head.startswith(_JPEG_START):
-            size = _jpeg_size(stream)
-            if size is not None:
-                return size
+    try:
+        width, height = file_size(path)
+    except Seg2RegError:
+        pass
+    else:
+        return height, width
     image = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if image is None:
         raise DatasetError(path, "not a readable image")

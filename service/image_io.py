@@ -1,34 +1,44 @@
-"""Read an equirectangular panorama safely: byte cap, pixel cap and 2:1 check before decoding.
+"""Read an equirectangular panorama safely: byte cap, format, pixel cap and 2:1 check before decoding.
 
-The pixel cap is enforced from the file header, before any pixel is decoded, so a small
-file that expands to gigapixels ("decompression bomb") is refused cheaply. Dimensions are
-read from the headers of the formats below; a file in any other format is refused with
-``InvalidImageError`` even when OpenCV could decode it, because its size cannot be known
-without decoding it:
+**One view of the size.** The dimensions come from Pillow's header parse (``Image.open`` reads
+the header and stops; no pixel is decoded), the same libraries' view that the decoders take: a
+JPEG's first start-of-frame, a PNG's IHDR, a WebP's VP8/VP8L/VP8X canvas, a TIFF's first IFD with
+the *first* of duplicated width/length tags (as libtiff keeps). The pixel cap is checked on that
+size, so a small file that expands to gigapixels ("decompression bomb") is refused cheaply. Then
+OpenCV decodes; the decoded shape is checked against the header, and OpenCV's own pixel limit
+(``OPENCV_IO_MAX_IMAGE_PIXELS``, read once when cv2 is imported) is the decoder refusing before it
+allocates: the service's inference workers start with it set to the service's pixel cap
+(``opencv_pixel_limit_env``), so that even a header the two libraries read differently cannot
+make a worker allocate more than the cap.
 
-    JPEG (SOFn marker), PNG (IHDR), WebP (VP8 / VP8L / VP8X), BMP (DIB header),
-    TIFF (first IFD, classic TIFF only) and Netpbm (P1–P6, PF/Pf).
+**Formats.** A panorama comes as JPEG, PNG or WebP (``DEFAULT_FORMATS``); TIFF, BMP and PNM
+(P1–P6) are accepted only when listed in ``ImageLimits.formats`` (``SEG2REG_IMAGE_FORMATS``).
+Anything else, an animated image (APNG, animated WebP) included, is ``InvalidImageError``.
 
-After decoding, the decoded shape is checked again (it must match the header). OpenCV's
-own limit (environment variable ``OPENCV_IO_MAX_IMAGE_PIXELS``, read when cv2 is first
-imported, default 2³⁰ pixels) stays in force as a backstop; an image it refuses is an
-``InvalidImageError``.
-EXIF orientation is ignored: a panorama is used as stored, so that the header's size is
-the decoded size.
+**What a decode costs** (``decode_cost``), measured per format by ``bench/bench_decode_memory.py``:
+the RGB output (at the JPEG reduction's scale) plus what the decoder holds beside it: a
+progressive, arithmetic, lossless or multi-scan JPEG keeps every DCT coefficient of the full
+image (2 bytes per coefficient per component, at full resolution, whatever the reduction:
+about 6 bytes a pixel at 4:4:4), a lossless WebP its 4-byte ARGB picture. The encoded bytes
+count too.
+
+EXIF orientation is ignored: a panorama is used as stored, so that the header's size is the
+decoded size.
 """
 
 from __future__ import annotations
 
+import io
+import math
 import os
-import re
-import struct
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Optional, Union
+from typing import BinaryIO, Optional, Union
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from PIL import Image
 
 from seg2reg.service.errors import ImageTooLargeError, InvalidImageError, InvalidParameterError
 
@@ -48,8 +58,27 @@ MIN_IMAGE_HEIGHT = 64
 """Smallest accepted panorama height, pixels (64×128): below it no wall line is resolvable and the
 engine would return a room from a handful of pixels."""
 
+DEFAULT_FORMATS = frozenset({"JPEG", "PNG", "WEBP"})
+"""Formats accepted by default: those a panorama comes in."""
+OPTIONAL_FORMATS = frozenset({"TIFF", "BMP", "PNM"})
+"""Formats accepted only when a deployment lists them (``ImageLimits.formats``)."""
+KNOWN_FORMATS = DEFAULT_FORMATS | OPTIONAL_FORMATS
+_PILLOW_NAME = {"JPEG": "JPEG", "PNG": "PNG", "WEBP": "WEBP", "TIFF": "TIFF", "BMP": "BMP", "PNM": "PPM"}
+_OUR_NAME = {pillow: ours for ours, pillow in _PILLOW_NAME.items()}
+
+OPENCV_PIXEL_LIMIT_VARIABLE = "OPENCV_IO_MAX_IMAGE_PIXELS"
+
 _JPEG_REDUCTIONS = ((8, cv2.IMREAD_REDUCED_COLOR_8), (4, cv2.IMREAD_REDUCED_COLOR_4), (2, cv2.IMREAD_REDUCED_COLOR_2))
 _DECODE_FLAGS = cv2.IMREAD_IGNORE_ORIENTATION
+OPENCV_OUTPUT_COPIES = 2
+"""RGB images OpenCV holds at the peak of ``cv2.imdecode``: its own decoded one and the NumPy copy its
+Python binding returns (OpenCV 5.1: a 4096×8192 JPEG or PNG peaks at 192 MiB for a 96 MiB array)."""
+JPEG_WORK_BYTES_PER_COLUMN = 64
+"""libjpeg's row buffers (an MCU row of every component, at full width, whatever the reduction):
+about 50 bytes a column measured, which matters beside a reduced decode's small output."""
+_SEQUENTIAL_HUFFMAN = (0xC0, 0xC1)
+"""Start-of-frame markers libjpeg decodes without buffering the image's coefficients (when the
+first scan holds every component)."""
 
 
 @dataclass(frozen=True)
@@ -60,11 +89,13 @@ class ImageLimits:
         max_bytes: largest encoded size, bytes.
         max_pixels: largest H·W, pixels, checked on the header before decoding.
         aspect_tolerance: accepted |W − 2H| / 2H.
+        formats: accepted formats, a subset of ``KNOWN_FORMATS``.
     """
 
     max_bytes: int = DEFAULT_MAX_BYTES
     max_pixels: int = DEFAULT_MAX_PIXELS
     aspect_tolerance: float = DEFAULT_ASPECT_TOLERANCE
+    formats: frozenset[str] = DEFAULT_FORMATS
 
     def __post_init__(self) -> None:
         if self.max_bytes <= 0 or self.max_pixels <= 0 or not 0 <= self.aspect_tolerance < 1:
@@ -72,6 +103,38 @@ class ImageLimits:
                 "image limits need max_bytes > 0, max_pixels > 0 and 0 ≤ aspect_tolerance < 1, "
                 f"got {self.max_bytes}, {self.max_pixels}, {self.aspect_tolerance}"
             )
+        object.__setattr__(self, "formats", frozenset(self.formats))
+        if not self.formats or not self.formats <= KNOWN_FORMATS:
+            raise InvalidParameterError(
+                f"image formats must be some of {', '.join(sorted(KNOWN_FORMATS))}, got {sorted(self.formats)}"
+            )
+
+
+@dataclass(frozen=True)
+class ImageHeader:
+    """What the header says, as Pillow parsed it.
+
+    Attributes:
+        format: one of ``KNOWN_FORMATS``.
+        width, height: pixels.
+        components: a JPEG's (horizontal, vertical) sampling factor per component; () otherwise.
+        buffered: a JPEG whose decoder holds all its coefficients (progressive, arithmetic,
+            lossless or multi-scan), or a lossless WebP (its ARGB picture).
+    """
+
+    format: str
+    width: int
+    height: int
+    components: tuple[tuple[int, int], ...] = ()
+    buffered: bool = False
+
+
+def opencv_pixel_limit_env(max_pixels: int) -> dict[str, str]:
+    """The environment that makes a process started with it refuse, in OpenCV's decoders, any image
+    above ``max_pixels`` before allocating it (kept when the environment already sets a lower one)."""
+    current = os.environ.get(OPENCV_PIXEL_LIMIT_VARIABLE, "")
+    limit = min(max_pixels, int(current)) if current.isdigit() else max_pixels
+    return {OPENCV_PIXEL_LIMIT_VARIABLE: str(limit)}
 
 
 def read_image(
@@ -81,7 +144,7 @@ def read_image(
 
     Args:
         source: a file path, or the encoded bytes of an image file.
-        limits: byte, pixel and aspect limits.
+        limits: byte, pixel, aspect and format limits.
         min_height: when given, a JPEG larger than needed is decoded at 1/2, 1/4 or 1/8
             scale (libjpeg's DCT scaling) as long as it keeps at least this many rows.
 
@@ -90,19 +153,19 @@ def read_image(
 
     Raises:
         ImageTooLargeError: above ``limits.max_bytes`` or ``limits.max_pixels``.
-        InvalidImageError: missing file, unsupported format, undecodable, or not 2:1.
+        InvalidImageError: missing file, unaccepted format, undecodable, or not 2:1.
     """
     data, name = _read_bytes(source, limits.max_bytes)
-    width, height = header_size(data, name)
-    _check_size(width, height, limits, name)
-    scale, flags = _jpeg_reduction(data, height, min_height)
+    header = probe(data, limits.formats, name)
+    _check_size(header.width, header.height, limits, name)
+    scale, flags = jpeg_reduction(header, min_height)
     try:
         bgr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags | _DECODE_FLAGS)
     except cv2.error as exc:  # e.g. OpenCV's own OPENCV_IO_MAX_IMAGE_PIXELS limit
-        raise InvalidImageError(f"{name}: OpenCV refused to decode the image: {exc.msg}") from exc
+        raise InvalidImageError(f"{name}: the decoder refused the image (above its pixel limit)") from exc
     if bgr is None:
         raise InvalidImageError(f"{name}: could not decode the image (corrupt or truncated file)")
-    expected = (-(-height // scale), -(-width // scale))
+    expected = (-(-header.height // scale), -(-header.width // scale))
     if bgr.shape[:2] != expected:
         raise InvalidImageError(f"{name}: decoded size {bgr.shape[:2]} contradicts its header {expected}")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB, dst=bgr)  # in place: no second full-size buffer
@@ -136,8 +199,8 @@ def check_min_height(height: int, name: str = "image") -> None:
 
 
 def decoded_bytes(data: bytes, limits: ImageLimits, min_height: Optional[int] = None) -> int:
-    """Bytes that ``read_image(data, limits, min_height=min_height)`` will hold once decoded, from
-    the header alone (the JPEG reduction included), after the same byte, pixel and shape checks.
+    """Bytes that ``read_image(data, limits, min_height=min_height)`` will hold while decoding, from
+    the header alone (``decode_cost``), after the same byte, format, pixel and shape checks.
 
     Raises:
         ImageTooLargeError, InvalidImageError: as ``read_image`` would, before any decoding.
@@ -146,10 +209,130 @@ def decoded_bytes(data: bytes, limits: ImageLimits, min_height: Optional[int] = 
         raise ImageTooLargeError(f"image: {len(data)} bytes exceeds the limit of {limits.max_bytes} bytes")
     if not data:
         raise InvalidImageError("image: empty file")
-    width, height = header_size(data, "image")
-    _check_size(width, height, limits, "image")
-    scale, _ = _jpeg_reduction(data, height, min_height)
-    return 3 * -(-height // scale) * -(-width // scale) + len(data)
+    header = probe(data, limits.formats)
+    _check_size(header.width, header.height, limits, "image")
+    return decode_cost(header, jpeg_reduction(header, min_height)[0]) + len(data)
+
+
+def decode_cost(header: ImageHeader, scale: int = 1) -> int:
+    """Peak bytes OpenCV holds to decode ``header``'s image at 1/``scale``: the RGB output plus the
+    decoder's own buffers (module docstring; ``bench/bench_decode_memory.py`` measures them)."""
+    output = OPENCV_OUTPUT_COPIES * 3 * -(-header.height // scale) * -(-header.width // scale)
+    if header.format == "JPEG":
+        work = JPEG_WORK_BYTES_PER_COLUMN * header.width
+        return output + work + (_jpeg_coefficient_bytes(header) if header.buffered else 0)
+    if header.format == "WEBP" and header.buffered:
+        return output + 4 * header.width * header.height
+    return output
+
+
+def _jpeg_coefficient_bytes(header: ImageHeader) -> int:
+    """libjpeg's whole-image coefficient buffer: 64 16-bit coefficients per 8×8 block of every
+    component, the block counts rounded up to whole MCUs as libjpeg allocates them."""
+    components = header.components or ((1, 1),) * 3
+    h_max = max(h for h, _ in components)
+    v_max = max(v for _, v in components)
+    total = 0
+    for h, v in components:
+        blocks_wide = math.ceil(header.width * h / (8 * h_max))
+        blocks_high = math.ceil(header.height * v / (8 * v_max))
+        total += (-(-blocks_wide // h) * h) * (-(-blocks_high // v) * v) * 64 * 2
+    return total
+
+
+def probe(data: bytes, formats: frozenset[str] = KNOWN_FORMATS, name: str = "image") -> ImageHeader:
+    """The header of ``data`` as Pillow parses it (no pixel decoded), for an image in ``formats``.
+
+    Raises:
+        InvalidImageError: not an image of ``formats``, a malformed or truncated header, or an
+            animated image.
+        ImageTooLargeError: a header declaring more pixels than Pillow will even describe.
+    """
+    image = _open(data, formats, name)
+    with image:
+        fmt = _OUR_NAME[image.format]
+        width, height = image.size
+        if getattr(image, "n_frames", 1) != 1:
+            raise InvalidImageError(f"{name}: an animated {fmt} is not a panorama (send a single still image)")
+        components: tuple[tuple[int, int], ...] = ()
+        buffered = False
+        if fmt == "JPEG":
+            components = tuple((int(layer[1]), int(layer[2])) for layer in image.layer)
+            buffered = bool(image.info.get("progressive")) or _jpeg_buffers_coefficients(data, len(components))
+        elif fmt == "WEBP":
+            buffered = data[12:16] == b"VP8L" or (data[12:16] == b"VP8X" and b"VP8L" in data[30:64])
+    if width <= 0 or height <= 0:
+        raise InvalidImageError(f"{name}: malformed or truncated image header")
+    return ImageHeader(fmt, width, height, components, buffered)
+
+
+def file_size(path: Union[str, os.PathLike], formats: frozenset[str] = KNOWN_FORMATS) -> tuple[int, int]:
+    """(width, height) of the image file at ``path`` from Pillow's header parse (the file is read only
+    as far as its header); ``InvalidImageError`` as ``probe``."""
+    with open(path, "rb") as stream:
+        with _open(stream, formats, str(path)) as image:
+            return image.size
+
+
+def _open(data: Union[bytes, BinaryIO], formats: frozenset[str], name: str) -> Image.Image:
+    """Pillow's lazily opened image of ``data`` (its plugin for the format whose signature ``data``
+    starts with, as ``Image.open`` runs it, less Pillow's own bomb check: ``_check_size`` is ours),
+    or our own error for what it cannot open."""
+    Image.init()
+    stream = io.BytesIO(data) if isinstance(data, bytes) else data
+    prefix = stream.read(16)
+    for fmt in sorted(formats):
+        if _signature(prefix, fmt):
+            try:
+                stream.seek(0)
+                return Image.OPEN[_PILLOW_NAME[fmt]][0](stream, "")
+            except Exception as exc:  # noqa: BLE001 — whatever the plugin raises, the header is unusable
+                raise InvalidImageError(f"{name}: malformed or truncated image header") from exc
+    accepted = ", ".join(sorted(formats))
+    known = next((fmt for fmt in sorted(KNOWN_FORMATS - formats) if _signature(prefix, fmt)), None)
+    if known is not None:
+        raise InvalidImageError(
+            f"{name}: {known} images are not accepted here (accepted: {accepted}; SEG2REG_IMAGE_FORMATS lists them)"
+        )
+    raise InvalidImageError(f"{name}: unsupported image format (accepted: {accepted})")
+
+
+def _signature(prefix: bytes, fmt: str) -> bool:
+    """Whether a file starting with ``prefix`` is what Pillow's plugin for ``fmt`` expects (its
+    ``accept`` test)."""
+    accept = Image.OPEN[_PILLOW_NAME[fmt]][1]
+    return accept is None or bool(accept(prefix))
+
+
+def _jpeg_buffers_coefficients(data: bytes, components: int) -> bool:
+    """Whether libjpeg holds the whole image's coefficients: a frame other than sequential Huffman,
+    or a first scan without every component (a multi-scan image). Walks the marker segments (their
+    lengths skip an EXIF thumbnail) to the first start-of-scan; anything unexpected counts as
+    buffering, the dearer case."""
+    position, frame = 2, None
+    while position + 4 <= len(data):
+        if data[position] != 0xFF:
+            return True
+        marker = data[position + 1]
+        if marker == 0xFF:
+            position += 1
+            continue
+        if 0xD0 <= marker <= 0xD7 or marker == 0x01:
+            position += 2
+            continue
+        length = int.from_bytes(data[position + 2 : position + 4], "big")
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            frame = marker
+        elif marker == 0xDA:
+            return frame not in _SEQUENTIAL_HUFFMAN or position + 4 >= len(data) or data[position + 4] < components
+        position += 2 + length
+    return True
+
+
+def header_size(data: bytes, name: str = "image", formats: frozenset[str] = KNOWN_FORMATS) -> tuple[int, int]:
+    """(width, height) in pixels from the file header (``probe``)."""
+    header = probe(data, formats, name)
+    return header.width, header.height
 
 
 def _read_bytes(source: ImageSource, max_bytes: int) -> tuple[bytes, str]:
@@ -170,121 +353,10 @@ def _read_bytes(source: ImageSource, max_bytes: int) -> tuple[bytes, str]:
     return data, name
 
 
-def _jpeg_reduction(data: bytes, height: int, min_height: Optional[int]) -> tuple[int, int]:
-    """(scale, imdecode flag) for decoding ``data`` as small as ``min_height`` allows."""
-    if min_height is not None and data[:2] == b"\xff\xd8":
+def jpeg_reduction(header: ImageHeader, min_height: Optional[int]) -> tuple[int, int]:
+    """(scale, imdecode flag) for decoding a JPEG as small as ``min_height`` allows."""
+    if min_height is not None and header.format == "JPEG":
         for scale, flag in _JPEG_REDUCTIONS:
-            if height // scale >= min_height:
+            if header.height // scale >= min_height:
                 return scale, flag
     return 1, cv2.IMREAD_COLOR
-
-
-def header_size(data: bytes, name: str = "image") -> tuple[int, int]:
-    """(width, height) in pixels from the file header; refuses unknown formats (``InvalidImageError``)."""
-    for magic, parser in _PARSERS:
-        if data.startswith(magic):
-            try:
-                size = parser(data)
-            except (struct.error, IndexError, ValueError):
-                size = None
-            if size is None or min(size) <= 0:
-                raise InvalidImageError(f"{name}: malformed or truncated image header")
-            return size
-    raise InvalidImageError(f"{name}: unsupported image format (use JPEG, PNG, WebP, BMP, TIFF or PNM)")
-
-
-def _png_size(data: bytes) -> Optional[tuple[int, int]]:
-    if data[12:16] != b"IHDR":
-        return None
-    width, height = struct.unpack(">II", data[16:24])
-    return width, height
-
-
-_JPEG_SOF = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
-_JPEG_STANDALONE = frozenset(range(0xD0, 0xDA)) | {0x01}
-
-
-def _jpeg_size(data: bytes) -> Optional[tuple[int, int]]:
-    """Walk the JPEG marker segments to the first start-of-frame (SOFn) marker."""
-    position = 2
-    while position + 4 <= len(data):
-        if data[position] != 0xFF:
-            return None
-        marker = data[position + 1]
-        if marker == 0xFF:
-            position += 1
-            continue
-        if marker in _JPEG_STANDALONE:
-            position += 2
-            continue
-        (length,) = struct.unpack(">H", data[position + 2 : position + 4])
-        if marker in _JPEG_SOF:
-            height, width = struct.unpack(">HH", data[position + 5 : position + 9])
-            return width, height
-        if marker == 0xDA or length < 2:
-            return None
-        position += 2 + length
-    return None
-
-
-def _webp_size(data: bytes) -> Optional[tuple[int, int]]:
-    if data[8:12] != b"WEBP":
-        return None
-    chunk = data[12:16]
-    if chunk == b"VP8X":
-        width = int.from_bytes(data[24:27], "little") + 1
-        height = int.from_bytes(data[27:30], "little") + 1
-        return width, height
-    if chunk == b"VP8L" and data[20] == 0x2F:
-        bits = int.from_bytes(data[21:25], "little")
-        return (bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1
-    if chunk == b"VP8 " and data[23:26] == b"\x9d\x01\x2a":
-        width, height = struct.unpack("<HH", data[26:30])
-        return width & 0x3FFF, height & 0x3FFF
-    return None
-
-
-def _bmp_size(data: bytes) -> Optional[tuple[int, int]]:
-    (header_size,) = struct.unpack("<I", data[14:18])
-    if header_size == 12:
-        width, height = struct.unpack("<HH", data[18:22])
-        return width, height
-    width, height = struct.unpack("<ii", data[18:26])
-    return width, abs(height)
-
-
-def _tiff_size(data: bytes) -> Optional[tuple[int, int]]:
-    """Image width/length tags (256/257) of the first IFD of a classic TIFF."""
-    order = "<" if data[:2] == b"II" else ">"
-    (ifd,) = struct.unpack(order + "I", data[4:8])
-    (count,) = struct.unpack(order + "H", data[ifd : ifd + 2])
-    tags: dict[int, int] = {}
-    for entry in range(ifd + 2, ifd + 2 + 12 * count, 12):
-        tag, kind = struct.unpack(order + "HH", data[entry : entry + 4])
-        if tag in (256, 257):
-            fmt = "H" if kind == 3 else "I"
-            (tags[tag],) = struct.unpack(order + fmt, data[entry + 8 : entry + 8 + struct.calcsize(fmt)])
-    if 256 not in tags or 257 not in tags:
-        return None
-    return tags[256], tags[257]
-
-
-_PNM_HEADER = re.compile(rb"\A(?:P[1-6]|P[Ff])(?:\s+|#[^\n]*\n)+(\d+)(?:\s+|#[^\n]*\n)+(\d+)")
-
-
-def _pnm_size(data: bytes) -> Optional[tuple[int, int]]:
-    match = _PNM_HEADER.match(data[:4096])
-    if match is None:
-        return None
-    return int(match.group(1)), int(match.group(2))
-
-
-_PARSERS: tuple[tuple[bytes, Callable[[bytes], Optional[tuple[int, int]]]], ...] = (
-    (b"\x89PNG\r\n\x1a\n", _png_size),
-    (b"\xff\xd8", _jpeg_size),
-    (b"RIFF", _webp_size),
-    (b"BM", _bmp_size),
-    (b"II*\x00", _tiff_size),
-    (b"MM\x00*", _tiff_size),
-    *((magic, _pnm_size) for magic in (b"P1", b"P2", b"P3", b"P4", b"P5", b"P6", b"PF", b"Pf")),
-)

@@ -54,6 +54,7 @@ from seg2reg.service.geometry.rectify import rectify_panorama
 from seg2reg.service.geometry.upright import MIN_CONFIDENCE, Alignment, estimate_alignment
 from seg2reg.service.image_io import (
     DEFAULT_ASPECT_TOLERANCE,
+    DEFAULT_FORMATS,
     DEFAULT_MAX_BYTES,
     DEFAULT_MAX_PIXELS,
     ImageLimits,
@@ -131,6 +132,7 @@ class LayoutPredictor:
         aspect_tolerance: accepted |W − 2H| / 2H of input images.
         max_pixels: largest accepted input image H·W, checked before decoding.
         max_bytes: largest accepted encoded image, bytes.
+        image_formats: accepted image formats (``image_io.KNOWN_FORMATS``; default JPEG, PNG, WebP).
 
     Raises:
         InvalidModelError: missing or unreadable file, missing or malformed seg2reg
@@ -145,10 +147,13 @@ class LayoutPredictor:
         aspect_tolerance: float = DEFAULT_ASPECT_TOLERANCE,
         max_pixels: int = DEFAULT_MAX_PIXELS,
         max_bytes: int = DEFAULT_MAX_BYTES,
+        image_formats: frozenset[str] = DEFAULT_FORMATS,
     ) -> None:
         retain_freed_memory()  # decoding, the network and the engine reuse freed heap (``allocator``)
         self.model_path = BUNDLED_MODEL_PATH if model_path is None else Path(model_path)
-        self.limits = ImageLimits(max_bytes=max_bytes, max_pixels=max_pixels, aspect_tolerance=aspect_tolerance)
+        self.limits = ImageLimits(
+            max_bytes=max_bytes, max_pixels=max_pixels, aspect_tolerance=aspect_tolerance, formats=image_formats
+        )
         self._session = _open_session(self.model_path, intra_op_threads)
         source = str(self.model_path)
         self.metadata = ModelMetadata.from_metadata_props(

@@ -15,6 +15,8 @@
 ``SEG2REG_MAX_UPLOAD_BYTES``       largest accepted upload, bytes → 413 above it
 ``SEG2REG_MAX_PIXELS``             largest accepted image H·W → 413 above it
 ``SEG2REG_ASPECT_TOLERANCE``       accepted |W − 2H| / 2H → 422 above it
+``SEG2REG_IMAGE_FORMATS``          accepted image formats, comma-separated (default ``jpeg,png,webp``;
+                                   ``tiff``, ``bmp``, ``pnm`` may be added) → 422 for others
 ``SEG2REG_SECONDARY``              default of the ``secondary`` form field (true/false)
 ``SEG2REG_TEST_TIME_VIEWS``        network runs averaged per panorama: 1, 2 or 4 (``LayoutOptions``)
 ``SEG2REG_PLAN_SOURCE``            default of the ``plan_source`` form field: ceiling or floor
@@ -30,12 +32,18 @@ from __future__ import annotations
 import os
 from functools import lru_cache
 from pathlib import Path
-from typing import Literal, Optional
+from typing import Annotated, Literal, Optional
 
 from pydantic import Field, SecretStr, field_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
-from seg2reg.service.image_io import DEFAULT_ASPECT_TOLERANCE, DEFAULT_MAX_BYTES, DEFAULT_MAX_PIXELS
+from seg2reg.service.image_io import (
+    DEFAULT_ASPECT_TOLERANCE,
+    DEFAULT_FORMATS,
+    DEFAULT_MAX_BYTES,
+    DEFAULT_MAX_PIXELS,
+    KNOWN_FORMATS,
+)
 from seg2reg.service.options import DEFAULT_ALIGN, DEFAULT_PLAN_SOURCE, TEST_TIME_VIEWS, AlignMode, PlanSource
 
 ENV_PREFIX = "SEG2REG_"
@@ -58,6 +66,7 @@ class ServiceSettings(BaseSettings):
     max_upload_bytes: int = Field(default=DEFAULT_MAX_BYTES, gt=0)
     max_pixels: int = Field(default=DEFAULT_MAX_PIXELS, gt=0)
     aspect_tolerance: float = Field(default=DEFAULT_ASPECT_TOLERANCE, ge=0, lt=1)
+    image_formats: Annotated[frozenset[str], NoDecode] = DEFAULT_FORMATS
     secondary: bool = True
     test_time_views: int = 1
     plan_source: PlanSource = DEFAULT_PLAN_SOURCE
@@ -98,6 +107,18 @@ class ServiceSettings(BaseSettings):
         """onnxruntime intra-op threads of the session: ``intra_op_threads``, else cores ÷ concurrency,
         so that the service's compute threads do not outnumber the cores."""
         return self.intra_op_threads or max(1, (os.cpu_count() or 1) // self.concurrency)
+
+    @field_validator("image_formats", mode="before")
+    @classmethod
+    def _format_names(cls, formats: object) -> object:
+        if isinstance(formats, str):
+            formats = [name for name in formats.split(",") if name.strip()]
+        if isinstance(formats, (list, tuple, set, frozenset)):
+            names = frozenset(str(name).strip().upper() for name in formats)
+            if not names or not names <= KNOWN_FORMATS:
+                raise ValueError(f"must be a comma-separated list of {', '.join(sorted(KNOWN_FORMATS)).lower()}")
+            return names
+        return formats
 
     @field_validator("test_time_views")
     @classmethod

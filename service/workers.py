@@ -16,6 +16,10 @@ worker's own errors (bad image, no layout) come back as the same exceptions. A w
 (killed, out of memory) during a request fails that request with ``WorkerCrashedError`` (HTTP
 500, counted against readiness); one found dead while idle is replaced and the request runs on
 its successor. A replacement loads the model on its first request.
+
+Each worker starts with ``OPENCV_IO_MAX_IMAGE_PIXELS`` at the service's pixel cap
+(``image_io.opencv_pixel_limit_env``): OpenCV, which reads it once at import, then refuses to
+decode any image above the cap before allocating it, whatever the header parse said.
 """
 
 from __future__ import annotations
@@ -37,9 +41,11 @@ import cv2
 from seg2reg.service.blas import limit_blas_threads
 from seg2reg.service.errors import WorkerCrashedError
 from seg2reg.service.health import NOT_LOADED, WARM_UP_FAILED, ModelHealth, warm_up
+from seg2reg.service.image_io import DEFAULT_FORMATS, opencv_pixel_limit_env
 from seg2reg.service.layout import Layout
-from seg2reg.service.negotiation import OutputFormat, render_output
+from seg2reg.service.negotiation import render_output
 from seg2reg.service.options import LayoutOptions
+from seg2reg.service.outputs import OutputFormat
 from seg2reg.service.predictor import LayoutPredictor
 
 logger = logging.getLogger(__name__)
@@ -52,7 +58,7 @@ class WorkerConfig:
     Attributes:
         model_path: the ONNX model, or None for the bundled one.
         intra_op_threads: onnxruntime and OpenCV threads of the worker.
-        aspect_tolerance, max_pixels, max_bytes: the image limits (``ImageLimits``).
+        aspect_tolerance, max_pixels, max_bytes, image_formats: the image limits (``ImageLimits``).
     """
 
     model_path: Optional[Path]
@@ -60,6 +66,7 @@ class WorkerConfig:
     aspect_tolerance: float
     max_pixels: int
     max_bytes: int
+    image_formats: frozenset[str] = DEFAULT_FORMATS
 
     def load_predictor(self) -> LayoutPredictor:
         """The predictor these settings describe (the parent's own, or a worker's)."""
@@ -69,6 +76,7 @@ class WorkerConfig:
             aspect_tolerance=self.aspect_tolerance,
             max_pixels=self.max_pixels,
             max_bytes=self.max_bytes,
+            image_formats=self.image_formats,
         )
 
 
@@ -115,16 +123,22 @@ Answer = tuple[Layout, Optional[bytes]]
 """The layout of a request, and the body of its non-JSON output (None for JSON)."""
 
 
-def compute_answer(predictor: LayoutPredictor, data: bytes, options: LayoutOptions, output: OutputFormat) -> Answer:
+def compute_answer(
+    predictor: LayoutPredictor,
+    data: bytes,
+    options: LayoutOptions,
+    output: OutputFormat,
+    filename: Optional[str] = None,
+) -> Answer:
     """The work of one ``POST /layout``, wherever it runs: the layout of the upload ``data``, and the
-    body of a non-JSON ``output``."""
+    body of a non-JSON ``output`` (``filename``: the upload's, the plan's title)."""
     layout = predictor.predict(data, options)
-    return layout, None if output.name == "json" else render_output(output, layout, data, predictor.limits)
+    return layout, None if output.name == "json" else render_output(output, layout, data, predictor.limits, filename)
 
 
-def _answer_in_worker(data: bytes, options: LayoutOptions, output: OutputFormat) -> Answer:
+def _answer_in_worker(data: bytes, options: LayoutOptions, output: OutputFormat, filename: Optional[str]) -> Answer:
     """``compute_answer`` with this worker's predictor."""
-    return compute_answer(_worker_predictor(), data, options, output)
+    return compute_answer(_worker_predictor(), data, options, output, filename)
 
 
 class WorkerPool:
@@ -144,6 +158,7 @@ class WorkerPool:
             self._free.put(worker)
 
     def _spawn(self) -> ProcessPoolExecutor:
+        os.environ.update(opencv_pixel_limit_env(self.config.max_pixels))  # inherited by the new process
         return ProcessPoolExecutor(1, mp_context=self._context, initializer=_start_worker, initargs=(self.config,))
 
     def warm_up(self, health: ModelHealth) -> None:
@@ -160,7 +175,9 @@ class WorkerPool:
                 health.not_ready(WARM_UP_FAILED)
                 return
 
-    def answer(self, data: bytes, options: LayoutOptions, output: OutputFormat) -> Answer:
+    def answer(
+        self, data: bytes, options: LayoutOptions, output: OutputFormat, filename: Optional[str] = None
+    ) -> Answer:
         """The layout and rendered body of one request, computed by a free worker (blocks until done).
 
         Raises:
@@ -170,10 +187,10 @@ class WorkerPool:
         worker = self._free.get_nowait()  # the admission limiter leaves one free per running call
         try:
             try:
-                future = worker.submit(_answer_in_worker, data, options, output)
+                future = worker.submit(_answer_in_worker, data, options, output, filename)
             except BrokenProcessPool:  # it died while idle: nothing of this request has run
                 worker = self._replace(worker)
-                future = worker.submit(_answer_in_worker, data, options, output)
+                future = worker.submit(_answer_in_worker, data, options, output, filename)
             try:
                 return future.result()
             except BrokenProcessPool as exc:

@@ -246,9 +246,11 @@ def test_when_the_queue_shortens_its_newest_waiters_are_refused() -> None:
 
 def test_decoded_bytes_come_from_the_header_before_decoding() -> None:
     png = encode_image(random_panorama(64))
-    assert decoded_bytes(png, ImageLimits()) == 3 * 64 * 128 + len(png)
+    # OpenCV holds the decoded RGB twice at its peak (bench/bench_decode_memory.py)
+    assert decoded_bytes(png, ImageLimits()) == 2 * 3 * 64 * 128 + len(png)
     big = cv2.imencode(".jpg", np.zeros((512, 1024, 3), np.uint8))[1].tobytes()
-    assert decoded_bytes(big, ImageLimits(), min_height=128) == 3 * 128 * 256 + len(big)  # DCT-scaled by 4
+    # DCT-scaled by 4, plus libjpeg's row buffers of 64 bytes a column
+    assert decoded_bytes(big, ImageLimits(), min_height=128) == 2 * 3 * 128 * 256 + 64 * 1024 + len(big)
 
 
 def test_requests_beyond_the_queue_are_refused_at_once_with_retry_after(

@@ -1,32 +1,62 @@
-"""``read_image``: limits checked on the header before decoding, 2:1 check, RGB output."""
+"""``read_image``: format, limits checked on Pillow's header parse before decoding, 2:1 check, RGB output."""
 
 from __future__ import annotations
 
+import io
 import os
 import struct
 import subprocess
 import sys
+import zlib
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from PIL import Image
 
 from seg2reg.service.errors import ImageTooLargeError, InvalidImageError, InvalidParameterError
-from seg2reg.service.image_io import ImageLimits, check_aspect, read_image
+from seg2reg.service.image_io import (
+    KNOWN_FORMATS,
+    OPENCV_PIXEL_LIMIT_VARIABLE,
+    ImageLimits,
+    check_aspect,
+    decode_cost,
+    decoded_bytes,
+    file_size,
+    opencv_pixel_limit_env,
+    probe,
+    read_image,
+)
 from tests.service.oracle_model import encode_image, random_panorama
 
 HEADER_FORMATS = [".png", ".jpg", ".webp", ".bmp", ".tiff", ".ppm"]
+OPTIONAL = {".bmp": "BMP", ".tiff": "TIFF", ".ppm": "PNM"}
+EVERY_FORMAT = ImageLimits(formats=KNOWN_FORMATS)
 
 
 @pytest.mark.parametrize("extension", HEADER_FORMATS)
 def test_pixel_cap_is_read_from_each_supported_header(extension: str) -> None:
     data = encode_image(random_panorama(64), extension)
     pixels = 64 * 128
-    image = read_image(data, ImageLimits(max_pixels=pixels))
+    image = read_image(data, ImageLimits(max_pixels=pixels, formats=KNOWN_FORMATS))
     assert image.shape == (64, 128, 3) and image.dtype == np.uint8
     with pytest.raises(ImageTooLargeError, match=f"128×64 = {pixels} pixels"):
-        read_image(data, ImageLimits(max_pixels=pixels - 1))
+        read_image(data, ImageLimits(max_pixels=pixels - 1, formats=KNOWN_FORMATS))
+
+
+@pytest.mark.parametrize("extension", sorted(OPTIONAL))
+def test_tiff_bmp_and_pnm_need_the_setting(extension: str) -> None:
+    data = encode_image(random_panorama(64), extension)
+    with pytest.raises(InvalidImageError, match=f"{OPTIONAL[extension]} images are not accepted here"):
+        read_image(data)
+    formats = frozenset({"JPEG", OPTIONAL[extension]})
+    assert read_image(data, ImageLimits(formats=formats)).shape == (64, 128, 3)
+
+
+def test_unknown_format_names_are_refused() -> None:
+    with pytest.raises(InvalidParameterError, match="image formats must be some of"):
+        ImageLimits(formats=frozenset({"GIF"}))
 
 
 def test_lossless_webp_header_gives_its_size() -> None:
@@ -40,6 +70,7 @@ def test_lossless_webp_header_gives_its_size() -> None:
 def _patched_png(width: int, height: int) -> bytes:
     data = bytearray(encode_image(random_panorama(8)))
     data[16:24] = struct.pack(">II", width, height)
+    data[29:33] = struct.pack(">I", zlib.crc32(data[12:29]))  # a consistent chunk: Pillow checks the CRC
     return bytes(data)
 
 
@@ -66,10 +97,10 @@ def test_a_real_decompression_bomb_is_refused() -> None:
 
 def test_netpbm_header_comments_are_skipped() -> None:
     grey = b"P5\n# written by hand\n128 # width\n64\n255\n" + bytes(range(256)) * 4 + bytes(128 * 64 - 1024)
-    image = read_image(grey)
+    image = read_image(grey, EVERY_FORMAT)
     assert image.shape == (64, 128, 3) and image[0, 5, 0] == 5
     with pytest.raises(ImageTooLargeError, match="128×64"):
-        read_image(grey, ImageLimits(max_pixels=1000))
+        read_image(grey, ImageLimits(max_pixels=1000, formats=KNOWN_FORMATS))
 
 
 @pytest.mark.parametrize(
@@ -89,8 +120,11 @@ def test_unusable_bytes_are_invalid_images(data: bytes, message: str) -> None:
 
 def test_a_corrupt_body_is_an_invalid_image() -> None:
     data = encode_image(random_panorama(64))
+    pixels = data.index(b"IDAT") + 4
     with pytest.raises(InvalidImageError, match="could not decode"):
-        read_image(data[:33] + bytes(len(data) - 33))
+        read_image(data[: pixels + 16] + bytes(len(data) - pixels - 16))
+    with pytest.raises(InvalidImageError, match="malformed or truncated image header"):
+        read_image(data[:33] + bytes(len(data) - 33))  # the chunk after IHDR is no chunk
 
 
 @pytest.mark.parametrize(
@@ -175,11 +209,11 @@ def test_opencvs_own_pixel_limit_is_an_invalid_image() -> None:
         "try:\n"
         "    read_image(png.tobytes())\n"
         "except InvalidImageError as exc:\n"
-        "    print(exc.code, 'OpenCV refused' in exc.message)\n"
+        "    print(exc.code, 'the decoder refused' in exc.message, 'OpenCV' in exc.message)\n"
     )
     env = {**os.environ, "OPENCV_IO_MAX_IMAGE_PIXELS": "100"}
     result = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=60)
-    assert result.stdout.strip() == "invalid_image True", result.stderr
+    assert result.stdout.strip() == "invalid_image True False", result.stderr
 
 
 @pytest.mark.parametrize(("height", "accepted"), [(63, False), (64, True)])
@@ -190,3 +224,116 @@ def test_panoramas_need_64_rows(height: int, accepted: bool) -> None:
     else:
         with pytest.raises(InvalidImageError, match="63 rows is too small a panorama"):
             read_image(data)
+
+
+def _tiff(*sizes: tuple[int, int]) -> bytes:
+    """A little-endian 8-bit grey TIFF whose IFD lists ImageWidth/ImageLength once per ``sizes``."""
+    entries = []
+    for width, height in sizes:
+        entries += [(256, 4, width), (257, 4, height)]
+    entries += [(258, 3, 8), (259, 3, 1), (262, 3, 1), (273, 4, 8), (277, 3, 1), (278, 4, 1 << 16), (279, 4, 16)]
+    ifd = struct.pack("<H", len(entries)) + b"".join(struct.pack("<HHII", t, k, 1, v) for t, k, v in entries)
+    return b"II*\x00" + struct.pack("<I", 24) + bytes(16) + ifd + bytes(4)
+
+
+def test_duplicated_tiff_size_tags_count_as_the_decoder_reads_them() -> None:
+    # libtiff keeps the first of duplicated tags: 44000×22000 (5.6 GB to decode), not the last 1024×512.
+    limits = ImageLimits(formats=frozenset({"TIFF"}))
+    with pytest.raises(ImageTooLargeError, match="44000×22000"):
+        read_image(_tiff((44000, 22000), (1024, 512)), limits)
+    with pytest.raises(ImageTooLargeError, match="44000×22000"):
+        decoded_bytes(_tiff((44000, 22000), (1024, 512)), limits)
+    assert probe(_tiff((1024, 512), (44000, 22000)), limits.formats).width == 1024
+
+
+def _jpeg(height: int, *params: int) -> bytes:
+    smooth = cv2.resize(random_panorama(8), (2 * height, height), interpolation=cv2.INTER_LINEAR)
+    ok, buffer = cv2.imencode(".jpg", smooth, list(params))
+    assert ok
+    return buffer.tobytes()
+
+
+PROGRESSIVE_444 = (cv2.IMWRITE_JPEG_PROGRESSIVE, 1, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, 0x111111)
+
+
+def test_a_progressive_jpeg_is_charged_its_full_size_coefficients() -> None:
+    # 1024×2048 at 4:4:4: 128×256 blocks of 64 two-byte coefficients for each of 3 components,
+    # held whatever the DCT reduction; the reduced output (1/8: 128×256) twice (OpenCV's copy), and
+    # libjpeg's row buffers of 64 bytes a column.
+    coefficients = 3 * 128 * 256 * 64 * 2
+    output = 2 * 3 * 128 * 256
+    rows = 64 * 2048
+    progressive = _jpeg(1024, *PROGRESSIVE_444)
+    assert probe(progressive).buffered
+    assert decoded_bytes(progressive, ImageLimits(), 128) == coefficients + output + rows + len(progressive)
+    baseline = _jpeg(1024, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, 0x111111)
+    assert not probe(baseline).buffered
+    assert decoded_bytes(baseline, ImageLimits(), 128) == output + rows + len(baseline)
+
+
+def test_an_exif_thumbnail_does_not_make_a_baseline_jpeg_dear() -> None:
+    # The thumbnail's own start-of-scan lies inside APP1, whose length the marker walk skips.
+    thumbnail = _jpeg(64)
+    main = _jpeg(256)
+    app1 = b"Exif\x00\x00" + thumbnail
+    data = main[:2] + b"\xff\xe1" + struct.pack(">H", len(app1) + 2) + app1 + main[2:]
+    assert probe(data).width == 512 and not probe(data).buffered
+    assert read_image(data).shape == (256, 512, 3)
+
+
+def test_the_measured_decode_peak_stays_within_the_charge(tmp_path: Path) -> None:
+    # What bench/bench_decode_memory.py measures, on one progressive 4:4:4 JPEG, in a fresh process
+    # (after a small one, so that the codec's code and tables are in place).
+    (tmp_path / "small.jpg").write_bytes(_jpeg(64, *PROGRESSIVE_444))
+    script = (
+        "import sys\n"
+        "from seg2reg.service.image_io import read_image\n"
+        "def kib(field):\n"
+        "    return next(int(l.split()[1]) for l in open('/proc/self/status') if l.startswith(field))\n"
+        "data = sys.stdin.buffer.read()\n"
+        f"read_image({str(tmp_path / 'small.jpg')!r})\n"
+        "open('/proc/self/clear_refs', 'w').write('5')\n"
+        "before = kib('VmRSS:')\n"
+        "read_image(data, min_height=128)\n"
+        "print(1024 * (kib('VmHWM:') - before))\n"
+    )
+    data = _jpeg(1024, *PROGRESSIVE_444)
+    result = subprocess.run([sys.executable, "-c", script], input=data, capture_output=True, timeout=120)
+    peak = int(result.stdout)
+    charge = decode_cost(probe(data), 8)
+    assert 0.7 * charge <= peak <= 1.1 * charge, (peak, charge)
+
+
+@pytest.mark.parametrize("fmt", ["PNG", "WEBP"])
+def test_animated_images_are_refused(fmt: str) -> None:
+    frames = [Image.fromarray(random_panorama(64, seed)) for seed in range(2)]
+    out = io.BytesIO()
+    frames[0].save(out, fmt, save_all=True, append_images=frames[1:])
+    with pytest.raises(InvalidImageError, match=f"an animated {fmt} is not a panorama"):
+        read_image(out.getvalue())
+
+
+def test_the_worker_environment_makes_opencv_refuse_above_the_cap(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(OPENCV_PIXEL_LIMIT_VARIABLE, raising=False)
+    assert opencv_pixel_limit_env(5000) == {OPENCV_PIXEL_LIMIT_VARIABLE: "5000"}
+    monkeypatch.setenv(OPENCV_PIXEL_LIMIT_VARIABLE, "300")
+    assert opencv_pixel_limit_env(5000) == {OPENCV_PIXEL_LIMIT_VARIABLE: "300"}  # a lower one is kept
+    script = (
+        "import sys\n"
+        "from seg2reg.service.errors import InvalidImageError\n"
+        "from seg2reg.service.image_io import read_image\n"
+        "try:\n"
+        "    read_image(sys.stdin.buffer.read())\n"
+        "except InvalidImageError as exc:\n"
+        "    print(exc.message)\n"
+    )
+    env = {**os.environ, **opencv_pixel_limit_env(64 * 128 - 1)}
+    png = encode_image(random_panorama(64))
+    result = subprocess.run([sys.executable, "-c", script], input=png, env=env, capture_output=True, timeout=60)
+    assert b"the decoder refused the image" in result.stdout, result.stderr
+
+
+def test_a_tiff_file_size_is_read_from_its_header_only(tmp_path: Path) -> None:
+    path = tmp_path / "big.tiff"
+    path.write_bytes(_tiff((44000, 22000)))  # its pixels are absent: only the header can say this
+    assert file_size(path) == (44000, 22000)
