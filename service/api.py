@@ -39,7 +39,7 @@ from seg2reg.service.errors import (
 from seg2reg.service.geometry.upright import TILT_THRESHOLD_DEG
 from seg2reg.service.health import ModelHealth
 from seg2reg.service.image_io import decoded_bytes
-from seg2reg.service.negotiation import OUTPUT_FORMATS, OutputFormat, OutputName, choose_output
+from seg2reg.service.negotiation import OUTPUT_FORMATS, OutputFormat, OutputName, choose_output, render_output
 from seg2reg.service.options import (
     CAMERA_HEIGHT_RANGE_M,
     DEFAULT_CAMERA_HEIGHT_M,
@@ -52,6 +52,7 @@ from seg2reg.service.options import (
     PolygonKind,
 )
 from seg2reg.service.predictor import LayoutPredictor
+from seg2reg.service.result_cache import cache_key, result_cache
 from seg2reg.service.schemas import ErrorResponse, HealthResponse, LayoutResponse, ModelInfo
 from seg2reg.service.settings import ServiceSettings
 from seg2reg.service.workers import Answer, WorkerPool, compute_answer
@@ -231,8 +232,17 @@ async def post_layout(
         compute = partial(workers.answer, data, options, output)
     else:  # threads, or a predictor a test put in place of the app's
         compute = partial(compute_answer, predictor, data, options, output)
-    async with admission.slot(cost):
-        layout, body = await admission.run(_answer, compute, request.app.state.health)
+
+    async def infer() -> Answer:
+        async with admission.slot(cost):
+            return await admission.run(_answer, compute, request.app.state.health)
+
+    # One inference per upload: its other formats render from the kept layout (``result_cache``).
+    key = cache_key(data, options, (str(predictor.model_path), id(predictor)))
+    (layout, body), computed = await result_cache(request.app.state).get_or_compute(key, infer)
+    if not computed and output.name != "json":
+        async with admission.slot(cost):
+            body = await admission.run(render_output, output, layout, data, predictor.limits)
     if body is not None:
         return Response(body, media_type=output.media_type)
     model = ModelInfo.from_metadata(predictor.metadata)
