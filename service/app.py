@@ -27,9 +27,11 @@ either, 503 ``overloaded`` at once.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from functools import partial
 from typing import Optional
 
 import anyio.to_thread
@@ -45,13 +47,15 @@ from seg2reg.service.admission import Admission
 from seg2reg.service.api import router
 from seg2reg.service.blas import limit_blas_threads
 from seg2reg.service.edit_routes import router as edit_router
-from seg2reg.service.health import NOT_LOADED, ModelHealth, warm_up
+from seg2reg.service.health import NOT_LOADED, ModelHealth, probe_panorama, recover, warm_up
 from seg2reg.service.middleware import BodyLimits, LoadShedding, RequestId
+from seg2reg.service.negotiation import choose_output
+from seg2reg.service.options import LayoutOptions
 from seg2reg.service.pages import add_pages
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.schemas import ErrorResponse
 from seg2reg.service.settings import ServiceSettings, get_settings
-from seg2reg.service.workers import WorkerConfig, WorkerPool
+from seg2reg.service.workers import WorkerConfig, WorkerPool, compute_answer
 
 logger = logging.getLogger(__name__)
 
@@ -108,9 +112,11 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
         if app.state.health.ready and settings.inference == "processes":
             app.state.workers = WorkerPool(_worker_config(settings), settings.concurrency)
             await anyio.to_thread.run_sync(app.state.workers.warm_up, app.state.health)
+        recovery = asyncio.get_running_loop().create_task(recover(app.state.health, partial(_probe, app)))
         try:
             yield
         finally:
+            recovery.cancel()
             if app.state.workers is not None:
                 await anyio.to_thread.run_sync(app.state.workers.close)
                 app.state.workers = None
@@ -125,7 +131,7 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
     app.state.settings = settings
     app.state.predictor = None
     app.state.workers = None
-    app.state.health = ModelHealth(settings.ready_after_failures)
+    app.state.health = ModelHealth(settings.ready_after_failures, settings.ready_probe_s)
     app.state.health.not_ready("the service has not started")
     app.state.admission = Admission(
         settings.concurrency,
@@ -172,6 +178,20 @@ def _load_predictor(settings: ServiceSettings, health: ModelHealth) -> Optional[
         return None
     logger.info("loaded model %s from %s", predictor.metadata.name, predictor.model_path)
     return predictor
+
+
+async def _probe(app: FastAPI) -> None:
+    """One inference of the warm-up panorama by the path a request takes (``health.recover``)."""
+    predictor: Optional[LayoutPredictor] = app.state.predictor
+    if predictor is None:
+        raise errors.ModelNotReadyError("no model is loaded")
+    png = cv2.imencode(".png", probe_panorama(*predictor.input_size))[1]
+    data, options, output = png.tobytes(), LayoutOptions(), choose_output(None, "json")
+    workers: Optional[WorkerPool] = app.state.workers
+    if workers is not None:
+        await app.state.admission.run(workers.answer, data, options, output)
+    else:
+        await app.state.admission.run(compute_answer, predictor, data, options, output)
 
 
 def _worker_config(settings: ServiceSettings) -> WorkerConfig:

@@ -24,6 +24,8 @@
 ``SEG2REG_API_KEY``                when set, ``POST /layout`` needs it in ``X-API-Key`` (401 otherwise)
 ``SEG2REG_CORS_ORIGINS``           JSON list of origins allowed by CORS (default: none, CORS off)
 ``SEG2REG_READY_AFTER_FAILURES``   consecutive model failures after which ``/readyz`` is 503 (3)
+``SEG2REG_READY_PROBE_S``          while so, a probe inference every this many seconds (2); its
+                                   success makes the service ready again
 =================================  =====================================================
 """
 
@@ -81,6 +83,7 @@ class ServiceSettings(BaseSettings):
     api_key: Optional[SecretStr] = None
     cors_origins: list[str] = Field(default_factory=list)
     ready_after_failures: int = Field(default=3, ge=1)
+    ready_probe_s: float = Field(default=2.0, gt=0, allow_inf_nan=False)
     inference: Literal["processes", "threads"] = "processes"
 
     @property
