@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
@@ -36,6 +37,8 @@ from seg2reg.service.predictor import BUNDLED_MODEL_PATH
 
 PARENT_CHECKPOINT = "parent.pt"
 MODEL_FILE = "model.onnx"
+CHECKPOINT_STEPS = 25
+"""About how many steps pass between two checkpoints (``checkpoint_interval``)."""
 SYNTHETIC_SEED = 7_000_000
 """First seed of the rendered rooms mixed in (apart from the bundled model's training seeds)."""
 
@@ -46,7 +49,8 @@ class AdaptRecipe:
     (``bench/finetune_kfold.py``, MODEL_CARD.md).
 
     Attributes:
-        steps: optimizer steps (the budget: time ≈ steps × batch_size / images per second).
+        steps: optimizer steps, the budget (time ≈ steps × batch_size / images per second); above
+            ``CHECKPOINT_STEPS`` rounded up to a multiple of it.
         batch_size: images per step.
         lr: the head's peak learning rate (cosine to ``min_lr`` after ``warmup_steps``).
         backbone_lr_scale: the backbone's learning rate over the head's.
@@ -111,10 +115,17 @@ def _labelled_source(root: Path, recipe: AdaptRecipe, split: str) -> dict[str, A
     }
 
 
+def checkpoint_interval(steps: int) -> int:
+    """Steps between two checkpoints (the trainer's epochs): ``CHECKPOINT_STEPS``, or ``steps``
+    when fewer; a run trains ⌈steps / interval⌉ of them, so a stopped run loses at most one."""
+    return min(steps, CHECKPOINT_STEPS)
+
+
 def adapt_config(root: Path, recipe: AdaptRecipe, model: dict[str, Any], parent_checkpoint: Path) -> TrainConfig:
     """The ``TrainConfig`` of one fine-tuning run (``model``: the parent's ``DensityNetConfig.to_dict()``)."""
     height = recipe.image_height or model["input_height"]
-    images = recipe.steps * recipe.batch_size
+    chunk = checkpoint_interval(recipe.steps)
+    images = math.ceil(recipe.steps / chunk) * chunk * recipe.batch_size
     synthetic = {"kind": "generator", "options": {"n": images + 1, "seed": SYNTHETIC_SEED + recipe.seed}}
     mixture = {
         "real": _labelled_source(root, recipe, "train"),
@@ -135,11 +146,12 @@ def adapt_config(root: Path, recipe: AdaptRecipe, model: dict[str, Any], parent_
                 "min_lr": recipe.min_lr,
             },
             "schedule": {
-                "epochs": 1,
-                "iterations_per_epoch": recipe.steps,
+                "epochs": math.ceil(recipe.steps / chunk),
+                "iterations_per_epoch": chunk,
                 "batch_size": recipe.batch_size,
                 "swa_fraction": 0.0,
                 "log_every": 10,
+                "keep_checkpoints": 1,
             },
             "data": {"train": {"kind": "mixture", "options": mixture}},
             "augment": {
