@@ -48,7 +48,7 @@ from seg2reg.service.api import router
 from seg2reg.service.blas import limit_blas_threads
 from seg2reg.service.edit_routes import router as edit_router
 from seg2reg.service.health import NOT_LOADED, ModelHealth, probe_panorama, recover, warm_up
-from seg2reg.service.middleware import BodyLimits, LoadShedding, RequestId
+from seg2reg.service.middleware import ApiKey, BodyLimits, LoadShedding, RequestId
 from seg2reg.service.negotiation import choose_output
 from seg2reg.service.options import LayoutOptions
 from seg2reg.service.pages import add_pages
@@ -147,6 +147,8 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
         max_body_bytes=settings.max_upload_bytes + MULTIPART_OVERHEAD_BYTES,
         timeout_s=settings.body_timeout_s,
     )
+    if settings.api_key is not None:  # outside the body's limits and the load shedding: auth comes first
+        app.add_middleware(ApiKey, key=settings.api_key.get_secret_value())
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

@@ -8,12 +8,16 @@
   within ``timeout_s``. The declared ``Content-Length`` is checked before anything is read; a
   streamed body is counted chunk by chunk and refused as soon as it crosses the limit; a client
   that stalls is cut off at the deadline instead of holding a connection and a buffer forever.
+* ``ApiKey``: with an API key configured, a ``POST`` without the key in ``X-API-Key`` gets 401
+  ``unauthorized`` from its headers alone, before a byte of its body is read: an unauthenticated
+  upload costs no disk, no parse and no wait for its body. The comparison is constant-time.
 * ``LoadShedding``: while admission is full (``Admission.full``), ``POST`` to its path gets 503
   ``overloaded`` with ``Retry-After`` before a byte of its body is read or parsed.
 """
 
 from __future__ import annotations
 
+import hmac
 import re
 import time
 import uuid
@@ -91,6 +95,25 @@ class BodyLimits:
 
     def _message(self, size: int) -> str:
         return f"request body of {size} bytes exceeds the limit of {self.max_body_bytes} bytes"
+
+
+class ApiKey:
+    """401 ``unauthorized`` for a ``POST`` whose ``X-API-Key`` header is not ``key``, from the headers."""
+
+    def __init__(self, app: ASGIApp, key: str) -> None:
+        if not key:
+            raise ValueError("an empty API key would match an empty header")
+        self.app = app
+        self.key = key.encode()
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http" and scope["method"] == "POST":
+            offered = Headers(scope=scope).get("x-api-key", "").encode("latin-1")
+            if not hmac.compare_digest(offered, self.key):
+                body = ErrorResponse.of("unauthorized", "a valid X-API-Key header is required").model_dump()
+                await JSONResponse(body, status_code=401)(scope, receive, send)
+                return
+        await self.app(scope, receive, send)
 
 
 class LoadShedding:

@@ -21,7 +21,8 @@
 ``SEG2REG_TEST_TIME_VIEWS``        network runs averaged per panorama: 1, 2 or 4 (``LayoutOptions``)
 ``SEG2REG_PLAN_SOURCE``            default of the ``plan_source`` form field: ceiling or floor
 ``SEG2REG_ALIGN``                  default of the ``align`` form field: auto, on or off (upright alignment)
-``SEG2REG_API_KEY``                when set, ``POST /layout`` needs it in ``X-API-Key`` (401 otherwise)
+``SEG2REG_API_KEY``                when set, every ``POST`` needs it in ``X-API-Key`` (401 otherwise, from the
+                                   headers, before the body is read); set but empty → a start-up error
 ``SEG2REG_CORS_ORIGINS``           JSON list of origins allowed by CORS (default: none, CORS off)
 ``SEG2REG_READY_AFTER_FAILURES``   consecutive model failures after which ``/readyz`` is 503 (3)
 ``SEG2REG_READY_PROBE_S``          while so, a probe inference every this many seconds (2); its
@@ -110,6 +111,13 @@ class ServiceSettings(BaseSettings):
         """onnxruntime intra-op threads of the session: ``intra_op_threads``, else cores ÷ concurrency,
         so that the service's compute threads do not outnumber the cores."""
         return self.intra_op_threads or max(1, (os.cpu_count() or 1) // self.concurrency)
+
+    @field_validator("api_key")
+    @classmethod
+    def _key_not_empty(cls, key: Optional[SecretStr]) -> Optional[SecretStr]:
+        if key is not None and not key.get_secret_value().strip():
+            raise ValueError("is empty: it would match an empty X-API-Key header; unset it to turn auth off")
+        return key
 
     @field_validator("image_formats", mode="before")
     @classmethod

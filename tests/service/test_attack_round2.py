@@ -3,11 +3,14 @@ auth before the body, the small limits. (The image size's defects are in ``test_
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
+import anyio
 import pytest
 from fastapi.testclient import TestClient
+from pydantic import ValidationError
 
 from seg2reg.service.app import create_app
 from seg2reg.service.errors import InvalidModelError
@@ -61,3 +64,60 @@ def test_readiness_recovers_without_a_restart_once_the_cause_is_gone(
         elapsed = _wait_ready(svc, RECOVERY_BOUND_S)
         assert elapsed <= 0.5 + 2.0, elapsed  # one probe interval plus one inference, well within 10 s
         assert _post(svc, panorama_png).status_code == 200
+
+
+def _raw_post(app: object, headers: dict[str, str], body_chunks: int) -> tuple[int, int, bytes]:
+    """POST /layout straight into the ASGI ``app`` with a body of ``body_chunks`` 1 MB chunks (a
+    declared 62 MB upload): (status, chunks the app asked for, response body)."""
+    asked, sent = [0], []
+    scope = {
+        "type": "http",
+        "asgi": {"version": "3.0"},
+        "http_version": "1.1",
+        "method": "POST",
+        "scheme": "http",
+        "path": "/layout",
+        "raw_path": b"/layout",
+        "root_path": "",
+        "query_string": b"",
+        "server": ("testserver", 80),
+        "client": ("client", 1234),
+        "headers": [
+            (b"content-type", b"multipart/form-data; boundary=xyz"),
+            (b"content-length", str(body_chunks << 20).encode()),
+            *((name.lower().encode(), value.encode()) for name, value in headers.items()),
+        ],
+    }
+
+    async def receive() -> dict:
+        asked[0] += 1
+        return {"type": "http.request", "body": b"x" * (1 << 20), "more_body": asked[0] < body_chunks}
+
+    async def send(message: dict) -> None:
+        sent.append(message)
+
+    anyio.run(app, scope, receive, send)  # type: ignore[arg-type]
+    status = next(m["status"] for m in sent if m["type"] == "http.response.start")
+    return status, asked[0], b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+
+
+@pytest.mark.parametrize("key", [None, "wrong", ""])
+def test_an_unauthenticated_upload_is_refused_before_its_body_is_read(key: str | None) -> None:
+    app = create_app(ServiceSettings(api_key="s3cret", inference="threads", max_upload_bytes=64 << 20))
+    headers = {} if key is None else {"X-API-Key": key}
+    status, asked, body = _raw_post(app, headers, body_chunks=62)
+    assert status == 401 and json.loads(body)["error"]["code"] == "unauthorized"
+    assert asked == 0  # not a byte of the 62 MB: no temp file, no parse, no wait for the body
+
+
+def test_the_right_key_lets_the_body_be_read() -> None:
+    app = create_app(ServiceSettings(api_key="s3cret", inference="threads", max_upload_bytes=64 << 20))
+    status, asked, _ = _raw_post(app, {"X-API-Key": "s3cret"}, body_chunks=2)
+    assert asked > 0 and status != 401  # past auth: the (unstarted) service reads the body, then answers
+
+
+@pytest.mark.parametrize("empty", ["", "  "])
+def test_an_empty_api_key_setting_is_a_start_up_error(empty: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("SEG2REG_API_KEY", empty)
+    with pytest.raises(ValidationError, match="api_key"):
+        ServiceSettings()
