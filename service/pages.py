@@ -3,9 +3,13 @@
 * ``/`` is ``service/web/index.html`` with its script and style under ``/static/web/``: choose
   or drop a panorama, set the camera height, and see the overlay, the floor plan and the
   numbers, with a download of each output format. It only calls ``POST /layout``.
-* ``/docs`` is FastAPI's Swagger UI page with its JavaScript and CSS served from the installed
-  ``swagger-ui-bundle`` package (``/static/swagger-ui/``), so it works offline. ReDoc, which
-  FastAPI would load from a CDN, is off.
+* ``/docs`` is FastAPI's Swagger UI page with its JavaScript and CSS served from
+  ``service/swagger_ui/`` (``/static/swagger-ui/``), so it works offline: swagger-ui-dist 5.36.0
+  from the npm registry (``npm pack swagger-ui-dist@5.36.0``; its bundle, CSS, favicon, LICENSE,
+  NOTICE and the bundle's third-party licences), which reads the OpenAPI 3.1 FastAPI serves (the
+  ``swagger-ui-bundle`` package's 4.15 could not: "Unable to render this definition"). It is
+  loaded by ``/docs`` only (1.8 MB, 475 KB gzipped). ReDoc, which FastAPI would load from a CDN,
+  is off.
 """
 
 from __future__ import annotations
@@ -16,10 +20,12 @@ from fastapi import FastAPI
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
-from swagger_ui_bundle import swagger_ui_path
 
 WEB_DIR = Path(__file__).resolve().parent / "web"
 """The web page's files (``index.html``, ``app.js``, ``style.css``), shipped as package data."""
+
+SWAGGER_UI_DIR = Path(__file__).resolve().parent / "swagger_ui"
+"""swagger-ui-dist 5.36.0 (Apache-2.0, ``LICENSE`` and ``NOTICE`` beside it), shipped as package data."""
 
 SWAGGER_UI_URL = "/static/swagger-ui"
 WEB_URL = "/static/web"
@@ -27,7 +33,7 @@ WEB_URL = "/static/web"
 
 def add_pages(app: FastAPI) -> None:
     """Mount the static files and add ``GET /`` and ``GET /docs`` (neither in the OpenAPI schema)."""
-    app.mount(SWAGGER_UI_URL, StaticFiles(directory=swagger_ui_path), name="swagger-ui")
+    app.mount(SWAGGER_UI_URL, StaticFiles(directory=SWAGGER_UI_DIR), name="swagger-ui")
     app.mount(WEB_URL, StaticFiles(directory=WEB_DIR), name="web")
 
     @app.get("/", include_in_schema=False)
