@@ -15,13 +15,14 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1
 
 WORKDIR /src
-COPY pyproject.toml README.md ./
+COPY pyproject.toml README.md constraints.txt ./
 COPY service ./service
 COPY data ./data
 COPY evaluation ./evaluation
 COPY model ./model
 COPY cli ./cli
-RUN python -m pip install ".[mesh]" && rm -rf /src
+# constraints.txt pins every runtime dependency (.ci/freeze_constraints.py): no untested release.
+RUN python -m pip install -c constraints.txt ".[mesh]" && rm -rf /src
 
 RUN useradd --create-home --uid 10001 seg2reg
 USER seg2reg
