@@ -1,8 +1,15 @@
 """The service's pages: the web page at ``/`` and the API docs at ``/docs``, both without a CDN.
 
-* ``/`` is ``service/web/index.html`` with its script and style under ``/static/web/``: choose
-  or drop a panorama, set the camera height, and see the overlay, the floor plan and the
-  numbers, with a download of each output format. It only calls ``POST /layout``.
+* ``/`` is ``service/web/index.html`` with its scripts and style under ``/static/web/``: choose or
+  drop a panorama, and one ``POST /layout`` (JSON) gives the layout, which the editor
+  (``editor.js``) draws on the panorama and as a plan, both SVG, with the ceiling and floor lines
+  projected client-side in ``equirect``'s convention (``geometry.js``, tested against it). Corners
+  are dragged on either view, added on a wall, deleted; the ceiling line sets the height; Manhattan
+  snapping, undo and redo; the confidence, the warnings and the doubtful walls (``wall_confidence``
+  below 0.5) are shown. Exports post the edited layout to ``POST /layout/export``
+  (``seg2reg.service.edit_routes``), so they are the files ``predict`` writes. With ``?review=<name>``
+  the panorama comes from the review queue (``seg2reg.service.review``) and "Save label" stores
+  ``<stem>.edited.json`` there. Plain ES modules, no library, no CDN (about 9 KB gzipped).
 * ``/docs`` is FastAPI's Swagger UI page with its JavaScript and CSS served from
   ``service/swagger_ui/`` (``/static/swagger-ui/``), so it works offline: swagger-ui-dist 5.36.0
   from the npm registry (``npm pack swagger-ui-dist@5.36.0``; its bundle, CSS, favicon, LICENSE,
