@@ -4,7 +4,8 @@
 ``SEG2REG_MODEL_PATH``             the ``.onnx`` model (default: the bundled model); unusable →
                                    the service starts, ``/readyz`` and ``POST /layout`` answer 503
 ``SEG2REG_INTRA_OP_THREADS``       onnxruntime intra-op threads (default: cores ÷ concurrent inferences)
-``SEG2REG_MAX_CONCURRENT``         inferences run at once (default: the number of cores)
+``SEG2REG_MAX_CONCURRENT``         inferences run at once (default: the CPUs the process may use: affinity
+                                   mask and cgroup v1/v2 CPU quota, ``seg2reg.service.cpus``)
 ``SEG2REG_MAX_QUEUE``              admitted requests waiting for an inference (default 3 per concurrent
                                    inference); beyond → 503
 ``SEG2REG_OVERLOAD_QUEUE``         queue places while refusals go on (default 1 per concurrent inference)
@@ -32,7 +33,6 @@
 
 from __future__ import annotations
 
-import os
 from functools import lru_cache
 from pathlib import Path
 from typing import Annotated, Literal, Optional
@@ -40,6 +40,7 @@ from typing import Annotated, Literal, Optional
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from seg2reg.service.cpus import available_cpus
 from seg2reg.service.image_io import (
     DEFAULT_ASPECT_TOLERANCE,
     DEFAULT_FORMATS,
@@ -89,8 +90,9 @@ class ServiceSettings(BaseSettings):
 
     @property
     def concurrency(self) -> int:
-        """Inferences run at once: ``max_concurrent``, else one per core."""
-        return self.max_concurrent or os.cpu_count() or 1
+        """Inferences run at once: ``max_concurrent``, else one per CPU this process may use (the
+        affinity mask and the container's CPU quota, ``cpus.available_cpus``)."""
+        return self.max_concurrent or available_cpus()
 
     @property
     def queue_length(self) -> int:
@@ -110,7 +112,7 @@ class ServiceSettings(BaseSettings):
     def threads_per_inference(self) -> int:
         """onnxruntime intra-op threads of the session: ``intra_op_threads``, else cores ÷ concurrency,
         so that the service's compute threads do not outnumber the cores."""
-        return self.intra_op_threads or max(1, (os.cpu_count() or 1) // self.concurrency)
+        return self.intra_op_threads or max(1, available_cpus() // self.concurrency)
 
     @field_validator("api_key")
     @classmethod
