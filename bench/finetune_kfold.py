@@ -212,6 +212,71 @@ def pooled_reports(results: dict, work: Path) -> None:
                 (work / f"pooled-{role}-{name}.json").write_text(json.dumps(report))
 
 
+def _cell(value: float | None) -> str:
+    return "–" if value is None else f"{value:.3f}"
+
+
+def report_tables(results: dict) -> str:
+    """Markdown: the per-fold table (parent vs fine-tuned, raw and visible), the means, the
+    learning curve and the forgetting figures, from a ``results.json``."""
+    folds = [k for k in sorted(results) if k[4:].isdigit() and results[k].get("runs")]
+    lines = [
+        "| fold | held-out rooms | test panos | train panos | raw: bundled → tuned | visible: bundled → tuned |",
+        "|---|---|---|---|---|---|",
+    ]
+    means: dict[str, list[float]] = {"pr": [], "fr": [], "pv": [], "fv": []}
+    for key in folds:
+        fold, run = results[key], results[key]["runs"].get("train-all")
+        if run is None:
+            continue
+        rooms = ", ".join(r.removeprefix("complete_room_") for r in results["folds"][int(key[4:])])
+        parent = fold["parent"]
+        lines.append(
+            f"| {key[4:]} | {rooms} | {run['raw']['n']} | {run['n_train']} | "
+            f"{_cell(parent['raw']['iou_2d'])} → {_cell(run['raw']['iou_2d'])} | "
+            f"{_cell(parent['visible']['iou_2d'])} → {_cell(run['visible']['iou_2d'])} |"
+        )
+        for name, value in (
+            ("pr", parent["raw"]),
+            ("fr", run["raw"]),
+            ("pv", parent["visible"]),
+            ("fv", run["visible"]),
+        ):
+            means[name].append(value["iou_2d"])
+    if means["pr"]:
+        mean = {k: float(np.mean(v)) for k, v in means.items()}
+        lines.append(
+            f"| mean of folds | | | | {mean['pr']:.3f} → {mean['fr']:.3f} | {mean['pv']:.3f} → {mean['fv']:.3f} |"
+        )
+    lines += [
+        "",
+        "| fold | " + " | ".join(f"{n} panos" for n in CURVE) + " | all |",
+        "|---|" + "---|" * (len(CURVE) + 1),
+    ]
+    for key in folds:
+        runs = results[key]["runs"]
+        cells = [_cell(runs[f"train-{n}"]["raw"]["iou_2d"]) if f"train-{n}" in runs else "–" for n in CURVE]
+        lines.append(
+            f"| {key[4:]} | "
+            + " | ".join(cells)
+            + f" | {_cell(runs.get('train-all', {}).get('raw', {}).get('iou_2d'))} |"
+        )
+    bundled = results.get("bundled_forgetting", {})
+    lines += [
+        "",
+        "| model | synthetic test (40 rooms) | MatterportLayout example | minutes to fine-tune |",
+        "|---|---|---|---|",
+    ]
+    synthetic, mp3d = bundled.get("synthetic", {}).get("iou_2d"), bundled.get("mp3d", {}).get("iou_2d")
+    lines.append(f"| bundled | {_cell(synthetic)} | {_cell(mp3d)} | |")
+    for key in folds:
+        run = results[key]["runs"].get("train-all")
+        if run is not None and "synthetic" in run:
+            synthetic, mp3d = run["synthetic"]["iou_2d"], run["mp3d"]["iou_2d"]
+            lines.append(f"| fold {key[4:]} | {_cell(synthetic)} | {_cell(mp3d)} | {run['minutes']} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, required=True, help="work folder (outside the repository)")
@@ -224,7 +289,11 @@ def main() -> None:
     parser.add_argument("--synthetic-fraction", type=float, default=0.25)
     parser.add_argument("--folds", type=int, nargs="*", default=None, help="only these folds")
     parser.add_argument("--no-curve", action="store_true", help="only the all-panoramas runs")
+    parser.add_argument("--report", action="store_true", help="print the tables of --out/results.json and stop")
     args = parser.parse_args()
+    if args.report:
+        print(report_tables(json.loads((args.out / "results.json").read_text())))
+        return
     recipe = AdaptRecipe(
         steps=args.steps,
         lr=args.lr,
