@@ -56,7 +56,9 @@ class AdaptRecipe:
         backbone_lr_scale: the backbone's learning rate over the head's.
         frozen_stages: leading backbone stages kept fixed (``FinetuneConfig``).
         synthetic_fraction: share of each batch drawn from rendered rooms, against forgetting.
-        image_height: training resolution H (W = 2H); None: the parent's input size.
+        image_height: training and export resolution H (W = 2H); None: the parent's input size.
+            128 scored best on held-out real rooms in the K-fold measurement (256 with two frozen
+            stages lost 3 points there), at 4× less compute than the bundled model's 256.
         holdout_fraction: share of the folder's groups held out for the before/after score.
         seed: training and split seed.
         workers: data-loader worker processes.
@@ -70,7 +72,7 @@ class AdaptRecipe:
     backbone_lr_scale: float = 0.5
     frozen_stages: int = 0
     synthetic_fraction: float = 0.25
-    image_height: Optional[int] = None
+    image_height: Optional[int] = 128
     holdout_fraction: float = 0.0
     seed: int = 0
     workers: int = 1
