@@ -39,6 +39,8 @@ LAYOUT_FIELDS: dict[str, pa.DataType] = {
     "wall_lengths_m": pa.list_(pa.float64()),
     "plan_source": pa.string(),
     "plane_agreement": pa.float64(),
+    "confidence": pa.float64(),
+    "wall_confidence": pa.list_(pa.float64()),
     "alignment": pa.struct(
         [
             ("pitch_deg", pa.float64()),
