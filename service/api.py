@@ -39,7 +39,7 @@ from seg2reg.service.errors import (
 from seg2reg.service.geometry.upright import TILT_THRESHOLD_DEG
 from seg2reg.service.health import ModelHealth
 from seg2reg.service.image_io import decoded_bytes
-from seg2reg.service.negotiation import OUTPUT_FORMATS, OutputFormat, OutputName, choose_output, render_output
+from seg2reg.service.negotiation import OutputName, choose_output, render_output
 from seg2reg.service.options import (
     CAMERA_HEIGHT_RANGE_M,
     DEFAULT_CAMERA_HEIGHT_M,
@@ -51,6 +51,7 @@ from seg2reg.service.options import (
     PlanSource,
     PolygonKind,
 )
+from seg2reg.service.outputs import OUTPUT_FORMATS, OutputFormat
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.result_cache import cache_key, result_cache
 from seg2reg.service.schemas import ErrorResponse, HealthResponse, LayoutResponse, ModelInfo
@@ -194,8 +195,9 @@ def output_format(
     format: Annotated[
         OutputName,
         Form(
-            description="answer format: json (default), overlay (PNG), plan (SVG), mesh (GLB) or horizonnet "
-            "(HorizonNet's JSON); without it the Accept header chooses"
+            description="answer format: "
+            + ", ".join(f"{f.name} ({f.media_type})" for f in OUTPUT_FORMATS.values())
+            + "; json by default: without it the Accept header chooses"
         ),
     ] = None,  # type: ignore[assignment]
     accept: Annotated[Optional[str], Header(include_in_schema=False)] = None,
@@ -229,9 +231,9 @@ async def post_layout(
     admission = request.app.state.admission
     workers: Optional[WorkerPool] = request.app.state.workers
     if workers is not None and predictor is request.app.state.predictor:
-        compute = partial(workers.answer, data, options, output)
+        compute = partial(workers.answer, data, options, output, image.filename)
     else:  # threads, or a predictor a test put in place of the app's
-        compute = partial(compute_answer, predictor, data, options, output)
+        compute = partial(compute_answer, predictor, data, options, output, image.filename)
 
     async def infer() -> Answer:
         async with admission.slot(cost):
@@ -242,7 +244,7 @@ async def post_layout(
     (layout, body), computed = await result_cache(request.app.state).get_or_compute(key, infer)
     if not computed and output.name != "json":
         async with admission.slot(cost):
-            body = await admission.run(render_output, output, layout, data, predictor.limits)
+            body = await admission.run(render_output, output, layout, data, predictor.limits, image.filename)
     if body is not None:
         return Response(body, media_type=output.media_type)
     model = ModelInfo.from_metadata(predictor.metadata)

@@ -43,8 +43,9 @@ from seg2reg.service.errors import WorkerCrashedError
 from seg2reg.service.health import NOT_LOADED, WARM_UP_FAILED, ModelHealth, warm_up
 from seg2reg.service.image_io import DEFAULT_FORMATS, opencv_pixel_limit_env
 from seg2reg.service.layout import Layout
-from seg2reg.service.negotiation import OutputFormat, render_output
+from seg2reg.service.negotiation import render_output
 from seg2reg.service.options import LayoutOptions
+from seg2reg.service.outputs import OutputFormat
 from seg2reg.service.predictor import LayoutPredictor
 
 logger = logging.getLogger(__name__)
@@ -122,16 +123,22 @@ Answer = tuple[Layout, Optional[bytes]]
 """The layout of a request, and the body of its non-JSON output (None for JSON)."""
 
 
-def compute_answer(predictor: LayoutPredictor, data: bytes, options: LayoutOptions, output: OutputFormat) -> Answer:
+def compute_answer(
+    predictor: LayoutPredictor,
+    data: bytes,
+    options: LayoutOptions,
+    output: OutputFormat,
+    filename: Optional[str] = None,
+) -> Answer:
     """The work of one ``POST /layout``, wherever it runs: the layout of the upload ``data``, and the
-    body of a non-JSON ``output``."""
+    body of a non-JSON ``output`` (``filename``: the upload's, the plan's title)."""
     layout = predictor.predict(data, options)
-    return layout, None if output.name == "json" else render_output(output, layout, data, predictor.limits)
+    return layout, None if output.name == "json" else render_output(output, layout, data, predictor.limits, filename)
 
 
-def _answer_in_worker(data: bytes, options: LayoutOptions, output: OutputFormat) -> Answer:
+def _answer_in_worker(data: bytes, options: LayoutOptions, output: OutputFormat, filename: Optional[str]) -> Answer:
     """``compute_answer`` with this worker's predictor."""
-    return compute_answer(_worker_predictor(), data, options, output)
+    return compute_answer(_worker_predictor(), data, options, output, filename)
 
 
 class WorkerPool:
@@ -168,7 +175,9 @@ class WorkerPool:
                 health.not_ready(WARM_UP_FAILED)
                 return
 
-    def answer(self, data: bytes, options: LayoutOptions, output: OutputFormat) -> Answer:
+    def answer(
+        self, data: bytes, options: LayoutOptions, output: OutputFormat, filename: Optional[str] = None
+    ) -> Answer:
         """The layout and rendered body of one request, computed by a free worker (blocks until done).
 
         Raises:
@@ -178,10 +187,10 @@ class WorkerPool:
         worker = self._free.get_nowait()  # the admission limiter leaves one free per running call
         try:
             try:
-                future = worker.submit(_answer_in_worker, data, options, output)
+                future = worker.submit(_answer_in_worker, data, options, output, filename)
             except BrokenProcessPool:  # it died while idle: nothing of this request has run
                 worker = self._replace(worker)
-                future = worker.submit(_answer_in_worker, data, options, output)
+                future = worker.submit(_answer_in_worker, data, options, output, filename)
             try:
                 return future.result()
             except BrokenProcessPool as exc:

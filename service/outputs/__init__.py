@@ -1,7 +1,12 @@
 """Files a person can use, made from a ``Layout``: NumPy/OpenCV in, bytes or text out.
 
-One module per output, each torch-free and importable without its optional libraries
-(the CLI writes the files, the REST service may serve the same bytes):
+One module per output, each torch-free and importable without its optional libraries, each
+defining its ``OutputFormat`` record (``record``: media type, file suffix, writer, whether it needs
+the panorama, its extra), registered in ``OUTPUT_FORMATS`` below: the REST service answers with
+one (``seg2reg.service.negotiation``), the CLI writes them (``seg2reg predict``), the same bytes:
+
+``layout_json``
+    seg2reg's layout document, ``schemas.LayoutResponse`` (JSON).
 
 ``overlay``
     the floor and ceiling boundaries and the visible wall corners drawn on the panorama (PNG).
@@ -18,3 +23,19 @@ Every writer takes the ``seg2reg.service.layout.Layout`` in metres (camera at th
 paper frame of ``seg2reg.service.geometry.equirect``) and, where it needs one, the input
 panorama as (H, W, 3) uint8 RGB at its own resolution.
 """
+
+from __future__ import annotations
+
+from seg2reg.service.errors import NotAcceptableError
+from seg2reg.service.outputs import horizonnet, layout_json, mesh, overlay, plan_svg
+from seg2reg.service.outputs.record import OutputFormat, OutputSource
+from seg2reg.service.registry import Registry
+
+OUTPUT_FORMATS: Registry[OutputFormat] = Registry(
+    "format",
+    (layout_json.FORMAT, overlay.FORMAT, plan_svg.FORMAT, mesh.FORMAT, horizonnet.FORMAT),
+    NotAcceptableError,
+)
+"""The registry, in the order ``Accept`` breaks ties in (``negotiation``)."""
+
+__all__ = ["OUTPUT_FORMATS", "OutputFormat", "OutputSource"]

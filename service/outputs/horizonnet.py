@@ -48,6 +48,7 @@ from seg2reg.service.geometry.polygon import orient_counterclockwise
 from seg2reg.service.geometry.rectify import aligned_to_input_pixels
 from seg2reg.service.layout import Layout
 from seg2reg.service.outputs._common import canonical_layout
+from seg2reg.service.outputs.record import Companion, OutputFormat, OutputSource
 
 HORIZONNET_CEILING_Z = 50.0
 """``z0`` of HorizonNet's inference JSON: the ceiling plane's height above the camera."""
@@ -141,3 +142,25 @@ def inference_document(layout: Layout, width: int, height: int) -> dict[str, Any
 def inference_json(layout: Layout, width: int, height: int) -> str:
     """``inference_document`` as JSON text, newline-terminated."""
     return json.dumps(inference_document(layout, width, height)) + "\n"
+
+
+def _inference_json(layout: Layout, source: OutputSource) -> str:
+    return inference_json(layout, *source.pixel_size())
+
+
+def _label_cor(layout: Layout, source: OutputSource) -> str:
+    return label_cor_text(layout, *source.pixel_size())
+
+
+FORMAT = OutputFormat(
+    "horizonnet",
+    "application/json",
+    ".json",
+    _inference_json,
+    "HorizonNet's inference JSON, plus label_cor/<stem>.txt beside it",
+    needs_size=True,
+    negotiable=False,
+    document=True,
+    companion=Companion("label_cor", ".txt", _label_cor),
+)
+"""HorizonNet's JSON shares its media type with the layout JSON, so only the ``format`` field asks for it."""

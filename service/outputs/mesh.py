@@ -48,6 +48,7 @@ from seg2reg.service.errors import MissingDependencyError, Seg2RegError
 from seg2reg.service.geometry.rectify import rectify_panorama
 from seg2reg.service.layout import Layout
 from seg2reg.service.outputs._common import check_panorama
+from seg2reg.service.outputs.record import OutputFormat, OutputSource
 
 INSTALL_HINT = 'pip install "seg2reg[mesh]"'
 DEFAULT_MAX_ANGLE_DEG = 3.0
@@ -289,3 +290,19 @@ def layout_mesh_glb(
             trimesh.Trimesh(vertices, faces, visual=visual, process=False), geom_name=name, node_name=name
         )
     return trimesh.exchange.gltf.export_glb(scene, include_normals=False, tree_postprocessor=_finish_tree)
+
+
+def _mesh(layout: Layout, source: OutputSource) -> bytes:
+    return layout_mesh_glb(layout, source.pixels())
+
+
+FORMAT = OutputFormat(
+    "mesh",
+    "model/gltf-binary",
+    ".glb",
+    _mesh,
+    "Textured glTF mesh, GLB",
+    needs_panorama=True,
+    extra="mesh",
+    check_support=check_mesh_support,
+)

@@ -26,6 +26,7 @@ from seg2reg.service.geometry.polygon import ray_polygon_intersection
 from seg2reg.service.geometry.rectify import aligned_to_input_pixels
 from seg2reg.service.layout import Layout
 from seg2reg.service.outputs._common import canonical_layout, check_panorama
+from seg2reg.service.outputs.record import OutputFormat, OutputSource
 
 DEFAULT_COLOR = (0, 255, 0)
 """Line colour of the overlay PNG, RGB (green)."""
@@ -259,3 +260,17 @@ def overlay_png(layout: Layout, panorama: NDArray[np.uint8], **style: object) ->
     if not ok:  # pragma: no cover - OpenCV encodes any uint8 BGR image as PNG
         raise InvalidImageError("OpenCV could not encode the overlay as PNG")
     return buffer.tobytes()
+
+
+def _overlay(layout: Layout, source: OutputSource) -> bytes:
+    return overlay_png(layout, source.pixels())
+
+
+FORMAT = OutputFormat(
+    "overlay",
+    "image/png",
+    ".overlay.png",
+    _overlay,
+    "Boundaries drawn on the panorama, PNG",
+    needs_panorama=True,
+)

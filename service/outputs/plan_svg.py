@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from seg2reg.service.geometry.polygon import edge_lengths
 from seg2reg.service.layout import Layout
+from seg2reg.service.outputs.record import OutputFormat, OutputSource
 
 SVG_NAMESPACE = "http://www.w3.org/2000/svg"
 DEFAULT_PLAN_WIDTH_PX = 800
@@ -171,3 +172,10 @@ def plan_svg(
     for number, line in enumerate(lines):
         _text(legend, np.array([_MARGIN_PX / 2, size_px + 22 + 20 * number]), line)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _plan(layout: Layout, source: OutputSource) -> str:
+    return plan_svg(layout, title=source.title)
+
+
+FORMAT = OutputFormat("plan", "image/svg+xml", ".plan.svg", _plan, "SVG floor plan with wall lengths")

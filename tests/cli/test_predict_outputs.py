@@ -18,6 +18,8 @@ from seg2reg.cli.main import app
 from seg2reg.data.horizonnet import corners_to_layout, load_horizonnet_dir, read_label_cor
 from seg2reg.service.errors import Seg2RegError
 from seg2reg.service.geometry.polygon import orient_counterclockwise
+from seg2reg.service.outputs import OUTPUT_FORMATS
+from seg2reg.service.outputs import mesh as mesh_module
 from seg2reg.service.schemas import LayoutResponse
 
 runner = CliRunner()
@@ -131,7 +133,10 @@ def test_several_images_write_each_output_into_its_folder(
         (["--out", "a.json", "--out-dir", "d"], "give --out or --out-dir, not both"),
         ([], "nothing to write"),
         (["--plan", "p.svg", "--format", "horizonnet"], "--format horizonnet needs --out or --out-dir"),
-        (["--out", "same.x", "--plan", "same.x"], "would be the same file"),
+        (
+            ["--out", "a.json", "--plan", "a.json"],
+            "--plan a.json: the plan output is image/svg+xml, its name must end in .svg",
+        ),
         (["--format", "yaml", "--out", "a.json"], "Invalid value for '--format'"),
     ],
 )
@@ -147,6 +152,34 @@ def test_conflicting_outputs_are_refused(
     result = _predict(photos / "hall.png", "-m", oracle_model_path, *arguments)
     assert result.exit_code == 2 and message in result.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["photos"]
+
+
+@pytest.mark.parametrize(
+    ("option", "name", "wanted"),
+    [
+        ("--overlay", "y.jpg", ".png"),
+        ("--plan", "y.png", ".svg"),
+        ("--mesh", "y.gltf", ".glb"),
+        ("--out", "y", ".json"),
+    ],
+)
+def test_a_file_named_for_another_format_is_refused(
+    oracle_model_path: Path, photos: Path, tmp_path: Path, option: str, name: str, wanted: str
+) -> None:
+    result = _predict(photos / "hall.png", option, tmp_path / name, "-m", oracle_model_path)
+    assert result.exit_code == 2 and f"its name must end in {wanted}" in result.stderr
+    assert not (tmp_path / name).exists()
+    upper = tmp_path / f"Y{wanted.upper()}"  # the suffix in any case
+    assert _predict(photos / "hall.png", option, upper, "-m", oracle_model_path, "--no-secondary").exit_code == 0
+    assert upper.is_file()
+
+
+def test_the_flags_are_the_registrys_formats() -> None:
+    files = [name for name, output in OUTPUT_FORMATS.items() if not output.document]
+    assert files == ["overlay", "plan", "mesh"] and list(predict_module.DOCUMENTS) == ["json", "horizonnet"]
+    help_text = _predict("--help").output
+    for name in files:
+        assert f"--{name}" in help_text
 
 
 def test_an_output_never_replaces_an_input(oracle_model_path: Path, photos: Path) -> None:
@@ -179,7 +212,7 @@ def test_an_image_whose_mesh_fails_gets_no_file_at_all(
     def refuse(*args: object, **kwargs: object) -> bytes:
         raise Seg2RegError("the mesh could not be made")
 
-    monkeypatch.setattr(predict_module, "layout_mesh_glb", refuse)
+    monkeypatch.setattr(mesh_module, "layout_mesh_glb", refuse)
     out = tmp_path / "out"
     result = _predict(photos, "--out-dir", out, "--overlay", out, "--mesh", out, "-m", oracle_model_path)
     assert result.exit_code == 2

@@ -56,6 +56,8 @@ def test_the_plan_is_an_svg_of_the_json_polygon(client: TestClient, panorama_png
     floor = ET.fromstring(response.content).find(f".//{SVG}polygon[@id='floor']")
     points = np.array([[float(c) for c in pair.split(",")] for pair in floor.get("points").split()])
     np.testing.assert_allclose(points, np.array(reference["floor_polygon"]), atol=1e-3)
+    texts = [text.text for text in ET.fromstring(response.content).iter(f"{SVG}text")]
+    assert "pano.png" in texts  # titled with the upload's file name, as the CLI titles it with the image's
 
 
 def test_the_mesh_is_a_glb_whose_floor_is_the_polygon(client: TestClient, panorama_png: bytes, reference: dict) -> None:
