@@ -17,7 +17,12 @@ the layout's metres, unchanged, and screen = (tx + s·x, ty − s·y) in SVG px.
 placed outside that group, at the screen positions, so that it is not flipped.
 
 Walls are labelled when at least ``min_label_m`` long (default: the larger of 0.25 m and
-2 % of the perimeter), so a polygon with many short edges stays readable.
+2 % of the perimeter), so a polygon with many short edges stays readable. No text overlaps
+another, the camera, the centre arrow or the scale bar: each wall's label takes the first free
+place beside the wall (its middle, then further along it, then further out, then inside),
+preferring places that cross no wall, longest wall first; a label with no free place is left
+out (``<g id="wall-lengths" data-omitted="n">``). A text's box is estimated from its characters
+(``text_box``: at most ``CHAR_EM`` em each, an upper bound for common sans-serif fonts).
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ import xml.etree.ElementTree as ET
 from typing import Optional
 
 import numpy as np
+import shapely
 from numpy.typing import NDArray
 
 from seg2reg.service.geometry.polygon import edge_lengths
@@ -37,9 +43,27 @@ SVG_NAMESPACE = "http://www.w3.org/2000/svg"
 DEFAULT_PLAN_WIDTH_PX = 800
 """Width and height of the square drawing area, SVG px (the legend is added below)."""
 
+CENTRE_LABEL = "panorama centre (u = 0)"
+
 _MARGIN_PX = 56
 _LEGEND_PX = 64
-_FONT = "font-family:sans-serif;font-size:13px"
+FONT_PX = 13
+_FONT = f"font-family:sans-serif;font-size:{FONT_PX}px"
+
+CHAR_EM = 0.65
+"""Estimated advance of one character, em: DejaVu Sans's digits are 0.64 em, Helvetica's 0.56."""
+
+_ASCENT_EM, _DESCENT_EM = 0.93, 0.24
+"""Extent of a line of text above and below its baseline, em (DejaVu Sans: 0.93 and 0.24)."""
+
+_GAP_PX = 2.0
+"""Clear space kept around every text and mark."""
+
+_LABEL_ALONG = (0.5, 0.35, 0.65, 0.2, 0.8)
+"""Where along its wall a length label may go, in that order (0.5: the middle)."""
+
+_LABEL_OUT_PX = (14.0, 28.0, 44.0, -14.0, -28.0)
+"""How far from its wall (outward positive, then inside the room), in that order after the places along it."""
 
 
 def _fmt(value: float) -> str:
@@ -72,14 +96,33 @@ class _Frame:
         return f"translate({_fmt(self.tx)} {_fmt(self.ty)}) scale({_fmt(self.scale)} {_fmt(-self.scale)})"
 
 
+def text_box(
+    xy: NDArray[np.float64], content: str, anchor: str = "start", centred: bool = False, angle_deg: float = 0.0
+) -> shapely.Polygon:
+    """The screen box (SVG px) of a text at ``xy``: ``anchor`` its text-anchor (start, middle, end),
+    ``centred`` for dominant-baseline middle (else the alphabetic baseline), turned ``angle_deg``
+    about ``xy`` as SVG's ``rotate`` does (clockwise on screen)."""
+    width = CHAR_EM * FONT_PX * len(content)
+    left = {"start": 0.0, "middle": -width / 2, "end": -width}[anchor]
+    if centred:
+        top, bottom = -(_ASCENT_EM + _DESCENT_EM) * FONT_PX / 2, (_ASCENT_EM + _DESCENT_EM) * FONT_PX / 2
+    else:
+        top, bottom = -_ASCENT_EM * FONT_PX, _DESCENT_EM * FONT_PX
+    corners = np.array([[left, top], [left + width, top], [left + width, bottom], [left, bottom]])
+    turn = math.radians(angle_deg)
+    rotation = np.array([[math.cos(turn), -math.sin(turn)], [math.sin(turn), math.cos(turn)]])
+    return shapely.Polygon(corners @ rotation.T + np.asarray(xy, dtype=np.float64))
+
+
 def _text(parent: ET.Element, xy: NDArray[np.float64], content: str, **attributes: str) -> ET.Element:
     element = ET.SubElement(parent, "text", x=_fmt(xy[0]), y=_fmt(xy[1]), style=_FONT, **attributes)
     element.text = content  # ElementTree escapes &, < and > on output
     return element
 
 
-def _plan_group(root: ET.Element, polygon: NDArray[np.float64], frame: _Frame) -> None:
-    """The flipped group in metres: floor polygon, camera dot and the centre-column arrow."""
+def _plan_group(root: ET.Element, polygon: NDArray[np.float64], frame: _Frame) -> list[shapely.Geometry]:
+    """The flipped group in metres: floor polygon, camera dot and the centre-column arrow, and their
+    two texts; returns the screen areas they cover (the marks and texts, ``_GAP_PX`` wider)."""
     group = ET.SubElement(root, "g", id="plan", transform=frame.transform)
     stroke = _fmt(2.0 / frame.scale)
     points = " ".join(f"{_fmt(x)},{_fmt(y)}" for x, y in polygon)
@@ -95,35 +138,79 @@ def _plan_group(root: ET.Element, polygon: NDArray[np.float64], frame: _Frame) -
     ET.SubElement(
         group, "path", id="centre-direction", d=arrow, fill="none", stroke="#d62728", **{"stroke-width": stroke}
     )
-    label = frame(np.array([0.0, length * 1.08]))
-    _text(root, label + [0, -4], "panorama centre (u = 0)", fill="#d62728", **{"text-anchor": "middle"})
-    _text(root, frame(np.zeros(2)) + [8, 16], "camera", fill="#d62728")
+    label, camera = frame(np.array([0.0, length * 1.08])) + [0, -4], frame(np.zeros(2))
+    dot_px = radius * frame.scale
+    camera_label = camera + [dot_px + 4, dot_px + 4 + _ASCENT_EM * FONT_PX]  # below right of the dot, clear of it
+    _text(root, label, CENTRE_LABEL, fill="#d62728", **{"text-anchor": "middle"})
+    _text(root, camera_label, "camera", fill="#d62728")
+    marks = frame(np.array([[0.0, 0.0], [0.0, length], [-head / 2, length - head], [head / 2, length - head]]))
+    covered = [
+        shapely.Point(camera).buffer(dot_px + _GAP_PX),
+        shapely.LineString(marks[[0, 1]]).buffer(1.0 + _GAP_PX),
+        shapely.LineString(marks[[2, 1, 3]]).buffer(1.0 + _GAP_PX),
+        text_box(label, CENTRE_LABEL, anchor="middle").buffer(_GAP_PX),
+        text_box(camera_label, "camera").buffer(_GAP_PX),
+    ]
+    return covered
 
 
-def _wall_labels(root: ET.Element, polygon: NDArray[np.float64], frame: _Frame, min_label_m: float) -> None:
-    """Each wall's length in metres, outside the (counter-clockwise) polygon beside the wall's middle."""
+def _label_places(
+    start: NDArray[np.float64], end: NDArray[np.float64], frame: _Frame
+) -> tuple[list[NDArray[np.float64]], float]:
+    """Screen places, best first, for the label of the wall ``start`` → ``end`` (metres), and its angle."""
+    direction = (end - start) / np.hypot(*(end - start))
+    outward = np.array([direction[1], -direction[0]]) * [1, -1]  # right of a counter-clockwise edge, on screen
+    angle = -math.degrees(math.atan2(direction[1], direction[0]))
+    angle = (angle + 90) % 180 - 90  # in [−90, 90): never upside down
+    places = [frame(start + t * (end - start)) + offset * outward for offset in _LABEL_OUT_PX for t in _LABEL_ALONG]
+    return places, angle
+
+
+def _free_place(
+    places: list[NDArray[np.float64]],
+    text: str,
+    angle: float,
+    taken: list,
+    walls: shapely.Geometry,
+    canvas: shapely.Polygon,
+) -> Optional[NDArray[np.float64]]:
+    """The first place whose box overlaps nothing taken and stays on the canvas: crossing no wall if one does."""
+    boxes = [text_box(place, text, anchor="middle", centred=True, angle_deg=angle) for place in places]
+    free = [canvas.contains(box) and not any(box.intersects(other) for other in taken) for box in boxes]
+    for avoid_walls in (True, False):
+        for place, box, ok in zip(places, boxes, free):
+            if ok and not (avoid_walls and box.intersects(walls)):
+                return place
+    return None
+
+
+def _wall_labels(
+    root: ET.Element, polygon: NDArray[np.float64], frame: _Frame, min_label_m: float, taken: list, size_px: float
+) -> None:
+    """Each wall's length in metres beside the wall, outside the (counter-clockwise) polygon where
+    there is room, never over another text or mark (module docstring); longest wall first."""
     group = ET.SubElement(root, "g", id="wall-lengths")
     lengths = edge_lengths(polygon)
     ends = np.roll(polygon, -1, axis=0)
-    for index, (start, end, length) in enumerate(zip(polygon, ends, lengths)):
-        if length < min_label_m:
+    walls = shapely.LinearRing(frame(polygon))
+    canvas = shapely.box(0.0, 0.0, size_px, size_px)
+    omitted = 0
+    for index in sorted(np.flatnonzero(lengths >= min_label_m), key=lambda k: (-lengths[k], k)):
+        text = f"{lengths[index]:.2f} m"
+        places, angle = _label_places(polygon[index], ends[index], frame)
+        place = _free_place(places, text, angle, taken, walls, canvas)
+        if place is None:
+            omitted += 1
             continue
-        direction = (end - start) / length
-        outward = np.array([direction[1], -direction[0]])  # right of a counter-clockwise edge
-        middle = frame((start + end) / 2) + 14 * outward * [1, -1]
-        angle = -math.degrees(math.atan2(direction[1], direction[0]))
-        angle = (angle + 90) % 180 - 90  # in [−90, 90): never upside down
+        taken.append(text_box(place, text, anchor="middle", centred=True, angle_deg=angle).buffer(_GAP_PX))
         attributes = {"text-anchor": "middle", "dominant-baseline": "middle", "data-wall": str(index)}
-        _text(
-            group,
-            middle,
-            f"{length:.2f} m",
-            transform=f"rotate({_fmt(angle)} {_fmt(middle[0])} {_fmt(middle[1])})",
-            **attributes,
-        )
+        transform = f"rotate({_fmt(angle)} {_fmt(place[0])} {_fmt(place[1])})"
+        _text(group, place, text, transform=transform, **attributes)
+    group[:] = sorted(group, key=lambda element: int(element.get("data-wall")))
+    group.set("data-omitted", str(omitted))
 
 
-def _scale_bar(root: ET.Element, frame: _Frame, size_px: float) -> None:
+def _scale_bar(root: ET.Element, frame: _Frame, size_px: float) -> shapely.Geometry:
     """A bar of a round length (1, 2 or 5 × 10^k m) about a quarter of the drawing wide, bottom left."""
     metres = _nice_length(0.25 * (size_px - 2 * _MARGIN_PX) / frame.scale)
     x0, y0, x1 = _MARGIN_PX / 2, size_px - _MARGIN_PX / 3, _MARGIN_PX / 2 + metres * frame.scale
@@ -131,6 +218,8 @@ def _scale_bar(root: ET.Element, frame: _Frame, size_px: float) -> None:
     bar = f"M {_fmt(x0)},{_fmt(y0 - 6)} L {_fmt(x0)},{_fmt(y0)} L {_fmt(x1)},{_fmt(y0)} L {_fmt(x1)},{_fmt(y0 - 6)}"
     ET.SubElement(group, "path", d=bar, fill="none", stroke="black", **{"stroke-width": "2"})
     _text(group, np.array([(x0 + x1) / 2, y0 - 9]), f"{_fmt(metres)} m", **{"text-anchor": "middle"})
+    text = text_box(np.array([(x0 + x1) / 2, y0 - 9]), f"{_fmt(metres)} m", anchor="middle")
+    return shapely.box(x0 - 1, y0 - 7, x1 + 1, y0 + 1).union(text).buffer(_GAP_PX)
 
 
 def plan_svg(
@@ -160,9 +249,9 @@ def plan_svg(
         "svg", xmlns=SVG_NAMESPACE, width=str(size_px), height=str(height), viewBox=f"0 0 {size_px} {height}"
     )
     ET.SubElement(root, "rect", width="100%", height="100%", fill="white")
-    _plan_group(root, polygon, frame)
-    _wall_labels(root, polygon, frame, min_label_m)
-    _scale_bar(root, frame, size_px)
+    taken = _plan_group(root, polygon, frame)
+    taken.append(_scale_bar(root, frame, size_px))
+    _wall_labels(root, polygon, frame, min_label_m, taken, size_px)
     legend = ET.SubElement(root, "g", id="legend")
     lines = [title] if title else []
     lines.append(
