@@ -8,9 +8,10 @@ files), ``work`` (one input's computation), ``job`` (the plan and the commits), 
 """
 
 from seg2reg.service.batch.job import BatchConfig, BatchReport, run_batch
-from seg2reg.service.batch.local import LocalEngine, available_cpus
+from seg2reg.service.batch.local import LocalEngine
 from seg2reg.service.batch.store import read_results
 from seg2reg.service.batch.work import WRITE_SUFFIXES, WorkerSetup
+from seg2reg.service.cpus import available_cpus
 
 __all__ = [
     "WRITE_SUFFIXES",

@@ -8,7 +8,8 @@ input on a fresh worker, and an input that kills its worker ``max_attempts`` tim
 own ``worker_crashed`` error row. The other workers go on. A worker exits when the job's process
 is gone (killed with SIGKILL, say).
 
-The pool size defaults to the CPUs this process may run on (``available_cpus``).
+The pool size defaults to the CPUs this process may use (``cpus.available_cpus``: the affinity
+mask and the container's CPU quota).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import cv2
 from seg2reg.service.batch.rows import error_row
 from seg2reg.service.batch.work import BatchTask, WorkerSetup, process_tasks
 from seg2reg.service.blas import limit_blas_threads
+from seg2reg.service.cpus import available_cpus
 from seg2reg.service.predictor import LayoutPredictor
 
 WORKER_CRASHED = "worker_crashed"
@@ -36,14 +38,6 @@ MAX_ATTEMPTS = 3
 PARENT_CHECK_S = 1.0
 
 _predictor: Optional[LayoutPredictor] = None
-
-
-def available_cpus() -> int:
-    """CPUs this process may use: its affinity mask (``os.sched_getaffinity``), else ``os.cpu_count``."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def _exit_with_parent(parent: int) -> None:

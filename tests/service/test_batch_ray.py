@@ -1,0 +1,98 @@
+"""``--engine ray`` on a local Ray cluster: the local engine's rows, and an actor killed mid-job."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Iterator
+
+import pytest
+
+pytest.importorskip("pyarrow")
+ray = pytest.importorskip("ray", reason="the ray extra is not installed")
+pytest.importorskip("ray.data")
+
+from seg2reg.service.batch import BatchConfig, LocalEngine, WorkerSetup, read_results, run_batch
+from seg2reg.service.batch.ray_engine import RayEngine
+from seg2reg.service.batch.store import PartStore
+from seg2reg.service.options import LayoutOptions
+from tests.service.batch_helpers import FAST, stable_rows, write_panoramas
+
+pytestmark = pytest.mark.slow
+COUNT = 12
+
+
+@pytest.fixture(scope="module")
+def local_cluster() -> Iterator[None]:
+    """A Ray cluster on this machine for the module's tests (2 CPUs)."""
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def _config(source: Path, out: Path, model: Path) -> BatchConfig:
+    return BatchConfig(str(source), out, LayoutOptions(**FAST), WorkerSetup(str(model)), commit_every=2)
+
+
+def _actor_processes() -> list[int]:
+    """Ray Data's map actors on this machine (their process title names the actor class)."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/cmdline", "rb") as stream:
+                    if stream.read().startswith(b"ray::MapWorker"):
+                        found.append(int(entry))
+            except OSError:
+                continue
+    return found
+
+
+def test_ray_writes_the_rows_the_local_engine_writes(
+    tmp_path: Path, oracle_model_path: Path, local_cluster: None
+) -> None:
+    write_panoramas(tmp_path / "in", 6)
+    (tmp_path / "in" / "broken.png").write_bytes(b"not an image")
+    local = _config(tmp_path / "in", tmp_path / "local", oracle_model_path)
+    on_ray = _config(tmp_path / "in", tmp_path / "ray", oracle_model_path)
+    run_batch(local, LocalEngine(local.setup, workers=2))
+    report = run_batch(on_ray, RayEngine(on_ray.setup, workers=2, chunk=2))
+    assert (report.computed, report.failed) == (7, 1)
+    rows = stable_rows(read_results(tmp_path / "ray"))
+    assert len(rows) == 7 and rows == stable_rows(read_results(tmp_path / "local"))
+    again = run_batch(on_ray, RayEngine(on_ray.setup, workers=2))
+    assert (again.skipped, again.computed) == (7, 0)
+
+
+def test_an_actor_killed_mid_job_leaves_each_input_once(
+    tmp_path: Path, oracle_model_path: Path, local_cluster: None
+) -> None:
+    write_panoramas(tmp_path / "in", COUNT)
+    reference = _config(tmp_path / "in", tmp_path / "reference", oracle_model_path)
+    run_batch(reference, LocalEngine(reference.setup, workers=2))
+    config = _config(tmp_path / "in", tmp_path / "out", oracle_model_path)
+    killed: list[int] = []
+
+    def kill_an_actor() -> None:
+        deadline = time.monotonic() + 300
+        while not killed and time.monotonic() < deadline:
+            actors = _actor_processes()
+            if PartStore(tmp_path / "out").parts() and actors:  # rows committed, the rest computing
+                os.kill(actors[0], signal.SIGKILL)
+                killed.append(actors[0])
+            time.sleep(0.05)
+
+    watcher = threading.Thread(target=kill_an_actor)
+    watcher.start()
+    report = run_batch(config, RayEngine(config.setup, workers=2, chunk=2))
+    watcher.join()
+    assert killed, "no actor was killed"
+    assert (report.computed, report.failed) == (COUNT, 0)
+    table = read_results(tmp_path / "out")
+    assert table.num_rows == COUNT and len(set(table["input_id"].to_pylist())) == COUNT
+    workers = set(table["worker"].to_pylist())
+    assert len(workers) >= 2
+    assert stable_rows(table) == stable_rows(read_results(tmp_path / "reference"))
