@@ -28,22 +28,36 @@ near-parallel normals, which fit many g. Both turned confident 13° and 51° err
 A pass whose confidence is under ``_RETRY_CONFIDENCE`` is repeated on a CLAHE-equalised copy and
 the more confident of the two is kept.
 
+Most archives are level already, so ``estimate_alignment`` first runs ``level_check``: segments
+of the horizon band only, gravity refined from +z, accepted when it stays within
+``LEVEL_TILT_DEG`` of +z with ``LEVEL_CONFIDENCE``; only otherwise the full estimate above runs
+(``bench/bench_level_check.py`` times both).
+
 All angles are radians inside; ``Alignment`` reports degrees.
 """
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from functools import lru_cache
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.equirect import xyz_to_pixel
 from seg2reg.service.geometry.rectify import gravity_to_rotation, yaw_rotation
+from seg2reg.service.geometry.segments import WORKING_FACE, band_segment_normals, detect_segment_normals
+
+__all__ = [
+    "LEVEL_TILT_DEG",
+    "MIN_CONFIDENCE",
+    "TILT_THRESHOLD_DEG",
+    "WORKING_FACE",
+    "Alignment",
+    "detect_segment_normals",
+    "estimate_alignment",
+    "level_check",
+]
 
 TILT_THRESHOLD_DEG = 1.0
 """Tilts at or below this are left alone (degrees). On upright synthetic rooms (256×512) the
@@ -62,19 +76,23 @@ MAX_TILT_DEG = 30.0
 Handheld captures tilt up to ~25°; the tilted demo panoramas of HorizonNet and LayoutNet are 30°
 off. A wider prior (40°) let spurious line bundles win on a few synthetic rooms."""
 
-WORKING_FACE = 192
-"""Side (pixels) of each cube face the segments are detected on."""
+LEVEL_TILT_DEG = 0.5
+"""``level_check`` answers only for a gravity within this of +z (degrees): half the tilt threshold,
+so that what it calls level is left alone by ``should_rectify`` as the full estimate would leave it."""
 
+LEVEL_CONFIDENCE = 0.5
+"""…and only with this confidence (the full estimate trusts 0.3)."""
+
+_LEVEL_CANDIDATE_DEG = 8.0
+_LEVEL_BANDS_DEG = (5.0, 3.0, 2.0, 1.5, 1.0)
 _VOTE_DEG = 1.0
 _REFINE_DEG = (2.0, 1.5, 1.0)
-_MIN_SEGMENT_DEG = 2.5
 _PAIRS = 1000
 _HYPOTHESES = 8
 _FULL_SUPPORT = 12
 _YAW_BAND_DEG = 2.0
 _RETRY_CONFIDENCE = MIN_CONFIDENCE
 _MARGIN = np.radians(5.0)
-_CUBE_YAWS = (0.0, 0.25 * np.pi)
 _CHANCE_SHARE = 0.15
 _SHARE_GAIN = 3.0
 
@@ -128,13 +146,17 @@ class Alignment:
         return self.confidence >= MIN_CONFIDENCE and self.tilt_deg > TILT_THRESHOLD_DEG
 
 
-def estimate_alignment(image: NDArray, max_tilt_deg: float = MAX_TILT_DEG, face: int = WORKING_FACE) -> Alignment:
+def estimate_alignment(
+    image: NDArray, max_tilt_deg: float = MAX_TILT_DEG, face: int = WORKING_FACE, quick: bool = True
+) -> Alignment:
     """Gravity and Manhattan yaw of an equirectangular panorama.
 
     Args:
         image: (H, W, 3) RGB or (H, W) grey, W = 2H, uint8 (or float in [0, 1]).
         max_tilt_deg: prior bound on the tilt, degrees (0 < · < 60).
         face: cube-face side in pixels for the segment detector (speed against precision).
+        quick: try ``level_check`` first and return its answer when it finds the panorama level;
+            False always runs the full estimate.
 
     Returns:
         An ``Alignment``; an image without usable lines gives the identity rotation with
@@ -145,6 +167,10 @@ def estimate_alignment(image: NDArray, max_tilt_deg: float = MAX_TILT_DEG, face:
     if not 16 <= face <= 1024:
         raise InvalidParameterError(f"face must be 16 to 1024 pixels, got {face}")
     grey = _grey(image)
+    if quick:
+        level = level_check(grey)
+        if level is not None:
+            return level
     alignment = _estimate(grey, np.radians(max_tilt_deg), face, equalize=False)
     if alignment.confidence < _RETRY_CONFIDENCE:
         # Low-contrast rooms: LSD misses faint corners; local histogram equalisation finds them
@@ -171,6 +197,10 @@ def _estimate(grey: NDArray[np.uint8], max_tilt: float, face: int, equalize: boo
         if score > best:
             best, gravity, yaw, yaw_confidence = score, hypothesis, found_yaw, found_confidence
             confidence = _confidence(normals[inlier], lengths[inlier], lengths[candidate].sum())
+    return _alignment(gravity, yaw, confidence, len(lengths), yaw_confidence)
+
+
+def _alignment(gravity: NDArray, yaw: float, confidence: float, n_segments: int, yaw_confidence: float) -> Alignment:
     level = gravity_to_rotation(gravity)
     level.setflags(write=False)
     return Alignment(
@@ -179,9 +209,39 @@ def _estimate(grey: NDArray[np.uint8], max_tilt: float, face: int, equalize: boo
         roll_deg=float(np.degrees(np.arcsin(np.clip(-gravity[0], -1.0, 1.0)))),
         yaw_deg=float(np.degrees(yaw)),
         confidence=confidence,
-        n_segments=len(lengths),
+        n_segments=n_segments,
         yaw_confidence=yaw_confidence,
     )
+
+
+def level_check(image: NDArray) -> Alignment | None:
+    """The alignment of a panorama that is already level, found cheaply; None when it may not be.
+
+    Segments come from the band around the horizon only (``segments.band_segment_normals``), and
+    gravity is refined from +z (no random pairs): the near-vertical segments (``_LEVEL_CANDIDATE_DEG``)
+    re-weighted over the widening-to-narrowing bands ``_LEVEL_BANDS_DEG``. The answer stands only
+    when that gravity is within ``LEVEL_TILT_DEG`` of +z with ``LEVEL_CONFIDENCE``: a tilted or
+    line-poor panorama gets None, and ``estimate_alignment`` then runs the full estimate. On
+    synthetic rooms (512×1024) it accepted all upright ones, none tilted by 1° or more.
+
+    Args:
+        image: as ``estimate_alignment``'s.
+    """
+    normals, lengths = band_segment_normals(_grey(image))
+    candidate = np.abs(normals[:, 2]) < np.sin(np.radians(_LEVEL_CANDIDATE_DEG))
+    if np.count_nonzero(candidate) < 3:
+        return None
+    gravity = _refine(normals[candidate], lengths[candidate], np.array([0.0, 0.0, 1.0]), _LEVEL_BANDS_DEG)
+    if gravity is None or np.degrees(np.arccos(min(gravity[2], 1.0))) > LEVEL_TILT_DEG:
+        return None
+    vertical = np.abs(normals @ gravity) < np.sin(np.radians(_REFINE_DEG[-1]))
+    inlier = vertical & candidate
+    confidence = _confidence(normals[inlier], lengths[inlier], lengths[candidate].sum())
+    if confidence < LEVEL_CONFIDENCE:
+        return None
+    level = gravity_to_rotation(gravity)
+    yaw, yaw_confidence, _ = _estimate_yaw(normals[~vertical], lengths[~vertical], gravity, level)
+    return _alignment(gravity, yaw, confidence, len(lengths), yaw_confidence)
 
 
 def _grey(image: NDArray) -> NDArray[np.uint8]:
@@ -193,106 +253,6 @@ def _grey(image: NDArray) -> NDArray[np.uint8]:
     if image.ndim == 3:
         image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.shape[2] == 3 else image[..., 0]
     return np.ascontiguousarray(image)
-
-
-@lru_cache(maxsize=1)
-def _face_frames() -> NDArray[np.float64]:
-    """(F, 3, 3): per face the camera-frame (right, down, forward) axes as rows; a cube per ``_CUBE_YAWS``."""
-    frames = []
-    for yaw in _CUBE_YAWS:
-        right, ahead = np.array([np.cos(yaw), -np.sin(yaw), 0.0]), np.array([np.sin(yaw), np.cos(yaw), 0.0])
-        for u0 in yaw + np.arange(4) * (0.5 * np.pi):
-            frames.append([[np.cos(u0), -np.sin(u0), 0.0], [0.0, 0.0, 1.0], [np.sin(u0), np.cos(u0), 0.0]])
-        frames.append([right, -ahead, [0.0, 0.0, 1.0]])  # looking down
-        frames.append([right, ahead, [0.0, 0.0, -1.0]])  # looking up
-    frames = np.asarray(frames)
-    frames.setflags(write=False)
-    return frames
-
-
-def _face_points_to_rays(points_xy: NDArray, face_index: NDArray, face: int) -> NDArray[np.float64]:
-    """Face pixel coordinates (..., 2) as (x, y), centres at integers, of faces ``face_index`` (...)
-    → unit camera-frame rays (..., 3). Each face is a 90° pinhole of side ``face`` pixels."""
-    scale = 2.0 / face
-    local = np.stack(
-        [
-            (points_xy[..., 0] + 0.5) * scale - 1.0,
-            (points_xy[..., 1] + 0.5) * scale - 1.0,
-            np.ones(points_xy.shape[:-1]),
-        ],
-        axis=-1,
-    )
-    rays = np.einsum("...k,...kc->...c", local, _face_frames()[face_index])
-    return rays / np.linalg.norm(rays, axis=-1, keepdims=True)
-
-
-@lru_cache(maxsize=8)
-def _face_tables(face: int, height: int, width: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """``cv2.remap`` tables (F·face, face) float32 drawing the F faces stacked vertically."""
-    count = len(_face_frames())
-    y, x = np.meshgrid(np.arange(face, dtype=np.float64), np.arange(face, dtype=np.float64), indexing="ij")
-    xy = np.broadcast_to(np.stack([x, y], axis=-1), (count, face, face, 2))
-    index = np.broadcast_to(np.arange(count)[:, None, None], (count, face, face))
-    rows, cols = xyz_to_pixel(_face_points_to_rays(xy, index, face), height, width)
-    rows = np.clip(rows, 0, height - 1)
-    return cols.reshape(count * face, face).astype(np.float32), rows.reshape(count * face, face).astype(np.float32)
-
-
-def detect_segment_normals(
-    grey: NDArray[np.uint8], face: int = WORKING_FACE, equalize: bool = False
-) -> tuple[NDArray, NDArray]:
-    """LSD segments of the twelve cube faces (``_face_frames``) of a grey panorama, as great circles.
-
-    Args:
-        grey: (H, W) uint8 equirectangular image.
-        face: cube-face side in pixels; the panorama is first area-downscaled to about 2·face rows.
-        equalize: apply CLAHE to the downscaled panorama first (for low-contrast images).
-
-    Returns:
-        normals (N, 3) float64 unit great-circle normals (camera frame) and lengths (N,) float64,
-        the angle each segment subtends, radians; segments under ``_MIN_SEGMENT_DEG`` are dropped.
-    """
-    if grey.shape[0] > 2 * face:
-        grey = cv2.resize(grey, (4 * face, 2 * face), interpolation=cv2.INTER_AREA)
-    if equalize:
-        grey = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(4, 8)).apply(grey)
-    map_cols, map_rows = _face_tables(face, grey.shape[0], grey.shape[1])
-    faces = cv2.remap(grey, map_cols, map_rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-    found, index = [], []
-    for k, lines in enumerate(_detect_faces(faces.reshape(-1, face, face))):
-        if lines is not None:
-            found.append(lines.reshape(-1, 4).astype(np.float64))
-            index.append(np.full(len(found[-1]), k))
-    if not found:
-        return np.zeros((0, 3)), np.zeros(0)
-    # OpenCV's LSD (scale 0.8) reports coordinates 1/8 pixel short of pixel-centre coordinates.
-    ends = np.concatenate(found).reshape(-1, 2, 2) + 0.125
-    rays = _face_points_to_rays(ends, np.concatenate(index)[:, None], face)
-    cross = np.cross(rays[:, 0], rays[:, 1])
-    sine = np.linalg.norm(cross, axis=1)
-    lengths = np.arctan2(sine, np.einsum("nc,nc->n", rays[:, 0], rays[:, 1]))
-    keep = lengths >= np.radians(_MIN_SEGMENT_DEG)
-    return cross[keep] / sine[keep, None], lengths[keep]
-
-
-def _detect_faces(faces: NDArray[np.uint8]) -> list[NDArray | None]:
-    """LSD lines (n, 1, 4) float32, or None, of each (F, face, face) face, in face order.
-
-    OpenCV's LSD runs on one thread and releases the GIL, so with ``cv2.getNumThreads()`` ≥ 2
-    (the CLI and Python API; the service sets 1 per inference) the faces are split between two
-    threads, each with its own detector: the same lines, and the whole estimate 19–29 % faster on an
-    AVX2 EPYC (``bench/bench_alignment.py --cv2-threads 1 2``)."""
-    workers = min(2, cv2.getNumThreads(), len(faces))
-
-    def detect(block: NDArray[np.uint8]) -> list[NDArray | None]:
-        detector = cv2.createLineSegmentDetector()
-        return [detector.detect(np.ascontiguousarray(one))[0] for one in block]
-
-    if workers < 2:
-        return detect(faces)
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        blocks = list(pool.map(detect, np.array_split(faces, workers)))
-    return [lines for block in blocks for lines in block]
 
 
 def _gravity_hypotheses(normals: NDArray, weights: NDArray, max_tilt: float) -> list[tuple[NDArray, float]]:
@@ -314,9 +274,11 @@ def _gravity_hypotheses(normals: NDArray, weights: NDArray, max_tilt: float) -> 
     return [(g, float(weights @ np.clip(1.0 - (normals @ g / band) ** 2, 0.0, None))) for g in refined]
 
 
-def _refine(normals: NDArray, weights: NDArray, gravity: NDArray) -> NDArray | None:
-    """Tukey-reweighted least squares from ``gravity`` over the shrinking bands ``_REFINE_DEG``."""
-    for band_deg in _REFINE_DEG:
+def _refine(
+    normals: NDArray, weights: NDArray, gravity: NDArray, bands_deg: tuple[float, ...] = _REFINE_DEG
+) -> NDArray | None:
+    """Tukey-reweighted least squares from ``gravity`` over the shrinking bands ``bands_deg``."""
+    for band_deg in bands_deg:
         residual = np.abs(normals @ gravity) / np.sin(np.radians(band_deg))
         weight = weights * np.clip(1.0 - residual**2, 0.0, None) ** 2
         if np.count_nonzero(weight) < 3:

@@ -24,11 +24,13 @@ from seg2reg.service.geometry.rectify import (
     yaw_rotation,
 )
 from seg2reg.service.geometry.upright import (
+    LEVEL_TILT_DEG,
     MIN_CONFIDENCE,
     TILT_THRESHOLD_DEG,
     Alignment,
     detect_segment_normals,
     estimate_alignment,
+    level_check,
 )
 
 H, W = 256, 512
@@ -292,3 +294,32 @@ def test_upright_real_panoramas_stay_level(shared_data_dir: Path, relative: str)
     # Measured: DuLa-Net 0.05–0.11°, PanoContext 0.14°, the Matterport bathroom 0.68°.
     estimate = estimate_alignment(_read_rgb(shared_data_dir / "demo_panos" / relative))
     assert estimate.tilt_deg < 1.0 and estimate.confidence >= MIN_CONFIDENCE
+
+
+# --- the quick level check ------------------------------------------------------------------------
+
+
+def test_level_check_accepts_upright_rooms_and_agrees_with_the_full_estimate() -> None:
+    for k in range(6):
+        image = generate_sample(600 + k, 2 * H, 2 * W).image
+        quick = level_check(image)
+        full = estimate_alignment(image, quick=False)
+        assert quick is not None, k
+        assert quick.tilt_deg <= LEVEL_TILT_DEG and quick.confidence >= MIN_CONFIDENCE
+        assert not quick.should_rectify and not full.should_rectify  # the same decision
+        assert _angle_deg(quick.gravity, full.gravity) < 0.5
+        assert estimate_alignment(image).rotation.tolist() == quick.rotation.tolist()  # quick is the default
+
+
+@pytest.mark.parametrize("tilt_deg", [1.5, 3.0, 10.0])
+def test_level_check_refuses_tilted_rooms(tilt_deg: float) -> None:
+    rng = np.random.default_rng(int(10 * tilt_deg))
+    for k in range(4):
+        rot = gravity_to_rotation(_gravity(tilt_deg, rng.uniform(0, 2 * np.pi)))
+        tilted = rectify_panorama(generate_sample(700 + k, 2 * H, 2 * W).image, rot.T)
+        assert level_check(tilted) is None, (tilt_deg, k)
+
+
+def test_level_check_refuses_images_without_lines() -> None:
+    assert level_check(np.zeros((H, W, 3), np.uint8)) is None
+    assert level_check(np.random.default_rng(0).integers(0, 256, (H, W, 3), dtype=np.uint8)) is None
