@@ -16,6 +16,7 @@ from typing import Any, Mapping, Optional, Union
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import stats
 
 from seg2reg.evaluation.evaluate import MODES
 from seg2reg.service.errors import InvalidParameterError
@@ -104,15 +105,21 @@ def bootstrap_interval(
     resamples: int = DEFAULT_RESAMPLES,
     seed: int = 0,
 ) -> tuple[float, float]:
-    """Percentile interval of the mean of ``differences`` (n,) over ``resamples`` draws of n with replacement."""
-    rng = np.random.default_rng(seed)
-    n = len(differences)
-    means = np.empty(resamples)
-    for start in range(0, resamples, 1000):
-        stop = min(start + 1000, resamples)
-        means[start:stop] = differences[rng.integers(0, n, size=(stop - start, n))].mean(axis=1)
-    tail = (1.0 - confidence) / 2.0
-    low, high = np.quantile(means, [tail, 1.0 - tail])
+    """Percentile interval of the mean of ``differences`` (n,) over ``resamples`` draws of n with replacement.
+
+    ``scipy.stats.bootstrap`` (percentile method) draws the resamples from a generator seeded
+    with ``seed``, 1,000 at a time, so a given report pair always gets the same interval.
+    """
+    result = stats.bootstrap(
+        (np.asarray(differences, dtype=np.float64),),
+        np.mean,
+        n_resamples=resamples,
+        batch=1000,
+        confidence_level=confidence,
+        method="percentile",
+        rng=np.random.default_rng(seed),
+    )
+    low, high = result.confidence_interval
     return float(low), float(high)
 
 

@@ -62,6 +62,33 @@ def test_the_bootstrap_interval_matches_the_normal_one_for_many_images() -> None
     assert high == pytest.approx(differences.mean() + half, abs=0.12 * half)
 
 
+def _resampled_interval(differences: np.ndarray, confidence: float, resamples: int, seed: int) -> tuple[float, float]:
+    # The hand-written interval the module used before scipy's: draw n of n with replacement,
+    # take each draw's mean, read the two tail quantiles.
+    rng = np.random.default_rng(seed)
+    draws = rng.integers(0, len(differences), size=(resamples, len(differences)))
+    means = differences[draws].mean(axis=1)
+    tail = (1.0 - confidence) / 2.0
+    low, high = np.quantile(means, [tail, 1.0 - tail])
+    return float(low), float(high)
+
+
+@pytest.mark.parametrize("confidence", [0.9, 0.95])
+def test_scipys_bootstrap_gives_the_hand_written_interval_within_monte_carlo_noise(confidence: float) -> None:
+    # A fixed, skewed sample of 40 paired differences (a few big wins, many small losses).
+    differences = np.random.default_rng(3).exponential(0.05, size=40) - 0.04
+    low, high = bootstrap_interval(differences, confidence, 10_000, seed=11)
+    ref_low, ref_high = _resampled_interval(differences, confidence, 10_000, seed=5)
+    # Monte Carlo noise of a tail quantile of 10,000 resampled means is 1-3 % of the width over
+    # seeds; the "basic" (reflected) interval on this skewed sample is off by ~4.7 %.
+    width = ref_high - ref_low
+    assert width > 0.01
+    assert low == pytest.approx(ref_low, abs=0.035 * width)
+    assert high == pytest.approx(ref_high, abs=0.035 * width)
+    # Same seed, same interval: a report pair is always summarised the same way.
+    assert bootstrap_interval(differences, confidence, 10_000, seed=11) == (low, high)
+
+
 def test_a_single_image_has_no_interval(tmp_path: Path) -> None:
     result = compare_reports(_report({"r1": 0.5}), _report({"r1": 0.6}))
     assert result.n == 1 and result.mean_difference == pytest.approx(0.1) and result.interval is None
