@@ -7,6 +7,7 @@ connects back to vertex 0), with no repeated closing vertex.
 from __future__ import annotations
 
 import numpy as np
+import shapely
 from numpy.typing import ArrayLike, NDArray
 
 from seg2reg.service.geometry.equirect import col_to_u, u_to_direction
@@ -44,26 +45,23 @@ def orient_counterclockwise(polygon: ArrayLike) -> NDArray[np.float64]:
 
 
 def points_in_polygon(points: ArrayLike, polygon: ArrayLike) -> NDArray[np.bool_]:
-    """Even-odd point-in-polygon test.
+    """Point-in-polygon test, vectorised by ``shapely.contains_xy``.
 
     Args:
         points: (..., 2) query points.
         polygon: (K, 2) vertices.
 
     Returns:
-        (...) bool, True strictly inside (points exactly on an edge may go either way).
+        (...) bool, True strictly inside. Points exactly on an edge or a vertex are outside
+        (shapely's "contains" excludes the boundary); a polygon of fewer than 3 vertices
+        contains nothing. A self-crossing polygon is read by the even-odd rule.
     """
     pts = np.asarray(points, dtype=np.float64)
-    px, py = pts[..., 0], pts[..., 1]
-    inside = np.zeros(px.shape, dtype=bool)
-    starts, vectors = polygon_edges(polygon)
-    for (x0, y0), (dx, dy) in zip(starts, vectors):
-        if dy == 0.0:
-            continue
-        straddles = (y0 > py) != (y0 + dy > py)
-        x_cross = x0 + (py - y0) * (dx / dy)
-        inside ^= straddles & (px < x_cross)
-    return inside
+    vertices = np.asarray(polygon, dtype=np.float64)
+    if len(vertices) < 3:
+        return np.zeros(pts.shape[:-1], dtype=bool)
+    inside = shapely.contains_xy(shapely.Polygon(vertices), pts[..., 0], pts[..., 1])
+    return np.asarray(inside, dtype=bool)
 
 
 def ray_polygon_intersection(
