@@ -53,6 +53,7 @@ from seg2reg.service.options import (
 )
 from seg2reg.service.outputs import OUTPUT_FORMATS, OutputFormat
 from seg2reg.service.predictor import LayoutPredictor
+from seg2reg.service.request_errors import check_form_values
 from seg2reg.service.result_cache import cache_key, result_cache
 from seg2reg.service.schemas import ErrorResponse, HealthResponse, LayoutResponse, ModelInfo
 from seg2reg.service.settings import ServiceSettings
@@ -103,6 +104,7 @@ async def known_form_fields(request: Request) -> None:
     """422 for an unknown form field or more than one ``image`` part (silently ignoring them would
     answer a request the client did not make)."""
     form = await request.form()
+    check_form_values(form)  # empty fields, an image sent as text
     unknown = sorted(set(form.keys()) - LAYOUT_FIELDS)
     if unknown:
         raise InvalidParameterError(

@@ -16,7 +16,8 @@ their code and get their HTTP status from ``HTTP_STATUS`` (422 bad image/paramet
 413 too large, 401 no API key, 503 no model or overloaded, the latter with ``Retry-After``);
 the errors themselves know nothing of HTTP. Request validation → 422 ``invalid_request``;
 unknown route → 404 ``not_found``; wrong method → 405 ``method_not_allowed``; a body too slow
-to arrive → 408 ``request_timeout``. A 5xx never shows a path or a library's message: its
+to arrive → 408 ``request_timeout``; a body that is not multipart → 400 ``invalid_multipart``;
+each in our own words (``seg2reg.service.request_errors``). A 5xx never shows a path or a library's message: its
 message names the request id (``X-Request-ID``), under which the server log has the details.
 
 Load (``seg2reg.service.admission``). At most ``settings.concurrency`` inferences run at once
@@ -53,6 +54,8 @@ from seg2reg.service.negotiation import choose_output
 from seg2reg.service.options import LayoutOptions
 from seg2reg.service.pages import add_pages
 from seg2reg.service.predictor import LayoutPredictor
+from seg2reg.service.request_errors import http_error as http_error_answer
+from seg2reg.service.request_errors import validation_message
 from seg2reg.service.schemas import ErrorResponse
 from seg2reg.service.settings import ServiceSettings, get_settings
 from seg2reg.service.workers import WorkerConfig, WorkerPool, compute_answer
@@ -61,14 +64,6 @@ logger = logging.getLogger(__name__)
 
 MULTIPART_OVERHEAD_BYTES = 64 * 1024
 """Allowance for multipart boundaries, part headers and the small form fields."""
-
-_HTTP_ERROR_CODES = {
-    400: "bad_request",
-    404: "not_found",
-    405: "method_not_allowed",
-    408: "request_timeout",
-    413: "payload_too_large",
-}
 
 HTTP_STATUS: dict[type[errors.Seg2RegError], int] = {
     errors.InvalidImageError: 422,
@@ -233,15 +228,12 @@ def _add_exception_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
-        problems = "; ".join(
-            f"{'.'.join(str(part) for part in error['loc'][1:]) or 'request'}: {error['msg']}" for error in exc.errors()
-        )
-        return _error(422, "invalid_request", problems)
+        return _error(422, "invalid_request", validation_message(exc.errors()))
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
-        code = _HTTP_ERROR_CODES.get(exc.status_code, "http_error")
-        return _error(exc.status_code, code, str(exc.detail), headers=exc.headers)
+        code, message = http_error_answer(exc.status_code, exc.detail, request.method, request.url.path)
+        return _error(exc.status_code, code, message, headers=exc.headers)
 
     @app.exception_handler(Exception)
     async def unexpected_error(request: Request, exc: Exception) -> JSONResponse:
