@@ -30,6 +30,7 @@ from seg2reg.model.backbones.hrnet import hrnet_w18, hrnet_w32
 from seg2reg.model.backbones.resnet import resnet18, resnet34, resnet50
 from seg2reg.model.backbones.swin import swin_tiny
 from seg2reg.model.backbones.weights import load_backbone_weights
+from seg2reg.service.errors import InvalidParameterError
 
 _FACTORIES: dict[str, Callable[[], nn.Module]] = {
     "resnet18": resnet18,
@@ -62,11 +63,11 @@ def create_backbone(name: str, weights_path: Optional[str | Path] = None) -> nn.
             ``"imagenet"`` for the packaged ImageNet weights (``weights.resolve_weights``).
 
     Raises:
-        ValueError: unknown ``name`` (the message lists the valid names).
+        InvalidParameterError: unknown ``name`` (the message lists the valid names).
         seg2reg.model.backbones.weights.BackboneWeightsError: the file does not match.
     """
     if name not in _FACTORIES:
-        raise ValueError(f"unknown backbone {name!r}; valid names: {', '.join(list_backbones())}")
+        raise InvalidParameterError(f"unknown backbone {name!r}; valid names: {', '.join(list_backbones())}")
     backbone = _FACTORIES[name]()
     if weights_path is not None:
         load_backbone_weights(backbone, name, weights_path)

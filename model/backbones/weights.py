@@ -59,7 +59,7 @@ import torch
 from torch import nn
 
 from seg2reg.model.backbones.efficientnet_lite import LITE_MEAN, LITE_STD
-from seg2reg.service.errors import InvalidModelError
+from seg2reg.service.errors import InvalidModelError, InvalidParameterError
 
 _DROPPED_PATTERNS: dict[str, tuple[str, ...]] = {
     "resnet": (r"fc\.",),
@@ -149,7 +149,9 @@ def _family(name: str) -> str:
     for family in _DROPPED_PATTERNS:
         if name.startswith(family):
             return family
-    raise ValueError(f"no weight mapping for backbone {name!r}")
+    raise InvalidParameterError(
+        f"no weight mapping for backbone {name!r}; mapped families: {', '.join(_DROPPED_PATTERNS)}"
+    )
 
 
 def _listed(keys: list[str]) -> str:
@@ -192,6 +194,9 @@ def map_reference_state_dict(name: str, state_dict: Mapping[str, torch.Tensor]) 
     Returns:
         The entries the seg2reg backbone should hold, plus any unknown keys (left for
         ``load_backbone_weights`` to report).
+
+    Raises:
+        InvalidParameterError: ``name`` is of no mapped backbone family.
     """
     family = _family(name)
     mapped = dict(state_dict)

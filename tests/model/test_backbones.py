@@ -12,6 +12,7 @@ torch = pytest.importorskip("torch")
 from seg2reg.model.backbones import create_backbone, list_backbones  # noqa: E402
 from seg2reg.model.backbones.swin import SwinBlock, window_attention_mask  # noqa: E402
 from seg2reg.model.backbones.weights import BackboneWeightsError, map_reference_state_dict  # noqa: E402
+from seg2reg.service.errors import InvalidParameterError  # noqa: E402
 
 pytestmark = pytest.mark.torch
 
@@ -98,8 +99,12 @@ def backbones() -> dict:
 
 def test_registry_lists_all_and_rejects_unknown_names() -> None:
     assert list_backbones() == sorted(EXPECTED_CHANNELS)
-    with pytest.raises(ValueError, match="unknown backbone 'vgg16'.*convnext_tiny.*swin_tiny"):
+    # A bad name is the user's input: the same error class as a bad decoder name, not a ValueError.
+    with pytest.raises(InvalidParameterError, match="unknown backbone 'vgg16'.*convnext_tiny.*swin_tiny") as caught:
         create_backbone("vgg16")
+    assert not isinstance(caught.value, ValueError) and caught.value.code == "invalid_parameter"
+    with pytest.raises(InvalidParameterError, match="no weight mapping for backbone 'vgg16'.*resnet"):
+        map_reference_state_dict("vgg16", {"conv1.weight": torch.zeros(1)})
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED_CHANNELS))
