@@ -8,6 +8,7 @@ from typing import Iterator, Literal, get_args
 
 import typer
 
+from seg2reg.data.errors import DatasetError
 from seg2reg.service.errors import Seg2RegError
 from seg2reg.service.geometry.upright import TILT_THRESHOLD_DEG
 from seg2reg.service.options import TEST_TIME_VIEWS
@@ -28,7 +29,8 @@ def fail(message: str, code: int = EXIT_BAD_INPUT) -> "typer.Exit":
 
 @contextlib.contextmanager
 def exit_on_error() -> Iterator[None]:
-    """Turn seg2reg errors, unreadable files and a missing ``train`` extra into a stderr message and exit 2."""
+    """Turn seg2reg errors, bad dataset files, unreadable files and a missing ``train`` extra into a
+    stderr message and exit 2."""
     try:
         yield
     except ModuleNotFoundError as exc:
@@ -37,6 +39,8 @@ def exit_on_error() -> Iterator[None]:
         raise fail(f"this command needs the train extra (missing module {exc.name!r}): {TRAIN_EXTRA_HINT}") from exc
     except Seg2RegError as exc:
         raise fail(exc.message) from exc
+    except DatasetError as exc:
+        raise fail(str(exc)) from exc
     except OSError as exc:
         raise fail(f"{exc.filename or ''}: {exc.strerror or exc}") from exc
 
