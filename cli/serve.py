@@ -3,7 +3,8 @@
 The settings are the ``SEG2REG_*`` environment (``seg2reg.service.settings``) overridden by
 the command's options. With one worker (the default) they are handed to ``create_app`` and
 uvicorn runs that app object. Without ``--model``, the bundled model serves; an unusable model
-still starts the service, which answers 503 (``seg2reg.service.app``).
+still starts the service, which answers 503 (``seg2reg.service.app``). uvicorn runs
+``seg2reg.service.connections``' protocol: a header-read timeout and a cap on open connections.
 """
 
 from __future__ import annotations
@@ -92,10 +93,20 @@ def serve(
             if not review.is_dir():
                 raise fail(f"{review}: review folder not found")
             add_review(app, review)
-        uvicorn.run(app, host=host, port=port, log_level=log_level)
+        uvicorn.run(app, host=host, port=port, log_level=log_level, **_connection_limits(settings))
         return
     # uvicorn starts each extra worker as a fresh process that imports the app factory by name,
     # so an app object cannot be passed: the environment is the one channel those processes read.
     for name, value in overrides.items():
         os.environ[f"{ENV_PREFIX}{name.upper()}"] = str(value)
-    uvicorn.run(APP_FACTORY, factory=True, host=host, port=port, workers=workers, log_level=log_level)
+    from seg2reg.service.connections import PROTOCOL_PATH
+
+    limits = {**_connection_limits(settings), "http": PROTOCOL_PATH}  # each worker reads the environment
+    uvicorn.run(APP_FACTORY, factory=True, host=host, port=port, workers=workers, log_level=log_level, **limits)
+
+
+def _connection_limits(settings: ServiceSettings) -> dict[str, object]:
+    """uvicorn's options for the settings' header timeout, keep-alive and connection cap."""
+    from seg2reg.service.connections import guarded_protocol
+
+    return {"http": guarded_protocol(settings), "timeout_keep_alive": settings.keep_alive_s}

@@ -13,6 +13,10 @@
 ``SEG2REG_QUEUE_TIMEOUT_S``        longest wait for an inference, seconds (10) → 503 ``overloaded``
 ``SEG2REG_MEMORY_BUDGET_BYTES``    decoded image bytes of all admitted requests together (256 MiB)
 ``SEG2REG_BODY_TIMEOUT_S``         longest time to receive a request body, seconds (30) → 408
+``SEG2REG_HEADER_TIMEOUT_S``       longest time to receive a request's line and headers from a connection's
+                                   opening or its last response, seconds (10) → 408, closed
+``SEG2REG_KEEP_ALIVE_S``           an idle keep-alive connection is closed after this many seconds (5)
+``SEG2REG_MAX_CONNECTIONS``        open connections per server process (1000); beyond → 503, closed
 ``SEG2REG_MAX_UPLOAD_BYTES``       largest accepted upload, bytes → 413 above it
 ``SEG2REG_MAX_PIXELS``             largest accepted image H·W → 413 above it
 ``SEG2REG_ASPECT_TOLERANCE``       accepted |W − 2H| / 2H → 422 above it
@@ -82,6 +86,9 @@ class ServiceSettings(BaseSettings):
     queue_timeout_s: float = Field(default=10.0, gt=0, allow_inf_nan=False)
     memory_budget_bytes: int = Field(default=256 * 1024 * 1024, gt=0)
     body_timeout_s: float = Field(default=30.0, gt=0, allow_inf_nan=False)
+    header_timeout_s: float = Field(default=10.0, gt=0, allow_inf_nan=False)
+    keep_alive_s: int = Field(default=5, ge=1)
+    max_connections: int = Field(default=1000, ge=1)
     api_key: Optional[SecretStr] = None
     cors_origins: list[str] = Field(default_factory=list)
     ready_after_failures: int = Field(default=3, ge=1)
