@@ -32,6 +32,7 @@ ROOT_PAGES = {"README.md": "index.md", "MODEL_CARD.md": "model-card.md", "ARCHIT
 """The repository's root Markdown files and the site pages that include them."""
 
 _LINK = re.compile(r"(!?)\[([^\]]*)\]\(([^)\s]+)((?:\s+\"[^\"]*\")?)\)")
+_ATTRIBUTE = re.compile(r'\b(src|href)="([^"]+)"')
 _SNIPPET = re.compile(r'^--8<-- "([^"]+)"\s*$', re.MULTILINE)
 
 
@@ -270,11 +271,13 @@ def _site_target(target: str) -> str | None:
     return None
 
 
-def rewrite_links(markdown: str, prefix: str = "") -> str:
-    """Links to repository files made valid from a page at the top of the site.
+def rewrite_links(markdown: str, prefix: str = "", html_base: str = "") -> str:
+    """Links to repository files (Markdown links, HTML ``src``/``href``) made valid from a page at the top of the site.
 
     ``prefix`` is the way from the page's source to the repository root: ``""`` for a root file's
     text, ``"../"`` for a page in ``docs/`` (whose other relative links stay as they are).
+    ``html_base`` goes before an HTML attribute's new target: MkDocs leaves raw HTML as it is, so
+    a page served from ``model-card/`` needs ``"../"`` there.
     """
 
     def replace(match: re.Match[str]) -> str:
@@ -286,13 +289,24 @@ def rewrite_links(markdown: str, prefix: str = "") -> str:
             return f"{bang}[{text}]({site}{title})"
         return text if bang else f"{text} (`{target.removeprefix(prefix)}`)"
 
+    def replace_attribute(match: re.Match[str]) -> str:
+        name, target = match.groups()
+        relative = not re.match(r"^([a-z]+:|#|/)", target) and target.startswith(prefix)
+        site = _site_target(target.removeprefix(prefix)) if relative else None
+        return f'{name}="{html_base}{site}"' if site is not None else match.group(0)
+
+    def rewrite(part: str) -> str:
+        return _ATTRIBUTE.sub(replace_attribute, _LINK.sub(replace, part))
+
     parts = re.split(r"(^```.*?^```)", markdown, flags=re.MULTILINE | re.DOTALL)
-    return "".join(part if part.startswith("```") else _LINK.sub(replace, part) for part in parts)
+    return "".join(part if part.startswith("```") else rewrite(part) for part in parts)
 
 
-def include_files(markdown: str) -> str:
+def include_files(markdown: str, html_base: str = "") -> str:
     """Each ``--8<-- "FILE"`` line replaced by the repository file, its links rewritten."""
-    return _SNIPPET.sub(lambda m: rewrite_links((ROOT / m.group(1)).read_text(encoding="utf-8")), markdown)
+    return _SNIPPET.sub(
+        lambda m: rewrite_links((ROOT / m.group(1)).read_text(encoding="utf-8"), "", html_base), markdown
+    )
 
 
 # -- MkDocs hooks -------------------------------------------------------------------------------------
@@ -309,7 +323,8 @@ def on_files(files: Any, config: Any) -> Any:
 
 def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
     """Include the repository files a page names; links out of ``docs/`` point into the site."""
-    return rewrite_links(include_files(markdown), "../")
+    html_base = "../" * page.url.count("/")  # "model-card/" → "../"; the home page "" → ""
+    return rewrite_links(include_files(markdown, html_base), "../")
 
 
 def main(argv: list[str]) -> int:

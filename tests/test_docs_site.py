@@ -110,6 +110,17 @@ def test_the_included_repository_files_are_on_the_site(site: Path) -> None:
         assert first[2:].strip() in _text(site, page), source
 
 
+def test_every_image_of_the_site_resolves(site: Path) -> None:
+    """Markdown images and raw HTML ``<img src>`` of the included files point at files of the build."""
+    checked = 0
+    for page in site.rglob("index.html"):
+        for src in re.findall(r'<img[^>]*\bsrc="([^"]+)"', page.read_text(encoding="utf-8")):
+            if not re.match(r"^([a-z]+:|/)", src):
+                assert (page.parent / src).resolve().is_file(), (page.relative_to(site), src)
+                checked += 1
+    assert checked > 0
+
+
 def test_no_generated_page_is_kept_in_docs() -> None:
     for name in _hook().GENERATED:
         assert not (ROOT / "docs" / name).exists(), f"docs/{name} is generated at build time: remove it"
@@ -126,6 +137,9 @@ def test_links_to_repository_files_are_rewritten_for_the_site() -> None:
         "[m](model-card.md) [f](finetune.md) t (`tests/x.py`)"
     )
     assert rewrite("```\n[c](service/app.py)\n```\n") == "```\n[c](service/app.py)\n```\n"
+    assert (
+        rewrite('<img src="docs/images/p.svg"> <a href="cli/x.py">') == '<img src="images/p.svg"> <a href="cli/x.py">'
+    )
 
 
 def test_a_broken_link_fails_the_strict_build(tmp_path: Path) -> None:
