@@ -31,8 +31,8 @@ import torch
 
 from seg2reg.model import render
 from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.raymarch import FAR_CANONICAL
-from seg2reg.service.options import DEFAULT_N_SECONDARY, PAPER_SECONDARY_SAMPLES
+from seg2reg.service.geometry.raymarch import FAR_CANONICAL, PAPER_SECONDARY_SAMPLES
+from seg2reg.service.options import DEFAULT_N_SECONDARY
 
 
 @dataclass(frozen=True)

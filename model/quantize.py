@@ -6,9 +6,9 @@ Activations are calibrated (min/max) on real panoramas from a folder, resized to
 model input with area interpolation exactly as the runtime does; activations are uint8,
 weights int8 per output channel in 7 bits (``reduce_range``): onnxruntime's uint8 × int8 kernels
 add pairs of products in 16 bits on x86 CPUs without VNNI (AVX2, AVX-512F), which overflows
-with 8-bit weights. With the previous bundled model that moved the logits by 0.2–1.1 on average
-(up to 14) on an AVX2-only CPU against the same graph run without fused int8 kernels; the
-head's last convolution and the logit upsample stay float (``logit_tail_nodes``). The report
+with 8-bit weights, which moves the logits visibly on an AVX2-only CPU against the same graph
+run without fused int8 kernels (measured in ``docs/measured-facts.md``, "int8"); the head's
+last convolution and the logit upsample stay float (``logit_tail_nodes``). The report
 compares int8 with fp32 logits (Pearson correlation) and layouts (2D IoU) on the calibration
 images and the synthetic inputs.
 """

@@ -25,7 +25,7 @@ import torch
 
 from seg2reg.service.errors import InvalidDensityError, InvalidParameterError
 from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.raymarch import FAR_CANONICAL
+from seg2reg.service.geometry.raymarch import FAR_CANONICAL, PAPER_SECONDARY_SAMPLES
 
 FLOOR_Z = equirect.CANONICAL_CAMERA_HEIGHT
 CEILING_Z = equirect.TEMPORARY_CEILING_Z
@@ -149,7 +149,7 @@ def render_rays(
     logits: torch.Tensor,
     origins: torch.Tensor,
     directions: torch.Tensor,
-    n_samples: int = 1024,
+    n_samples: int = PAPER_SECONDARY_SAMPLES,
     far: float = FAR_CANONICAL,
     plane_z: float = FLOOR_Z,
 ) -> RenderedRays:

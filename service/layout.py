@@ -75,9 +75,6 @@ _MIN_MEDIAN_DEPTH = 0.05
 _INTERIOR_MARGIN = 0.05
 """Secondary vertices deeper than this inside the primary polygon are not merged (canonical units)."""
 
-_FAR_HIT_FRACTION = 0.999
-"""Secondary rays rendering ≥ this × far met no wall; their vertices are not merged."""
-
 
 @dataclass(frozen=True)
 class Layout:
@@ -268,7 +265,7 @@ def _secondary_polygons(
     depths = depths.astype(np.float64) * plan.scale
     polygons = []
     for origin, depth in zip(cameras, depths):
-        hit = depth < _FAR_HIT_FRACTION * FAR_CANONICAL
+        hit = depth < raymarch.NO_WALL_FRACTION * FAR_CANONICAL  # the others met no wall: not merged
         polygons.append(origin + directions[hit] * depth[hit, None])
     return cameras, polygons
 

@@ -7,8 +7,8 @@ sets are metres (``camera_height_m``, ``simplify_m``). The engine's tuning lengt
 canonical units (camera 1.6 above the floor, ``seg2reg.service.geometry.equirect``), so
 that a layout scales exactly with the camera height; their names end in ``_canonical``.
 
-The paper's constants are named once: ``FAR_CANONICAL`` (the last sample of a ray, in
-``geometry.raymarch``), ``PAPER_SECONDARY_SAMPLES`` and ``DEFAULT_N_SECONDARY`` here; training
+The paper's constants are named once: ``FAR_CANONICAL`` (the last sample of a ray) and
+``PAPER_SECONDARY_SAMPLES`` in ``geometry.raymarch``, ``DEFAULT_N_SECONDARY`` here; training
 renders with the same ``RenderingSettings`` (``seg2reg.model.losses``). The engine's tuning
 defaults come from the geometry modules that use them (``secondary``, ``merge``).
 
@@ -31,15 +31,12 @@ from seg2reg.service.geometry.merge import DEFAULT_DEDUP_GRID as DEFAULT_DEDUP_G
 from seg2reg.service.geometry.secondary import DEFAULT_LOBE_RADIUS as DEFAULT_LOBE_RADIUS_CANONICAL
 from seg2reg.service.geometry.secondary import DEFAULT_SHRINK as DEFAULT_CAMERA_SHRINK
 
-PAPER_SECONDARY_SAMPLES = 1024
-"""Samples per secondary ray in the paper (K)."""
-
 DEFAULT_SECONDARY_SAMPLES = 512
 """Samples per secondary ray by default. A ray is marched until it meets a wall, so the cost
 grows with the room: on real panoramas, larger than the synthetic test rooms, the paper's
 1,024 took the end-to-end p90 over 100 ms. The step far/K = 3.1 canonical cm is still finer
-than a 256-row map's radial pixel on the floor plane beyond 1.3 units, as in training; the
-bundled model's 2D IoU moved by at most 0.0003 on four synthetic sets."""
+than a 256-row map's radial pixel on the floor plane beyond 1.3 units, as in training; what
+that does to the 2D IoU is measured in ``docs/performance.md``."""
 
 DEFAULT_N_SECONDARY = 32
 """Secondary cameras N (paper supplementary E)."""
@@ -62,9 +59,9 @@ MAX_SIMPLIFY_M = 1.0
 
 DEFAULT_MIN_PLANE_AGREEMENT = 0.5
 """Below this IoU of the floor and scaled ceiling primary polygons the plan falls back to the floor.
-On 300 synthetic test rooms (three sets) the previous bundled model's agreement was never below 0.556;
-the current one is below 0.5 for 2 of 200 (minimum 0.355), so the fallback acts mostly on panoramas
-unlike any training room, where the ceiling line is least trusted."""
+It sits below the agreement of almost every synthetic test room, so the fallback acts mostly on
+panoramas unlike any training room, where the ceiling line is least trusted (the measured
+agreements: ``docs/model-card-details.md``, "Plan from the ceiling line")."""
 
 PlanSource = Literal["ceiling", "floor"]
 """The boundary the floor plan is traced from: the ceiling line (default) or the floor line (the paper's)."""

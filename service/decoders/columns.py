@@ -37,7 +37,7 @@ MAX_OPEN_FRACTION = 0.5
 MIN_MEDIAN_DEPTH = 0.05
 """The room is rejected when its median horizon depth is below this, canonical units (likewise)."""
 
-OPEN_DEPTH = 0.999 * FAR_CANONICAL
+OPEN_DEPTH = raymarch.NO_WALL_FRACTION * FAR_CANONICAL
 """A column whose horizon depth reaches this sees no wall (depths are clamped to ``FAR_CANONICAL``)."""
 
 MIN_DEPTH = 1e-3

@@ -54,6 +54,13 @@ FloatArray = NDArray[np.floating]
 FAR_CANONICAL = 16.0
 """Distance of the last sample of a secondary ray, canonical units (the paper's far; supplementary E)."""
 
+PAPER_SECONDARY_SAMPLES = 1024
+"""Samples per secondary ray in the paper (K): the default of the renderers and of training."""
+
+NO_WALL_FRACTION = 0.999
+"""A ray (secondary, or a decoder's horizon column) whose depth reaches this × ``FAR_CANONICAL``
+met no wall: depths stop at far when nothing stops the ray."""
+
 DEFAULT_STOP_TRANSMITTANCE = 1e-4
 """Secondary rays are dropped once their transmittance falls below this (see ``render_rays``)."""
 
@@ -223,7 +230,7 @@ def render_rays(
     logits: ArrayLike,
     origins: ArrayLike,
     directions: ArrayLike,
-    n_samples: int = 1024,
+    n_samples: int = PAPER_SECONDARY_SAMPLES,
     far: float = FAR_CANONICAL,
     plane_z: float = equirect.CANONICAL_CAMERA_HEIGHT,
     *,
