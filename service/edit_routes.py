@@ -33,7 +33,8 @@ from seg2reg.service.edits import edited_document, edited_layout, parse_edited_l
 from seg2reg.service.errors import ImageTooLargeError, InvalidParameterError
 from seg2reg.service.image_io import ImageLimits, decoded_bytes, header_size
 from seg2reg.service.layout import Layout
-from seg2reg.service.negotiation import OUTPUT_FORMATS, render_output
+from seg2reg.service.negotiation import render_output
+from seg2reg.service.outputs import OUTPUT_FORMATS
 from seg2reg.service.outputs.horizonnet import label_cor_text
 from seg2reg.service.schemas import ModelInfo
 from seg2reg.service.settings import ServiceSettings

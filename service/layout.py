@@ -105,7 +105,7 @@ class Layout:
             layout is in the gravity-aligned frame (same azimuth origin, the Manhattan yaw is only
             reported), and outputs drawn on the input image map its pixels back
             (``geometry.rectify.aligned_to_input_pixels``).
-        decoder: the decoder whose outputs made the layout (``model_metadata.DECODERS``):
+        decoder: the decoder whose outputs made the layout (``seg2reg.service.decoders.DECODERS``):
             ``"seg2reg"`` (this module), or a baseline (``seg2reg.service.decoders``), which has no
             secondary cameras and its own ``timings_ms`` stages.
         confidence: the estimated 2D IoU in [0, 1] with the true room (``service.confidence``);
