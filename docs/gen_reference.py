@@ -37,9 +37,11 @@ _SNIPPET = re.compile(r'^--8<-- "([^"]+)"\s*$', re.MULTILINE)
 
 
 def _cell(text: Any) -> str:
-    """``text`` fit for one Markdown table cell (``<`` escaped outside code spans)."""
-    parts = " ".join(str(text).split()).replace("|", "\\|").split("`")
-    return "`".join(part if i % 2 else part.replace("<", "&lt;").replace(">", "&gt;") for i, part in enumerate(parts))
+    """``text`` fit for one Markdown table cell (``|``, ``<`` escaped outside code spans)."""
+    parts = " ".join(str(text).split()).split("`")  # a pipe in a code span does not split the row
+    escaped = (part.replace("|", "\\|").replace("<", "&lt;").replace(">", "&gt;") for part in parts[::2])
+    parts[::2] = list(escaped)
+    return "`".join(parts)
 
 
 def _table(header: tuple[str, ...], rows: list[tuple[Any, ...]]) -> str:
@@ -90,7 +92,7 @@ def cli_page() -> str:
 
 def _schema_type(schema: dict[str, Any]) -> str:
     if "enum" in schema:
-        return " \\| ".join(f"`{value}`" for value in schema["enum"])
+        return " | ".join(f"`{value}`" for value in schema["enum"])
     if "anyOf" in schema:
         return " or ".join(_schema_type(option) for option in schema["anyOf"])
     if "$ref" in schema:

@@ -110,6 +110,18 @@ def test_the_included_repository_files_are_on_the_site(site: Path) -> None:
         assert first[2:].strip() in _text(site, page), source
 
 
+@pytest.mark.parametrize("page", ["cli", "rest", "layout-json", "datasets", "conventions"])
+def test_every_row_of_a_generated_table_has_its_header_s_cells(site: Path, page: str) -> None:
+    """A pipe in a help text or an enum must not split a cell (nor an escape show)."""
+    text = (site / page / "index.html").read_text(encoding="utf-8")
+    tables = re.findall(r"<table>(.*?)</table>", text, re.S)
+    assert tables
+    for table in tables:
+        rows = re.findall(r"<tr>(.*?)</tr>", table, re.S)
+        assert len({len(re.findall(r"<t[dh]\b", row)) for row in rows}) == 1, (page, rows[0])
+    assert "\\|" not in text and "\\</td>" not in text  # Python-Markdown drops a row's surplus cells
+
+
 def test_every_image_of_the_site_resolves(site: Path) -> None:
     """Markdown images and raw HTML ``<img src>`` of the included files point at files of the build."""
     checked = 0
