@@ -13,7 +13,7 @@ seg2reg's layout JSON (``seg2reg.service.schemas``) holds the floor polygon and 
 in metres with the ``camera_height`` they were scaled by; they become canonical units (camera
 1.6 above the floor) by the factor 1.6 / ``camera_height``. With ``alignment.applied`` the polygon
 is in the gravity-aligned frame, so the image is levelled with the same rotation (rebuilt from
-``pitch_deg`` and ``roll_deg``) before training on it.
+``pitch_deg`` and ``roll_deg`` by ``rectify.tilt_to_rotation``) before training on it.
 
 Every label is validated when the folder is read, and the first bad one raises ``DatasetError``
 naming the file and the reason: a missing or unreadable image, an image that is not 2:1, a
@@ -31,7 +31,6 @@ from typing import Any, Optional, Union
 
 import numpy as np
 import shapely
-from numpy.typing import NDArray
 
 from seg2reg.data.errors import DatasetError
 from seg2reg.data.horizonnet import _record as horizonnet_record
@@ -41,7 +40,7 @@ from seg2reg.data.sample import LayoutSample
 from seg2reg.data.validation import as_float_polygon, check_floor_polygon, positive_number, require_key
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.equirect import CANONICAL_CAMERA_HEIGHT
-from seg2reg.service.geometry.rectify import gravity_to_rotation, rectify_panorama
+from seg2reg.service.geometry.rectify import rectify_panorama, tilt_to_rotation
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp")
 EDITED_SUFFIX = ".edited.json"
@@ -57,17 +56,6 @@ def label_path_for(image_path: Path) -> Optional[Path]:
         if candidate.is_file():
             return candidate
     return None
-
-
-def alignment_rotation(pitch_deg: float, roll_deg: float) -> NDArray[np.float64]:
-    """The levelling rotation of ``upright.Alignment`` rebuilt from its reported angles.
-
-    ``pitch_deg = asin(−g_y)`` and ``roll_deg = asin(−g_x)`` of the unit gravity g in the input
-    frame; the rotation is the smallest one taking g to +z (``rectify.gravity_to_rotation``).
-    """
-    g_x, g_y = -np.sin(np.radians(roll_deg)), -np.sin(np.radians(pitch_deg))
-    g_z = np.sqrt(max(1.0 - g_x**2 - g_y**2, 0.0))
-    return gravity_to_rotation([g_x, g_y, g_z])
 
 
 def _read_json(path: Path) -> dict[str, Any]:
@@ -140,7 +128,7 @@ class LabelledSamples(LazySamples):
         angles = record.extra.get("alignment")
         if angles is None:
             return sample
-        image = rectify_panorama(read_rgb(record.image_path, self.image_height), alignment_rotation(*angles))
+        image = rectify_panorama(read_rgb(record.image_path, self.image_height), tilt_to_rotation(*angles))
         return LayoutSample(
             image=np.ascontiguousarray(image),
             floor_polygon=sample.floor_polygon,

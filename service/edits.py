@@ -32,7 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from seg2reg.service.errors import InvalidParameterError
 from seg2reg.service.geometry.polygon import orient_counterclockwise
-from seg2reg.service.geometry.rectify import gravity_to_rotation
+from seg2reg.service.geometry.rectify import tilt_to_rotation
 from seg2reg.service.geometry.upright import Alignment
 from seg2reg.service.layout import Layout
 from seg2reg.service.options import CAMERA_HEIGHT_RANGE_M, PlanSource
@@ -110,11 +110,10 @@ def _alignment(info: Optional[AlignmentInfo]) -> Optional[Alignment]:
     """The ``Alignment`` of the reported angles; its rotation as ``upright`` built it from gravity."""
     if info is None:
         return None
-    g_x, g_y = -np.sin(np.radians(info.roll_deg)), -np.sin(np.radians(info.pitch_deg))
-    g_z = np.sqrt(max(1.0 - g_x**2 - g_y**2, 0.0))
-    if g_z == 0.0:
-        raise InvalidLayoutError("alignment pitch_deg and roll_deg leave no vertical")
-    rotation = gravity_to_rotation([g_x, g_y, g_z])
+    try:
+        rotation = tilt_to_rotation(info.pitch_deg, info.roll_deg)
+    except InvalidParameterError as exc:
+        raise InvalidLayoutError(f"alignment: {exc.message}") from exc
     rotation.setflags(write=False)
     return Alignment(
         rotation=rotation,

@@ -16,7 +16,13 @@ from tests.service.oracle_model import ORACLE_ROOM, encode_image, random_panoram
 TORCH_FREE_RUN = textwrap.dedent(
     """
     import json, sys
-    sys.modules["torch"] = None  # any `import torch` now raises ImportError
+
+    class NoTorch:  # an environment without torch: any `import torch` raises ModuleNotFoundError
+        def find_spec(self, name, path=None, target=None):
+            if name.split(".")[0] == "torch":
+                raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+
+    sys.meta_path.insert(0, NoTorch())
     import seg2reg.service
     import seg2reg.service.app
     import seg2reg.service.predictor

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import shapely
 
-from seg2reg.data.labelled import alignment_rotation
 from seg2reg.service.geometry import equirect
 from seg2reg.service.geometry.polygon import ray_polygon_intersection
+from seg2reg.service.geometry.rectify import tilt_to_rotation
 from seg2reg.service.pages import WEB_DIR
 from tests.test_web_page import browser as browser  # the module's Chromium (a fixture)
 from tests.test_web_page import pytestmark as pytestmark  # skipped as the page tests are
@@ -59,7 +59,7 @@ def test_pixels_and_rays_match_equirect(geometry: object) -> None:
 
 
 def test_the_alignment_rotation_and_projection_match_python(geometry: object) -> None:
-    rotation = alignment_rotation(ALIGNMENT["pitch_deg"], ALIGNMENT["roll_deg"])
+    rotation = tilt_to_rotation(ALIGNMENT["pitch_deg"], ALIGNMENT["roll_deg"])
     np.testing.assert_allclose(js(geometry, "g.alignmentRotation(arguments[0])", ALIGNMENT), rotation, atol=1e-12)
     corners = np.c_[np.array(ROOM), np.full(len(ROOM), 1.6)]
     pixels = js(

@@ -25,8 +25,9 @@ import numpy as np
 import pytest
 import shapely
 
-from seg2reg.data.labelled import alignment_rotation, load_labelled_dir
+from seg2reg.data.labelled import load_labelled_dir
 from seg2reg.service.geometry import equirect
+from seg2reg.service.geometry.rectify import tilt_to_rotation
 from tests.bundled import EXAMPLE_IMAGE
 
 webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (the test extra has it)")
@@ -140,7 +141,7 @@ def set_snapping(browser: "webdriver.Chrome", on: bool) -> None:
 def rotation(layout: dict) -> np.ndarray:
     alignment = layout.get("alignment")
     if alignment and alignment["applied"]:
-        return alignment_rotation(alignment["pitch_deg"], alignment["roll_deg"])
+        return tilt_to_rotation(alignment["pitch_deg"], alignment["roll_deg"])
     return np.eye(3)
 
 

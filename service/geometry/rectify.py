@@ -56,6 +56,23 @@ def gravity_to_rotation(gravity: ArrayLike) -> NDArray[np.float64]:
     return np.eye(3) + sin_angle * skew + (1.0 - cos_angle) * (skew @ skew)
 
 
+def tilt_to_rotation(pitch_deg: float, roll_deg: float) -> NDArray[np.float64]:
+    """The levelling rotation of ``upright.Alignment`` rebuilt from its reported angles.
+
+    ``pitch_deg = asin(−g_y)`` and ``roll_deg = asin(−g_x)`` of the unit gravity g in the input
+    frame (``upright.Alignment``); the rotation is the smallest taking g to +z
+    (``gravity_to_rotation``). (3, 3) float64.
+
+    Raises:
+        InvalidParameterError: angles that leave gravity no vertical component.
+    """
+    g_x, g_y = -np.sin(np.radians(roll_deg)), -np.sin(np.radians(pitch_deg))
+    vertical = 1.0 - g_x**2 - g_y**2
+    if not vertical > 0.0:
+        raise InvalidParameterError(f"pitch {pitch_deg}° and roll {roll_deg}° leave gravity no vertical component")
+    return gravity_to_rotation([g_x, g_y, np.sqrt(vertical)])
+
+
 @lru_cache(maxsize=4)
 def _pixel_rays(height: int, width: int) -> NDArray[np.float32]:
     """Unit rays of all pixel centres as (3, H·W) float32 planes (cached per size)."""

@@ -34,7 +34,9 @@ def registered(monkeypatch: pytest.MonkeyPatch) -> str:
 
 
 @pytest.mark.parametrize("shape", ["oracle", "square"])
-def test_evaluate_scores_a_registered_kind(registered: str, oracle_model_path: Path, tmp_path: Path, shape: str) -> None:
+def test_evaluate_scores_a_registered_kind(
+    registered: str, oracle_model_path: Path, tmp_path: Path, shape: str
+) -> None:
     """The oracle model always predicts ORACLE_ROOM: its score is the IoU of that room with the truth."""
     report_path = tmp_path / "report.json"
 

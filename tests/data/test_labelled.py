@@ -12,10 +12,10 @@ import shapely
 
 from seg2reg.data.errors import DatasetError
 from seg2reg.data.horizonnet import write_label_cor
-from seg2reg.data.labelled import alignment_rotation, load_labelled_dir, room_group
+from seg2reg.data.labelled import load_labelled_dir, room_group
 from seg2reg.data.painted import PaintedRooms
 from seg2reg.data.registry import build_dataset
-from seg2reg.service.geometry.rectify import gravity_to_rotation
+from seg2reg.service.geometry.rectify import gravity_to_rotation, tilt_to_rotation
 
 CAMERA_M = 1.2
 
@@ -128,4 +128,4 @@ def test_alignment_rotation_rebuilds_the_levelling_rotation() -> None:
     gravity = np.array([0.08, -0.15, 0.0])
     gravity[2] = np.sqrt(1 - gravity[0] ** 2 - gravity[1] ** 2)
     pitch, roll = np.degrees(np.arcsin(-gravity[1])), np.degrees(np.arcsin(-gravity[0]))
-    np.testing.assert_allclose(alignment_rotation(pitch, roll), gravity_to_rotation(gravity), atol=1e-12)
+    np.testing.assert_allclose(tilt_to_rotation(pitch, roll), gravity_to_rotation(gravity), atol=1e-12)

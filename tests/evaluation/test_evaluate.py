@@ -238,14 +238,18 @@ def test_evaluate_rejects_unknown_dataset(oracle_model_path: Path, tmp_path: Pat
         app, ["evaluate", "--dataset", "coco", "--root", str(tmp_path), "--model", str(oracle_model_path)]
     )
     assert result.exit_code == 2
-    assert "Invalid value for '--dataset'" in result.output and "'coco' is not one of" in result.output
+    assert (
+        "unknown dataset kind 'coco'; choose one of horizonnet, labelled, mp3d-json, synthetic, zind" in result.output
+    )
 
 
 def test_evaluate_help_lists_the_choices() -> None:
     result = CliRunner().invoke(app, ["evaluate", "--help"], env={"COLUMNS": "200"})
     assert result.exit_code == 0
-    for choices in ("<synthetic|zind|horizonnet|mp3d-json>", "<1|2|4>", "<ceiling|floor>", "<walls|raw>"):
+    for choices in ("<1|2|4>", "<ceiling|floor>", "<walls|raw>"):
         assert choices in result.output
+    for kind in ("synthetic", "zind", "horizonnet", "mp3d-json", "labelled"):  # the registry's kinds that read --root
+        assert f"{kind} (" in result.output
 
 
 def test_evaluate_reports_missing_root(oracle_model_path: Path, tmp_path: Path) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -18,7 +19,7 @@ from typer.testing import CliRunner
 from seg2reg.cli.main import app
 from seg2reg.data import registry
 from seg2reg.data.painted import PaintedRooms
-from seg2reg.model import losses
+from seg2reg.model import decoders, losses
 from seg2reg.model.checkpoint import load_checkpoint
 from seg2reg.model.network import build_network
 from seg2reg.model.training import state, trainer
@@ -77,7 +78,9 @@ def test_bad_configs_raise_invalid_parameter(tmp_path: Path, text: str, message:
 
 
 def test_unknown_dataset_kind_lists_the_valid_ones() -> None:
-    with pytest.raises(InvalidParameterError, match="generator, horizonnet, labelled, mixture, mp3d-json, painted, synthetic, zind"):
+    with pytest.raises(
+        InvalidParameterError, match="generator, horizonnet, labelled, mixture, mp3d-json, painted, synthetic, zind"
+    ):
         registry.build_dataset("nope", {}, 64)
     with pytest.raises(InvalidParameterError, match="unknown options"):
         registry.build_dataset("painted", {"m": 1}, 64)
@@ -316,7 +319,8 @@ def test_bf16_precision_changes_the_forward_only_and_keeps_float32_losses(
         dtypes.append(logits.dtype)
         return original(logits, *args, **kwargs)
 
-    monkeypatch.setattr(losses, "seg2reg_losses", recording)
+    seg2reg_record = decoders.DECODERS["seg2reg"]
+    monkeypatch.setitem(decoders.DECODERS._records, "seg2reg", dataclasses.replace(seg2reg_record, losses=recording))
     first_losses = {}
     for precision in ("fp32", "bf16"):
         trainer.train(_config(precision=precision), tmp_path / precision, show_progress=False)

@@ -375,9 +375,10 @@ def test_large_uploads_at_concurrency_8_stay_within_the_decoding_budget(
 ) -> None:
     """Eight 2048×1024 PNGs (6 MiB each once decoded) against a budget that holds two: the bytes
     admitted at any moment never pass it, and what does not fit is refused, not queued in memory."""
-    png = cv2.imencode(".png", np.broadcast_to(np.arange(1024, dtype=np.uint8)[:, None, None], (1024, 2048, 3)))[1]
-    png = png.tobytes()
-    cost = decoded_bytes(png, ImageLimits(), min_height=None)
+    rows = np.broadcast_to(np.arange(1024, dtype=np.uint8)[:, None, None], (1024, 2048, 3))
+    # eight different images: the result cache would run one of eight identical uploads only
+    pngs = [cv2.imencode(".png", np.ascontiguousarray(rows + np.uint8(k)))[1].tobytes() for k in range(8)]
+    cost = max(decoded_bytes(png, ImageLimits(), min_height=None) for png in pngs)
     with _client(model_path=oracle_model_path, intra_op_threads=1, memory_budget_bytes=int(2.5 * cost)) as service:
         admission = service.app.state.admission
         in_flight: list[int] = []
@@ -389,7 +390,7 @@ def test_large_uploads_at_concurrency_8_stay_within_the_decoding_budget(
 
         monkeypatch.setattr(admission, "run", watched_run)
         responses: list = []
-        threads = [threading.Thread(target=lambda: responses.append(_post(service, png))) for _ in range(8)]
+        threads = [threading.Thread(target=lambda png=png: responses.append(_post(service, png))) for png in pngs]
         for thread in threads:
             thread.start()
         for thread in threads:

@@ -82,7 +82,7 @@ def test_output_is_a_simple_ccw_polygon_with_inside_cameras(maps: dict[str, np.n
     assert layout.primary_polygon.shape == (W, 2) and layout.ceiling_polygon.shape == (W, 2)
     assert layout.secondary_cameras.shape == (12, 2)
     assert points_in_polygon(layout.secondary_cameras, layout.primary_polygon).all()
-    assert set(layout.timings_ms) == {"primary", "height", "secondary", "merge", "walls", "total"}
+    assert set(layout.timings_ms) == {"primary", "height", "secondary", "merge", "walls", "confidence", "total"}
     assert layout.area_m2 == pytest.approx(abs(signed_area(layout.floor_polygon)))
     with pytest.raises(dataclasses.FrozenInstanceError):
         layout.layout_height = 1.0  # type: ignore[misc]

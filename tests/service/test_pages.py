@@ -59,7 +59,7 @@ def test_the_docs_page_loads_swagger_ui_from_the_service(client: TestClient) -> 
 def test_the_web_page_and_its_assets_are_local(client: TestClient) -> None:
     page = client.get("/")
     assert page.status_code == 200 and "text/html" in page.headers["content-type"]
-    urls = _assets(page.text)
+    urls = [url for url in _assets(page.text) if url != "data:,"]  # the empty inline favicon asks for nothing
     assert urls == ["/static/web/style.css", "/static/web/app.js"]
     for url in urls:
         assert client.get(url).status_code == 200, url
@@ -69,4 +69,4 @@ def test_the_web_page_and_its_assets_are_local(client: TestClient) -> None:
 
 def test_the_pages_are_not_part_of_the_api_schema(client: TestClient) -> None:
     paths = set(client.get("/openapi.json").json()["paths"])
-    assert paths == {"/layout", "/healthz", "/readyz"}
+    assert paths == {"/layout", "/layout/export", "/healthz", "/readyz"}

@@ -44,6 +44,7 @@ ORACLE_STAGES = [
     "secondary",
     "merge",
     "walls",
+    "confidence",
     "total",
 ]
 

@@ -51,6 +51,7 @@ def _fuzz(operation, excluded) -> None:  # type: ignore[no-untyped-def]
 def test_every_generated_request_gets_a_documented_answer(served_app: FastAPI) -> None:
     schema = schemathesis.openapi.from_asgi("/openapi.json", served_app)
     operations = [result.ok() for result in schema.get_all_operations()]
-    assert {op.path for op in operations} == {"/layout", "/healthz", "/readyz"}
+    assert {op.path for op in operations} == {"/layout", "/layout/export", "/healthz", "/readyz"}
     for operation in operations:
-        _fuzz(operation, SEMANTIC_CHECKS if operation.path == "/layout" else None)
+        # an upload's bytes and an edit's layout text have content rules no multipart schema states
+        _fuzz(operation, SEMANTIC_CHECKS if operation.path in ("/layout", "/layout/export") else None)

@@ -113,8 +113,9 @@ def test_the_app_runs_requests_in_its_workers(oracle_model_path: Path, panorama_
         for pid in workers:  # while idle: the next requests run on their successors
             os.kill(pid, signal.SIGKILL)
         time.sleep(0.2)
-        for _ in range(2):
-            again = client.post("/layout", files={"image": ("p.png", panorama_png, "image/png")})
+        for seed in (1, 2):  # other images: a kept result of the first would run no worker
+            other = encode_image(random_panorama(64, seed))
+            again = client.post("/layout", files={"image": ("p.png", other, "image/png")})
             assert again.status_code == 200 and again.json()["area_m2"] == response.json()["area_m2"]
         assert len(_children() - before - workers) == 2
     assert not (_children() - before), "the workers outlive the app"
