@@ -10,10 +10,10 @@ transmittance T has fallen below ε leaves between chunks. The terms it did not 
 extrapolated as if the density stayed at its last sample's, a geometric series: h·T / (1 − e^−τ)
 for that sample's optical depth τ, at most T times the distance left. Its depth is then within
 ε·far of the full march whatever the density beyond (the terms left sum to between 0 and T·far),
-and much closer where the density behind the wall stays level: on the bundled model's real maps,
-ε = 10⁻² with the tail moved the p99 depth error against the exact march from 0.0186 to 0.0193
-(0.0256 without it) for 11 % less time (``LAYOUT_STOP_TRANSMITTANCE``). A ray spent in the coarse
-pass gets the same tail, at its last coarse interval's optical depth per fine sample.
+and much closer where the density behind the wall stays level, so the layout engine can stop
+rays early (``LAYOUT_STOP_TRANSMITTANCE``; the depth errors and time it costs and saves are
+measured in ``docs/performance.md``, "The layout engine on an AVX2-only CPU"). A ray spent in
+the coarse pass gets the same tail, at its last coarse interval's optical depth per fine sample.
 
 **Coarse pass** (``coarse`` = r > 1). Most of a secondary ray crosses free floor, where ρ is
 small and smooth, before it meets the wall where its transmittance is spent. The coarse pass
