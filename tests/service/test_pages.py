@@ -64,7 +64,8 @@ def test_the_web_page_and_its_assets_are_local(client: TestClient) -> None:
     for url in urls:
         assert client.get(url).status_code == 200, url
     for asset in WEB_DIR.iterdir():
-        assert not re.search(r"https?://", asset.read_text()), f"{asset.name} names a remote URL"
+        text = asset.read_text().replace("http://www.w3.org/2000/svg", "")  # a namespace name, never fetched
+        assert not re.search(r"https?://", text), f"{asset.name} names a remote URL"
 
 
 def test_the_pages_are_not_part_of_the_api_schema(client: TestClient) -> None:
