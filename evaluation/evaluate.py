@@ -48,6 +48,8 @@ def dataset_kinds() -> list[str]:
     """The registry kinds read from a folder or file that ``seg2reg evaluate --root`` names
     (``DatasetKind.reads_root``), those registered with ``register_dataset`` included."""
     return list_datasets(reads_root=True)
+
+
 MODES = ("primary", "secondary")
 """Scoring modes: the primary polygon alone, and merged with secondary cameras."""
 
