@@ -55,7 +55,8 @@ def test_evaluate_scores_a_registered_kind(
 
 
 def test_a_training_config_builds_a_registered_kind(registered: str, tmp_path: Path) -> None:
-    from seg2reg.model.training.config import TrainConfig  # needs torch
+    pytest.importorskip("torch", reason="training configs need the train extra")
+    from seg2reg.model.training.config import TrainConfig
 
     config = TrainConfig.from_dict({"data": {"train": {"kind": registered, "options": {"root": str(tmp_path)}}}})
     samples = build_dataset(config.data.train.kind, config.data.train.options, 64)
