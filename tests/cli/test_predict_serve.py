@@ -12,6 +12,7 @@ from typer.testing import CliRunner
 
 from seg2reg.cli.main import app
 from seg2reg.service import files
+from seg2reg.service.connections import GuardedHttpTools
 from seg2reg.service.geometry.layout_maps import density_logits_from_layout
 from seg2reg.service.layout import density_to_layout
 from seg2reg.service.options import DEFAULT_MIN_PLANE_AGREEMENT, DEFAULT_SIMPLIFY_M, LayoutOptions
@@ -330,7 +331,9 @@ def test_serve_hands_its_settings_to_the_app_it_runs(
     oracle_model_path: Path, service_environment: pytest.MonkeyPatch
 ) -> None:
     ((args, kwargs),) = _serve(service_environment, oracle_model_path)
-    assert kwargs == {"host": "127.0.0.1", "port": 8123, "log_level": "info"}
+    # the header-read timeout and connection cap (service.connections), a class made for the settings
+    assert kwargs.pop("http").__name__ == GuardedHttpTools.__name__
+    assert kwargs == {"host": "127.0.0.1", "port": 8123, "log_level": "info", "timeout_keep_alive": 5}
     settings = args[0].state.settings
     assert (settings.model_path, settings.intra_op_threads) == (oracle_model_path.resolve(), 3)
     assert (settings.test_time_views, settings.plan_source, settings.align) == (2, "floor", "off")
@@ -344,7 +347,15 @@ def test_serve_with_several_workers_passes_its_options_through_the_environment(
     assert calls == [
         (
             ("seg2reg.service.app:app_from_environment",),
-            {"factory": True, "host": "127.0.0.1", "port": 8123, "workers": 2, "log_level": "info"},
+            {
+                "factory": True,
+                "host": "127.0.0.1",
+                "port": 8123,
+                "workers": 2,
+                "log_level": "info",
+                "http": "seg2reg.service.connections:GuardedHttpTools",
+                "timeout_keep_alive": 5,
+            },
         )
     ]
     assert os.environ["SEG2REG_MODEL_PATH"] == str(oracle_model_path.resolve())
