@@ -135,6 +135,11 @@ def _operation(method: str, path: str, operation: dict[str, Any], components: di
     return lines
 
 
+TRAINING_PACKAGE = "seg2reg.model"
+"""Errors defined there (e.g. an interrupted training run) are never a REST answer, and whether
+they are listed would depend on whether the building process had imported them."""
+
+
 def _error_rows() -> list[tuple[str, ...]]:
     from seg2reg.service import errors
     from seg2reg.service.app import http_status
@@ -143,7 +148,7 @@ def _error_rows() -> list[tuple[str, ...]]:
     while pending:
         cls = pending.pop(0)
         pending += cls.__subclasses__()
-        if cls is not errors.Seg2RegError:
+        if cls is not errors.Seg2RegError and not cls.__module__.startswith(TRAINING_PACKAGE):
             doc = (cls.__doc__ or "").strip().splitlines()
             meaning = doc[0].replace("``", "`") if doc else ""
             found.append((f"`{cls.code}`", str(http_status(cls.__new__(cls))), cls.__name__, meaning))

@@ -83,7 +83,8 @@ def test_the_rest_page_lists_every_operation_and_error_code(site: Path) -> None:
     while pending:
         cls = pending.pop()
         pending += cls.__subclasses__()
-        codes.append(cls.code)
+        if not cls.__module__.startswith("seg2reg.model"):  # training errors are never a REST answer
+            codes.append(cls.code)
     for code in codes[1:]:
         assert f"<code>{code}</code>" in text, code
 
