@@ -240,7 +240,8 @@ def test_a_click_on_a_wall_adds_a_corner_and_delete_removes_it(page: "webdriver.
     added = np.array(page.execute_script("return window.seg2reg.editor.state.polygon;"))
     assert np.allclose(np.delete(added, wall + 1, axis=0), polygon)
     start, end = polygon[wall], polygon[(wall + 1) % len(polygon)]
-    offset = np.cross(end - start, added[wall + 1] - start) / np.linalg.norm(end - start)
+    (dx, dy), (px, py) = end - start, added[wall + 1] - start
+    offset = (dx * py - dy * px) / np.hypot(dx, dy)  # the new corner's distance from the wall's line
     assert abs(offset) < 0.05, "the new corner is not on the clicked wall"
     assert page.find_element(By.ID, "area").text == area_text(polygon)
     ActionChains(page).send_keys(Keys.DELETE).perform()
