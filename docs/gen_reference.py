@@ -141,6 +141,7 @@ they are listed would depend on whether the building process had imported them."
 
 
 def _error_rows() -> list[tuple[str, ...]]:
+    import seg2reg.cli.main  # noqa: F401  every runtime module, so the table never depends on import order
     from seg2reg.service import errors
     from seg2reg.service.app import http_status
 

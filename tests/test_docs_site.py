@@ -67,7 +67,6 @@ def test_the_cli_page_lists_every_command_and_option(site: Path) -> None:
 
 
 def test_the_rest_page_lists_every_operation_and_error_code(site: Path) -> None:
-    from seg2reg.service import errors
     from seg2reg.service.app import create_app
     from seg2reg.service.settings import ServiceSettings
 
@@ -79,13 +78,21 @@ def test_the_rest_page_lists_every_operation_and_error_code(site: Path) -> None:
             assert f"{method.upper()} {path}<" in text, (method, path)
     for field in schema["components"]["schemas"]["Body_post_layout_layout_post"]["properties"]:
         assert f"<code>{field}</code>" in text, field
-    pending, codes = [errors.Seg2RegError], []
-    while pending:
-        cls = pending.pop()
-        pending += cls.__subclasses__()
-        if not cls.__module__.startswith("seg2reg.model"):  # training errors are never a REST answer
-            codes.append(cls.code)
-    for code in codes[1:]:
+    # the error classes a fresh process defines once it has the app and the CLI, as the page's generator does
+    # (this process may have imported more: a test of a lazily imported module)
+    listing = (
+        "import seg2reg.cli.main, seg2reg.service.app\n"
+        "from seg2reg.service.errors import Seg2RegError\n"
+        "pending, codes = [Seg2RegError], []\n"
+        "while pending:\n"
+        "    cls = pending.pop(); pending += cls.__subclasses__()\n"
+        "    if cls is not Seg2RegError and not cls.__module__.startswith('seg2reg.model'): codes.append(cls.code)\n"
+        "print(' '.join(codes))\n"
+    )
+    found = subprocess.run([sys.executable, "-c", listing], capture_output=True, text=True, check=True)
+    codes = found.stdout.split()
+    assert "invalid_image" in codes and "payload_too_large" in codes
+    for code in codes:
         assert f"<code>{code}</code>" in text, code
 
 
