@@ -93,6 +93,5 @@ def test_an_actor_killed_mid_job_leaves_each_input_once(
     assert (report.computed, report.failed) == (COUNT, 0)
     table = read_results(tmp_path / "out")
     assert table.num_rows == COUNT and len(set(table["input_id"].to_pylist())) == COUNT
-    workers = set(table["worker"].to_pylist())
-    assert len(workers) >= 2
+    # which actors wrote the rows depends on where the kill lands (the survivor may finish them all)
     assert stable_rows(table) == stable_rows(read_results(tmp_path / "reference"))
