@@ -5,27 +5,15 @@ from __future__ import annotations
 import json
 import sys
 import xml.etree.ElementTree as ET
-from pathlib import Path
-from typing import Iterator
 
 import cv2
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from seg2reg.service.app import create_app
-from seg2reg.service.settings import ServiceSettings
 from tests.service.test_outputs_mesh import read_glb
 
 SVG = "{http://www.w3.org/2000/svg}"
-
-
-@pytest.fixture(scope="module")
-def client(oracle_model_path: Path) -> Iterator[TestClient]:
-    with TestClient(
-        create_app(ServiceSettings(model_path=oracle_model_path, intra_op_threads=1, inference="threads"))
-    ) as test_client:
-        yield test_client
 
 
 def _post(client: TestClient, image: bytes, accept: str | None = None, **form: str):  # type: ignore[no-untyped-def]

@@ -7,7 +7,6 @@ import json
 import subprocess
 import sys
 import textwrap
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -23,13 +22,6 @@ AS_HEADROOM_BYTES = 256 * 1024 * 1024
 TIFF's 44000×22000 (2.9 GB), the PNG's 30000×15000 (1.35 GB) or the JPEG's 60000×30000 (5.4 GB)
 would need far more."""
 WORST = ("tiff_duplicate_size_tags.tif", "png_header_30000x15000.png", "jpeg_header_60000x30000.jpg")
-
-
-@pytest.fixture(scope="module")
-def client(oracle_model_path: Path) -> Iterator[TestClient]:
-    settings = ServiceSettings(model_path=oracle_model_path, inference="threads", intra_op_threads=1)
-    with TestClient(create_app(settings)) as svc:
-        yield svc
 
 
 def test_the_corpus_is_what_the_script_writes_and_small() -> None:

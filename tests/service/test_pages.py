@@ -4,15 +4,10 @@ from __future__ import annotations
 
 import re
 from html.parser import HTMLParser
-from pathlib import Path
-from typing import Iterator
 
-import pytest
 from fastapi.testclient import TestClient
 
-from seg2reg.service.app import create_app
 from seg2reg.service.pages import WEB_DIR
-from seg2reg.service.settings import ServiceSettings
 
 
 class _Assets(HTMLParser):
@@ -34,14 +29,6 @@ def _assets(html: str) -> list[str]:
     parser = _Assets()
     parser.feed(html)
     return parser.urls
-
-
-@pytest.fixture(scope="module")
-def client(oracle_model_path: Path) -> Iterator[TestClient]:
-    with TestClient(
-        create_app(ServiceSettings(model_path=oracle_model_path, intra_op_threads=1, inference="threads"))
-    ) as test_client:
-        yield test_client
 
 
 def test_the_docs_page_loads_swagger_ui_from_the_service(client: TestClient) -> None:

@@ -3,24 +3,12 @@ get our own code and message, and no library's wording reaches a client."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from pathlib import Path
-
 import pytest
 from fastapi.testclient import TestClient
 
-from seg2reg.service.app import create_app
 from seg2reg.service.request_errors import MULTIPART_MESSAGE
-from seg2reg.service.settings import ServiceSettings
 
 LIBRARY_WORDING = ("UploadFile", "<class", "Invalid multipart data", "Value error", "Maximum header size", "pydantic")
-
-
-@pytest.fixture(scope="module")
-def client(oracle_model_path: Path) -> Iterator[TestClient]:
-    settings = ServiceSettings(model_path=oracle_model_path, inference="threads", intra_op_threads=1)
-    with TestClient(create_app(settings)) as svc:
-        yield svc
 
 
 def _error(response) -> tuple[int, str, str]:  # type: ignore[no-untyped-def]
