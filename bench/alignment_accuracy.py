@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from seg2reg.data.synth import generate_sample
-from seg2reg.service.geometry.rectify import gravity_to_rotation, rectify_panorama
-from seg2reg.service.metrics import iou_2d
-from seg2reg.service.options import LayoutOptions
-from seg2reg.service.predictor import LayoutPredictor
+from seg2reg.service.core.geometry.rectify import gravity_to_rotation, rectify_panorama
+from seg2reg.service.core.metrics import iou_2d
+from seg2reg.service.core.options import LayoutOptions
+from seg2reg.service.runtime.predictor import LayoutPredictor
 
 BUCKETS_DEG = ((0.0, 5.0), (5.0, 10.0), (10.0, 20.0))
 FIRST_SEED = 5_000_000

@@ -10,7 +10,7 @@ alignment), which takes about 4.5 s per 512×1024 panorama on this project's CPU
 
     python bench/bench_alignment.py [--runs 15] [--image PANORAMA] [--cv2-threads 1 2]
 
-BLAS is held at one thread, as the predictor holds it (``service/blas.py``): OpenBLAS threads
+BLAS is held at one thread, as the predictor holds it (``service/runtime/blas.py``): OpenBLAS threads
 spinning after the estimate's small products would otherwise compete with the segment detector's
 second thread. ``--cv2-threads 1 2`` times each setting of ``cv2.setNumThreads`` in turn within
 every run (the estimate detects segments on two threads when OpenCV has two), so the rows are
@@ -37,9 +37,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # for bench_service be
 from bench_service import cpu_description  # noqa: E402
 
 from seg2reg.data.synth import generate_sample  # noqa: E402
-from seg2reg.service.blas import limit_blas_threads  # noqa: E402
-from seg2reg.service.geometry.rectify import gravity_to_rotation, rectify_panorama  # noqa: E402
-from seg2reg.service.geometry.upright import WORKING_FACE, estimate_alignment  # noqa: E402
+from seg2reg.service.core.geometry.rectify import gravity_to_rotation, rectify_panorama  # noqa: E402
+from seg2reg.service.core.geometry.upright import WORKING_FACE, estimate_alignment  # noqa: E402
+from seg2reg.service.runtime.blas import limit_blas_threads  # noqa: E402
 
 HORIZONNET_ALIGN_S = 4.5
 """HorizonNet's pano_lsd_align per 512×1024 panorama on this CPU, seconds (the anchor)."""

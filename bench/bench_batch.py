@@ -30,8 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_service import cpu_description  # noqa: E402
 
 from seg2reg.service.batch import BatchConfig, LocalEngine, WorkerSetup, available_cpus, run_batch  # noqa: E402
-from seg2reg.service.blas import limit_blas_threads  # noqa: E402
-from seg2reg.service.predictor import LayoutPredictor  # noqa: E402
+from seg2reg.service.runtime.blas import limit_blas_threads  # noqa: E402
+from seg2reg.service.runtime.predictor import LayoutPredictor  # noqa: E402
 
 DEMO = Path(__file__).resolve().parents[2] / "shared" / "data" / "demo_panos"
 

@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 from PIL import Image
 
-from seg2reg.service.image_io import KNOWN_FORMATS, ImageLimits, decode_cost, jpeg_reduction, probe
+from seg2reg.service.runtime.image_io import KNOWN_FORMATS, ImageLimits, decode_cost, jpeg_reduction, probe
 
 BOUND = 1.10
 """Largest accepted measured ÷ charged."""
@@ -106,7 +106,7 @@ CASES: dict[str, Callable[[NDArray[np.uint8]], bytes]] = {
 
 CHILD = """
 import json, sys
-from seg2reg.service.image_io import ImageLimits, read_image
+from seg2reg.service.runtime.image_io import ImageLimits, read_image
 def kib(field):
     for line in open('/proc/self/status'):
         if line.startswith(field):

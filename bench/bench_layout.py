@@ -45,10 +45,10 @@ from bench_service import cpu_description  # noqa: E402
 from reference_engine import reference_engine  # noqa: E402
 
 from seg2reg.service import layout as layout_module  # noqa: E402
-from seg2reg.service.geometry.layout_maps import density_logits_from_layout  # noqa: E402
-from seg2reg.service.layout import density_to_layout  # noqa: E402
-from seg2reg.service.metrics import iou_2d  # noqa: E402
-from seg2reg.service.options import DEFAULT_SECONDARY_SAMPLES, LayoutOptions  # noqa: E402
+from seg2reg.service.core.geometry.layout_maps import density_logits_from_layout  # noqa: E402
+from seg2reg.service.core.layout import density_to_layout  # noqa: E402
+from seg2reg.service.core.metrics import iou_2d  # noqa: E402
+from seg2reg.service.core.options import DEFAULT_SECONDARY_SAMPLES, LayoutOptions  # noqa: E402
 
 IOU_TOLERANCE = 0.001
 """The issue's "IoU unchanged within 0.001", applied beyond the reference's own seed spread."""

@@ -25,8 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_service import cpu_description  # noqa: E402
 
-from seg2reg.service.blas import limit_blas_threads  # noqa: E402
-from seg2reg.service.geometry.upright import estimate_alignment, level_check  # noqa: E402
+from seg2reg.service.core.geometry.upright import estimate_alignment, level_check  # noqa: E402
+from seg2reg.service.runtime.blas import limit_blas_threads  # noqa: E402
 
 DEMO = Path(__file__).resolve().parents[2] / "shared" / "data" / "demo_panos" / "no_gt"
 LEVEL_PANORAMAS = (

@@ -29,7 +29,7 @@ from seg2reg.model.backbones import list_backbones
 from seg2reg.model.export import export_onnx
 from seg2reg.model.head import count_parameters
 from seg2reg.model.network import DensityNet, DensityNetConfig
-from seg2reg.service.onnx_runtime import ort
+from seg2reg.service.runtime.onnx_runtime import ort
 
 SIZES = (256, 512)
 CALIBRATION_IMAGES = 8

@@ -47,8 +47,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for tests.service.oracle_model
 sys.path.insert(1, str(Path(__file__).resolve().parent))  # for horizonnet_anchor
 
-from seg2reg.service.options import TEST_TIME_VIEWS, LayoutOptions  # noqa: E402
-from seg2reg.service.predictor import LayoutPredictor  # noqa: E402
+from seg2reg.service.core.options import TEST_TIME_VIEWS, LayoutOptions  # noqa: E402
+from seg2reg.service.runtime.predictor import LayoutPredictor  # noqa: E402
 from tests.service.oracle_model import encode_image, oracle_logits, oracle_metadata, write_oracle_model  # noqa: E402
 
 

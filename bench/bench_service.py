@@ -45,7 +45,7 @@ import cv2
 import httpx
 import numpy as np
 
-from seg2reg.service.settings import ServiceSettings
+from seg2reg.service.rest.settings import ServiceSettings
 
 ROOT = Path(__file__).resolve().parents[1]
 HOST = "127.0.0.1"
@@ -258,8 +258,8 @@ class Baseline:
     thread as in the server: ``cpu_s()`` is the median CPU-seconds of one prediction of the image."""
 
     def __init__(self, image: bytes, model: Path | None) -> None:
-        from seg2reg.service.blas import limit_blas_threads
-        from seg2reg.service.predictor import LayoutPredictor
+        from seg2reg.service.runtime.blas import limit_blas_threads
+        from seg2reg.service.runtime.predictor import LayoutPredictor
 
         cv2.setNumThreads(1)
         limit_blas_threads()

@@ -40,13 +40,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # for bench_service an
 from bench_predict import image_files  # noqa: E402
 from bench_service import cpu_description  # noqa: E402
 
-from seg2reg.service.blas import one_blas_thread  # noqa: E402
-from seg2reg.service.geometry.rectify import rectify_panorama  # noqa: E402
-from seg2reg.service.geometry.upright import estimate_alignment  # noqa: E402
-from seg2reg.service.image_io import read_image  # noqa: E402
-from seg2reg.service.layout import density_to_layout  # noqa: E402
-from seg2reg.service.options import LayoutOptions  # noqa: E402
-from seg2reg.service.predictor import LayoutPredictor  # noqa: E402
+from seg2reg.service.core.geometry.rectify import rectify_panorama  # noqa: E402
+from seg2reg.service.core.geometry.upright import estimate_alignment  # noqa: E402
+from seg2reg.service.core.layout import density_to_layout  # noqa: E402
+from seg2reg.service.core.options import LayoutOptions  # noqa: E402
+from seg2reg.service.runtime.blas import one_blas_thread  # noqa: E402
+from seg2reg.service.runtime.image_io import read_image  # noqa: E402
+from seg2reg.service.runtime.predictor import LayoutPredictor  # noqa: E402
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "synthetic_room.jpg"
 STAGES = ("decode", "align", "network", "engine", "secondary", "predict")

@@ -24,11 +24,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # for the sibling modu
 from bench_predict import image_files  # noqa: E402
 from bench_service import cpu_description  # noqa: E402
 
-from seg2reg.service.blas import limit_blas_threads  # noqa: E402
-from seg2reg.service.geometry.equirect import metres_to_canonical  # noqa: E402
-from seg2reg.service.geometry.walls import regularize_walls  # noqa: E402
-from seg2reg.service.options import LayoutOptions  # noqa: E402
-from seg2reg.service.predictor import LayoutPredictor  # noqa: E402
+from seg2reg.service.core.geometry.equirect import metres_to_canonical  # noqa: E402
+from seg2reg.service.core.geometry.walls import regularize_walls  # noqa: E402
+from seg2reg.service.core.options import LayoutOptions  # noqa: E402
+from seg2reg.service.runtime.blas import limit_blas_threads  # noqa: E402
+from seg2reg.service.runtime.predictor import LayoutPredictor  # noqa: E402
 
 
 def floor_polygons(predictor: LayoutPredictor, files: list[Path]) -> list[np.ndarray]:

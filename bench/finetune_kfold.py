@@ -42,7 +42,7 @@ from seg2reg.data.registry import build_dataset
 from seg2reg.data.zind import ZindFilter, zind_records
 from seg2reg.evaluation.evaluate import evaluate, summarise
 from seg2reg.model.training.adapt import AdaptRecipe, adapt
-from seg2reg.service.predictor import BUNDLED_MODEL_PATH, LayoutPredictor
+from seg2reg.service.runtime.predictor import BUNDLED_MODEL_PATH, LayoutPredictor
 
 DATA = Path(os.environ.get("SEG2REG_DATA", "../shared/data"))
 CURVE = (4, 8, 16)

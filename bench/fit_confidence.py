@@ -1,4 +1,4 @@
-"""Fit the mapping of ``Layout.confidence`` (``seg2reg.service.confidence``) on rendered rooms.
+"""Fit the mapping of ``Layout.confidence`` (``seg2reg.service.core.confidence``) on rendered rooms.
 
 Renders ``--n`` rooms from each of two seed ranges no model was trained on (training uses seeds
 below 1,000,000; the synthetic test sets 5,000,000–5,399,999 and 7,000,000–): seeds 6,000,000–
@@ -8,7 +8,7 @@ room runs the bundled model once; its layout (``evaluate.SCORING_OPTIONS`` with
 ``polygon="walls"``, the corners ``predict`` returns) gives the signals and the true 2D IoU.
 The fit is a logistic regression of the IoU (cross-entropy with the IoU as a soft label, a
 small L2 penalty on standardised features, each coefficient on the side ``SIGNS`` gives); the
-coefficients it prints, in the raw features, are pasted into ``service/confidence.py`` as
+coefficients it prints, in the raw features, are pasted into ``service/core/confidence.py`` as
 ``CONFIDENCE_INTERCEPT`` and ``CONFIDENCE_COEFFICIENTS``.
 
     python bench/fit_confidence.py --n 200 --out bench/confidence_fit.json
@@ -30,10 +30,10 @@ from seg2reg.data.synth.config import SynthConfig
 from seg2reg.data.synth.generator import generate_sample
 from seg2reg.evaluation.evaluate import SCORING_OPTIONS
 from seg2reg.evaluation.reliability import auroc, spearman
-from seg2reg.service.confidence import CONFIDENCE_COEFFICIENTS
-from seg2reg.service.errors import NoValidLayoutError
-from seg2reg.service.metrics import iou_2d
-from seg2reg.service.predictor import LayoutPredictor
+from seg2reg.service.core.confidence import CONFIDENCE_COEFFICIENTS
+from seg2reg.service.core.errors import NoValidLayoutError
+from seg2reg.service.core.metrics import iou_2d
+from seg2reg.service.runtime.predictor import LayoutPredictor
 
 SEED_RANGES = {"default": 6_000_000, "neighbours": 6_100_000}
 NEIGHBOURS = SynthConfig(

@@ -21,17 +21,17 @@ from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import minimum_spanning_tree
 from scipy.spatial import Delaunay, QhullError
 
-from seg2reg.service.errors import InvalidDensityError, InvalidParameterError, NoValidLayoutError
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.merge import DEFAULT_DEDUP_GRID, simple_polygon, tree_diameter_path
-from seg2reg.service.geometry.raymarch import (
+from seg2reg.service.core.errors import InvalidDensityError, InvalidParameterError, NoValidLayoutError
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.merge import DEFAULT_DEDUP_GRID, simple_polygon, tree_diameter_path
+from seg2reg.service.core.geometry.raymarch import (
     DEFAULT_CHUNK_SAMPLES,
     DEFAULT_STOP_TRANSMITTANCE,
     FAR_CANONICAL,
     _float_array,
     uniform_sample_distances,
 )
-from seg2reg.service.geometry.vector_math import (
+from seg2reg.service.core.geometry.vector_math import (
     numpy_softplus_in_place as _softplus_in_place,  # that day's softplus (the engine's float32 path now uses OpenCV)
 )
 
@@ -366,8 +366,8 @@ def _without_narrow_lobes(region: shapely.Polygon, radius: float) -> shapely.Geo
 @contextlib.contextmanager
 def reference_engine() -> Iterator[None]:
     """Inside the block, ``density_to_layout`` places cameras, marches and merges with the frozen copies."""
-    from seg2reg.service import layout
-    from seg2reg.service.geometry import raymarch
+    from seg2reg.service.core import layout
+    from seg2reg.service.core.geometry import raymarch
 
     def every_sample(*args: object, coarse: int = 1, **kwargs: object) -> FloatArray:
         """That day's marching knew no coarse pass: it marched every sample."""

@@ -30,7 +30,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColum
 from rich.text import Text
 
 from seg2reg.cli.console import ALIGN_HELP, PLAN_SOURCE_HELP, VIEWS_HELP, Views, exit_on_error, fail
-from seg2reg.service.options import (
+from seg2reg.service.core.options import (
     DEFAULT_ALIGN,
     DEFAULT_CAMERA_HEIGHT_M,
     DEFAULT_PLAN_SOURCE,

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Annotated, Optional
 import typer
 
 from seg2reg.cli.console import exit_on_error
-from seg2reg.service.files import write_atomically
+from seg2reg.service.core.files import write_atomically
 
 if TYPE_CHECKING:
     from seg2reg.evaluation.compare import Comparison

@@ -9,9 +9,9 @@ from typing import Iterator, Literal, get_args
 import typer
 
 from seg2reg.data.errors import DatasetError
-from seg2reg.service.errors import Seg2RegError
-from seg2reg.service.geometry.upright import TILT_THRESHOLD_DEG
-from seg2reg.service.options import TEST_TIME_VIEWS
+from seg2reg.service.core.errors import Seg2RegError
+from seg2reg.service.core.geometry.upright import TILT_THRESHOLD_DEG
+from seg2reg.service.core.options import TEST_TIME_VIEWS
 
 EXIT_BAD_INPUT = 2
 

@@ -14,8 +14,8 @@ from rich.progress import MofNCompleteColumn, Progress
 
 from seg2reg.cli.console import PLAN_SOURCE_HELP, VIEWS_HELP, Views, exit_on_error, fail
 from seg2reg.data.registry import dataset_kind, list_datasets
-from seg2reg.service.files import write_atomically
-from seg2reg.service.options import DEFAULT_PLAN_SOURCE, PlanSource, PolygonKind
+from seg2reg.service.core.files import write_atomically
+from seg2reg.service.core.options import DEFAULT_PLAN_SOURCE, PlanSource, PolygonKind
 
 if TYPE_CHECKING:
     from seg2reg.data.sample import LayoutSample
@@ -51,7 +51,7 @@ def evaluate(
 ) -> None:
     """Score a model: overall and per corner count, with and without secondary cameras."""
     from seg2reg.evaluation import evaluate as evaluation
-    from seg2reg.service.predictor import LayoutPredictor
+    from seg2reg.service.runtime.predictor import LayoutPredictor
 
     if not root.exists():
         raise fail(f"{root}: no such file or directory")

@@ -21,7 +21,7 @@ format that is not a layout document; the documents are ``--format``'s choices).
 for a format must end in its suffix (``.json``, ``.png``, ``.svg``, ``.glb``, any case):
 ``--overlay y.jpg`` is an error, not a PNG under a JPEG name.
 
-``--format json`` (default) writes ``seg2reg.service.schemas.LayoutResponse``, the document
+``--format json`` (default) writes ``seg2reg.service.outputs.document.LayoutResponse``, the document
 ``POST /layout`` returns. ``--format horizonnet`` writes HorizonNet's inference JSON
 (``{"z0", "z1", "uv"}``) in its place, plus the ``label_cor`` corner file in a
 ``label_cor`` folder beside it: ``<folder of the JSON>/label_cor/<JSON stem>.txt``. So
@@ -32,7 +32,7 @@ The writers live in ``seg2reg.service.outputs``.
 Every file is written atomically (temporary file in the same directory, then
 ``os.replace``) once all of an image's outputs are made; an image that fails gets an
 ``error: ...`` line on stderr and no file, the others are still processed, and the exit
-status is non-zero. A layout with reasons for doubt (``seg2reg.service.quality``: e.g. floor and ceiling reads
+status is non-zero. A layout with reasons for doubt (``seg2reg.service.core.quality``: e.g. floor and ceiling reads
 that disagree, usually a tilted panorama or several rooms, or a panorama whose tilt could not be
 checked) is written with one ``warning: ...`` line on stderr per reason, the same as the JSON's
 ``warnings`` list.
@@ -63,11 +63,10 @@ from seg2reg.cli.console import (
     exit_on_error,
     fail,
 )
-from seg2reg.service.errors import Seg2RegError
-from seg2reg.service.files import write_atomically
-from seg2reg.service.image_io import read_image
-from seg2reg.service.layout import Layout
-from seg2reg.service.options import (
+from seg2reg.service.core.errors import Seg2RegError
+from seg2reg.service.core.files import write_atomically
+from seg2reg.service.core.layout import Layout
+from seg2reg.service.core.options import (
     DEFAULT_ALIGN,
     DEFAULT_CAMERA_HEIGHT_M,
     DEFAULT_PLAN_SOURCE,
@@ -78,11 +77,12 @@ from seg2reg.service.options import (
     PlanSource,
     PolygonKind,
 )
+from seg2reg.service.core.quality import layout_warnings
 from seg2reg.service.outputs import OUTPUT_FORMATS, OutputFormat, OutputSource
+from seg2reg.service.outputs.document import ModelInfo
 from seg2reg.service.outputs.record import Companion
-from seg2reg.service.predictor import LayoutPredictor
-from seg2reg.service.quality import layout_warnings
-from seg2reg.service.schemas import ModelInfo
+from seg2reg.service.runtime.image_io import read_image
+from seg2reg.service.runtime.predictor import LayoutPredictor
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp", ".bmp", ".tif", ".tiff")
 """What a folder given as input stands for: its files with these suffixes (any case)."""

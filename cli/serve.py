@@ -1,15 +1,13 @@
-"""``seg2reg serve``: the REST service (``seg2reg.service.app``) under uvicorn.
+"""``seg2reg serve``: the REST service under uvicorn (``seg2reg.service.rest.server``).
 
-The settings are the ``SEG2REG_*`` environment (``seg2reg.service.settings``) overridden by
-the command's options. With one worker (the default) they are handed to ``create_app`` and
-uvicorn runs that app object. Without ``--model``, the bundled model serves; an unusable model
-still starts the service, which answers 503 (``seg2reg.service.app``). uvicorn runs
-``seg2reg.service.connections``' protocol: a header-read timeout and a cap on open connections.
+The settings are the ``SEG2REG_*`` environment (``seg2reg.service.rest.settings``) overridden by
+the command's options, checked here so that a bad value is a CLI error. Without ``--model``, the
+bundled model serves; an unusable model still starts the service, which answers 503
+(``seg2reg.service.rest.app``).
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -17,10 +15,8 @@ import typer
 from pydantic import ValidationError
 
 from seg2reg.cli.console import ALIGN_HELP, PLAN_SOURCE_HELP, VIEWS_HELP, Views, fail
-from seg2reg.service.options import AlignMode, PlanSource
-from seg2reg.service.settings import ENV_PREFIX, ServiceSettings
-
-APP_FACTORY = "seg2reg.service.app:app_from_environment"
+from seg2reg.service.core.options import AlignMode, PlanSource
+from seg2reg.service.rest.settings import ENV_PREFIX, ServiceSettings
 
 
 def register(app: typer.Typer) -> None:
@@ -65,9 +61,7 @@ def serve(
     """Serve the layout service over HTTP: POST /layout (a panorama in, its layout out), GET /healthz (liveness),
     GET /readyz (200 once the model is warm), the web page at GET /, the API docs at GET /docs
     (schema: GET /openapi.json)."""
-    import uvicorn
-
-    from seg2reg.service.app import create_app
+    from seg2reg.service.rest.server import run_server
 
     if model is not None and not model.is_file():
         raise fail(f"{model}: model file not found")
@@ -80,33 +74,11 @@ def serve(
     }
     overrides = {name: value for name, value in overrides.items() if value is not None}
     try:
-        settings = ServiceSettings(**overrides)
+        ServiceSettings(**overrides)
     except ValidationError as exc:
         raise fail(f"invalid {ENV_PREFIX}* environment: {exc}") from exc
     if review is not None and workers != 1:
         raise fail("--review needs --workers 1 (one process owns the folder's edits)")
-    if workers == 1:
-        app = create_app(settings)
-        if review is not None:
-            from seg2reg.service.review import add_review
-
-            if not review.is_dir():
-                raise fail(f"{review}: review folder not found")
-            add_review(app, review)
-        uvicorn.run(app, host=host, port=port, log_level=log_level, **_connection_limits(settings))
-        return
-    # uvicorn starts each extra worker as a fresh process that imports the app factory by name,
-    # so an app object cannot be passed: the environment is the one channel those processes read.
-    for name, value in overrides.items():
-        os.environ[f"{ENV_PREFIX}{name.upper()}"] = str(value)
-    from seg2reg.service.connections import PROTOCOL_PATH
-
-    limits = {**_connection_limits(settings), "http": PROTOCOL_PATH}  # each worker reads the environment
-    uvicorn.run(APP_FACTORY, factory=True, host=host, port=port, workers=workers, log_level=log_level, **limits)
-
-
-def _connection_limits(settings: ServiceSettings) -> dict[str, object]:
-    """uvicorn's options for the settings' header timeout, keep-alive and connection cap."""
-    from seg2reg.service.connections import guarded_protocol
-
-    return {"http": guarded_protocol(settings), "timeout_keep_alive": settings.keep_alive_s}
+    if review is not None and not review.is_dir():
+        raise fail(f"{review}: review folder not found")
+    run_server(overrides, host=host, port=port, workers=workers, log_level=log_level, review=review)

@@ -10,8 +10,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.data.errors import DatasetError
-from seg2reg.service.errors import Seg2RegError
-from seg2reg.service.image_io import file_size
+from seg2reg.service.core.errors import Seg2RegError
+from seg2reg.service.runtime.image_io import file_size
 
 PathLike = Union[str, Path]
 

@@ -9,7 +9,7 @@ Each panorama ``<stem>.<jpg|jpeg|png|webp>`` takes the first label found beside 
    corrected by hand);
 3. ``<stem>.txt``: a HorizonNet ``label_cor`` file (corner pixel pairs).
 
-seg2reg's layout JSON (``seg2reg.service.schemas``) holds the floor polygon and the layout height
+seg2reg's layout JSON (``seg2reg.service.outputs.document``) holds the floor polygon and the layout height
 in metres with the ``camera_height`` they were scaled by; they become canonical units (camera
 1.6 above the floor) by the factor 1.6 / ``camera_height``. With ``alignment.applied`` the polygon
 is in the gravity-aligned frame, so the image is levelled with the same rotation (rebuilt from
@@ -33,14 +33,14 @@ import numpy as np
 import shapely
 
 from seg2reg.data.errors import DatasetError
-from seg2reg.data.horizonnet import _record as horizonnet_record
+from seg2reg.data.horizonnet_folders import _record as horizonnet_record
 from seg2reg.data.images import check_equirectangular, read_rgb
 from seg2reg.data.records import LazySamples, SampleRecord
 from seg2reg.data.sample import LayoutSample
 from seg2reg.data.validation import as_float_polygon, check_floor_polygon, positive_number, require_key
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.equirect import CANONICAL_CAMERA_HEIGHT
-from seg2reg.service.geometry.rectify import rectify_panorama, tilt_to_rotation
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.equirect import CANONICAL_CAMERA_HEIGHT
+from seg2reg.service.core.geometry.rectify import rectify_panorama, tilt_to_rotation
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp")
 EDITED_SUFFIX = ".edited.json"

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from typing import Optional
 
 from seg2reg.data.sample import LayoutSample
-from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.core.errors import InvalidParameterError
 
 
 class MixedSamples(Sequence[LayoutSample]):

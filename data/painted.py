@@ -15,9 +15,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.data.sample import LayoutSample
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry import equirect, layout_maps
-from seg2reg.service.geometry.polygon import ray_polygon_intersection
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry import equirect, layout_maps
+from seg2reg.service.core.geometry.polygon import ray_polygon_intersection
 
 _CEILING_RGB = (235, 235, 225)
 _FLOOR_RGB = (120, 80, 50)

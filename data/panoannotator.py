@@ -31,9 +31,9 @@ from seg2reg.data.images import check_equirectangular
 from seg2reg.data.records import LazySamples, SampleRecord
 from seg2reg.data.sample import LayoutSample
 from seg2reg.data.validation import as_float_polygon, check_floor_polygon, positive_number, require_key
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.polygon import orient_counterclockwise
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.polygon import orient_counterclockwise
 
 RESCALED_CAMERA_HEIGHT = 1.6
 """MatterportLayout's rescaled camera height: such files have no metric scale."""

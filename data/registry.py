@@ -35,14 +35,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional
 
-from seg2reg.data.horizonnet import load_horizonnet_dir
+from seg2reg.data.horizonnet_folders import load_horizonnet_dir
 from seg2reg.data.labelled import load_labelled_dir
 from seg2reg.data.mixture import MixedSamples
 from seg2reg.data.painted import PaintedRooms
 from seg2reg.data.panoannotator import load_panoannotator
 from seg2reg.data.sample import LayoutSample
 from seg2reg.data.zind import load_zind
-from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.core.errors import InvalidParameterError
 
 DatasetFactory = Callable[[Mapping[str, Any], Optional[int]], Sequence[LayoutSample]]
 DEFAULT_RENDER_HEIGHT = 512

@@ -8,7 +8,7 @@ from typing import Any, Mapping, Optional
 import numpy as np
 from numpy.typing import NDArray
 
-from seg2reg.service.geometry.equirect import CANONICAL_CAMERA_HEIGHT
+from seg2reg.service.core.geometry.equirect import CANONICAL_CAMERA_HEIGHT
 
 
 @dataclass(frozen=True)
@@ -18,7 +18,7 @@ class LayoutSample:
     Attributes:
         image: (H, W, 3) uint8 RGB, W = 2H, upright equirectangular.
         floor_polygon: (K, 2) float64 floor-plan corners in the paper's frame
-            (``seg2reg.service.geometry.equirect``), canonical units: the camera is at the
+            (``seg2reg.service.core.geometry.equirect``), canonical units: the camera is at the
             origin, 1.6 above the floor.
         layout_height: floor-to-ceiling distance, canonical units.
         camera_height_m: true camera-to-floor distance in metres, when known.

@@ -10,7 +10,7 @@ import shapely
 from numpy.typing import NDArray
 
 from seg2reg.data.errors import DatasetError
-from seg2reg.service.geometry.polygon import points_in_polygon
+from seg2reg.service.core.geometry.polygon import points_in_polygon
 
 PathLike = Union[str, Path]
 

@@ -4,7 +4,7 @@ ZInD conventions (checked by drawing them on the images, see ``overlay``):
 
 * Local frame per pano, camera at (0, 0), units of camera heights (``camera_height`` is 1.0).
 * ZInD's column angle is θ = atan2(−x, y), the paper's is u = atan2(x, y)
-  (``seg2reg.service.geometry.equirect``), so the ZInD frame is mirrored: a ZInD vertex
+  (``seg2reg.service.core.geometry.equirect``), so the ZInD frame is mirrored: a ZInD vertex
   (x, y) is the paper point (−x, y). Both place θ = u = 0 at the centre column.
 * Canonical units put the camera 1.6 above the floor: multiply by 1.6 / ``camera_height``.
   The ceiling is ``ceiling_height`` above the floor in the same units.
@@ -33,8 +33,8 @@ from seg2reg.data.errors import DatasetError
 from seg2reg.data.images import check_equirectangular
 from seg2reg.data.records import LazySamples, SampleRecord
 from seg2reg.data.validation import as_float_polygon, check_floor_polygon, positive_number, require_key
-from seg2reg.service.geometry.equirect import CANONICAL_CAMERA_HEIGHT
-from seg2reg.service.geometry.polygon import orient_counterclockwise
+from seg2reg.service.core.geometry.equirect import CANONICAL_CAMERA_HEIGHT
+from seg2reg.service.core.geometry.polygon import orient_counterclockwise
 
 ZindLayout = Literal["raw", "complete", "visible"]
 ZIND_LAYOUTS: tuple[str, ...] = ("raw", "complete", "visible")

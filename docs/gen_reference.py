@@ -8,7 +8,7 @@ both):
 * ``rest.md``: the OpenAPI schema's operations, their form fields and responses, and the error codes;
 * ``layout-json.md``: ``LayoutResponse``'s JSON schema;
 * ``datasets.md``: the dataset kinds of ``seg2reg.data.registry``;
-* ``conventions.md``: ``service/geometry/equirect.py``'s docstring and constants.
+* ``conventions.md``: ``service/core/geometry/equirect.py``'s docstring and constants.
 
 A page line ``--8<-- "FILE"`` includes a repository file (README.md, MODEL_CARD.md,
 ARCHITECTURE.md) with its relative links rewritten for the site: ``docs/x.md`` becomes ``x.md``,
@@ -142,8 +142,8 @@ they are listed would depend on whether the building process had imported them."
 
 def _error_rows() -> list[tuple[str, ...]]:
     import seg2reg.cli.main  # noqa: F401  every runtime module, so the table never depends on import order
-    from seg2reg.service import errors
-    from seg2reg.service.app import http_status
+    from seg2reg.service.core import errors
+    from seg2reg.service.rest.app import http_status
 
     found, pending = [], [errors.Seg2RegError]
     while pending:
@@ -158,8 +158,8 @@ def _error_rows() -> list[tuple[str, ...]]:
 
 def rest_page() -> str:
     """The REST reference: every operation of the app's OpenAPI schema, and the error codes."""
-    from seg2reg.service.app import create_app
-    from seg2reg.service.settings import ServiceSettings
+    from seg2reg.service.rest.app import create_app
+    from seg2reg.service.rest.settings import ServiceSettings
 
     schema = create_app(ServiceSettings()).openapi()
     components = schema.get("components", {}).get("schemas", {})
@@ -186,12 +186,12 @@ def rest_page() -> str:
 
 def layout_json_page() -> str:
     """``LayoutResponse``'s JSON schema: a table per model, then the schema itself."""
-    from seg2reg.service.schemas import LayoutResponse
+    from seg2reg.service.outputs.document import LayoutResponse
 
     schema = LayoutResponse.model_json_schema()
     intro = (
         "The JSON answer of `POST /layout` and `seg2reg predict`: `LayoutResponse`'s JSON schema "
-        "(`seg2reg.service.schemas`), generated at build time."
+        "(`seg2reg.service.outputs.document`), generated at build time."
     )
     lines = ["# Layout JSON", "", intro, ""]
     for name, model in [("LayoutResponse", schema), *schema.get("$defs", {}).items()]:
@@ -243,12 +243,12 @@ def _rst_to_markdown(doc: str) -> list[str]:
 
 
 def conventions_page() -> str:
-    """The coordinate conventions, from ``seg2reg.service.geometry.equirect``."""
-    from seg2reg.service.geometry import equirect
+    """The coordinate conventions, from ``seg2reg.service.core.geometry.equirect``."""
+    from seg2reg.service.core.geometry import equirect
 
     constants = ("CONVENTION_VERSION", "CANONICAL_CAMERA_HEIGHT", "TEMPORARY_CEILING_Z")
     doc = (equirect.__doc__ or "").strip().split("\n", 1)
-    lines = ["# Conventions", "", doc[0], "", "From `service/geometry/equirect.py` at build time.", ""]
+    lines = ["# Conventions", "", doc[0], "", "From `service/core/geometry/equirect.py` at build time.", ""]
     lines += _rst_to_markdown(doc[1] if len(doc) > 1 else "")
     lines += ["", "## Constants", "", _table(("Name", "Value"), [(f"`{c}`", getattr(equirect, c)) for c in constants])]
     return "\n".join(lines)

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from scipy import stats
 
 from seg2reg.evaluation.evaluate import MODES
-from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.core.errors import InvalidParameterError
 
 HIGHER_IS_BETTER = {"iou_2d": True, "iou_3d": True, "height_abs_error": False}
 """The per-image metrics a comparison can pair, and which direction is better."""

@@ -5,7 +5,7 @@ Every prediction is made at the canonical camera height 1.6, so predicted and
 ground-truth layouts share units. Each image is scored twice from one network pass:
 primary polygon only, and merged with secondary cameras (the default pipeline). The polygon
 scored is the raw merged one by default (``SCORING_OPTIONS``, the paper's evaluation) or, with
-``polygon="walls"``, its wall-line regularisation (``service.geometry.walls``).
+``polygon="walls"``, its wall-line regularisation (``service.core.geometry.walls``).
 
 Besides the IoUs: the corner count (``service.metrics.corner_count``) against the truth's —
 the share of images with exactly the true count and within ±1 — and HorizonNet's corner error
@@ -36,12 +36,12 @@ import numpy as np
 from seg2reg.data.registry import build_dataset, list_datasets
 from seg2reg.data.sample import LayoutSample
 from seg2reg.evaluation.reliability import confidence_report
-from seg2reg.service.errors import InvalidParameterError, NoValidLayoutError
-from seg2reg.service.layout import Layout
-from seg2reg.service.metrics import corner_count, score_layout, visible_iou_2d
-from seg2reg.service.metrics_image import corner_error_pct, pixel_error_pct
-from seg2reg.service.options import LayoutOptions
-from seg2reg.service.predictor import LayoutPredictor
+from seg2reg.service.core.errors import InvalidParameterError, NoValidLayoutError
+from seg2reg.service.core.layout import Layout
+from seg2reg.service.core.metrics import corner_count, score_layout, visible_iou_2d
+from seg2reg.service.core.metrics_image import corner_error_pct, pixel_error_pct
+from seg2reg.service.core.options import LayoutOptions
+from seg2reg.service.runtime.predictor import LayoutPredictor
 
 
 def dataset_kinds() -> list[str]:
@@ -186,7 +186,7 @@ def evaluate_sample(
 ) -> SampleResult:
     """Run the network once (``options.test_time_views`` views) and score the primary-only and
     secondary-camera layouts (``options`` with ``secondary`` off and on). A baseline decoder
-    (``seg2reg.service.decoders``) has no secondary cameras: its two modes are the same layout."""
+    (``seg2reg.service.core.decoders``) has no secondary cameras: its two modes are the same layout."""
     outputs = predictor.predict_outputs(sample.image, options).outputs
     results: dict[str, ModeResult] = {}
     layouts: dict[str, Optional[Layout]] = {}

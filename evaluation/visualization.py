@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from seg2reg.data.overlay import draw_layout
 from seg2reg.data.sample import LayoutSample
-from seg2reg.service.layout import Layout
+from seg2reg.service.core.layout import Layout
 
 TRUE_COLOR = (0, 200, 0)
 SECONDARY_COLOR = (230, 40, 40)

@@ -29,8 +29,8 @@ from typing import Any, Mapping, Optional
 import torch
 
 from seg2reg.model.network import DensityNet, DensityNetConfig
-from seg2reg.service.errors import InvalidModelError
-from seg2reg.service.files import atomic_path
+from seg2reg.service.core.errors import InvalidModelError
+from seg2reg.service.core.files import atomic_path
 
 CHECKPOINT_FORMAT = "seg2reg-checkpoint-1"
 _REQUIRED_KEYS = ("format", "model_config", "state_dict", "train_config", "epoch", "step", "metrics")

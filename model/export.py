@@ -1,4 +1,4 @@
-"""Export a ``DensityNet`` to the ONNX contract of ``seg2reg.service.model_metadata``.
+"""Export a ``DensityNet`` to the ONNX contract of ``seg2reg.service.core.model_metadata``.
 
 The graph takes ``image``: uint8 (1, H, W, 3) RGB and returns ``logits``: float32
 (1, 1, H, W), or a baseline decoder's outputs (``RuntimeDecoder.outputs``: ``boundaries`` and
@@ -29,7 +29,7 @@ A failing export is not written. ``--int8`` adds a static QDQ model (``seg2reg.m
 
 A baseline's outputs are checked the same way, over all of them at once: |Δ| ≤ 1e-4 + 1e-5·max|output|
 (radians and probabilities, or canonical depths and height), and the layouts of its own
-post-processing (``seg2reg.service.decoders``) to 2D IoU ≥ 0.999, or to the stability of the
+post-processing (``seg2reg.service.core.decoders``) to 2D IoU ≥ 0.999, or to the stability of the
 reference outputs under ± the tolerance. int8 is offered for Seg2Reg models only.
 """
 
@@ -56,10 +56,10 @@ from seg2reg.model.decoders import DECODERS, runtime_outputs
 from seg2reg.model.network import DensityNet, check_input_size
 from seg2reg.model.onnx_file import ExportError, ort_output_function, write_metadata
 from seg2reg.model.parity import ParityCase, compare_models, layout_stability, synthetic_inputs
-from seg2reg.service import decoders as runtime
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.files import atomic_path
-from seg2reg.service.model_metadata import INPUT_NAME, ModelMetadata
+from seg2reg.service.core import decoders as runtime
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.files import atomic_path
+from seg2reg.service.core.model_metadata import INPUT_NAME, ModelMetadata
 
 EXPORT_OPSET = 18
 PARITY_ATOL = 1e-4

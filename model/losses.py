@@ -30,9 +30,9 @@ from typing import Optional
 import torch
 
 from seg2reg.model import render
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.raymarch import FAR_CANONICAL, PAPER_SECONDARY_SAMPLES
-from seg2reg.service.options import DEFAULT_N_SECONDARY
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.raymarch import FAR_CANONICAL, PAPER_SECONDARY_SAMPLES
+from seg2reg.service.core.options import DEFAULT_N_SECONDARY
 
 
 @dataclass(frozen=True)
@@ -134,7 +134,7 @@ class LossWeights:
 class RenderingSettings:
     """How the secondary rays of L_2nd are drawn and sampled (supplementary E); the ``rendering``
     section of a training config. The defaults are the paper's, named once in the runtime
-    (``seg2reg.service.options``, ``FAR_CANONICAL``).
+    (``seg2reg.service.core.options``, ``FAR_CANONICAL``).
 
     Attributes:
         n_secondary: cameras sampled inside the ground-truth floor polygon per image.

@@ -10,11 +10,11 @@ import numpy as np
 import onnx
 from numpy.typing import NDArray
 
-from seg2reg.service.decoders import DECODERS
-from seg2reg.service.decoders.seg2reg import OUTPUT_NAME
-from seg2reg.service.errors import InvalidModelError
-from seg2reg.service.model_metadata import INPUT_NAME, ModelMetadata
-from seg2reg.service.onnx_runtime import ort
+from seg2reg.service.core.decoders import DECODERS
+from seg2reg.service.core.decoders.seg2reg import OUTPUT_NAME
+from seg2reg.service.core.errors import InvalidModelError
+from seg2reg.service.core.model_metadata import INPUT_NAME, ModelMetadata
+from seg2reg.service.runtime.onnx_runtime import ort
 
 
 class ExportError(InvalidModelError):

@@ -28,8 +28,8 @@ from onnx import numpy_helper
 from torch import nn
 
 from seg2reg.model.network import DensityNet, DensityNetConfig
-from seg2reg.service.errors import InvalidModelError
-from seg2reg.service.model_metadata import ModelMetadata
+from seg2reg.service.core.errors import InvalidModelError
+from seg2reg.service.core.model_metadata import ModelMetadata
 
 GRAPH_PREFIX = "network."
 FOLDED_BIAS_SUFFIX = "_bias"

@@ -2,10 +2,10 @@
 
 Used by ``seg2reg export-onnx`` to check torch against onnxruntime (fp32) and fp32 against
 int8. A model's outputs are a Seg2Reg logit map, or any decoder's ``NetworkOutputs`` (a mapping
-of its output names, ``seg2reg.service.decoders.outputs``); the differences are taken over all
+of its output names, ``seg2reg.service.core.decoders.outputs``); the differences are taken over all
 of them. Layouts come from the runtime's own post-processing of the decoder
-(``seg2reg.service.decoders.decode_layout``) and are compared by floor-plan 2D IoU
-(``seg2reg.service.metrics.iou_2d``).
+(``seg2reg.service.core.decoders.decode_layout``) and are compared by floor-plan 2D IoU
+(``seg2reg.service.core.metrics.iou_2d``).
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.evaluation.evaluate import SCORING_OPTIONS
-from seg2reg.service.decoders import decode_layout
-from seg2reg.service.errors import NoValidLayoutError
-from seg2reg.service.metrics import InvalidPolygonError, iou_2d
+from seg2reg.service.core.decoders import decode_layout
+from seg2reg.service.core.errors import NoValidLayoutError
+from seg2reg.service.core.metrics import InvalidPolygonError, iou_2d
 
 Outputs = Union[NDArray[np.float32], Mapping[str, NDArray[np.float32]]]
 """A Seg2Reg (h, w) logit map, or a decoder's ``NetworkOutputs``."""

@@ -30,10 +30,10 @@ from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantTy
 
 from seg2reg.model.onnx_file import ort_logit_function, write_metadata
 from seg2reg.model.parity import ParityCase, compare_models, synthetic_inputs
-from seg2reg.service.decoders.seg2reg import OUTPUT_NAME
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.int8_kernels import SEVEN_BIT_WEIGHTS
-from seg2reg.service.model_metadata import INPUT_NAME, ModelMetadata
+from seg2reg.service.core.decoders.seg2reg import OUTPUT_NAME
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.model_metadata import INPUT_NAME, ModelMetadata
+from seg2reg.service.runtime.int8_kernels import SEVEN_BIT_WEIGHTS
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff")
 MAX_CALIBRATION_IMAGES = 64

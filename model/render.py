@@ -1,8 +1,8 @@
 """Differentiable "flattened" volume rendering in torch (paper §3.1, eq. 2–3 and 7).
 
 These are the batched, autograd-friendly twins of the NumPy engine
-``seg2reg.service.geometry.raymarch``: same names, same math, same conventions
-(``seg2reg.service.geometry.equirect``). Parity with the NumPy engine is tested in float64.
+``seg2reg.service.core.geometry.raymarch``: same names, same math, same conventions
+(``seg2reg.service.core.geometry.equirect``). Parity with the NumPy engine is tested in float64.
 
 Every renderer returns ``RenderedRays``: the sample distances t_k and the per-sample optical
 depth τ_k = softplus(logit_k) · Δ_k. From them, with S_k = Σ_{j≤k} τ_j,
@@ -23,9 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from seg2reg.service.errors import InvalidDensityError, InvalidParameterError
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.raymarch import FAR_CANONICAL, PAPER_SECONDARY_SAMPLES
+from seg2reg.service.core.errors import InvalidDensityError, InvalidParameterError
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.raymarch import FAR_CANONICAL, PAPER_SECONDARY_SAMPLES
 
 FLOOR_Z = equirect.CANONICAL_CAMERA_HEIGHT
 CEILING_Z = equirect.TEMPORARY_CEILING_Z

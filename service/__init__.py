@@ -3,7 +3,7 @@
 Torch-free by design. Public names are resolved lazily so that importing
 ``seg2reg.service`` stays cheap (no onnxruntime or FastAPI until used)::
 
-    from seg2reg.service import density_to_layout, Layout, LayoutOptions, LayoutPredictor
+    from seg2reg.service import Layout, LayoutOptions, LayoutPredictor, density_to_layout
 """
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ import importlib
 from typing import Any
 
 _EXPORTS = {
-    "density_to_layout": "seg2reg.service.layout",
-    "Layout": "seg2reg.service.layout",
-    "LayoutPredictor": "seg2reg.service.predictor",
-    "LayoutOptions": "seg2reg.service.options",
+    "density_to_layout": "seg2reg.service.core.layout",
+    "Layout": "seg2reg.service.core.layout",
+    "LayoutPredictor": "seg2reg.service.runtime.predictor",
+    "LayoutOptions": "seg2reg.service.core.options",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -44,7 +44,7 @@ def demo_panoramas(shared_data_dir: Path) -> dict[str, Path]:
 @pytest.fixture(scope="session")
 def demo_layouts(demo_panoramas: dict[str, Path]) -> dict:
     """The bundled model's layout (default options) of each demo panorama, by stem."""
-    from seg2reg.service.predictor import LayoutPredictor
+    from seg2reg.service.runtime.predictor import LayoutPredictor
 
     predictor = LayoutPredictor()
     return {name: predictor.predict(path) for name, path in demo_panoramas.items()}

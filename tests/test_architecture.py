@@ -75,6 +75,70 @@ def test_every_package_imports_only_its_own_layer_and_those_below() -> None:
     assert wrong == []
 
 
+SERVICE_LAYERS = {
+    "core": {"core"},
+    "runtime": {"core", "runtime"},
+    "outputs": {"core", "outputs"},
+    "batch": {"core", "runtime", "outputs", "batch"},
+    "rest": {"core", "runtime", "outputs", "rest"},
+}
+CORE_SIDE = {"core", "runtime", "outputs"}  # what data, evaluation and model may import of the service
+WEB_FRAMEWORKS = {"fastapi", "starlette", "uvicorn"}
+
+
+def _service_part(module: str) -> str | None:
+    """``core`` for ``seg2reg.service.core.layout``; None outside the service's subpackages."""
+    parts = module.split(".")
+    return parts[2] if len(parts) > 2 and parts[:2] == ["seg2reg", "service"] else None
+
+
+def _service_layer_violations(imports: dict[str, list[str]]) -> list[str]:
+    """``module imports imported`` for each import of a service subpackage above the importer's layer,
+    or, from data, evaluation and model, of the batch or HTTP layer."""
+    wrong = []
+    for module, imported_modules in imports.items():
+        part = _service_part(module)
+        if part is None and _package(module) in {"seg2reg.data", "seg2reg.evaluation", "seg2reg.model"}:
+            allowed = CORE_SIDE
+        elif part is not None:
+            allowed = SERVICE_LAYERS[part]
+        else:
+            continue
+        wrong += [f"{module} imports {i}" for i in imported_modules if _service_part(i) not in allowed | {None}]
+    return wrong
+
+
+def test_every_service_module_is_in_one_layer() -> None:
+    strays = [m for m in MODULES if m.startswith("seg2reg.service.") and _service_part(m) not in SERVICE_LAYERS]
+    assert strays == []
+
+
+def test_service_layers_import_downwards_and_training_never_reaches_the_http_layer() -> None:
+    imports = {module: [i for i, _ in _imports(path) if i.startswith("seg2reg.")] for module, path in MODULES.items()}
+    assert _service_layer_violations(imports) == []
+
+
+def test_the_layer_check_finds_an_upward_import() -> None:
+    imports = {
+        "seg2reg.service.core.layout": ["seg2reg.service.runtime.predictor"],
+        "seg2reg.model.export": ["seg2reg.service.rest.app", "seg2reg.service.core.errors"],
+        "seg2reg.service.rest.api": ["seg2reg.service.runtime.predictor"],
+    }
+    assert _service_layer_violations(imports) == [
+        "seg2reg.service.core.layout imports seg2reg.service.runtime.predictor",
+        "seg2reg.model.export imports seg2reg.service.rest.app",
+    ]
+
+
+def test_only_the_http_layer_imports_a_web_framework() -> None:
+    importers = sorted(
+        module
+        for module, path in MODULES.items()
+        if _service_part(module) != "rest" and any(i.split(".")[0] in WEB_FRAMEWORKS for i, _ in _imports(path))
+    )
+    assert importers == []
+
+
 def test_torch_is_imported_in_seg2reg_model_only() -> None:
     importers = sorted(
         module
@@ -168,7 +232,7 @@ def _decoder_name_comparisons(source: str) -> list[str]:
 
 
 def test_decoders_are_dispatched_through_their_records_not_by_name() -> None:
-    registries = ("seg2reg.model.decoders", "seg2reg.service.decoders")
+    registries = ("seg2reg.model.decoders", "seg2reg.service.core.decoders")
     compared = [
         f"{path.relative_to(ROOT)}:{line}"
         for module, path in MODULES.items()

@@ -10,8 +10,8 @@ from typer.testing import CliRunner
 
 from seg2reg.cli.main import app
 from seg2reg.data.synth import load_sample
-from seg2reg.service.metrics import iou_2d
-from seg2reg.service.predictor import BUNDLED_MODEL_PATH, LayoutPredictor
+from seg2reg.service.core.metrics import iou_2d
+from seg2reg.service.runtime.predictor import BUNDLED_MODEL_PATH, LayoutPredictor
 from tests.bundled import BUNDLED_MODEL_NAME, EXAMPLE_IMAGE, EXAMPLE_LABEL
 
 MAX_MODEL_MB = 30

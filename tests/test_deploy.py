@@ -12,7 +12,7 @@ yaml = pytest.importorskip("yaml")
 import typer
 
 from seg2reg.cli.main import app
-from seg2reg.service.api import router
+from seg2reg.service.rest.api import router
 
 ROOT = Path(__file__).resolve().parents[1]
 K8S = ROOT / "deploy" / "k8s"

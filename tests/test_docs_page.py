@@ -18,8 +18,8 @@ from typing import Iterator
 import pytest
 import uvicorn
 
-from seg2reg.service.app import create_app
-from seg2reg.service.settings import ServiceSettings
+from seg2reg.service.rest.app import create_app
+from seg2reg.service.rest.settings import ServiceSettings
 from tests.service.oracle_model import oracle_model_path  # noqa: F401 (a fixture)
 
 webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (the test extra has it)")

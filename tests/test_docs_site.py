@@ -67,8 +67,8 @@ def test_the_cli_page_lists_every_command_and_option(site: Path) -> None:
 
 
 def test_the_rest_page_lists_every_operation_and_error_code(site: Path) -> None:
-    from seg2reg.service.app import create_app
-    from seg2reg.service.settings import ServiceSettings
+    from seg2reg.service.rest.app import create_app
+    from seg2reg.service.rest.settings import ServiceSettings
 
     text = _text(site, "rest")
     assert "POST /layout" in text
@@ -81,8 +81,8 @@ def test_the_rest_page_lists_every_operation_and_error_code(site: Path) -> None:
     # the error classes a fresh process defines once it has the app and the CLI, as the page's generator does
     # (this process may have imported more: a test of a lazily imported module)
     listing = (
-        "import seg2reg.cli.main, seg2reg.service.app\n"
-        "from seg2reg.service.errors import Seg2RegError\n"
+        "import seg2reg.cli.main, seg2reg.service.rest.app\n"
+        "from seg2reg.service.core.errors import Seg2RegError\n"
         "pending, codes = [Seg2RegError], []\n"
         "while pending:\n"
         "    cls = pending.pop(); pending += cls.__subclasses__()\n"
@@ -98,8 +98,8 @@ def test_the_rest_page_lists_every_operation_and_error_code(site: Path) -> None:
 
 def test_the_layout_json_datasets_and_conventions_pages_follow_the_code(site: Path) -> None:
     from seg2reg.data.registry import dataset_kind, list_datasets
-    from seg2reg.service.geometry import equirect
-    from seg2reg.service.schemas import LayoutResponse
+    from seg2reg.service.core.geometry import equirect
+    from seg2reg.service.outputs.document import LayoutResponse
 
     layout = _text(site, "layout-json")
     for name in LayoutResponse.model_json_schema()["properties"]:
@@ -148,15 +148,15 @@ def test_no_generated_page_is_kept_in_docs() -> None:
 
 def test_links_to_repository_files_are_rewritten_for_the_site() -> None:
     rewrite = _hook().rewrite_links
-    text = "[a](docs/finetune.md#labels) [b](README.md) [c](service/app.py) ![d](docs/images/x.png) [e](https://x.org)"
+    text = "[a](docs/finetune.md#labels) [b](README.md) [c](service/rest/app.py) ![d](docs/images/x.png) [e](https://x.org)"
     assert (
         rewrite(text)
-        == "[a](finetune.md#labels) [b](index.md) c (`service/app.py`) ![d](images/x.png) [e](https://x.org)"
+        == "[a](finetune.md#labels) [b](index.md) c (`service/rest/app.py`) ![d](images/x.png) [e](https://x.org)"
     )
     assert rewrite("[m](../MODEL_CARD.md) [f](finetune.md) [t](../tests/x.py)", "../") == (
         "[m](model-card.md) [f](finetune.md) t (`tests/x.py`)"
     )
-    assert rewrite("```\n[c](service/app.py)\n```\n") == "```\n[c](service/app.py)\n```\n"
+    assert rewrite("```\n[c](service/rest/app.py)\n```\n") == "```\n[c](service/rest/app.py)\n```\n"
     assert (
         rewrite('<img src="docs/images/p.svg"> <a href="cli/x.py">') == '<img src="images/p.svg"> <a href="cli/x.py">'
     )

@@ -27,9 +27,15 @@ def _lint(*config: str) -> subprocess.CompletedProcess[str]:
 def test_the_contracts_in_pyproject_are_kept() -> None:
     result = _lint()
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "Contracts: 2 kept, 0 broken." in result.stdout
-    assert "layers: cli > model > evaluation > data > service KEPT" in result.stdout
-    assert "torch only in seg2reg.model KEPT" in result.stdout
+    assert "Contracts: 5 kept, 0 broken." in result.stdout
+    for contract in (
+        "layers: cli > model > evaluation > data > service",
+        "service layers: rest | batch > runtime | outputs > core",
+        "data, evaluation and model import the core side, never the HTTP or batch layer",
+        "web frameworks only in the HTTP layer",
+        "torch only in seg2reg.model",
+    ):
+        assert f"{contract} KEPT" in result.stdout
 
 
 REVERSED = """

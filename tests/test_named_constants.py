@@ -1,7 +1,7 @@
 """The paper's samples per ray (1024) and the "no wall" depth fraction (0.999) are named once; no
 docstring quotes a previous model's figures.
 
-Both live in ``seg2reg.service.geometry.raymarch``; every default and threshold reads them. The
+Both live in ``seg2reg.service.core.geometry.raymarch``; every default and threshold reads them. The
 source scan fails if a renderer grows a literal ``n_samples`` default again or a module writes
 its own fraction of ``FAR_CANONICAL``.
 """
@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from seg2reg.service.decoders import columns
-from seg2reg.service.geometry import raymarch
+from seg2reg.service.core.decoders import columns
+from seg2reg.service.core.geometry import raymarch
 
 ROOT = Path(__file__).resolve().parents[1]
 PRODUCTION = ("service", "model", "data", "evaluation", "cli")

@@ -24,8 +24,8 @@ TORCH_FREE_RUN = textwrap.dedent(
 
     sys.meta_path.insert(0, NoTorch())
     import seg2reg.service
-    import seg2reg.service.app
-    import seg2reg.service.predictor
+    import seg2reg.service.rest.app
+    import seg2reg.service.runtime.predictor
     import seg2reg.cli.main
     from seg2reg.service import LayoutPredictor
     from seg2reg.data.registry import build_dataset

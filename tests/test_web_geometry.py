@@ -1,4 +1,4 @@
-"""The editor's client-side projection (``service/web/geometry.js``) against the Python geometry on the
+"""The editor's client-side projection (``service/rest/web/geometry.js``) against the Python geometry on the
 same points, run in headless Chromium (the module served from the package folder by http.server)."""
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 import shapely
 
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.polygon import ray_polygon_intersection
-from seg2reg.service.geometry.rectify import tilt_to_rotation
-from seg2reg.service.pages import WEB_DIR
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.polygon import ray_polygon_intersection
+from seg2reg.service.core.geometry.rectify import tilt_to_rotation
+from seg2reg.service.rest.pages import WEB_DIR
 from tests.test_web_page import browser as browser  # the module's Chromium (a fixture)
 from tests.test_web_page import pytestmark as pytestmark  # skipped as the page tests are
 

@@ -2,7 +2,7 @@
 
 Needs Debian's ``chromium`` and ``chromium-driver`` (``apt-get install chromium chromium-driver``;
 ``.ci/run`` installs them) and Selenium from the ``test`` extra; skips with the reason otherwise.
-Every expected number is computed here in Python (``seg2reg.service.geometry.equirect``, shapely)
+Every expected number is computed here in Python (``seg2reg.service.core.geometry.equirect``, shapely)
 from the layout the page was given and the pointer's known movement; no test reads the page's own
 arithmetic. No page may log a console error. With ``SEG2REG_SCREENSHOT=<path.png>`` the page is saved
 as the README shows it; with ``SEG2REG_SCREENSHOT_DIR=<folder>`` the editor before and after an edit.
@@ -26,8 +26,8 @@ import pytest
 import shapely
 
 from seg2reg.data.labelled import load_labelled_dir
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.rectify import tilt_to_rotation
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.rectify import tilt_to_rotation
 from tests.bundled import EXAMPLE_IMAGE
 
 webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (the test extra has it)")
@@ -280,7 +280,7 @@ def test_dragging_the_ceiling_line_sets_the_height(page: "webdriver.Chrome", ser
 
 
 def _hits(directions: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    from seg2reg.service.geometry.polygon import ray_polygon_intersection
+    from seg2reg.service.core.geometry.polygon import ray_polygon_intersection
 
     return ray_polygon_intersection(directions, polygon)[0]
 

@@ -37,9 +37,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from seg2reg.data.augment.transforms import LayoutTransform
 from seg2reg.data.sample import LayoutSample
-from seg2reg.service.errors import InvalidImageError, InvalidParameterError
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.polygon import points_in_polygon, ray_polygon_intersection
+from seg2reg.service.core.errors import InvalidImageError, InvalidParameterError
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.polygon import points_in_polygon, ray_polygon_intersection
 
 Interpolation = Literal["bilinear", "nearest"]
 _CV2_INTERPOLATION = {"bilinear": cv2.INTER_LINEAR, "nearest": cv2.INTER_NEAREST}

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.data.sample import LayoutSample
-from seg2reg.service.errors import InvalidImageError, InvalidParameterError
+from seg2reg.service.core.errors import InvalidImageError, InvalidParameterError
 
 Image = NDArray[np.uint8]
 ImageOrSample = TypeVar("ImageOrSample", bound=Union[LayoutSample, np.ndarray])

@@ -18,8 +18,8 @@ from numpy.typing import NDArray
 from seg2reg.data.augment import transforms
 from seg2reg.data.augment.layoutwarp import Interpolation, warp_sample
 from seg2reg.data.sample import LayoutSample
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.equirect import CANONICAL_CAMERA_HEIGHT
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.equirect import CANONICAL_CAMERA_HEIGHT
 
 
 @dataclass(frozen=True)

@@ -23,8 +23,8 @@ from typing import Optional
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.polygon import orient_counterclockwise
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.polygon import orient_counterclockwise
 
 
 @dataclass(frozen=True)

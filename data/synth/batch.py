@@ -15,8 +15,8 @@ from seg2reg.data.sample import LayoutSample
 from seg2reg.data.synth.config import SynthConfig
 from seg2reg.data.synth.generator import generate_sample
 from seg2reg.data.synth.storage import write_sample
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.layout_maps import boundary_rows
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.layout_maps import boundary_rows
 
 _SIZE_PATTERN = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Union
 
-from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.core.errors import InvalidParameterError
 
 GENERATOR_VERSION = "3"
 """Bumped whenever the same (seed, size, config) would render a different sample (2: wall decor, curtains,

@@ -7,7 +7,7 @@ from typing import Optional
 from seg2reg.data.sample import LayoutSample
 from seg2reg.data.synth.config import SynthConfig
 from seg2reg.data.synth.generator import generate_sample
-from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.core.errors import InvalidParameterError
 
 
 class SyntheticRoomDataset:

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from seg2reg.data.synth import textures
 from seg2reg.data.synth.openings import Opening
-from seg2reg.service.geometry.polygon import points_in_polygon, polygon_edges
+from seg2reg.service.core.geometry.polygon import points_in_polygon, polygon_edges
 
 WALL_DECOR_KINDS = ("picture", "mirror", "tv", "switch", "outlet")
 _KIND_WEIGHTS = (0.45, 0.1, 0.12, 0.2, 0.13)

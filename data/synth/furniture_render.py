@@ -15,7 +15,7 @@ from seg2reg.data.synth.furniture import Solid
 from seg2reg.data.synth.lighting import Lighting, irradiance
 from seg2reg.data.synth.render import RoomRender, ViewRays
 from seg2reg.data.synth.rooms import RoomGeometry
-from seg2reg.service.geometry import equirect
+from seg2reg.service.core.geometry import equirect
 
 _BEVEL_M = 0.025
 

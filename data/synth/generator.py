@@ -30,8 +30,8 @@ from seg2reg.data.synth.special_rooms import (
     wire_shelving,
 )
 from seg2reg.data.synth.walls import build_walls
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.equirect import metres_to_canonical
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.equirect import metres_to_canonical
 
 _MIN_HEIGHT = 8
 

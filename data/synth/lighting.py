@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.data.synth.openings import Opening
-from seg2reg.service.geometry.polygon import points_in_polygon
+from seg2reg.service.core.geometry.polygon import points_in_polygon
 
 _SOFTENING_M2 = 0.08
 

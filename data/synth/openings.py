@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from seg2reg.service.geometry.polygon import polygon_edges
+from seg2reg.service.core.geometry.polygon import polygon_edges
 
 _CLEARANCE_M = 0.12
 _WIDE_OPENING_PROBABILITY = 0.25

@@ -21,9 +21,9 @@ from seg2reg.data.synth.adjacent import AdjacentRoom, BeyondColumns, BeyondSurfa
 from seg2reg.data.synth.planes import PlaneRaster
 from seg2reg.data.synth.rooms import RoomGeometry
 from seg2reg.data.synth.walls import PORTAL_DOORWAY, PORTAL_WINDOW, WallRaster
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.layout_maps import CEILING, FLOOR, WALL
-from seg2reg.service.geometry.polygon import ray_polygon_intersection
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.layout_maps import CEILING, FLOOR, WALL
+from seg2reg.service.core.geometry.polygon import ray_polygon_intersection
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from shapely.geometry import Polygon, box
 
 from seg2reg.data.synth.config import SynthConfig
 from seg2reg.data.synth.special_rooms import closet_footprint, hallway_footprint
-from seg2reg.service.geometry.polygon import orient_counterclockwise
+from seg2reg.service.core.geometry.polygon import orient_counterclockwise
 
 _GRID_M = 0.05
 _MIN_WALL_M = 0.25

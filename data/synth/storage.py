@@ -18,8 +18,8 @@ import numpy as np
 
 from seg2reg.data.sample import LayoutSample
 from seg2reg.data.synth.config import GENERATOR_VERSION, SynthConfig
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.files import write_atomically
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.files import write_atomically
 
 LABEL_FORMAT = "seg2reg-synth-label/1"
 _IMAGE_SUFFIXES = (".jpg", ".png")

@@ -30,7 +30,7 @@ from seg2reg.model.backbones.hrnet import hrnet_w18, hrnet_w32
 from seg2reg.model.backbones.resnet import resnet18, resnet34, resnet50
 from seg2reg.model.backbones.swin import swin_tiny
 from seg2reg.model.backbones.weights import load_backbone_weights
-from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.core.errors import InvalidParameterError
 
 _FACTORIES: dict[str, Callable[[], nn.Module]] = {
     "resnet18": resnet18,

@@ -59,7 +59,7 @@ import torch
 from torch import nn
 
 from seg2reg.model.backbones.efficientnet_lite import LITE_MEAN, LITE_STD
-from seg2reg.service.errors import InvalidModelError, InvalidParameterError
+from seg2reg.service.core.errors import InvalidModelError, InvalidParameterError
 
 _DROPPED_PATTERNS: dict[str, tuple[str, ...]] = {
     "resnet": (r"fc\.",),

@@ -3,7 +3,7 @@
 Every decoder is one module here defining its ``TrainingDecoder`` (``record``: head, loss, graph
 outputs and what the data pipeline and the export must do for it), registered in ``DECODERS``
 below; its post-processing is the runtime's record of the same name
-(``seg2reg.service.decoders``):
+(``seg2reg.service.core.decoders``):
 
 * ``seg2reg`` — the paper's all-MLP density head (``seg2reg.model.head``) and its volume-rendering
   losses (``seg2reg.model.losses``); the default (``seg2reg``).
@@ -30,9 +30,9 @@ from seg2reg.model import losses
 from seg2reg.model.backbones.features import FeatureInfo
 from seg2reg.model.decoders import horizonnet, led2, seg2reg
 from seg2reg.model.decoders.record import DecoderLosses, Outputs, TrainingDecoder
-from seg2reg.service import decoders as runtime
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.registry import Registry
+from seg2reg.service.core import decoders as runtime
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.registry import Registry
 
 if TYPE_CHECKING:
     from seg2reg.model.network import DensityNetConfig

@@ -2,7 +2,7 @@
 
 Per image column it predicts the latitude of the ceiling–wall boundary v_c and of the floor–wall
 boundary v_f (radians, ``equirect``: positive downward) and a corner logit; the runtime turns them
-into a layout (``seg2reg.service.decoders.horizonnet``).
+into a layout (``seg2reg.service.core.decoders.horizonnet``).
 
 Network: ``columns.ColumnHead`` (the pyramid squeezed over its height, a 1-D convolutional
 decoder in place of HorizonNet's bi-LSTM) with 3 outputs per column, the boundaries regressed
@@ -26,8 +26,8 @@ from seg2reg.model import render
 from seg2reg.model.backbones.features import FeatureInfo
 from seg2reg.model.decoders.columns import ColumnHead, column_decoder
 from seg2reg.model.losses import LayoutTargets, LossWeights
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.raymarch import FAR_CANONICAL
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.raymarch import FAR_CANONICAL
 
 BOUNDARY_BIAS = (-0.5, 0.5)
 """Initial ceiling and floor latitudes, radians."""

@@ -4,7 +4,7 @@ Per image column it predicts the horizon depth r, the horizontal distance from t
 wall in canonical units (the camera 1.6 above the floor, ``equirect``; LED²-Net fixes the camera
 height at 1.6 likewise), and for the whole panorama one floor-to-ceiling height h (the
 representation the Seg2Reg paper's supplementary attributes to LGT-Net). The runtime turns them
-into a layout (``seg2reg.service.decoders.led2``).
+into a layout (``seg2reg.service.core.decoders.led2``).
 
 Network: ``columns.ColumnHead`` with 2 values per column: r = softplus(a) + ``MIN_DEPTH``, and
 h = 1.6 + softplus(mean over the columns of b) + ``MIN_DEPTH`` (the camera always below the
@@ -37,8 +37,8 @@ from seg2reg.model.backbones.features import FeatureInfo
 from seg2reg.model.decoders.columns import ColumnHead, column_decoder
 from seg2reg.model.decoders.horizonnet import target_latitudes
 from seg2reg.model.losses import LayoutTargets, LossWeights
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.raymarch import FAR_CANONICAL
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.raymarch import FAR_CANONICAL
 
 MIN_DEPTH = 1e-3
 """Smallest horizon depth and camera-to-ceiling distance the head can output, canonical units."""

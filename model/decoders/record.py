@@ -2,7 +2,7 @@
 
 Each decoder's module (``seg2reg``, ``horizonnet``, ``led2``) defines one ``TrainingDecoder``,
 ``DECODER``; ``seg2reg.model.decoders`` registers them in ``DECODERS``. Its runtime twin of the
-same name (``seg2reg.service.decoders.record.RuntimeDecoder``) names the graph outputs that
+same name (``seg2reg.service.core.decoders.record.RuntimeDecoder``) names the graph outputs that
 ``runtime_outputs`` returns and post-processes them.
 """
 

@@ -32,8 +32,8 @@ from seg2reg.model.onnx_restore import read_metadata, restore_network
 from seg2reg.model.training import state
 from seg2reg.model.training.config import TrainConfig
 from seg2reg.model.training.trainer import TrainResult, train
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.predictor import BUNDLED_MODEL_PATH
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.runtime.predictor import BUNDLED_MODEL_PATH
 
 PARENT_CHECKPOINT = "parent.pt"
 MODEL_FILE = "model.onnx"
@@ -197,7 +197,7 @@ def score_holdout(parent: Path, child: Path, root: Path, recipe: AdaptRecipe) ->
     if recipe.holdout_fraction <= 0:
         return None
     from seg2reg.evaluation.evaluate import evaluate, summarise
-    from seg2reg.service.predictor import LayoutPredictor
+    from seg2reg.service.runtime.predictor import LayoutPredictor
 
     samples = load_labelled_dir(root, split="holdout", holdout_fraction=recipe.holdout_fraction, split_seed=recipe.seed)
     scores = {}

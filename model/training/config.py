@@ -29,7 +29,7 @@ import yaml
 from seg2reg.model.backbones.weights import IMAGENET, PACKAGED_WEIGHTS
 from seg2reg.model.losses import LossWeights, RenderingSettings
 from seg2reg.model.network import DensityNetConfig
-from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.core.errors import InvalidParameterError
 
 PRECISIONS = ("fp32", "bf16")
 """Training precisions: float32, or the network forward under bfloat16 autocast."""

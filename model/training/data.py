@@ -20,10 +20,10 @@ from seg2reg.data.augment.random_warp import RandomLayoutWarp, RandomLayoutWarpC
 from seg2reg.data.sample import LayoutSample
 from seg2reg.model.losses import LayoutTargets
 from seg2reg.model.training.config import AugmentConfig
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry import boundary, equirect, layout_maps
-from seg2reg.service.geometry.polygon import ray_polygon_intersection
-from seg2reg.service.geometry.secondary import sample_secondary_cameras
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry import boundary, equirect, layout_maps
+from seg2reg.service.core.geometry.polygon import ray_polygon_intersection
+from seg2reg.service.core.geometry.secondary import sample_secondary_cameras
 
 Augmentation = Callable[[LayoutSample, np.random.Generator], LayoutSample]
 

@@ -20,7 +20,7 @@ import torch
 from torch import nn
 
 from seg2reg.model.training.config import FinetuneConfig, OptimConfig
-from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.core.errors import InvalidParameterError
 
 BACKBONE_GROUP = "backbone"
 HEAD_GROUP = "head"

@@ -28,7 +28,7 @@ from torch.optim.swa_utils import AveragedModel
 
 from seg2reg.model.checkpoint import Checkpoint, save_checkpoint
 from seg2reg.model.training.config import TrainConfig
-from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.core.errors import InvalidParameterError
 
 LAST_CHECKPOINT = "last.pt"
 CONFIG_FILE = "config.yaml"

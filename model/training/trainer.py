@@ -36,7 +36,7 @@ from seg2reg.model.training import distributed, finetune, state
 from seg2reg.model.training.config import TrainConfig, save_config
 from seg2reg.model.training.data import Batch, LayoutTrainingSet, build_augmentation, collate
 from seg2reg.model.training.validation import validate
-from seg2reg.service.errors import InvalidParameterError, Seg2RegError
+from seg2reg.service.core.errors import InvalidParameterError, Seg2RegError
 
 
 class TrainingInterrupted(Seg2RegError):

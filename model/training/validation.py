@@ -1,9 +1,9 @@
 """Validation: the decoder's losses and the layout metrics of the NumPy runtime on held-out rooms.
 
 Each validation image goes through the production path: the float64 outputs (Seg2Reg: the
-logits) → ``seg2reg.service.decoders.decode_layout`` (Seg2Reg: ``density_to_layout``, primary +
+logits) → ``seg2reg.service.core.decoders.decode_layout`` (Seg2Reg: ``density_to_layout``, primary +
 secondary cameras + merge; a baseline: its own post-processing; canonical units) →
-``seg2reg.service.metrics.score_layout`` against the ground truth, with ``SCORING_OPTIONS``. A
+``seg2reg.service.core.metrics.score_layout`` against the ground truth, with ``SCORING_OPTIONS``. A
 prediction that yields no valid layout scores 0 in the IoU means and is counted in ``val_invalid``.
 """
 
@@ -19,9 +19,9 @@ from seg2reg.data.sample import LayoutSample
 from seg2reg.evaluation.evaluate import SCORING_OPTIONS
 from seg2reg.model import decoders, losses
 from seg2reg.model.training.data import Batch
-from seg2reg.service.decoders import NetworkOutputs, decode_layout
-from seg2reg.service.errors import NoValidLayoutError
-from seg2reg.service.metrics import score_layout
+from seg2reg.service.core.decoders import NetworkOutputs, decode_layout
+from seg2reg.service.core.errors import NoValidLayoutError
+from seg2reg.service.core.metrics import score_layout
 
 Normalizer = Callable[[torch.Tensor], torch.Tensor]
 

@@ -11,7 +11,7 @@ from seg2reg.service.batch.job import BatchConfig, BatchReport, run_batch
 from seg2reg.service.batch.local import LocalEngine
 from seg2reg.service.batch.store import read_results
 from seg2reg.service.batch.work import WRITE_SUFFIXES, WorkerSetup
-from seg2reg.service.cpus import available_cpus
+from seg2reg.service.runtime.cpus import available_cpus
 
 __all__ = [
     "WRITE_SUFFIXES",

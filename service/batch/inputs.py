@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Optional
 
-from seg2reg.service.errors import InvalidParameterError, MissingDependencyError
+from seg2reg.service.core.errors import InvalidParameterError, MissingDependencyError
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp", ".bmp", ".tif", ".tiff")
 """The files a folder or URI prefix stands for (any case); a glob takes every file it matches."""

@@ -26,11 +26,11 @@ from seg2reg.service.batch.inputs import BatchInput, content_sha256, discover_in
 from seg2reg.service.batch.rows import OK, RowContext, error_row
 from seg2reg.service.batch.store import FILES_DIR, DoneRow, PartStore
 from seg2reg.service.batch.work import WRITE_SUFFIXES, BatchTask, WorkerSetup
-from seg2reg.service.errors import InvalidParameterError, Seg2RegError
-from seg2reg.service.model_metadata import ModelMetadata
-from seg2reg.service.onnx_runtime import ort
-from seg2reg.service.options import LayoutOptions
-from seg2reg.service.predictor import BUNDLED_MODEL_PATH
+from seg2reg.service.core.errors import InvalidParameterError, Seg2RegError
+from seg2reg.service.core.model_metadata import ModelMetadata
+from seg2reg.service.core.options import LayoutOptions
+from seg2reg.service.runtime.onnx_runtime import ort
+from seg2reg.service.runtime.predictor import BUNDLED_MODEL_PATH
 
 _HASH_BLOCK = 1 << 20
 

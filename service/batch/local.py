@@ -1,6 +1,6 @@
 """``--engine local``: worker processes on this machine, one model each, no Ray.
 
-Each worker is a one-process executor started with ``spawn`` (``seg2reg.service.workers`` says
+Each worker is a one-process executor started with ``spawn`` (``seg2reg.service.rest.workers`` says
 why), which loads the model once, runs one onnxruntime and one OpenCV thread, and computes the
 chunks it is handed (``work.process_tasks``). One executor per worker, rather than one pool, so
 that a worker's death is pinned on the chunk it was running: that chunk is retried input by
@@ -27,9 +27,9 @@ import cv2
 
 from seg2reg.service.batch.rows import error_row
 from seg2reg.service.batch.work import BatchTask, WorkerSetup, process_tasks
-from seg2reg.service.blas import limit_blas_threads
-from seg2reg.service.cpus import available_cpus
-from seg2reg.service.predictor import LayoutPredictor
+from seg2reg.service.runtime.blas import limit_blas_threads
+from seg2reg.service.runtime.cpus import available_cpus
+from seg2reg.service.runtime.predictor import LayoutPredictor
 
 WORKER_CRASHED = "worker_crashed"
 MAX_ATTEMPTS = 3

@@ -29,7 +29,7 @@ from typing import Any, Iterator, Optional
 import numpy as np
 
 from seg2reg.service.batch.work import BatchTask, WorkerSetup, process_tasks
-from seg2reg.service.errors import MissingDependencyError
+from seg2reg.service.core.errors import MissingDependencyError
 
 RAY_HINT = "pip install 'seg2reg[ray]'"
 
@@ -49,7 +49,7 @@ class _BatchActor:
     def __init__(self, setup: WorkerSetup) -> None:
         import cv2
 
-        from seg2reg.service.blas import limit_blas_threads
+        from seg2reg.service.runtime.blas import limit_blas_threads
 
         cv2.setNumThreads(setup.threads)
         limit_blas_threads()

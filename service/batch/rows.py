@@ -1,6 +1,6 @@
 """The rows of a batch job's Parquet table: one per input, a layout or an error.
 
-Every field of the layout JSON (``seg2reg.service.schemas.LayoutResponse``, what ``seg2reg predict
+Every field of the layout JSON (``seg2reg.service.outputs.document.LayoutResponse``, what ``seg2reg predict
 --out`` writes) is a column of the same name; ``layout_json`` holds the whole document as written
 (fields a later schema adds included). Beside them:
 

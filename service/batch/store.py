@@ -27,8 +27,8 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from seg2reg.service.batch.rows import SCHEMA, rows_table
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.files import atomic_path
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.files import atomic_path
 
 FILES_DIR = "_files"
 LOCK_NAME = "_batch.lock"

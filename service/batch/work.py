@@ -25,16 +25,16 @@ from numpy.typing import NDArray
 
 from seg2reg.service.batch.inputs import content_sha256, read_source, source_stamp
 from seg2reg.service.batch.rows import RowContext, error_row, layout_row
-from seg2reg.service.errors import ImageTooLargeError, Seg2RegError
-from seg2reg.service.files import write_atomically
-from seg2reg.service.image_io import ImageLimits, read_image
-from seg2reg.service.layout import Layout
-from seg2reg.service.options import LayoutOptions
+from seg2reg.service.core.errors import ImageTooLargeError, Seg2RegError
+from seg2reg.service.core.files import write_atomically
+from seg2reg.service.core.layout import Layout
+from seg2reg.service.core.options import LayoutOptions
+from seg2reg.service.outputs.document import LayoutResponse, ModelInfo
 from seg2reg.service.outputs.mesh import layout_mesh_glb
 from seg2reg.service.outputs.overlay import overlay_png
 from seg2reg.service.outputs.plan_svg import plan_svg
-from seg2reg.service.predictor import LayoutPredictor
-from seg2reg.service.schemas import LayoutResponse, ModelInfo
+from seg2reg.service.runtime.image_io import ImageLimits, read_image
+from seg2reg.service.runtime.predictor import LayoutPredictor
 
 WRITE_SUFFIXES = {"json": ".json", "overlay": ".overlay.png", "plan": ".plan.svg", "mesh": ".glb"}
 """``--write`` names and the suffix of each file (``<name><suffix>`` under ``OUT/_files``)."""

@@ -3,10 +3,10 @@
 One module per output, each torch-free and importable without its optional libraries, each
 defining its ``OutputFormat`` record (``record``: media type, file suffix, writer, whether it needs
 the panorama, its extra), registered in ``OUTPUT_FORMATS`` below: the REST service answers with
-one (``seg2reg.service.negotiation``), the CLI writes them (``seg2reg predict``), the same bytes:
+one (``seg2reg.service.rest.negotiation``), the CLI writes them (``seg2reg predict``), the same bytes:
 
 ``layout_json``
-    seg2reg's layout document, ``schemas.LayoutResponse`` (JSON).
+    seg2reg's layout document, ``document.LayoutResponse`` (JSON).
 
 ``overlay``
     the floor and ceiling boundaries and the visible wall corners drawn on the panorama (PNG).
@@ -16,24 +16,24 @@ one (``seg2reg.service.negotiation``), the CLI writes them (``seg2reg predict``)
 ``mesh``
     floor, ceiling and walls textured with the panorama (glTF 2.0 binary, ``.glb``); needs
     the ``mesh`` extra (``pip install "seg2reg[mesh]"``).
-``horizonnet``
+``horizonnet_json``
     HorizonNet's inference JSON (``{"z0", "z1", "uv"}``) and its ``label_cor`` corner text.
 
-Every writer takes the ``seg2reg.service.layout.Layout`` in metres (camera at the origin,
-paper frame of ``seg2reg.service.geometry.equirect``) and, where it needs one, the input
+Every writer takes the ``seg2reg.service.core.layout.Layout`` in metres (camera at the origin,
+paper frame of ``seg2reg.service.core.geometry.equirect``) and, where it needs one, the input
 panorama as (H, W, 3) uint8 RGB at its own resolution.
 """
 
 from __future__ import annotations
 
-from seg2reg.service.errors import NotAcceptableError
-from seg2reg.service.outputs import horizonnet, layout_json, mesh, overlay, plan_svg
+from seg2reg.service.core.errors import NotAcceptableError
+from seg2reg.service.core.registry import Registry
+from seg2reg.service.outputs import horizonnet_json, layout_json, mesh, overlay, plan_svg
 from seg2reg.service.outputs.record import OutputFormat, OutputSource
-from seg2reg.service.registry import Registry
 
 OUTPUT_FORMATS: Registry[OutputFormat] = Registry(
     "format",
-    (layout_json.FORMAT, overlay.FORMAT, plan_svg.FORMAT, mesh.FORMAT, horizonnet.FORMAT),
+    (layout_json.FORMAT, overlay.FORMAT, plan_svg.FORMAT, mesh.FORMAT, horizonnet_json.FORMAT),
     NotAcceptableError,
 )
 """The registry, in the order ``Accept`` breaks ties in (``negotiation``)."""

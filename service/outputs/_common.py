@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from seg2reg.service.errors import InvalidImageError
-from seg2reg.service.geometry import equirect
-from seg2reg.service.layout import Layout
+from seg2reg.service.core.errors import InvalidImageError
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.layout import Layout
 
 
 def check_panorama(panorama: NDArray) -> NDArray[np.uint8]:

@@ -1,11 +1,11 @@
-"""The layout JSON: ``seg2reg.service.schemas.LayoutResponse``, the document ``POST /layout`` returns."""
+"""The layout JSON: ``seg2reg.service.outputs.document.LayoutResponse``, the document ``POST /layout`` returns."""
 
 from __future__ import annotations
 
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.layout import Layout
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.layout import Layout
+from seg2reg.service.outputs.document import LayoutResponse
 from seg2reg.service.outputs.record import OutputFormat, OutputSource
-from seg2reg.service.schemas import LayoutResponse
 
 
 def layout_json(layout: Layout, source: OutputSource) -> str:

@@ -2,7 +2,7 @@
 
 Frame: glTF's — metres, right-handed, +Y up; the camera sits at the origin and looks along −Z
 at the panorama's centre column (the usual OpenGL camera). From the paper frame
-(``seg2reg.service.geometry.equirect``: x right, y forward, z down, a left-handed frame
+(``seg2reg.service.core.geometry.equirect``: x right, y forward, z down, a left-handed frame
 with up = −z) the map is::
 
     X = x,   Y = −z,   Z = −y          (and back: x = X, y = −Z, z = −Y)
@@ -44,9 +44,9 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from seg2reg.service.errors import MissingDependencyError, Seg2RegError
-from seg2reg.service.geometry.rectify import rectify_panorama
-from seg2reg.service.layout import Layout
+from seg2reg.service.core.errors import MissingDependencyError, Seg2RegError
+from seg2reg.service.core.geometry.rectify import rectify_panorama
+from seg2reg.service.core.layout import Layout
 from seg2reg.service.outputs._common import check_panorama
 from seg2reg.service.outputs.record import OutputFormat, OutputSource
 

@@ -19,12 +19,12 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from seg2reg.service.errors import InvalidImageError
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.layout_maps import boundary_rows
-from seg2reg.service.geometry.polygon import ray_polygon_intersection
-from seg2reg.service.geometry.rectify import aligned_to_input_pixels
-from seg2reg.service.layout import Layout
+from seg2reg.service.core.errors import InvalidImageError
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.layout_maps import boundary_rows
+from seg2reg.service.core.geometry.polygon import ray_polygon_intersection
+from seg2reg.service.core.geometry.rectify import aligned_to_input_pixels
+from seg2reg.service.core.layout import Layout
 from seg2reg.service.outputs._common import canonical_layout, check_panorama
 from seg2reg.service.outputs.record import OutputFormat, OutputSource
 

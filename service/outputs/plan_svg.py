@@ -5,7 +5,7 @@ camera heights, the camera, a scale bar and an arrow along the panorama's centre
 (u = 0, the paper frame's +y).
 
 Orientation (not mirrored): the paper frame has x to the right and y forward of the
-camera, with z pointing **down** (``seg2reg.service.geometry.equirect``), so with up = −z
+camera, with z pointing **down** (``seg2reg.service.core.geometry.equirect``), so with up = −z
 it is the left-handed frame (x, y, z) = (right, forward, down), i.e. right × forward = up.
 Seen from above (looking down, along +z), a map with x to the right shows +y **up**,
 exactly like a map with east right and north up; drawing +y down would mirror the room.
@@ -35,8 +35,8 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from seg2reg.service.geometry.polygon import edge_lengths
-from seg2reg.service.layout import Layout
+from seg2reg.service.core.geometry.polygon import edge_lengths
+from seg2reg.service.core.layout import Layout
 from seg2reg.service.outputs.record import OutputFormat, OutputSource
 
 SVG_NAMESPACE = "http://www.w3.org/2000/svg"

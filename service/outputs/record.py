@@ -17,11 +17,11 @@ from typing import TYPE_CHECKING, Optional, Union
 import numpy as np
 from numpy.typing import NDArray
 
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.layout import Layout
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.layout import Layout
 
 if TYPE_CHECKING:
-    from seg2reg.service.schemas import ModelInfo
+    from seg2reg.service.outputs.document import ModelInfo
 
 
 @dataclass(frozen=True)

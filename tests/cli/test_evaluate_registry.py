@@ -14,7 +14,7 @@ from seg2reg.cli.main import app
 from seg2reg.data import registry
 from seg2reg.data.registry import DatasetKind, build_dataset, directory_factory, register_dataset
 from seg2reg.data.sample import LayoutSample
-from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.core.errors import InvalidParameterError
 from tests.service.oracle_model import ORACLE_LAYOUT_HEIGHT, ORACLE_ROOM
 
 SQUARE = np.array([[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]])

@@ -15,12 +15,12 @@ from typer.testing import CliRunner
 
 from seg2reg.cli import predict as predict_module
 from seg2reg.cli.main import app
-from seg2reg.data.horizonnet import corners_to_layout, load_horizonnet_dir, read_label_cor
-from seg2reg.service.errors import Seg2RegError
-from seg2reg.service.geometry.polygon import orient_counterclockwise
+from seg2reg.data.horizonnet_folders import corners_to_layout, load_horizonnet_dir, read_label_cor
+from seg2reg.service.core.errors import Seg2RegError
+from seg2reg.service.core.geometry.polygon import orient_counterclockwise
 from seg2reg.service.outputs import OUTPUT_FORMATS
 from seg2reg.service.outputs import mesh as mesh_module
-from seg2reg.service.schemas import LayoutResponse
+from seg2reg.service.outputs.document import LayoutResponse
 
 runner = CliRunner()
 SVG = {"svg": "http://www.w3.org/2000/svg"}

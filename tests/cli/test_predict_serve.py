@@ -11,12 +11,12 @@ import pytest
 from typer.testing import CliRunner
 
 from seg2reg.cli.main import app
-from seg2reg.service import files
-from seg2reg.service.connections import GuardedHttpTools
-from seg2reg.service.geometry.layout_maps import density_logits_from_layout
-from seg2reg.service.layout import density_to_layout
-from seg2reg.service.options import DEFAULT_MIN_PLANE_AGREEMENT, DEFAULT_SIMPLIFY_M, LayoutOptions
-from seg2reg.service.schemas import LayoutResponse
+from seg2reg.service.core import files
+from seg2reg.service.core.geometry.layout_maps import density_logits_from_layout
+from seg2reg.service.core.layout import density_to_layout
+from seg2reg.service.core.options import DEFAULT_MIN_PLANE_AGREEMENT, DEFAULT_SIMPLIFY_M, LayoutOptions
+from seg2reg.service.outputs.document import LayoutResponse
+from seg2reg.service.rest.connections import GuardedHttpTools
 from tests.bundled import BUNDLED_MODEL_NAME
 from tests.service.oracle_model import (
     LOGIT_HEIGHT,
@@ -149,7 +149,7 @@ def test_a_layout_whose_floor_and_ceiling_disagree_comes_with_a_warning(
 
 def test_the_align_option(oracle_model_path: Path, images: dict[str, Path], tmp_path: Path) -> None:
     from seg2reg.data.synth import generate_sample
-    from seg2reg.service.geometry.rectify import gravity_to_rotation, rectify_panorama
+    from seg2reg.service.core.geometry.rectify import gravity_to_rotation, rectify_panorama
 
     up = np.radians(10.0)
     levelling = gravity_to_rotation([0.0, -np.sin(up), np.cos(up)])
@@ -346,14 +346,14 @@ def test_serve_with_several_workers_passes_its_options_through_the_environment(
     calls = _serve(service_environment, oracle_model_path, "--workers", "2")
     assert calls == [
         (
-            ("seg2reg.service.app:app_from_environment",),
+            ("seg2reg.service.rest.app:app_from_environment",),
             {
                 "factory": True,
                 "host": "127.0.0.1",
                 "port": 8123,
                 "workers": 2,
                 "log_level": "info",
-                "http": "seg2reg.service.connections:GuardedHttpTools",
+                "http": "seg2reg.service.rest.connections:GuardedHttpTools",
                 "timeout_keep_alive": 5,
             },
         )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from seg2reg.service.geometry.polygon import orient_counterclockwise, points_in_polygon
+from seg2reg.service.core.geometry.polygon import orient_counterclockwise, points_in_polygon
 
 HAND_MADE_ROOMS = {
     # camera off-centre in a 5 × 4 cuboid

@@ -11,11 +11,11 @@ import pytest
 import shapely
 
 from seg2reg.data.errors import DatasetError
-from seg2reg.data.horizonnet import write_label_cor
+from seg2reg.data.horizonnet_folders import write_label_cor
 from seg2reg.data.labelled import load_labelled_dir, room_group
 from seg2reg.data.painted import PaintedRooms
 from seg2reg.data.registry import build_dataset
-from seg2reg.service.geometry.rectify import gravity_to_rotation, tilt_to_rotation
+from seg2reg.service.core.geometry.rectify import gravity_to_rotation, tilt_to_rotation
 
 CAMERA_M = 1.2
 

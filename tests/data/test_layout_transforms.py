@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from seg2reg.data.augment import transforms as T
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.polygon import signed_area
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.polygon import signed_area
 
 SQUARE_ISH = np.array([[-1.0, -2.0], [3.0, -2.0], [3.0, 1.0], [-1.0, 1.0]])  # counter-clockwise
 

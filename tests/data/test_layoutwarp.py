@@ -8,9 +8,9 @@ import pytest
 from seg2reg.data.augment import transforms as T
 from seg2reg.data.augment.layoutwarp import backward_maps, edge_backward_matrices, layout_warp, warp_sample
 from seg2reg.data.sample import LayoutSample
-from seg2reg.service.errors import InvalidImageError, InvalidParameterError
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.layout_maps import surface_labels
+from seg2reg.service.core.errors import InvalidImageError, InvalidParameterError
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.layout_maps import surface_labels
 
 H, W = 128, 256
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from seg2reg.data.errors import DatasetError
-from seg2reg.data.horizonnet import (
+from seg2reg.data.horizonnet_folders import (
     CornerLabel,
     corners_to_layout,
     layout_to_corners,
@@ -22,8 +22,8 @@ from seg2reg.data.horizonnet import (
 from seg2reg.data.images import image_size, read_rgb
 from seg2reg.data.panoannotator import load_panoannotator_dir, read_panoannotator_json, write_panoannotator_json
 from seg2reg.data.sample import LayoutSample
-from seg2reg.service.geometry.layout_maps import surface_labels
-from seg2reg.service.geometry.polygon import orient_counterclockwise, signed_area
+from seg2reg.service.core.geometry.layout_maps import surface_labels
+from seg2reg.service.core.geometry.polygon import orient_counterclockwise, signed_area
 
 H, W = 64, 128
 L_ROOM = np.array([[-2.0, -1.5], [3.0, -1.5], [3.0, 1.0], [0.5, 1.0], [0.5, 2.5], [-2.0, 2.5]])

@@ -15,13 +15,13 @@ import cv2
 import numpy as np
 import pytest
 
-from seg2reg.data.horizonnet import corners_to_layout, read_label_cor
+from seg2reg.data.horizonnet_folders import corners_to_layout, read_label_cor
 from seg2reg.data.panoannotator import load_panoannotator_file
 from seg2reg.data.sample import LayoutSample
 from seg2reg.data.zind import load_zind, zind_filter_counts
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.layout_maps import boundary_rows
-from seg2reg.service.geometry.polygon import orient_counterclockwise, signed_area
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.layout_maps import boundary_rows
+from seg2reg.service.core.geometry.polygon import orient_counterclockwise, signed_area
 
 MP3D_STEM = "mp3d_1LXtFkjw3qL_4b77e304d83943999198c3cd4457512c"
 PRIMARY_INSIDE = [

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from seg2reg.data.mixture import MixedSamples
-from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.core.errors import InvalidParameterError
 
 
 @pytest.mark.parametrize("fraction", [0.0, 0.25, 0.5, 0.3])

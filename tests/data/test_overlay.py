@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from seg2reg.data.overlay import default_thickness, draw_layout
-from seg2reg.service.geometry.layout_maps import boundary_rows
+from seg2reg.service.core.geometry.layout_maps import boundary_rows
 
 H, W = 128, 256
 # A room whose wall–floor line crosses the seam (column 0 = W looks along −y) at an angle.

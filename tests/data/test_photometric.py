@@ -8,7 +8,7 @@ import pytest
 
 from seg2reg.data.augment import photometric as P
 from seg2reg.data.sample import LayoutSample
-from seg2reg.service.errors import InvalidImageError, InvalidParameterError
+from seg2reg.service.core.errors import InvalidImageError, InvalidParameterError
 
 
 @pytest.fixture(scope="module")

@@ -9,9 +9,9 @@ import shapely
 from seg2reg.data.augment import transforms
 from seg2reg.data.augment.random_warp import RandomLayoutWarp, RandomLayoutWarpConfig
 from seg2reg.data.sample import LayoutSample
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.layout_maps import surface_labels
-from seg2reg.service.geometry.polygon import signed_area
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.layout_maps import surface_labels
+from seg2reg.service.core.geometry.polygon import signed_area
 
 H, W = 64, 128
 EVERYTHING = RandomLayoutWarpConfig(

@@ -24,9 +24,9 @@ from seg2reg.data.synth import (
 from seg2reg.data.synth.batch import contact_sheet, parse_size
 from seg2reg.data.synth.config import load_synth_config
 from seg2reg.data.synth.rooms import _min_wall_gap, sample_room
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.layout_maps import FLOOR, WALL, surface_labels
-from seg2reg.service.geometry.polygon import points_in_polygon, signed_area
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.layout_maps import FLOOR, WALL, surface_labels
+from seg2reg.service.core.geometry.polygon import points_in_polygon, signed_area
 
 H, W = 64, 128
 PLAIN = SynthConfig(furniture=False, camera_effects=False, include_surface_labels=True)

@@ -10,8 +10,8 @@ import pytest
 from seg2reg.data.synth import SynthConfig, generate_sample, generator, render
 from seg2reg.data.synth.adjacent import AdjacentRoom, BeyondSurfaces, beyond_columns, sample_adjacent_rooms
 from seg2reg.data.synth.openings import Opening
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.layout_maps import WALL
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.layout_maps import WALL
 
 SQUARE = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0]])
 CAMERA = np.array([2.0, 2.0])

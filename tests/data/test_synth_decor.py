@@ -11,9 +11,9 @@ from shapely.geometry import Polygon
 from seg2reg.data.synth import SynthConfig, generate_sample, generator
 from seg2reg.data.synth.decor import Rug, WallItem, paint_rugs, rug_outline, sample_rugs, sample_wall_decor
 from seg2reg.data.synth.openings import Opening
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.layout_maps import WALL, surface_labels
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.layout_maps import WALL, surface_labels
 
 H, W = 64, 128
 BUSY = SynthConfig(

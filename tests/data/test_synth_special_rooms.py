@@ -19,8 +19,8 @@ from seg2reg.data.synth.special_rooms import (
     sliding_closet_openings,
     wire_shelving,
 )
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.equirect import metres_to_canonical
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.equirect import metres_to_canonical
 
 HALLWAYS = SynthConfig(hallway_probability=1.0)
 CLOSETS = SynthConfig(closet_probability=1.0)

@@ -13,8 +13,8 @@ import pytest
 
 from seg2reg.data.errors import DatasetError
 from seg2reg.data.zind import load_zind, zind_filter_counts
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.polygon import orient_counterclockwise, signed_area
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.polygon import orient_counterclockwise, signed_area
 
 L_ROOM = np.array([[-2.0, -1.5], [3.0, -1.5], [3.0, 1.0], [0.5, 1.0], [0.5, 2.5], [-2.0, 2.5]])  # paper, CCW
 VISIBLE = np.array([[-2.0, -1.5], [3.0, -1.5], [3.0, 1.0], [-2.0, 1.0]])

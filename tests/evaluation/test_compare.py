@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from seg2reg.cli.main import app
 from seg2reg.evaluation.compare import bootstrap_interval, compare_reports
-from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.core.errors import InvalidParameterError
 
 
 def _report(

@@ -22,7 +22,7 @@ from seg2reg.evaluation.evaluate import (
     summarise,
     visibility_bucket,
 )
-from seg2reg.service.layout import Layout
+from seg2reg.service.core.layout import Layout
 from tests.service.oracle_model import (
     ORACLE_LAYOUT_HEIGHT,
     ORACLE_ROOM,

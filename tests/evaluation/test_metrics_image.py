@@ -1,4 +1,4 @@
-"""Corner error and pixel error (``seg2reg.service.metrics_image``) on layouts computed by hand."""
+"""Corner error and pixel error (``seg2reg.service.core.metrics_image``) on layouts computed by hand."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import shapely
 
-from seg2reg.service.geometry.layout_maps import CEILING, FLOOR, WALL
-from seg2reg.service.metrics_image import IMAGE_HEIGHT, IMAGE_WIDTH, corner_error_pct, pixel_error_pct
+from seg2reg.service.core.geometry.layout_maps import CEILING, FLOOR, WALL
+from seg2reg.service.core.metrics_image import IMAGE_HEIGHT, IMAGE_WIDTH, corner_error_pct, pixel_error_pct
 
 SQUARE = np.array([[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]])
 HEIGHT = 2.8

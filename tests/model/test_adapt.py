@@ -15,7 +15,7 @@ from seg2reg.data.labelled import labels_digest, load_labelled_dir
 from seg2reg.data.painted import PaintedRooms
 from seg2reg.model.onnx_restore import read_metadata
 from seg2reg.model.training.adapt import AdaptRecipe, adapt, file_sha256
-from seg2reg.service.predictor import BUNDLED_MODEL_PATH, LayoutPredictor
+from seg2reg.service.runtime.predictor import BUNDLED_MODEL_PATH, LayoutPredictor
 
 
 def _labelled_folder(root: Path, n: int = 4) -> Path:

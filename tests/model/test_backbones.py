@@ -12,7 +12,7 @@ torch = pytest.importorskip("torch")
 from seg2reg.model.backbones import create_backbone, list_backbones  # noqa: E402
 from seg2reg.model.backbones.swin import SwinBlock, window_attention_mask  # noqa: E402
 from seg2reg.model.backbones.weights import BackboneWeightsError, map_reference_state_dict  # noqa: E402
-from seg2reg.service.errors import InvalidParameterError  # noqa: E402
+from seg2reg.service.core.errors import InvalidParameterError  # noqa: E402
 
 pytestmark = pytest.mark.torch
 

@@ -23,9 +23,9 @@ from seg2reg.model.network import DensityNetConfig, build_network
 from seg2reg.model.training import state, trainer
 from seg2reg.model.training.config import TrainConfig, load_config, save_config
 from seg2reg.model.training.data import TrainingItem, collate, prepare_targets
-from seg2reg.service import decoders as runtime
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry import boundary, equirect, layout_maps
+from seg2reg.service.core import decoders as runtime
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry import boundary, equirect, layout_maps
 
 pytestmark = [pytest.mark.torch, pytest.mark.usefixtures("one_torch_thread")]
 

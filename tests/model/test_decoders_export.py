@@ -19,13 +19,13 @@ from seg2reg.model import decoders
 from seg2reg.model.checkpoint import save_checkpoint
 from seg2reg.model.export import export_onnx
 from seg2reg.model.network import DensityNet, DensityNetConfig
-from seg2reg.service.decoders import decode_layout
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.metrics import iou_2d
-from seg2reg.service.model_metadata import ModelMetadata
-from seg2reg.service.onnx_runtime import ort
-from seg2reg.service.options import LayoutOptions
-from seg2reg.service.predictor import LayoutPredictor
+from seg2reg.service.core.decoders import decode_layout
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.metrics import iou_2d
+from seg2reg.service.core.model_metadata import ModelMetadata
+from seg2reg.service.core.options import LayoutOptions
+from seg2reg.service.runtime.onnx_runtime import ort
+from seg2reg.service.runtime.predictor import LayoutPredictor
 
 pytestmark = pytest.mark.torch
 

@@ -23,9 +23,9 @@ from seg2reg.model.checkpoint import load_checkpoint, save_checkpoint  # noqa: E
 from seg2reg.model.export import ExportError, export_onnx, parity_case_passes  # noqa: E402
 from seg2reg.model.network import DensityNet, DensityNetConfig  # noqa: E402
 from seg2reg.model.parity import ParityCase  # noqa: E402
-from seg2reg.service.model_metadata import ModelMetadata  # noqa: E402
-from seg2reg.service.onnx_runtime import ort  # noqa: E402
-from seg2reg.service.options import LayoutOptions  # noqa: E402
+from seg2reg.service.core.model_metadata import ModelMetadata  # noqa: E402
+from seg2reg.service.core.options import LayoutOptions  # noqa: E402
+from seg2reg.service.runtime.onnx_runtime import ort  # noqa: E402
 
 pytestmark = pytest.mark.torch
 
@@ -143,7 +143,7 @@ def test_int8_export_fuses_its_convolutions(exported: dict, tmp_path: Path) -> N
 
 
 def test_layout_predictor_runs_the_exported_model(exported: dict) -> None:
-    predictor_module = pytest.importorskip("seg2reg.service.predictor")
+    predictor_module = pytest.importorskip("seg2reg.service.runtime.predictor")
     predictor = predictor_module.LayoutPredictor(exported["out"], intra_op_threads=1)
     assert predictor.input_size == (64, 128)
     image = generate_sample(3, 128, 256).image
@@ -241,7 +241,7 @@ def test_an_ill_conditioned_layout_is_judged_against_its_own_stability() -> None
 
 def test_layout_stability_separates_a_room_from_noise() -> None:
     from seg2reg.model.parity import layout_stability
-    from seg2reg.service.geometry.layout_maps import density_logits_from_layout
+    from seg2reg.service.core.geometry.layout_maps import density_logits_from_layout
 
     box = np.array([[-2.0, -1.5], [2.5, -1.5], [2.5, 2.0], [-2.0, 2.0]])
     room = density_logits_from_layout(box, 2.8, 64, 128).astype(np.float32)
@@ -252,8 +252,8 @@ def test_layout_stability_separates_a_room_from_noise() -> None:
 
 def test_an_8_bit_model_requantized_to_7_bits_keeps_its_weights_and_runs_exactly(tmp_path: Path) -> None:
     from seg2reg.model.quantize import requantize_seven_bit
-    from seg2reg.service.int8_kernels import SEVEN_BIT_WEIGHTS, fused_int8_overflows
-    from seg2reg.service.predictor import LayoutPredictor
+    from seg2reg.service.runtime.int8_kernels import SEVEN_BIT_WEIGHTS, fused_int8_overflows
+    from seg2reg.service.runtime.predictor import LayoutPredictor
     from tests.bundled import EIGHT_BIT_MODEL
 
     out = tmp_path / "seven.onnx"

@@ -20,7 +20,7 @@ from seg2reg.model.checkpoint import load_checkpoint  # noqa: E402
 from seg2reg.model.network import DensityNetConfig, build_network  # noqa: E402
 from seg2reg.model.training import finetune, trainer  # noqa: E402
 from seg2reg.model.training.config import FinetuneConfig, OptimConfig, TrainConfig, load_config, save_config  # noqa: E402
-from seg2reg.service.errors import InvalidParameterError  # noqa: E402
+from seg2reg.service.core.errors import InvalidParameterError  # noqa: E402
 
 pytestmark = [pytest.mark.torch, pytest.mark.usefixtures("one_torch_thread")]
 

@@ -14,7 +14,7 @@ from seg2reg.data.painted import PaintedRooms
 from seg2reg.model import losses, render
 from seg2reg.model.network import DensityNetConfig, build_network
 from seg2reg.model.training.data import LayoutTrainingSet, collate, prepare_targets
-from seg2reg.service.geometry import layout_maps
+from seg2reg.service.core.geometry import layout_maps
 
 pytestmark = [pytest.mark.torch, pytest.mark.usefixtures("one_torch_thread")]
 

@@ -12,8 +12,8 @@ from seg2reg.model.network import DensityNet
 from seg2reg.model.onnx_file import ort_logit_function
 from seg2reg.model.onnx_restore import conv_batchnorm_pairs, restore_network
 from seg2reg.model.parity import synthetic_inputs
-from seg2reg.service.errors import InvalidModelError
-from seg2reg.service.predictor import BUNDLED_MODEL_PATH
+from seg2reg.service.core.errors import InvalidModelError
+from seg2reg.service.runtime.predictor import BUNDLED_MODEL_PATH
 from tests.bundled import EXAMPLE_IMAGE
 
 

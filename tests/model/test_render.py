@@ -10,8 +10,8 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from seg2reg.model import render
-from seg2reg.service.errors import InvalidDensityError, InvalidParameterError
-from seg2reg.service.geometry import layout_maps, raymarch
+from seg2reg.service.core.errors import InvalidDensityError, InvalidParameterError
+from seg2reg.service.core.geometry import layout_maps, raymarch
 
 pytestmark = pytest.mark.torch
 

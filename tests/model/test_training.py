@@ -26,8 +26,8 @@ from seg2reg.model.training import state, trainer
 from seg2reg.model.training.config import TrainConfig, load_config, save_config
 from seg2reg.model.training.data import LayoutTrainingSet, build_augmentation, collate, prepare_targets
 from seg2reg.model.training.validation import layout_scores
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.polygon import points_in_polygon
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.polygon import points_in_polygon
 
 pytestmark = [pytest.mark.torch, pytest.mark.usefixtures("one_torch_thread")]
 

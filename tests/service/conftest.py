@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from seg2reg.service.app import create_app
-from seg2reg.service.settings import ServiceSettings
+from seg2reg.service.rest.app import create_app
+from seg2reg.service.rest.settings import ServiceSettings
 from tests.service.oracle_model import oracle_model_path, panorama_png
 
 __all__ = ["client", "oracle_model_path", "panorama_png"]

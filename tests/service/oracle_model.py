@@ -21,9 +21,9 @@ import pytest
 from numpy.typing import NDArray
 from onnx import TensorProto, helper, numpy_helper
 
-from seg2reg.service.decoders.seg2reg import OUTPUT_NAME
-from seg2reg.service.geometry.layout_maps import density_logits_from_layout
-from seg2reg.service.model_metadata import INPUT_NAME, ModelMetadata
+from seg2reg.service.core.decoders.seg2reg import OUTPUT_NAME
+from seg2reg.service.core.geometry.layout_maps import density_logits_from_layout
+from seg2reg.service.core.model_metadata import INPUT_NAME, ModelMetadata
 
 ORACLE_ROOM = np.array([[-1.4, -1.1], [2.6, -1.1], [2.9, 1.0], [0.4, 2.3], [-1.4, 1.6]])
 """A convex, non-Manhattan pentagon around the camera, canonical units (camera 1.6 high)."""

@@ -15,22 +15,22 @@ import pytest
 import shapely
 
 from seg2reg.data.synth import generate_sample
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.rectify import (
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.rectify import (
     aligned_to_input_pixels,
     gravity_to_rotation,
     input_to_aligned_pixels,
     rectify_panorama,
     yaw_rotation,
 )
-from seg2reg.service.geometry.upright import MIN_CONFIDENCE, Alignment
-from seg2reg.service.layout import Layout
-from seg2reg.service.options import ALIGN_MODES, LayoutOptions
-from seg2reg.service.outputs import horizonnet, mesh
+from seg2reg.service.core.geometry.upright import MIN_CONFIDENCE, Alignment
+from seg2reg.service.core.layout import Layout
+from seg2reg.service.core.options import ALIGN_MODES, LayoutOptions
+from seg2reg.service.core.quality import layout_warnings
+from seg2reg.service.outputs import horizonnet_json, mesh
+from seg2reg.service.outputs.document import LayoutResponse, ModelInfo
 from seg2reg.service.outputs.overlay import draw_layout, overlay_png, render_overlay
-from seg2reg.service.predictor import LayoutPredictor
-from seg2reg.service.quality import layout_warnings
-from seg2reg.service.schemas import LayoutResponse, ModelInfo
+from seg2reg.service.runtime.predictor import LayoutPredictor
 from tests.service.oracle_model import INPUT_HEIGHT, echo_model, oracle_metadata, random_panorama
 
 H, W = 256, 512
@@ -240,16 +240,16 @@ def test_unaligned_overlays_are_unchanged_byte_for_byte() -> None:
 def test_horizonnet_corners_of_a_levelled_layout_are_input_pixels() -> None:
     rotation = _tilt(12.0, 6.0)
     levelled = _layout(_alignment(rotation), True)
-    aligned = horizonnet.layout_corners(_layout(), 1024, 512)
-    mapped = horizonnet.layout_corners(levelled, 1024, 512)
+    aligned = horizonnet_json.layout_corners(_layout(), 1024, 512)
+    mapped = horizonnet_json.layout_corners(levelled, 1024, 512)
     for ours, theirs in ((mapped.ceiling, aligned.ceiling), (mapped.floor, aligned.floor)):
         back = input_to_aligned_pixels(ours[:, ::-1], rotation, 512, 1024)[:, ::-1]
         np.testing.assert_allclose(back, theirs, atol=1e-6)
         assert np.abs(ours - theirs).max() > 10  # really moved
-    document = horizonnet.inference_document(levelled, 1024, 512)
+    document = horizonnet_json.inference_document(levelled, 1024, 512)
     uv = np.stack([mapped.ceiling, mapped.floor], axis=1).reshape(-1, 2) / [1024, 512]
     np.testing.assert_allclose(document["uv"], uv)
-    assert horizonnet.label_cor_text(_layout(_alignment(rotation)), 1024, 512) == horizonnet.label_cor_text(
+    assert horizonnet_json.label_cor_text(_layout(_alignment(rotation)), 1024, 512) == horizonnet_json.label_cor_text(
         _layout(), 1024, 512
     )
 

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from seg2reg.service.allocator import retain_freed_memory
+from seg2reg.service.core.allocator import retain_freed_memory
 
 GLIBC = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
 
@@ -20,8 +20,8 @@ GLIBC = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
 _PROBE = """
 import ctypes, json, resource, sys
 import numpy as np
-from seg2reg.service import allocator, layout
-from seg2reg.service.geometry.layout_maps import density_logits_from_layout
+from seg2reg.service.core import allocator, layout
+from seg2reg.service.core.geometry.layout_maps import density_logits_from_layout
 if sys.argv[1] == "retain":
     assert allocator.retain_freed_memory()
 else:

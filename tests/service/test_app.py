@@ -11,15 +11,15 @@ import pytest
 from fastapi.testclient import TestClient
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from seg2reg.service import errors
-from seg2reg.service.api import get_predictor, layout_options
-from seg2reg.service.app import MULTIPART_OVERHEAD_BYTES, create_app, http_status
-from seg2reg.service.errors import OverloadedError, UnauthorizedError
-from seg2reg.service.layout import density_to_layout
-from seg2reg.service.middleware import BodyLimits
-from seg2reg.service.options import DEFAULT_SIMPLIFY_M, LayoutOptions
-from seg2reg.service.schemas import SCHEMA_VERSION, LayoutResponse
-from seg2reg.service.settings import ServiceSettings
+from seg2reg.service.core import errors
+from seg2reg.service.core.errors import OverloadedError, UnauthorizedError
+from seg2reg.service.core.layout import density_to_layout
+from seg2reg.service.core.options import DEFAULT_SIMPLIFY_M, LayoutOptions
+from seg2reg.service.outputs.document import SCHEMA_VERSION, LayoutResponse
+from seg2reg.service.rest.api import get_predictor, layout_options
+from seg2reg.service.rest.app import MULTIPART_OVERHEAD_BYTES, create_app, http_status
+from seg2reg.service.rest.middleware import BodyLimits
+from seg2reg.service.rest.settings import ServiceSettings
 from tests.bundled import BUNDLED_MODEL_NAME
 from tests.service.oracle_model import encode_image, oracle_logits, write_oracle_model
 
@@ -116,7 +116,7 @@ def test_the_plan_source_field_and_setting_reach_the_predictor(oracle_model_path
 def _tilted_room_png() -> bytes:
     """A synthetic room photographed 10° nose-up: the alignment levels it (the oracle ignores pixels)."""
     from seg2reg.data.synth import generate_sample
-    from seg2reg.service.geometry.rectify import gravity_to_rotation, rectify_panorama
+    from seg2reg.service.core.geometry.rectify import gravity_to_rotation, rectify_panorama
 
     up = np.radians(10.0)
     levelling = gravity_to_rotation([0.0, -np.sin(up), np.cos(up)])

@@ -12,9 +12,9 @@ import pytest
 from fastapi.testclient import TestClient
 from pydantic import ValidationError
 
-from seg2reg.service.app import create_app
-from seg2reg.service.errors import InvalidModelError
-from seg2reg.service.settings import ServiceSettings
+from seg2reg.service.core.errors import InvalidModelError
+from seg2reg.service.rest.app import create_app
+from seg2reg.service.rest.settings import ServiceSettings
 
 RECOVERY_BOUND_S = 10.0
 """The issue's target: ready again within 10 s of the cause of the failures being gone."""

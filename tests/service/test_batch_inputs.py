@@ -11,7 +11,7 @@ pq = pytest.importorskip("pyarrow.parquet")
 import pyarrow as pa
 
 from seg2reg.service.batch.inputs import BatchInput, discover_inputs, source_stamp
-from seg2reg.service.errors import InvalidParameterError
+from seg2reg.service.core.errors import InvalidParameterError
 
 
 def _touch(path: Path) -> Path:

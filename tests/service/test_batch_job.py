@@ -16,9 +16,9 @@ pq = pytest.importorskip("pyarrow.parquet")
 from seg2reg.service.batch import BatchConfig, LocalEngine, WorkerSetup, read_results, run_batch
 from seg2reg.service.batch.rows import LAYOUT_FIELDS, SCHEMA
 from seg2reg.service.batch.store import JobLockedError, PartStore
-from seg2reg.service.options import LayoutOptions
-from seg2reg.service.predictor import LayoutPredictor
-from seg2reg.service.schemas import LayoutResponse, ModelInfo
+from seg2reg.service.core.options import LayoutOptions
+from seg2reg.service.outputs.document import LayoutResponse, ModelInfo
+from seg2reg.service.runtime.predictor import LayoutPredictor
 from tests.service.batch_helpers import FAST, children_of, stable_rows, write_panoramas
 
 

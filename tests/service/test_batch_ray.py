@@ -18,7 +18,7 @@ pytest.importorskip("ray.data")
 from seg2reg.service.batch import BatchConfig, LocalEngine, WorkerSetup, read_results, run_batch
 from seg2reg.service.batch.ray_engine import RayEngine
 from seg2reg.service.batch.store import PartStore
-from seg2reg.service.options import LayoutOptions
+from seg2reg.service.core.options import LayoutOptions
 from tests.service.batch_helpers import FAST, stable_rows, write_panoramas
 
 pytestmark = pytest.mark.slow

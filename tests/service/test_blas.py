@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from threadpoolctl import ThreadpoolController
 
-from seg2reg.service.blas import one_blas_thread
+from seg2reg.service.runtime.blas import one_blas_thread
 
 
 def _blas_threads() -> list[int]:

@@ -1,4 +1,4 @@
-"""The confidence signals (``seg2reg.service.confidence``) against values computed independently."""
+"""The confidence signals (``seg2reg.service.core.confidence``) against values computed independently."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import cv2
 import numpy as np
 import pytest
 
-from seg2reg.service import confidence as conf
-from seg2reg.service.geometry import raymarch
-from seg2reg.service.geometry.layout_maps import density_logits_from_layout
-from seg2reg.service.layout import density_to_layout
-from seg2reg.service.options import LayoutOptions
+from seg2reg.service.core import confidence as conf
+from seg2reg.service.core.geometry import raymarch
+from seg2reg.service.core.geometry.layout_maps import density_logits_from_layout
+from seg2reg.service.core.layout import density_to_layout
+from seg2reg.service.core.options import LayoutOptions
 
 SQUARE = np.array([[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]])
 """Counter-clockwise; wall 0 is y = −2, wall 1 x = 2, wall 2 y = 2, wall 3 x = −2."""

@@ -1,5 +1,5 @@
 """Issue 35, item 4: a header-read timeout and a cap on open connections, as settings, under
-``seg2reg serve``'s real uvicorn (``service/connections.py``), driven by raw sockets."""
+``seg2reg serve``'s real uvicorn (``service/rest/connections.py``), driven by raw sockets."""
 
 from __future__ import annotations
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from seg2reg.service.cpus import available_cpus, cgroup_cpu_quota
-from seg2reg.service.settings import ServiceSettings
+from seg2reg.service.rest.settings import ServiceSettings
+from seg2reg.service.runtime.cpus import available_cpus, cgroup_cpu_quota
 
 
 def _tree(tmp_path: Path, membership: str, files: dict[str, str]) -> tuple[Path, Path]:
@@ -68,7 +68,7 @@ def test_the_default_concurrency_follows_the_container_not_the_host(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, sixty_four_cores: None
 ) -> None:
     root, self_cgroup = _tree(tmp_path, "0::/\n", {"cpu.max": "200000 100000"})
-    monkeypatch.setattr("seg2reg.service.settings.available_cpus", lambda: available_cpus(root, self_cgroup))
+    monkeypatch.setattr("seg2reg.service.rest.settings.available_cpus", lambda: available_cpus(root, self_cgroup))
     settings = ServiceSettings()
     assert settings.concurrency == 2 and settings.threads_per_inference == 1
     assert ServiceSettings(max_concurrent=1).threads_per_inference == 2

@@ -11,20 +11,20 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from seg2reg.service.app import create_app
-from seg2reg.service.decoders import decode_layout
-from seg2reg.service.decoders.horizonnet import corner_peaks
-from seg2reg.service.decoders.outputs import mean_outputs, view_outputs
-from seg2reg.service.errors import InvalidDensityError, InvalidModelError, NoValidLayoutError
-from seg2reg.service.geometry import boundary, equirect, layout_maps
-from seg2reg.service.geometry.polygon import visibility_polygon
-from seg2reg.service.metrics import iou_2d
-from seg2reg.service.model_metadata import ModelMetadata
-from seg2reg.service.options import LayoutOptions
-from seg2reg.service.predictor import LayoutPredictor
-from seg2reg.service.quality import layout_warnings
-from seg2reg.service.schemas import LayoutResponse
-from seg2reg.service.settings import ServiceSettings
+from seg2reg.service.core.decoders import decode_layout
+from seg2reg.service.core.decoders.horizonnet import corner_peaks
+from seg2reg.service.core.decoders.outputs import mean_outputs, view_outputs
+from seg2reg.service.core.errors import InvalidDensityError, InvalidModelError, NoValidLayoutError
+from seg2reg.service.core.geometry import boundary, equirect, layout_maps
+from seg2reg.service.core.geometry.polygon import visibility_polygon
+from seg2reg.service.core.metrics import iou_2d
+from seg2reg.service.core.model_metadata import ModelMetadata
+from seg2reg.service.core.options import LayoutOptions
+from seg2reg.service.core.quality import layout_warnings
+from seg2reg.service.outputs.document import LayoutResponse
+from seg2reg.service.rest.app import create_app
+from seg2reg.service.rest.settings import ServiceSettings
+from seg2reg.service.runtime.predictor import LayoutPredictor
 from tests.service.oracle_model import encode_image, random_panorama, write_constant_model
 
 BOX = np.array([[-2.0, -1.5], [2.5, -1.5], [2.5, 3.0], [-2.0, 3.0]])

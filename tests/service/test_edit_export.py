@@ -13,7 +13,7 @@ import shapely
 from fastapi.testclient import TestClient
 
 from seg2reg.data.labelled import layout_json_record
-from seg2reg.service.edits import MAX_CORNERS
+from seg2reg.service.outputs.edits import MAX_CORNERS
 from tests.service.test_outputs_mesh import read_glb
 
 SVG = "{http://www.w3.org/2000/svg}"

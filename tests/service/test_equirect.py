@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.layout_maps import (
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.layout_maps import (
     CEILING,
     FLOOR,
     WALL,
@@ -15,7 +15,7 @@ from seg2reg.service.geometry.layout_maps import (
     exterior_mask,
     surface_labels,
 )
-from seg2reg.service.geometry.polygon import (
+from seg2reg.service.core.geometry.polygon import (
     orient_counterclockwise,
     points_in_polygon,
     ray_polygon_intersection,

@@ -6,9 +6,10 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from seg2reg.service import edits, errors
-from seg2reg.service.app import HTTP_STATUS
-from seg2reg.service.request_errors import http_error
+from seg2reg.service.core import errors
+from seg2reg.service.outputs import edits
+from seg2reg.service.rest.app import HTTP_STATUS
+from seg2reg.service.rest.request_errors import http_error
 
 ROOT = Path(__file__).resolve().parents[2]
 SERVICE_MODULES = ("app.py", "middleware.py", "connections.py", "edit_routes.py", "api.py")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from seg2reg.service.files import atomic_path, write_atomically
+from seg2reg.service.core.files import atomic_path, write_atomically
 
 
 def test_write_atomically_creates_folders_and_replaces(tmp_path: Path) -> None:

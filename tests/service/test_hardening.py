@@ -20,12 +20,12 @@ import pytest
 from fastapi.testclient import TestClient
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from seg2reg.service.admission import Admission
-from seg2reg.service.app import create_app
-from seg2reg.service.errors import InvalidModelError, OverloadedError
-from seg2reg.service.image_io import ImageLimits, decoded_bytes
-from seg2reg.service.middleware import BodyLimits, LoadShedding
-from seg2reg.service.settings import ServiceSettings
+from seg2reg.service.core.errors import InvalidModelError, OverloadedError
+from seg2reg.service.rest.admission import Admission
+from seg2reg.service.rest.app import create_app
+from seg2reg.service.rest.middleware import BodyLimits, LoadShedding
+from seg2reg.service.rest.settings import ServiceSettings
+from seg2reg.service.runtime.image_io import ImageLimits, decoded_bytes
 from tests.service.oracle_model import encode_image, oracle_logits, oracle_metadata, oracle_model, random_panorama
 
 
@@ -412,7 +412,7 @@ def test_predicting_leaves_no_onnxruntime_telemetry_files(
     image = tmp_path / "pano.png"
     image.write_bytes(panorama_png)
     script = (
-        "from seg2reg.service.predictor import LayoutPredictor\n"
+        "from seg2reg.service.runtime.predictor import LayoutPredictor\n"
         f"LayoutPredictor({str(oracle_model_path)!r}, intra_op_threads=1).predict({str(image)!r})\n"
     )
     written = {

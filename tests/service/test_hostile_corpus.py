@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from seg2reg.service.app import create_app
-from seg2reg.service.settings import ServiceSettings
+from seg2reg.service.rest.app import create_app
+from seg2reg.service.rest.settings import ServiceSettings
 from tests.assets.make_hostile_images import EXPECTED, MAX_FILE_BYTES, OUT, builders
 from tests.service.test_error_table import _table
 
@@ -59,8 +59,8 @@ def test_the_worst_files_are_refused_within_an_address_space_limit() -> None:
     script = textwrap.dedent(
         f"""
         import json, resource, sys
-        from seg2reg.service.errors import Seg2RegError
-        from seg2reg.service.image_io import KNOWN_FORMATS, ImageLimits, read_image
+        from seg2reg.service.core.errors import Seg2RegError
+        from seg2reg.service.runtime.image_io import KNOWN_FORMATS, ImageLimits, read_image
         import numpy as np, cv2
         with open("/proc/self/status") as status:
             vm = next(int(line.split()[1]) * 1024 for line in status if line.startswith("VmSize:"))

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from seg2reg.service.errors import ImageTooLargeError, InvalidImageError, InvalidParameterError
-from seg2reg.service.image_io import (
+from seg2reg.service.core.errors import ImageTooLargeError, InvalidImageError, InvalidParameterError
+from seg2reg.service.runtime.image_io import (
     KNOWN_FORMATS,
     OPENCV_PIXEL_LIMIT_VARIABLE,
     ImageLimits,
@@ -203,8 +203,8 @@ def test_opencvs_own_pixel_limit_is_an_invalid_image() -> None:
     # OpenCV reads OPENCV_IO_MAX_IMAGE_PIXELS once, at import: check it in a fresh process.
     script = (
         "import numpy as np, cv2\n"
-        "from seg2reg.service.errors import InvalidImageError\n"
-        "from seg2reg.service.image_io import read_image\n"
+        "from seg2reg.service.core.errors import InvalidImageError\n"
+        "from seg2reg.service.runtime.image_io import read_image\n"
         "ok, png = cv2.imencode('.png', np.zeros((64, 128, 3), np.uint8))\n"
         "try:\n"
         "    read_image(png.tobytes())\n"
@@ -287,7 +287,7 @@ def test_the_measured_decode_peak_stays_within_the_charge(tmp_path: Path) -> Non
     (tmp_path / "small.jpg").write_bytes(_jpeg(64, *PROGRESSIVE_444))
     script = (
         "import sys\n"
-        "from seg2reg.service.image_io import read_image\n"
+        "from seg2reg.service.runtime.image_io import read_image\n"
         "def kib(field):\n"
         "    return next(int(l.split()[1]) for l in open('/proc/self/status') if l.startswith(field))\n"
         "data = sys.stdin.buffer.read()\n"
@@ -320,8 +320,8 @@ def test_the_worker_environment_makes_opencv_refuse_above_the_cap(monkeypatch: p
     assert opencv_pixel_limit_env(5000) == {OPENCV_PIXEL_LIMIT_VARIABLE: "300"}  # a lower one is kept
     script = (
         "import sys\n"
-        "from seg2reg.service.errors import InvalidImageError\n"
-        "from seg2reg.service.image_io import read_image\n"
+        "from seg2reg.service.core.errors import InvalidImageError\n"
+        "from seg2reg.service.runtime.image_io import read_image\n"
         "try:\n"
         "    read_image(sys.stdin.buffer.read())\n"
         "except InvalidImageError as exc:\n"

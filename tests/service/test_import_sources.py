@@ -6,8 +6,8 @@ import ast
 from pathlib import Path
 
 from seg2reg.service import outputs
-from seg2reg.service.decoders import DECODERS
-from seg2reg.service.layout import Layout
+from seg2reg.service.core.decoders import DECODERS
+from seg2reg.service.core.layout import Layout
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -23,12 +23,12 @@ def _imported_from(path: Path, name: str) -> list[str]:
 
 def test_the_edit_routes_take_the_output_registry_from_outputs() -> None:
     assert _imported_from(ROOT / "service" / "edit_routes.py", "OUTPUT_FORMATS") == ["seg2reg.service.outputs"]
-    from seg2reg.service import edit_routes
+    from seg2reg.service.rest import edit_routes
 
     assert edit_routes.OUTPUT_FORMATS is outputs.OUTPUT_FORMATS
 
 
 def test_the_layout_docstring_names_the_runtime_decoder_registry() -> None:
     doc = Layout.__doc__ or ""
-    assert "seg2reg.service.decoders.DECODERS" in doc and "model_metadata.DECODERS" not in doc
+    assert "seg2reg.service.core.decoders.DECODERS" in doc and "model_metadata.DECODERS" not in doc
     assert "seg2reg" in DECODERS  # the registry the docstring points to holds the default decoder

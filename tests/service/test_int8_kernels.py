@@ -1,4 +1,4 @@
-"""When the predictor runs a quantized model unfused (``seg2reg.service.int8_kernels``): 8-bit
+"""When the predictor runs a quantized model unfused (``seg2reg.service.runtime.int8_kernels``): 8-bit
 weights on x86 without VNNI, where the fused kernels' 16-bit pair sums overflow."""
 
 from __future__ import annotations
@@ -9,12 +9,12 @@ import cv2
 import numpy as np
 import pytest
 
-from seg2reg.service import int8_kernels
-from seg2reg.service.int8_kernels import SEVEN_BIT_WEIGHTS, cpu_flags, fused_int8_overflows
-from seg2reg.service.model_metadata import INPUT_NAME
-from seg2reg.service.onnx_runtime import ort
-from seg2reg.service.options import LayoutOptions
-from seg2reg.service.predictor import LayoutPredictor
+from seg2reg.service.core.model_metadata import INPUT_NAME
+from seg2reg.service.core.options import LayoutOptions
+from seg2reg.service.runtime import int8_kernels
+from seg2reg.service.runtime.int8_kernels import SEVEN_BIT_WEIGHTS, cpu_flags, fused_int8_overflows
+from seg2reg.service.runtime.onnx_runtime import ort
+from seg2reg.service.runtime.predictor import LayoutPredictor
 from tests.bundled import EIGHT_BIT_MODEL
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "synthetic_room.jpg"

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 import shapely
 
-from seg2reg.service.errors import InvalidDensityError, NoValidLayoutError
-from seg2reg.service.geometry.layout_maps import density_logits_from_layout
-from seg2reg.service.geometry.polygon import points_in_polygon, signed_area
-from seg2reg.service.layout import Layout, density_to_layout
-from seg2reg.service.metrics import corner_count, iou_2d
-from seg2reg.service.options import DEFAULT_SECONDARY_SAMPLES, LayoutOptions
+from seg2reg.service.core.errors import InvalidDensityError, NoValidLayoutError
+from seg2reg.service.core.geometry.layout_maps import density_logits_from_layout
+from seg2reg.service.core.geometry.polygon import points_in_polygon, signed_area
+from seg2reg.service.core.layout import Layout, density_to_layout
+from seg2reg.service.core.metrics import corner_count, iou_2d
+from seg2reg.service.core.options import DEFAULT_SECONDARY_SAMPLES, LayoutOptions
 
 H, W = 512, 1024
 LAYOUT_HEIGHT = 2.8  # canonical units, camera 1.6 above the floor

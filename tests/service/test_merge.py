@@ -8,8 +8,8 @@ import shapely
 from scipy.sparse import coo_matrix
 from scipy.spatial.distance import pdist, squareform
 
-from seg2reg.service.errors import NoValidLayoutError
-from seg2reg.service.geometry.merge import (
+from seg2reg.service.core.errors import NoValidLayoutError
+from seg2reg.service.core.geometry.merge import (
     deduplicate_on_grid,
     euclidean_mst,
     merge_mst,
@@ -17,9 +17,9 @@ from seg2reg.service.geometry.merge import (
     simple_polygon,
     tree_diameter_path,
 )
-from seg2reg.service.geometry.polygon import points_in_polygon, signed_area
-from seg2reg.service.geometry.secondary import sample_secondary_cameras
-from seg2reg.service.metrics import iou_2d
+from seg2reg.service.core.geometry.polygon import points_in_polygon, signed_area
+from seg2reg.service.core.geometry.secondary import sample_secondary_cameras
+from seg2reg.service.core.metrics import iou_2d
 
 L_ROOM = np.array([[0, 0], [4, 0], [4, 1], [1, 1], [1, 3], [0, 3]], dtype=float)
 

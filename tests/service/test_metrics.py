@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from seg2reg.service.metrics import (
+from seg2reg.service.core.metrics import (
     InvalidPolygonError,
     check_polygon,
     corner_count,

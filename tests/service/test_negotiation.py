@@ -6,8 +6,8 @@ from typing import Optional
 
 import pytest
 
-from seg2reg.service.errors import NotAcceptableError
-from seg2reg.service.negotiation import OUTPUT_FORMATS, choose_output
+from seg2reg.service.core.errors import NotAcceptableError
+from seg2reg.service.rest.negotiation import OUTPUT_FORMATS, choose_output
 
 
 @pytest.mark.parametrize(

@@ -7,10 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.layout_maps import density_logits_from_layout
-from seg2reg.service.layout import density_to_layout
-from seg2reg.service.options import CAMERA_HEIGHT_RANGE_M, MAX_SIMPLIFY_M, POLYGON_KINDS, LayoutOptions
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.layout_maps import density_logits_from_layout
+from seg2reg.service.core.layout import density_to_layout
+from seg2reg.service.core.options import CAMERA_HEIGHT_RANGE_M, MAX_SIMPLIFY_M, POLYGON_KINDS, LayoutOptions
 
 
 @pytest.mark.parametrize(

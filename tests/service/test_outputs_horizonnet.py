@@ -9,12 +9,12 @@ import cv2
 import numpy as np
 import pytest
 
-from seg2reg.data.horizonnet import corners_to_layout, load_horizonnet_dir, read_label_cor
+from seg2reg.data.horizonnet_folders import corners_to_layout, load_horizonnet_dir, read_label_cor
 from seg2reg.data.registry import build_dataset
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry.polygon import orient_counterclockwise
-from seg2reg.service.layout import Layout
-from seg2reg.service.outputs.horizonnet import (
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry.polygon import orient_counterclockwise
+from seg2reg.service.core.layout import Layout
+from seg2reg.service.outputs.horizonnet_json import (
     HORIZONNET_CEILING_Z,
     inference_document,
     inference_json,

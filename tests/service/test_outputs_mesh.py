@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import shapely
 
-from seg2reg.service.errors import MissingDependencyError, Seg2RegError
-from seg2reg.service.geometry.polygon import orient_counterclockwise
-from seg2reg.service.layout import Layout
+from seg2reg.service.core.errors import MissingDependencyError, Seg2RegError
+from seg2reg.service.core.geometry.polygon import orient_counterclockwise
+from seg2reg.service.core.layout import Layout
 from seg2reg.service.outputs import mesh
 
 trimesh = pytest.importorskip("trimesh", reason="the mesh extra (trimesh) is not installed")

@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from seg2reg.service.errors import InvalidImageError
-from seg2reg.service.layout import Layout
+from seg2reg.service.core.errors import InvalidImageError
+from seg2reg.service.core.layout import Layout
 from seg2reg.service.outputs.overlay import DEFAULT_COLOR, draw_layout, overlay_png, render_overlay
 
 ROOM_CANONICAL = np.array([[-2.0, -1.0], [2.5, -1.5], [3.0, 2.0], [-1.5, 2.5]])
@@ -60,7 +60,7 @@ def test_an_identity_rotation_draws_the_same_lines() -> None:
 def test_a_layout_estimated_but_not_levelled_draws_as_before() -> None:
     import dataclasses
 
-    from seg2reg.service.geometry.upright import Alignment
+    from seg2reg.service.core.geometry.upright import Alignment
 
     image = panorama(64)
     tilt = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(0.2), -np.sin(0.2)], [0.0, np.sin(0.2), np.cos(0.2)]])

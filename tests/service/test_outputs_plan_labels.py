@@ -17,8 +17,8 @@ import pytest
 import shapely
 import shapely.affinity
 
-from seg2reg.service.geometry.polygon import orient_counterclockwise
-from seg2reg.service.layout import Layout
+from seg2reg.service.core.geometry.polygon import orient_counterclockwise
+from seg2reg.service.core.layout import Layout
 from seg2reg.service.outputs.plan_svg import SVG_NAMESPACE, plan_svg
 
 NS = {"svg": SVG_NAMESPACE}

@@ -7,7 +7,7 @@ from html.parser import HTMLParser
 
 from fastapi.testclient import TestClient
 
-from seg2reg.service.pages import WEB_DIR
+from seg2reg.service.rest.pages import WEB_DIR
 
 
 class _Assets(HTMLParser):

@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from seg2reg.service.geometry.layout_maps import density_logits_from_layout
-from seg2reg.service.layout import density_to_layout
-from seg2reg.service.metrics import iou_2d
-from seg2reg.service.options import DEFAULT_MIN_PLANE_AGREEMENT, LayoutOptions
+from seg2reg.service.core.geometry.layout_maps import density_logits_from_layout
+from seg2reg.service.core.layout import density_to_layout
+from seg2reg.service.core.metrics import iou_2d
+from seg2reg.service.core.options import DEFAULT_MIN_PLANE_AGREEMENT, LayoutOptions
 
 H, W = 512, 1024
 LAYOUT_HEIGHT = 2.8  # canonical units: the ceiling is 1.2 above the camera

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from seg2reg.service.geometry.polygon import points_in_polygon
+from seg2reg.service.core.geometry.polygon import points_in_polygon
 
 
 def _ray_casting(x: float, y: float, polygon: np.ndarray) -> bool:

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import shapely
 
-from seg2reg.service.geometry.polygon import star_polygon_iou
-from seg2reg.service.geometry.raymarch import ray_directions
+from seg2reg.service.core.geometry.polygon import star_polygon_iou
+from seg2reg.service.core.geometry.raymarch import ray_directions
 
 
 def test_star_polygon_iou_of_nested_regular_polygons_is_the_squared_ratio() -> None:

@@ -8,19 +8,19 @@ import numpy as np
 import pytest
 import shapely
 
-from seg2reg.service.decoders.outputs import check_outputs
-from seg2reg.service.decoders.seg2reg import DECODER as SEG2REG
-from seg2reg.service.errors import (
+from seg2reg.service.core.decoders.outputs import check_outputs
+from seg2reg.service.core.decoders.seg2reg import DECODER as SEG2REG
+from seg2reg.service.core.errors import (
     ImageTooLargeError,
     InvalidImageError,
     InvalidModelError,
     InvalidParameterError,
     NoValidLayoutError,
 )
-from seg2reg.service.layout import density_to_layout
-from seg2reg.service.model_metadata import ModelMetadata
-from seg2reg.service.options import DEFAULT_SIMPLIFY_M, LayoutOptions
-from seg2reg.service.predictor import LayoutPredictor
+from seg2reg.service.core.layout import density_to_layout
+from seg2reg.service.core.model_metadata import ModelMetadata
+from seg2reg.service.core.options import DEFAULT_SIMPLIFY_M, LayoutOptions
+from seg2reg.service.runtime.predictor import LayoutPredictor
 from tests.service.oracle_model import (
     INPUT_HEIGHT,
     INPUT_WIDTH,

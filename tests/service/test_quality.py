@@ -1,4 +1,4 @@
-"""Warnings of a layout: computed once (``seg2reg.service.quality``), the same in JSON and on the CLI."""
+"""Warnings of a layout: computed once (``seg2reg.service.core.quality``), the same in JSON and on the CLI."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ from typing import Optional
 
 import numpy as np
 
-from seg2reg.service.geometry.upright import MIN_CONFIDENCE, Alignment
-from seg2reg.service.layout import Layout
-from seg2reg.service.options import DEFAULT_MIN_PLANE_AGREEMENT
-from seg2reg.service.quality import layout_warnings
-from seg2reg.service.schemas import LayoutResponse, ModelInfo
+from seg2reg.service.core.geometry.upright import MIN_CONFIDENCE, Alignment
+from seg2reg.service.core.layout import Layout
+from seg2reg.service.core.options import DEFAULT_MIN_PLANE_AGREEMENT
+from seg2reg.service.core.quality import layout_warnings
+from seg2reg.service.outputs.document import LayoutResponse, ModelInfo
 
 SQUARE = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from seg2reg.service.errors import InvalidDensityError, InvalidParameterError
-from seg2reg.service.geometry import equirect, layout_maps, marching, raymarch
-from seg2reg.service.geometry.polygon import ray_polygon_intersection
+from seg2reg.service.core.errors import InvalidDensityError, InvalidParameterError
+from seg2reg.service.core.geometry import equirect, layout_maps, marching, raymarch
+from seg2reg.service.core.geometry.polygon import ray_polygon_intersection
 
 BOX = np.array([[-2.0, -1.5], [3.0, -1.5], [3.0, 2.5], [-2.0, 2.5]])
 

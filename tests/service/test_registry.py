@@ -1,4 +1,4 @@
-"""The generic registry of named records (``seg2reg.service.registry``) and the runtime's decoders in it."""
+"""The generic registry of named records (``seg2reg.service.core.registry``) and the runtime's decoders in it."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ from dataclasses import dataclass
 
 import pytest
 
-from seg2reg.service.decoders import DECODERS
-from seg2reg.service.errors import InvalidModelError, InvalidParameterError, NotAcceptableError
-from seg2reg.service.registry import Registry
+from seg2reg.service.core.decoders import DECODERS
+from seg2reg.service.core.errors import InvalidModelError, InvalidParameterError, NotAcceptableError
+from seg2reg.service.core.registry import Registry
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from fastapi.testclient import TestClient
 
-from seg2reg.service.request_errors import MULTIPART_MESSAGE
+from seg2reg.service.rest.request_errors import MULTIPART_MESSAGE
 
 LIBRARY_WORDING = ("UploadFile", "<class", "Invalid multipart data", "Value error", "Maximum header size", "pydantic")
 

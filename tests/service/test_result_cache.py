@@ -1,4 +1,4 @@
-"""One inference per upload (``seg2reg.service.result_cache``): every format of one upload, asked
+"""One inference per upload (``seg2reg.service.rest.result_cache``): every format of one upload, asked
 one after the other or all at once, runs the network once."""
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ import httpx
 import pytest
 from fastapi.testclient import TestClient
 
-from seg2reg.service.app import create_app
-from seg2reg.service.result_cache import ResultCache
-from seg2reg.service.settings import ServiceSettings
+from seg2reg.service.rest.app import create_app
+from seg2reg.service.rest.result_cache import ResultCache
+from seg2reg.service.rest.settings import ServiceSettings
 from tests.service.oracle_model import encode_image, random_panorama
 
 

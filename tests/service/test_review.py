@@ -14,9 +14,9 @@ from typer.testing import CliRunner
 
 from seg2reg.cli.main import app as cli
 from seg2reg.data.labelled import load_labelled_dir
-from seg2reg.service.app import create_app
-from seg2reg.service.review import add_review
-from seg2reg.service.settings import ServiceSettings
+from seg2reg.service.rest.app import create_app
+from seg2reg.service.rest.review import add_review
+from seg2reg.service.rest.settings import ServiceSettings
 
 CONFIDENCES = {"kitchen": 0.9, "hall": 0.3, "bath": 0.6}
 

@@ -13,8 +13,8 @@ from fastapi import FastAPI  # noqa: E402
 from fastapi.testclient import TestClient  # noqa: E402
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 
-from seg2reg.service.app import create_app  # noqa: E402
-from seg2reg.service.settings import ServiceSettings  # noqa: E402
+from seg2reg.service.rest.app import create_app  # noqa: E402
+from seg2reg.service.rest.settings import ServiceSettings  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Upright alignment (``service/geometry/upright.py``) and sphere rectification (``rectify.py``).
+"""Upright alignment (``service/core/geometry/upright.py``) and sphere rectification (``rectify.py``).
 
 Synthetic rooms are rendered upright by ``seg2reg.data.synth`` and tilted by known rotations with
 ``rectify_panorama`` itself (whose hand-computed checks come first). Run with ``-s`` to see the
@@ -14,16 +14,16 @@ import numpy as np
 import pytest
 
 from seg2reg.data.synth import generate_sample
-from seg2reg.service.errors import InvalidParameterError
-from seg2reg.service.geometry import equirect
-from seg2reg.service.geometry.rectify import (
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.geometry import equirect
+from seg2reg.service.core.geometry.rectify import (
     aligned_to_input_pixels,
     gravity_to_rotation,
     input_to_aligned_pixels,
     rectify_panorama,
     yaw_rotation,
 )
-from seg2reg.service.geometry.upright import (
+from seg2reg.service.core.geometry.upright import (
     LEVEL_TILT_DEG,
     MIN_CONFIDENCE,
     TILT_THRESHOLD_DEG,

@@ -12,7 +12,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from seg2reg.service.schemas import LayoutResponse
+from seg2reg.service.outputs.document import LayoutResponse
 
 STARTUP_TIMEOUT_S = 60.0
 

@@ -1,4 +1,4 @@
-"""The ray marcher's float32 angles and softplus against float64 NumPy (seg2reg.service.geometry.vector_math),
+"""The ray marcher's float32 angles and softplus against float64 NumPy (seg2reg.service.core.geometry.vector_math),
 and the rasterised opening of the secondary-camera region against its exact geometry."""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import shapely
 
-from seg2reg.service.geometry import vector_math
-from seg2reg.service.geometry.secondary import _OpenedCore
+from seg2reg.service.core.geometry import vector_math
+from seg2reg.service.core.geometry.secondary import _OpenedCore
 
 RNG = np.random.default_rng(2024)
 

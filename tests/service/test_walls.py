@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import shapely
 
-from seg2reg.service.errors import NoValidLayoutError
-from seg2reg.service.geometry.polygon import edge_lengths, signed_area
-from seg2reg.service.geometry.walls import (
+from seg2reg.service.core.errors import NoValidLayoutError
+from seg2reg.service.core.geometry.polygon import edge_lengths, signed_area
+from seg2reg.service.core.geometry.walls import (
     MIN_RUN,
     SPIKE_AREA_FRACTION,
     WallPolygon,
@@ -188,8 +188,8 @@ def test_lines_carried_over_by_take_and_join_equal_lines_fitted_afresh() -> None
     """``Runs.take`` and the join of two walls carry the per-wall lines over instead of fitting them
     again: they must equal a fresh fit of the walls they keep (a line that depended on another
     wall would differ)."""
-    from seg2reg.service.geometry import walls as w
-    from seg2reg.service.geometry.wall_runs import Runs, runs_between, split_breaks
+    from seg2reg.service.core.geometry import walls as w
+    from seg2reg.service.core.geometry.wall_runs import Runs, runs_between, split_breaks
 
     ring = dense_ring(L_ROOM, seed=3, spikes=((4, 1.0, 0.9, 0.4),))
     runs = runs_between(ring, split_breaks(ring, w.DEFAULT_TOLERANCE))
@@ -207,8 +207,8 @@ def test_corners_without_a_wall_and_batched_collinearity_equal_their_direct_comp
     """The excursion search takes the corners of the walls less one wall from the walls' own corners
     and tests every spike width in one batch: both must equal computing each case afresh (the same
     arithmetic per corner, so exactly)."""
-    from seg2reg.service.geometry import walls as w
-    from seg2reg.service.geometry.wall_runs import runs_between, split_breaks
+    from seg2reg.service.core.geometry import walls as w
+    from seg2reg.service.core.geometry.wall_runs import runs_between, split_breaks
 
     ring = dense_ring(L_ROOM, seed=5, spikes=((4, 1.0, 0.9, 0.4), (1, 0.5, 0.6, 0.3)))
     runs = runs_between(ring, split_breaks(ring, w.DEFAULT_TOLERANCE))

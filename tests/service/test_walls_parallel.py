@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from seg2reg.service.geometry.walls import (
+from seg2reg.service.core.geometry.walls import (
     MANHATTAN_ROOM_FRACTION,
     MAX_EXTENSION,
     MIN_RUN,

@@ -1,4 +1,4 @@
-"""The inference worker processes (``seg2reg.service.workers``): the same answers as the predictor
+"""The inference worker processes (``seg2reg.service.rest.workers``): the same answers as the predictor
 in the parent, errors as their own classes, killed workers replaced, and the app routed to them."""
 
 from __future__ import annotations
@@ -17,14 +17,14 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from seg2reg.service.app import create_app
-from seg2reg.service.errors import InvalidImageError, WorkerCrashedError
-from seg2reg.service.health import ModelHealth
-from seg2reg.service.negotiation import OUTPUT_FORMATS
-from seg2reg.service.options import LayoutOptions
-from seg2reg.service.predictor import LayoutPredictor
-from seg2reg.service.settings import ServiceSettings
-from seg2reg.service.workers import PARENT_CHECK_S, WorkerConfig, WorkerPool
+from seg2reg.service.core.errors import InvalidImageError, WorkerCrashedError
+from seg2reg.service.core.options import LayoutOptions
+from seg2reg.service.rest.app import create_app
+from seg2reg.service.rest.health import ModelHealth
+from seg2reg.service.rest.negotiation import OUTPUT_FORMATS
+from seg2reg.service.rest.settings import ServiceSettings
+from seg2reg.service.rest.workers import PARENT_CHECK_S, WorkerConfig, WorkerPool
+from seg2reg.service.runtime.predictor import LayoutPredictor
 from tests.service.oracle_model import encode_image, random_panorama
 
 JSON, PLAN = OUTPUT_FORMATS["json"], OUTPUT_FORMATS["plan"]
@@ -124,8 +124,8 @@ def test_the_app_runs_requests_in_its_workers(oracle_model_path: Path, panorama_
 _ORPHAN_SCRIPT = """
 import sys
 from pathlib import Path
-from seg2reg.service.workers import PARENT_CHECK_S, WorkerConfig, WorkerPool
-from seg2reg.service.health import ModelHealth
+from seg2reg.service.rest.workers import PARENT_CHECK_S, WorkerConfig, WorkerPool
+from seg2reg.service.rest.health import ModelHealth
 if __name__ == "__main__":
     config = WorkerConfig(Path(sys.argv[1]), 1, 0.02, 10**7, 10**7)
     pool = WorkerPool(config, size=1)

@@ -1,0 +1,135 @@
+"""ASGI middleware of the REST service: request ids, and limits on the request body's size and time.
+
+* ``RequestId``: every response carries ``X-Request-ID``: the client's own when it sent a usable
+  one (1–64 characters of letters, digits, ``-``, ``_``, ``.``), else a fresh one. Handlers read it
+  from ``request.state.request_id`` and name it in their log lines, so that a client quoting it
+  finds the server-side details of its failure.
+* ``BodyLimits``: 413 once a request body exceeds ``max_body_bytes``, 408 when it has not arrived
+  within ``timeout_s``. The declared ``Content-Length`` is checked before anything is read; a
+  streamed body is counted chunk by chunk and refused as soon as it crosses the limit; a client
+  that stalls is cut off at the deadline instead of holding a connection and a buffer forever.
+* ``ApiKey``: with an API key configured, a ``POST`` without the key in ``X-API-Key`` gets 401
+  ``unauthorized`` from its headers alone, before a byte of its body is read: an unauthenticated
+  upload costs no disk, no parse and no wait for its body. The comparison is constant-time.
+* ``LoadShedding``: while admission is full (``Admission.full``), ``POST`` to its path gets 503
+  ``overloaded`` with ``Retry-After`` before a byte of its body is read or parsed.
+"""
+
+from __future__ import annotations
+
+import hmac
+import re
+import time
+import uuid
+
+import anyio
+from fastapi.responses import JSONResponse
+from starlette.datastructures import Headers, MutableHeaders
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from seg2reg.service.rest.admission import Admission
+from seg2reg.service.rest.schemas import ErrorResponse
+
+REQUEST_ID_HEADER = "X-Request-ID"
+_USABLE_ID = re.compile(r"^[A-Za-z0-9._-]{1,64}$")
+
+
+class RequestId:
+    """Give every HTTP request an id (``scope["state"]["request_id"]``) and echo it in the response."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        offered = Headers(scope=scope).get(REQUEST_ID_HEADER, "")
+        request_id = offered if _USABLE_ID.match(offered) else uuid.uuid4().hex
+        scope.setdefault("state", {})["request_id"] = request_id
+
+        async def send_with_id(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                MutableHeaders(scope=message)[REQUEST_ID_HEADER] = request_id
+            await send(message)
+
+        await self.app(scope, receive, send_with_id)
+
+
+class BodyLimits:
+    """413 above ``max_body_bytes``; 408 when the body takes longer than ``timeout_s`` to arrive."""
+
+    def __init__(self, app: ASGIApp, max_body_bytes: int, timeout_s: float) -> None:
+        self.app = app
+        self.max_body_bytes = max_body_bytes
+        self.timeout_s = timeout_s
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        declared = Headers(scope=scope).get("content-length", "")
+        if declared.isdigit() and int(declared) > self.max_body_bytes:
+            body = ErrorResponse.of("payload_too_large", self._message(int(declared))).model_dump()
+            await JSONResponse(body, status_code=413)(scope, receive, send)
+            return
+        received = 0
+        deadline = time.monotonic() + self.timeout_s
+
+        async def receive_with_limits() -> Message:
+            nonlocal received
+            try:
+                with anyio.fail_after(max(deadline - time.monotonic(), 0.0)):
+                    message = await receive()
+            except TimeoutError as exc:
+                raise StarletteHTTPException(
+                    408, detail=f"the request body did not arrive within {self.timeout_s:g} s"
+                ) from exc
+            received += len(message.get("body", b""))
+            if received > self.max_body_bytes:
+                raise StarletteHTTPException(413, detail=self._message(received))
+            return message
+
+        await self.app(scope, receive_with_limits, send)
+
+    def _message(self, size: int) -> str:
+        return f"request body of {size} bytes exceeds the limit of {self.max_body_bytes} bytes"
+
+
+class ApiKey:
+    """401 ``unauthorized`` for a ``POST`` whose ``X-API-Key`` header is not ``key``, from the headers."""
+
+    def __init__(self, app: ASGIApp, key: str) -> None:
+        if not key:
+            raise ValueError("an empty API key would match an empty header")
+        self.app = app
+        self.key = key.encode()
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http" and scope["method"] == "POST":
+            offered = Headers(scope=scope).get("x-api-key", "").encode("latin-1")
+            if not hmac.compare_digest(offered, self.key):
+                body = ErrorResponse.of("unauthorized", "a valid X-API-Key header is required").model_dump()
+                await JSONResponse(body, status_code=401)(scope, receive, send)
+                return
+        await self.app(scope, receive, send)
+
+
+class LoadShedding:
+    """503 ``overloaded`` for ``POST path`` while ``admission`` has no running or queued place left."""
+
+    def __init__(self, app: ASGIApp, admission: Admission, path: str) -> None:
+        self.app = app
+        self.admission = admission
+        self.path = path
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http" and scope["method"] == "POST" and scope["path"] == self.path:
+            if self.admission.full():
+                refusal = self.admission.refusal()
+                body = ErrorResponse.of(refusal.code, refusal.message).model_dump()
+                headers = {"Retry-After": str(refusal.retry_after_s)}
+                await JSONResponse(body, status_code=503, headers=headers)(scope, receive, send)
+                return
+        await self.app(scope, receive, send)

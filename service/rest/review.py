@@ -1,0 +1,183 @@
+"""The review queue: a folder of panoramas with the layouts ``seg2reg predict --out-dir`` wrote for
+them, served for correction (``seg2reg serve --review DIR``; off unless asked for).
+
+The folder holds ``<stem>.<jpg|jpeg|png|webp>`` with ``<stem>.json`` beside it (``predict DIR
+--out-dir DIR``); a panorama without its layout JSON is not listed, nor is anything in a subfolder
+or a link leading out of the folder. Routes (``add_review``):
+
+* ``GET /review``: the queue page (``web/review.html``), lowest confidence first; a row opens the
+  editor at ``/?review=<image name>``.
+* ``GET /review/api/items``: the queue as JSON, sorted by the layout's ``confidence`` (its
+  ``plane_agreement`` when the JSON has none; 0 when neither), lowest first.
+* ``GET /review/api/items/{name}/image`` and ``…/layout``: the panorama, and its layout (the saved
+  edit when there is one, else the prediction).
+* ``POST /review/api/items/{name}/edited``: a layout JSON body, validated as ``POST /layout/export``
+  validates it (``seg2reg.service.outputs.edits``), written atomically to ``<stem>.edited.json`` beside the
+  image (the label ``seg2reg.data.labelled`` prefers). The prediction ``<stem>.json`` is never
+  written.
+
+``{name}`` is looked up among the listed image names, never joined to a path, so nothing outside
+the folder can be read or written (404 ``not_found`` for any other name).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Optional
+
+from fastapi import APIRouter, Depends, FastAPI, Request
+from fastapi.responses import FileResponse, JSONResponse
+from starlette.exceptions import HTTPException
+
+from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.files import write_atomically
+from seg2reg.service.outputs.document import ModelInfo
+from seg2reg.service.outputs.edits import MAX_DOCUMENT_BYTES, edited_document, edited_layout, parse_edited_layout
+from seg2reg.service.rest.api import require_api_key
+
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp")
+"""The panoramas of a review folder (those ``seg2reg.data.labelled`` trains on)."""
+
+EDITED_SUFFIX = ".edited.json"
+WEB_DIR = Path(__file__).resolve().parent / "web"
+
+
+@dataclass(frozen=True)
+class ReviewItem:
+    """One panorama of the queue: its file, its predicted layout and where its edit goes."""
+
+    name: str
+    image: Path
+    layout: Path
+    edited: Path
+
+    def current(self) -> Path:
+        """The layout to open: the saved edit when there is one, else the prediction."""
+        return self.edited if self.edited.is_file() else self.layout
+
+
+def _read_layout(path: Path) -> tuple[Optional[dict[str, Any]], Optional[str]]:
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        return None, f"unreadable layout JSON: {exc}"
+    return (document, None) if isinstance(document, dict) else (None, "the layout JSON is not an object")
+
+
+def _score(document: Optional[dict[str, Any]]) -> float:
+    """The sort key: confidence, else plane agreement, else 0 (an unknown is checked first)."""
+    for key in ("confidence", "plane_agreement"):
+        value = None if document is None else document.get(key)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+    return 0.0
+
+
+class ReviewFolder:
+    """The queue of one folder, rescanned on every request (files may come and go)."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = Path(root).resolve()
+        if not self.root.is_dir():
+            raise InvalidParameterError(f"{root}: review folder not found")
+
+    def items(self) -> dict[str, ReviewItem]:
+        """The listed panoramas by file name (module docstring)."""
+        found = {}
+        for image in sorted(self.root.iterdir()):
+            if image.suffix.lower() not in IMAGE_SUFFIXES or not image.is_file():
+                continue
+            layout, edited = image.with_suffix(".json"), image.with_name(image.stem + EDITED_SUFFIX)
+            inside = all(path.resolve().parent == self.root for path in (image, layout))
+            if inside and layout.is_file():
+                found[image.name] = ReviewItem(image.name, image, layout, edited)
+        return found
+
+    def item(self, name: str) -> ReviewItem:
+        """The listed panorama ``name``; 404 for any other name."""
+        item = self.items().get(name)
+        if item is None:
+            raise HTTPException(404, f"no panorama {name!r} in the review folder")
+        return item
+
+    def queue(self) -> list[dict[str, Any]]:
+        """Every item's summary, lowest confidence first (ties by name)."""
+        rows = []
+        for item in self.items().values():
+            document, problem = _read_layout(item.layout)
+            rows.append(
+                {
+                    "name": item.name,
+                    "confidence": None if document is None else document.get("confidence"),
+                    "plane_agreement": None if document is None else document.get("plane_agreement"),
+                    "score": _score(document),
+                    "area_m2": None if document is None else document.get("area_m2"),
+                    "num_corners": None if document is None else document.get("num_corners"),
+                    "warnings": [] if document is None else [w.get("code") for w in document.get("warnings", [])],
+                    "edited": item.edited.is_file(),
+                    "problem": problem,
+                }
+            )
+        return sorted(rows, key=lambda row: (row["score"], row["name"]))
+
+    def save(self, name: str, text: str) -> tuple[ReviewItem, dict[str, Any]]:
+        """Validate the edited layout ``text`` and write it to the item's ``<stem>.edited.json``."""
+        item = self.item(name)
+        if any(item.edited == other.layout for other in self.items().values()):
+            raise InvalidParameterError(f"{item.edited.name} is another panorama's prediction; it is not overwritten")
+        edit = parse_edited_layout(text)
+        model = edit.model
+        if model is None:
+            predicted, _ = _read_layout(item.layout)
+            model = ModelInfo.model_validate(predicted["model"]) if predicted and "model" in predicted else None
+        if model is None:
+            raise InvalidParameterError("the edited layout names no model, nor does its prediction")
+        document = edited_document(edited_layout(edit), model)
+        write_atomically(item.edited, json.dumps(document, ensure_ascii=False) + "\n")
+        return item, document
+
+
+def _folder(request: Request) -> ReviewFolder:
+    return request.app.state.review
+
+
+router = APIRouter(prefix="/review", include_in_schema=False)
+KEYED = [Depends(require_api_key)]
+"""The queue's data needs the service's API key when it has one; the page itself does not."""
+
+
+@router.get("")
+def review_page() -> FileResponse:
+    return FileResponse(WEB_DIR / "review.html", media_type="text/html")
+
+
+@router.get("/api/items", dependencies=KEYED)
+def review_items(folder: ReviewFolder = Depends(_folder)) -> JSONResponse:
+    return JSONResponse({"items": folder.queue()})
+
+
+@router.get("/api/items/{name}/image", dependencies=KEYED)
+def review_image(name: str, folder: ReviewFolder = Depends(_folder)) -> FileResponse:
+    return FileResponse(folder.item(name).image)
+
+
+@router.get("/api/items/{name}/layout", dependencies=KEYED)
+def review_layout(name: str, folder: ReviewFolder = Depends(_folder)) -> FileResponse:
+    return FileResponse(folder.item(name).current(), media_type="application/json")
+
+
+@router.post("/api/items/{name}/edited", dependencies=KEYED)
+async def review_save(name: str, request: Request, folder: ReviewFolder = Depends(_folder)) -> JSONResponse:
+    body = await request.body()
+    if len(body) > MAX_DOCUMENT_BYTES:
+        raise InvalidParameterError(f"the layout document exceeds {MAX_DOCUMENT_BYTES} bytes")
+    item, document = folder.save(name, body.decode("utf-8", errors="replace"))
+    return JSONResponse({"saved": item.edited.name, "layout": document})
+
+
+def add_review(app: FastAPI, root: Path) -> None:
+    """Serve the review queue of folder ``root`` on ``app`` (``InvalidParameterError`` without it)."""
+    app.state.review = ReviewFolder(root)
+    app.include_router(router)

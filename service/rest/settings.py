@@ -1,0 +1,154 @@
+"""Configuration of the REST service, from ``SEG2REG_*`` environment variables.
+
+=================================  =====================================================
+``SEG2REG_MODEL_PATH``             the ``.onnx`` model (default: the bundled model); unusable →
+                                   the service starts, ``/readyz`` and ``POST /layout`` answer 503
+``SEG2REG_INTRA_OP_THREADS``       onnxruntime intra-op threads (default: cores ÷ concurrent inferences)
+``SEG2REG_MAX_CONCURRENT``         inferences run at once (default: the CPUs the process may use: affinity
+                                   mask and cgroup v1/v2 CPU quota, ``seg2reg.service.runtime.cpus``)
+``SEG2REG_MAX_QUEUE``              admitted requests waiting for an inference (default 3 per concurrent
+                                   inference); beyond → 503
+``SEG2REG_OVERLOAD_QUEUE``         queue places while refusals go on (default 1 per concurrent inference)
+``SEG2REG_OVERLOAD_WINDOW_S``      how long a refusal keeps the queue short, seconds (2)
+``SEG2REG_QUEUE_TIMEOUT_S``        longest wait for an inference, seconds (10) → 503 ``overloaded``
+``SEG2REG_MEMORY_BUDGET_BYTES``    decoded image bytes of all admitted requests together (256 MiB)
+``SEG2REG_BODY_TIMEOUT_S``         longest time to receive a request body, seconds (30) → 408
+``SEG2REG_HEADER_TIMEOUT_S``       longest time to receive a request's line and headers from a connection's
+                                   opening or its last response, seconds (10) → 408, closed
+``SEG2REG_KEEP_ALIVE_S``           an idle keep-alive connection is closed after this many seconds (5)
+``SEG2REG_MAX_CONNECTIONS``        open connections per server process (1000); beyond → 503, closed
+``SEG2REG_MAX_UPLOAD_BYTES``       largest accepted upload, bytes → 413 above it
+``SEG2REG_MAX_PIXELS``             largest accepted image H·W → 413 above it
+``SEG2REG_ASPECT_TOLERANCE``       accepted |W − 2H| / 2H → 422 above it
+``SEG2REG_IMAGE_FORMATS``          accepted image formats, comma-separated (default ``jpeg,png,webp``;
+                                   ``tiff``, ``bmp``, ``pnm`` may be added) → 422 for others
+``SEG2REG_SECONDARY``              default of the ``secondary`` form field (true/false)
+``SEG2REG_TEST_TIME_VIEWS``        network runs averaged per panorama: 1, 2 or 4 (``LayoutOptions``)
+``SEG2REG_PLAN_SOURCE``            default of the ``plan_source`` form field: ceiling or floor
+``SEG2REG_ALIGN``                  default of the ``align`` form field: auto, on or off (upright alignment)
+``SEG2REG_API_KEY``                when set, every ``POST`` needs it in ``X-API-Key`` (401 otherwise, from the
+                                   headers, before the body is read); set but empty → a start-up error
+``SEG2REG_CORS_ORIGINS``           JSON list of origins allowed by CORS (default: none, CORS off)
+``SEG2REG_READY_AFTER_FAILURES``   consecutive model failures after which ``/readyz`` is 503 (3)
+``SEG2REG_READY_PROBE_S``          while so, a probe inference every this many seconds (2); its
+                                   success makes the service ready again
+=================================  =====================================================
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+from typing import Annotated, Literal, Optional
+
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+from seg2reg.service.core.options import DEFAULT_ALIGN, DEFAULT_PLAN_SOURCE, TEST_TIME_VIEWS, AlignMode, PlanSource
+from seg2reg.service.runtime.cpus import available_cpus
+from seg2reg.service.runtime.image_io import (
+    DEFAULT_ASPECT_TOLERANCE,
+    DEFAULT_FORMATS,
+    DEFAULT_MAX_BYTES,
+    DEFAULT_MAX_PIXELS,
+    KNOWN_FORMATS,
+)
+
+ENV_PREFIX = "SEG2REG_"
+QUEUE_PER_INFERENCE = 3
+"""Default queue places per concurrent inference: 4 clients per core that wait for their answers
+are never refused."""
+OVERLOAD_QUEUE_PER_INFERENCE = 1
+"""Default queue places per concurrent inference while refusals go on (``admission``): an admitted
+request then waits at most about one inference time before its own (``bench/bench_service.py``
+overload: accepted p99 ≤ 4× the unloaded p50)."""
+
+
+class ServiceSettings(BaseSettings):
+    """Service configuration; every field reads ``SEG2REG_<FIELD>`` from the environment."""
+
+    model_config = SettingsConfigDict(env_prefix=ENV_PREFIX, extra="ignore", protected_namespaces=(), frozen=True)
+
+    model_path: Optional[Path] = None
+    intra_op_threads: Optional[int] = Field(default=None, ge=1)
+    max_upload_bytes: int = Field(default=DEFAULT_MAX_BYTES, gt=0)
+    max_pixels: int = Field(default=DEFAULT_MAX_PIXELS, gt=0)
+    aspect_tolerance: float = Field(default=DEFAULT_ASPECT_TOLERANCE, ge=0, lt=1)
+    image_formats: Annotated[frozenset[str], NoDecode] = DEFAULT_FORMATS
+    secondary: bool = True
+    test_time_views: int = 1
+    plan_source: PlanSource = DEFAULT_PLAN_SOURCE
+    align: AlignMode = DEFAULT_ALIGN
+    max_concurrent: Optional[int] = Field(default=None, ge=1)
+    max_queue: Optional[int] = Field(default=None, ge=0)
+    overload_queue: Optional[int] = Field(default=None, ge=0)
+    overload_window_s: float = Field(default=2.0, ge=0, allow_inf_nan=False)
+    queue_timeout_s: float = Field(default=10.0, gt=0, allow_inf_nan=False)
+    memory_budget_bytes: int = Field(default=256 * 1024 * 1024, gt=0)
+    body_timeout_s: float = Field(default=30.0, gt=0, allow_inf_nan=False)
+    header_timeout_s: float = Field(default=10.0, gt=0, allow_inf_nan=False)
+    keep_alive_s: int = Field(default=5, ge=1)
+    max_connections: int = Field(default=1000, ge=1)
+    api_key: Optional[SecretStr] = None
+    cors_origins: list[str] = Field(default_factory=list)
+    ready_after_failures: int = Field(default=3, ge=1)
+    ready_probe_s: float = Field(default=2.0, gt=0, allow_inf_nan=False)
+    inference: Literal["processes", "threads"] = "processes"
+
+    @property
+    def concurrency(self) -> int:
+        """Inferences run at once: ``max_concurrent``, else one per CPU this process may use (the
+        affinity mask and the container's CPU quota, ``cpus.available_cpus``)."""
+        return self.max_concurrent or available_cpus()
+
+    @property
+    def queue_length(self) -> int:
+        """Admitted requests that may wait: ``max_queue``, else ``QUEUE_PER_INFERENCE`` × concurrency."""
+        return self.max_queue if self.max_queue is not None else QUEUE_PER_INFERENCE * self.concurrency
+
+    @property
+    def overload_queue_length(self) -> int:
+        """Queue places while refusals go on: ``overload_queue``, else ``OVERLOAD_QUEUE_PER_INFERENCE``
+        × concurrency; never more than ``queue_length``."""
+        length = (
+            self.overload_queue if self.overload_queue is not None else OVERLOAD_QUEUE_PER_INFERENCE * self.concurrency
+        )
+        return min(length, self.queue_length)
+
+    @property
+    def threads_per_inference(self) -> int:
+        """onnxruntime intra-op threads of the session: ``intra_op_threads``, else cores ÷ concurrency,
+        so that the service's compute threads do not outnumber the cores."""
+        return self.intra_op_threads or max(1, available_cpus() // self.concurrency)
+
+    @field_validator("api_key")
+    @classmethod
+    def _key_not_empty(cls, key: Optional[SecretStr]) -> Optional[SecretStr]:
+        if key is not None and not key.get_secret_value().strip():
+            raise ValueError("is empty: it would match an empty X-API-Key header; unset it to turn auth off")
+        return key
+
+    @field_validator("image_formats", mode="before")
+    @classmethod
+    def _format_names(cls, formats: object) -> object:
+        if isinstance(formats, str):
+            formats = [name for name in formats.split(",") if name.strip()]
+        if isinstance(formats, (list, tuple, set, frozenset)):
+            names = frozenset(str(name).strip().upper() for name in formats)
+            if not names or not names <= KNOWN_FORMATS:
+                raise ValueError(f"must be a comma-separated list of {', '.join(sorted(KNOWN_FORMATS)).lower()}")
+            return names
+        return formats
+
+    @field_validator("test_time_views")
+    @classmethod
+    def _known_view_count(cls, views: int) -> int:
+        if views not in TEST_TIME_VIEWS:
+            raise ValueError(f"must be one of {TEST_TIME_VIEWS}")
+        return views
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> ServiceSettings:
+    """The process-wide settings, read from the environment once."""
+    return ServiceSettings()

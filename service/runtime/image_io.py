@@ -1,0 +1,362 @@
+"""Read an equirectangular panorama safely: byte cap, format, pixel cap and 2:1 check before decoding.
+
+**One view of the size.** The dimensions come from Pillow's header parse (``Image.open`` reads
+the header and stops; no pixel is decoded), the same libraries' view that the decoders take: a
+JPEG's first start-of-frame, a PNG's IHDR, a WebP's VP8/VP8L/VP8X canvas, a TIFF's first IFD with
+the *first* of duplicated width/length tags (as libtiff keeps). The pixel cap is checked on that
+size, so a small file that expands to gigapixels ("decompression bomb") is refused cheaply. Then
+OpenCV decodes; the decoded shape is checked against the header, and OpenCV's own pixel limit
+(``OPENCV_IO_MAX_IMAGE_PIXELS``, read once when cv2 is imported) is the decoder refusing before it
+allocates: the service's inference workers start with it set to the service's pixel cap
+(``opencv_pixel_limit_env``), so that even a header the two libraries read differently cannot
+make a worker allocate more than the cap.
+
+**Formats.** A panorama comes as JPEG, PNG or WebP (``DEFAULT_FORMATS``); TIFF, BMP and PNM
+(P1–P6) are accepted only when listed in ``ImageLimits.formats`` (``SEG2REG_IMAGE_FORMATS``).
+Anything else, an animated image (APNG, animated WebP) included, is ``InvalidImageError``.
+
+**What a decode costs** (``decode_cost``), measured per format by ``bench/bench_decode_memory.py``:
+the RGB output (at the JPEG reduction's scale) plus what the decoder holds beside it: a
+progressive, arithmetic, lossless or multi-scan JPEG keeps every DCT coefficient of the full
+image (2 bytes per coefficient per component, at full resolution, whatever the reduction:
+about 6 bytes a pixel at 4:4:4), a lossless WebP its 4-byte ARGB picture. The encoded bytes
+count too.
+
+EXIF orientation is ignored: a panorama is used as stored, so that the header's size is the
+decoded size.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import BinaryIO, Optional, Union
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from PIL import Image
+
+from seg2reg.service.core.errors import ImageTooLargeError, InvalidImageError, InvalidParameterError
+
+ImageSource = Union[str, os.PathLike, bytes]
+"""A path to an image file, or the encoded file content."""
+
+DEFAULT_MAX_BYTES = 64 * 1024 * 1024
+"""Largest accepted encoded file, bytes (an 8K JPEG is typically 5–20 MB)."""
+
+DEFAULT_MAX_PIXELS = 8192 * 4096
+"""Largest accepted image, pixels (8K equirectangular; 100 MB once decoded to RGB)."""
+
+DEFAULT_ASPECT_TOLERANCE = 0.01
+"""Accepted relative deviation |W − 2H| / 2H of a panorama from 2:1."""
+
+MIN_IMAGE_HEIGHT = 64
+"""Smallest accepted panorama height, pixels (64×128): below it no wall line is resolvable and the
+engine would return a room from a handful of pixels."""
+
+DEFAULT_FORMATS = frozenset({"JPEG", "PNG", "WEBP"})
+"""Formats accepted by default: those a panorama comes in."""
+OPTIONAL_FORMATS = frozenset({"TIFF", "BMP", "PNM"})
+"""Formats accepted only when a deployment lists them (``ImageLimits.formats``)."""
+KNOWN_FORMATS = DEFAULT_FORMATS | OPTIONAL_FORMATS
+_PILLOW_NAME = {"JPEG": "JPEG", "PNG": "PNG", "WEBP": "WEBP", "TIFF": "TIFF", "BMP": "BMP", "PNM": "PPM"}
+_OUR_NAME = {pillow: ours for ours, pillow in _PILLOW_NAME.items()}
+
+OPENCV_PIXEL_LIMIT_VARIABLE = "OPENCV_IO_MAX_IMAGE_PIXELS"
+
+_JPEG_REDUCTIONS = ((8, cv2.IMREAD_REDUCED_COLOR_8), (4, cv2.IMREAD_REDUCED_COLOR_4), (2, cv2.IMREAD_REDUCED_COLOR_2))
+_DECODE_FLAGS = cv2.IMREAD_IGNORE_ORIENTATION
+OPENCV_OUTPUT_COPIES = 2
+"""RGB images OpenCV holds at the peak of ``cv2.imdecode``: its own decoded one and the NumPy copy its
+Python binding returns (OpenCV 5.1: a 4096×8192 JPEG or PNG peaks at 192 MiB for a 96 MiB array)."""
+JPEG_WORK_BYTES_PER_COLUMN = 64
+"""libjpeg's row buffers (an MCU row of every component, at full width, whatever the reduction):
+about 50 bytes a column measured, which matters beside a reduced decode's small output."""
+_SEQUENTIAL_HUFFMAN = (0xC0, 0xC1)
+"""Start-of-frame markers libjpeg decodes without buffering the image's coefficients (when the
+first scan holds every component)."""
+
+
+@dataclass(frozen=True)
+class ImageLimits:
+    """What ``read_image`` accepts.
+
+    Attributes:
+        max_bytes: largest encoded size, bytes.
+        max_pixels: largest H·W, pixels, checked on the header before decoding.
+        aspect_tolerance: accepted |W − 2H| / 2H.
+        formats: accepted formats, a subset of ``KNOWN_FORMATS``.
+    """
+
+    max_bytes: int = DEFAULT_MAX_BYTES
+    max_pixels: int = DEFAULT_MAX_PIXELS
+    aspect_tolerance: float = DEFAULT_ASPECT_TOLERANCE
+    formats: frozenset[str] = DEFAULT_FORMATS
+
+    def __post_init__(self) -> None:
+        if self.max_bytes <= 0 or self.max_pixels <= 0 or not 0 <= self.aspect_tolerance < 1:
+            raise InvalidParameterError(
+                "image limits need max_bytes > 0, max_pixels > 0 and 0 ≤ aspect_tolerance < 1, "
+                f"got {self.max_bytes}, {self.max_pixels}, {self.aspect_tolerance}"
+            )
+        object.__setattr__(self, "formats", frozenset(self.formats))
+        if not self.formats or not self.formats <= KNOWN_FORMATS:
+            raise InvalidParameterError(
+                f"image formats must be some of {', '.join(sorted(KNOWN_FORMATS))}, got {sorted(self.formats)}"
+            )
+
+
+@dataclass(frozen=True)
+class ImageHeader:
+    """What the header says, as Pillow parsed it.
+
+    Attributes:
+        format: one of ``KNOWN_FORMATS``.
+        width, height: pixels.
+        components: a JPEG's (horizontal, vertical) sampling factor per component; () otherwise.
+        buffered: a JPEG whose decoder holds all its coefficients (progressive, arithmetic,
+            lossless or multi-scan), or a lossless WebP (its ARGB picture).
+    """
+
+    format: str
+    width: int
+    height: int
+    components: tuple[tuple[int, int], ...] = ()
+    buffered: bool = False
+
+
+def opencv_pixel_limit_env(max_pixels: int) -> dict[str, str]:
+    """The environment that makes a process started with it refuse, in OpenCV's decoders, any image
+    above ``max_pixels`` before allocating it (kept when the environment already sets a lower one)."""
+    current = os.environ.get(OPENCV_PIXEL_LIMIT_VARIABLE, "")
+    limit = min(max_pixels, int(current)) if current.isdigit() else max_pixels
+    return {OPENCV_PIXEL_LIMIT_VARIABLE: str(limit)}
+
+
+def read_image(
+    source: ImageSource, limits: ImageLimits = ImageLimits(), *, min_height: Optional[int] = None
+) -> NDArray[np.uint8]:
+    """Read and validate an equirectangular panorama.
+
+    Args:
+        source: a file path, or the encoded bytes of an image file.
+        limits: byte, pixel, aspect and format limits.
+        min_height: when given, a JPEG larger than needed is decoded at 1/2, 1/4 or 1/8
+            scale (libjpeg's DCT scaling) as long as it keeps at least this many rows.
+
+    Returns:
+        (H, W, 3) uint8 RGB, C-contiguous.
+
+    Raises:
+        ImageTooLargeError: above ``limits.max_bytes`` or ``limits.max_pixels``.
+        InvalidImageError: missing file, unaccepted format, undecodable, or not 2:1.
+    """
+    data, name = _read_bytes(source, limits.max_bytes)
+    header = probe(data, limits.formats, name)
+    _check_size(header.width, header.height, limits, name)
+    scale, flags = jpeg_reduction(header, min_height)
+    try:
+        bgr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags | _DECODE_FLAGS)
+    except cv2.error as exc:  # e.g. OpenCV's own OPENCV_IO_MAX_IMAGE_PIXELS limit
+        raise InvalidImageError(f"{name}: the decoder refused the image (above its pixel limit)") from exc
+    if bgr is None:
+        raise InvalidImageError(f"{name}: could not decode the image (corrupt or truncated file)")
+    expected = (-(-header.height // scale), -(-header.width // scale))
+    if bgr.shape[:2] != expected:
+        raise InvalidImageError(f"{name}: decoded size {bgr.shape[:2]} contradicts its header {expected}")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB, dst=bgr)  # in place: no second full-size buffer
+
+
+def check_aspect(width: int, height: int, tolerance: float, name: str = "image") -> None:
+    """Raise ``InvalidImageError`` unless W ≈ 2H within the relative ``tolerance``."""
+    if height <= 0 or width <= 0:
+        raise InvalidImageError(f"{name}: empty image ({width}×{height})")
+    if abs(width - 2 * height) > tolerance * 2 * height:
+        raise InvalidImageError(
+            f"{name}: {width}×{height} is not a 2:1 equirectangular panorama (tolerance {tolerance:.1%})"
+        )
+
+
+def _check_size(width: int, height: int, limits: ImageLimits, name: str) -> None:
+    if width * height > limits.max_pixels:
+        raise ImageTooLargeError(
+            f"{name}: {width}×{height} = {width * height} pixels exceeds the limit of {limits.max_pixels}"
+        )
+    check_aspect(width, height, limits.aspect_tolerance, name)
+    check_min_height(height, name)
+
+
+def check_min_height(height: int, name: str = "image") -> None:
+    """Raise ``InvalidImageError`` for a panorama shorter than ``MIN_IMAGE_HEIGHT`` rows."""
+    if height < MIN_IMAGE_HEIGHT:
+        raise InvalidImageError(
+            f"{name}: {height} rows is too small a panorama (at least {MIN_IMAGE_HEIGHT}×{2 * MIN_IMAGE_HEIGHT})"
+        )
+
+
+def decoded_bytes(data: bytes, limits: ImageLimits, min_height: Optional[int] = None) -> int:
+    """Bytes that ``read_image(data, limits, min_height=min_height)`` will hold while decoding, from
+    the header alone (``decode_cost``), after the same byte, format, pixel and shape checks.
+
+    Raises:
+        ImageTooLargeError, InvalidImageError: as ``read_image`` would, before any decoding.
+    """
+    if len(data) > limits.max_bytes:
+        raise ImageTooLargeError(f"image: {len(data)} bytes exceeds the limit of {limits.max_bytes} bytes")
+    if not data:
+        raise InvalidImageError("image: empty file")
+    header = probe(data, limits.formats)
+    _check_size(header.width, header.height, limits, "image")
+    return decode_cost(header, jpeg_reduction(header, min_height)[0]) + len(data)
+
+
+def decode_cost(header: ImageHeader, scale: int = 1) -> int:
+    """Peak bytes OpenCV holds to decode ``header``'s image at 1/``scale``: the RGB output plus the
+    decoder's own buffers (module docstring; ``bench/bench_decode_memory.py`` measures them)."""
+    output = OPENCV_OUTPUT_COPIES * 3 * -(-header.height // scale) * -(-header.width // scale)
+    if header.format == "JPEG":
+        work = JPEG_WORK_BYTES_PER_COLUMN * header.width
+        return output + work + (_jpeg_coefficient_bytes(header) if header.buffered else 0)
+    if header.format == "WEBP" and header.buffered:
+        return output + 4 * header.width * header.height
+    return output
+
+
+def _jpeg_coefficient_bytes(header: ImageHeader) -> int:
+    """libjpeg's whole-image coefficient buffer: 64 16-bit coefficients per 8×8 block of every
+    component, the block counts rounded up to whole MCUs as libjpeg allocates them."""
+    components = header.components or ((1, 1),) * 3
+    h_max = max(h for h, _ in components)
+    v_max = max(v for _, v in components)
+    total = 0
+    for h, v in components:
+        blocks_wide = math.ceil(header.width * h / (8 * h_max))
+        blocks_high = math.ceil(header.height * v / (8 * v_max))
+        total += (-(-blocks_wide // h) * h) * (-(-blocks_high // v) * v) * 64 * 2
+    return total
+
+
+def probe(data: bytes, formats: frozenset[str] = KNOWN_FORMATS, name: str = "image") -> ImageHeader:
+    """The header of ``data`` as Pillow parses it (no pixel decoded), for an image in ``formats``.
+
+    Raises:
+        InvalidImageError: not an image of ``formats``, a malformed or truncated header, or an
+            animated image.
+        ImageTooLargeError: a header declaring more pixels than Pillow will even describe.
+    """
+    image = _open(data, formats, name)
+    with image:
+        fmt = _OUR_NAME[image.format]
+        width, height = image.size
+        if getattr(image, "n_frames", 1) != 1:
+            raise InvalidImageError(f"{name}: an animated {fmt} is not a panorama (send a single still image)")
+        components: tuple[tuple[int, int], ...] = ()
+        buffered = False
+        if fmt == "JPEG":
+            components = tuple((int(layer[1]), int(layer[2])) for layer in image.layer)
+            buffered = bool(image.info.get("progressive")) or _jpeg_buffers_coefficients(data, len(components))
+        elif fmt == "WEBP":
+            buffered = data[12:16] == b"VP8L" or (data[12:16] == b"VP8X" and b"VP8L" in data[30:64])
+    if width <= 0 or height <= 0:
+        raise InvalidImageError(f"{name}: malformed or truncated image header")
+    return ImageHeader(fmt, width, height, components, buffered)
+
+
+def file_size(path: Union[str, os.PathLike], formats: frozenset[str] = KNOWN_FORMATS) -> tuple[int, int]:
+    """(width, height) of the image file at ``path`` from Pillow's header parse (the file is read only
+    as far as its header); ``InvalidImageError`` as ``probe``."""
+    with open(path, "rb") as stream:
+        with _open(stream, formats, str(path)) as image:
+            return image.size
+
+
+def _open(data: Union[bytes, BinaryIO], formats: frozenset[str], name: str) -> Image.Image:
+    """Pillow's lazily opened image of ``data`` (its plugin for the format whose signature ``data``
+    starts with, as ``Image.open`` runs it, less Pillow's own bomb check: ``_check_size`` is ours),
+    or our own error for what it cannot open."""
+    Image.init()
+    stream = io.BytesIO(data) if isinstance(data, bytes) else data
+    prefix = stream.read(16)
+    for fmt in sorted(formats):
+        if _signature(prefix, fmt):
+            try:
+                stream.seek(0)
+                return Image.OPEN[_PILLOW_NAME[fmt]][0](stream, "")
+            except Exception as exc:  # noqa: BLE001 — whatever the plugin raises, the header is unusable
+                raise InvalidImageError(f"{name}: malformed or truncated image header") from exc
+    accepted = ", ".join(sorted(formats))
+    known = next((fmt for fmt in sorted(KNOWN_FORMATS - formats) if _signature(prefix, fmt)), None)
+    if known is not None:
+        raise InvalidImageError(
+            f"{name}: {known} images are not accepted here (accepted: {accepted}; SEG2REG_IMAGE_FORMATS lists them)"
+        )
+    raise InvalidImageError(f"{name}: unsupported image format (accepted: {accepted})")
+
+
+def _signature(prefix: bytes, fmt: str) -> bool:
+    """Whether a file starting with ``prefix`` is what Pillow's plugin for ``fmt`` expects (its
+    ``accept`` test)."""
+    accept = Image.OPEN[_PILLOW_NAME[fmt]][1]
+    return accept is None or bool(accept(prefix))
+
+
+def _jpeg_buffers_coefficients(data: bytes, components: int) -> bool:
+    """Whether libjpeg holds the whole image's coefficients: a frame other than sequential Huffman,
+    or a first scan without every component (a multi-scan image). Walks the marker segments (their
+    lengths skip an EXIF thumbnail) to the first start-of-scan; anything unexpected counts as
+    buffering, the dearer case."""
+    position, frame = 2, None
+    while position + 4 <= len(data):
+        if data[position] != 0xFF:
+            return True
+        marker = data[position + 1]
+        if marker == 0xFF:
+            position += 1
+            continue
+        if 0xD0 <= marker <= 0xD7 or marker == 0x01:
+            position += 2
+            continue
+        length = int.from_bytes(data[position + 2 : position + 4], "big")
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            frame = marker
+        elif marker == 0xDA:
+            return frame not in _SEQUENTIAL_HUFFMAN or position + 4 >= len(data) or data[position + 4] < components
+        position += 2 + length
+    return True
+
+
+def header_size(data: bytes, name: str = "image", formats: frozenset[str] = KNOWN_FORMATS) -> tuple[int, int]:
+    """(width, height) in pixels from the file header (``probe``)."""
+    header = probe(data, formats, name)
+    return header.width, header.height
+
+
+def _read_bytes(source: ImageSource, max_bytes: int) -> tuple[bytes, str]:
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        data, name = bytes(source), "image"
+    else:
+        path = Path(source)
+        name = str(path)
+        if not path.is_file():
+            raise InvalidImageError(f"{name}: no such file")
+        if path.stat().st_size > max_bytes:
+            raise ImageTooLargeError(f"{name}: file is larger than the limit of {max_bytes} bytes")
+        data = path.read_bytes()
+    if len(data) > max_bytes:
+        raise ImageTooLargeError(f"{name}: {len(data)} bytes exceeds the limit of {max_bytes} bytes")
+    if not data:
+        raise InvalidImageError(f"{name}: empty file")
+    return data, name
+
+
+def jpeg_reduction(header: ImageHeader, min_height: Optional[int]) -> tuple[int, int]:
+    """(scale, imdecode flag) for decoding a JPEG as small as ``min_height`` allows."""
+    if min_height is not None and header.format == "JPEG":
+        for scale, flag in _JPEG_REDUCTIONS:
+            if header.height // scale >= min_height:
+                return scale, flag
+    return 1, cv2.IMREAD_COLOR
