@@ -76,6 +76,33 @@ class RoomRender:
     depth_m: NDArray[np.float32]
 
 
+@dataclass(frozen=True)
+class _Scene:
+    """What ``render_room`` draws: the room, the camera's rays, the room's rasters and its exterior."""
+
+    room: RoomGeometry
+    rays: ViewRays
+    walls: WallRaster
+    floor: PlaneRaster
+    ceiling: PlaneRaster
+    exterior: Exterior
+
+
+@dataclass(frozen=True)
+class _Sight:
+    """What each image column sees of the room's walls.
+
+    Attributes:
+        wall_r: (1, W) horizontal distance to the wall, metres.
+        wall_x: (W,) wall-raster column.
+        local_dirs: (W, 2) float32 direction in the room's local frame.
+    """
+
+    wall_r: NDArray[np.float32]
+    wall_x: NDArray[np.float32]
+    local_dirs: NDArray[np.float32]
+
+
 def _remap(
     raster: NDArray,
     map_x: NDArray[np.float32],
@@ -138,6 +165,7 @@ def render_room(
     wall_x = np.broadcast_to((perimeter * inv_texel - 0.5).astype(np.float32)[None, :], (height, width))
     wall_y = ((z - np.float32(ceiling_z)) * inv_texel - 0.5).astype(np.float32)
     radiance = _remap(walls.radiance, np.ascontiguousarray(wall_x), wall_y)
+    scene = _Scene(room, rays, walls, floor, ceiling, exterior)
     depth = wall_r / rays.cos_v
 
     local_dirs = room.to_local_frame(rays.directions) - room.camera_local_m
@@ -149,16 +177,7 @@ def render_room(
     ceiling_img = _remap(ceiling.radiance, *_plane_maps(room, ceiling, ceiling_r, local_dirs))
     lower, upper = labels[half:] == FLOOR, labels[:half] == CEILING
     if floor.gloss > 0:
-        floor_img = _with_reflection(
-            floor_img,
-            walls,
-            exterior,
-            floor,
-            wall_x[half:],
-            z[half:],
-            camera_h + room.ceiling_height_m,
-            rays.sin_v[half:],
-        )
+        floor_img = _with_reflection(floor_img, scene, wall_x[half:], z[half:])
     radiance[half:][lower] = floor_img[lower]
     radiance[:half][upper] = ceiling_img[upper]
     depth[half:] = np.where(lower, np.float32(camera_h) / rays.sin_v[half:], depth[half:])
@@ -170,21 +189,7 @@ def render_room(
     beyond = beyond_columns(
         adjacent, room.local_polygon_m, room.camera_local_m, local_dirs, perimeter, walls.edge_offsets_m
     )
-    _fill_doorways(
-        radiance,
-        portal == PORTAL_DOORWAY,
-        room,
-        rays,
-        wall_r,
-        wall_x[0],
-        local_dirs,
-        floor,
-        ceiling,
-        walls,
-        exterior,
-        beyond,
-        surfaces,
-    )
+    _fill_doorways(radiance, portal == PORTAL_DOORWAY, scene, _Sight(wall_r, wall_x[0], local_dirs), beyond, surfaces)
     return RoomRender(radiance, labels, depth.astype(np.float32))
 
 
@@ -192,20 +197,17 @@ _REFLECTION_SCALE = 4
 
 
 def _with_reflection(
-    floor_img: NDArray[np.float32],
-    walls: WallRaster,
-    exterior: Exterior,
-    floor: PlaneRaster,
-    wall_x: NDArray[np.float32],
-    z: NDArray[np.float32],
-    mirror_z: float,
-    sin_v: NDArray[np.float32],
+    floor_img: NDArray[np.float32], scene: _Scene, wall_x: NDArray[np.float32], z: NDArray[np.float32]
 ) -> NDArray[np.float32]:
-    """Blend the floor with the blurred mirror image of the walls (Schlick Fresnel × gloss).
+    """Blend the floor half's image with the blurred mirror image of the walls (Schlick Fresnel × gloss).
 
     A floor pixel whose column sees the wall at depth z (below the floor, z > camera height)
-    reflects the wall point at height z − camera height, i.e. wall-raster row (mirror_z − z) / texel.
+    reflects the wall point at height z − camera height, i.e. wall-raster row (mirror_z − z) / texel
+    with mirror_z = camera height + ceiling height.
     """
+    walls, exterior, floor = scene.walls, scene.exterior, scene.floor
+    mirror_z = scene.room.camera_height_m + scene.room.ceiling_height_m
+    sin_v = scene.rays.sin_v[len(scene.rays.sin_v) // 2 :]
     source = cv2.resize(
         walls.radiance, None, fx=1 / _REFLECTION_SCALE, fy=1 / _REFLECTION_SCALE, interpolation=cv2.INTER_AREA
     )
@@ -248,15 +250,8 @@ def _fill_windows(
 def _fill_doorways(
     radiance: NDArray[np.float32],
     mask: NDArray[np.bool_],
-    room: RoomGeometry,
-    rays: ViewRays,
-    wall_r: NDArray[np.float32],
-    wall_x: NDArray[np.float32],
-    local_dirs: NDArray[np.float32],
-    floor: PlaneRaster,
-    ceiling: PlaneRaster,
-    walls: WallRaster,
-    exterior: Exterior,
+    scene: _Scene,
+    sight: _Sight,
     beyond: BeyondColumns,
     surfaces: BeyondSurfaces,
 ) -> None:
@@ -264,41 +259,46 @@ def _fill_doorways(
     an adjacent room's where ``beyond`` covers the column, else a back wall at a constant depth.
 
     Args:
-        wall_x: (W,) wall-raster column each image column sees.
         beyond: where each column's ray leaves the adjacent room behind its opening, if any.
         surfaces: the adjacent rooms' own floor and walls, used in the columns ``beyond`` covers.
     """
     if not mask.any():
         return
+    room, exterior = scene.room, scene.exterior
     rows, cols = np.nonzero(mask)
-    tan_v = rays.tan_v[rows, 0]
+    tan_v = scene.rays.tan_v[rows, 0]
     camera_h, ceiling_z = room.camera_height_m, room.camera_height_m - room.ceiling_height_m
     covered = beyond.covered[cols]
-    back = np.where(covered, beyond.back_r[cols], wall_r[0, cols] + exterior.beyond_depth_m)
-    texture_x = np.where(covered, beyond.wall_m[cols] / np.float32(walls.texel_m) - 0.5, wall_x[cols])
+    back = np.where(covered, beyond.back_r[cols], sight.wall_r[0, cols] + exterior.beyond_depth_m)
+    texture_x = np.where(covered, beyond.wall_m[cols] / np.float32(scene.walls.texel_m) - 0.5, sight.wall_x[cols])
     with np.errstate(divide="ignore"):
         plane_r = np.where(tan_v > 0, camera_h / tan_v, ceiling_z / tan_v).astype(np.float32)
     on_plane = plane_r < back
-    dirs = local_dirs[cols]
+    dirs = sight.local_dirs[cols]
     result = np.empty((len(rows), 3), dtype=np.float32)
     on_floor = on_plane & (tan_v > 0)
-    for raster, select in (
-        (floor, on_floor & ~covered),
-        (surfaces.floor or floor, on_floor & covered),
-        (ceiling, on_plane & (tan_v <= 0)),
+
+    def plane(raster: PlaneRaster, select: NDArray[np.bool_]) -> NDArray[np.float32]:
+        scale = 1.0 / raster.texel_m
+        pos = room.camera_local_m[None, :] + plane_r[select, None] * dirs[select]
+        map_x = (pos[:, 0] - raster.origin_m[0]) * scale - 0.5
+        map_y = (pos[:, 1] - raster.origin_m[1]) * scale - 0.5
+        return _gather(raster.radiance, map_x, map_y, cv2.BORDER_REFLECT)
+
+    def wall(raster: WallRaster, select: NDArray[np.bool_]) -> NDArray[np.float32]:
+        x, z = texture_x[select].astype(np.float32), back[select] * tan_v[select]
+        return _back_wall(raster, exterior, x, z, ceiling_z) * beyond.gain[cols[select], None]
+
+    floor, walls = surfaces.floor or scene.floor, surfaces.walls or scene.walls
+    for sample, raster, select in (
+        (plane, scene.floor, on_floor & ~covered),
+        (plane, floor, on_floor & covered),
+        (plane, scene.ceiling, on_plane & (tan_v <= 0)),
+        (wall, scene.walls, ~on_plane & ~covered),
+        (wall, walls, ~on_plane & covered),
     ):
         if select.any():
-            scale = 1.0 / raster.texel_m
-            pos = room.camera_local_m[None, :] + plane_r[select, None] * dirs[select]
-            map_x = (pos[:, 0] - raster.origin_m[0]) * scale - 0.5
-            map_y = (pos[:, 1] - raster.origin_m[1]) * scale - 0.5
-            result[select] = _gather(raster.radiance, map_x, map_y, cv2.BORDER_REFLECT)
-    for raster, select in ((walls, ~on_plane & ~covered), (surfaces.walls or walls, ~on_plane & covered)):
-        if select.any():
-            colour = _back_wall(
-                raster, exterior, texture_x[select].astype(np.float32), back[select] * tan_v[select], ceiling_z
-            )
-            result[select] = colour * beyond.gain[cols[select], None]
+            result[select] = sample(raster, select)
     radiance[rows, cols] = result * np.float32(exterior.beyond_dimming)
 
 

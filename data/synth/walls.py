@@ -8,7 +8,7 @@ height above the floor h = ceiling_m − (r + 0.5) · texel_m. The renderer samp
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Iterator, Sequence
 
 import cv2
 import numpy as np
@@ -48,6 +48,44 @@ class WallRaster:
     material: str
 
 
+@dataclass(frozen=True)
+class WallStrip:
+    """The walls of a CCW local-frame polygon unrolled side by side into one raster.
+
+    Attributes:
+        starts, directions, inward: (K, 2) each wall's start vertex, unit direction and unit
+            normal into the room.
+        lengths: (K,) wall lengths, metres.
+        offsets_m: (K + 1,) perimeter position of each wall's start (last = perimeter).
+        texel_m: texel size, metres.
+        ceiling_m: wall height (floor to ceiling), metres.
+        shape: (rows, columns) of the raster.
+    """
+
+    starts: NDArray[np.float64]
+    directions: NDArray[np.float64]
+    inward: NDArray[np.float64]
+    lengths: NDArray[np.float64]
+    offsets_m: NDArray[np.float64]
+    texel_m: float
+    ceiling_m: float
+    shape: tuple[int, int]
+
+    @classmethod
+    def of(cls, polygon_m: NDArray[np.float64], ceiling_m: float) -> "WallStrip":
+        """The strip of ``polygon_m``'s walls, its texel as fine as ``_MAX_TEXELS`` allows (≥ 1.8 cm)."""
+        starts, directions, lengths, inward = wall_frames(polygon_m)
+        offsets = np.concatenate([[0.0], np.cumsum(lengths)])
+        texel = max(0.018, float(np.sqrt(offsets[-1] * ceiling_m / _MAX_TEXELS)))
+        shape = (int(np.ceil(ceiling_m / texel)), int(np.ceil(offsets[-1] / texel)) + 1)
+        return cls(starts, directions, inward, lengths, offsets, texel, ceiling_m, shape)
+
+    def columns(self, k: int) -> slice:
+        """The raster columns of wall ``k`` (clipped to the raster; empty past its end)."""
+        cols = _span(self.offsets_m[k], 0.0, self.lengths[k], self.texel_m)
+        return slice(cols.start, cols.start + max(min(cols.stop, self.shape[1]) - cols.start, 0))
+
+
 def build_walls(
     rng: np.random.Generator,
     polygon_m: NDArray[np.float64],
@@ -61,28 +99,50 @@ def build_walls(
     """Texture, decorate (``decor`` items) and light every wall of the local-frame CCW polygon
     (darkened behind ``solids``); ``material`` (name, generator) replaces the random draw of
     ``textures.wall_material``."""
-    starts, directions, lengths, inward = wall_frames(polygon_m)
-    offsets = np.concatenate([[0.0], np.cumsum(lengths)])
-    texel = max(0.018, float(np.sqrt(offsets[-1] * ceiling_m / _MAX_TEXELS)))
-    shape = (int(np.ceil(ceiling_m / texel)), int(np.ceil(offsets[-1] / texel)) + 1)
+    strip = WallStrip.of(polygon_m, ceiling_m)
     name, make = material or textures.wall_material(rng)
-    albedo = make(rng, shape, texel)
-    _accent_wall(rng, albedo, offsets, texel)
+    albedo = make(rng, strip.shape, strip.texel_m)
+    _accent_wall(rng, albedo, strip)
     trim = textures.pick_colour(rng, TRIM, jitter=0.03)
-    _skirting_and_moulding(rng, albedo, texel, trim)
-    portal = np.zeros(shape, dtype=np.uint8)
+    _skirting_and_moulding(rng, albedo, strip.texel_m, trim)
+    portal = np.zeros(strip.shape, dtype=np.uint8)
     for opening in openings:
-        _draw_opening(rng, albedo, portal, opening, offsets[opening.edge], texel, ceiling_m, trim)
-    paint_wall_decor(albedo, decor, offsets, texel, ceiling_m)
-    light = _wall_irradiance(lighting, starts, directions, lengths, inward, offsets, texel, shape, ceiling_m)
-    light *= _wall_occlusion(rng, polygon_m, offsets, texel, shape, ceiling_m)[..., None]
+        _draw_opening(rng, albedo, portal, opening, strip, trim)
+    paint_wall_decor(albedo, decor, strip.offsets_m, strip.texel_m, ceiling_m)
+    light = _wall_irradiance(lighting, strip)
+    light *= _wall_occlusion(rng, polygon_m, strip)[..., None]
     if solids:
-        light *= _furniture_shadows(solids, starts, directions, lengths, inward, offsets, texel, shape, ceiling_m)[
-            ..., None
-        ]
+        light *= _furniture_shadows(solids, strip)[..., None]
     if lighting.sun_direction is not None:
-        light += _wall_sun(lighting, openings, starts, directions, lengths, inward, offsets, texel, shape, ceiling_m)
-    return WallRaster(albedo * light, portal, texel, offsets, ceiling_m, name)
+        light += _wall_sun(lighting, openings, strip)
+    return WallRaster(albedo * light, portal, strip.texel_m, strip.offsets_m, ceiling_m, name)
+
+
+def _coarse_per_wall(
+    strip: WallStrip, step_m: float, shade: Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray | None]
+) -> Iterator[tuple[slice, NDArray]]:
+    """Per wall: ``shade(points, normal)`` on a grid every ``step_m`` over the wall ((rows, cols, 3)
+    local points from the ceiling down, its (3,) inward normal), resized to the wall's raster columns.
+
+    Yields:
+        (columns, (rows, width[, C]) resized shading) of each wall in the raster whose shade is not None.
+    """
+    heights = np.linspace(strip.ceiling_m, 0.0, max(2, int(strip.ceiling_m / step_m) + 1))
+    for k in range(len(strip.lengths)):
+        along = np.linspace(0.0, strip.lengths[k], max(2, int(strip.lengths[k] / step_m) + 1))
+        xy = strip.starts[k] + along[:, None] * strip.directions[k]
+        points = np.concatenate(
+            [
+                np.broadcast_to(xy[None], (len(heights), len(along), 2)),
+                np.broadcast_to(heights[:, None, None], (len(heights), len(along), 1)),
+            ],
+            axis=-1,
+        )
+        coarse = shade(points, np.append(strip.inward[k], 0.0))
+        cols = strip.columns(k)
+        if cols.stop > cols.start and coarse is not None:
+            size = (cols.stop - cols.start, strip.shape[0])
+            yield cols, cv2.resize(coarse, size, interpolation=cv2.INTER_LINEAR)
 
 
 def _span(offset_m: float, a_m: float, b_m: float, texel: float) -> slice:
@@ -96,7 +156,8 @@ def _rows(ceiling_m: float, bottom_m: float, top_m: float, texel: float) -> slic
     return slice(max(0, int(round((ceiling_m - top_m) / texel))), max(1, int(round((ceiling_m - bottom_m) / texel))))
 
 
-def _accent_wall(rng: np.random.Generator, albedo: NDArray[np.float32], offsets: NDArray, texel: float) -> None:
+def _accent_wall(rng: np.random.Generator, albedo: NDArray[np.float32], strip: WallStrip) -> None:
+    offsets, texel = strip.offsets_m, strip.texel_m
     if rng.random() < 0.15:
         k = int(rng.integers(len(offsets) - 1))
         tint = textures.pick_colour(rng, textures.WALL_PAINTS) / np.maximum(albedo.reshape(-1, 3).mean(axis=0), 1e-3)
@@ -122,12 +183,11 @@ def _draw_opening(
     albedo: NDArray[np.float32],
     portal: NDArray[np.uint8],
     opening: Opening,
-    offset_m: float,
-    texel: float,
-    ceiling_m: float,
+    strip: WallStrip,
     trim: NDArray,
 ) -> None:
     """Casing around the opening, then the door leaf or the portal (window glass / doorway)."""
+    offset_m, texel, ceiling_m = strip.offsets_m[opening.edge], strip.texel_m, strip.ceiling_m
     casing = 0.0 if opening.kind == "opening" else rng.uniform(0.04, 0.09)
     top_casing = min(opening.top_m + casing, ceiling_m)
     cols = _span(offset_m, opening.start_m - casing, opening.end_m + casing, texel)
@@ -179,92 +239,37 @@ def _door_panels(rng: np.random.Generator, block: NDArray[np.float32], texel: fl
             block[r0:r1, c1 - line : c1] *= 1.05
 
 
-def _wall_irradiance(
-    lighting: Lighting,
-    starts: NDArray,
-    directions: NDArray,
-    lengths: NDArray,
-    inward: NDArray,
-    offsets: NDArray,
-    texel: float,
-    shape: tuple[int, int],
-    ceiling_m: float,
-) -> NDArray[np.float32]:
+def _wall_irradiance(lighting: Lighting, strip: WallStrip) -> NDArray[np.float32]:
     """Irradiance per wall texel, evaluated on a coarse grid per wall and upsampled per wall."""
-    out = np.empty(shape + (3,), dtype=np.float32)
-    heights = np.linspace(ceiling_m, 0.0, max(2, int(ceiling_m / _SHADING_STEP_M) + 1))
-    for k in range(len(lengths)):
-        along = np.linspace(0.0, lengths[k], max(2, int(lengths[k] / _SHADING_STEP_M) + 1))
-        xy = starts[k] + along[:, None] * directions[k]
-        points = np.concatenate(
-            [
-                np.broadcast_to(xy[None], (len(heights), len(along), 2)),
-                np.broadcast_to(heights[:, None, None], (len(heights), len(along), 1)),
-            ],
-            axis=-1,
-        )
-        normal = np.append(inward[k], 0.0).astype(np.float32)
-        coarse = irradiance(lighting, points.reshape(-1, 3).astype(np.float32), normal).reshape(
-            len(heights), len(along), 3
-        )
-        cols = _span(offsets[k], 0.0, lengths[k], texel)
-        width = min(cols.stop, shape[1]) - cols.start
-        if width > 0:
-            out[:, cols.start : cols.start + width] = cv2.resize(
-                coarse, (width, shape[0]), interpolation=cv2.INTER_LINEAR
-            )
-    out[:, min(int(round(offsets[-1] / texel)), shape[1] - 1) :] = out[:, :1]
+    out = np.empty(strip.shape + (3,), dtype=np.float32)
+
+    def shade(points: NDArray[np.float64], normal: NDArray[np.float64]) -> NDArray[np.float32]:
+        flat = points.reshape(-1, 3).astype(np.float32)
+        return irradiance(lighting, flat, normal.astype(np.float32)).reshape(points.shape[:2] + (3,))
+
+    for cols, patch in _coarse_per_wall(strip, _SHADING_STEP_M, shade):
+        out[:, cols] = patch
+    out[:, min(int(round(strip.offsets_m[-1] / strip.texel_m)), strip.shape[1] - 1) :] = out[:, :1]
     return out
 
 
-def _wall_sun(
-    lighting: Lighting,
-    openings: Sequence[Opening],
-    starts: NDArray,
-    directions: NDArray,
-    lengths: NDArray,
-    inward: NDArray,
-    offsets: NDArray,
-    texel: float,
-    shape: tuple[int, int],
-    ceiling_m: float,
-) -> NDArray[np.float32]:
+def _wall_sun(lighting: Lighting, openings: Sequence[Opening], strip: WallStrip) -> NDArray[np.float32]:
     """(h, w, 3) sunlight on the walls through the windows, evaluated every 4 cm per wall."""
-    out = np.zeros(shape + (3,), dtype=np.float32)
-    heights = np.linspace(ceiling_m, 0.0, max(2, int(ceiling_m / _SUN_STEP_M) + 1))
-    for k in range(len(lengths)):
-        along = np.linspace(0.0, lengths[k], max(2, int(lengths[k] / _SUN_STEP_M) + 1))
-        xy = starts[k] + along[:, None] * directions[k]
-        points = np.concatenate(
-            [
-                np.broadcast_to(xy[None], (len(heights), len(along), 2)),
-                np.broadcast_to(heights[:, None, None], (len(heights), len(along), 1)),
-            ],
-            axis=-1,
-        )
-        lit = sunlit(lighting, openings, points.reshape(-1, 3), np.append(inward[k], 0.0)).reshape(
-            len(heights), len(along)
-        )
-        cols = _span(offsets[k], 0.0, lengths[k], texel)
-        width = min(cols.stop, shape[1]) - cols.start
-        if width > 0 and lit.any():
-            patch = cv2.resize(lit, (width, shape[0]), interpolation=cv2.INTER_LINEAR)
-            out[:, cols.start : cols.start + width] = patch[..., None] * lighting.sun_colour
+    out = np.zeros(strip.shape + (3,), dtype=np.float32)
+
+    def shade(points: NDArray[np.float64], normal: NDArray[np.float64]) -> NDArray | None:
+        lit = sunlit(lighting, openings, points.reshape(-1, 3), normal).reshape(points.shape[:2])
+        return lit if lit.any() else None
+
+    for cols, patch in _coarse_per_wall(strip, _SUN_STEP_M, shade):
+        out[:, cols] = patch[..., None] * lighting.sun_colour
     return out
 
 
-def _furniture_shadows(
-    solids: Sequence[Solid],
-    starts: NDArray,
-    directions: NDArray,
-    lengths: NDArray,
-    inward: NDArray,
-    offsets: NDArray,
-    texel: float,
-    shape: tuple[int, int],
-    ceiling_m: float,
-) -> NDArray[np.float32]:
+def _furniture_shadows(solids: Sequence[Solid], strip: WallStrip) -> NDArray[np.float32]:
     """(h, w) darkening of the wall behind furniture standing close to it (soft, 1/4-resolution mask)."""
+    starts, directions, inward, lengths = strip.starts, strip.directions, strip.inward, strip.lengths
+    offsets, texel, shape, ceiling_m = strip.offsets_m, strip.texel_m, strip.shape, strip.ceiling_m
     small = (max(shape[0] // 4, 1), max(shape[1] // 4, 1))
     shadow = np.zeros(small, dtype=np.float32)
     coarse = 4 * texel
@@ -284,15 +289,9 @@ def _furniture_shadows(
     return 1.0 - cv2.resize(soft, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
 
 
-def _wall_occlusion(
-    rng: np.random.Generator,
-    polygon_m: NDArray,
-    offsets: NDArray,
-    texel: float,
-    shape: tuple[int, int],
-    ceiling_m: float,
-) -> NDArray[np.float32]:
+def _wall_occlusion(rng: np.random.Generator, polygon_m: NDArray, strip: WallStrip) -> NDArray[np.float32]:
     """Ambient-occlusion-like darkening toward the floor, the ceiling and inside corners."""
+    offsets, texel, shape, ceiling_m = strip.offsets_m, strip.texel_m, strip.shape, strip.ceiling_m
     heights = ceiling_m - (np.arange(shape[0], dtype=np.float32) + 0.5) * texel
     sigma = rng.uniform(0.08, 0.3)
     vertical = (1 - 0.3 * np.exp(-heights / sigma)) * (1 - 0.25 * np.exp(-(ceiling_m - heights) / sigma))
