@@ -9,8 +9,8 @@ warm-up) of three engines, timed in the same run, interleaved room by room:
 - **engine**: ``density_to_layout`` as it is;
 - **primary**: the same with ``secondary=False`` (the floor the cost is measured against);
 - **reference**: the engine with its secondary cameras, marching and MST merge frozen as they were
-  at commit efdcd34 (``bench/reference_engine.py``), so a speed-up is measured against today's
-  engine on the same CPU and load.
+  at commit efdcd34 (``bench/reference_engine.py``, called directly by ``reference_layout.py``),
+  so a speed-up is measured against today's engine on the same CPU and load.
 
 It prints per stage the median and maximum over the rooms, the IoU of each engine's floor
 polygon against the room's truth (and the largest |ΔIoU| between engine and reference), the
@@ -34,6 +34,7 @@ import sys
 import time
 import types
 from pathlib import Path
+from typing import Any, Callable
 
 import cv2
 import numpy as np
@@ -42,7 +43,7 @@ import shapely
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # for the sibling modules below
 
 from bench_service import cpu_description  # noqa: E402
-from reference_engine import reference_engine  # noqa: E402
+from reference_layout import reference_layout  # noqa: E402
 
 from seg2reg.service import layout as layout_module  # noqa: E402
 from seg2reg.service.geometry.layout_maps import density_logits_from_layout  # noqa: E402
@@ -131,12 +132,15 @@ def _thread_report() -> str:
     return f"threads: cv2.getNumThreads()={cv2.getNumThreads()} {env_text}; loadavg {load}"
 
 
-def _time(logits: np.ndarray, options: LayoutOptions, runs: int) -> tuple[dict[str, float], np.ndarray]:
-    """Median ms per stage over ``runs`` runs after a warm-up, and the floor polygon."""
-    layout = density_to_layout(logits, options)
+def _time(
+    run: Callable[[np.ndarray, LayoutOptions], Any], logits: np.ndarray, options: LayoutOptions, runs: int
+) -> tuple[dict[str, float], np.ndarray]:
+    """Median ms per stage of ``run(logits, options)`` (``density_to_layout`` or ``reference_layout``)
+    over ``runs`` runs after a warm-up, and the floor polygon."""
+    layout = run(logits, options)
     samples: dict[str, list[float]] = {stage: [] for stage in STAGES}
     for _ in range(runs):
-        layout = density_to_layout(logits, options)
+        layout = run(logits, options)
         for stage in STAGES:
             samples[stage].append(layout.timings_ms[stage])
     return {stage: float(np.median(v)) for stage, v in samples.items()}, layout.floor_polygon
@@ -150,12 +154,11 @@ def bench_size(height: int, runs: int, per_room: bool, seeds: int) -> None:
     started = time.perf_counter()
     for name, polygon, layout_height in ROOMS:
         logits = density_logits_from_layout(polygon, layout_height, height, 2 * height)
-        timing, floor = _time(logits, options, runs)
+        timing, floor = _time(density_to_layout, logits, options, runs)
         rows["engine"].append(timing)
         ious["engine"].append(iou_2d(floor, polygon))
-        rows["primary"].append(_time(logits, primary_only, runs)[0])
-        with reference_engine():
-            timing, floor = _time(logits, options, runs)
+        rows["primary"].append(_time(density_to_layout, logits, primary_only, runs)[0])
+        timing, floor = _time(reference_layout, logits, options, runs)
         rows["reference"].append(timing)
         ious["reference"].append(iou_2d(floor, polygon))
         if per_room:
@@ -203,9 +206,8 @@ def _seed_spread(height: int, ious: dict[str, list[float]], seeds: int) -> None:
     medians, minima = [np.median(ious["reference"])], [min(ious["reference"])]
     for seed in range(1, seeds):
         options = LayoutOptions(seed=seed)
-        with reference_engine():
-            maps = [(density_logits_from_layout(p, h, height, 2 * height), p) for _, p, h in ROOMS]
-            values = [iou_2d(density_to_layout(logits, options).floor_polygon, p) for logits, p in maps]
+        maps = [(density_logits_from_layout(p, h, height, 2 * height), p) for _, p, h in ROOMS]
+        values = [iou_2d(reference_layout(logits, options).floor_polygon, p) for logits, p in maps]
         medians.append(float(np.median(values)))
         minima.append(min(values))
     engine_median, engine_min = float(np.median(ious["engine"])), min(ious["engine"])

@@ -3,15 +3,13 @@
 A verbatim copy of that day's ``secondary.sample_secondary_cameras`` (opening of the full
 primary polygon), ``raymarch.render_rays`` and ``merge.merge_mst``: fixed uniform
 samples marched in chunks of 32, rays dropped once their transmittance is below 1e-4, every
-rendered vertex handed to the MST. ``bench_layout.py`` measures the engine against it in the
-same run, on the same CPU and load; ``reference_engine()`` patches the three into
-``density_to_layout``. Do not optimise this file.
+rendered vertex handed to the MST. A plain module: ``reference_layout.py`` calls the three
+where ``density_to_layout`` calls the engine's, ``bench_layout.py`` measures the engine against
+that in the same run, on the same CPU and load, and ``tests/bench/test_reference_engine.py``
+compares the three with the engine's. Do not optimise this file.
 """
 
 from __future__ import annotations
-
-import contextlib
-from collections.abc import Iterator
 
 import cv2
 import numpy as np
@@ -361,25 +359,3 @@ def _without_narrow_lobes(region: shapely.Polygon, radius: float) -> shapely.Geo
     if core.is_empty or core.area < _MIN_OPENED_FRACTION * region.area:
         return region
     return core
-
-
-@contextlib.contextmanager
-def reference_engine() -> Iterator[None]:
-    """Inside the block, ``density_to_layout`` places cameras, marches and merges with the frozen copies."""
-    from seg2reg.service import layout
-    from seg2reg.service.geometry import raymarch
-
-    def every_sample(*args: object, coarse: int = 1, **kwargs: object) -> FloatArray:
-        """That day's marching knew no coarse pass: it marched every sample."""
-        return render_rays(*args, **kwargs)  # type: ignore[arg-type]
-
-    saved = raymarch.render_rays, layout.merge_mst, layout.sample_secondary_cameras
-    raymarch.render_rays, layout.merge_mst, layout.sample_secondary_cameras = (
-        every_sample,
-        merge_mst,
-        sample_secondary_cameras,
-    )
-    try:
-        yield
-    finally:
-        raymarch.render_rays, layout.merge_mst, layout.sample_secondary_cameras = saved
