@@ -55,7 +55,8 @@ _MIN_SINE = 0.05
 CONFIDENCE_FIT_COMMAND = "python bench/fit_confidence.py --n 200 --out bench/confidence_fit.json"
 """The command that fitted ``CONFIDENCE_COEFFICIENTS`` (400 rooms: seeds 6,000,000–6,000,199 of the
 default generator, 6,100,000–6,100,199 with neighbouring rooms, closets and hallways; the bundled
-model; in-sample Spearman ρ 0.76, AUROC(IoU < 0.7) 0.87; its report is ``bench/confidence_fit.json``)."""
+model). Its report, with the in-sample Spearman ρ and AUROC(IoU < 0.7), is ``bench/confidence_fit.json``;
+``seg2reg evaluate`` measures both on a real set (``evaluation/reliability.py``)."""
 
 CONFIDENCE_INTERCEPT = -7.9072
 CONFIDENCE_COEFFICIENTS: dict[str, float] = {

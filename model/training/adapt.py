@@ -57,8 +57,8 @@ class AdaptRecipe:
         frozen_stages: leading backbone stages kept fixed (``FinetuneConfig``).
         synthetic_fraction: share of each batch drawn from rendered rooms, against forgetting.
         image_height: training and export resolution H (W = 2H); None: the parent's input size.
-            128 scored best on held-out real rooms in the K-fold measurement (256 with two frozen
-            stages lost 3 points there), at 4× less compute than the bundled model's 256.
+            128 scored best on held-out real rooms in the K-fold measurement (``docs/finetune.md``,
+            "Variations": against 256 with two frozen stages), at 4× less compute than 256.
         holdout_fraction: share of the folder's groups held out for the before/after score.
         seed: training and split seed.
         workers: data-loader worker processes.

@@ -68,8 +68,9 @@ MIN_RUN = 0.3
 """Shorter runs are noise where the boundary turns a corner (≈ 4 tolerances); their neighbours meet."""
 
 MIN_WALL = 0.3
-"""Shorter walls may be removed: on the bundled model's synthetic test set 0.3 gave 35 % exact
-corner counts against 30 % with 0.15, the 2D IoU 0.1 point higher."""
+"""Shorter walls may be removed. 0.3 was chosen over 0.15 for more exact corner counts on the
+synthetic test set at no cost in 2D IoU; ``seg2reg evaluate --polygon walls`` measures both for the
+model at hand (``docs/accuracy.md``)."""
 
 MIN_MANHATTAN_FRACTION = 0.5
 """The frame is used when at least this share of the run length is near its axes (most walls)."""
