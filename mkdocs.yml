@@ -10,7 +10,7 @@ theme:
 hooks:
   - docs/gen_reference.py
 exclude_docs: |
-  gen_reference.py
+  *.py
 markdown_extensions:
   - tables
   - admonition

@@ -33,18 +33,14 @@ def tilted_view(image: np.ndarray, tilt_deg: float, azimuth: float) -> np.ndarra
     return rectify_panorama(image, gravity_to_rotation(gravity).T)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rooms", type=int, default=20)
-    parser.add_argument("--size", type=int, default=512, help="panorama rows (columns: twice)")
-    parser.add_argument("--model", type=Path, default=None, help="default: the bundled model")
-    args = parser.parse_args()
-    predictor = LayoutPredictor(args.model)
+def measure(predictor: LayoutPredictor, rooms: int, size: int) -> tuple[float, dict]:
+    """The upright rooms' mean 2D IoU, and per tilt bucket the IoUs with ``align`` off and auto and
+    how many were levelled (``docs/figures.py`` prints the same as a table)."""
     off, auto = LayoutOptions(align="off"), LayoutOptions(align="auto")
     rng = np.random.default_rng(0)
     upright, rows = [], {bucket: {"off": [], "auto": [], "applied": 0} for bucket in BUCKETS_DEG}
-    for seed in range(FIRST_SEED, FIRST_SEED + args.rooms):
-        sample = generate_sample(seed, args.size, 2 * args.size)
+    for seed in range(FIRST_SEED, FIRST_SEED + rooms):
+        sample = generate_sample(seed, size, 2 * size)
         upright.append(iou_2d(predictor.predict(sample.image, off).floor_polygon, sample.floor_polygon))
         for bucket in BUCKETS_DEG:
             image = tilted_view(sample.image, rng.uniform(*bucket), rng.uniform(0, 2 * np.pi))
@@ -52,7 +48,17 @@ def main() -> None:
                 layout = predictor.predict(image, options)
                 rows[bucket][name].append(iou_2d(layout.floor_polygon, sample.floor_polygon))
                 rows[bucket]["applied"] += int(name == "auto" and layout.alignment_applied)
-    reference = float(np.mean(upright))
+    return float(np.mean(upright)), rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rooms", type=int, default=20)
+    parser.add_argument("--size", type=int, default=512, help="panorama rows (columns: twice)")
+    parser.add_argument("--model", type=Path, default=None, help="default: the bundled model")
+    args = parser.parse_args()
+    predictor = LayoutPredictor(args.model)
+    reference, rows = measure(predictor, args.rooms, args.size)
     print(f"model {predictor.metadata.name}; {args.rooms} synthetic rooms at {args.size}×{2 * args.size}")
     print(f"upright, align off: mean 2D IoU {reference:.4f}")
     for bucket, row in rows.items():
