@@ -37,6 +37,12 @@ _MAX_ROUNDS = 64
 _CELLS_PER_RADIUS = 16
 """Raster cells per opening radius: cells of 0.03 canonical units at the default radius."""
 
+_MAX_CELLS = 1 << 20
+"""Most raster cells of the opening's bounding box; a larger region gets coarser cells. Its arrays
+hold about 12 bytes a cell at once (12 MiB here): the rooms of the ZInD sample and the demo
+panoramas need at most 0.14 M cells, while a noise panorama's jagged primary polygon (walls at the
+horizon row, 250 canonical units away) needed 82 M cells, 971 MiB and 24 s at the fixed cell."""
+
 _SHIFT = 4
 _SUBCELL = 1 << _SHIFT
 """``cv2.fillPoly`` takes vertices in fixed point with ``_SHIFT`` fractional bits."""
@@ -93,7 +99,8 @@ def sample_secondary_cameras(
 
 class _OpenedCore:
     """The part of the morphological opening of a region (by a disc) that holds the camera (else
-    its largest part), rasterised on cells of ``radius / _CELLS_PER_RADIUS``.
+    its largest part), rasterised on cells of ``radius / _CELLS_PER_RADIUS``, or coarser ones where
+    the region's bounding box would need more than ``_MAX_CELLS`` of them.
 
     Keeping one part drops what lies past a narrow neck, e.g. the floor of the next room seen
     through a doorway, even where that floor is wider than the lobes. The opening is two
@@ -115,8 +122,9 @@ class _OpenedCore:
         ``_MIN_OPENED_FRACTION`` of the region's area (then the region itself is sampled)."""
         if radius <= 0.0:
             return None
-        cell = radius / _CELLS_PER_RADIUS
         x_min, y_min, x_max, y_max = region.bounds
+        cells_per_radius = min(_CELLS_PER_RADIUS, radius * np.sqrt(_MAX_CELLS / ((x_max - x_min) * (y_max - y_min))))
+        cell = radius / cells_per_radius
         origin = np.array([x_min, y_min]) - cell
         shape = (int(np.ceil((y_max - y_min) / cell)) + 3, int(np.ceil((x_max - x_min) / cell)) + 3)
         inside = np.zeros(shape, dtype=np.uint8)
@@ -124,9 +132,9 @@ class _OpenedCore:
         cv2.fillPoly(inside, [vertices.astype(np.int32)], 1, lineType=cv2.LINE_8, shift=_SHIFT)
         # Distances run between cell centres; cv2.fillPoly fills the cells whose centres lie within
         # about half a cell of the polygon, so the opening is exact to about a cell.
-        eroded = cv2.distanceTransform(inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) > _CELLS_PER_RADIUS
+        eroded = cv2.distanceTransform(inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) > cells_per_radius
         outside_eroded = (~eroded).astype(np.uint8)
-        opened = cv2.distanceTransform(outside_eroded, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) <= _CELLS_PER_RADIUS
+        opened = cv2.distanceTransform(outside_eroded, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) <= cells_per_radius
         core = _part_holding(opened, (-origin / cell).astype(int))
         if core is None or core.sum() * cell**2 < _MIN_OPENED_FRACTION * region.area:
             return None
