@@ -7,12 +7,18 @@
 # The runtime is torch-free, so the image installs the base package and the `mesh` extra (GLB
 # answers) only, without the train/test extras. With an unusable model the
 # service starts, answers 503 and Docker reports it unhealthy.
-FROM python:3.11-slim
+#
+# BASE is any Debian-like image with python3 (3.10+) and its venv module; .ci/docker builds one
+# with debootstrap where no container registry is reachable.
+ARG BASE=python:3.11-slim
+FROM ${BASE}
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
-    PIP_DISABLE_PIP_VERSION_CHECK=1
+    PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    VIRTUAL_ENV=/opt/seg2reg \
+    PATH=/opt/seg2reg/bin:$PATH
 
 WORKDIR /src
 COPY pyproject.toml README.md constraints.txt ./
@@ -22,7 +28,7 @@ COPY evaluation ./evaluation
 COPY model ./model
 COPY cli ./cli
 # constraints.txt pins every runtime dependency (.ci/freeze_constraints.py): no untested release.
-RUN python -m pip install -c constraints.txt ".[mesh]" && rm -rf /src
+RUN python3 -m venv /opt/seg2reg && python -m pip install -c constraints.txt ".[mesh]" && rm -rf /src
 
 RUN useradd --create-home --uid 10001 seg2reg
 USER seg2reg
