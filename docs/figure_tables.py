@@ -1,4 +1,4 @@
-"""The figures computed from the demo panoramas and the evaluation sets (``docs/figures.py``).
+"""The figures computed from the settings model, the demo panoramas and the evaluation sets (``docs/figures.py``).
 
 Each function takes the figures' shared context and returns the text between its markers; the
 real panoramas come from ``$SEG2REG_DATA`` (default ``../shared/data`` beside the clone).
@@ -50,6 +50,34 @@ def block(text: str) -> str:
 def minus(number: str) -> str:
     """A printed number with the typographic minus the docs use."""
     return number.replace("-", "−")
+
+
+# -- the settings -------------------------------------------------------------------------------------
+
+
+def env_default(field: Any) -> str:
+    """A setting's default as its environment variable would spell it (blank: unset)."""
+    value = field.get_default(call_default_factory=True)
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, (frozenset, set)):
+        return ",".join(sorted(str(item).lower() for item in value))
+    if isinstance(value, list):
+        return json.dumps(value)
+    return str(value)
+
+
+def settings_table() -> str:
+    """Every field of ``ServiceSettings``: its variable, its default and its description."""
+    from seg2reg.service.settings import ENV_PREFIX, ServiceSettings
+
+    rows = []
+    for name, field in ServiceSettings.model_fields.items():
+        default = env_default(field)
+        rows.append((f"`{ENV_PREFIX}{name.upper()}`", f"`{default}`" if default else "unset", field.description))
+    return _markdown_table(("variable", "default", "what it sets"), rows)
 
 
 # -- the demo panoramas -------------------------------------------------------------------------------

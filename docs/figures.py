@@ -159,6 +159,11 @@ def make_example_pictures(context: Context, out: Path) -> None:
     (out / "docs/images/example-plan.svg").write_bytes(files["plan"].read_bytes())
 
 
+def settings_list(context: Context) -> str:
+    """Every ``SEG2REG_*`` setting of ``ServiceSettings``: variable, default, description."""
+    return figure_tables.block(figure_tables.settings_table())
+
+
 def available_tiers() -> tuple[str, ...]:
     """The tiers this machine can make: ``data`` needs ``$SEG2REG_DATA``, ``browser`` Chromium."""
     missing = {"data": not figure_tables.data_dir().is_dir(), "browser": figure_pictures.chromium() is None}
@@ -168,6 +173,7 @@ def available_tiers() -> tuple[str, ...]:
 FIGURES: tuple[Any, ...] = (
     TextFigure("example-room", "fast", example_room),
     TextFigure("json-example", "fast", json_example),
+    TextFigure("settings", "fast", settings_list),
     FileFigure(
         "example-pictures", "fast", ("docs/images/example-overlay.jpg", "docs/images/example-plan.svg"),
         make_example_pictures, figure_pictures.differences,

@@ -151,3 +151,30 @@ def test_a_screenshot_s_texts_are_compared_exactly(tmp_path: Path) -> None:
     (tmp_path / "screenshots.json").write_text(json.dumps(texts))
     found = figures.figure_pictures.differences(committed, tmp_path / "screenshots.json")
     assert len(found) == 1 and found[0].startswith("editor-after.jpg: committed")
+
+
+def _settings_rows() -> list[tuple[str, str, str]]:
+    """The committed settings list (docs/service.md): variable, default as written, description."""
+    (document, text), *_ = figures.blocks(ROOT)["settings"]
+    cells = [line.strip("| ").split(" | ") for line in text.strip().splitlines()[2:]]
+    return [(variable.strip("`"), default.strip("`"), description) for variable, default, description in cells]
+
+
+def test_the_settings_list_is_every_field_of_service_settings(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every field, in order, with its description; each default, set as its variable, gives the default."""
+    from seg2reg.service.settings import ENV_PREFIX, ServiceSettings
+
+    fields = ServiceSettings.model_fields
+    rows = _settings_rows()
+    assert [row[0] for row in rows] == [f"{ENV_PREFIX}{name.upper()}" for name in fields]
+    for variable, _, _ in rows:
+        monkeypatch.delenv(variable, raising=False)
+    baseline = ServiceSettings()
+    for (variable, default, description), (name, field) in zip(rows, fields.items()):
+        assert description == field.description and len(description) > 10, variable
+        if default == "unset":
+            assert getattr(baseline, name) is None, variable
+            continue
+        monkeypatch.setenv(variable, default)
+        assert getattr(ServiceSettings(), name) == getattr(baseline, name), variable
+        monkeypatch.delenv(variable)
