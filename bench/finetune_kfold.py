@@ -41,6 +41,7 @@ from seg2reg.data.labelled import load_labelled_dir
 from seg2reg.data.registry import build_dataset
 from seg2reg.data.zind import ZindFilter, zind_records
 from seg2reg.evaluation.evaluate import evaluate, summarise
+from seg2reg.evaluation.visualization import write_visualisation
 from seg2reg.model.training.adapt import AdaptRecipe, adapt
 from seg2reg.service.predictor import BUNDLED_MODEL_PATH, LayoutPredictor
 
@@ -119,9 +120,15 @@ def fold_folders(rooms: dict[str, list], test_rooms: list[str], work: Path, seed
     return folders
 
 
-def score(model: Path, samples) -> dict:
-    """``seg2reg evaluate``'s report of ``model`` on ``samples``."""
-    return summarise(evaluate(LayoutPredictor(model), samples), {"model": str(model)})
+def score(model: Path, samples, viz: Path | None = None) -> dict:
+    """``seg2reg evaluate``'s report of ``model`` on ``samples``; with ``viz``, its pictures there
+    (what ``seg2reg evaluate --viz`` writes)."""
+
+    def picture(sample, result) -> None:
+        if viz is not None:
+            write_visualisation(viz, sample, result.layouts)
+
+    return summarise(evaluate(LayoutPredictor(model), samples, on_sample=picture), {"model": str(model)})
 
 
 def brief(report: dict) -> dict:
@@ -157,11 +164,21 @@ def forgetting_sets(work: Path) -> dict:
 
 
 def run_fold(
-    fold: int, folders: dict[str, Path], recipe: AdaptRecipe, work: Path, results: dict, extra_sets: dict
+    fold: int,
+    folders: dict[str, Path],
+    recipe: AdaptRecipe,
+    work: Path,
+    results: dict,
+    extra_sets: dict,
+    viz: bool = False,
 ) -> None:
+    """Fine-tune and score each training size of one fold; with ``viz``, the held-out raw rooms'
+    pictures of the parent and the all-panoramas model go to ``work/viz-{parent,finetuned}``."""
     tests = {name: load_labelled_dir(folders[f"test-{name}"]) for name in ("raw", "visible")}
     key = f"fold{fold}"
     entry = results.setdefault(key, {"runs": {}})
+    if viz:
+        score(BUNDLED_MODEL_PATH, tests["raw"], work / "viz-parent")
     if "parent" not in entry:
         reports = {name: score(BUNDLED_MODEL_PATH, samples) for name, samples in tests.items()}
         entry["parent"] = {name: brief(r) for name, r in reports.items()}
@@ -175,6 +192,8 @@ def run_fold(
         result = adapt(folders[size], run_dir, recipe, show_progress=False)
         minutes = (time.perf_counter() - start) / 60
         reports = {name: score(result.model_path, samples) for name, samples in tests.items()}
+        if viz and size == "train-all":
+            score(result.model_path, tests["raw"], work / "viz-finetuned")
         run = {"n_train": result.n_train, "minutes": round(minutes, 2), **{n: brief(r) for n, r in reports.items()}}
         if size == "train-all":
             run.update({name: brief(score(result.model_path, s)) for name, s in extra_sets.items()})
@@ -290,6 +309,9 @@ def main() -> None:
     parser.add_argument("--folds", type=int, nargs="*", default=None, help="only these folds")
     parser.add_argument("--no-curve", action="store_true", help="only the all-panoramas runs")
     parser.add_argument("--report", action="store_true", help="print the tables of --out/results.json and stop")
+    parser.add_argument(
+        "--viz", action="store_true", help="pictures of the held-out raw rooms, parent and fold model, in --out/fold*/"
+    )
     args = parser.parse_args()
     if args.report:
         print(report_tables(json.loads((args.out / "results.json").read_text())))
@@ -318,7 +340,7 @@ def main() -> None:
         folders = fold_folders(rooms, test_rooms, args.out / f"fold{fold}", seed=fold)
         if args.no_curve:
             folders = {k: v for k, v in folders.items() if not k.startswith("train-") or k == "train-all"}
-        run_fold(fold, folders, recipe, args.out / f"fold{fold}", results, extra_sets)
+        run_fold(fold, folders, recipe, args.out / f"fold{fold}", results, extra_sets, args.viz)
         yield_results(results, args.out)
     pooled_reports(results, args.out)
     yield_results(results, args.out)
