@@ -29,18 +29,9 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn
 from rich.text import Text
 
-from seg2reg.cli.console import ALIGN_HELP, PLAN_SOURCE_HELP, VIEWS_HELP, Views, exit_on_error, fail
-from seg2reg.service.options import (
-    DEFAULT_ALIGN,
-    DEFAULT_CAMERA_HEIGHT_M,
-    DEFAULT_PLAN_SOURCE,
-    DEFAULT_POLYGON,
-    DEFAULT_SIMPLIFY_M,
-    AlignMode,
-    LayoutOptions,
-    PlanSource,
-    PolygonKind,
-)
+from seg2reg.cli.console import exit_on_error, fail
+from seg2reg.cli.layout_flags import ModelPath, with_layout_flags
+from seg2reg.service.options import LayoutOptions
 
 BATCH_HINT = "pip install 'seg2reg[batch]'"
 ENGINES = ("local", "ray")
@@ -48,7 +39,7 @@ ENGINES = ("local", "ray")
 
 def register(app: typer.Typer) -> None:
     """Add the ``batch`` command to the root app."""
-    app.command("batch")(batch)
+    app.command("batch")(with_layout_flags(batch))
 
 
 class _Rate(ProgressColumn):
@@ -83,40 +74,23 @@ def batch(
     address: Annotated[
         Optional[str], typer.Option(help="Ray cluster to join (auto, ray://host:10001); default: a local one.")
     ] = None,
-    model: Annotated[
-        Optional[Path], typer.Option("--model", "-m", help="Seg2Reg ONNX model (default: the bundled one).")
-    ] = None,
-    camera_height: Annotated[
-        float, typer.Option(help="Camera-to-floor distance, metres (a manifest row may set its own).")
-    ] = DEFAULT_CAMERA_HEIGHT_M,
-    secondary: Annotated[bool, typer.Option("--secondary/--no-secondary", help="Render secondary cameras.")] = True,
-    views: Annotated[Views, typer.Option(help=VIEWS_HELP)] = 1,
-    plan_source: Annotated[PlanSource, typer.Option(help=PLAN_SOURCE_HELP)] = DEFAULT_PLAN_SOURCE,
-    include_primary: Annotated[bool, typer.Option(help="Add the primary-camera polygon to each row.")] = False,
-    simplify: Annotated[float, typer.Option(min=0.0, help="Floor-polygon simplification, m.")] = DEFAULT_SIMPLIFY_M,
-    polygon: Annotated[PolygonKind, typer.Option(help="walls (fitted corners) or raw.")] = DEFAULT_POLYGON,
-    align: Annotated[AlignMode, typer.Option(help=ALIGN_HELP)] = DEFAULT_ALIGN,
+    model: ModelPath = None,
     retry_failed: Annotated[bool, typer.Option(help="Recompute the inputs whose row is an error.")] = False,
     commit_every: Annotated[int, typer.Option(min=1, help="Rows per committed part file.")] = 256,
     chunk: Annotated[int, typer.Option(min=1, help="Inputs handed to a worker at once.")] = 4,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+    *,
+    options: LayoutOptions,
 ) -> None:
-    """Compute the layout of every panorama of INPUT into one Parquet table under OUT (resumable)."""
+    """Compute the layout of every panorama of INPUT into one Parquet table under OUT (resumable).
+
+    A manifest row's ``camera_height`` and ``options`` override the flags for its input.
+    """
     try:
         from seg2reg.service.batch import BatchConfig, LocalEngine, WorkerSetup
     except ModuleNotFoundError as exc:
         raise fail(f"seg2reg batch needs pyarrow (missing module {exc.name!r}): {BATCH_HINT}") from exc
     with exit_on_error():
-        options = LayoutOptions(
-            camera_height_m=camera_height,
-            secondary=secondary,
-            simplify_m=simplify,
-            polygon=polygon,
-            plan_source=plan_source,
-            test_time_views=views,
-            include_primary=include_primary,
-            align=align,
-        )
         setup = WorkerSetup(None if model is None else str(model.resolve()))
         writes = tuple(dict.fromkeys(name.strip() for name in write.split(",") if name.strip()))
         config = BatchConfig(source, out, options, setup, writes, retry_failed, commit_every)

@@ -54,30 +54,13 @@ from typing import Annotated, Optional, Union
 import typer
 from rich.markup import escape
 
-from seg2reg.cli.console import (
-    ALIGN_HELP,
-    EXIT_BAD_INPUT,
-    PLAN_SOURCE_HELP,
-    VIEWS_HELP,
-    Views,
-    exit_on_error,
-    fail,
-)
+from seg2reg.cli.console import EXIT_BAD_INPUT, exit_on_error, fail
+from seg2reg.cli.layout_flags import ModelPath, with_layout_flags
 from seg2reg.service.errors import Seg2RegError
 from seg2reg.service.files import write_atomically
 from seg2reg.service.image_io import read_image
 from seg2reg.service.layout import Layout
-from seg2reg.service.options import (
-    DEFAULT_ALIGN,
-    DEFAULT_CAMERA_HEIGHT_M,
-    DEFAULT_PLAN_SOURCE,
-    DEFAULT_POLYGON,
-    DEFAULT_SIMPLIFY_M,
-    AlignMode,
-    LayoutOptions,
-    PlanSource,
-    PolygonKind,
-)
+from seg2reg.service.options import LayoutOptions
 from seg2reg.service.outputs import OUTPUT_FORMATS, OutputFormat, OutputSource
 from seg2reg.service.outputs.record import Companion
 from seg2reg.service.predictor import LayoutPredictor
@@ -134,7 +117,7 @@ def with_file_options(command: Callable[..., None]) -> Callable[..., None]:
 
 def register(app: typer.Typer) -> None:
     """Add the ``predict`` command to the root app."""
-    app.command("predict")(with_file_options(predict))
+    app.command("predict")(with_file_options(with_layout_flags(predict)))
 
 
 def predict(
@@ -150,44 +133,16 @@ def predict(
     output_format: Annotated[
         str, typer.Option("--format", help=FORMAT_HELP, callback=_check_format)
     ] = DEFAULT_DOCUMENT,
-    model: Annotated[
-        Optional[Path], typer.Option("--model", "-m", help="Seg2Reg ONNX model (default: the bundled one).")
-    ] = None,
-    camera_height: Annotated[
-        float, typer.Option(help="Camera-to-floor distance, metres; sets the scale.")
-    ] = DEFAULT_CAMERA_HEIGHT_M,
-    secondary: Annotated[
-        bool, typer.Option("--secondary/--no-secondary", help="Render secondary cameras (hidden walls).")
-    ] = True,
-    views: Annotated[Views, typer.Option(help=VIEWS_HELP)] = 1,
-    plan_source: Annotated[PlanSource, typer.Option(help=PLAN_SOURCE_HELP)] = DEFAULT_PLAN_SOURCE,
+    model: ModelPath = None,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
-    include_primary: Annotated[bool, typer.Option(help="Add the primary-camera polygon to the JSON.")] = False,
-    simplify: Annotated[
-        float, typer.Option(min=0.0, help="Floor-polygon simplification tolerance, metres (0: every vertex).")
-    ] = DEFAULT_SIMPLIFY_M,
-    polygon: Annotated[
-        PolygonKind,
-        typer.Option(help="walls: the room's corners, fitted with straight walls; raw: the rendered polygon."),
-    ] = DEFAULT_POLYGON,
-    align: Annotated[AlignMode, typer.Option(help=ALIGN_HELP)] = DEFAULT_ALIGN,
     recursive: Annotated[
         bool, typer.Option("--recursive", "-r", help="A folder also stands for the images in its subfolders.")
     ] = False,
+    *,
+    options: LayoutOptions,
     **files: Optional[Path],
 ) -> None:
     """Write the room layout (floor polygon and height, metres) of each panorama as JSON, overlay, plan or mesh."""
-    with exit_on_error():
-        options = LayoutOptions(
-            camera_height_m=camera_height,
-            secondary=secondary,
-            simplify_m=simplify,
-            polygon=polygon,
-            plan_source=plan_source,
-            test_time_views=views,
-            include_primary=include_primary,
-            align=align,
-        )
     images = _expand_folders(images, recursive)
     document = DOCUMENTS[output_format]
     targets = _all_targets(images, out, out_dir, files, document)
