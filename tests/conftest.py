@@ -4,7 +4,9 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
+from typing import Any, Iterator
 
 import pytest
 
@@ -14,6 +16,7 @@ DATA_ENV = "SEG2REG_DATA"
 """The environment variable naming the real-data folder (``zind_sample/``, ``demo_panos/``)."""
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")
+CHROMIUM_WINDOW = "1280,2400"
 
 
 def real_data_dir() -> Path:
@@ -48,3 +51,43 @@ def demo_layouts(demo_panoramas: dict[str, Path]) -> dict:
 
     predictor = LayoutPredictor()
     return {name: predictor.predict(path) for name, path in demo_panoramas.items()}
+
+
+def _chromium() -> tuple[str, str]:
+    """The Chromium binary and its driver; skips the test with the reason when either is absent."""
+    binary = shutil.which("chromium") or shutil.which("chromium-browser")
+    driver_path = shutil.which("chromedriver")
+    if binary is None or driver_path is None:
+        pytest.skip("Chromium and its driver are absent: apt-get install chromium chromium-driver")
+    return binary, driver_path
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "chromium: uses the chromium fixture; skipped before any fixture without it")
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    if item.get_closest_marker("chromium"):
+        _chromium()
+
+
+@pytest.fixture(scope="module")
+def chromium() -> Iterator[Any]:
+    """A headless Chromium (a ``selenium.webdriver.Chrome``, window ``CHROMIUM_WINDOW``) that keeps its
+    console log (``get_log("browser")``), quit after the module.
+
+    Needs Debian's ``chromium`` and ``chromium-driver`` (``.ci/run`` installs them) and Selenium (the
+    ``test`` extra); skips with the reason otherwise (a module marked ``chromium``: before its other
+    fixtures start)."""
+    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (the test extra has it)")
+    binary, driver_path = _chromium()
+    options = webdriver.ChromeOptions()
+    options.binary_location = binary
+    for argument in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", f"--window-size={CHROMIUM_WINDOW}"):
+        options.add_argument(argument)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(service=webdriver.ChromeService(executable_path=driver_path), options=options)
+    try:
+        yield driver
+    finally:
+        driver.quit()

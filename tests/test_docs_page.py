@@ -3,12 +3,11 @@ document FastAPI serves, down to the ``POST /layout`` operation (the 4.15 bundle
 render this definition"). The app runs in this process on 127.0.0.1 with an oracle model; the
 page may fetch nothing but that server (no CDN) and log no console error.
 
-Needs Debian's ``chromium`` and ``chromium-driver`` and Selenium (the ``test`` extra); skips otherwise.
+The browser is the ``chromium`` fixture (``tests/conftest.py``), which skips without Chromium or Selenium.
 """
 
 from __future__ import annotations
 
-import shutil
 import socket
 import threading
 import time
@@ -27,15 +26,7 @@ from selenium.webdriver.common.by import By  # noqa: E402
 from selenium.webdriver.support import expected_conditions  # noqa: E402
 from selenium.webdriver.support.wait import WebDriverWait  # noqa: E402
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMEDRIVER = shutil.which("chromedriver")
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(
-        CHROMIUM is None or CHROMEDRIVER is None,
-        reason="Chromium and its driver are absent: apt-get install chromium chromium-driver",
-    ),
-]
+pytestmark = [pytest.mark.slow, pytest.mark.chromium]
 PAGE_TIMEOUT_S = 60
 
 
@@ -59,25 +50,16 @@ def docs_url(oracle_model_path: Path) -> Iterator[str]:  # noqa: F811
         thread.join(timeout=10)
 
 
-def test_docs_render_the_layout_operation_offline(docs_url: str) -> None:
-    options = webdriver.ChromeOptions()
-    options.binary_location = str(CHROMIUM)
-    for argument in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1280,1500"):
-        options.add_argument(argument)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=webdriver.ChromeService(executable_path=str(CHROMEDRIVER)), options=options)
-    try:
-        driver.get(f"{docs_url}/docs")
-        wait = WebDriverWait(driver, PAGE_TIMEOUT_S)
-        operation = wait.until(
-            expected_conditions.presence_of_element_located((By.ID, "operations-default-post_layout_layout_post"))
-        )
-        assert operation.find_element(By.CSS_SELECTOR, ".opblock-summary-method").text == "POST"
-        assert operation.find_element(By.CSS_SELECTOR, ".opblock-summary-path").text.replace("\u200b", "") == "/layout"
-        assert "Unable to render" not in driver.page_source
-        fetched = driver.execute_script("return performance.getEntriesByType('resource').map(e => e.name)")
-        assert fetched and all(url.startswith(docs_url) for url in fetched), fetched
-        errors = [entry for entry in driver.get_log("browser") if entry["level"] == "SEVERE"]
-        assert errors == [], errors
-    finally:
-        driver.quit()
+def test_docs_render_the_layout_operation_offline(chromium: "webdriver.Chrome", docs_url: str) -> None:
+    chromium.get(f"{docs_url}/docs")
+    wait = WebDriverWait(chromium, PAGE_TIMEOUT_S)
+    operation = wait.until(
+        expected_conditions.presence_of_element_located((By.ID, "operations-default-post_layout_layout_post"))
+    )
+    assert operation.find_element(By.CSS_SELECTOR, ".opblock-summary-method").text == "POST"
+    assert operation.find_element(By.CSS_SELECTOR, ".opblock-summary-path").text.replace("\u200b", "") == "/layout"
+    assert "Unable to render" not in chromium.page_source
+    fetched = chromium.execute_script("return performance.getEntriesByType('resource').map(e => e.name)")
+    assert fetched and all(url.startswith(docs_url) for url in fetched), fetched
+    errors = [entry for entry in chromium.get_log("browser") if entry["level"] == "SEVERE"]
+    assert errors == [], errors

@@ -1,7 +1,7 @@
 """The editor page in a real headless Chromium against a real ``seg2reg serve --review`` on 127.0.0.1.
 
-Needs Debian's ``chromium`` and ``chromium-driver`` (``apt-get install chromium chromium-driver``;
-``.ci/run`` installs them) and Selenium from the ``test`` extra; skips with the reason otherwise.
+The browser is the ``chromium`` fixture (``tests/conftest.py``), which skips with the reason without
+Debian's ``chromium`` and ``chromium-driver`` or Selenium (the ``test`` extra), before the service starts.
 Every expected number is computed here in Python (``seg2reg.service.geometry.equirect``, shapely)
 from the layout the page was given and the pointer's known movement; no test reads the page's own
 arithmetic. No page may log a console error. With ``SEG2REG_SCREENSHOT=<path.png>`` the page is saved
@@ -37,15 +37,7 @@ from selenium.webdriver.common.keys import Keys  # noqa: E402
 from selenium.webdriver.support import expected_conditions  # noqa: E402
 from selenium.webdriver.support.wait import WebDriverWait  # noqa: E402
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMEDRIVER = shutil.which("chromedriver")
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(
-        CHROMIUM is None or CHROMEDRIVER is None,
-        reason="Chromium and its driver are absent: apt-get install chromium chromium-driver",
-    ),
-]
+pytestmark = [pytest.mark.slow, pytest.mark.chromium]
 PAGE_TIMEOUT_S = 60
 START_TIMEOUT_S = 240  # a loaded CI machine takes minutes to start the service and its workers
 
@@ -92,26 +84,12 @@ def service_url(review_dir: Path) -> Iterator[str]:
             server.wait()
 
 
-@pytest.fixture(scope="module")
-def browser() -> Iterator["webdriver.Chrome"]:
-    options = webdriver.ChromeOptions()
-    options.binary_location = str(CHROMIUM)
-    for argument in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1280,2400"):
-        options.add_argument(argument)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=webdriver.ChromeService(executable_path=str(CHROMEDRIVER)), options=options)
-    try:
-        yield driver
-    finally:
-        driver.quit()
-
-
 @pytest.fixture()
-def page(browser: "webdriver.Chrome") -> Iterator["webdriver.Chrome"]:
+def page(chromium: "webdriver.Chrome") -> Iterator["webdriver.Chrome"]:
     """The browser; after the test, no console error was logged."""
-    browser.get_log("browser")
-    yield browser
-    errors = [entry for entry in browser.get_log("browser") if entry["level"] == "SEVERE"]
+    chromium.get_log("browser")
+    yield chromium
+    errors = [entry for entry in chromium.get_log("browser") if entry["level"] == "SEVERE"]
     assert errors == [], errors
 
 
