@@ -89,7 +89,7 @@ def mp3d_bathroom(context: Any) -> str:
     from seg2reg.service.metrics import iou_2d
 
     label = data_dir() / MP3D_LABEL
-    layout = context.once("mp3d", lambda: context.predictor().predict(label.with_suffix(".png")))
+    layout = context.layout(label.with_suffix(".png"))
     iou = iou_2d(layout.floor_polygon, load_panoannotator_file(label).floor_polygon)
     return f"{layout.n_vertices} corners, {layout.area_m2:.2f} m² (2D IoU {iou:.2f} against its human label)"
 
@@ -104,16 +104,12 @@ def make_mp3d_plan(context: Any, out: Path) -> None:
 
 
 def _tilted_demos(context: Any) -> list[tuple[str, Any, Any]]:
-    from seg2reg.service.options import LayoutOptions
-
-    def predict() -> list[tuple[str, Any, Any]]:
-        predictor, folder = context.predictor(), data_dir() / "demo_panos/no_gt"
-        return [
-            (title, predictor.predict(folder / name), predictor.predict(folder / name, LayoutOptions(align="off")))
-            for title, name in TILTED_DEMOS
-        ]
-
-    return context.once("tilted", predict)
+    """Each tilted or aligned demo's title and its layouts with ``align`` auto (the default) and off."""
+    folder = data_dir() / "demo_panos/no_gt"
+    return [
+        (title, context.layout(folder / name), context.layout(folder / name, align="off"))
+        for title, name in TILTED_DEMOS
+    ]
 
 
 def alignment_demos(context: Any) -> str:
@@ -137,6 +133,16 @@ def alignment_demos_off(context: Any) -> str:
     off_areas = " and ".join(f"{off.area_m2:.2f}" for _, off in tilted)
     levelled = " and ".join(f"{auto.area_m2:.2f}" for auto, _ in tilted)
     return f"layout height {' and '.join(heights)} m, areas of {off_areas} m² against {levelled} m² levelled"
+
+
+def demo_agreement(context: Any) -> str:
+    """The range of ``plane_agreement`` over the demo panoramas (default options), and the tilted ones'."""
+    images = sorted(path for path in (data_dir() / "demo_panos").glob("*/*") if path.suffix in (".jpg", ".png"))
+    values = [context.layout(path).plane_agreement for path in images]
+    tilted = " and ".join(
+        f"{auto.plane_agreement:.2f}" for _, auto, _ in _tilted_demos(context) if auto.alignment_applied
+    )
+    return f"{min(values):.2f}–{max(values):.2f} on the demo panoramas, the two tilted ones {tilted}"
 
 
 def plan_sources(context: Any) -> str:

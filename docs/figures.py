@@ -76,6 +76,13 @@ class Context:
         """The README's command on the bundled example, run in-process: its JSON, overlay and plan."""
         return self.once("example", lambda: predict_files(ROOT / EXAMPLE, self.work / "example"))
 
+    def layout(self, image: Path, **options: Any) -> Any:
+        """The bundled model's layout of ``image`` with these ``LayoutOptions`` fields, computed once."""
+        from seg2reg.service.options import LayoutOptions
+
+        key = f"layout {image} {sorted(options.items())}"
+        return self.once(key, lambda: self.predictor().predict(image, LayoutOptions(**options)))
+
     def predictor(self) -> Any:
         from seg2reg.service.predictor import LayoutPredictor
 
@@ -186,6 +193,7 @@ FIGURES: tuple[Any, ...] = (
     TextFigure("alignment-demos", "data", figure_tables.alignment_demos),
     TextFigure("alignment-demos-off", "data", figure_tables.alignment_demos_off),
     TextFigure("plan-sources", "data", figure_tables.plan_sources),
+    TextFigure("demo-agreement", "data", figure_tables.demo_agreement),
     FileFigure(
         "web-page", "browser", figure_pictures.SCREENSHOT_PATHS,
         figure_pictures.make_screenshots, figure_pictures.differences,
