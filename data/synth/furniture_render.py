@@ -6,6 +6,7 @@ room surface replace the pixel, lit with the scene's lights.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -34,10 +35,8 @@ def trace_furniture(
         centre = room.to_camera_frame(solid.centre).astype(np.float32)
         z_top = np.float32(room.camera_height_m - solid.top_m)
         z_bottom = np.float32(room.camera_height_m - solid.bottom_m)
-        if solid.radius > 0:
-            t, normal, bevel = _cylinder_hits(solid, centre, dirs, sin_v, cos_v, z_top, z_bottom, room.yaw)
-        else:
-            t, normal, bevel = _box_hits(solid, centre, dirs, sin_v, cos_v, z_top, z_bottom, room.yaw)
+        view = _Window(centre, dirs, sin_v, cos_v, z_top, z_bottom, room.yaw)
+        t, normal, bevel = (_cylinder_hits if solid.radius > 0 else _box_hits)(solid, view)
         depth = render.depth_m[np.ix_(rows, cols)]
         hit = np.isfinite(t) & (t < depth)
         if not hit.any():
@@ -100,18 +99,35 @@ def _distance_to_polygon(polygon: NDArray[np.float64]) -> float:
     return float(np.hypot(closest[:, 0], closest[:, 1]).min())
 
 
-def _box_hits(
-    solid: Solid,
-    centre: NDArray,
-    dirs: NDArray,
-    sin_v: NDArray,
-    cos_v: NDArray,
-    z_top: np.float32,
-    z_bottom: np.float32,
-    room_yaw: float,
-) -> tuple[NDArray, NDArray, NDArray]:
+@dataclass(frozen=True)
+class _Window:
+    """The rays of a solid's image window (R rows × C columns), camera frame, z down.
+
+    Attributes:
+        centre: (2,) float32 the solid's centre.
+        dirs: (C, 2) float32 unit floor-plan direction of each column.
+        sin_v, cos_v: (R, 1) of each row's elevation.
+        z_top, z_bottom: the solid's top and bottom planes (z down: top < bottom).
+        room_yaw: the room's local frame's rotation from the camera frame.
+    """
+
+    centre: NDArray
+    dirs: NDArray
+    sin_v: NDArray
+    cos_v: NDArray
+    z_top: np.float32
+    z_bottom: np.float32
+    room_yaw: float
+
+    def rays(self) -> tuple[NDArray, NDArray, NDArray, NDArray, np.float32, np.float32]:
+        """(centre, dirs, sin_v, cos_v, z_top, z_bottom)."""
+        return self.centre, self.dirs, self.sin_v, self.cos_v, self.z_top, self.z_bottom
+
+
+def _box_hits(solid: Solid, view: _Window) -> tuple[NDArray, NDArray, NDArray]:
     """Slab test. Returns t (R, C) (inf = miss), local normals (R, C, 3), distance to the face edge (R, C)."""
-    yaw = solid.yaw + room_yaw
+    centre, dirs, sin_v, cos_v, z_top, z_bottom = view.rays()
+    yaw = solid.yaw + view.room_yaw
     a1 = np.array([np.cos(yaw), np.sin(yaw)], dtype=np.float32)
     a2 = np.array([-np.sin(yaw), np.cos(yaw)], dtype=np.float32)
     origin = (-float(centre @ a1), -float(centre @ a2), 0.0)
@@ -154,17 +170,9 @@ def _box_hits(
     return t, normal.astype(np.float32), bevel.astype(np.float32)
 
 
-def _cylinder_hits(
-    solid: Solid,
-    centre: NDArray,
-    dirs: NDArray,
-    sin_v: NDArray,
-    cos_v: NDArray,
-    z_top: np.float32,
-    z_bottom: np.float32,
-    room_yaw: float,
-) -> tuple[NDArray, NDArray, NDArray]:
+def _cylinder_hits(solid: Solid, view: _Window) -> tuple[NDArray, NDArray, NDArray]:
     """Vertical cylinder side and top cap. Same returns as ``_box_hits``."""
+    centre, dirs, sin_v, cos_v, z_top, z_bottom = view.rays()
     a = cos_v**2
     along = (dirs @ centre)[None, :] * cos_v
     disc = along**2 - a * (float(centre @ centre) - solid.radius**2)
@@ -187,7 +195,7 @@ def _cylinder_hits(
     finite_t = np.where(np.isfinite(t), t, 0.0)
     hit_x = finite_t * cos_v * dirs[None, :, 0] - centre[0]
     hit_y = finite_t * cos_v * dirs[None, :, 1] - centre[1]
-    c, s = np.cos(-room_yaw), np.sin(-room_yaw)
+    c, s = np.cos(-view.room_yaw), np.sin(-view.room_yaw)
     nx, ny = (c * hit_x - s * hit_y) / solid.radius, (s * hit_x + c * hit_y) / solid.radius
     normal = np.stack([nx, ny, np.zeros_like(nx)], axis=-1)
     normal[is_cap] = (0.0, 0.0, 1.0)

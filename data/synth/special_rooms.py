@@ -27,6 +27,7 @@ nothing is drawn and the generator renders what generator 3 did).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
@@ -164,8 +165,43 @@ def wire_shelving(
     return _line_walls(rng, polygon_m, min(1.85, ceiling_m - 0.3), camera_m, openings, wire_unit, _WIRE_DOOR_REACH_M)
 
 
-UnitMaker = Callable[[np.random.Generator, NDArray, NDArray, NDArray, float, float, float], list[Solid]]
-"""Builds one unit along a wall: (rng, start, direction, inward, length, depth, top_m) → solids."""
+@dataclass(frozen=True)
+class _Unit:
+    """Where a unit stands: along the wall from ``start`` (unit ``direction``, ``inward`` normal,
+    ``length`` m), 5 cm short of each end, ``depth`` m into the room."""
+
+    start: NDArray
+    direction: NDArray
+    inward: NDArray
+    length: float
+    depth: float
+
+    @property
+    def ends(self) -> tuple[float, float]:
+        """The unit's extent along the wall, m from its start."""
+        return 0.05, self.length - 0.05
+
+    def footprint(self) -> Polygon:
+        a, b = self.start + self.direction * 0.05, self.start + self.direction * (self.length - 0.05)
+        return Polygon([a, b, b + self.inward * self.depth, a + self.inward * self.depth])
+
+    def box(
+        self,
+        along: tuple[float, float],
+        out: tuple[float, float],
+        heights: tuple[float, float],
+        albedo: NDArray,
+        grain: tuple[float, float],
+    ) -> Solid:
+        """A box spanning ``along`` (m from the wall's start) × ``out`` (m from the wall) × ``heights``."""
+        centre = self.start + self.direction * (sum(along) / 2) + self.inward * (sum(out) / 2 + 0.005)
+        half = np.array([(along[1] - along[0]) / 2, (out[1] - out[0]) / 2])
+        yaw = float(np.arctan2(self.direction[1], self.direction[0]))
+        return Solid(centre, half, yaw, 0.0, heights[0], heights[1], albedo, grain_m=grain[0], grain_amplitude=grain[1])
+
+
+UnitMaker = Callable[[np.random.Generator, _Unit, float], list[Solid]]
+"""Builds one unit along a wall: (rng, where it stands, top_m) → solids."""
 
 
 def _line_walls(
@@ -194,25 +230,18 @@ def _line_walls(
             continue
         depth, maker = unit
         while depth >= 0.2:
-            frame = (starts[k], directions[k], inward[k], lengths[k], depth)
-            footprint = _unit_footprint(*frame)
+            unit = _Unit(starts[k], directions[k], inward[k], lengths[k], depth)
+            footprint = unit.footprint()
             if not footprint.intersects(camera_zone) and not footprint.intersects(doors):
-                solids.extend(maker(rng, *frame, top_m))
+                solids.extend(maker(rng, unit, top_m))
                 break
             depth -= 0.1
     return tuple(solids)
 
 
-def _wire_unit(
-    rng: np.random.Generator,
-    start: NDArray,
-    direction: NDArray,
-    inward: NDArray,
-    length: float,
-    depth: float,
-    top_m: float,
-) -> list[Solid]:
-    white, ends = textures.pick_colour(rng, ((238, 238, 234), (226, 226, 222)), jitter=0.03), (0.05, length - 0.05)
+def _wire_unit(rng: np.random.Generator, unit: _Unit, top_m: float) -> list[Solid]:
+    white = textures.pick_colour(rng, ((238, 238, 234), (226, 226, 222)), jitter=0.03)
+    ends, depth = unit.ends, unit.depth
     heights = [min(top_m, rng.uniform(1.55, 1.85))]
     if rng.random() < 0.6:
         heights.append(rng.uniform(0.95, 1.1))
@@ -220,30 +249,14 @@ def _wire_unit(
         heights.append(rng.uniform(0.25, 0.35))
     solids = []
     for height in heights:
-        solids.append(
-            _box_along(start, direction, inward, ends, (0.0, depth), (height, height + 0.02), white, (0.01, 0.1))
-        )
-        solids.append(
-            _box_along(
-                start, direction, inward, ends, (depth - 0.015, depth), (height - 0.05, height), white, (0.01, 0.1)
-            )
-        )
+        solids.append(unit.box(ends, (0.0, depth), (height, height + 0.02), white, (0.01, 0.1)))
+        solids.append(unit.box(ends, (depth - 0.015, depth), (height - 0.05, height), white, (0.01, 0.1)))
     if rng.random() < 0.3:
         position = rng.uniform(ends[0], max(ends[0], ends[1] - 0.5))
         colour = textures.pick_colour(rng, FABRICS + ((210, 190, 150),), 0.15)
         low = heights[0] + 0.02
-        solids.append(
-            _box_along(
-                start,
-                direction,
-                inward,
-                (position, position + rng.uniform(0.25, 0.5)),
-                (0.02, depth * 0.9),
-                (low, low + rng.uniform(0.15, 0.35)),
-                colour,
-                (0.01, 0.15),
-            )
-        )
+        along = (position, position + rng.uniform(0.25, 0.5))
+        solids.append(unit.box(along, (0.02, depth * 0.9), (low, low + rng.uniform(0.15, 0.35)), colour, (0.01, 0.15)))
     return solids
 
 
@@ -259,101 +272,38 @@ def _door_clearance(opening: Opening, reach_m: float | None) -> Polygon:
     )
 
 
-def _unit_footprint(start: NDArray, direction: NDArray, inward: NDArray, length: float, depth: float) -> Polygon:
-    a, b = start + direction * 0.05, start + direction * (length - 0.05)
-    return Polygon([a, b, b + inward * depth, a + inward * depth])
-
-
-def _box_along(
-    start: NDArray,
-    direction: NDArray,
-    inward: NDArray,
-    along: tuple[float, float],
-    out: tuple[float, float],
-    heights: tuple[float, float],
-    albedo: NDArray,
-    grain: tuple[float, float],
-) -> Solid:
-    """A box spanning ``along`` (m from the wall's start) × ``out`` (m from the wall) × ``heights``."""
-    centre = start + direction * (sum(along) / 2) + inward * (sum(out) / 2 + 0.005)
-    half = np.array([(along[1] - along[0]) / 2, (out[1] - out[0]) / 2])
-    yaw = float(np.arctan2(direction[1], direction[0]))
-    return Solid(centre, half, yaw, 0.0, heights[0], heights[1], albedo, grain_m=grain[0], grain_amplitude=grain[1])
-
-
 def _shelf_colour(rng: np.random.Generator) -> NDArray[np.float32]:
     """Mostly white, like wire and melamine closet shelves; sometimes wood."""
     return textures.pick_colour(rng, textures.WOODS + ((238, 238, 234),) * 6, jitter=0.05)
 
 
-def _shelving(
-    rng: np.random.Generator,
-    start: NDArray,
-    direction: NDArray,
-    inward: NDArray,
-    length: float,
-    depth: float,
-    top_m: float,
-) -> list[Solid]:
-    wood, ends = _shelf_colour(rng), (0.05, length - 0.05)
-    solids = [
-        _box_along(start, direction, inward, (end - 0.01, end + 0.01), (0.0, depth), (0.0, top_m), wood, (0.02, 0.03))
-        for end in ends
-    ]
+def _shelving(rng: np.random.Generator, unit: _Unit, top_m: float) -> list[Solid]:
+    wood, ends, depth = _shelf_colour(rng), unit.ends, unit.depth
+    solids = [unit.box((end - 0.01, end + 0.01), (0.0, depth), (0.0, top_m), wood, (0.02, 0.03)) for end in ends]
     heights = np.linspace(0.1, top_m - _BOARD_M, int(rng.integers(4, 8)))
     for low, high in zip(heights[:-1], heights[1:]):
-        solids.append(
-            _box_along(start, direction, inward, ends, (0.0, depth), (low, low + _BOARD_M), wood, (0.02, 0.03))
-        )
+        solids.append(unit.box(ends, (0.0, depth), (low, low + _BOARD_M), wood, (0.02, 0.03)))
         position = ends[0] + 0.03
         while position < ends[1] - 0.15:
             width = rng.uniform(0.12, 0.45)
             if rng.random() < 0.7 and position + width < ends[1] - 0.03:
                 colour = textures.pick_colour(rng, FABRICS + ((180, 40, 40), (40, 70, 140), (210, 190, 150)), 0.15)
                 top = low + _BOARD_M + rng.uniform(0.3, 0.9) * (high - low - _BOARD_M)
-                solids.append(
-                    _box_along(
-                        start,
-                        direction,
-                        inward,
-                        (position, position + width),
-                        (0.02, depth * rng.uniform(0.6, 0.95)),
-                        (low + _BOARD_M, top),
-                        colour,
-                        (0.01, 0.15),
-                    )
-                )
+                out = (0.02, depth * rng.uniform(0.6, 0.95))
+                solids.append(unit.box((position, position + width), out, (low + _BOARD_M, top), colour, (0.01, 0.15)))
             position += width + rng.uniform(0.01, 0.1)
     return solids
 
 
-def _hanging_clothes(
-    rng: np.random.Generator,
-    start: NDArray,
-    direction: NDArray,
-    inward: NDArray,
-    length: float,
-    depth: float,
-    top_m: float,
-) -> list[Solid]:
-    wood, ends = _shelf_colour(rng), (0.05, length - 0.05)
-    solids = [_box_along(start, direction, inward, ends, (0.0, depth), (0.0, 0.12), wood, (0.02, 0.03))]
+def _hanging_clothes(rng: np.random.Generator, unit: _Unit, top_m: float) -> list[Solid]:
+    wood, ends, depth = _shelf_colour(rng), unit.ends, unit.depth
+    solids = [unit.box(ends, (0.0, depth), (0.0, 0.12), wood, (0.02, 0.03))]
     position = ends[0]
     while position < ends[1] - 0.05:
         width = min(rng.uniform(0.2, 0.9), ends[1] - position)
         bottom = rng.uniform(0.9, 1.1) if rng.random() < 0.7 else rng.uniform(0.3, 0.6)
         colour = textures.pick_colour(rng, FABRICS + ((150, 30, 40), (30, 50, 110), (220, 220, 215)), 0.2)
-        solids.append(
-            _box_along(
-                start,
-                direction,
-                inward,
-                (position, position + width),
-                (0.03, depth),
-                (bottom, min(top_m, rng.uniform(1.8, 1.95))),
-                colour,
-                (0.015, 0.3),
-            )
-        )
+        heights = (bottom, min(top_m, rng.uniform(1.8, 1.95)))
+        solids.append(unit.box((position, position + width), (0.03, depth), heights, colour, (0.015, 0.3)))
         position += width
     return solids
