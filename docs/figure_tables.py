@@ -200,23 +200,63 @@ def _scores(report: dict[str, Any], mode: str) -> str:
     return f"{report['modes'][mode]['iou_2d']:.3f} / {report['modes'][mode]['iou_3d']:.3f}"
 
 
+SHORT_NAMES = ("synthetic test (100)", "ZInD raw (13)", "ZInD visible (26)", "MatterportLayout example")
+"""The accuracy rows' names in docs/accuracy.md."""
+
+
+def _report(context: Any, row: int, extra: str = "") -> dict[str, Any]:
+    """The ``--json`` report of row ``row``'s documented evaluation with ``extra`` options, computed once."""
+
+    def evaluate() -> dict[str, Any]:
+        work, (_, make, command) = context.work / "accuracy", ACCURACY_ROWS[row]
+        work.mkdir(parents=True, exist_ok=True)
+        if make:
+            context.once(f"made {make}", lambda: _seg2reg(make, work))
+        name = f"report{row}{extra.replace(' ', '').replace('-', '_')}.json"
+        _seg2reg(f"{command}{extra} --json {name}", work)
+        return json.loads((work / name).read_text(encoding="utf-8"))
+
+    return context.once(f"report {row}{extra}", evaluate)
+
+
 def accuracy_table(context: Any) -> str:
     """The README's accuracy table: each documented command run, its ``--json`` report read."""
-    work, rows = context.work / "accuracy", []
-    work.mkdir(parents=True, exist_ok=True)
+    rows = []
     for n, (data, make, evaluate) in enumerate(ACCURACY_ROWS):
-        if make:
-            _seg2reg(make, work)
-        reports = []
-        for extra in ("", " --plan-source floor"):
-            _seg2reg(f"{evaluate}{extra} --json report{n}.json", work)
-            reports.append(json.loads((work / f"report{n}.json").read_text(encoding="utf-8")))
+        default, floor = _report(context, n), _report(context, n, " --plan-source floor")
         command = f"`{make} && {evaluate}`" if make else f"`{evaluate}`"
-        default, floor = reports
         rows.append((data, command, _scores(default, "primary"), f"**{_scores(default, 'secondary')}**",
                      _scores(floor, "secondary")))  # fmt: skip
     header = ("data", "command", "primary only", "default (32 secondary cameras)", "`--plan-source floor`")
     return block(_markdown_table(header, rows))
+
+
+def _share(value: float) -> str:
+    return f"{value:.2f}".rstrip("0").rstrip(".")
+
+
+def polygon_table(context: Any) -> str:
+    """docs/accuracy.md's raw and wall polygons scored by the same commands (default options)."""
+    rows = []
+    for n, name in enumerate(SHORT_NAMES):
+        for polygon, report in (("raw", _report(context, n)), ("walls", _report(context, n, " --polygon walls"))):
+            ious = [f"{report['iou_2d']:.4f}", f"{report['iou_3d']:.4f}"]
+            ious = [f"**{iou}**" for iou in ious] if polygon == "walls" else ious
+            corners = f"{_share(report['corners_exact'])} / {_share(report['corners_within_1'])}"
+            rows.append((name if polygon == "raw" else "", polygon, *ious, corners,
+                         f"{report['corner_error_pct']:.3f}", f"{report['pixel_error_pct']:.3f}"))  # fmt: skip
+    header = ("data", "polygon", "2D IoU", "3D IoU", "corners exact / ±1", "CE %", "PE %")
+    return block(_markdown_table(header, rows))
+
+
+def height_errors(context: Any) -> str:
+    """Mean |layout height error| of the default and the floor plan, per accuracy row."""
+    names = ("synthetic", "ZInD raw", "ZInD visible", "MP3D")
+    errors = [
+        (_report(context, n)["height_abs_error"], _report(context, n, " --plan-source floor")["height_abs_error"])
+        for n in range(len(names))
+    ]
+    return ", ".join(f"{name} {default:.3f} / {floor:.3f}" for name, (default, floor) in zip(names, errors))
 
 
 def _bench(name: str) -> Any:

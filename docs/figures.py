@@ -199,6 +199,8 @@ FIGURES: tuple[Any, ...] = (
         figure_pictures.make_screenshots, figure_pictures.differences,
     ),
     TextFigure("accuracy", "slow", figure_tables.accuracy_table),
+    TextFigure("polygons", "slow", figure_tables.polygon_table),
+    TextFigure("height-errors", "slow", figure_tables.height_errors),
     TextFigure("tilt", "slow", figure_tables.tilt_table),
 )  # fmt: skip
 """Every figure, by name (``--only``)."""
