@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seg2reg.data.synth import textures
-from seg2reg.data.synth.openings import Opening
+from seg2reg.data.synth.openings import Opening, WallRectangle
 from seg2reg.service.geometry.polygon import points_in_polygon, polygon_edges
 
 WALL_DECOR_KINDS = ("picture", "mirror", "tv", "switch", "outlet")
@@ -39,24 +39,15 @@ POSTER_COLOURS = (
 
 
 @dataclass(frozen=True)
-class WallItem:
-    """A flat rectangle painted on one wall.
+class WallItem(WallRectangle):
+    """A flat rectangle painted on one wall: a ``WallRectangle`` (its fields first).
 
     Attributes:
         kind: one of ``WALL_DECOR_KINDS`` or "curtain".
-        edge: wall index k (vertex k → k+1 of the local polygon).
-        start_m, end_m: extent along the wall from its start vertex, metres.
-        bottom_m, top_m: extent above the floor, metres.
         colour: (3,) float32 linear RGB main colour.
         texture_seed: seed of the item's own texture randomness.
     """
 
-    kind: str
-    edge: int
-    start_m: float
-    end_m: float
-    bottom_m: float
-    top_m: float
     colour: NDArray[np.float32]
     texture_seed: int
 

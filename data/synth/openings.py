@@ -14,17 +14,14 @@ _WIDE_OPENING_PROBABILITY = 0.25
 
 
 @dataclass(frozen=True)
-class Opening:
-    """A rectangle in one wall.
+class WallRectangle:
+    """A rectangle in one wall (an ``Opening``, or a ``decor.WallItem`` painted on it).
 
     Attributes:
-        kind: "door" (a closed door leaf), "doorway" (open, showing the space beyond), "opening"
-            (a wide uncased open-plan passage, possibly up to the ceiling) or "window".
+        kind: what it is (the subclass lists the kinds).
         edge: index k of the wall (vertex k → k+1 of the local polygon).
-        start_m, end_m: extent along the wall from its start vertex.
-        bottom_m, top_m: extent above the floor.
-        centre_xy: (2,) local position of the opening's centre on the wall line.
-        inward_normal: (2,) unit normal of the wall pointing into the room.
+        start_m, end_m: extent along the wall from its start vertex, metres.
+        bottom_m, top_m: extent above the floor, metres.
     """
 
     kind: str
@@ -33,6 +30,19 @@ class Opening:
     end_m: float
     bottom_m: float
     top_m: float
+
+
+@dataclass(frozen=True)
+class Opening(WallRectangle):
+    """A door, doorway, open-plan opening or window: a ``WallRectangle`` (its fields first).
+
+    Attributes:
+        kind: "door" (a closed door leaf), "doorway" (open, showing the space beyond), "opening"
+            (a wide uncased open-plan passage, possibly up to the ceiling) or "window".
+        centre_xy: (2,) local position of the opening's centre on the wall line.
+        inward_normal: (2,) unit normal of the wall pointing into the room.
+    """
+
     centre_xy: NDArray[np.float64]
     inward_normal: NDArray[np.float64]
 
