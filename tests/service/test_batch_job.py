@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
-import threading
-import time
 from pathlib import Path
 
 import pytest
@@ -19,7 +16,15 @@ from seg2reg.service.batch.store import JobLockedError, PartStore
 from seg2reg.service.options import LayoutOptions
 from seg2reg.service.predictor import LayoutPredictor
 from seg2reg.service.schemas import LayoutResponse, ModelInfo
-from tests.service.batch_helpers import FAST, children_of, stable_rows, write_panoramas
+from tests.service.batch_helpers import (
+    FAST,
+    assert_each_input_once,
+    children_of,
+    command_line,
+    run_killing_one,
+    stable_rows,
+    write_panoramas,
+)
 
 
 def _config(source: Path, out: Path, model: Path, **changes: object) -> BatchConfig:
@@ -111,32 +116,11 @@ def test_a_killed_worker_has_its_inputs_retried(tmp_path: Path, oracle_model_pat
     config = _config(tmp_path / "in", tmp_path / "out", oracle_model_path)
     reference = _config(tmp_path / "in", tmp_path / "reference", oracle_model_path)
     run_batch(reference, LocalEngine(reference.setup, workers=1))
-    killed: list[int] = []
 
-    def kill_a_worker() -> None:
-        deadline = time.monotonic() + 120
-        while not killed and time.monotonic() < deadline:
-            parts = PartStore(tmp_path / "out").parts()
-            workers = [pid for pid in children_of(os.getpid()) if _is_python(pid)]
-            if parts and workers:  # mid-job: a part is committed, workers compute the rest
-                os.kill(workers[0], signal.SIGKILL)
-                killed.append(workers[0])
-            time.sleep(0.05)
+    def workers() -> list[int]:
+        return [pid for pid in children_of(os.getpid()) if b"spawn_main" in command_line(pid)]
 
-    watcher = threading.Thread(target=kill_a_worker)
-    watcher.start()
-    report = run_batch(config, LocalEngine(config.setup, workers=2, chunk=2))
-    watcher.join()
+    report, killed = run_killing_one(config, LocalEngine(config.setup, workers=2, chunk=2), workers, 120)
     assert killed, "no worker was killed"
     assert report.computed == 10 and report.failed == 0
-    table = read_results(tmp_path / "out")
-    assert table.num_rows == 10 and len(set(table["input_id"].to_pylist())) == 10
-    assert stable_rows(table) == stable_rows(read_results(tmp_path / "reference"))
-
-
-def _is_python(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/cmdline", "rb") as stream:
-            return b"spawn_main" in stream.read()
-    except OSError:
-        return False
+    assert_each_input_once(tmp_path / "out", tmp_path / "reference", 10)

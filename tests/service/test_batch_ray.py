@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import signal
-import threading
-import time
 from pathlib import Path
 from typing import Iterator
 
@@ -17,9 +13,16 @@ pytest.importorskip("ray.data")
 
 from seg2reg.service.batch import BatchConfig, LocalEngine, WorkerSetup, read_results, run_batch
 from seg2reg.service.batch.ray_engine import RayEngine
-from seg2reg.service.batch.store import PartStore
 from seg2reg.service.options import LayoutOptions
-from tests.service.batch_helpers import FAST, stable_rows, write_panoramas
+from tests.service.batch_helpers import (
+    FAST,
+    assert_each_input_once,
+    command_line,
+    process_ids,
+    run_killing_one,
+    stable_rows,
+    write_panoramas,
+)
 
 pytestmark = pytest.mark.slow
 COUNT = 12
@@ -39,16 +42,7 @@ def _config(source: Path, out: Path, model: Path) -> BatchConfig:
 
 def _actor_processes() -> list[int]:
     """Ray Data's map actors on this machine (their process title names the actor class)."""
-    found = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                with open(f"/proc/{entry}/cmdline", "rb") as stream:
-                    if stream.read().startswith(b"ray::MapWorker"):
-                        found.append(int(entry))
-            except OSError:
-                continue
-    return found
+    return [pid for pid in process_ids() if command_line(pid).startswith(b"ray::MapWorker")]
 
 
 def test_ray_writes_the_rows_the_local_engine_writes(
@@ -74,24 +68,8 @@ def test_an_actor_killed_mid_job_leaves_each_input_once(
     reference = _config(tmp_path / "in", tmp_path / "reference", oracle_model_path)
     run_batch(reference, LocalEngine(reference.setup, workers=2))
     config = _config(tmp_path / "in", tmp_path / "out", oracle_model_path)
-    killed: list[int] = []
-
-    def kill_an_actor() -> None:
-        deadline = time.monotonic() + 300
-        while not killed and time.monotonic() < deadline:
-            actors = _actor_processes()
-            if PartStore(tmp_path / "out").parts() and actors:  # rows committed, the rest computing
-                os.kill(actors[0], signal.SIGKILL)
-                killed.append(actors[0])
-            time.sleep(0.05)
-
-    watcher = threading.Thread(target=kill_an_actor)
-    watcher.start()
-    report = run_batch(config, RayEngine(config.setup, workers=2, chunk=2))
-    watcher.join()
+    report, killed = run_killing_one(config, RayEngine(config.setup, workers=2, chunk=2), _actor_processes, 300)
     assert killed, "no actor was killed"
     assert (report.computed, report.failed) == (COUNT, 0)
-    table = read_results(tmp_path / "out")
-    assert table.num_rows == COUNT and len(set(table["input_id"].to_pylist())) == COUNT
     # which actors wrote the rows depends on where the kill lands (the survivor may finish them all)
-    assert stable_rows(table) == stable_rows(read_results(tmp_path / "reference"))
+    assert_each_input_once(tmp_path / "out", tmp_path / "reference", COUNT)
