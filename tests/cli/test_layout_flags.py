@@ -51,26 +51,22 @@ def test_the_defaults_are_those_of_layout_options() -> None:
 
 
 def test_each_flag_sets_its_field() -> None:
-    options = layout_options(
-        camera_height=1.25,
-        secondary=False,
-        views=2,
-        plan_source="floor",
-        include_primary=True,
-        simplify=0.1,
-        polygon="raw",
-        align="off",
-    )
-    assert options == LayoutOptions(
-        camera_height_m=1.25,
-        secondary=False,
-        test_time_views=2,
-        plan_source="floor",
-        include_primary=True,
-        simplify_m=0.1,
-        polygon="raw",
-        align="off",
-    )
+    # (flag parameter, LayoutOptions field, a value other than the default), written out here
+    changes = [
+        ("camera_height", "camera_height_m", 1.25),
+        ("secondary", "secondary", False),
+        ("views", "test_time_views", 2),
+        ("plan_source", "plan_source", "floor"),
+        ("include_primary", "include_primary", True),
+        ("simplify", "simplify_m", 0.1),
+        ("polygon", "polygon", "raw"),
+        ("align", "align", "off"),
+    ]
+    assert {flag for flag, _, _ in changes} == set(LAYOUT_FLAGS)
+    options = layout_options(**{flag: value for flag, _, value in changes})
+    assert options == LayoutOptions(**{field: value for _, field, value in changes})
+    for _, field, value in changes:
+        assert getattr(options, field) == value != getattr(LayoutOptions(), field)
 
 
 def test_the_command_receives_the_built_options_and_a_bad_value_exits_2() -> None:

@@ -28,14 +28,9 @@ SUNNY = SynthConfig(
     adjacent_wall_probability=0.5,
     open_doorway_probability=0.8,
 )
-SPECIAL = SynthConfig(
-    hallway_probability=0.5,
-    closet_probability=0.5,
-    plain_closet_probability=0.5,
-    sliding_closet_probability=0.5,
-    adjacent_floor_probability=0.5,
-    adjacent_wall_probability=0.5,
-)
+SPECIAL_KINDS = ("hallway", "closet", "plain_closet", "sliding_closet", "adjacent_floor", "adjacent_wall")
+SPECIAL = SynthConfig(**{f"{kind}_probability": 0.5 for kind in SPECIAL_KINDS})
+"""Hallways and closets (plain, sliding), neighbouring rooms with their own floors and walls: each half the time."""
 PHOTOS = ("723727c392e96581", "f2368e3feb55439f", "f9e28197f9f7eb68", "3bef24eb0d6dc0c1", "8f349035b85a3d46")
 SUNNY_RADIANCE = ("657b0eaec97769e6", "07082fca742d45e0", "3a3b784d89a9c4b6", "3963de228acaba37", "063bf4b71c805b0b")
 SPECIAL_RADIANCE = ("6dc802303ce09cd1", "81f0dabdf6324df7", "367c188592c6b109", "4ace5e7ded83cff9", "b016f798670eae46")
