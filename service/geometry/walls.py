@@ -24,7 +24,9 @@
    unless that wall would lie along one of the two (within the tolerance): then the wall is
    continued to the crossing, with no corner on its line.
 
-Steps 1–3 (runs, lines, the dominant direction) are in ``wall_runs``. A self-crossing result
+Steps 1–3 (runs, lines, the dominant direction) are in ``wall_runs``. More than ``MAX_FIT_WALLS``
+walls after the first merge are noise, not a room: the fit is not tried (its excursion passes grow
+with the cube of the walls). A self-crossing result
 keeps its largest simple part; one that is still invalid or keeps an IoU
 below ``MIN_FIT_IOU`` with the input gives way to the input's Douglas–Peucker polygon
 (``WallPolygon.fallback``). Nothing raises on a polygon with positive area.
@@ -102,6 +104,12 @@ by 0.2–0.3 point: what the model sees through a doorway is mostly floor of the
 
 MIN_FIT_IOU = 0.8
 """A fit keeping less IoU with the input lost or crossed a wall: it is rejected."""
+
+MAX_FIT_WALLS = 96
+"""Most walls a fit starts its excursion removal with, which bounds its work: at most this many
+passes (each removes a wall) of at most ``MAX_SPIKE_WALLS`` + 1 candidates a wall. The real rooms
+measured (the ZInD sample's 32 and the 10 demo panoramas) reach 49; a noise panorama 135–257, and
+took 2.6–5 s there (2 shared cores) where the fall-back takes milliseconds."""
 
 _MAX_PASSES = 200
 """Bound on merge / removal iterations (each removes a wall: never reached)."""
@@ -349,7 +357,10 @@ def _fit(ring: NDArray[np.float64], tolerance: float) -> WallPolygon | None:
     angle = fitted_lines(walls)[1]
     alpha, aligned = dominant_angle(angle, walls.stats[:, 0])
     frame = _Frame(alpha, aligned >= MIN_MANHATTAN_FRACTION, tolerance)
-    walls = _remove_excursions(_merge_collinear(walls, frame), frame)
+    walls = _merge_collinear(walls, frame)
+    if len(walls) > MAX_FIT_WALLS:
+        return None
+    walls = _remove_excursions(walls, frame)
     if aligned >= MANHATTAN_ROOM_FRACTION:  # the merged walls near an axis snap onto it: parallel walls
         frame = replace(frame, parallel=True)
         walls = _remove_excursions(_merge_collinear(walls, frame), frame)
