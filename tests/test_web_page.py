@@ -4,8 +4,7 @@ The browser is the ``chromium`` fixture (``tests/conftest.py``), which skips wit
 Debian's ``chromium`` and ``chromium-driver`` or Selenium (the ``test`` extra), before the service starts.
 Every expected number is computed here in Python (``seg2reg.service.geometry.equirect``, shapely)
 from the layout the page was given and the pointer's known movement; no test reads the page's own
-arithmetic. No page may log a console error. With ``SEG2REG_SCREENSHOT=<path.png>`` the page is saved
-as the README shows it; with ``SEG2REG_SCREENSHOT_DIR=<folder>`` the editor before and after an edit.
+arithmetic. No page may log a console error. The screenshots the docs show are ``docs/figures.py``'s.
 """
 
 from __future__ import annotations
@@ -93,13 +92,6 @@ def page(chromium: "webdriver.Chrome") -> Iterator["webdriver.Chrome"]:
     assert errors == [], errors
 
 
-def screenshot(browser: "webdriver.Chrome", name: str) -> None:
-    folder = os.environ.get("SEG2REG_SCREENSHOT_DIR")
-    if folder:
-        Path(folder).mkdir(parents=True, exist_ok=True)
-        browser.save_screenshot(str(Path(folder) / name))
-
-
 def upload(browser: "webdriver.Chrome", url: str) -> dict:
     """Open the page, upload the example, wait for the editor; the layout the page was given."""
     browser.get(url + "/")
@@ -158,7 +150,6 @@ def test_dragging_a_panorama_corner_moves_it_on_the_floor_and_undo_restores_it(
 ) -> None:
     layout = upload(page, service_url)
     set_snapping(page, False)
-    screenshot(page, "editor-before.png")
     width, height = page.execute_script("return [window.seg2reg.editor.width, window.seg2reg.editor.height];")
     size = (height, width)
     polygon = np.array(layout["floor_polygon"])
@@ -176,7 +167,6 @@ def test_dragging_a_panorama_corner_moves_it_on_the_floor_and_undo_restores_it(
     walls = [item.text for item in page.find_elements(By.CSS_SELECTOR, "#walls li")]
     lengths = np.linalg.norm(np.roll(moved, -1, axis=0) - moved, axis=1)
     assert walls == [f"wall {i + 1}: {length:.2f} m" for i, length in enumerate(lengths)]
-    screenshot(page, "editor-after.png")
     page.find_element(By.ID, "undo").click()
     assert page.find_element(By.ID, "area").text == area_text(polygon)
     page.find_element(By.ID, "redo").click()
@@ -282,9 +272,6 @@ def test_the_edited_layout_exports_as_json_and_files(page: "webdriver.Chrome", s
     assert exported["layout_height"] == pytest.approx(layout["layout_height"] + 0.2, abs=1e-4)
     np.testing.assert_allclose(exported["floor_polygon"], layout["floor_polygon"], atol=1e-4)
     assert f"{exported['area_m2']:.2f} m²" == page.find_element(By.ID, "area").text
-    screenshot_path = os.environ.get("SEG2REG_SCREENSHOT")
-    if screenshot_path:
-        page.save_screenshot(screenshot_path)
 
 
 def test_the_review_queue_is_in_confidence_order_and_saves_a_label(
