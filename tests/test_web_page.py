@@ -1,11 +1,10 @@
 """The editor page in a real headless Chromium against a real ``seg2reg serve --review`` on 127.0.0.1.
 
-Needs Debian's ``chromium`` and ``chromium-driver`` (``apt-get install chromium chromium-driver``;
-``.ci/run`` installs them) and Selenium from the ``test`` extra; skips with the reason otherwise.
+The browser is the ``chromium`` fixture (``tests/conftest.py``), which skips with the reason without
+Debian's ``chromium`` and ``chromium-driver`` or Selenium (the ``test`` extra), before the service starts.
 Every expected number is computed here in Python (``seg2reg.service.core.geometry.equirect``, shapely)
 from the layout the page was given and the pointer's known movement; no test reads the page's own
-arithmetic. No page may log a console error. With ``SEG2REG_SCREENSHOT=<path.png>`` the page is saved
-as the README shows it; with ``SEG2REG_SCREENSHOT_DIR=<folder>`` the editor before and after an edit.
+arithmetic. No page may log a console error. The screenshots the docs show are ``docs/figures.py``'s.
 """
 
 from __future__ import annotations
@@ -37,15 +36,7 @@ from selenium.webdriver.common.keys import Keys  # noqa: E402
 from selenium.webdriver.support import expected_conditions  # noqa: E402
 from selenium.webdriver.support.wait import WebDriverWait  # noqa: E402
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMEDRIVER = shutil.which("chromedriver")
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(
-        CHROMIUM is None or CHROMEDRIVER is None,
-        reason="Chromium and its driver are absent: apt-get install chromium chromium-driver",
-    ),
-]
+pytestmark = [pytest.mark.slow, pytest.mark.chromium]
 PAGE_TIMEOUT_S = 60
 START_TIMEOUT_S = 240  # a loaded CI machine takes minutes to start the service and its workers
 
@@ -92,34 +83,13 @@ def service_url(review_dir: Path) -> Iterator[str]:
             server.wait()
 
 
-@pytest.fixture(scope="module")
-def browser() -> Iterator["webdriver.Chrome"]:
-    options = webdriver.ChromeOptions()
-    options.binary_location = str(CHROMIUM)
-    for argument in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1280,2400"):
-        options.add_argument(argument)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=webdriver.ChromeService(executable_path=str(CHROMEDRIVER)), options=options)
-    try:
-        yield driver
-    finally:
-        driver.quit()
-
-
 @pytest.fixture()
-def page(browser: "webdriver.Chrome") -> Iterator["webdriver.Chrome"]:
+def page(chromium: "webdriver.Chrome") -> Iterator["webdriver.Chrome"]:
     """The browser; after the test, no console error was logged."""
-    browser.get_log("browser")
-    yield browser
-    errors = [entry for entry in browser.get_log("browser") if entry["level"] == "SEVERE"]
+    chromium.get_log("browser")
+    yield chromium
+    errors = [entry for entry in chromium.get_log("browser") if entry["level"] == "SEVERE"]
     assert errors == [], errors
-
-
-def screenshot(browser: "webdriver.Chrome", name: str) -> None:
-    folder = os.environ.get("SEG2REG_SCREENSHOT_DIR")
-    if folder:
-        Path(folder).mkdir(parents=True, exist_ok=True)
-        browser.save_screenshot(str(Path(folder) / name))
 
 
 def upload(browser: "webdriver.Chrome", url: str) -> dict:
@@ -180,7 +150,6 @@ def test_dragging_a_panorama_corner_moves_it_on_the_floor_and_undo_restores_it(
 ) -> None:
     layout = upload(page, service_url)
     set_snapping(page, False)
-    screenshot(page, "editor-before.png")
     width, height = page.execute_script("return [window.seg2reg.editor.width, window.seg2reg.editor.height];")
     size = (height, width)
     polygon = np.array(layout["floor_polygon"])
@@ -198,7 +167,6 @@ def test_dragging_a_panorama_corner_moves_it_on_the_floor_and_undo_restores_it(
     walls = [item.text for item in page.find_elements(By.CSS_SELECTOR, "#walls li")]
     lengths = np.linalg.norm(np.roll(moved, -1, axis=0) - moved, axis=1)
     assert walls == [f"wall {i + 1}: {length:.2f} m" for i, length in enumerate(lengths)]
-    screenshot(page, "editor-after.png")
     page.find_element(By.ID, "undo").click()
     assert page.find_element(By.ID, "area").text == area_text(polygon)
     page.find_element(By.ID, "redo").click()
@@ -304,9 +272,6 @@ def test_the_edited_layout_exports_as_json_and_files(page: "webdriver.Chrome", s
     assert exported["layout_height"] == pytest.approx(layout["layout_height"] + 0.2, abs=1e-4)
     np.testing.assert_allclose(exported["floor_polygon"], layout["floor_polygon"], atol=1e-4)
     assert f"{exported['area_m2']:.2f} m²" == page.find_element(By.ID, "area").text
-    screenshot_path = os.environ.get("SEG2REG_SCREENSHOT")
-    if screenshot_path:
-        page.save_screenshot(screenshot_path)
 
 
 def test_the_review_queue_is_in_confidence_order_and_saves_a_label(
