@@ -21,11 +21,11 @@ import subprocess
 import sys
 import threading
 import time
-import zlib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import httpx
+from bench_uploads import distinct_copy
 
 ROOT = Path(__file__).resolve().parents[1]
 CORPUS = ROOT / "tests" / "assets" / "hostile"
@@ -53,21 +53,6 @@ def _tree_rss(root_pid: int) -> int:
         except OSError:
             pass
     return total
-
-
-def distinct_copy(data: bytes, number: int) -> bytes:
-    """``data`` made distinct by ``number`` without changing what a decoder reads: a JPEG comment
-    segment after the start marker, a PNG ``tEXt`` chunk after ``IHDR``, else bytes appended. The
-    service answers an upload it has seen from its result cache (keyed by the bytes' SHA-256), so
-    32 copies of one file would run one inference."""
-    text = f"seg2reg bench upload {number}".encode()
-    if data[:2] == b"\xff\xd8":
-        return data[:2] + b"\xff\xfe" + (len(text) + 2).to_bytes(2, "big") + text + data[2:]
-    if data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR":
-        chunk = b"tEXt" + b"Comment\x00" + text
-        encoded = (len(chunk) - 4).to_bytes(4, "big") + chunk + zlib.crc32(chunk).to_bytes(4, "big")
-        return data[:33] + encoded + data[33:]
-    return data + b"\x00" + text
 
 
 def _cpuinfo() -> list[str]:

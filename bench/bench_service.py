@@ -1,5 +1,9 @@
 """Load and fault benchmark of the REST service: a real ``seg2reg serve`` on 127.0.0.1, driven by cheap
-keep-alive ``http.client`` clients.
+keep-alive ``http.client`` clients on the same cores as the server.
+
+Every upload is distinct (``bench_uploads.distinct_copy``: a JPEG comment segment or a PNG
+``tEXt`` chunk, the same pixels), since the service answers bytes it has seen from its result
+cache; only the ``cached`` scenario sends the same bytes, and says so.
 
 Scenarios (each bounded in requests and time; only the loopback address is contacted):
 
@@ -13,13 +17,15 @@ Scenarios (each bounded in requests and time; only the loopback address is conta
   that wait the ``Retry-After`` they were given before their next request, as HTTP clients
   should, and with greedy ones that retry at once (on 2 cores their own loop then competes with
   the server for the CPU);
+* ``cached``: ``--requests`` identical uploads at concurrency 8 after one that fills the result
+  cache: what a hit costs (every one answered without an inference);
 * ``bomb``: 16 PNGs of 8192×4096 pixels (about 100 KB each) at concurrency 8: peak server memory
   against the memory budget;
 * ``soak``: ``--soak`` requests at concurrency 8 from clients that wait a refusal's ``Retry-After``,
   once the bomb's refusals no longer keep the queue short: memory after warm-up and at the end.
 
     python bench/bench_service.py [--image examples/synthetic_room.jpg] [--model M.onnx] [--rounds 5]
-        [--requests 200] [--soak 0] [--scenarios baseline load overload bomb soak]
+        [--requests 200] [--soak 0] [--scenarios baseline load overload cached bomb soak]
         [--inference processes threads]
 
 Prints the CPU model and flags, the thread settings and one line per scenario.
@@ -44,11 +50,14 @@ from pathlib import Path
 import cv2
 import httpx
 import numpy as np
+from bench_uploads import distinct_copy
 
 from seg2reg.service.settings import ServiceSettings
 
 ROOT = Path(__file__).resolve().parents[1]
 HOST = "127.0.0.1"
+_UPLOAD_NUMBERS = itertools.count()
+"""Numbers of the distinct uploads, unique across every scenario of a run."""
 OVERLOAD_WINDOW_S = ServiceSettings.model_fields["overload_window_s"].default
 """How long the server's queue stays short after a refusal (its default ``SEG2REG_OVERLOAD_WINDOW_S``)."""
 
@@ -182,26 +191,35 @@ def multipart_body(image: bytes, boundary: str = "seg2reg-bench-boundary") -> tu
 
 
 def fire(
-    url: str, image: bytes, requests: int, concurrency: int, timeout_s: float = 120.0, polite: bool = False
+    url: str,
+    image: bytes,
+    requests: int,
+    concurrency: int,
+    timeout_s: float = 120.0,
+    polite: bool = False,
+    distinct: bool = True,
 ) -> dict:
     """``requests`` POSTs at ``concurrency``: wall time, latencies (s) and statuses. A ``polite``
-    client sleeps the ``Retry-After`` of a 503 before its next request.
+    client sleeps the ``Retry-After`` of a 503 before its next request. Each upload is a
+    ``distinct_copy`` of ``image`` unless not ``distinct`` (then every one is the same bytes).
 
     The clients are kept cheap, because on a small machine they share the CPU with the server:
-    one keep-alive ``http.client`` connection per thread and a body encoded once."""
-    body, content_type = multipart_body(image)
+    one keep-alive ``http.client`` connection per thread and the bodies encoded before the run."""
+    numbers = [next(_UPLOAD_NUMBERS) for _ in range(requests)]
+    bodies = [multipart_body(distinct_copy(image, n) if distinct else image)[0] for n in numbers]
+    content_type = multipart_body(b"")[1]
     host, port = url.removeprefix("http://").split(":")
     results: list[tuple[int, float]] = []
     lock = threading.Lock()
     local = threading.local()
 
-    def one(_: int) -> None:
+    def one(index: int) -> None:
         if getattr(local, "connection", None) is None:
             local.connection = http.client.HTTPConnection(host, int(port), timeout=timeout_s)
         start = time.perf_counter()
         retry_after = 0.0
         try:
-            local.connection.request("POST", "/layout", body, {"Content-Type": content_type})
+            local.connection.request("POST", "/layout", bodies[index], {"Content-Type": content_type})
             response = local.connection.getresponse()
             response.read()
             status = response.status
@@ -304,6 +322,18 @@ def load(url: str, image: bytes, requests: int, rounds: int, reference: Baseline
     )
 
 
+def cached(url: str, image: bytes, requests: int) -> None:
+    """Print the cached scenario: one upload fills the result cache, then ``requests`` of the same
+    bytes at concurrency 8 are answered from it."""
+    fire(url, image, 1, 1, distinct=False)
+    run = fire(url, image, requests, 8, distinct=False)
+    ok = [t for s, t in run["results"] if s == 200]
+    print(
+        f"cached (the same bytes every time: result-cache hits, no inference), concurrency 8, {requests} "
+        f"requests: {len(ok) / run['wall']:.1f} req/s; {_percentiles(ok)}; statuses {run['statuses']}"
+    )
+
+
 def bomb_png() -> bytes:
     """An 8192×4096 PNG of smooth noise-free gradients: about 100 KB, 96 MiB decoded."""
     rows = np.linspace(0, 255, 4096, dtype=np.float32)[:, None, None]
@@ -318,7 +348,7 @@ def main() -> None:
     parser.add_argument("--requests", type=int, default=200)
     parser.add_argument("--rounds", type=int, default=5, help="rounds of the load scenario, each after a baseline")
     parser.add_argument("--soak", type=int, default=0, help="requests of the soak scenario (0: skip it)")
-    parser.add_argument("--scenarios", nargs="+", default=["baseline", "load", "overload", "bomb", "soak"])
+    parser.add_argument("--scenarios", nargs="+", default=["baseline", "load", "overload", "cached", "bomb", "soak"])
     parser.add_argument(
         "--inference", nargs="+", choices=["processes", "threads"], default=["processes"],
         help="SEG2REG_INFERENCE of the server; several: each in turn, against the same baseline",
@@ -353,6 +383,8 @@ def _scenarios(args: argparse.Namespace, image: bytes, reference: Baseline | Non
             )
         if "overload" in args.scenarios:
             overload(server.url, image, max(args.requests, 256))
+        if "cached" in args.scenarios:
+            cached(server.url, image, args.requests)
         if "bomb" in args.scenarios:
             before = server.rss_mib()
             run = fire(server.url, bomb_png(), 16, 8)
