@@ -1,6 +1,6 @@
 """Write ``constraints.txt``: the installed version of every runtime dependency of seg2reg.
 
-The runtime is the base package and its ``mesh`` extra (what the Docker image installs), with
+The runtime is the base package and its ``mesh`` extra (what the Docker image installs) and ``heic`` extra, with
 their dependencies' dependencies, as installed in this environment (``pip freeze`` restricted to
 them). The Dockerfile and ``.ci/run`` install with ``-c constraints.txt``, so a broken upstream
 release cannot reach the image or CI unnoticed; rerun this after a deliberate upgrade:
@@ -21,8 +21,8 @@ from packaging.utils import canonicalize_name
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET = ROOT / "constraints.txt"
-EXTRAS = ("mesh",)
-HEADER = "# Runtime dependencies of seg2reg (base + mesh extra), pinned: python .ci/freeze_constraints.py\n"
+EXTRAS = ("mesh", "heic")
+HEADER = "# Runtime dependencies of seg2reg (base + mesh and heic extras), pinned: python .ci/freeze_constraints.py\n"
 
 
 def _requirements(name: str, extras: tuple[str, ...]) -> list[Requirement]:

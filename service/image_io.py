@@ -11,16 +11,19 @@ allocates: the service's inference workers start with it set to the service's pi
 (``opencv_pixel_limit_env``), so that even a header the two libraries read differently cannot
 make a worker allocate more than the cap.
 
-**Formats.** A panorama comes as JPEG, PNG or WebP (``DEFAULT_FORMATS``); TIFF, BMP and PNM
-(P1–P6) are accepted only when listed in ``ImageLimits.formats`` (``SEG2REG_IMAGE_FORMATS``).
+**Formats.** A panorama comes as JPEG, PNG, WebP or, from a phone, HEIC/HEIF (``DEFAULT_FORMATS``);
+TIFF, BMP and PNM (P1–P6) are accepted only when listed in ``ImageLimits.formats``
+(``SEG2REG_IMAGE_FORMATS``). HEIF is read by libheif through Pillow (``pillow-heif``, the ``heic``
+extra; its size from the same plugin's header parse): without it a HEIF upload is
+``InvalidImageError`` saying which extra to install.
 Anything else, an animated image (APNG, animated WebP) included, is ``InvalidImageError``.
 
 **What a decode costs** (``decode_cost``), measured per format by ``bench/bench_decode_memory.py``:
 the RGB output (at the JPEG reduction's scale) plus what the decoder holds beside it: a
 progressive, arithmetic, lossless or multi-scan JPEG keeps every DCT coefficient of the full
 image (2 bytes per coefficient per component, at full resolution, whatever the reduction:
-about 6 bytes a pixel at 4:4:4), a lossless WebP its 4-byte ARGB picture. The encoded bytes
-count too.
+about 6 bytes a pixel at 4:4:4), a lossless WebP its 4-byte ARGB picture; a HEIF decode holds
+``HEIF_DECODE_BYTES_PER_PIXEL``. The encoded bytes count too.
 
 EXIF orientation is ignored: a panorama is used as stored, so that the header's size is the
 decoded size.
@@ -58,12 +61,16 @@ MIN_IMAGE_HEIGHT = 64
 """Smallest accepted panorama height, pixels (64×128): below it no wall line is resolvable and the
 engine would return a room from a handful of pixels."""
 
-DEFAULT_FORMATS = frozenset({"JPEG", "PNG", "WEBP"})
+DEFAULT_FORMATS = frozenset({"JPEG", "PNG", "WEBP", "HEIF"})
 """Formats accepted by default: those a panorama comes in."""
 OPTIONAL_FORMATS = frozenset({"TIFF", "BMP", "PNM"})
 """Formats accepted only when a deployment lists them (``ImageLimits.formats``)."""
 KNOWN_FORMATS = DEFAULT_FORMATS | OPTIONAL_FORMATS
-_PILLOW_NAME = {"JPEG": "JPEG", "PNG": "PNG", "WEBP": "WEBP", "TIFF": "TIFF", "BMP": "BMP", "PNM": "PPM"}
+_PILLOW_NAME = {
+    "JPEG": "JPEG", "PNG": "PNG", "WEBP": "WEBP", "HEIF": "HEIF", "TIFF": "TIFF", "BMP": "BMP", "PNM": "PPM",
+}  # fmt: skip
+_HEIF_BRANDS = frozenset({b"heic", b"heix", b"heim", b"heis", b"hevc", b"hevx", b"mif1", b"msf1"})
+"""Major brands of an ISO-BMFF ``ftyp`` box that mean a HEIF still image (what a phone writes)."""
 _OUR_NAME = {pillow: ours for ours, pillow in _PILLOW_NAME.items()}
 
 OPENCV_PIXEL_LIMIT_VARIABLE = "OPENCV_IO_MAX_IMAGE_PIXELS"
@@ -76,6 +83,10 @@ Python binding returns (OpenCV 5.1: a 4096×8192 JPEG or PNG peaks at 192 MiB fo
 JPEG_WORK_BYTES_PER_COLUMN = 64
 """libjpeg's row buffers (an MCU row of every component, at full width, whatever the reduction):
 about 50 bytes a column measured, which matters beside a reduced decode's small output."""
+HEIF_DECODE_BYTES_PER_PIXEL = 14
+"""Peak bytes a HEIF decode holds per pixel: libheif's planes and its RGB picture, Pillow's image
+and the NumPy copy (pillow-heif 1.9.0, VmHWM growth over ``read_image``: 11.9 at 4096×2048,
+14.1 at 2048×1024)."""
 _SEQUENTIAL_HUFFMAN = (0xC0, 0xC1)
 """Start-of-frame markers libjpeg decodes without buffering the image's coefficients (when the
 first scan holds every component)."""
@@ -158,6 +169,8 @@ def read_image(
     data, name = _read_bytes(source, limits.max_bytes)
     header = probe(data, limits.formats, name)
     _check_size(header.width, header.height, limits, name)
+    if header.format == "HEIF":
+        return _decode_heif(data, header, name)
     scale, flags = jpeg_reduction(header, min_height)
     try:
         bgr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags | _DECODE_FLAGS)
@@ -169,6 +182,18 @@ def read_image(
     if bgr.shape[:2] != expected:
         raise InvalidImageError(f"{name}: decoded size {bgr.shape[:2]} contradicts its header {expected}")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB, dst=bgr)  # in place: no second full-size buffer
+
+
+def _decode_heif(data: bytes, header: ImageHeader, name: str) -> NDArray[np.uint8]:
+    """(H, W, 3) uint8 RGB of a HEIF still, decoded by libheif through Pillow (``pillow-heif``)."""
+    with _open(data, frozenset({"HEIF"}), name) as image:
+        try:
+            rgb = np.array(image.convert("RGB"))
+        except Exception as exc:  # noqa: BLE001 — whatever libheif raises, the file is undecodable
+            raise InvalidImageError(f"{name}: could not decode the image (corrupt or truncated file)") from exc
+    if rgb.shape[:2] != (header.height, header.width):
+        raise InvalidImageError(f"{name}: decoded size {rgb.shape[:2]} contradicts its header")
+    return rgb
 
 
 def check_aspect(width: int, height: int, tolerance: float, name: str = "image") -> None:
@@ -223,6 +248,8 @@ def decode_cost(header: ImageHeader, scale: int = 1) -> int:
         return output + work + (_jpeg_coefficient_bytes(header) if header.buffered else 0)
     if header.format == "WEBP" and header.buffered:
         return output + 4 * header.width * header.height
+    if header.format == "HEIF":
+        return HEIF_DECODE_BYTES_PER_PIXEL * header.width * header.height
     return output
 
 
@@ -283,6 +310,10 @@ def _open(data: Union[bytes, BinaryIO], formats: frozenset[str], name: str) -> I
     prefix = stream.read(16)
     for fmt in sorted(formats):
         if _signature(prefix, fmt):
+            if fmt == "HEIF" and not _heif_plugin():
+                raise InvalidImageError(
+                    f"{name}: HEIF images need the optional pillow-heif package (pip install 'seg2reg[heic]')"
+                )
             try:
                 stream.seek(0)
                 return Image.OPEN[_PILLOW_NAME[fmt]][0](stream, "")
@@ -299,9 +330,22 @@ def _open(data: Union[bytes, BinaryIO], formats: frozenset[str], name: str) -> I
 
 def _signature(prefix: bytes, fmt: str) -> bool:
     """Whether a file starting with ``prefix`` is what Pillow's plugin for ``fmt`` expects (its
-    ``accept`` test)."""
+    ``accept`` test; for HEIF, whose plugin is optional, the ``ftyp`` box's major brand)."""
+    if fmt == "HEIF":
+        return prefix[4:8] == b"ftyp" and prefix[8:12] in _HEIF_BRANDS
     accept = Image.OPEN[_PILLOW_NAME[fmt]][1]
     return accept is None or bool(accept(prefix))
+
+
+def _heif_plugin() -> bool:
+    """Whether Pillow can open HEIF: ``pillow-heif`` is installed (its opener registered here)."""
+    try:
+        import pillow_heif
+    except ImportError:
+        return False
+    if "HEIF" not in Image.OPEN:
+        pillow_heif.register_heif_opener()
+    return True
 
 
 def _jpeg_buffers_coefficients(data: bytes, components: int) -> bool:

@@ -132,7 +132,7 @@ class LayoutPredictor:
         aspect_tolerance: accepted |W − 2H| / 2H of input images.
         max_pixels: largest accepted input image H·W, checked before decoding.
         max_bytes: largest accepted encoded image, bytes.
-        image_formats: accepted image formats (``image_io.KNOWN_FORMATS``; default JPEG, PNG, WebP).
+        image_formats: accepted image formats (``image_io.KNOWN_FORMATS``; default JPEG, PNG, WebP, HEIF).
 
     Raises:
         InvalidModelError: missing or unreadable file, missing or malformed seg2reg

@@ -20,7 +20,7 @@
 ``SEG2REG_MAX_UPLOAD_BYTES``       largest accepted upload, bytes → 413 above it
 ``SEG2REG_MAX_PIXELS``             largest accepted image H·W → 413 above it
 ``SEG2REG_ASPECT_TOLERANCE``       accepted |W − 2H| / 2H → 422 above it
-``SEG2REG_IMAGE_FORMATS``          accepted image formats, comma-separated (default ``jpeg,png,webp``;
+``SEG2REG_IMAGE_FORMATS``          accepted image formats, comma-separated (default ``heif,jpeg,png,webp``;
                                    ``tiff``, ``bmp``, ``pnm`` may be added) → 422 for others
 ``SEG2REG_SECONDARY``              default of the ``secondary`` form field (true/false)
 ``SEG2REG_TEST_TIME_VIEWS``        network runs averaged per panorama: 1, 2 or 4 (``LayoutOptions``)
