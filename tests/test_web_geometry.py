@@ -16,8 +16,8 @@ from seg2reg.service.geometry import equirect
 from seg2reg.service.geometry.polygon import ray_polygon_intersection
 from seg2reg.service.geometry.rectify import tilt_to_rotation
 from seg2reg.service.pages import WEB_DIR
-from tests.test_web_page import browser as browser  # the module's Chromium (a fixture)
-from tests.test_web_page import pytestmark as pytestmark  # skipped as the page tests are
+
+pytestmark = [pytest.mark.slow, pytest.mark.chromium]
 
 HEIGHT, WIDTH = 512, 1024
 ROOM = [[-1.8, -1.2], [2.4, -1.2], [2.4, 0.6], [1.1, 0.6], [1.1, 2.9], [-1.8, 2.9]]
@@ -25,18 +25,18 @@ ALIGNMENT = {"applied": True, "pitch_deg": 4.3, "roll_deg": -2.7, "yaw_deg": 10.
 
 
 @pytest.fixture(scope="module")
-def geometry(browser: "object") -> Iterator[object]:
+def geometry(chromium: "object") -> Iterator[object]:
     """The browser with geometry.js imported as ``window.g``."""
     handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(WEB_DIR))
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
     threading.Thread(target=server.serve_forever, daemon=True).start()
     try:
-        browser.get(f"http://127.0.0.1:{server.server_address[1]}/review.html")
+        chromium.get(f"http://127.0.0.1:{server.server_address[1]}/review.html")
         load = """const done = arguments[0];
             import('/geometry.js').then((m) => { window.g = m; done(null); }, (e) => done(String(e)));"""
-        error = browser.execute_async_script(load)
+        error = chromium.execute_async_script(load)
         assert error is None, error
-        yield browser
+        yield chromium
     finally:
         server.shutdown()
         server.server_close()
