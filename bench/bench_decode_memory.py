@@ -78,6 +78,13 @@ def _pil(mode: str, fmt: str, **options: object) -> Callable[[NDArray[np.uint8]]
     return encode
 
 
+def _heif(bgr: NDArray[np.uint8]) -> bytes:
+    import pillow_heif  # the heic extra
+
+    pillow_heif.register_heif_opener()
+    return _pil("RGB", "HEIF", quality=90)(bgr)
+
+
 def _png16(bgr: NDArray[np.uint8]) -> bytes:
     return _cv(".png")(bgr.astype(np.uint16) * 257)
 
@@ -102,6 +109,7 @@ CASES: dict[str, Callable[[NDArray[np.uint8]], bytes]] = {
     "tiff-rgb8": _cv(".tiff"),
     "bmp-rgb8": _cv(".bmp"),
     "pnm-rgb8": _cv(".ppm"),
+    "heif": _heif,
 }
 
 CHILD = """

@@ -344,6 +344,7 @@ def _heif_plugin() -> bool:
     except ImportError:
         return False
     if "HEIF" not in Image.OPEN:
+        pillow_heif.options.DECODE_THREADS = 1  # libheif on one thread, as OpenCV in an inference worker
         pillow_heif.register_heif_opener()
     return True
 
