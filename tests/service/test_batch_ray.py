@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 from typing import Iterator
 
@@ -30,10 +31,14 @@ COUNT = 12
 
 @pytest.fixture(scope="module")
 def local_cluster() -> Iterator[None]:
-    """A Ray cluster on this machine for the module's tests (2 CPUs)."""
+    """A Ray cluster on this machine for the module's tests (2 CPUs); the signal handlers ``ray.init``
+    installs in this process are put back after it, for the tests that follow."""
+    handlers = {number: signal.getsignal(number) for number in (signal.SIGINT, signal.SIGTERM)}
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield
     ray.shutdown()
+    for number, handler in handlers.items():
+        signal.signal(number, handler)
 
 
 def _config(source: Path, out: Path, model: Path) -> BatchConfig:

@@ -57,7 +57,7 @@ def test_every_code_the_framework_handlers_answer_is_in_the_table() -> None:
     table = _table()
     found: dict[str, set[int]] = {}
     for name in SERVICE_MODULES:
-        source = (ROOT / "service" / name).read_text()
+        source = (ROOT / "service" / "rest" / name).read_text()
         for match in re.finditer(r"_error\(\s*(\d+),\s*\"([a-z_]+)\"", source):
             found.setdefault(match.group(2), set()).add(int(match.group(1)))
         for match in re.finditer(r'_response\(\s*"(\d{3})[^"]*",\s*"([a-z_]+)"', source):
@@ -72,6 +72,7 @@ def test_every_code_the_framework_handlers_answer_is_in_the_table() -> None:
 
 def test_the_table_lists_no_code_the_service_never_sends() -> None:
     sent = {cls.code for cls in _subclasses(errors.Seg2RegError)}
-    sources = "".join((ROOT / "service" / name).read_text() for name in (*SERVICE_MODULES, "request_errors.py"))
+    modules = (*SERVICE_MODULES, "request_errors.py")
+    sources = "".join((ROOT / "service" / "rest" / name).read_text() for name in modules)
     for code in _table():
         assert code in sent or f'"{code}"' in sources, f"the README lists {code}, which nothing sends"

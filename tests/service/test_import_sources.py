@@ -22,7 +22,7 @@ def _imported_from(path: Path, name: str) -> list[str]:
 
 
 def test_the_edit_routes_take_the_output_registry_from_outputs() -> None:
-    assert _imported_from(ROOT / "service" / "edit_routes.py", "OUTPUT_FORMATS") == ["seg2reg.service.outputs"]
+    assert _imported_from(ROOT / "service" / "rest" / "edit_routes.py", "OUTPUT_FORMATS") == ["seg2reg.service.outputs"]
     from seg2reg.service.rest import edit_routes
 
     assert edit_routes.OUTPUT_FORMATS is outputs.OUTPUT_FORMATS
