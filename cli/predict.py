@@ -64,11 +64,8 @@ from seg2reg.service.core.quality import layout_warnings
 from seg2reg.service.outputs import OUTPUT_FORMATS, OutputFormat, OutputSource
 from seg2reg.service.outputs.document import ModelInfo
 from seg2reg.service.outputs.record import Companion
-from seg2reg.service.runtime.image_io import read_image
+from seg2reg.service.runtime.image_io import IMAGE_SUFFIXES, read_image
 from seg2reg.service.runtime.predictor import LayoutPredictor
-
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp", ".bmp", ".tif", ".tiff")
-"""What a folder given as input stands for: its files with these suffixes (any case)."""
 
 DOCUMENTS = {name: output for name, output in OUTPUT_FORMATS.items() if output.document}
 """The layout documents ``--out``/``--out-dir`` write, chosen by ``--format``."""

@@ -23,9 +23,7 @@ from pathlib import Path
 from typing import Any, Iterable, Optional
 
 from seg2reg.service.core.errors import InvalidParameterError, MissingDependencyError
-
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp", ".bmp", ".tif", ".tiff")
-"""The files a folder or URI prefix stands for (any case); a glob takes every file it matches."""
+from seg2reg.service.runtime.image_io import IMAGE_SUFFIXES
 
 MANIFEST_SUFFIXES = (".csv", ".jsonl", ".parquet")
 PATH_COLUMNS = ("path", "uri")

@@ -36,11 +36,11 @@ from seg2reg.service.core.files import write_atomically
 from seg2reg.service.outputs.document import ModelInfo
 from seg2reg.service.outputs.edits import MAX_DOCUMENT_BYTES, edited_document, edited_layout, parse_edited_layout
 from seg2reg.service.rest.api import require_api_key
-
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp")
-"""The panoramas of a review folder (those ``seg2reg.data.labelled`` trains on)."""
+from seg2reg.service.runtime.image_io import format_suffixes
 
 EDITED_SUFFIX = ".edited.json"
+IMAGE_SUFFIXES = format_suffixes({"JPEG", "PNG", "WEBP"})
+"""The panoramas of a review folder (those ``seg2reg.data.labelled`` trains on)."""
 WEB_DIR = Path(__file__).resolve().parent / "web"
 
 

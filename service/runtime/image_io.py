@@ -36,7 +36,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO, Optional, Union
+from typing import BinaryIO, Iterable, Optional, Union
 
 import cv2
 import numpy as np
@@ -69,6 +69,20 @@ KNOWN_FORMATS = DEFAULT_FORMATS | OPTIONAL_FORMATS
 _PILLOW_NAME = {
     "JPEG": "JPEG", "PNG": "PNG", "WEBP": "WEBP", "HEIF": "HEIF", "TIFF": "TIFF", "BMP": "BMP", "PNM": "PPM",
 }  # fmt: skip
+FORMAT_SUFFIXES = {
+    "JPEG": (".jpg", ".jpeg"), "PNG": (".png",), "WEBP": (".webp",), "HEIF": (".heic", ".heif"),
+    "TIFF": (".tif", ".tiff"), "BMP": (".bmp",), "PNM": (".ppm", ".pgm", ".pnm"),
+}  # fmt: skip
+"""The file suffixes of each format, lower case: how a folder's panoramas are found (batch, predict, review)."""
+
+
+def format_suffixes(formats: Iterable[str]) -> tuple[str, ...]:
+    """The file suffixes of ``formats`` (names of ``KNOWN_FORMATS``), in name order."""
+    return tuple(suffix for fmt in sorted(formats) for suffix in FORMAT_SUFFIXES[fmt])
+
+
+IMAGE_SUFFIXES = format_suffixes(KNOWN_FORMATS)
+"""The suffixes of every known format: a folder's file with one of them is taken for a panorama."""
 _HEIF_BRANDS = frozenset({b"heic", b"heix", b"heim", b"heis", b"hevc", b"hevx", b"mif1", b"msf1"})
 """Major brands of an ISO-BMFF ``ftyp`` box that mean a HEIF still image (what a phone writes)."""
 _OUR_NAME = {pillow: ours for ours, pillow in _PILLOW_NAME.items()}

@@ -22,10 +22,12 @@ def _touch(path: Path) -> Path:
 
 def test_a_folder_is_searched_recursively_for_images_only(tmp_path: Path) -> None:
     wanted = [_touch(tmp_path / "b.JPG"), _touch(tmp_path / "a" / "deep" / "c.png"), _touch(tmp_path / "z.webp")]
+    wanted.append(_touch(tmp_path / "phone" / "p.HEIC"))
     _touch(tmp_path / "notes.txt")
+    _touch(tmp_path / "layout.json")
     found = discover_inputs(str(tmp_path))
     assert [item.uri for item in found] == sorted(str(path.resolve()) for path in wanted)
-    assert {item.name for item in found} == {"b", "a/deep/c", "z"}
+    assert {item.name for item in found} == {"b", "a/deep/c", "z", "phone/p"}
     assert all(item.overrides == () for item in found)
 
 
