@@ -1,38 +1,8 @@
 """Configuration of the REST service, from ``SEG2REG_*`` environment variables.
 
-=================================  =====================================================
-``SEG2REG_MODEL_PATH``             the ``.onnx`` model (default: the bundled model); unusable →
-                                   the service starts, ``/readyz`` and ``POST /layout`` answer 503
-``SEG2REG_INTRA_OP_THREADS``       onnxruntime intra-op threads (default: cores ÷ concurrent inferences)
-``SEG2REG_MAX_CONCURRENT``         inferences run at once (default: the CPUs the process may use: affinity
-                                   mask and cgroup v1/v2 CPU quota, ``seg2reg.service.runtime.cpus``)
-``SEG2REG_MAX_QUEUE``              admitted requests waiting for an inference (default 3 per concurrent
-                                   inference); beyond → 503
-``SEG2REG_OVERLOAD_QUEUE``         queue places while refusals go on (default 1 per concurrent inference)
-``SEG2REG_OVERLOAD_WINDOW_S``      how long a refusal keeps the queue short, seconds (2)
-``SEG2REG_QUEUE_TIMEOUT_S``        longest wait for an inference, seconds (10) → 503 ``overloaded``
-``SEG2REG_MEMORY_BUDGET_BYTES``    decoded image bytes of all admitted requests together (256 MiB)
-``SEG2REG_BODY_TIMEOUT_S``         longest time to receive a request body, seconds (30) → 408
-``SEG2REG_HEADER_TIMEOUT_S``       longest time to receive a request's line and headers from a connection's
-                                   opening or its last response, seconds (10) → 408, closed
-``SEG2REG_KEEP_ALIVE_S``           an idle keep-alive connection is closed after this many seconds (5)
-``SEG2REG_MAX_CONNECTIONS``        open connections per server process (1000); beyond → 503, closed
-``SEG2REG_MAX_UPLOAD_BYTES``       largest accepted upload, bytes → 413 above it
-``SEG2REG_MAX_PIXELS``             largest accepted image H·W → 413 above it
-``SEG2REG_ASPECT_TOLERANCE``       accepted |W − 2H| / 2H → 422 above it
-``SEG2REG_IMAGE_FORMATS``          accepted image formats, comma-separated (default ``heif,jpeg,png,webp``;
-                                   ``tiff``, ``bmp``, ``pnm`` may be added) → 422 for others
-``SEG2REG_SECONDARY``              default of the ``secondary`` form field (true/false)
-``SEG2REG_TEST_TIME_VIEWS``        network runs averaged per panorama: 1, 2 or 4 (``LayoutOptions``)
-``SEG2REG_PLAN_SOURCE``            default of the ``plan_source`` form field: ceiling or floor
-``SEG2REG_ALIGN``                  default of the ``align`` form field: auto, on or off (upright alignment)
-``SEG2REG_API_KEY``                when set, every ``POST`` needs it in ``X-API-Key`` (401 otherwise, from the
-                                   headers, before the body is read); set but empty → a start-up error
-``SEG2REG_CORS_ORIGINS``           JSON list of origins allowed by CORS (default: none, CORS off)
-``SEG2REG_READY_AFTER_FAILURES``   consecutive model failures after which ``/readyz`` is 503 (3)
-``SEG2REG_READY_PROBE_S``          while so, a probe inference every this many seconds (2); its
-                                   success makes the service ready again
-=================================  =====================================================
+Each field's ``description`` is its documentation: ``docs/figures.py`` writes the list of variables,
+defaults and descriptions into ``docs/service.md#settings`` from this model, and
+``tests/test_figures.py`` fails when that list is stale.
 """
 
 from __future__ import annotations
