@@ -17,6 +17,7 @@ The target of issue 36 is throughput ≥ 0.9 × cores / (CPU-s per image) for lo
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -33,7 +34,7 @@ from seg2reg.service.batch import BatchConfig, LocalEngine, WorkerSetup, availab
 from seg2reg.service.runtime.blas import limit_blas_threads  # noqa: E402
 from seg2reg.service.runtime.predictor import LayoutPredictor  # noqa: E402
 
-DEMO = Path(__file__).resolve().parents[2] / "shared" / "data" / "demo_panos"
+DEMO = Path(os.environ.get("SEG2REG_DATA", "../shared/data")) / "demo_panos"
 
 
 def make_inputs(folder: Path, count: int, seed: int = 0) -> list[Path]:

@@ -14,6 +14,7 @@ prints whether the check accepted each image and the tilt each method found.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -28,7 +29,7 @@ from bench_service import cpu_description  # noqa: E402
 from seg2reg.service.core.geometry.upright import estimate_alignment, level_check  # noqa: E402
 from seg2reg.service.runtime.blas import limit_blas_threads  # noqa: E402
 
-DEMO = Path(__file__).resolve().parents[2] / "shared" / "data" / "demo_panos" / "no_gt"
+DEMO = Path(os.environ.get("SEG2REG_DATA", "../shared/data")) / "demo_panos" / "no_gt"
 LEVEL_PANORAMAS = (
     "dulanet_fig_001.jpg",
     "dulanet_fig_002.jpg",
