@@ -45,7 +45,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # for the sibling modu
 from bench_service import cpu_description  # noqa: E402
 from reference_layout import reference_layout  # noqa: E402
 
-from seg2reg.service import layout as layout_module  # noqa: E402
+from seg2reg.service.core import layout as layout_module  # noqa: E402
 from seg2reg.service.core.geometry.layout_maps import density_logits_from_layout  # noqa: E402
 from seg2reg.service.core.layout import density_to_layout  # noqa: E402
 from seg2reg.service.core.metrics import iou_2d  # noqa: E402

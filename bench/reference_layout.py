@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # for the sibling modu
 
 import reference_engine  # noqa: E402
 
-from seg2reg.service import layout as engine  # noqa: E402
+from seg2reg.service.core import layout as engine  # noqa: E402
 from seg2reg.service.core.confidence import confidence_signals, wall_support  # noqa: E402
 from seg2reg.service.core.geometry import equirect, raymarch  # noqa: E402
 from seg2reg.service.core.geometry.merge import merge_union, simplify_polygon  # noqa: E402

@@ -1,5 +1,5 @@
 """The one list of a kind of named record: decoders (``seg2reg.service.core.decoders``,
-``seg2reg.model.decoders``) and output formats (``seg2reg.service.output_formats``).
+``seg2reg.model.decoders``) and output formats (``seg2reg.service.outputs``).
 
 A ``Registry`` is a read-only mapping from each record's ``name`` to the record, in registration
 order; ``lookup`` turns an unknown name into the kind's error, listing the names it knows.
