@@ -77,8 +77,9 @@ FORMAT_SUFFIXES = {
 
 
 def format_suffixes(formats: Iterable[str]) -> tuple[str, ...]:
-    """The file suffixes of ``formats`` (names of ``KNOWN_FORMATS``), in name order."""
-    return tuple(suffix for fmt in sorted(formats) for suffix in FORMAT_SUFFIXES[fmt])
+    """The file suffixes of ``formats`` (names of ``KNOWN_FORMATS``), in ``FORMAT_SUFFIXES``' order."""
+    wanted = set(formats)
+    return tuple(suffix for fmt, suffixes in FORMAT_SUFFIXES.items() if fmt in wanted for suffix in suffixes)
 
 
 IMAGE_SUFFIXES = format_suffixes(KNOWN_FORMATS)
