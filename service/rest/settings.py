@@ -25,6 +25,8 @@ from seg2reg.service.runtime.image_io import (
 )
 
 ENV_PREFIX = "SEG2REG_"
+FORMAT_ALIASES = {"JPG": "JPEG", "HEIC": "HEIF", "TIF": "TIFF"}
+"""Other names of a format a deployment may write in ``SEG2REG_IMAGE_FORMATS`` (the file suffixes)."""
 QUEUE_PER_INFERENCE = 3
 """Default queue places per concurrent inference: 4 clients per core that wait for their answers
 are never refused."""
@@ -67,7 +69,8 @@ class ServiceSettings(BaseSettings):
     )
     image_formats: Annotated[frozenset[str], NoDecode] = Field(
         default=DEFAULT_FORMATS,
-        description="accepted image formats, comma-separated (`tiff`, `bmp`, `pnm` may be added): 422 for others",
+        description="accepted image formats, comma-separated (`tiff`, `bmp`, `pnm` may be added; `jpg`, `heic` "
+        "and `tif` name `jpeg`, `heif` and `tiff`): 422 for others",
     )
     secondary: bool = Field(
         default=True, description="default of the `secondary` form field: secondary cameras on (true) or off"
@@ -202,7 +205,7 @@ class ServiceSettings(BaseSettings):
         if isinstance(formats, str):
             formats = [name for name in formats.split(",") if name.strip()]
         if isinstance(formats, (list, tuple, set, frozenset)):
-            names = frozenset(str(name).strip().upper() for name in formats)
+            names = frozenset(FORMAT_ALIASES.get(key, key) for key in (str(name).strip().upper() for name in formats))
             if not names or not names <= KNOWN_FORMATS:
                 raise ValueError(f"must be a comma-separated list of {', '.join(sorted(KNOWN_FORMATS)).lower()}")
             return names

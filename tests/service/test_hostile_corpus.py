@@ -83,3 +83,10 @@ def test_the_worst_files_are_refused_within_an_address_space_limit() -> None:
     assert done.returncode == 0, done.stderr
     answers = json.loads(done.stdout.strip().splitlines()[-1])
     assert answers == dict.fromkeys(paths, "payload_too_large")
+
+
+def test_the_formats_setting_takes_the_suffix_names_too() -> None:
+    settings = ServiceSettings(image_formats="jpg, HEIC,tif,png")
+    assert settings.image_formats == frozenset({"JPEG", "HEIF", "TIFF", "PNG"})
+    with pytest.raises(ValueError, match="comma-separated list of"):
+        ServiceSettings(image_formats="jpeg,gif")
