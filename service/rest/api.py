@@ -27,6 +27,7 @@ from typing import Annotated, Optional
 
 from fastapi import APIRouter, Depends, File, Form, Header, Request, UploadFile
 from fastapi.responses import JSONResponse, Response
+from starlette.datastructures import FormData
 
 from seg2reg.service.core.errors import (
     ImageTooLargeError,
@@ -101,19 +102,22 @@ def require_api_key(
         raise UnauthorizedError("a valid X-API-Key header is required")
 
 
-async def known_form_fields(request: Request) -> None:
-    """422 for an unknown form field or more than one ``image`` part (silently ignoring them would
-    answer a request the client did not make)."""
-    form = await request.form()
-    check_form_values(form)  # empty fields, an image sent as text
-    unknown = sorted(set(form.keys()) - LAYOUT_FIELDS)
+def check_form_fields(form: FormData, known: frozenset[str]) -> None:
+    """422 for a field of ``form`` not in ``known``, or one given more than once (silently ignoring
+    either would answer a request the client did not make)."""
+    unknown = sorted(set(form.keys()) - known)
     if unknown:
-        raise InvalidParameterError(
-            f"unknown form fields: {', '.join(unknown)}; known: {', '.join(sorted(LAYOUT_FIELDS))}"
-        )
+        raise InvalidParameterError(f"unknown form fields: {', '.join(unknown)}; known: {', '.join(sorted(known))}")
     repeated = sorted(key for key in set(form.keys()) if len(form.getlist(key)) > 1)
     if repeated:
         raise InvalidParameterError(f"form fields given more than once: {', '.join(repeated)}")
+
+
+async def known_form_fields(request: Request) -> None:
+    """422 for an empty field, an image sent as text, an unknown field or a second ``image`` part."""
+    form = await request.form()
+    check_form_values(form)
+    check_form_fields(form, LAYOUT_FIELDS)
 
 
 def layout_options(

@@ -34,7 +34,7 @@ from seg2reg.service.outputs import OUTPUT_FORMATS
 from seg2reg.service.outputs.document import ModelInfo
 from seg2reg.service.outputs.edits import edited_document, edited_layout, parse_edited_layout
 from seg2reg.service.outputs.horizonnet_json import label_cor_text
-from seg2reg.service.rest.api import ERROR_RESPONSES, get_settings_dependency, require_api_key
+from seg2reg.service.rest.api import ERROR_RESPONSES, check_form_fields, get_settings_dependency, require_api_key
 from seg2reg.service.rest.negotiation import render_output
 from seg2reg.service.rest.settings import ServiceSettings
 from seg2reg.service.runtime.image_io import ImageLimits, decoded_bytes, header_size
@@ -56,15 +56,7 @@ router = APIRouter()
 
 async def known_export_fields(request: Request) -> None:
     """422 for a form field the export does not know, or one given twice."""
-    form = await request.form()
-    unknown = sorted(set(form.keys()) - EXPORT_FIELDS)
-    if unknown:
-        raise InvalidParameterError(
-            f"unknown form fields: {', '.join(unknown)}; known: {', '.join(sorted(EXPORT_FIELDS))}"
-        )
-    repeated = sorted(key for key in set(form.keys()) if len(form.getlist(key)) > 1)
-    if repeated:
-        raise InvalidParameterError(f"form fields given more than once: {', '.join(repeated)}")
+    check_form_fields(await request.form(), EXPORT_FIELDS)
 
 
 def _model_info(request: Request, posted: Optional[ModelInfo]) -> ModelInfo:
