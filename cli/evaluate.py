@@ -103,63 +103,63 @@ def _print_report(report: dict[str, Any]) -> None:
     from rich.table import Table
 
     polygon = report.get("polygon", "raw")
-    table = Table(title=f"{report['dataset']}: {report['n']} images, model {report['model']}, {polygon} polygon")
-    for column in ("mode", "corners", "n", "2D IoU", "3D IoU", "height err", "height bias", "invalid"):
-        table.add_column(column, justify="right")
-    for mode, summary in report["modes"].items():
-        rows = [("all", summary)] + list(summary["by_corners"].items())
-        for bucket, stats in rows:
-            table.add_row(
-                mode,
-                bucket,
-                str(stats["n"]),
-                _fmt(stats["iou_2d"]),
-                _fmt(stats["iou_3d"]),
-                _fmt(stats["height_abs_error"]),
-                _fmt(stats["height_bias"]),
-                str(stats["n_invalid"]),
-            )
-    Console().print(table)
-    Console().print(_corner_table(report, Table))
-    Console().print(_visibility_table(report, Table))
+    tables = [
+        _mode_table(
+            Table(title=f"{report['dataset']}: {report['n']} images, model {report['model']}, {polygon} polygon"),
+            report,
+            ("corners", "n", "2D IoU", "3D IoU", "height err", "height bias", "invalid"),
+            _by_corners,
+            lambda s: (
+                _fmt(s["iou_2d"]),
+                _fmt(s["iou_3d"]),
+                _fmt(s["height_abs_error"]),
+                _fmt(s["height_bias"]),
+                str(s["n_invalid"]),
+            ),
+        ),
+        _mode_table(  # corner-count accuracy, and HorizonNet's corner and pixel errors
+            Table(title="corner count right (exact, ±1): share; corner and pixel error: %"),
+            report,
+            ("corners", "n", "exact", "±1", "CE %", "PE %"),
+            _by_corners,
+            lambda s: (
+                _fmt(s["corners_exact"], 3),
+                _fmt(s["corners_within_1"], 3),
+                _fmt(s["corner_error_pct"], 3),
+                _fmt(s["pixel_error_pct"], 3),
+            ),
+        ),
+        _mode_table(  # the IoU per visibility bucket beside the bucket's visible IoU (the visible-walls score)
+            Table(title=f"by visibility: ground truth's mean visible IoU {_fmt(report['visible_iou_2d'])}"),
+            report,
+            ("visible", "n", "visible IoU", "2D IoU", "3D IoU"),
+            lambda summary: summary["by_visibility"].items(),
+            lambda s: (_fmt(s["visible_iou_2d"]), _fmt(s["iou_2d"]), _fmt(s["iou_3d"])),
+        ),
+    ]
     if report.get("confidence_quality"):
-        Console().print(_confidence_table(report["confidence_quality"], Table))
+        tables.append(_confidence_table(report["confidence_quality"], Table))
+    for table in tables:
+        Console().print(table)
 
 
-def _corner_table(report: dict[str, Any], table_type: Any) -> Any:
-    """Corner-count accuracy (exact, within ±1) and HorizonNet's corner and pixel errors per bucket."""
-    table = table_type(title="corner count right (exact, ±1): share; corner and pixel error: %")
-    for column in ("mode", "corners", "n", "exact", "±1", "CE %", "PE %"):
+def _by_corners(summary: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    return [("all", summary), *summary["by_corners"].items()]
+
+
+def _mode_table(
+    table: Any,
+    report: dict[str, Any],
+    columns: tuple[str, ...],
+    buckets: Callable[[dict[str, Any]], Any],
+    cells: Callable[[dict[str, Any]], tuple[str, ...]],
+) -> Any:
+    """``table`` with a row per mode and bucket: the mode, the bucket, its n, then ``cells(stats)``."""
+    for column in ("mode", *columns):
         table.add_column(column, justify="right")
     for mode, summary in report["modes"].items():
-        for bucket, stats in [("all", summary), *summary["by_corners"].items()]:
-            table.add_row(
-                mode,
-                bucket,
-                str(stats["n"]),
-                _fmt(stats["corners_exact"], 3),
-                _fmt(stats["corners_within_1"], 3),
-                _fmt(stats["corner_error_pct"], 3),
-                _fmt(stats["pixel_error_pct"], 3),
-            )
-    return table
-
-
-def _visibility_table(report: dict[str, Any], table_type: Any) -> Any:
-    """The 2D/3D IoU per visibility bucket beside the bucket's visible IoU (the visible-walls score)."""
-    table = table_type(title=f"by visibility: ground truth's mean visible IoU {_fmt(report['visible_iou_2d'])}")
-    for column in ("mode", "visible", "n", "visible IoU", "2D IoU", "3D IoU"):
-        table.add_column(column, justify="right")
-    for mode, summary in report["modes"].items():
-        for bucket, stats in summary["by_visibility"].items():
-            table.add_row(
-                mode,
-                bucket,
-                str(stats["n"]),
-                _fmt(stats["visible_iou_2d"]),
-                _fmt(stats["iou_2d"]),
-                _fmt(stats["iou_3d"]),
-            )
+        for bucket, stats in buckets(summary):
+            table.add_row(mode, bucket, str(stats["n"]), *cells(stats))
     return table
 
 
