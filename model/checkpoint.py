@@ -36,10 +36,8 @@ CHECKPOINT_FORMAT = "seg2reg-checkpoint-1"
 _REQUIRED_KEYS = ("format", "model_config", "state_dict", "train_config", "epoch", "step", "metrics")
 
 
-class InvalidCheckpointError(InvalidModelError):
+class InvalidCheckpointError(InvalidModelError, code="invalid_checkpoint"):
     """A checkpoint file is missing, unreadable, not weights-only, or not seg2reg's format."""
-
-    code = "invalid_checkpoint"
 
 
 @dataclass(frozen=True)

@@ -17,10 +17,8 @@ from seg2reg.service.core.model_metadata import INPUT_NAME, ModelMetadata
 from seg2reg.service.runtime.onnx_runtime import ort
 
 
-class ExportError(InvalidModelError):
+class ExportError(InvalidModelError, code="export_failed"):
     """The exported graph is unusable: it failed to export, or failed the parity check."""
-
-    code = "export_failed"
 
 
 def write_metadata(path: Path, metadata: ModelMetadata) -> None:

@@ -111,10 +111,8 @@ _OPTIONAL_SUFFIX = "num_batches_tracked"
 """Absent from pre-2018 torchvision files; BatchNorm fills it in when loading."""
 
 
-class BackboneWeightsError(InvalidModelError):
+class BackboneWeightsError(InvalidModelError, code="invalid_weights"):
     """A pretrained-weights file is unreadable or does not match the backbone."""
-
-    code = "invalid_weights"
 
 
 def resolve_weights(name: str, weights: str | Path) -> Path:

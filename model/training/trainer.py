@@ -39,10 +39,8 @@ from seg2reg.model.training.validation import validate
 from seg2reg.service.core.errors import InvalidParameterError, Seg2RegError
 
 
-class TrainingInterrupted(Seg2RegError):
+class TrainingInterrupted(Seg2RegError, code="training_interrupted"):
     """Training stopped on SIGINT/SIGTERM after writing a resumable checkpoint."""
-
-    code = "training_interrupted"
 
 
 @dataclass(frozen=True)

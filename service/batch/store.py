@@ -46,10 +46,8 @@ class DoneRow:
     status: str
 
 
-class JobLockedError(InvalidParameterError):
+class JobLockedError(InvalidParameterError, code="output_locked"):
     """Another batch job holds the output folder."""
-
-    code = "output_locked"
 
 
 class PartStore:

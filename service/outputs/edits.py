@@ -50,10 +50,8 @@ MAX_DOCUMENT_BYTES = 1 << 20
 EDITED_SOURCE = "edited"
 
 
-class InvalidLayoutError(InvalidParameterError):
+class InvalidLayoutError(InvalidParameterError, code="invalid_layout"):
     """A posted layout that is not a room (see the module docstring); HTTP 422."""
-
-    code = "invalid_layout"
 
 
 class EditedLayout(BaseModel):

@@ -6,6 +6,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
+
 from seg2reg.service.core import errors
 from seg2reg.service.outputs import edits
 from seg2reg.service.rest.app import HTTP_STATUS
@@ -76,3 +78,19 @@ def test_the_table_lists_no_code_the_service_never_sends() -> None:
     sources = "".join((ROOT / "service" / "rest" / name).read_text() for name in modules)
     for code in _table():
         assert code in sent or f'"{code}"' in sources, f"the README lists {code}, which nothing sends"
+
+
+def test_an_error_class_cannot_be_declared_without_its_code() -> None:
+    with pytest.raises(TypeError, match="code"):
+
+        class NoCode(errors.InvalidParameterError):
+            pass
+
+    class WithCode(errors.InvalidParameterError, code="with_code"):
+        pass
+
+    assert (WithCode.code, WithCode("m").message, errors.InvalidParameterError.code) == (
+        "with_code",
+        "m",
+        "invalid_parameter",
+    )
