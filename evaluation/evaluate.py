@@ -39,7 +39,7 @@ from seg2reg.evaluation.reliability import confidence_report
 from seg2reg.service.core.errors import InvalidParameterError, NoValidLayoutError
 from seg2reg.service.core.layout import Layout
 from seg2reg.service.core.metrics import corner_count, score_layout, visible_iou_2d
-from seg2reg.service.core.metrics_image import corner_error_pct, pixel_error_pct
+from seg2reg.service.core.metrics_image import image_errors_pct
 from seg2reg.service.core.options import LayoutOptions
 from seg2reg.service.runtime.predictor import LayoutPredictor
 
@@ -163,12 +163,12 @@ def score_mode(layout: Optional[Layout], sample: LayoutSample, invalid: Optional
     plan = {"plan_source": layout.plan_source, "plane_agreement": agreement}
     if not score.valid:
         return ModeResult(0.0, 0.0, *heights, score.invalid_reason, **plan)
-    true_args = (sample.floor_polygon, sample.layout_height)
+    errors = image_errors_pct(layout.floor_polygon, layout.layout_height, sample.floor_polygon, sample.layout_height)
     image = {
         "corners": score.corner_count_pred,
         "corner_count_error": int(score.corner_count_pred) - score.corner_count_true,
-        "corner_error_pct": corner_error_pct(layout.floor_polygon, layout.layout_height, *true_args),
-        "pixel_error_pct": pixel_error_pct(layout.floor_polygon, layout.layout_height, *true_args),
+        "corner_error_pct": errors.corner_error_pct,
+        "pixel_error_pct": errors.pixel_error_pct,
         "confidence": layout.confidence,
     }
     return ModeResult(float(score.iou_2d), float(score.iou_3d), *heights, **plan, **image)

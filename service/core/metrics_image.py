@@ -22,6 +22,8 @@ multiplied by 1.6 / h first). The default image is HorizonNet's 512 × 1024.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -69,49 +71,41 @@ def _nearest_distances(true: NDArray[np.float64], pred: NDArray[np.float64], wid
     return np.hypot(rows, columns).min(axis=1)
 
 
-def corner_error_pct(
-    pred_polygon: ArrayLike,
-    pred_height: float,
-    true_polygon: ArrayLike,
-    true_height: float,
-    height: int = IMAGE_HEIGHT,
-    width: int = IMAGE_WIDTH,
-) -> float:
-    """Corner error (module docstring): mean distance from each true corner point to the nearest
-    predicted one of its kind, % of the image diagonal.
+@dataclass(frozen=True)
+class ImageErrors:
+    """A predicted layout's image-space errors against the true one (module docstring).
 
-    Args:
-        pred_polygon, true_polygon: (K, 2) floor polygons, canonical units.
-        pred_height, true_height: floor-to-ceiling heights, canonical units.
-        height, width: image size in pixels.
-
-    Returns:
-        CE in percent, ≥ 0 (0 for identical layouts).
+    Attributes:
+        corner_error_pct: CE, mean distance from each true corner point to the nearest
+            predicted one of its kind, % of the image diagonal; ≥ 0, 0 for identical layouts.
+        pixel_error_pct: PE, % of pixels whose surface class differs, in [0, 100].
     """
-    true_points = corner_pixels(true_polygon, true_height, height, width)
-    pred_points = corner_pixels(pred_polygon, pred_height, height, width)
-    distances = np.concatenate([_nearest_distances(t, p, width) for t, p in zip(true_points, pred_points)])
-    return float(100.0 * distances.mean() / np.hypot(height, width))
+
+    corner_error_pct: float
+    pixel_error_pct: float
 
 
-def pixel_error_pct(
+def image_errors_pct(
     pred_polygon: ArrayLike,
     pred_height: float,
     true_polygon: ArrayLike,
     true_height: float,
     height: int = IMAGE_HEIGHT,
     width: int = IMAGE_WIDTH,
-) -> float:
-    """Pixel error (module docstring): % of pixels whose surface class differs between the layouts.
+) -> ImageErrors:
+    """Corner error and pixel error of a predicted layout, rendered into a ``height × width`` image.
 
     Args:
         pred_polygon, true_polygon: (K, 2) floor polygons around the camera, canonical units.
         pred_height, true_height: floor-to-ceiling heights, canonical units.
         height, width: image size in pixels.
-
-    Returns:
-        PE in percent, in [0, 100].
     """
+    true_points = corner_pixels(true_polygon, true_height, height, width)
+    pred_points = corner_pixels(pred_polygon, pred_height, height, width)
+    distances = np.concatenate([_nearest_distances(t, p, width) for t, p in zip(true_points, pred_points)])
     predicted = surface_labels(pred_polygon, pred_height, height, width)
     true = surface_labels(true_polygon, true_height, height, width)
-    return float(100.0 * np.mean(predicted != true))
+    return ImageErrors(
+        corner_error_pct=float(100.0 * distances.mean() / np.hypot(height, width)),
+        pixel_error_pct=float(100.0 * np.mean(predicted != true)),
+    )

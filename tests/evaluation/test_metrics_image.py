@@ -9,7 +9,7 @@ import pytest
 import shapely
 
 from seg2reg.service.core.geometry.layout_maps import CEILING, FLOOR, WALL
-from seg2reg.service.core.metrics_image import IMAGE_HEIGHT, IMAGE_WIDTH, corner_error_pct, pixel_error_pct
+from seg2reg.service.core.metrics_image import IMAGE_HEIGHT, IMAGE_WIDTH, image_errors_pct
 
 SQUARE = np.array([[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]])
 HEIGHT = 2.8
@@ -26,11 +26,11 @@ def _pixel(x: float, y: float, plane_z: float) -> tuple[float, float]:
 
 
 def test_identical_layouts_have_no_error() -> None:
-    assert corner_error_pct(SQUARE, HEIGHT, SQUARE, HEIGHT) == 0.0
-    assert pixel_error_pct(SQUARE, HEIGHT, SQUARE, HEIGHT) == 0.0
+    assert image_errors_pct(SQUARE, HEIGHT, SQUARE, HEIGHT).corner_error_pct == 0.0
+    assert image_errors_pct(SQUARE, HEIGHT, SQUARE, HEIGHT).pixel_error_pct == 0.0
     # Corner order, orientation and collinear extra vertices do not matter.
     dense = np.vstack([SQUARE[::-1], [[-2.0, 0.0]]])
-    assert corner_error_pct(dense, HEIGHT, SQUARE, HEIGHT) == pytest.approx(0.0, abs=1e-12)
+    assert image_errors_pct(dense, HEIGHT, SQUARE, HEIGHT).corner_error_pct == pytest.approx(0.0, abs=1e-12)
 
 
 def test_corner_error_of_one_moved_corner_by_hand() -> None:
@@ -42,7 +42,7 @@ def test_corner_error_of_one_moved_corner_by_hand() -> None:
         distance += math.hypot(row_true - row_pred, col_true - col_pred)
     # Eight true corner points (4 corners × ceiling and floor); seven are matched exactly.
     expected = 100.0 * distance / 8 / math.hypot(IMAGE_HEIGHT, IMAGE_WIDTH)
-    assert corner_error_pct(moved, HEIGHT, SQUARE, HEIGHT) == pytest.approx(expected, rel=1e-9)
+    assert image_errors_pct(moved, HEIGHT, SQUARE, HEIGHT).corner_error_pct == pytest.approx(expected, rel=1e-9)
     assert expected > 0.1
 
 
@@ -52,7 +52,7 @@ def test_corner_error_measures_across_the_seam() -> None:
     pred = true.copy()
     pred[0] = [-0.05, -3.0]
     shift = 2 * IMAGE_WIDTH * math.atan2(0.05, 3.0) / (2 * math.pi)  # columns between the two
-    error = corner_error_pct(pred, HEIGHT, true, HEIGHT)
+    error = image_errors_pct(pred, HEIGHT, true, HEIGHT).corner_error_pct
     assert error == pytest.approx(100.0 * 2 * shift / 10 / math.hypot(IMAGE_HEIGHT, IMAGE_WIDTH), rel=1e-6)
 
 
@@ -75,14 +75,14 @@ def test_pixel_error_matches_a_second_method() -> None:
     method_two = np.mean(
         _labels_by_projection(pred, pred_height, height, width) != _labels_by_projection(SQUARE, HEIGHT, height, width)
     )
-    pe = pixel_error_pct(pred, pred_height, SQUARE, HEIGHT, height, width)
+    pe = image_errors_pct(pred, pred_height, SQUARE, HEIGHT, height, width).pixel_error_pct
     assert pe == pytest.approx(100.0 * method_two, abs=100.0 / (height * width) * 4)
     assert pe > 1.0
 
 
 def test_pixel_error_of_a_taller_room_is_the_ceiling_band() -> None:
     # Same walls, ceiling 0.4 higher: only pixels between the two ceiling lines change class.
-    pe = pixel_error_pct(SQUARE, HEIGHT + 0.4, SQUARE, HEIGHT)
+    pe = image_errors_pct(SQUARE, HEIGHT + 0.4, SQUARE, HEIGHT).pixel_error_pct
     band = _labels_by_projection(SQUARE, HEIGHT + 0.4, 256, 512) != _labels_by_projection(SQUARE, HEIGHT, 256, 512)
     assert not band[128:].any()
     assert pe == pytest.approx(100.0 * band.mean(), abs=0.05)
