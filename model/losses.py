@@ -24,7 +24,7 @@ Mean reductions
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Optional
 
 import torch
@@ -183,22 +183,28 @@ class LayoutTargets:
 
 
 @dataclass(frozen=True)
-class Seg2RegLosses:
-    """The total loss and its three terms (scalar tensors; only ``total`` is weighted)."""
+class DecoderLosses:
+    """What every decoder's loss returns: the weighted ``total``, then, as a subclass's fields,
+    its terms (scalar tensors)."""
 
     total: torch.Tensor
+
+    def as_floats(self) -> dict[str, float]:
+        """Detached Python floats in field order, keyed ``loss`` (the total) and ``loss_<field>``
+        (e.g. ``loss_primary``): the metric names of the training log."""
+        return {
+            "loss" if item.name == "total" else f"loss_{item.name}": float(getattr(self, item.name).detach())
+            for item in fields(self)
+        }
+
+
+@dataclass(frozen=True)
+class Seg2RegLosses(DecoderLosses):
+    """The total loss and its three terms (scalar tensors; only ``total`` is weighted)."""
+
     primary: torch.Tensor
     secondary: torch.Tensor
     segmentation: torch.Tensor
-
-    def as_floats(self) -> dict[str, float]:
-        """Detached Python floats keyed ``loss``, ``loss_primary``, ``loss_secondary``, ``loss_segmentation``."""
-        return {
-            "loss": float(self.total.detach()),
-            "loss_primary": float(self.primary.detach()),
-            "loss_secondary": float(self.secondary.detach()),
-            "loss_segmentation": float(self.segmentation.detach()),
-        }
 
 
 def primary_loss(logits: torch.Tensor, targets: LayoutTargets) -> torch.Tensor:

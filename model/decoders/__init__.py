@@ -29,7 +29,7 @@ from torch import nn
 from seg2reg.model import losses
 from seg2reg.model.backbones.features import FeatureInfo
 from seg2reg.model.decoders import horizonnet, led2, seg2reg
-from seg2reg.model.decoders.record import DecoderLosses, Outputs, TrainingDecoder
+from seg2reg.model.decoders.record import Outputs, TrainingDecoder
 from seg2reg.service.core import decoders as runtime
 from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.core.registry import Registry
@@ -61,7 +61,7 @@ def decoder_losses(
     targets: losses.LayoutTargets,
     weights: losses.LossWeights = losses.LossWeights(),
     settings: losses.RenderingSettings = losses.RenderingSettings(),
-) -> DecoderLosses:
+) -> losses.DecoderLosses:
     """The decoder's training objective of a batch (``TrainingDecoder.losses``)."""
     return DECODERS.lookup(decoder).losses(outputs, targets, weights, settings)
 
@@ -85,7 +85,6 @@ def numpy_outputs(decoder: str, outputs: Outputs, index: int) -> dict[str, NDArr
 
 __all__ = [
     "DECODERS",
-    "DecoderLosses",
     "Outputs",
     "TrainingDecoder",
     "build_head",

@@ -38,7 +38,7 @@ from torch import nn
 
 from seg2reg.model import losses
 from seg2reg.model.backbones.features import PYRAMID_STRIDES, FeatureInfo
-from seg2reg.model.decoders.record import DecoderLosses, Outputs, TrainingDecoder
+from seg2reg.model.decoders.record import Outputs, TrainingDecoder
 
 if TYPE_CHECKING:
     from seg2reg.model.network import DensityNetConfig
@@ -178,7 +178,7 @@ class ColumnHead(nn.Module):
 def column_decoder(
     name: str,
     head: Callable[[FeatureInfo, int, int], ColumnHead],
-    loss: Callable[[Any, losses.LayoutTargets, losses.LossWeights], DecoderLosses],
+    loss: Callable[[Any, losses.LayoutTargets, losses.LossWeights], losses.DecoderLosses],
     **flags: Any,
 ) -> TrainingDecoder:
     """The ``TrainingDecoder`` of a baseline: its ``head`` class sized by the config's
@@ -193,7 +193,7 @@ def column_decoder(
         targets: losses.LayoutTargets,
         weights: losses.LossWeights,
         settings: losses.RenderingSettings,
-    ) -> DecoderLosses:
+    ) -> losses.DecoderLosses:
         return loss(outputs, targets, weights)
 
     return TrainingDecoder(name, build, objective, **flags)

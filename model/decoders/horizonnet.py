@@ -25,7 +25,7 @@ import torch.nn.functional as F
 from seg2reg.model import render
 from seg2reg.model.backbones.features import FeatureInfo
 from seg2reg.model.decoders.columns import ColumnHead, column_decoder
-from seg2reg.model.losses import LayoutTargets, LossWeights
+from seg2reg.model.losses import DecoderLosses, LayoutTargets, LossWeights
 from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.core.geometry.raymarch import FAR_CANONICAL
 
@@ -66,20 +66,11 @@ def runtime_outputs(outputs: tuple[torch.Tensor, torch.Tensor]) -> tuple[torch.T
 
 
 @dataclass(frozen=True)
-class HorizonNetLosses:
+class HorizonNetLosses(DecoderLosses):
     """The total loss and its terms (scalar tensors; only ``total`` is weighted)."""
 
-    total: torch.Tensor
     boundary: torch.Tensor
     corner: torch.Tensor
-
-    def as_floats(self) -> dict[str, float]:
-        """Detached floats keyed ``loss``, ``loss_boundary``, ``loss_corner``."""
-        return {
-            "loss": float(self.total.detach()),
-            "loss_boundary": float(self.boundary.detach()),
-            "loss_corner": float(self.corner.detach()),
-        }
 
 
 def target_latitudes(targets: LayoutTargets) -> torch.Tensor:

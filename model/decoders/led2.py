@@ -36,7 +36,7 @@ from seg2reg.model import render
 from seg2reg.model.backbones.features import FeatureInfo
 from seg2reg.model.decoders.columns import ColumnHead, column_decoder
 from seg2reg.model.decoders.horizonnet import target_latitudes
-from seg2reg.model.losses import LayoutTargets, LossWeights
+from seg2reg.model.losses import DecoderLosses, LayoutTargets, LossWeights
 from seg2reg.service.core.geometry import equirect
 from seg2reg.service.core.geometry.raymarch import FAR_CANONICAL
 
@@ -76,20 +76,11 @@ class Led2Head(ColumnHead):
 
 
 @dataclass(frozen=True)
-class Led2Losses:
+class Led2Losses(DecoderLosses):
     """The total loss, its one term and the diagnostic boundary error (scalar tensors)."""
 
-    total: torch.Tensor
     layout_depth: torch.Tensor
     boundary: torch.Tensor
-
-    def as_floats(self) -> dict[str, float]:
-        """Detached floats keyed ``loss``, ``loss_layout_depth``, ``loss_boundary`` (not in the total)."""
-        return {
-            "loss": float(self.total.detach()),
-            "loss_layout_depth": float(self.layout_depth.detach()),
-            "loss_boundary": float(self.boundary.detach()),
-        }
 
 
 def row_latitudes(height: int, *, dtype: torch.dtype, device: torch.device | str) -> torch.Tensor:

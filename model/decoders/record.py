@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol, Union
+from typing import TYPE_CHECKING, Union
 
 import torch
 from torch import nn
@@ -25,15 +25,9 @@ Outputs = Union[torch.Tensor, tuple[torch.Tensor, ...]]
 """A network's training outputs: Seg2Reg's (B, 1, H, W) logits, or a baseline's tuple."""
 
 
-class DecoderLosses(Protocol):
-    """What every decoder's loss returns: the weighted total and its terms as floats."""
-
-    total: torch.Tensor
-
-    def as_floats(self) -> dict[str, float]: ...
-
-
-LossFunction = Callable[[Outputs, losses.LayoutTargets, losses.LossWeights, losses.RenderingSettings], DecoderLosses]
+LossFunction = Callable[
+    [Outputs, losses.LayoutTargets, losses.LossWeights, losses.RenderingSettings], losses.DecoderLosses
+]
 """A decoder's training objective of a batch: outputs, targets, weights, rendering settings."""
 
 
