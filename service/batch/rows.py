@@ -19,6 +19,7 @@ Rows are plain dicts until ``rows_table`` makes them an Arrow table with ``SCHEM
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import numbers
 from dataclasses import dataclass, field
@@ -97,7 +98,8 @@ class RowContext:
     input: str
     input_id: str
     options_key: str
-    options_json: str
+    options: str
+    """The job's ``LayoutOptions`` as sorted JSON (the ``options`` column)."""
     model_name: str
     model_sha256: str
     source: dict[str, Any] = field(default_factory=dict)
@@ -106,16 +108,10 @@ class RowContext:
 
 def _base(context: RowContext) -> dict[str, Any]:
     row: dict[str, Any] = dict.fromkeys(SCHEMA.names)
-    row.update(
-        input=context.input,
-        input_id=context.input_id,
-        options_key=context.options_key,
-        options=context.options_json,
-        model_name=context.model_name,
-        model_sha256=context.model_sha256,
-        files=[],
-    )
-    row.update({key: context.source.get(key) for key in ("content_sha256", "size_bytes", "source_stamp")})
+    identity = dataclasses.asdict(context)
+    source = identity.pop("source")
+    row.update(identity, files=[])
+    row.update({key: source.get(key) for key in ("content_sha256", "size_bytes", "source_stamp")})
     return row
 
 
