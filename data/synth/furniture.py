@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from shapely.geometry import Polygon
 
 from seg2reg.data.synth import textures
-from seg2reg.data.synth.openings import Opening, wall_frames
+from seg2reg.data.synth.openings import Opening, RoomShell, wall_frames
 
 FABRICS = ((120, 112, 104), (70, 76, 88), (150, 138, 120), (200, 196, 188), (96, 60, 50), (60, 80, 70), (40, 40, 42))
 
@@ -66,17 +66,12 @@ _WALL_PIECES = (  # (width, depth, height) ranges in metres: beds, sofas, cabine
 )
 
 
-def sample_furniture(
-    rng: np.random.Generator,
-    polygon_m: NDArray[np.float64],
-    ceiling_m: float,
-    camera_m: NDArray[np.float64],
-    openings: Sequence[Opening],
-    count: tuple[int, int],
-) -> tuple[Solid, ...]:
+def sample_furniture(rng: np.random.Generator, shell: RoomShell, count: tuple[int, int]) -> tuple[Solid, ...]:
     """Up to ``count`` non-overlapping pieces inside the room, below the ceiling, clear of the camera and doors."""
+    polygon_m, ceiling_m = shell.polygon_m, shell.ceiling_m
     room = Polygon(polygon_m).buffer(-0.02)
-    blocked = [shapely.Point(camera_m).buffer(0.45)] + [_door_zone(o) for o in openings if o.kind != "window"]
+    blocked = [shapely.Point(shell.camera_m).buffer(0.45)]
+    blocked += [_door_zone(o) for o in shell.openings if o.kind != "window"]
     pieces: list[Solid] = []
     for _ in range(int(rng.integers(count[0], count[1] + 1)) * 3):
         if len(pieces) >= count[1]:
@@ -89,8 +84,8 @@ def sample_furniture(
         if room.contains(union) and not any(union.intersects(b) for b in blocked):
             pieces.extend(group)
             blocked.append(union.buffer(0.05))
-    camera_zone = shapely.Point(camera_m).buffer(0.3)
-    for leaf in _open_door_leaves(rng, openings):
+    camera_zone = shapely.Point(shell.camera_m).buffer(0.3)
+    for leaf in _open_door_leaves(rng, shell.openings):
         shape = Polygon(leaf.footprint())
         if room.contains(shape) and not shape.intersects(camera_zone):
             pieces.append(leaf)

@@ -14,7 +14,7 @@ from seg2reg.data.synth.decor import Rug, WallItem, sample_rugs, sample_wall_dec
 from seg2reg.data.synth.furniture import Solid, sample_furniture
 from seg2reg.data.synth.furniture_render import trace_furniture
 from seg2reg.data.synth.lighting import Lighting, sample_lighting
-from seg2reg.data.synth.openings import Opening, sample_openings, wall_frames
+from seg2reg.data.synth.openings import Opening, RoomShell, sample_openings, wall_frames
 from seg2reg.data.synth.planes import build_ceiling, build_floor
 from seg2reg.data.synth.render import RoomRender, ViewRays, render_room, sample_exterior
 from seg2reg.data.synth.rooms import RoomGeometry, sample_room
@@ -87,17 +87,12 @@ def _render_scene(
     closet = room.kind == "closet"
     plain = closet and config.plain_closet_probability > 0 and rng.random() < config.plain_closet_probability
     openings = _sample_openings(rng, room, config, plain)
+    shell = RoomShell(local, room.ceiling_height_m, room.camera_local_m, openings)
     lighting, fixtures = sample_lighting(
-        rng,
-        local,
-        room.ceiling_height_m,
-        openings,
-        config.lights_per_room,
-        config.night_probability,
-        config.sun_probability,
+        rng, shell, config.lights_per_room, config.night_probability, config.sun_probability
     )
-    solids = _sample_solids(rng, room, config, openings, plain)
-    wall_items, rugs = ((), ()) if plain else _sample_decor(rng, local, room.ceiling_height_m, openings, config)
+    solids = _sample_solids(rng, shell, config, room.kind, plain)
+    wall_items, rugs = ((), ()) if plain else _sample_decor(rng, shell, config)
     surfaces = (PLAIN_CLOSET_WALLS, PLAIN_CLOSET_FLOOR if rng.random() < 0.7 else None) if plain else (None, None)
     walls = build_walls(rng, local, room.ceiling_height_m, openings, lighting, solids, wall_items, surfaces[0])
     floor = build_floor(rng, local, openings, lighting, [s.footprint() for s in solids], rugs, surfaces[1])
@@ -142,16 +137,15 @@ def _sample_openings(
 
 
 def _sample_solids(
-    rng: np.random.Generator, room: RoomGeometry, config: SynthConfig, openings: tuple[Opening, ...], plain_closet: bool
+    rng: np.random.Generator, shell: RoomShell, config: SynthConfig, room_kind: str, plain_closet: bool
 ) -> tuple[Solid, ...]:
     """Furniture by room kind (none when ``config.furniture`` is off): a closet's shelving and
     clothes (a plain closet's wire shelving), a room's furniture."""
     if not config.furniture:
         return ()
-    args = (rng, room.local_polygon_m, room.ceiling_height_m, room.camera_local_m, openings)
-    if room.kind == "closet":
-        return wire_shelving(*args) if plain_closet else closet_fittings(*args)
-    return sample_furniture(*args, config.furniture_per_room)
+    if room_kind == "closet":
+        return wire_shelving(rng, shell) if plain_closet else closet_fittings(rng, shell)
+    return sample_furniture(rng, shell, config.furniture_per_room)
 
 
 def _beyond_surfaces(
@@ -169,18 +163,16 @@ def _beyond_surfaces(
 
 
 def _sample_decor(
-    rng: np.random.Generator,
-    local_polygon_m: np.ndarray,
-    ceiling_m: float,
-    openings: tuple[Opening, ...],
-    config: SynthConfig,
+    rng: np.random.Generator, shell: RoomShell, config: SynthConfig
 ) -> tuple[tuple[WallItem, ...], tuple[Rug, ...]]:
     """Wall decor, curtains and rugs of the room (none when ``config.decor`` is off)."""
     if not config.decor:
         return (), ()
-    lengths = wall_frames(local_polygon_m)[2]
-    items = sample_wall_decor(rng, lengths, ceiling_m, openings, config.wall_decor_per_room, config.curtain_probability)
-    return items, sample_rugs(rng, local_polygon_m, config.rugs_per_room, config.rug_probability)
+    lengths = wall_frames(shell.polygon_m)[2]
+    items = sample_wall_decor(
+        rng, lengths, shell.ceiling_m, shell.openings, config.wall_decor_per_room, config.curtain_probability
+    )
+    return items, sample_rugs(rng, shell.polygon_m, config.rugs_per_room, config.rug_probability)
 
 
 def _photograph(rng: np.random.Generator, radiance: np.ndarray, config: SynthConfig) -> np.ndarray:

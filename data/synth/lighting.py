@@ -13,7 +13,7 @@ from typing import Optional, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from seg2reg.data.synth.openings import Opening
+from seg2reg.data.synth.openings import Opening, RoomShell
 from seg2reg.service.core.geometry.polygon import points_in_polygon
 
 _SOFTENING_M2 = 0.08
@@ -61,9 +61,7 @@ def kelvin_to_rgb(kelvin: float) -> NDArray[np.float32]:
 
 def sample_lighting(
     rng: np.random.Generator,
-    polygon_m: NDArray[np.float64],
-    ceiling_m: float,
-    openings: Sequence[Opening],
+    shell: RoomShell,
     light_count: tuple[int, int],
     night_probability: float,
     sun_probability: float,
@@ -73,8 +71,9 @@ def sample_lighting(
     Returns:
         (lighting, fixture positions (3,) each, for drawing the fixtures on the ceiling).
     """
+    polygon_m, ceiling_m = shell.polygon_m, shell.ceiling_m
     night = bool(rng.random() < night_probability)
-    windows = [o for o in openings if o.kind == "window"]
+    windows = [o for o in shell.openings if o.kind == "window"]
     count = int(rng.integers(light_count[0], light_count[1] + 1))
     if night or not windows:
         count = max(count, 1)

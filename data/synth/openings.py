@@ -47,6 +47,23 @@ class Opening(WallRectangle):
     inward_normal: NDArray[np.float64]
 
 
+@dataclass(frozen=True)
+class RoomShell:
+    """The empty room that furniture, closet fittings and lights are placed in (local frame, metres).
+
+    Attributes:
+        polygon_m: (K, 2) CCW footprint.
+        ceiling_m: floor-to-ceiling height.
+        camera_m: (2,) camera position, which placed furniture keeps clear of.
+        openings: the doors, doorways, openings and windows along the walls.
+    """
+
+    polygon_m: NDArray[np.float64]
+    ceiling_m: float
+    camera_m: NDArray[np.float64]
+    openings: tuple[Opening, ...]
+
+
 def wall_frames(polygon_m: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray, NDArray]:
     """Per-wall geometry of a CCW polygon.
 

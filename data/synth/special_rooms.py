@@ -28,7 +28,7 @@ nothing is drawn and the generator renders what generator 3 did).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 import shapely
@@ -37,7 +37,7 @@ from shapely.geometry import Polygon, box
 
 from seg2reg.data.synth import textures
 from seg2reg.data.synth.furniture import FABRICS, Solid
-from seg2reg.data.synth.openings import Opening, wall_frames
+from seg2reg.data.synth.openings import Opening, RoomShell, wall_frames
 
 ROOM_TYPES = ("room", "hallway", "closet")
 HALLWAY_DOORS = (4, 9)
@@ -84,13 +84,7 @@ def closet_footprint(rng: np.random.Generator, scale: float) -> Polygon:
     )
 
 
-def closet_fittings(
-    rng: np.random.Generator,
-    polygon_m: NDArray[np.float64],
-    ceiling_m: float,
-    camera_m: NDArray[np.float64],
-    openings: Sequence[Opening],
-) -> tuple[Solid, ...]:
+def closet_fittings(rng: np.random.Generator, shell: RoomShell) -> tuple[Solid, ...]:
     """Shelving or hanging clothes along every wall without a door, clear of the camera and the door.
 
     Each wall gets one unit spanning the wall less 5 cm at each end: shelving (side panels, 4–7
@@ -105,7 +99,7 @@ def closet_fittings(
             _hanging_clothes if hanging else _shelving
         )
 
-    return _line_walls(rng, polygon_m, min(2.1, ceiling_m - 0.1), camera_m, openings, fitted_unit, None)
+    return _line_walls(rng, shell, min(2.1, shell.ceiling_m - 0.1), fitted_unit, None)
 
 
 def plain_closet_opening(rng: np.random.Generator, polygon_m: NDArray[np.float64], ceiling_m: float) -> Opening:
@@ -147,13 +141,7 @@ def sliding_closet_openings(
     return door, opening
 
 
-def wire_shelving(
-    rng: np.random.Generator,
-    polygon_m: NDArray[np.float64],
-    ceiling_m: float,
-    camera_m: NDArray[np.float64],
-    openings: Sequence[Opening],
-) -> tuple[Solid, ...]:
+def wire_shelving(rng: np.random.Generator, shell: RoomShell) -> tuple[Solid, ...]:
     """White wire shelving along the walls without the opening, as in the walk-in closets of real
     tours: per wall (each with probability 0.8), a top shelf at 1.55–1.85 m, often a second at
     0.95–1.1 m and sometimes a shoe shelf, each a 2 cm board with a 5 cm front lip, 30–40 cm deep,
@@ -162,7 +150,7 @@ def wire_shelving(
     def wire_unit(rng: np.random.Generator) -> tuple[float, UnitMaker] | None:
         return (rng.uniform(*_WIRE_DEPTH_M), _wire_unit) if rng.random() < 0.8 else None
 
-    return _line_walls(rng, polygon_m, min(1.85, ceiling_m - 0.3), camera_m, openings, wire_unit, _WIRE_DOOR_REACH_M)
+    return _line_walls(rng, shell, min(1.85, shell.ceiling_m - 0.3), wire_unit, _WIRE_DOOR_REACH_M)
 
 
 @dataclass(frozen=True)
@@ -206,10 +194,8 @@ UnitMaker = Callable[[np.random.Generator, _Unit, float], list[Solid]]
 
 def _line_walls(
     rng: np.random.Generator,
-    polygon_m: NDArray[np.float64],
+    shell: RoomShell,
     top_m: float,
-    camera_m: NDArray[np.float64],
-    openings: Sequence[Opening],
     draw_unit: Callable[[np.random.Generator], tuple[float, UnitMaker] | None],
     door_reach_m: float | None,
 ) -> tuple[Solid, ...]:
@@ -217,10 +203,11 @@ def _line_walls(
     least 0.5 m without a door, made 10 cm shallower until it keeps 0.3 m from the camera and clear
     of the doors, or left out below 0.2 m deep. A door's clear zone reaches ``door_reach_m`` into
     the room (None: its width + 0.15 m, a door leaf's swing)."""
-    starts, directions, lengths, inward = wall_frames(polygon_m)
-    door_walls = {o.edge for o in openings if o.kind != "window"}
-    camera_zone = shapely.Point(camera_m).buffer(_CAMERA_CLEARANCE_M)
-    doors = shapely.union_all([_door_clearance(o, door_reach_m) for o in openings if o.kind != "window"] or [Polygon()])
+    starts, directions, lengths, inward = wall_frames(shell.polygon_m)
+    door_openings = [o for o in shell.openings if o.kind != "window"]
+    door_walls = {o.edge for o in door_openings}
+    camera_zone = shapely.Point(shell.camera_m).buffer(_CAMERA_CLEARANCE_M)
+    doors = shapely.union_all([_door_clearance(o, door_reach_m) for o in door_openings] or [Polygon()])
     solids: list[Solid] = []
     for k in range(len(lengths)):
         if k in door_walls or lengths[k] < 0.5:

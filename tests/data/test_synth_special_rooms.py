@@ -9,7 +9,7 @@ import pytest
 import shapely
 
 from seg2reg.data.synth import SynthConfig, generate_sample
-from seg2reg.data.synth.openings import sample_openings
+from seg2reg.data.synth.openings import RoomShell, sample_openings
 from seg2reg.data.synth.rooms import sample_room
 from seg2reg.data.synth.special_rooms import (
     CLOSET_DOORS,
@@ -66,7 +66,7 @@ def test_closet_fittings_line_the_walls_clear_of_camera_and_door(seed: int) -> N
     room = sample_room(rng, CLOSETS, "closet")
     polygon = room.local_polygon_m
     openings = sample_openings(rng, polygon, room.ceiling_height_m, CLOSET_DOORS, (0, 0), 0.45)
-    solids = closet_fittings(rng, polygon, room.ceiling_height_m, room.camera_local_m, openings)
+    solids = closet_fittings(rng, RoomShell(polygon, room.ceiling_height_m, room.camera_local_m, openings))
     area = shapely.Polygon(polygon).area
     assert len(polygon) == 4 and 1.0 <= area <= 2.6 * 2.2 + 1e-9
     inside = shapely.Polygon(polygon).buffer(1e-6)
@@ -139,7 +139,7 @@ def test_wire_shelving_keeps_the_wall_floor_line_in_view(seed: int) -> None:
     room = sample_room(rng, PLAIN_CLOSETS, "closet")
     polygon = room.local_polygon_m
     openings = (plain_closet_opening(rng, polygon, room.ceiling_height_m),)
-    solids = wire_shelving(rng, polygon, room.ceiling_height_m, room.camera_local_m, openings)
+    solids = wire_shelving(rng, RoomShell(polygon, room.ceiling_height_m, room.camera_local_m, openings))
     inside = shapely.Polygon(polygon).buffer(1e-6)
     for solid in solids:
         footprint = shapely.Polygon(solid.footprint())
