@@ -30,7 +30,7 @@ predicts 4 columns per LSTM step too). Why not the bi-LSTM itself:
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import torch
 import torch.nn.functional as F
@@ -148,20 +148,29 @@ class ColumnDecoder(nn.Module):
 
 
 class ColumnHead(nn.Module):
-    """``ColumnFeatures`` then ``ColumnDecoder``: pyramid → (B, out_channels, W).
+    """``ColumnFeatures`` then ``ColumnDecoder``: pyramid → (B, out_channels, W), the trunk of a
+    baseline's head. A subclass names itself (``NAME``) and gives each output channel's initial
+    value per column (``OUTPUT_BIAS``, one per channel: a sensible initial room).
 
     Args:
         feature_info: the backbone's pyramid.
         input_height: the only input height H it takes, pixels.
         dim: D of the 1-D network; each level is squeezed to D/8 channels.
-        out_channels: values per column.
     """
 
-    def __init__(self, feature_info: FeatureInfo, input_height: int, dim: int, out_channels: int) -> None:
+    NAME: ClassVar[str]
+    OUTPUT_BIAS: ClassVar[tuple[float, ...]]
+
+    def __init__(self, feature_info: FeatureInfo, input_height: int, dim: int = 256) -> None:
         super().__init__()
         self.input_height, self.dim = input_height, dim
         self.features = ColumnFeatures(feature_info, input_height, max(1, dim // 8))
-        self.decoder = ColumnDecoder(self.features.out_channels, dim, out_channels)
+        self.decoder = ColumnDecoder(self.features.out_channels, dim, len(self.OUTPUT_BIAS))
+        self.decoder.set_output_bias(self.OUTPUT_BIAS)
+
+    def describe(self) -> str:
+        """Short name recorded in exported models, e.g. ``"horizonnet_conv1d_d256"``."""
+        return f"{self.NAME}_conv1d_d{self.dim}"
 
     def columns(self, features: list[torch.Tensor], output_size: tuple[int, int]) -> torch.Tensor:
         """(B, out_channels, W) raw per-column values.

@@ -23,7 +23,6 @@ import torch
 import torch.nn.functional as F
 
 from seg2reg.model import render
-from seg2reg.model.backbones.features import FeatureInfo
 from seg2reg.model.decoders.columns import ColumnHead, column_decoder
 from seg2reg.model.losses import DecoderLosses, LayoutTargets, LossWeights
 from seg2reg.service.core.errors import InvalidParameterError
@@ -37,26 +36,15 @@ CORNER_BIAS = -2.0
 
 
 class HorizonNetHead(ColumnHead):
-    """Pyramid → (boundaries (B, 2, W) radians, corner logits (B, 1, W)).
+    """Pyramid → (boundaries (B, 2, W) radians, corner logits (B, 1, W)); ``ColumnHead``'s arguments."""
 
-    Args:
-        feature_info: the backbone's pyramid.
-        input_height: the input height H it takes, pixels.
-        dim: width D of the 1-D decoder.
-    """
-
-    def __init__(self, feature_info: FeatureInfo, input_height: int, dim: int = 256) -> None:
-        super().__init__(feature_info, input_height, dim, out_channels=3)
-        self.decoder.set_output_bias((*BOUNDARY_BIAS, CORNER_BIAS))
+    NAME = "horizonnet"
+    OUTPUT_BIAS = (*BOUNDARY_BIAS, CORNER_BIAS)
 
     def forward(self, features: list[torch.Tensor], output_size: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
         """4 pyramid maps and (H, W) → ((B, 2, W) ceiling/floor latitudes, (B, 1, W) corner logits)."""
         values = self.columns(features, output_size)
         return values[:, :2], values[:, 2:]
-
-    def describe(self) -> str:
-        """Short name recorded in exported models, e.g. ``"horizonnet_conv1d_d256"``."""
-        return f"horizonnet_conv1d_d{self.dim}"
 
 
 def runtime_outputs(outputs: tuple[torch.Tensor, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:

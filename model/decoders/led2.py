@@ -33,7 +33,6 @@ import torch
 import torch.nn.functional as F
 
 from seg2reg.model import render
-from seg2reg.model.backbones.features import FeatureInfo
 from seg2reg.model.decoders.columns import ColumnHead, column_decoder
 from seg2reg.model.decoders.horizonnet import target_latitudes
 from seg2reg.model.losses import DecoderLosses, LayoutTargets, LossWeights
@@ -51,17 +50,11 @@ HEIGHT_BIAS = 0.54
 
 
 class Led2Head(ColumnHead):
-    """Pyramid → (horizon depth (B, 1, W), layout height (B, 1)), canonical units.
+    """Pyramid → (horizon depth (B, 1, W), layout height (B, 1)), canonical units; ``ColumnHead``'s
+    arguments."""
 
-    Args:
-        feature_info: the backbone's pyramid.
-        input_height: the input height H it takes, pixels.
-        dim: width D of the 1-D decoder.
-    """
-
-    def __init__(self, feature_info: FeatureInfo, input_height: int, dim: int = 256) -> None:
-        super().__init__(feature_info, input_height, dim, out_channels=2)
-        self.decoder.set_output_bias((DEPTH_BIAS, HEIGHT_BIAS))
+    NAME = "led2"
+    OUTPUT_BIAS = (DEPTH_BIAS, HEIGHT_BIAS)
 
     def forward(self, features: list[torch.Tensor], output_size: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
         """4 pyramid maps and (H, W) → ((B, 1, W) horizon depth, (B, 1) layout height)."""
@@ -69,10 +62,6 @@ class Led2Head(ColumnHead):
         depth = F.softplus(values[:, :1]) + MIN_DEPTH
         height = equirect.CANONICAL_CAMERA_HEIGHT + F.softplus(values[:, 1].mean(dim=-1, keepdim=True)) + MIN_DEPTH
         return depth, height
-
-    def describe(self) -> str:
-        """Short name recorded in exported models, e.g. ``"led2_conv1d_d256"``."""
-        return f"led2_conv1d_d{self.dim}"
 
 
 @dataclass(frozen=True)
