@@ -111,28 +111,32 @@ def primary_sample_distances(
     return torch.as_tensor(t, dtype=dtype, device=device)
 
 
-def render_floor_primary(logits: torch.Tensor) -> RenderedRays:
-    """Render every column of the floor half from the camera at the origin (eq. 5).
+def render_primary(logits: torch.Tensor, plane_z: float) -> RenderedRays:
+    """Render every column from the camera at the origin along its own pixels on the plane
+    z = ``plane_z``: the floor half (plane_z > 0, eq. 5) or the ceiling half (plane_z < 0).
 
     Args:
         logits: (B, H, W) density logits, W = 2H, H even.
+        plane_z: the plane's height, canonical units.
 
     Returns:
         ``RenderedRays`` with optical_depth (B, W, H/2); ``depth`` is (B, W).
     """
-    return _render_primary(logits, FLOOR_Z)
+    _, height, _ = _check_logits(logits)
+    rows = torch.as_tensor(_primary_rows(height, plane_z), device=logits.device)
+    column_samples = logits.index_select(-2, rows).transpose(-1, -2)  # (B, W, H/2), Δ = 1
+    t = primary_sample_distances(height, plane_z, dtype=logits.dtype, device=logits.device)
+    return RenderedRays(t, softplus(column_samples))
+
+
+def render_floor_primary(logits: torch.Tensor) -> RenderedRays:
+    """``render_primary`` of the floor half, on the floor z = 1.6."""
+    return render_primary(logits, FLOOR_Z)
 
 
 def render_ceiling_primary(logits: torch.Tensor) -> RenderedRays:
-    """Render every column of the ceiling half on the temporary plane z = −1.
-
-    Args:
-        logits: (B, H, W) density logits, W = 2H, H even.
-
-    Returns:
-        ``RenderedRays`` with optical_depth (B, W, H/2); ``depth`` is (B, W).
-    """
-    return _render_primary(logits, CEILING_Z)
+    """``render_primary`` of the ceiling half, on the temporary plane z = −1."""
+    return render_primary(logits, CEILING_Z)
 
 
 def uniform_sample_distances(
@@ -296,14 +300,6 @@ def _primary_rows(height: int, plane_z: float) -> np.ndarray:
     if plane_z < 0:
         return np.arange(height // 2)
     raise InvalidParameterError("plane_z must be non-zero")
-
-
-def _render_primary(logits: torch.Tensor, plane_z: float) -> RenderedRays:
-    _, height, _ = _check_logits(logits)
-    rows = torch.as_tensor(_primary_rows(height, plane_z), device=logits.device)
-    column_samples = logits.index_select(-2, rows).transpose(-1, -2)  # (B, W, H/2), Δ = 1
-    t = primary_sample_distances(height, plane_z, dtype=logits.dtype, device=logits.device)
-    return RenderedRays(t, softplus(column_samples))
 
 
 def _plane_points_to_pixels(
