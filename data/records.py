@@ -5,48 +5,22 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Optional, Union, overload
-
-import numpy as np
-from numpy.typing import NDArray
+from typing import Optional, Union, overload
 
 from seg2reg.data.images import read_rgb
-from seg2reg.data.sample import LayoutSample
+from seg2reg.data.sample import LayoutLabel, LayoutSample
 
 
 @dataclass(frozen=True)
-class SampleRecord:
-    """A fully parsed and validated label plus the path of its panorama.
+class SampleRecord(LayoutLabel):
+    """A fully parsed and validated label (its ``floor_polygon`` counter-clockwise) plus the path of
+    its panorama, ``image_path`` (already checked to be 2:1; a keyword argument)."""
 
-    Attributes:
-        image_path: the equirectangular image (already checked to be 2:1).
-        floor_polygon: (K, 2) float64, paper frame, canonical units, counter-clockwise.
-        layout_height: floor-to-ceiling distance, canonical units.
-        camera_height_m: camera-to-floor distance in metres, when the dataset knows it.
-        visible_polygon: (V, 2) float64 visible-only polygon, canonical units, when known.
-        name: sample identifier.
-        extra: dataset-specific flags and provenance.
-    """
-
-    image_path: Path
-    floor_polygon: NDArray[np.float64]
-    layout_height: float
-    camera_height_m: Optional[float] = None
-    visible_polygon: Optional[NDArray[np.float64]] = None
-    name: str = ""
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    image_path: Path = field(kw_only=True)
 
     def to_sample(self, image_height: Optional[int] = None) -> LayoutSample:
         """Decode the image (optionally resized to ``image_height`` × 2·``image_height``)."""
-        return LayoutSample(
-            image=read_rgb(self.image_path, image_height),
-            floor_polygon=self.floor_polygon,
-            layout_height=self.layout_height,
-            camera_height_m=self.camera_height_m,
-            visible_polygon=self.visible_polygon,
-            name=self.name,
-            extra=self.extra,
-        )
+        return self.with_image(read_rgb(self.image_path, image_height))
 
 
 class LazySamples(Sequence[LayoutSample]):

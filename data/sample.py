@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Mapping, Optional
 
 import numpy as np
@@ -12,11 +12,11 @@ from seg2reg.service.core.geometry.equirect import CANONICAL_CAMERA_HEIGHT
 
 
 @dataclass(frozen=True)
-class LayoutSample:
-    """One equirectangular panorama with its room layout.
+class LayoutLabel:
+    """The room layout of one panorama without its pixels: what a ``LayoutSample`` holds beside its
+    image, and a loader's ``records.SampleRecord`` beside the image's path.
 
     Attributes:
-        image: (H, W, 3) uint8 RGB, W = 2H, upright equirectangular.
         floor_polygon: (K, 2) float64 floor-plan corners in the paper's frame
             (``seg2reg.service.core.geometry.equirect``), canonical units: the camera is at the
             origin, 1.6 above the floor.
@@ -27,13 +27,34 @@ class LayoutSample:
         extra: loader-specific provenance (seed, generator version, flags).
     """
 
-    image: NDArray[np.uint8]
     floor_polygon: NDArray[np.float64]
     layout_height: float
     camera_height_m: Optional[float] = None
     visible_polygon: Optional[NDArray[np.float64]] = None
     name: str = ""
     extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def with_image(self, image: NDArray[np.uint8]) -> LayoutSample:
+        """The sample of this label and its decoded panorama ``image``."""
+        return LayoutSample(image, **{f.name: getattr(self, f.name) for f in fields(LayoutLabel)})
+
+
+@dataclass(frozen=True)
+class _Panorama:
+    """The pixels of a ``LayoutSample``, its first field."""
+
+    image: NDArray[np.uint8]
+
+
+@dataclass(frozen=True)
+class LayoutSample(LayoutLabel, _Panorama):
+    """One equirectangular panorama with its room layout: ``LayoutSample(image, floor_polygon,
+    layout_height, ...)``, the image first and then the ``LayoutLabel`` fields (a dataclass takes
+    the fields of its last base first).
+
+    Attributes:
+        image: (H, W, 3) uint8 RGB, W = 2H, upright equirectangular.
+    """
 
     def __post_init__(self) -> None:
         image, polygon = self.image, self.floor_polygon
