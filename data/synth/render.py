@@ -78,7 +78,8 @@ class RoomRender:
 
 @dataclass(frozen=True)
 class _Scene:
-    """What ``render_room`` draws: the room, the camera's rays, the room's rasters and its exterior."""
+    """What ``render_room`` draws: the room, the camera's rays, the room's rasters, its exterior and
+    the adjacent rooms' own floor and walls (``adjacent``; the room's where they have none)."""
 
     room: RoomGeometry
     rays: ViewRays
@@ -86,6 +87,7 @@ class _Scene:
     floor: PlaneRaster
     ceiling: PlaneRaster
     exterior: Exterior
+    adjacent: BeyondSurfaces
 
 
 @dataclass(frozen=True)
@@ -96,11 +98,13 @@ class _Sight:
         wall_r: (1, W) horizontal distance to the wall, metres.
         wall_x: (W,) wall-raster column.
         local_dirs: (W, 2) float32 direction in the room's local frame.
+        beyond: where each column's ray leaves the adjacent room behind its opening, if any.
     """
 
     wall_r: NDArray[np.float32]
     wall_x: NDArray[np.float32]
     local_dirs: NDArray[np.float32]
+    beyond: BeyondColumns
 
 
 def _remap(
@@ -165,7 +169,7 @@ def render_room(
     wall_x = np.broadcast_to((perimeter * inv_texel - 0.5).astype(np.float32)[None, :], (height, width))
     wall_y = ((z - np.float32(ceiling_z)) * inv_texel - 0.5).astype(np.float32)
     radiance = _remap(walls.radiance, np.ascontiguousarray(wall_x), wall_y)
-    scene = _Scene(room, rays, walls, floor, ceiling, exterior)
+    scene = _Scene(room, rays, walls, floor, ceiling, exterior, surfaces)
     depth = wall_r / rays.cos_v
 
     local_dirs = room.to_local_frame(rays.directions) - room.camera_local_m
@@ -189,7 +193,7 @@ def render_room(
     beyond = beyond_columns(
         adjacent, room.local_polygon_m, room.camera_local_m, local_dirs, perimeter, walls.edge_offsets_m
     )
-    _fill_doorways(radiance, portal == PORTAL_DOORWAY, scene, _Sight(wall_r, wall_x[0], local_dirs), beyond, surfaces)
+    _fill_doorways(radiance, portal == PORTAL_DOORWAY, scene, _Sight(wall_r, wall_x[0], local_dirs, beyond))
     return RoomRender(radiance, labels, depth.astype(np.float32))
 
 
@@ -247,24 +251,13 @@ def _fill_windows(
     radiance[rows, cols] = colour.astype(np.float32)
 
 
-def _fill_doorways(
-    radiance: NDArray[np.float32],
-    mask: NDArray[np.bool_],
-    scene: _Scene,
-    sight: _Sight,
-    beyond: BeyondColumns,
-    surfaces: BeyondSurfaces,
-) -> None:
+def _fill_doorways(radiance: NDArray[np.float32], mask: NDArray[np.bool_], scene: _Scene, sight: _Sight) -> None:
     """The space beyond an open doorway: its floor and ceiling continue to walls like the room's own,
-    an adjacent room's where ``beyond`` covers the column, else a back wall at a constant depth.
-
-    Args:
-        beyond: where each column's ray leaves the adjacent room behind its opening, if any.
-        surfaces: the adjacent rooms' own floor and walls, used in the columns ``beyond`` covers.
-    """
+    an adjacent room's (in ``scene.adjacent``'s surfaces) where ``sight.beyond`` covers the column,
+    else a back wall at a constant depth."""
     if not mask.any():
         return
-    room, exterior = scene.room, scene.exterior
+    room, exterior, beyond = scene.room, scene.exterior, sight.beyond
     rows, cols = np.nonzero(mask)
     tan_v = scene.rays.tan_v[rows, 0]
     camera_h, ceiling_z = room.camera_height_m, room.camera_height_m - room.ceiling_height_m
@@ -289,7 +282,7 @@ def _fill_doorways(
         x, z = texture_x[select].astype(np.float32), back[select] * tan_v[select]
         return _back_wall(raster, exterior, x, z, ceiling_z) * beyond.gain[cols[select], None]
 
-    floor, walls = surfaces.floor or scene.floor, surfaces.walls or scene.walls
+    floor, walls = scene.adjacent.floor or scene.floor, scene.adjacent.walls or scene.walls
     for sample, raster, select in (
         (plane, scene.floor, on_floor & ~covered),
         (plane, floor, on_floor & covered),
