@@ -16,10 +16,20 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from seg2reg.model.backbones.features import FeatureInfo
+from seg2reg.model.backbones.features import FeatureInfo, stage_outputs
 
 _LAYER_NORM_EPS = 1e-6
 _LAYER_SCALE_INIT = 1e-6
+
+
+def truncated_normal_init(model: nn.Module, layer_types: tuple[type[nn.Module], ...]) -> None:
+    """timm's initialisation of ConvNeXt and Swin: the weight of every ``layer_types`` module of
+    ``model`` drawn from N(0, 0.02²) truncated to [−2, 2], its bias (if any) 0."""
+    for module in model.modules():
+        if isinstance(module, layer_types):
+            nn.init.trunc_normal_(module.weight, std=0.02)
+            if module.bias is not None:
+                nn.init.zeros_(module.bias)
 
 
 class LayerNorm2d(nn.LayerNorm):
@@ -88,19 +98,11 @@ class ConvNeXt(nn.Module):
             *(ConvNeXtStage(dims[max(i - 1, 0)], dims[i], depths[i], downsample=i > 0) for i in range(len(depths)))
         )
         self.feature_info = FeatureInfo.from_channels(dims, tuple(f"stages.{i}" for i in range(len(dims))))
-        for module in self.modules():
-            if isinstance(module, (nn.Conv2d, nn.Linear)):
-                nn.init.trunc_normal_(module.weight, std=0.02)
-                nn.init.zeros_(module.bias)
+        truncated_normal_init(self, (nn.Conv2d, nn.Linear))
 
     def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
         """(B, 3, H, W) normalised image → 4 maps (B, C_i, H/s_i, W/s_i), s_i = 4, 8, 16, 32."""
-        x = self.stem(x)
-        features = []
-        for stage in self.stages:
-            x = stage(x)
-            features.append(x)
-        return features
+        return stage_outputs(self.stem(x), self.stages)
 
 
 def convnext_tiny() -> ConvNeXt:

@@ -2,12 +2,16 @@
 
 Modelled on timm's ``model.feature_info``: one entry per pyramid level giving the channel
 count, the stride (reduction) relative to the input and the name of the module whose
-output it is.
+output it is. ``stage_outputs`` runs a backbone's stages and collects that pyramid.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
+
+import torch
+from torch import nn
 
 PYRAMID_STRIDES = (4, 8, 16, 32)
 """The four strides every seg2reg backbone outputs (paper §3.2: H_i = H / 2^(i+1))."""
@@ -58,3 +62,12 @@ class FeatureInfo:
 
     def __len__(self) -> int:
         return len(self.levels)
+
+
+def stage_outputs(x: torch.Tensor, stages: Iterable[nn.Module]) -> list[torch.Tensor]:
+    """Run ``stages`` in turn on ``x``: every stage's output, in order (a pyramid, finest first)."""
+    features = []
+    for stage in stages:
+        x = stage(x)
+        features.append(x)
+    return features

@@ -34,8 +34,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from seg2reg.model.backbones.convnext import Mlp
-from seg2reg.model.backbones.features import FeatureInfo
+from seg2reg.model.backbones.convnext import Mlp, truncated_normal_init
+from seg2reg.model.backbones.features import FeatureInfo, stage_outputs
 
 _MASK_VALUE = -100.0
 
@@ -214,20 +214,11 @@ class SwinTransformer(nn.Module):
             )
         )
         self.feature_info = FeatureInfo.from_channels(dims, tuple(f"layers.{i}" for i in range(len(dims))))
-        for module in self.modules():
-            if isinstance(module, nn.Linear):
-                nn.init.trunc_normal_(module.weight, std=0.02)
-                if module.bias is not None:
-                    nn.init.zeros_(module.bias)
+        truncated_normal_init(self, (nn.Linear,))
 
     def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
         """(B, 3, H, W) normalised image → 4 maps (B, C_i, H/s_i, W/s_i), s_i = 4, 8, 16, 32."""
-        x = self.patch_embed(x)
-        features = []
-        for stage in self.layers:
-            x = stage(x)
-            features.append(x.permute(0, 3, 1, 2))
-        return features
+        return [x.permute(0, 3, 1, 2) for x in stage_outputs(self.patch_embed(x), self.layers)]
 
 
 def swin_tiny() -> SwinTransformer:
