@@ -76,7 +76,8 @@ def settings_table() -> str:
     rows = []
     for name, field in ServiceSettings.model_fields.items():
         default = env_default(field)
-        rows.append((f"`{ENV_PREFIX}{name.upper()}`", f"`{default}`" if default else "unset", field.description))
+        description = " ".join(field.description.split())
+        rows.append((f"`{ENV_PREFIX}{name.upper()}`", f"`{default}`" if default else "unset", description))
     return _markdown_table(("variable", "default", "what it sets"), rows)
 
 

@@ -171,7 +171,7 @@ def test_the_settings_list_is_every_field_of_service_settings(monkeypatch: pytes
         monkeypatch.delenv(variable, raising=False)
     baseline = ServiceSettings()
     for (variable, default, description), (name, field) in zip(rows, fields.items()):
-        assert description == field.description and len(description) > 10, variable
+        assert description == " ".join(field.description.split()) and len(description) > 10, variable
         if default == "unset":
             assert getattr(baseline, name) is None, variable
             continue

@@ -1,8 +1,9 @@
 """Configuration of the REST service, from ``SEG2REG_*`` environment variables.
 
-Each field's ``description`` is its documentation: ``docs/figures.py`` writes the list of variables,
-defaults and descriptions into ``docs/service.md#settings`` from this model, and
-``tests/test_figures.py`` fails when that list is stale.
+Each field's docstring is its ``description`` (``use_attribute_docstrings``) and its documentation:
+``docs/figures.py`` writes the list of variables, defaults and descriptions into
+``docs/service.md#settings`` from this model, and ``tests/test_figures.py`` fails when that list
+is stale.
 """
 
 from __future__ import annotations
@@ -39,132 +40,65 @@ overload: accepted p99 ≤ 4× the unloaded p50)."""
 class ServiceSettings(BaseSettings):
     """Service configuration; every field reads ``SEG2REG_<FIELD>`` from the environment."""
 
-    model_config = SettingsConfigDict(env_prefix=ENV_PREFIX, extra="ignore", protected_namespaces=(), frozen=True)
+    model_config = SettingsConfigDict(
+        env_prefix=ENV_PREFIX, extra="ignore", protected_namespaces=(), frozen=True, use_attribute_docstrings=True
+    )
 
-    model_path: Optional[Path] = Field(
-        default=None,
-        description=(
-            "the `.onnx` model (default: the bundled model); unusable: the service starts, `/readyz` and "
-            "`POST /layout` answer 503"
-        ),
-    )
-    intra_op_threads: Optional[int] = Field(
-        default=None,
-        ge=1,
-        description="onnxruntime intra-op threads per inference (default: the usable CPUs ÷ concurrent inferences)",
-    )
-    max_upload_bytes: int = Field(
-        default=DEFAULT_MAX_BYTES, gt=0, description="largest accepted upload, bytes: 413 `payload_too_large` above it"
-    )
-    max_pixels: int = Field(
-        default=DEFAULT_MAX_PIXELS,
-        gt=0,
-        description="largest accepted image, height × width pixels (read from the header): 413 above it",
-    )
-    aspect_tolerance: float = Field(
-        default=DEFAULT_ASPECT_TOLERANCE,
-        ge=0,
-        lt=1,
-        description="accepted deviation from 2:1, abs(W − 2H) / 2H: 422 `invalid_image` above it",
-    )
-    image_formats: Annotated[frozenset[str], NoDecode] = Field(
-        default=DEFAULT_FORMATS,
-        description="accepted image formats, comma-separated (`tiff`, `bmp`, `pnm` may be added; `jpg`, `heic` "
-        "and `tif` name `jpeg`, `heif` and `tiff`): 422 for others",
-    )
-    secondary: bool = Field(
-        default=True, description="default of the `secondary` form field: secondary cameras on (true) or off"
-    )
-    test_time_views: int = Field(
-        default=1, description="network runs averaged per panorama: 1, 2 or 4 (`LayoutOptions`)"
-    )
-    plan_source: PlanSource = Field(
-        default=DEFAULT_PLAN_SOURCE, description="default of the `plan_source` form field: `ceiling` or `floor`"
-    )
-    align: AlignMode = Field(
-        default=DEFAULT_ALIGN,
-        description="default of the `align` form field: `auto`, `on` or `off` (upright alignment)",
-    )
-    max_concurrent: Optional[int] = Field(
-        default=None,
-        ge=1,
-        description=(
-            "inferences run at once (default: the CPUs the process may use: affinity mask and cgroup CPU quota)"
-        ),
-    )
-    max_queue: Optional[int] = Field(
-        default=None,
-        ge=0,
-        description=(
-            "admitted requests waiting for an inference (default: 3 per concurrent inference); beyond: 503 `overloaded`"
-        ),
-    )
-    overload_queue: Optional[int] = Field(
-        default=None, ge=0, description="queue places while refusals go on (default: 1 per concurrent inference)"
-    )
-    overload_window_s: float = Field(
-        default=2.0, ge=0, allow_inf_nan=False, description="how long after a refusal the queue stays short, seconds"
-    )
-    queue_timeout_s: float = Field(
-        default=10.0,
-        gt=0,
-        allow_inf_nan=False,
-        description="longest wait for an inference, seconds: 503 `overloaded` after it",
-    )
-    memory_budget_bytes: int = Field(
-        default=256 * 1024 * 1024,
-        gt=0,
-        description="decoded image bytes of all admitted requests together: 503 `overloaded` beyond",
-    )
-    body_timeout_s: float = Field(
-        default=30.0,
-        gt=0,
-        allow_inf_nan=False,
-        description="longest time to receive a request body, seconds: 408 `request_timeout`",
-    )
-    header_timeout_s: float = Field(
-        default=10.0,
-        gt=0,
-        allow_inf_nan=False,
-        description=(
-            "longest time to receive a request line and headers after a connection opens or its last "
-            "answer, seconds: 408, connection closed"
-        ),
-    )
-    keep_alive_s: int = Field(
-        default=5, ge=1, description="an idle keep-alive connection is closed after this many seconds"
-    )
-    max_connections: int = Field(
-        default=1000, ge=1, description="open connections per server process; beyond: 503 `overloaded`, closed at once"
-    )
-    api_key: Optional[SecretStr] = Field(
-        default=None,
-        description=(
-            "when set, every `POST` needs it in `X-API-Key` (401 `unauthorized` otherwise, checked on "
-            "the headers, compared in constant time); set but empty: a start-up error"
-        ),
-    )
-    cors_origins: list[str] = Field(
-        default_factory=list, description="JSON list of the origins CORS allows (default: none, CORS off)"
-    )
-    ready_after_failures: int = Field(
-        default=3, ge=1, description="consecutive model failures after which `/readyz` answers 503"
-    )
-    ready_probe_s: float = Field(
-        default=2.0,
-        gt=0,
-        allow_inf_nan=False,
-        description=(
-            "while not ready after failures, a probe inference every this many seconds; its success "
-            "makes the service ready again"
-        ),
-    )
-    inference: Literal["processes", "threads"] = Field(
-        default="processes",
-        description=(
-            "`processes`: each inference in a worker process of its own; `threads`: on threads of the server process"
-        ),
-    )
+    model_path: Optional[Path] = None
+    """the `.onnx` model (default: the bundled model); unusable: the service starts, `/readyz` and `POST /layout`
+    answer 503"""
+    intra_op_threads: Optional[int] = Field(default=None, ge=1)
+    """onnxruntime intra-op threads per inference (default: the usable CPUs ÷ concurrent inferences)"""
+    max_upload_bytes: int = Field(default=DEFAULT_MAX_BYTES, gt=0)
+    """largest accepted upload, bytes: 413 `payload_too_large` above it"""
+    max_pixels: int = Field(default=DEFAULT_MAX_PIXELS, gt=0)
+    """largest accepted image, height × width pixels (read from the header): 413 above it"""
+    aspect_tolerance: float = Field(default=DEFAULT_ASPECT_TOLERANCE, ge=0, lt=1)
+    """accepted deviation from 2:1, abs(W − 2H) / 2H: 422 `invalid_image` above it"""
+    image_formats: Annotated[frozenset[str], NoDecode] = DEFAULT_FORMATS
+    """accepted image formats, comma-separated (`tiff`, `bmp`, `pnm` may be added; `jpg`, `heic` and `tif` name `jpeg`,
+    `heif` and `tiff`): 422 for others"""
+    secondary: bool = True
+    """default of the `secondary` form field: secondary cameras on (true) or off"""
+    test_time_views: int = 1
+    """network runs averaged per panorama: 1, 2 or 4 (`LayoutOptions`)"""
+    plan_source: PlanSource = DEFAULT_PLAN_SOURCE
+    """default of the `plan_source` form field: `ceiling` or `floor`"""
+    align: AlignMode = DEFAULT_ALIGN
+    """default of the `align` form field: `auto`, `on` or `off` (upright alignment)"""
+    max_concurrent: Optional[int] = Field(default=None, ge=1)
+    """inferences run at once (default: the CPUs the process may use: affinity mask and cgroup CPU quota)"""
+    max_queue: Optional[int] = Field(default=None, ge=0)
+    """admitted requests waiting for an inference (default: 3 per concurrent inference); beyond: 503 `overloaded`"""
+    overload_queue: Optional[int] = Field(default=None, ge=0)
+    """queue places while refusals go on (default: 1 per concurrent inference)"""
+    overload_window_s: float = Field(default=2.0, ge=0, allow_inf_nan=False)
+    """how long after a refusal the queue stays short, seconds"""
+    queue_timeout_s: float = Field(default=10.0, gt=0, allow_inf_nan=False)
+    """longest wait for an inference, seconds: 503 `overloaded` after it"""
+    memory_budget_bytes: int = Field(default=256 * 1024 * 1024, gt=0)
+    """decoded image bytes of all admitted requests together: 503 `overloaded` beyond"""
+    body_timeout_s: float = Field(default=30.0, gt=0, allow_inf_nan=False)
+    """longest time to receive a request body, seconds: 408 `request_timeout`"""
+    header_timeout_s: float = Field(default=10.0, gt=0, allow_inf_nan=False)
+    """longest time to receive a request line and headers after a connection opens or its last answer, seconds: 408,
+    connection closed"""
+    keep_alive_s: int = Field(default=5, ge=1)
+    """an idle keep-alive connection is closed after this many seconds"""
+    max_connections: int = Field(default=1000, ge=1)
+    """open connections per server process; beyond: 503 `overloaded`, closed at once"""
+    api_key: Optional[SecretStr] = None
+    """when set, every `POST` needs it in `X-API-Key` (401 `unauthorized` otherwise, checked on the headers, compared
+    in constant time); set but empty: a start-up error"""
+    cors_origins: list[str] = Field(default_factory=list)
+    """JSON list of the origins CORS allows (default: none, CORS off)"""
+    ready_after_failures: int = Field(default=3, ge=1)
+    """consecutive model failures after which `/readyz` answers 503"""
+    ready_probe_s: float = Field(default=2.0, gt=0, allow_inf_nan=False)
+    """while not ready after failures, a probe inference every this many seconds; its success makes the service ready
+    again"""
+    inference: Literal["processes", "threads"] = "processes"
+    """`processes`: each inference in a worker process of its own; `threads`: on threads of the server process"""
 
     @property
     def concurrency(self) -> int:

@@ -317,7 +317,7 @@ def test_the_options_dependency_is_what_the_predictor_receives(oracle_model_path
         (UnauthorizedError("x"), 401),
         (errors.InvalidModelError("x"), 500),
         (errors.Seg2RegError("x"), 500),
-        (type("BadThumbnail", (errors.InvalidImageError,), {})("x"), 422),
+        (type("BadThumbnail", (errors.InvalidImageError,), {}, code="bad_thumbnail")("x"), 422),
     ],
 )
 def test_error_classes_map_to_statuses_through_their_hierarchy(error: errors.Seg2RegError, status: int) -> None:
