@@ -29,9 +29,9 @@ class Solid:
         centre: (2,) local xy of the footprint centre, metres.
         half_size: (2,) half extents along the box's own axes, metres.
         yaw: angle of the box's first axis in the local frame, radians.
-        radius: cylinder radius (0 for a box), metres.
         bottom_m, top_m: height range above the floor, metres.
         albedo: (3,) linear RGB.
+        radius: cylinder radius (0, the default, for a box), metres.
         grain_m: cell size of the surface's fabric/wood-like variation, metres.
         grain_amplitude: relative strength of that variation.
     """
@@ -39,10 +39,10 @@ class Solid:
     centre: NDArray[np.float64]
     half_size: NDArray[np.float64]
     yaw: float
-    radius: float
     bottom_m: float
     top_m: float
     albedo: NDArray[np.float32]
+    radius: float = 0.0
     grain_m: float = 0.02
     grain_amplitude: float = 0.05
 
@@ -107,7 +107,7 @@ def _open_door_leaves(rng: np.random.Generator, openings: Sequence[Opening]) -> 
         centre = hinge + leaf_dir * (width / 2 + 0.01)
         albedo = textures.pick_colour(rng, textures.WOODS + ((244, 244, 240),) * 3, jitter=0.05)
         yaw = float(np.arctan2(leaf_dir[1], leaf_dir[0]))
-        leaves.append(Solid(centre, np.array([width / 2 - 0.01, 0.02]), yaw, 0.0, 0.01, opening.top_m - 0.01, albedo))
+        leaves.append(Solid(centre, np.array([width / 2 - 0.01, 0.02]), yaw, 0.01, opening.top_m - 0.01, albedo))
     return leaves
 
 
@@ -135,12 +135,12 @@ def _against_wall(rng: np.random.Generator, polygon_m: NDArray, ceiling_m: float
     centre = starts[k] + directions[k] * along + inward[k] * (depth / 2 + rng.uniform(0.02, 0.08))
     yaw = float(np.arctan2(directions[k][1], directions[k][0]))
     albedo = textures.pick_colour(rng, FABRICS + textures.WOODS + ((235, 235, 232),), jitter=0.1)
-    body = Solid(centre, np.array([width / 2, depth / 2]), yaw, 0.0, 0.0, height, albedo)
+    body = Solid(centre, np.array([width / 2, depth / 2]), yaw, 0.0, height, albedo)
     if rng.random() < 0.3 or height > 1.2:
         return [body]
     gap = rng.uniform(0.08, 0.15)
-    plinth = Solid(centre, np.array([width / 2 - 0.04, depth / 2 - 0.04]), yaw, 0.0, 0.0, gap, albedo * 0.3)
-    top = Solid(centre, np.array([width / 2, depth / 2]), yaw, 0.0, gap, height, albedo)
+    plinth = Solid(centre, np.array([width / 2 - 0.04, depth / 2 - 0.04]), yaw, 0.0, gap, albedo * 0.3)
+    top = Solid(centre, np.array([width / 2, depth / 2]), yaw, gap, height, albedo)
     return [plinth, top]
 
 
@@ -158,7 +158,6 @@ def _upper_cabinet(
         centre,
         np.array([width / 2, depth / 2]),
         float(np.arctan2(direction[1], direction[0])),
-        0.0,
         rng.uniform(1.35, 1.6),
         min(top, ceiling_m - 0.005),
         albedo,
@@ -172,13 +171,13 @@ def _free_standing(rng: np.random.Generator, polygon_m: NDArray) -> list[Solid]:
     kind = rng.random()
     if kind < 0.35:
         radius = rng.uniform(0.15, 0.35)
-        return [Solid(centre, np.zeros(2), 0.0, radius, 0.0, rng.uniform(0.3, 0.9), albedo)]
+        return [Solid(centre, np.zeros(2), 0.0, 0.0, rng.uniform(0.3, 0.9), albedo, radius=radius)]
     yaw = float(rng.uniform(0, np.pi)) if rng.random() < 0.3 else float(rng.integers(4) * np.pi / 2)
     half = np.array([rng.uniform(0.3, 0.9), rng.uniform(0.25, 0.6)])
     top_h = rng.uniform(0.4, 0.8)
-    table = [Solid(centre, half, yaw, 0.0, top_h - 0.04, top_h, albedo)]
+    table = [Solid(centre, half, yaw, top_h - 0.04, top_h, albedo)]
     axes = np.array([[np.cos(yaw), np.sin(yaw)], [-np.sin(yaw), np.cos(yaw)]])
     for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
         leg_centre = centre + (np.array([sx, sy]) * (half - 0.05)) @ axes
-        table.append(Solid(leg_centre, np.array([0.025, 0.025]), yaw, 0.0, 0.0, top_h - 0.04, albedo * 0.8))
+        table.append(Solid(leg_centre, np.array([0.025, 0.025]), yaw, 0.0, top_h - 0.04, albedo * 0.8))
     return table

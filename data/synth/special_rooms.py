@@ -185,7 +185,7 @@ class _Unit:
         centre = self.start + self.direction * (sum(along) / 2) + self.inward * (sum(out) / 2 + 0.005)
         half = np.array([(along[1] - along[0]) / 2, (out[1] - out[0]) / 2])
         yaw = float(np.arctan2(self.direction[1], self.direction[0]))
-        return Solid(centre, half, yaw, 0.0, heights[0], heights[1], albedo, grain_m=grain[0], grain_amplitude=grain[1])
+        return Solid(centre, half, yaw, heights[0], heights[1], albedo, grain_m=grain[0], grain_amplitude=grain[1])
 
 
 UnitMaker = Callable[[np.random.Generator, _Unit, float], list[Solid]]
