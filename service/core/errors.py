@@ -4,6 +4,9 @@ Every error carries a stable machine-readable ``code`` and a human ``message``; 
 front end makes of it is the front end's business: the REST app maps each class to an HTTP
 status (``seg2reg.service.rest.app.HTTP_STATUS``), the CLI prints the message on stderr and exits
 non-zero, training stops with it. Nothing in seg2reg raises bare exceptions for bad input.
+
+The classes stand in four groups, by what went wrong: the input (image, parameters, accepted
+formats, credentials), the model and its runtime, the layout engine's result, and capacity.
 """
 
 from __future__ import annotations
@@ -43,12 +46,28 @@ class InvalidParameterError(Seg2RegError, code="invalid_parameter"):
     """A request parameter is out of range (e.g. a non-positive camera height)."""
 
 
+class NotAcceptableError(Seg2RegError, code="not_acceptable"):
+    """The client accepts none of the output formats (``Accept`` header or ``format`` field)."""
+
+
+class UnauthorizedError(Seg2RegError, code="unauthorized"):
+    """A request without the service's API key."""
+
+
 class InvalidModelError(Seg2RegError, code="invalid_model"):
     """The ONNX file is missing, unreadable, or lacks/contradicts seg2reg metadata."""
 
 
+class WorkerCrashedError(InvalidModelError, code="worker_crashed"):
+    """The worker process that ran an inference died during it (``seg2reg.service.rest.workers``)."""
+
+
 class ModelNotReadyError(Seg2RegError, code="model_not_ready"):
     """No model is loaded (the service started without one)."""
+
+
+class MissingDependencyError(Seg2RegError, code="missing_dependency"):
+    """An optional library that the request needs is not installed (the message names the extra)."""
 
 
 class InvalidDensityError(Seg2RegError, ValueError, code="invalid_density"):
@@ -57,22 +76,6 @@ class InvalidDensityError(Seg2RegError, ValueError, code="invalid_density"):
 
 class NoValidLayoutError(Seg2RegError, code="no_valid_layout"):
     """The density map does not describe a room around the camera (no usable polygon)."""
-
-
-class UnauthorizedError(Seg2RegError, code="unauthorized"):
-    """A request without the service's API key."""
-
-
-class MissingDependencyError(Seg2RegError, code="missing_dependency"):
-    """An optional library that the request needs is not installed (the message names the extra)."""
-
-
-class WorkerCrashedError(InvalidModelError, code="worker_crashed"):
-    """The worker process that ran an inference died during it (``seg2reg.service.rest.workers``)."""
-
-
-class NotAcceptableError(Seg2RegError, code="not_acceptable"):
-    """The client accepts none of the output formats (``Accept`` header or ``format`` field)."""
 
 
 class OverloadedError(Seg2RegError, code="overloaded"):
