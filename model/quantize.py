@@ -31,15 +31,15 @@ from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantTy
 from seg2reg.model.onnx_file import ort_logit_function, write_metadata
 from seg2reg.model.parity import ParityCase, compare_models, synthetic_inputs
 from seg2reg.service.core.decoders.seg2reg import OUTPUT_NAME
-from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.errors import InvalidImageError, InvalidParameterError
 from seg2reg.service.core.model_metadata import INPUT_NAME, ModelMetadata
+from seg2reg.service.runtime.image_io import DEFAULT_ASPECT_TOLERANCE, IMAGE_SUFFIXES, check_aspect
 from seg2reg.service.runtime.int8_kernels import SEVEN_BIT_WEIGHTS
 
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff")
 MAX_CALIBRATION_IMAGES = 64
-ASPECT_TOLERANCE = 0.02
-"""Calibration images must be 2:1 within this relative tolerance (the runtime's default rule)."""
+"""Calibration panoramas read at the most (sorted by name; the rest are skipped)."""
 _COMPARED_CALIBRATION_IMAGES = 8
+"""Calibration panoramas on which the report compares int8 with fp32, beside the synthetic inputs."""
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,7 @@ class CalibrationSet:
     Attributes:
         images: (H, W, 3) uint8 RGB arrays.
         names: file names, same order.
-        skipped: ``"name (reason)"`` for each file not used.
+        skipped: ``"name: reason"`` for each file not used.
     """
 
     images: tuple[NDArray[np.uint8], ...]
@@ -92,6 +92,9 @@ def load_calibration_images(
 ) -> CalibrationSet:
     """Read up to ``limit`` 2:1 panoramas from ``directory`` (sorted by name), resized to H×W.
 
+    A panorama is a file with one of the runtime's ``IMAGE_SUFFIXES`` that OpenCV decodes and that
+    is 2:1 by the runtime's default rule (``check_aspect`` within ``DEFAULT_ASPECT_TOLERANCE``).
+
     Raises:
         InvalidParameterError: not a folder, or no usable image in it.
     """
@@ -100,15 +103,16 @@ def load_calibration_images(
     images, names, skipped = [], [], []
     for path in sorted(p for p in directory.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES):
         if len(images) >= limit:
-            skipped.append(f"{path.name} (beyond the first {limit})")
+            skipped.append(f"{path.name}: beyond the first {limit}")
             continue
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if bgr is None:
-            skipped.append(f"{path.name} (not decodable)")
+            skipped.append(f"{path.name}: not decodable")
             continue
-        rows, cols = bgr.shape[:2]
-        if abs(cols - 2 * rows) > ASPECT_TOLERANCE * 2 * rows:
-            skipped.append(f"{path.name} (not 2:1: {cols}×{rows})")
+        try:
+            check_aspect(bgr.shape[1], bgr.shape[0], DEFAULT_ASPECT_TOLERANCE, path.name)
+        except InvalidImageError as exc:
+            skipped.append(str(exc))
             continue
         resized = cv2.resize(bgr, (width, height), interpolation=cv2.INTER_AREA)
         images.append(np.ascontiguousarray(cv2.cvtColor(resized, cv2.COLOR_BGR2RGB)))
