@@ -48,7 +48,7 @@ from seg2reg.service.core.errors import MissingDependencyError, Seg2RegError
 from seg2reg.service.core.geometry.rectify import rectify_panorama
 from seg2reg.service.core.layout import Layout
 from seg2reg.service.outputs._common import check_panorama
-from seg2reg.service.outputs.record import OutputFormat, OutputSource
+from seg2reg.service.outputs.record import OutputFormat
 
 INSTALL_HINT = 'pip install "seg2reg[mesh]"'
 DEFAULT_MAX_ANGLE_DEG = 3.0
@@ -292,17 +292,12 @@ def layout_mesh_glb(
     return trimesh.exchange.gltf.export_glb(scene, include_normals=False, tree_postprocessor=_finish_tree)
 
 
-def _mesh(layout: Layout, source: OutputSource) -> bytes:
-    return layout_mesh_glb(layout, source.pixels())
-
-
-FORMAT = OutputFormat(
+FORMAT = OutputFormat.on_panorama(
     "mesh",
     "model/gltf-binary",
     ".glb",
-    _mesh,
+    layout_mesh_glb,
     "Textured glTF mesh, GLB",
-    needs_panorama=True,
     extra="mesh",
     check_support=check_mesh_support,
 )

@@ -26,7 +26,7 @@ from seg2reg.service.core.geometry.polygon import ray_polygon_intersection
 from seg2reg.service.core.geometry.rectify import aligned_to_input_pixels
 from seg2reg.service.core.layout import Layout
 from seg2reg.service.outputs._common import canonical_layout, check_panorama
-from seg2reg.service.outputs.record import OutputFormat, OutputSource
+from seg2reg.service.outputs.record import OutputFormat
 
 DEFAULT_COLOR = (0, 255, 0)
 """Line colour of the overlay PNG, RGB (green)."""
@@ -262,15 +262,6 @@ def overlay_png(layout: Layout, panorama: NDArray[np.uint8], **style: object) ->
     return buffer.tobytes()
 
 
-def _overlay(layout: Layout, source: OutputSource) -> bytes:
-    return overlay_png(layout, source.pixels())
-
-
-FORMAT = OutputFormat(
-    "overlay",
-    "image/png",
-    ".overlay.png",
-    _overlay,
-    "Boundaries drawn on the panorama, PNG",
-    needs_panorama=True,
+FORMAT = OutputFormat.on_panorama(
+    "overlay", "image/png", ".overlay.png", overlay_png, "Boundaries drawn on the panorama, PNG"
 )

@@ -1,6 +1,6 @@
 """What every consumer knows of one output format: one ``OutputFormat`` record per format.
 
-Each writer module (``layout_json``, ``overlay``, ``plan_svg``, ``mesh``, ``horizonnet``)
+Each writer module (``layout_json``, ``overlay``, ``plan_svg``, ``mesh``, ``horizonnet_json``)
 defines its record, ``FORMAT``; ``seg2reg.service.outputs`` registers them in
 ``OUTPUT_FORMATS``. The REST service answers with one (``negotiation``: its ``format`` field or
 ``Accept``), the CLI writes them to files (``seg2reg predict``: the flag ``--<name> PATH``, or
@@ -61,6 +61,20 @@ Writer = Callable[[Layout, OutputSource], Union[bytes, str]]
 """A layout and what else it reads → the file's content (text is UTF-8)."""
 
 
+PanoramaDrawer = Callable[[Layout, NDArray[np.uint8]], bytes]
+"""A layout and the (H, W, 3) uint8 RGB panorama → the file's content."""
+
+
+@dataclass(frozen=True)
+class _OnPanorama:
+    """The writer of a format drawn on, or textured from, the panorama (picklable for workers)."""
+
+    draw: PanoramaDrawer
+
+    def __call__(self, layout: Layout, source: OutputSource) -> bytes:
+        return self.draw(layout, source.pixels())
+
+
 def no_check() -> None:
     """The availability check of a format that needs no optional library."""
 
@@ -107,6 +121,13 @@ class OutputFormat:
     negotiable: bool = True
     document: bool = False
     companion: Optional[Companion] = None
+
+    @classmethod
+    def on_panorama(
+        cls, name: str, media_type: str, suffix: str, draw: PanoramaDrawer, help: str, **fields: object
+    ) -> OutputFormat:
+        """A format that ``needs_panorama``: its writer is ``draw(layout, source.pixels())``."""
+        return cls(name, media_type, suffix, _OnPanorama(draw), help, needs_panorama=True, **fields)  # type: ignore[arg-type]
 
     def render(self, layout: Layout, source: OutputSource) -> bytes:
         """The file's content as bytes."""

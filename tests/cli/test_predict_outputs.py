@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import sys
@@ -212,7 +213,8 @@ def test_an_image_whose_mesh_fails_gets_no_file_at_all(
     def refuse(*args: object, **kwargs: object) -> bytes:
         raise Seg2RegError("the mesh could not be made")
 
-    monkeypatch.setattr(mesh_module, "layout_mesh_glb", refuse)
+    refusing = dataclasses.replace(mesh_module.FORMAT, write=refuse)
+    monkeypatch.setattr(predict_module, "OUTPUT_FORMATS", {**OUTPUT_FORMATS, "mesh": refusing})
     out = tmp_path / "out"
     result = _predict(photos, "--out-dir", out, "--overlay", out, "--mesh", out, "-m", oracle_model_path)
     assert result.exit_code == 2
