@@ -21,6 +21,7 @@ import hmac
 import re
 import time
 import uuid
+from typing import Optional
 
 import anyio
 from fastapi.responses import JSONResponse
@@ -71,8 +72,7 @@ class BodyLimits:
             return
         declared = Headers(scope=scope).get("content-length", "")
         if declared.isdigit() and int(declared) > self.max_body_bytes:
-            body = ErrorResponse.of("payload_too_large", self._message(int(declared))).model_dump()
-            await JSONResponse(body, status_code=413)(scope, receive, send)
+            await _refuse(scope, receive, send, 413, "payload_too_large", self._message(int(declared)))
             return
         received = 0
         deadline = time.monotonic() + self.timeout_s
@@ -107,11 +107,10 @@ class ApiKey:
         self.key = key.encode()
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] == "http" and scope["method"] == "POST":
+        if _is_post(scope):
             offered = Headers(scope=scope).get("x-api-key", "").encode("latin-1")
             if not hmac.compare_digest(offered, self.key):
-                body = ErrorResponse.of("unauthorized", "a valid X-API-Key header is required").model_dump()
-                await JSONResponse(body, status_code=401)(scope, receive, send)
+                await _refuse(scope, receive, send, 401, "unauthorized", "a valid X-API-Key header is required")
                 return
         await self.app(scope, receive, send)
 
@@ -125,11 +124,21 @@ class LoadShedding:
         self.path = path
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] == "http" and scope["method"] == "POST" and scope["path"] == self.path:
-            if self.admission.full():
-                refusal = self.admission.refusal()
-                body = ErrorResponse.of(refusal.code, refusal.message).model_dump()
-                headers = {"Retry-After": str(refusal.retry_after_s)}
-                await JSONResponse(body, status_code=503, headers=headers)(scope, receive, send)
-                return
+        if _is_post(scope) and scope["path"] == self.path and self.admission.full():
+            refusal = self.admission.refusal()
+            headers = {"Retry-After": str(refusal.retry_after_s)}
+            await _refuse(scope, receive, send, 503, refusal.code, refusal.message, headers)
+            return
         await self.app(scope, receive, send)
+
+
+def _is_post(scope: Scope) -> bool:
+    return scope["type"] == "http" and scope["method"] == "POST"
+
+
+async def _refuse(
+    scope: Scope, receive: Receive, send: Send, status: int, code: str, message: str, headers: Optional[dict] = None
+) -> None:
+    """Answer with the service's JSON error body (``ErrorResponse``) without reading the request body."""
+    body = ErrorResponse.of(code, message).model_dump()
+    await JSONResponse(body, status_code=status, headers=headers)(scope, receive, send)
