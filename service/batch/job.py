@@ -76,18 +76,6 @@ class BatchConfig:
             raise InvalidParameterError("commit_every must be ≥ 1 and commit_after_s > 0")
 
 
-@dataclass
-class BatchReport:
-    """What a job did: inputs found, already done, computed now (ok or failed), rows superseded."""
-
-    inputs: int = 0
-    skipped: int = 0
-    computed: int = 0
-    failed: int = 0
-    superseded: int = 0
-    seconds: float = 0.0
-
-
 @dataclass(frozen=True)
 class ModelIdentity:
     name: str
@@ -157,6 +145,18 @@ def _is_done(item: BatchInput, key: str, row: Optional[DoneRow], retry_failed: b
 
 Progress = Callable[[int, int, int], None]
 """``progress(finished, total, failed)``, called after each row (total: rows this run computes)."""
+
+
+@dataclass
+class BatchReport:
+    """What a job did: inputs found, already done, computed now (ok or failed), rows superseded."""
+
+    inputs: int = 0
+    skipped: int = 0
+    computed: int = 0
+    failed: int = 0
+    superseded: int = 0
+    seconds: float = 0.0
 
 
 def run_batch(config: BatchConfig, engine: Engine, progress: Optional[Progress] = None) -> BatchReport:

@@ -21,6 +21,7 @@ import hmac
 import re
 import time
 import uuid
+from dataclasses import dataclass
 from typing import Optional
 
 import anyio
@@ -36,11 +37,11 @@ REQUEST_ID_HEADER = "X-Request-ID"
 _USABLE_ID = re.compile(r"^[A-Za-z0-9._-]{1,64}$")
 
 
+@dataclass
 class RequestId:
     """Give every HTTP request an id (``scope["state"]["request_id"]``) and echo it in the response."""
 
-    def __init__(self, app: ASGIApp) -> None:
-        self.app = app
+    app: ASGIApp
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -58,13 +59,13 @@ class RequestId:
         await self.app(scope, receive, send_with_id)
 
 
+@dataclass
 class BodyLimits:
     """413 above ``max_body_bytes``; 408 when the body takes longer than ``timeout_s`` to arrive."""
 
-    def __init__(self, app: ASGIApp, max_body_bytes: int, timeout_s: float) -> None:
-        self.app = app
-        self.max_body_bytes = max_body_bytes
-        self.timeout_s = timeout_s
+    app: ASGIApp
+    max_body_bytes: int
+    timeout_s: float
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -97,31 +98,33 @@ class BodyLimits:
         return f"request body of {size} bytes exceeds the limit of {self.max_body_bytes} bytes"
 
 
+@dataclass
 class ApiKey:
     """401 ``unauthorized`` for a ``POST`` whose ``X-API-Key`` header is not ``key``, from the headers."""
 
-    def __init__(self, app: ASGIApp, key: str) -> None:
-        if not key:
+    app: ASGIApp
+    key: str
+
+    def __post_init__(self) -> None:
+        if not self.key:
             raise ValueError("an empty API key would match an empty header")
-        self.app = app
-        self.key = key.encode()
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if _is_post(scope):
             offered = Headers(scope=scope).get("x-api-key", "").encode("latin-1")
-            if not hmac.compare_digest(offered, self.key):
+            if not hmac.compare_digest(offered, self.key.encode()):
                 await _refuse(scope, receive, send, 401, "unauthorized", "a valid X-API-Key header is required")
                 return
         await self.app(scope, receive, send)
 
 
+@dataclass
 class LoadShedding:
     """503 ``overloaded`` for ``POST path`` while ``admission`` has no running or queued place left."""
 
-    def __init__(self, app: ASGIApp, admission: Admission, path: str) -> None:
-        self.app = app
-        self.admission = admission
-        self.path = path
+    app: ASGIApp
+    admission: Admission
+    path: str
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if _is_post(scope) and scope["path"] == self.path and self.admission.full():
