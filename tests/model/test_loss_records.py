@@ -4,7 +4,8 @@ each decoder has always logged (``loss`` and ``loss_<term>``, in this order)."""
 from __future__ import annotations
 
 import pytest
-import torch
+
+torch = pytest.importorskip("torch")
 
 from seg2reg.model.decoders.horizonnet import HorizonNetLosses
 from seg2reg.model.decoders.led2 import Led2Losses
