@@ -22,9 +22,9 @@ Likewise a layout can be ill-conditioned: the density a network predicts for a r
 is no room, and its layout may jump where logits move by far less than the tolerance (an
 EfficientNet-Lite0 export within 8.6e-6 of torch, max |logit| 11, gave IoU 0.997 on the
 random input). When a layout IoU is below 0.999, the reference logits are perturbed by ±
-the logit tolerance (``parity.layout_stability``), and the export need only keep the layout
-as close as such noise does: IoU ≥ min(0.999, stability). A wrong graph still fails: it moves
-the logits beyond the tolerance.
+the export's own max |Δlogit| and by ± the logit tolerance (``parity.layout_stability``), and the
+export need only keep the layout as close as such noise does: IoU ≥ min(0.999, stability). A
+wrong graph still fails: it moves the logits beyond the tolerance.
 A failing export is not written. ``--int8`` adds a static QDQ model (``seg2reg.model.quantize``).
 
 A baseline's outputs are checked the same way, over all of them at once: |Δ| ≤ 1e-4 + 1e-5·max|output|
@@ -55,7 +55,7 @@ from seg2reg.model.checkpoint import Checkpoint, load_checkpoint
 from seg2reg.model.decoders import DECODERS, runtime_outputs
 from seg2reg.model.network import DensityNet, check_input_size
 from seg2reg.model.onnx_file import ExportError, ort_output_function, write_metadata
-from seg2reg.model.parity import ParityCase, compare_models, layout_stability, synthetic_inputs
+from seg2reg.model.parity import Outputs, ParityCase, compare_models, layout_stability, synthetic_inputs
 from seg2reg.service.core import decoders as runtime
 from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.core.files import atomic_path
@@ -231,15 +231,21 @@ def _with_float32_noise(
 def _with_layout_stability(
     cases: tuple[ParityCase, ...], wrapper: UInt8DensityModel, images: dict[str, NDArray[np.uint8]]
 ) -> tuple[ParityCase, ...]:
-    """Measure how far tolerance-sized noise moves the reference layout where the layouts disagree."""
+    """Measure how far noise moves the reference layout where the layouts disagree."""
     reference = _torch_logit_function(wrapper)
-    updated = []
-    for case in cases:
-        if case.layout_iou_2d is not None and case.layout_iou_2d < LAYOUT_IOU_MIN:
-            stability = layout_stability(reference(images[case.name]), logit_tolerance(case), decoder=wrapper.decoder)
-            case = dataclasses.replace(case, layout_stability=stability)
-        updated.append(case)
-    return tuple(updated)
+    return tuple(
+        with_layout_stability(case, reference(images[case.name]), wrapper.decoder)
+        if case.layout_iou_2d is not None and case.layout_iou_2d < LAYOUT_IOU_MIN
+        else case
+        for case in cases
+    )
+
+
+def with_layout_stability(case: ParityCase, reference: Outputs, decoder: str = "seg2reg") -> ParityCase:
+    """``case`` with the ``layout_stability`` of its ``reference`` outputs under noise of the
+    export's own max |Δlogit| and of the logit tolerance."""
+    amplitudes = (case.max_abs_diff, logit_tolerance(case))
+    return dataclasses.replace(case, layout_stability=layout_stability(reference, amplitudes, decoder=decoder))
 
 
 def _input_size(network: DensityNet, height: Optional[int], width: Optional[int]) -> tuple[int, int]:

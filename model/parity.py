@@ -11,7 +11,7 @@ of them. Layouts come from the runtime's own post-processing of the decoder
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Mapping, Optional, Union
+from typing import Callable, Mapping, Optional, Sequence, Union
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,7 +43,7 @@ class ParityCase:
         float32_noise: max |float32 − float64| of the reference itself on this input, when
             measured (the export check does so when the plain tolerance is exceeded).
         layout_stability: the lowest 2D IoU between the reference's layout and the layouts
-            of the reference logits plus ± tolerance-sized noise, when measured (the export
+            of the reference logits plus noise up to the tolerance, when measured (the export
             check does so when ``layout_iou_2d`` is below its bound): how far an exact export
             could move this input's layout. An ill-conditioned density (a random image's)
             moves its layout under noise far below the logit tolerance.
@@ -62,7 +62,7 @@ class ParityCase:
         """One line for the CLI report."""
         layout = f"layout 2D IoU {self.layout_iou_2d:.5f}" if self.layout_iou_2d is not None else self.layout_note
         if self.layout_stability is not None:
-            layout += f" (reference under tolerance-sized noise: {self.layout_stability:.5f})"
+            layout += f" (reference under noise up to the tolerance: {self.layout_stability:.5f})"
         noise = "" if self.float32_noise is None else f", reference float32 vs float64 {self.float32_noise:.2e}"
         return (
             f"{self.name:>16}: max |Δlogit| {self.max_abs_diff:.2e} (max |logit| {self.max_abs_logit:.3g}{noise}), "
@@ -111,14 +111,20 @@ def _layout_iou(
         return 0.0, f"invalid polygon: {exc}"
 
 
-STABILITY_DRAWS = 3
-"""Noise draws per input in ``layout_stability`` (the lowest IoU over them is kept)."""
+STABILITY_DRAWS = 8
+"""Noise draws per amplitude in ``layout_stability`` (the lowest IoU over all of them is kept)."""
 
 
-def layout_stability(reference: Outputs, amplitude: float, seed: int = 0, decoder: str = "seg2reg") -> Optional[float]:
+def layout_stability(
+    reference: Outputs, amplitudes: Sequence[float], seed: int = 0, decoder: str = "seg2reg"
+) -> Optional[float]:
     """The lowest 2D IoU between the layout of the ``reference`` outputs (a Seg2Reg (h, w) logit
-    map) and those of ``reference + amplitude · s``, s random ±1 values on every output, over
-    ``STABILITY_DRAWS`` draws.
+    map) and those of ``reference + a · s``, s random ±1 values on every output, over
+    ``STABILITY_DRAWS`` draws at each amplitude ``a``.
+
+    An ill-conditioned layout flips on noise of any size, so the export's own |Δlogit| is one of
+    the amplitudes: three draws at the tolerance alone once missed a flip that half the draws at
+    the export's |Δlogit| showed, and a fine-tuned model that matched torch was not written.
 
     Returns:
         The IoU, or None when ``reference`` gives no room.
@@ -129,12 +135,11 @@ def layout_stability(reference: Outputs, amplitude: float, seed: int = 0, decode
     except NoValidLayoutError:
         return None
     rng = np.random.default_rng(seed)
+    signs = np.array([-1.0, 1.0], dtype=np.float32)
     ious = []
-    for _ in range(STABILITY_DRAWS):
+    for amplitude in np.repeat(np.asarray(amplitudes, dtype=np.float32), STABILITY_DRAWS):
         moved_outputs = {
-            name: (value + amplitude * rng.choice(np.array([-1.0, 1.0], dtype=np.float32), size=value.shape)).astype(
-                np.float32
-            )
+            name: (value + amplitude * rng.choice(signs, size=value.shape)).astype(np.float32)
             for name, value in outputs.items()
         }
         try:

@@ -239,15 +239,33 @@ def test_an_ill_conditioned_layout_is_judged_against_its_own_stability() -> None
     assert not parity_case_passes(wrong_logits)  # bound 1e-4 + 1e-5·11 = 2.1e-4
 
 
+def test_an_exact_export_of_a_layout_that_flips_on_tiny_noise_passes() -> None:
+    """A reference whose layout moves under noise of the export's own size (3e-5, far inside the
+    tolerance): three draws at the tolerance alone kept IoU 0.99998 and failed this export."""
+    from seg2reg.model.export import with_layout_stability
+    from seg2reg.model.parity import compare
+    from seg2reg.service.core.geometry.layout_maps import density_logits_from_layout
+
+    box = np.array([[-2.0, -1.5], [2.5, -1.5], [2.5, 2.0], [-2.0, 2.0]])
+    room = density_logits_from_layout(box, 2.8, 64, 128)
+    reference = (room + np.random.default_rng(1).normal(0.0, 3.0, size=room.shape)).astype(np.float32)
+    signs = np.random.default_rng(100).choice([-1.0, 1.0], size=room.shape)
+    exact = compare("ill-conditioned", reference, (reference + 3e-5 * signs).astype(np.float32))
+    assert exact.layout_iou_2d is not None and exact.layout_iou_2d < 0.999
+    assert parity_case_passes(with_layout_stability(exact, reference))
+    wrong = compare("ill-conditioned", reference, (reference + 1e-3 * signs).astype(np.float32))
+    assert not parity_case_passes(with_layout_stability(wrong, reference))
+
+
 def test_layout_stability_separates_a_room_from_noise() -> None:
     from seg2reg.model.parity import layout_stability
     from seg2reg.service.core.geometry.layout_maps import density_logits_from_layout
 
     box = np.array([[-2.0, -1.5], [2.5, -1.5], [2.5, 2.0], [-2.0, 2.0]])
     room = density_logits_from_layout(box, 2.8, 64, 128).astype(np.float32)
-    assert layout_stability(room, 2e-4) > 0.9999
+    assert layout_stability(room, (2e-4,)) > 0.9999
     noise = np.random.default_rng(3).normal(0.0, 3.0, size=(64, 128)).astype(np.float32)
-    assert layout_stability(noise, 2e-4) < 0.999
+    assert layout_stability(noise, (2e-4,)) < 0.999
 
 
 def test_an_8_bit_model_requantized_to_7_bits_keeps_its_weights_and_runs_exactly(tmp_path: Path) -> None:
