@@ -28,6 +28,7 @@ import torch
 from seg2reg.data.labelled import labels_digest, load_labelled_dir
 from seg2reg.model.checkpoint import load_checkpoint, save_checkpoint
 from seg2reg.model.export import ExportReport, export_onnx
+from seg2reg.model.onnx_file import ExportError
 from seg2reg.model.onnx_restore import read_metadata, restore_network
 from seg2reg.model.training import state
 from seg2reg.model.training.config import TrainConfig
@@ -254,13 +255,16 @@ def adapt(
         "n_labelled": len(training),
         "recipe": dataclasses.asdict(recipe),
     }
-    trained = load_checkpoint(run_dir / state.LAST_CHECKPOINT)
+    last = run_dir / state.LAST_CHECKPOINT
+    trained = load_checkpoint(last)
     trained = dataclasses.replace(trained, train_config={**trained.train_config, "provenance": provenance})
-    report = export_onnx(
-        trained,
-        model_path,
-        height=config.model.input_height,
-        name=f"{parent_name}-finetuned",
-    )
+    try:
+        report = export_onnx(trained, model_path, height=config.model.input_height, name=f"{parent_name}-finetuned")
+    except ExportError as exc:
+        hint = (
+            f"the trained weights are kept in {last}: `seg2reg export-onnx {last} --out model.onnx` "
+            "exports them, without the provenance"
+        )
+        raise ExportError(f"{exc.message}\n{hint}") from exc
     holdout = score_holdout(parent, model_path, root, recipe)
     return AdaptResult(result, report, model_path, len(training), labels_sha256, holdout)

@@ -60,3 +60,21 @@ def test_a_bad_label_stops_before_anything_is_written(tmp_path: Path) -> None:
     with pytest.raises(DatasetError, match="clockwise"):
         adapt(labels, tmp_path / "run", AdaptRecipe(steps=1), show_progress=False)
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.slow
+def test_a_failed_export_names_the_kept_weights(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from seg2reg.model.onnx_file import ExportError
+    from seg2reg.model.training import adapt as adapt_module
+
+    def failing_export(*args: object, **kwargs: object) -> None:
+        raise ExportError("parity check failed, nothing written")
+
+    monkeypatch.setattr(adapt_module, "export_onnx", failing_export)
+    labels = _labelled_folder(tmp_path / "labels", n=2)
+    recipe = AdaptRecipe(steps=1, batch_size=2, image_height=64, workers=0, warmup_steps=1)
+    with pytest.raises(ExportError, match="parity check failed") as raised:
+        adapt(labels, tmp_path / "run", recipe, show_progress=False)
+    last = tmp_path / "run" / "last.pt"
+    assert f"kept in {last}" in raised.value.message and last.is_file()
+    assert not (tmp_path / "run" / "model.onnx").exists()
