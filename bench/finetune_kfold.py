@@ -42,10 +42,16 @@ from seg2reg.data.registry import build_dataset
 from seg2reg.data.zind import ZindFilter, zind_records
 from seg2reg.evaluation.evaluate import evaluate, summarise
 from seg2reg.evaluation.visualization import write_visualisation
+from seg2reg.model.export import export_onnx
+from seg2reg.model.onnx_restore import restore_network
 from seg2reg.model.training.adapt import AdaptRecipe, adapt
 from seg2reg.service.runtime.predictor import BUNDLED_MODEL_PATH, LayoutPredictor
 
 DATA = Path(os.environ.get("SEG2REG_DATA", "../shared/data"))
+AT_HEIGHT = "parent_at_height"
+"""The role of the parent's own weights exported at the recipe's input height, untrained."""
+FORGETTING = {"parent": "bundled_forgetting", AT_HEIGHT: "parent_at_height_forgetting"}
+"""The ``results.json`` key of each parent role's synthetic and MatterportLayout scores."""
 CURVE = (4, 8, 16)
 SYNTH_TEST_SEED = 5_000_000
 
@@ -131,6 +137,18 @@ def score(model: Path, samples, viz: Path | None = None) -> dict:
     return summarise(evaluate(LayoutPredictor(model), samples, on_sample=picture), {"model": str(model)})
 
 
+def parent_at_height(height: int | None, work: Path) -> Path | None:
+    """The parent's weights exported at the fold models' input height, untrained (what the
+    resolution alone does), or None at the parent's own height."""
+    if height is None or height == LayoutPredictor(BUNDLED_MODEL_PATH).metadata.input_height:
+        return None
+    path = work / f"parent-{height}x{2 * height}.onnx"
+    if not path.exists():
+        network, _ = restore_network(BUNDLED_MODEL_PATH)
+        export_onnx(network, path, height=height, name=f"bundled-at-{height}x{2 * height}")
+    return path
+
+
 def brief(report: dict) -> dict:
     return {key: report[key] for key in ("n", "iou_2d", "iou_3d", "height_abs_error")}
 
@@ -170,19 +188,22 @@ def run_fold(
     work: Path,
     results: dict,
     extra_sets: dict,
+    parents: dict[str, Path],
     viz: bool = False,
 ) -> None:
-    """Fine-tune and score each training size of one fold; with ``viz``, the held-out raw rooms'
-    pictures of the parent and the all-panoramas model go to ``work/viz-{parent,finetuned}``."""
+    """Score the ``parents`` (role → model) and fine-tune and score each training size of one
+    fold; with ``viz``, the held-out raw rooms' pictures of the parent and the all-panoramas model
+    go to ``work/viz-{parent,finetuned}``."""
     tests = {name: load_labelled_dir(folders[f"test-{name}"]) for name in ("raw", "visible")}
     key = f"fold{fold}"
     entry = results.setdefault(key, {"runs": {}})
     if viz:
         score(BUNDLED_MODEL_PATH, tests["raw"], work / "viz-parent")
-    if "parent" not in entry:
-        reports = {name: score(BUNDLED_MODEL_PATH, samples) for name, samples in tests.items()}
-        entry["parent"] = {name: brief(r) for name, r in reports.items()}
-        entry["parent_samples"] = {name: r["samples"] for name, r in reports.items()}
+    for role, model in parents.items():
+        if role not in entry:
+            reports = {name: score(model, samples) for name, samples in tests.items()}
+            entry[role] = {name: brief(r) for name, r in reports.items()}
+            entry[f"{role}_samples"] = {name: r["samples"] for name, r in reports.items()}
     for size in [name for name in folders if name.startswith("train-")]:
         if size in entry["runs"]:
             continue
@@ -210,8 +231,8 @@ def yield_results(results: dict, work: Path) -> None:
 
 
 def pooled_reports(results: dict, work: Path) -> None:
-    """Per-panorama reports of parent and fine-tuned models over all folds, for ``seg2reg compare``."""
-    for role in ("parent", "finetuned"):
+    """Per-panorama reports of the parents and fine-tuned models over all folds, for ``seg2reg compare``."""
+    for role in ("parent", AT_HEIGHT, "finetuned"):
         for name in ("raw", "visible"):
             samples = [
                 s
@@ -235,21 +256,23 @@ def _cell(value: float | None) -> str:
     return "–" if value is None else f"{value:.3f}"
 
 
-def report_tables(results: dict) -> str:
-    """Markdown: the per-fold table (parent vs fine-tuned, raw and visible), the means, the
-    learning curve and the forgetting figures, from a ``results.json``."""
-    folds = [k for k in sorted(results) if k[4:].isdigit() and results[k].get("runs")]
+def _fold_keys(results: dict) -> list[str]:
+    return [k for k in sorted(results) if k[4:].isdigit() and results[k].get("runs")]
+
+
+def _fold_table(results: dict, role: str, label: str) -> list[str]:
+    """Per fold: ``role``'s scores (``label`` names it) → the all-panoramas model's, and their means."""
     lines = [
-        "| fold | held-out rooms | test panos | train panos | raw: bundled → tuned | visible: bundled → tuned |",
+        f"| fold | held-out rooms | test panos | train panos | raw: {label} → tuned | visible: {label} → tuned |",
         "|---|---|---|---|---|---|",
     ]
     means: dict[str, list[float]] = {"pr": [], "fr": [], "pv": [], "fv": []}
-    for key in folds:
+    for key in _fold_keys(results):
         fold, run = results[key], results[key]["runs"].get("train-all")
-        if run is None:
+        if run is None or role not in fold:
             continue
         rooms = ", ".join(r.removeprefix("complete_room_") for r in results["folds"][int(key[4:])])
-        parent = fold["parent"]
+        parent = fold[role]
         lines.append(
             f"| {key[4:]} | {rooms} | {run['raw']['n']} | {run['n_train']} | "
             f"{_cell(parent['raw']['iou_2d'])} → {_cell(run['raw']['iou_2d'])} | "
@@ -267,32 +290,46 @@ def report_tables(results: dict) -> str:
         lines.append(
             f"| mean of folds | | | | {mean['pr']:.3f} → {mean['fr']:.3f} | {mean['pv']:.3f} → {mean['fv']:.3f} |"
         )
-    lines += [
-        "",
-        "| fold | " + " | ".join(f"{n} panos" for n in CURVE) + " | all |",
-        "|---|" + "---|" * (len(CURVE) + 1),
-    ]
-    for key in folds:
+    return lines
+
+
+def _curve_table(results: dict) -> list[str]:
+    lines = ["| fold | " + " | ".join(f"{n} panos" for n in CURVE) + " | all |", "|---|" + "---|" * (len(CURVE) + 1)]
+    for key in _fold_keys(results):
         runs = results[key]["runs"]
         cells = [_cell(runs[f"train-{n}"]["raw"]["iou_2d"]) if f"train-{n}" in runs else "–" for n in CURVE]
-        lines.append(
-            f"| {key[4:]} | "
-            + " | ".join(cells)
-            + f" | {_cell(runs.get('train-all', {}).get('raw', {}).get('iou_2d'))} |"
-        )
-    bundled = results.get("bundled_forgetting", {})
-    lines += [
-        "",
+        everything = _cell(runs.get("train-all", {}).get("raw", {}).get("iou_2d"))
+        lines.append(f"| {key[4:]} | " + " | ".join(cells) + f" | {everything} |")
+    return lines
+
+
+def _forgetting_table(results: dict, at_height: str) -> list[str]:
+    lines = [
         "| model | synthetic test (40 rooms) | MatterportLayout example | minutes to fine-tune |",
         "|---|---|---|---|",
     ]
-    synthetic, mp3d = bundled.get("synthetic", {}).get("iou_2d"), bundled.get("mp3d", {}).get("iou_2d")
-    lines.append(f"| bundled | {_cell(synthetic)} | {_cell(mp3d)} | |")
-    for key in folds:
+    for role, label in (("parent", "bundled"), (AT_HEIGHT, f"bundled at {at_height}")):
+        scores = results.get(FORGETTING[role])
+        if scores is not None:
+            lines.append(f"| {label} | {_cell(scores['synthetic']['iou_2d'])} | {_cell(scores['mp3d']['iou_2d'])} | |")
+    for key in _fold_keys(results):
         run = results[key]["runs"].get("train-all")
         if run is not None and "synthetic" in run:
             synthetic, mp3d = run["synthetic"]["iou_2d"], run["mp3d"]["iou_2d"]
             lines.append(f"| fold {key[4:]} | {_cell(synthetic)} | {_cell(mp3d)} | {run['minutes']} |")
+    return lines
+
+
+def report_tables(results: dict) -> str:
+    """Markdown: the per-fold table (parent vs fine-tuned, raw and visible) and its means, the same
+    against the parent at the fold models' input height when measured, the learning curve and the
+    forgetting figures, from a ``results.json``."""
+    height = results.get("setup", {}).get("recipe", {}).get("image_height")
+    at_height = f"{height}×{2 * height}" if height else ""
+    lines = _fold_table(results, "parent", "bundled")
+    if any(AT_HEIGHT in results[key] for key in _fold_keys(results)):
+        lines += ["", *_fold_table(results, AT_HEIGHT, f"bundled at {at_height}")]
+    lines += ["", *_curve_table(results), "", *_forgetting_table(results, at_height)]
     return "\n".join(lines)
 
 
@@ -332,15 +369,18 @@ def main() -> None:
     folds = grouped_folds(rooms, args.k)
     results["folds"] = folds
     extra_sets = forgetting_sets(args.out)
-    if "bundled_forgetting" not in results:
-        results["bundled_forgetting"] = {name: brief(score(BUNDLED_MODEL_PATH, s)) for name, s in extra_sets.items()}
+    at_height = parent_at_height(args.image_height, args.out)
+    parents = {"parent": BUNDLED_MODEL_PATH, **({AT_HEIGHT: at_height} if at_height else {})}
+    for role, model in parents.items():
+        if FORGETTING[role] not in results:
+            results[FORGETTING[role]] = {name: brief(score(model, s)) for name, s in extra_sets.items()}
     for fold, test_rooms in enumerate(folds):
         if args.folds is not None and fold not in args.folds:
             continue
         folders = fold_folders(rooms, test_rooms, args.out / f"fold{fold}", seed=fold)
         if args.no_curve:
             folders = {k: v for k, v in folders.items() if not k.startswith("train-") or k == "train-all"}
-        run_fold(fold, folders, recipe, args.out / f"fold{fold}", results, extra_sets, args.viz)
+        run_fold(fold, folders, recipe, args.out / f"fold{fold}", results, extra_sets, parents, args.viz)
         yield_results(results, args.out)
     pooled_reports(results, args.out)
     yield_results(results, args.out)
