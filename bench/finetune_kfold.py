@@ -14,11 +14,13 @@ For each fold this script:
    behind ``seg2reg finetune``), with the recipe given on the command line;
 3. scores the parent and each fold model on the held-out raw and visible layouts, and the
    all-panoramas model also on the synthetic test rooms and the MatterportLayout example
-   (forgetting), with ``seg2reg.evaluation.evaluate`` (what ``seg2reg evaluate`` runs).
+   (forgetting), with ``seg2reg.evaluation.evaluate`` (what ``seg2reg evaluate`` runs). When the
+   recipe's ``--image-height`` is not the parent's, the parent's own weights exported at that
+   height, untrained, are scored on the same sets: what the resolution alone costs.
 
 Results go to ``--out/results.json`` as they come (a rerun skips the runs already there), and
-the pooled per-panorama reports to ``--out/pooled-{parent,finetuned}-{raw,visible}.json`` for
-``seg2reg compare``.
+the pooled per-panorama reports to ``--out/pooled-{parent,parent_at_height,finetuned}-{raw,visible}.json``
+for ``seg2reg compare``.
 
     python bench/finetune_kfold.py --out /tmp/kfold --image-height 128 --steps 300
 """
