@@ -33,9 +33,9 @@ def finetune(
         float, typer.Option(min=0.0, max=0.95, help="Share of rendered rooms in each batch (against forgetting).")
     ] = 0.25,
     image_height: Annotated[
-        int,
-        typer.Option(min=32, help="Training and export height H (W = 2H); 128 measured best on held-out rooms."),
-    ] = 128,
+        Optional[int],
+        typer.Option(min=32, help="Training and export height H (W = 2H); default: the parent model's."),
+    ] = None,
     holdout_fraction: Annotated[
         float, typer.Option(min=0.0, max=0.9, help="Share of room groups held out to score before/after.")
     ] = 0.0,

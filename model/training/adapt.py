@@ -57,9 +57,10 @@ class AdaptRecipe:
         backbone_lr_scale: the backbone's learning rate over the head's.
         frozen_stages: leading backbone stages kept fixed (``FinetuneConfig``).
         synthetic_fraction: share of each batch drawn from rendered rooms, against forgetting.
-        image_height: training and export resolution H (W = 2H); None: the parent's input size.
-            128 scored best on held-out real rooms in the K-fold measurement (``docs/finetune.md``,
-            "Variations": against 256 with two frozen stages), at 4× less compute than 256.
+        image_height: training and export resolution H (W = 2H); None, the default: the
+            parent's input size. A smaller one costs what the parent knows at full resolution,
+            on every room the labels do not cover (``docs/finetune.md``, "What the half
+            resolution costs"), for about 4× less compute at half the height.
         holdout_fraction: share of the folder's groups held out for the before/after score.
         seed: training and split seed.
         workers: data-loader worker processes.
@@ -73,7 +74,7 @@ class AdaptRecipe:
     backbone_lr_scale: float = 0.5
     frozen_stages: int = 0
     synthetic_fraction: float = 0.25
-    image_height: Optional[int] = 128
+    image_height: Optional[int] = None
     holdout_fraction: float = 0.0
     seed: int = 0
     workers: int = 1
