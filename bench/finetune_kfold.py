@@ -22,7 +22,7 @@ Results go to ``--out/results.json`` as they come (a rerun skips the runs alread
 the pooled per-panorama reports to ``--out/pooled-{parent,parent_at_height,finetuned}-{raw,visible}.json``
 for ``seg2reg compare``.
 
-    python bench/finetune_kfold.py --out /tmp/kfold --image-height 128 --steps 300
+    python bench/finetune_kfold.py --out /tmp/kfold-256 --steps 300 [--image-height 128] [--no-curve]
 """
 
 from __future__ import annotations
