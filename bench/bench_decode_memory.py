@@ -46,7 +46,8 @@ import numpy as np
 from numpy.typing import NDArray
 from PIL import Image
 
-from seg2reg.service.runtime.image_io import KNOWN_FORMATS, ImageLimits, decode_cost, jpeg_reduction, probe
+from seg2reg.service.runtime.image_formats import KNOWN_FORMATS, probe
+from seg2reg.service.runtime.image_io import ImageLimits, decode_cost, jpeg_reduction
 
 BOUND = 1.10
 """Largest accepted measured ÷ charged."""

@@ -64,7 +64,8 @@ from seg2reg.service.core.quality import layout_warnings
 from seg2reg.service.outputs import OUTPUT_FORMATS, OutputFormat, OutputSource
 from seg2reg.service.outputs.document import ModelInfo
 from seg2reg.service.outputs.record import Companion
-from seg2reg.service.runtime.image_io import IMAGE_SUFFIXES, read_image
+from seg2reg.service.runtime.image_formats import IMAGE_SUFFIXES
+from seg2reg.service.runtime.image_io import read_image
 from seg2reg.service.runtime.predictor import LayoutPredictor
 
 DOCUMENTS = {name: output for name, output in OUTPUT_FORMATS.items() if output.document}

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from seg2reg.data.errors import DatasetError
 from seg2reg.service.core.errors import Seg2RegError
-from seg2reg.service.runtime.image_io import file_size
+from seg2reg.service.runtime.image_formats import file_size
 
 PathLike = Union[str, Path]
 
@@ -23,7 +23,7 @@ _REDUCED_READ_FLAGS = (
 
 
 def image_size(path: PathLike) -> tuple[int, int]:
-    """(height, width) in pixels from the header, as the service reads it (``image_io.file_size``: JPEG,
+    """(height, width) in pixels from the header, as the service reads it (``image_formats.file_size``: JPEG,
     PNG, WebP, TIFF, BMP, PNM); other formats are decoded.
 
     Raises:

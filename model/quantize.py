@@ -33,7 +33,8 @@ from seg2reg.model.parity import ParityCase, compare_models, synthetic_inputs
 from seg2reg.service.core.decoders.seg2reg import OUTPUT_NAME
 from seg2reg.service.core.errors import InvalidImageError, InvalidParameterError
 from seg2reg.service.core.model_metadata import INPUT_NAME, ModelMetadata
-from seg2reg.service.runtime.image_io import DEFAULT_ASPECT_TOLERANCE, IMAGE_SUFFIXES, check_aspect
+from seg2reg.service.runtime.image_formats import IMAGE_SUFFIXES
+from seg2reg.service.runtime.image_io import DEFAULT_ASPECT_TOLERANCE, check_aspect
 from seg2reg.service.runtime.int8_kernels import SEVEN_BIT_WEIGHTS
 
 MAX_CALIBRATION_IMAGES = 64

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any, Iterable, Optional
 
 from seg2reg.service.core.errors import InvalidParameterError, MissingDependencyError
-from seg2reg.service.runtime.image_io import IMAGE_SUFFIXES
+from seg2reg.service.runtime.image_formats import IMAGE_SUFFIXES
 
 MANIFEST_SUFFIXES = (".csv", ".jsonl", ".parquet")
 PATH_COLUMNS = ("path", "uri")

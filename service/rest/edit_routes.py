@@ -37,7 +37,8 @@ from seg2reg.service.outputs.horizonnet_json import label_cor_text
 from seg2reg.service.rest.api import ERROR_RESPONSES, check_form_fields, get_settings_dependency, require_api_key
 from seg2reg.service.rest.negotiation import render_output
 from seg2reg.service.rest.settings import ServiceSettings
-from seg2reg.service.runtime.image_io import ImageLimits, decoded_bytes, header_size
+from seg2reg.service.runtime.image_formats import header_size
+from seg2reg.service.runtime.image_io import ImageLimits, decoded_bytes
 
 ExportName = Literal["json", "plan", "overlay", "mesh", "horizonnet", "label_cor"]
 MEDIA_TYPES = {

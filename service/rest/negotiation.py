@@ -18,7 +18,8 @@ from typing import Literal, Optional
 from seg2reg.service.core.errors import NotAcceptableError
 from seg2reg.service.core.layout import Layout
 from seg2reg.service.outputs import OUTPUT_FORMATS, OutputFormat, OutputSource
-from seg2reg.service.runtime.image_io import ImageLimits, header_size, read_image
+from seg2reg.service.runtime.image_formats import header_size
+from seg2reg.service.runtime.image_io import ImageLimits, read_image
 
 OUTPUT_NAMES: tuple[str, ...] = tuple(OUTPUT_FORMATS)
 OutputName = Literal[OUTPUT_NAMES]  # type: ignore[valid-type]

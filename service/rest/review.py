@@ -36,7 +36,7 @@ from seg2reg.service.core.files import write_atomically
 from seg2reg.service.outputs.document import ModelInfo
 from seg2reg.service.outputs.edits import MAX_DOCUMENT_BYTES, edited_document, edited_layout, parse_edited_layout
 from seg2reg.service.rest.api import require_api_key
-from seg2reg.service.runtime.image_io import format_suffixes
+from seg2reg.service.runtime.image_formats import format_suffixes
 
 EDITED_SUFFIX = ".edited.json"
 IMAGE_SUFFIXES = format_suffixes({"JPEG", "PNG", "WEBP"})

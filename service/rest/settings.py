@@ -17,13 +17,8 @@ from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from seg2reg.service.core.options import DEFAULT_ALIGN, DEFAULT_PLAN_SOURCE, TEST_TIME_VIEWS, AlignMode, PlanSource
 from seg2reg.service.runtime.cpus import available_cpus
-from seg2reg.service.runtime.image_io import (
-    DEFAULT_ASPECT_TOLERANCE,
-    DEFAULT_FORMATS,
-    DEFAULT_MAX_BYTES,
-    DEFAULT_MAX_PIXELS,
-    KNOWN_FORMATS,
-)
+from seg2reg.service.runtime.image_formats import DEFAULT_FORMATS, KNOWN_FORMATS
+from seg2reg.service.runtime.image_io import DEFAULT_ASPECT_TOLERANCE, DEFAULT_MAX_BYTES, DEFAULT_MAX_PIXELS
 
 ENV_PREFIX = "SEG2REG_"
 FORMAT_ALIASES = {"JPG": "JPEG", "HEIC": "HEIF", "TIF": "TIFF"}

@@ -45,7 +45,8 @@ from seg2reg.service.outputs import OutputFormat
 from seg2reg.service.rest.health import NOT_LOADED, WARM_UP_FAILED, ModelHealth, warm_up
 from seg2reg.service.rest.negotiation import render_output
 from seg2reg.service.runtime.blas import limit_blas_threads
-from seg2reg.service.runtime.image_io import DEFAULT_FORMATS, opencv_pixel_limit_env
+from seg2reg.service.runtime.image_formats import DEFAULT_FORMATS
+from seg2reg.service.runtime.image_io import opencv_pixel_limit_env
 from seg2reg.service.runtime.predictor import LayoutPredictor
 
 logger = logging.getLogger(__name__)

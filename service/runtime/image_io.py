@@ -1,22 +1,14 @@
 """Read an equirectangular panorama safely: byte cap, format, pixel cap and 2:1 check before decoding.
 
-**One view of the size.** The dimensions come from Pillow's header parse (``Image.open`` reads
-the header and stops; no pixel is decoded), the same libraries' view that the decoders take: a
-JPEG's first start-of-frame, a PNG's IHDR, a WebP's VP8/VP8L/VP8X canvas, a TIFF's first IFD with
-the *first* of duplicated width/length tags (as libtiff keeps). The pixel cap is checked on that
-size, so a small file that expands to gigapixels ("decompression bomb") is refused cheaply. Then
-OpenCV decodes; the decoded shape is checked against the header, and OpenCV's own pixel limit
-(``OPENCV_IO_MAX_IMAGE_PIXELS``, read once when cv2 is imported) is the decoder refusing before it
-allocates: the service's inference workers start with it set to the service's pixel cap
-(``opencv_pixel_limit_env``), so that even a header the two libraries read differently cannot
-make a worker allocate more than the cap.
-
-**Formats.** A panorama comes as JPEG, PNG, WebP or, from a phone, HEIC/HEIF (``DEFAULT_FORMATS``);
-TIFF, BMP and PNM (P1–P6) are accepted only when listed in ``ImageLimits.formats``
-(``SEG2REG_IMAGE_FORMATS``). HEIF is read by libheif through Pillow (``pillow-heif``, the ``heic``
-extra; its size from the same plugin's header parse): without it a HEIF upload is
-``InvalidImageError`` saying which extra to install.
-Anything else, an animated image (APNG, animated WebP) included, is ``InvalidImageError``.
+**One view of the size.** The dimensions come from Pillow's header parse (``image_formats.probe``:
+no pixel is decoded), the same libraries' view that the decoders take. The pixel cap is checked
+on that size, so a small file that expands to gigapixels ("decompression bomb") is refused
+cheaply. Then OpenCV decodes; the decoded shape is checked against the header, and OpenCV's own
+pixel limit (``OPENCV_IO_MAX_IMAGE_PIXELS``, read once when cv2 is imported) is the decoder
+refusing before it allocates: the service's inference workers start with it set to the service's
+pixel cap (``opencv_pixel_limit_env``), so that even a header the two libraries read differently
+cannot make a worker allocate more than the cap. Which formats are accepted is
+``image_formats``' (``ImageLimits.formats``).
 
 **What a decode costs** (``decode_cost``), measured per format by ``bench/bench_decode_memory.py``:
 the RGB output (at the JPEG reduction's scale) plus what the decoder holds beside it: a
@@ -26,24 +18,31 @@ about 6 bytes a pixel at 4:4:4), a lossless WebP its 4-byte ARGB picture; a HEIF
 ``HEIF_DECODE_BYTES_PER_PIXEL``. The encoded bytes count too.
 
 EXIF orientation is ignored: a panorama is used as stored, so that the header's size is the
-decoded size.
+decoded size. A panorama stored 1:2 whose orientation tag turns it to 2:1 for display is refused
+with that said, and how to store it upright.
 """
 
 from __future__ import annotations
 
-import io
 import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO, Iterable, Optional, Union
+from typing import Optional, Union
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from PIL import Image
 
 from seg2reg.service.core.errors import ImageTooLargeError, InvalidImageError, InvalidParameterError
+from seg2reg.service.runtime.image_formats import (
+    DEFAULT_FORMATS,
+    KNOWN_FORMATS,
+    QUARTER_TURN_ORIENTATIONS,
+    ImageHeader,
+    open_lazily,
+    probe,
+)
 
 ImageSource = Union[str, os.PathLike, bytes]
 """A path to an image file, or the encoded file content."""
@@ -61,32 +60,6 @@ MIN_IMAGE_HEIGHT = 64
 """Smallest accepted panorama height, pixels (64×128): below it no wall line is resolvable and the
 engine would return a room from a handful of pixels."""
 
-DEFAULT_FORMATS = frozenset({"JPEG", "PNG", "WEBP", "HEIF"})
-"""Formats accepted by default: those a panorama comes in."""
-OPTIONAL_FORMATS = frozenset({"TIFF", "BMP", "PNM"})
-"""Formats accepted only when a deployment lists them (``ImageLimits.formats``)."""
-KNOWN_FORMATS = DEFAULT_FORMATS | OPTIONAL_FORMATS
-_PILLOW_NAME = {
-    "JPEG": "JPEG", "PNG": "PNG", "WEBP": "WEBP", "HEIF": "HEIF", "TIFF": "TIFF", "BMP": "BMP", "PNM": "PPM",
-}  # fmt: skip
-FORMAT_SUFFIXES = {
-    "JPEG": (".jpg", ".jpeg"), "PNG": (".png",), "WEBP": (".webp",), "HEIF": (".heic", ".heif"),
-    "TIFF": (".tif", ".tiff"), "BMP": (".bmp",), "PNM": (".ppm", ".pgm", ".pnm"),
-}  # fmt: skip
-"""The file suffixes of each format, lower case: how a folder's panoramas are found (batch, predict, review)."""
-
-
-def format_suffixes(formats: Iterable[str]) -> tuple[str, ...]:
-    """The file suffixes of ``formats`` (names of ``KNOWN_FORMATS``), in ``FORMAT_SUFFIXES``' order."""
-    wanted = set(formats)
-    return tuple(suffix for fmt, suffixes in FORMAT_SUFFIXES.items() if fmt in wanted for suffix in suffixes)
-
-
-IMAGE_SUFFIXES = format_suffixes(KNOWN_FORMATS)
-"""The suffixes of every known format: a folder's file with one of them is taken for a panorama."""
-_HEIF_BRANDS = frozenset({b"heic", b"heix", b"heim", b"heis", b"hevc", b"hevx", b"mif1", b"msf1"})
-"""Major brands of an ISO-BMFF ``ftyp`` box that mean a HEIF still image (what a phone writes)."""
-_OUR_NAME = {pillow: ours for ours, pillow in _PILLOW_NAME.items()}
 
 OPENCV_PIXEL_LIMIT_VARIABLE = "OPENCV_IO_MAX_IMAGE_PIXELS"
 
@@ -102,9 +75,6 @@ HEIF_DECODE_BYTES_PER_PIXEL = 14
 """Peak bytes a HEIF decode holds per pixel: libheif's planes and its RGB picture, Pillow's image
 and the NumPy copy (pillow-heif 1.9.0, VmHWM growth over ``read_image``: 11.9 at 4096×2048,
 14.1 at 2048×1024)."""
-_SEQUENTIAL_HUFFMAN = (0xC0, 0xC1)
-"""Start-of-frame markers libjpeg decodes without buffering the image's coefficients (when the
-first scan holds every component)."""
 
 
 @dataclass(frozen=True)
@@ -136,25 +106,6 @@ class ImageLimits:
             )
 
 
-@dataclass(frozen=True)
-class ImageHeader:
-    """What the header says, as Pillow parsed it.
-
-    Attributes:
-        format: one of ``KNOWN_FORMATS``.
-        width, height: pixels.
-        components: a JPEG's (horizontal, vertical) sampling factor per component; () otherwise.
-        buffered: a JPEG whose decoder holds all its coefficients (progressive, arithmetic,
-            lossless or multi-scan), or a lossless WebP (its ARGB picture).
-    """
-
-    format: str
-    width: int
-    height: int
-    components: tuple[tuple[int, int], ...] = ()
-    buffered: bool = False
-
-
 def opencv_pixel_limit_env(max_pixels: int) -> dict[str, str]:
     """The environment that makes a process started with it refuse, in OpenCV's decoders, any image
     above ``max_pixels`` before allocating it (kept when the environment already sets a lower one)."""
@@ -183,7 +134,7 @@ def read_image(
     """
     data, name = _read_bytes(source, limits.max_bytes)
     header = probe(data, limits.formats, name)
-    _check_size(header.width, header.height, limits, name)
+    _check_size(header, limits, name)
     if header.format == "HEIF":
         return _decode_heif(data, header, name)
     scale, flags = jpeg_reduction(header, min_height)
@@ -201,7 +152,7 @@ def read_image(
 
 def _decode_heif(data: bytes, header: ImageHeader, name: str) -> NDArray[np.uint8]:
     """(H, W, 3) uint8 RGB of a HEIF still, decoded by libheif through Pillow (``pillow-heif``)."""
-    with _open(data, frozenset({"HEIF"}), name) as image:
+    with open_lazily(data, frozenset({"HEIF"}), name) as image:
         try:
             rgb = np.array(image.convert("RGB"))
         except Exception as exc:  # noqa: BLE001 — whatever libheif raises, the file is undecodable
@@ -215,19 +166,30 @@ def check_aspect(width: int, height: int, tolerance: float, name: str = "image")
     """Raise ``InvalidImageError`` unless W ≈ 2H within the relative ``tolerance``."""
     if height <= 0 or width <= 0:
         raise InvalidImageError(f"{name}: empty image ({width}×{height})")
-    if abs(width - 2 * height) > tolerance * 2 * height:
+    if not _is_two_to_one(width, height, tolerance):
         raise InvalidImageError(
             f"{name}: {width}×{height} is not a 2:1 equirectangular panorama (tolerance {tolerance:.1%})"
         )
 
 
-def _check_size(width: int, height: int, limits: ImageLimits, name: str) -> None:
+def _check_size(header: ImageHeader, limits: ImageLimits, name: str) -> None:
+    width, height = header.width, header.height
     if width * height > limits.max_pixels:
         raise ImageTooLargeError(
             f"{name}: {width}×{height} = {width * height} pixels exceeds the limit of {limits.max_pixels}"
         )
+    if header.orientation in QUARTER_TURN_ORIENTATIONS and _is_two_to_one(height, width, limits.aspect_tolerance):
+        raise InvalidImageError(
+            f"{name}: stored as {width}×{height}, which its EXIF orientation tag turns to {height}×{width} "
+            "for display; seg2reg reads the pixels as stored: save the panorama upright "
+            "(e.g. `exiftran -ai FILE`, or export it again without the rotation)"
+        )
     check_aspect(width, height, limits.aspect_tolerance, name)
     check_min_height(height, name)
+
+
+def _is_two_to_one(width: int, height: int, tolerance: float) -> bool:
+    return width > 0 and height > 0 and abs(width - 2 * height) <= tolerance * 2 * height
 
 
 def check_min_height(height: int, name: str = "image") -> None:
@@ -250,7 +212,7 @@ def decoded_bytes(data: bytes, limits: ImageLimits, min_height: Optional[int] = 
     if not data:
         raise InvalidImageError("image: empty file")
     header = probe(data, limits.formats)
-    _check_size(header.width, header.height, limits, "image")
+    _check_size(header, limits, "image")
     return decode_cost(header, jpeg_reduction(header, min_height)[0]) + len(data)
 
 
@@ -280,119 +242,6 @@ def _jpeg_coefficient_bytes(header: ImageHeader) -> int:
         blocks_high = math.ceil(header.height * v / (8 * v_max))
         total += (-(-blocks_wide // h) * h) * (-(-blocks_high // v) * v) * 64 * 2
     return total
-
-
-def probe(data: bytes, formats: frozenset[str] = KNOWN_FORMATS, name: str = "image") -> ImageHeader:
-    """The header of ``data`` as Pillow parses it (no pixel decoded), for an image in ``formats``.
-
-    Raises:
-        InvalidImageError: not an image of ``formats``, a malformed or truncated header, or an
-            animated image.
-        ImageTooLargeError: a header declaring more pixels than Pillow will even describe.
-    """
-    image = _open(data, formats, name)
-    with image:
-        fmt = _OUR_NAME[image.format]
-        width, height = image.size
-        if getattr(image, "n_frames", 1) != 1:
-            raise InvalidImageError(f"{name}: an animated {fmt} is not a panorama (send a single still image)")
-        components: tuple[tuple[int, int], ...] = ()
-        buffered = False
-        if fmt == "JPEG":
-            components = tuple((int(layer[1]), int(layer[2])) for layer in image.layer)
-            buffered = bool(image.info.get("progressive")) or _jpeg_buffers_coefficients(data, len(components))
-        elif fmt == "WEBP":
-            buffered = data[12:16] == b"VP8L" or (data[12:16] == b"VP8X" and b"VP8L" in data[30:64])
-    if width <= 0 or height <= 0:
-        raise InvalidImageError(f"{name}: malformed or truncated image header")
-    return ImageHeader(fmt, width, height, components, buffered)
-
-
-def file_size(path: Union[str, os.PathLike], formats: frozenset[str] = KNOWN_FORMATS) -> tuple[int, int]:
-    """(width, height) of the image file at ``path`` from Pillow's header parse (the file is read only
-    as far as its header); ``InvalidImageError`` as ``probe``."""
-    with open(path, "rb") as stream:
-        with _open(stream, formats, str(path)) as image:
-            return image.size
-
-
-def _open(data: Union[bytes, BinaryIO], formats: frozenset[str], name: str) -> Image.Image:
-    """Pillow's lazily opened image of ``data`` (its plugin for the format whose signature ``data``
-    starts with, as ``Image.open`` runs it, less Pillow's own bomb check: ``_check_size`` is ours),
-    or our own error for what it cannot open."""
-    Image.init()
-    stream = io.BytesIO(data) if isinstance(data, bytes) else data
-    prefix = stream.read(16)
-    for fmt in sorted(formats):
-        if _signature(prefix, fmt):
-            if fmt == "HEIF" and not _heif_plugin():
-                raise InvalidImageError(
-                    f"{name}: HEIF images need the optional pillow-heif package (pip install 'seg2reg[heic]')"
-                )
-            try:
-                stream.seek(0)
-                return Image.OPEN[_PILLOW_NAME[fmt]][0](stream, "")
-            except Exception as exc:  # noqa: BLE001 — whatever the plugin raises, the header is unusable
-                raise InvalidImageError(f"{name}: malformed or truncated image header") from exc
-    accepted = ", ".join(sorted(formats))
-    known = next((fmt for fmt in sorted(KNOWN_FORMATS - formats) if _signature(prefix, fmt)), None)
-    if known is not None:
-        raise InvalidImageError(
-            f"{name}: {known} images are not accepted here (accepted: {accepted}; SEG2REG_IMAGE_FORMATS lists them)"
-        )
-    raise InvalidImageError(f"{name}: unsupported image format (accepted: {accepted})")
-
-
-def _signature(prefix: bytes, fmt: str) -> bool:
-    """Whether a file starting with ``prefix`` is what Pillow's plugin for ``fmt`` expects (its
-    ``accept`` test; for HEIF, whose plugin is optional, the ``ftyp`` box's major brand)."""
-    if fmt == "HEIF":
-        return prefix[4:8] == b"ftyp" and prefix[8:12] in _HEIF_BRANDS
-    accept = Image.OPEN[_PILLOW_NAME[fmt]][1]
-    return accept is None or bool(accept(prefix))
-
-
-def _heif_plugin() -> bool:
-    """Whether Pillow can open HEIF: ``pillow-heif`` is installed (its opener registered here)."""
-    try:
-        import pillow_heif
-    except ImportError:
-        return False
-    if "HEIF" not in Image.OPEN:
-        pillow_heif.options.DECODE_THREADS = 1  # libheif on one thread, as OpenCV in an inference worker
-        pillow_heif.register_heif_opener()
-    return True
-
-
-def _jpeg_buffers_coefficients(data: bytes, components: int) -> bool:
-    """Whether libjpeg holds the whole image's coefficients: a frame other than sequential Huffman,
-    or a first scan without every component (a multi-scan image). Walks the marker segments (their
-    lengths skip an EXIF thumbnail) to the first start-of-scan; anything unexpected counts as
-    buffering, the dearer case."""
-    position, frame = 2, None
-    while position + 4 <= len(data):
-        if data[position] != 0xFF:
-            return True
-        marker = data[position + 1]
-        if marker == 0xFF:
-            position += 1
-            continue
-        if 0xD0 <= marker <= 0xD7 or marker == 0x01:
-            position += 2
-            continue
-        length = int.from_bytes(data[position + 2 : position + 4], "big")
-        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
-            frame = marker
-        elif marker == 0xDA:
-            return frame not in _SEQUENTIAL_HUFFMAN or position + 4 >= len(data) or data[position + 4] < components
-        position += 2 + length
-    return True
-
-
-def header_size(data: bytes, name: str = "image", formats: frozenset[str] = KNOWN_FORMATS) -> tuple[int, int]:
-    """(width, height) in pixels from the file header (``probe``)."""
-    header = probe(data, formats, name)
-    return header.width, header.height
 
 
 def _read_bytes(source: ImageSource, max_bytes: int) -> tuple[bytes, str]:

@@ -60,9 +60,9 @@ from seg2reg.service.core.layout import Layout
 from seg2reg.service.core.model_metadata import INPUT_NAME, ModelMetadata
 from seg2reg.service.core.options import AlignMode, LayoutOptions
 from seg2reg.service.runtime.blas import one_blas_thread
+from seg2reg.service.runtime.image_formats import DEFAULT_FORMATS
 from seg2reg.service.runtime.image_io import (
     DEFAULT_ASPECT_TOLERANCE,
-    DEFAULT_FORMATS,
     DEFAULT_MAX_BYTES,
     DEFAULT_MAX_PIXELS,
     ImageLimits,
@@ -137,7 +137,7 @@ class LayoutPredictor:
         aspect_tolerance: accepted |W − 2H| / 2H of input images.
         max_pixels: largest accepted input image H·W, checked before decoding.
         max_bytes: largest accepted encoded image, bytes.
-        image_formats: accepted image formats (``image_io.KNOWN_FORMATS``; default JPEG, PNG, WebP, HEIF).
+        image_formats: accepted image formats (``image_formats.KNOWN_FORMATS``; default JPEG, PNG, WebP, HEIF).
 
     Raises:
         InvalidModelError: missing or unreadable file, missing or malformed seg2reg

@@ -60,7 +60,8 @@ def test_the_worst_files_are_refused_within_an_address_space_limit() -> None:
         f"""
         import json, resource, sys
         from seg2reg.service.core.errors import Seg2RegError
-        from seg2reg.service.runtime.image_io import KNOWN_FORMATS, ImageLimits, read_image
+        from seg2reg.service.runtime.image_formats import KNOWN_FORMATS
+        from seg2reg.service.runtime.image_io import ImageLimits, read_image
         import numpy as np, cv2
         with open("/proc/self/status") as status:
             vm = next(int(line.split()[1]) * 1024 for line in status if line.startswith("VmSize:"))

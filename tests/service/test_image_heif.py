@@ -12,14 +12,8 @@ from fastapi.testclient import TestClient
 from PIL import Image
 
 from seg2reg.service.core.errors import InvalidImageError
-from seg2reg.service.runtime.image_io import (
-    DEFAULT_FORMATS,
-    HEIF_DECODE_BYTES_PER_PIXEL,
-    ImageLimits,
-    decode_cost,
-    probe,
-    read_image,
-)
+from seg2reg.service.runtime.image_formats import DEFAULT_FORMATS, probe
+from seg2reg.service.runtime.image_io import HEIF_DECODE_BYTES_PER_PIXEL, ImageLimits, decode_cost, read_image
 
 HEIGHT = 128
 

@@ -16,16 +16,14 @@ import pytest
 from PIL import Image
 
 from seg2reg.service.core.errors import ImageTooLargeError, InvalidImageError, InvalidParameterError
+from seg2reg.service.runtime.image_formats import KNOWN_FORMATS, file_size, probe
 from seg2reg.service.runtime.image_io import (
-    KNOWN_FORMATS,
     OPENCV_PIXEL_LIMIT_VARIABLE,
     ImageLimits,
     check_aspect,
     decode_cost,
     decoded_bytes,
-    file_size,
     opencv_pixel_limit_env,
-    probe,
     read_image,
 )
 from tests.service.oracle_model import encode_image, random_panorama
@@ -145,6 +143,32 @@ def test_aspect_tolerance_is_configurable() -> None:
     assert read_image(data, ImageLimits(aspect_tolerance=0.05)).shape == (100, 210, 3)
     with pytest.raises(InvalidImageError):
         check_aspect(210, 100, 0.049)
+
+
+@pytest.mark.parametrize("fmt", ["JPEG", "WEBP", "PNG"])
+def test_a_panorama_stored_on_its_side_with_an_exif_turn_is_refused_saying_so(fmt: str) -> None:
+    stored = Image.fromarray(np.zeros((128, 64, 3), dtype=np.uint8))
+    exif = Image.Exif()
+    exif[0x0112] = 6  # rotate 90° clockwise to display: shown 128×64, a 2:1 panorama
+    turned, plain = io.BytesIO(), io.BytesIO()
+    stored.save(turned, fmt, exif=exif.tobytes())
+    stored.save(plain, fmt)
+    assert probe(turned.getvalue()).orientation == 6
+    with pytest.raises(InvalidImageError, match="stored as 64×128, which its EXIF orientation tag turns to 128×64"):
+        read_image(turned.getvalue())
+    with pytest.raises(InvalidImageError, match="stored as 64×128"):
+        decoded_bytes(turned.getvalue(), ImageLimits())
+    with pytest.raises(InvalidImageError, match="64×128 is not a 2:1 equirectangular panorama"):
+        read_image(plain.getvalue())
+
+
+def test_an_unreadable_exif_block_counts_as_no_orientation() -> None:
+    data = bytearray(encode_image(random_panorama(64), ".jpg"))
+    app1 = b"Exif\x00\x00" + b"\xff" * 12
+    segment = b"\xff\xe1" + (len(app1) + 2).to_bytes(2, "big") + app1
+    data[2:2] = segment
+    assert probe(bytes(data)).orientation == 1
+    assert read_image(bytes(data)).shape == (64, 128, 3)
 
 
 def test_byte_cap_applies_to_bytes_and_files(tmp_path: Path) -> None:
