@@ -109,22 +109,46 @@ def plan_tasks(
     """(tasks to compute, error rows of inputs with invalid options, inputs already done)."""
     tasks, invalid, skipped = [], [], 0
     files_dir = str((config.out / FILES_DIR).resolve())
+    effective = _EffectiveOptions(config, model)
     for item in inputs:
         try:
-            options = config.options.replace(**dict(item.overrides))
+            options, key, options_json = effective.of(item.overrides)
         except (Seg2RegError, TypeError) as exc:
             overrides = json.dumps(dict(item.overrides))
             context = RowContext(item.uri, item.input_id, "", overrides, model.name, model.sha256)
             message = exc.message if isinstance(exc, Seg2RegError) else str(exc)
             invalid.append(error_row(context, InvalidParameterError.code, f"{item.uri}: options: {message}"))
             continue
-        key, options_json = options_key(options, model.sha256, config.writes)
         if _is_done(item, key, done.get(item.input_id), config.retry_failed, config.setup.limits.max_bytes):
             skipped += 1
             continue
         context = RowContext(item.uri, item.input_id, key, options_json, model.name, model.sha256)
         tasks.append(BatchTask(context, options, item.name, config.writes, files_dir))
     return tasks, invalid, skipped
+
+
+class _EffectiveOptions:
+    """An input's options, ``options_key`` and options JSON from its manifest overrides, worked out
+    once per distinct overrides (an archive's inputs mostly share the job's own)."""
+
+    def __init__(self, config: BatchConfig, model: ModelIdentity) -> None:
+        self.config, self.model = config, model
+        self._known: dict[tuple[tuple[str, Any], ...], tuple[LayoutOptions, str, str]] = {}
+
+    def of(self, overrides: tuple[tuple[str, Any], ...]) -> tuple[LayoutOptions, str, str]:
+        """Raises what ``LayoutOptions.replace`` raises for bad overrides (never cached)."""
+        try:
+            return self._known[overrides]
+        except KeyError:
+            pass
+        except TypeError:  # an unhashable value (a list from a JSON manifest): not cached
+            return self._work_out(overrides)
+        self._known[overrides] = self._work_out(overrides)
+        return self._known[overrides]
+
+    def _work_out(self, overrides: tuple[tuple[str, Any], ...]) -> tuple[LayoutOptions, str, str]:
+        options = self.config.options.replace(**dict(overrides))
+        return (options, *options_key(options, self.model.sha256, self.config.writes))
 
 
 def _is_done(item: BatchInput, key: str, row: Optional[DoneRow], retry_failed: bool, max_bytes: int) -> bool:

@@ -11,6 +11,8 @@ import pytest
 pq = pytest.importorskip("pyarrow.parquet")
 
 from seg2reg.service.batch import BatchConfig, LocalEngine, WorkerSetup, read_results, run_batch
+from seg2reg.service.batch.inputs import BatchInput
+from seg2reg.service.batch.job import ModelIdentity, options_key, plan_tasks
 from seg2reg.service.batch.rows import LAYOUT_FIELDS, SCHEMA
 from seg2reg.service.batch.store import JobLockedError, PartStore
 from seg2reg.service.core.options import LayoutOptions
@@ -99,6 +101,22 @@ def test_manifest_rows_with_invalid_options_are_error_rows(tmp_path: Path, oracl
     assert rows[images[0].name]["camera_height"] == 1.2
     assert rows[images[1].name]["error_code"] == "invalid_parameter"
     assert "camera_height" in rows[images[1].name]["error_message"]
+
+
+def test_the_plan_gives_each_input_the_key_of_its_own_options(tmp_path: Path) -> None:
+    model = ModelIdentity("m", "0" * 64)
+    config = BatchConfig(str(tmp_path), tmp_path / "out", options=LayoutOptions(**FAST))
+    overrides = [(), (("camera_height_m", 1.4),), (), (("camera_height_m", 99.0),), (("camera_height_m", [1.4]),)]
+    inputs = [BatchInput(f"/data/{index}.jpg", row) for index, row in enumerate(overrides * 2)]
+    tasks, invalid, skipped = plan_tasks(config, inputs, model, {})
+    assert (len(tasks), len(invalid), skipped) == (6, 4, 0)
+    for task in tasks:
+        expected = LayoutOptions(**FAST).replace(**dict(inputs[int(Path(task.context.input).stem)].overrides))
+        assert task.options == expected
+        assert (task.context.options_key, task.context.options) == options_key(expected, model.sha256, ())
+    assert len({task.context.options_key for task in tasks}) == 2  # the job's options, and 1.4 m
+    assert sorted(Path(row["input"]).stem for row in invalid) == ["3", "4", "8", "9"]
+    assert all(row["error_code"] == "invalid_parameter" for row in invalid)
 
 
 def test_one_job_at_a_time_per_folder(tmp_path: Path) -> None:
