@@ -235,6 +235,8 @@ def adapt(
         split_seed=recipe.seed,
     )
     labels_sha256 = labels_digest(training)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise InvalidParameterError(f"{run_dir}: --out must be a folder for the run, and this is a file")
     run_dir.mkdir(parents=True, exist_ok=True)
     checkpoint = run_dir / PARENT_CHECKPOINT
     if resume and checkpoint.exists():

@@ -25,3 +25,17 @@ def test_a_self_intersecting_label_exits_2_naming_the_file(tmp_path: Path) -> No
     assert result.exit_code == 2
     assert str(label) in result.output and "not simple" in result.output
     assert not (tmp_path / "run").exists()
+
+
+def test_an_out_that_is_a_file_exits_2_saying_so_and_leaves_it(tmp_path: Path) -> None:
+    room = PaintedRooms(1, seed=2, height=64)[0]
+    cv2.imwrite(str(tmp_path / "pano.png"), room.image[..., ::-1])
+    square = [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]
+    label = {"floor_polygon": square, "layout_height": 2.8, "camera_height": 1.6}
+    (tmp_path / "pano.json").write_text(json.dumps(label))
+    out = tmp_path / "notes.txt"
+    out.write_text("mine")
+    result = CliRunner().invoke(app, ["finetune", str(tmp_path), "--out", str(out)])
+    assert result.exit_code == 2
+    assert f"{out}: --out must be a folder" in result.output
+    assert out.read_text() == "mine"
