@@ -16,7 +16,7 @@ from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from seg2reg.service.core.options import DEFAULT_ALIGN, DEFAULT_PLAN_SOURCE, TEST_TIME_VIEWS, AlignMode, PlanSource
-from seg2reg.service.runtime.cpus import available_cpus
+from seg2reg.service.runtime.cpus import available_cpus, max_useful_threads
 from seg2reg.service.runtime.image_formats import DEFAULT_FORMATS, KNOWN_FORMATS
 from seg2reg.service.runtime.image_io import DEFAULT_ASPECT_TOLERANCE, DEFAULT_MAX_BYTES, DEFAULT_MAX_PIXELS
 
@@ -43,13 +43,15 @@ class ServiceSettings(BaseSettings):
     """the `.onnx` model (default: the bundled model); unusable: the service starts, `/readyz` and `POST /layout`
     answer 503"""
     intra_op_threads: Optional[int] = Field(default=None, ge=1)
-    """onnxruntime intra-op threads per inference (default: the usable CPUs ÷ concurrent inferences)"""
+    """onnxruntime intra-op threads per inference (default: the usable CPUs ÷ concurrent inferences; at most the
+    machine's logical CPUs, `os.cpu_count()`: a start-up error above it)"""
     max_upload_bytes: int = Field(default=DEFAULT_MAX_BYTES, gt=0)
     """largest accepted upload, bytes: 413 `payload_too_large` above it"""
     max_pixels: int = Field(default=DEFAULT_MAX_PIXELS, gt=0)
     """largest accepted image, height × width pixels (read from the header): 413 above it"""
     aspect_tolerance: float = Field(default=DEFAULT_ASPECT_TOLERANCE, ge=0, lt=1)
-    """accepted deviation from 2:1, abs(W − 2H) / 2H: 422 `invalid_image` above it"""
+    """accepted deviation from 2:1, abs(W − 2H) / 2H: 422 `invalid_image` above it (the pixels as stored: EXIF
+    orientation is ignored, and a panorama stored 1:2 with an orientation tag that turns it is refused saying so)"""
     image_formats: Annotated[frozenset[str], NoDecode] = DEFAULT_FORMATS
     """accepted image formats, comma-separated (`tiff`, `bmp`, `pnm` may be added; `jpg`, `heic` and `tif` name `jpeg`,
     `heif` and `tiff`): 422 for others"""
@@ -139,6 +141,13 @@ class ServiceSettings(BaseSettings):
                 raise ValueError(f"must be a comma-separated list of {', '.join(sorted(KNOWN_FORMATS)).lower()}")
             return names
         return formats
+
+    @field_validator("intra_op_threads")
+    @classmethod
+    def _threads_the_machine_has(cls, threads: Optional[int]) -> Optional[int]:
+        if threads is not None and threads > max_useful_threads():
+            raise ValueError(f"at most {max_useful_threads()} (this machine's logical CPUs), got {threads}")
+        return threads
 
     @field_validator("test_time_views")
     @classmethod

@@ -37,6 +37,13 @@ def available_cpus(cgroup_root: Path = CGROUP_ROOT, self_cgroup: Path = SELF_CGR
     return max(1, cpus)
 
 
+def max_useful_threads() -> int:
+    """The most threads one computation can run at once: the machine's logical CPUs
+    (``os.cpu_count()``). More only queue; thousands take minutes just to start (onnxruntime's
+    pool of 10,000 threads took 4 min 20 s for one panorama on 2 cores)."""
+    return os.cpu_count() or 1
+
+
 def cgroup_cpu_quota(cgroup_root: Path = CGROUP_ROOT, self_cgroup: Path = SELF_CGROUP) -> Optional[float]:
     """The smallest CPU quota (in CPUs) of the process's cgroups, v2 and v1; None when there is none."""
     quotas = [quota for folder in _v2_folders(cgroup_root, self_cgroup) if (quota := _v2_quota(folder)) is not None]

@@ -60,6 +60,7 @@ from seg2reg.service.core.layout import Layout
 from seg2reg.service.core.model_metadata import INPUT_NAME, ModelMetadata
 from seg2reg.service.core.options import AlignMode, LayoutOptions
 from seg2reg.service.runtime.blas import one_blas_thread
+from seg2reg.service.runtime.cpus import max_useful_threads
 from seg2reg.service.runtime.image_formats import DEFAULT_FORMATS
 from seg2reg.service.runtime.image_io import (
     DEFAULT_ASPECT_TOLERANCE,
@@ -350,8 +351,10 @@ def _open_session(path: Path, intra_op_threads: Optional[int], fuse_int8: bool =
     (``seg2reg.service.runtime.int8_kernels``)."""
     if not path.is_file():
         raise InvalidModelError(f"{path}: model file not found")
-    if intra_op_threads is not None and intra_op_threads < 1:
-        raise InvalidParameterError(f"intra_op_threads must be ≥ 1, got {intra_op_threads}")
+    if intra_op_threads is not None and not 1 <= intra_op_threads <= max_useful_threads():
+        raise InvalidParameterError(
+            f"intra_op_threads must be 1–{max_useful_threads()} (this machine's logical CPUs), got {intra_op_threads}"
+        )
     options = ort.SessionOptions()
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     options.inter_op_num_threads = 1

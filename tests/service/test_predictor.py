@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 import shapely
+from pydantic import ValidationError
 
 from seg2reg.service.core.decoders.outputs import check_outputs
 from seg2reg.service.core.decoders.seg2reg import DECODER as SEG2REG
@@ -20,6 +22,7 @@ from seg2reg.service.core.errors import (
 from seg2reg.service.core.layout import density_to_layout
 from seg2reg.service.core.model_metadata import ModelMetadata
 from seg2reg.service.core.options import DEFAULT_SIMPLIFY_M, LayoutOptions
+from seg2reg.service.rest.settings import ServiceSettings
 from seg2reg.service.runtime.predictor import LayoutPredictor
 from tests.service.oracle_model import (
     INPUT_HEIGHT,
@@ -276,9 +279,20 @@ def test_bad_images_are_refused(oracle_model_path: Path) -> None:
         predictor.predict(np.zeros((64, 100, 3), np.uint8))
 
 
-def test_thread_count_must_be_positive(oracle_model_path: Path) -> None:
+def test_thread_count_must_be_positive_and_at_most_the_machine_s_cpus(oracle_model_path: Path) -> None:
     with pytest.raises(InvalidParameterError, match="intra_op_threads"):
         LayoutPredictor(oracle_model_path, intra_op_threads=0)
+    cpus = os.cpu_count() or 1
+    assert LayoutPredictor(oracle_model_path, intra_op_threads=cpus).predict(encode_image(random_panorama(64)))
+    with pytest.raises(InvalidParameterError, match=f"must be 1–{cpus} .*got {cpus + 1}"):
+        LayoutPredictor(oracle_model_path, intra_op_threads=cpus + 1)
+
+
+def test_the_service_settings_refuse_more_threads_than_the_machine_has() -> None:
+    cpus = os.cpu_count() or 1
+    assert ServiceSettings(intra_op_threads=cpus).threads_per_inference == cpus
+    with pytest.raises(ValidationError, match=f"at most {cpus}"):
+        ServiceSettings(intra_op_threads=cpus + 1)
 
 
 def test_input_size_comes_from_the_metadata(predictor: LayoutPredictor) -> None:
