@@ -64,7 +64,8 @@ class ServiceSettings(BaseSettings):
     align: AlignMode = DEFAULT_ALIGN
     """default of the `align` form field: `auto`, `on` or `off` (upright alignment)"""
     max_concurrent: Optional[int] = Field(default=None, ge=1)
-    """inferences run at once (default: the CPUs the process may use: affinity mask and cgroup CPU quota)"""
+    """inferences run at once (default: the CPUs the process may use: affinity mask and cgroup CPU quota; at most the
+    machine's logical CPUs: each inference is a worker process holding its own model)"""
     max_queue: Optional[int] = Field(default=None, ge=0)
     """admitted requests waiting for an inference (default: 3 per concurrent inference); beyond: 503 `overloaded`"""
     overload_queue: Optional[int] = Field(default=None, ge=0)
@@ -142,12 +143,12 @@ class ServiceSettings(BaseSettings):
             return names
         return formats
 
-    @field_validator("intra_op_threads")
+    @field_validator("intra_op_threads", "max_concurrent")
     @classmethod
-    def _threads_the_machine_has(cls, threads: Optional[int]) -> Optional[int]:
-        if threads is not None and threads > max_useful_threads():
-            raise ValueError(f"at most {max_useful_threads()} (this machine's logical CPUs), got {threads}")
-        return threads
+    def _at_most_the_machine_s_cpus(cls, count: Optional[int]) -> Optional[int]:
+        if count is not None and count > max_useful_threads():
+            raise ValueError(f"at most {max_useful_threads()} (this machine's logical CPUs), got {count}")
+        return count
 
     @field_validator("test_time_views")
     @classmethod

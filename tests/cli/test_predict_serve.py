@@ -320,7 +320,7 @@ def _serve(monkeypatch: pytest.MonkeyPatch, model: Path, *extra: str) -> list[tu
 
     calls: list[tuple[tuple, dict]] = []
     monkeypatch.setattr(uvicorn, "run", lambda *args, **kwargs: calls.append((args, kwargs)))
-    options = ["--model", str(model), "--port", "8123", "--threads", "3", "--views", "2", "--plan-source", "floor"]
+    options = ["--model", str(model), "--port", "8123", "--threads", "1", "--views", "2", "--plan-source", "floor"]
     options += ["--align", "off"]
     result = runner.invoke(app, ["serve", *options, *extra])
     assert result.exit_code == 0, result.output
@@ -335,7 +335,7 @@ def test_serve_hands_its_settings_to_the_app_it_runs(
     assert kwargs.pop("http").__name__ == GuardedHttpTools.__name__
     assert kwargs == {"host": "127.0.0.1", "port": 8123, "log_level": "info", "timeout_keep_alive": 5}
     settings = args[0].state.settings
-    assert (settings.model_path, settings.intra_op_threads) == (oracle_model_path.resolve(), 3)
+    assert (settings.model_path, settings.intra_op_threads) == (oracle_model_path.resolve(), 1)
     assert (settings.test_time_views, settings.plan_source, settings.align) == (2, "floor", "off")
     assert not [name for name in os.environ if name.startswith("SEG2REG_")]
 
@@ -359,7 +359,7 @@ def test_serve_with_several_workers_passes_its_options_through_the_environment(
         )
     ]
     assert os.environ["SEG2REG_MODEL_PATH"] == str(oracle_model_path.resolve())
-    assert os.environ["SEG2REG_INTRA_OP_THREADS"] == "3"
+    assert os.environ["SEG2REG_INTRA_OP_THREADS"] == "1"
     assert os.environ["SEG2REG_TEST_TIME_VIEWS"] == "2"
     assert os.environ["SEG2REG_PLAN_SOURCE"] == "floor"
     assert os.environ["SEG2REG_ALIGN"] == "off"

@@ -288,11 +288,14 @@ def test_thread_count_must_be_positive_and_at_most_the_machine_s_cpus(oracle_mod
         LayoutPredictor(oracle_model_path, intra_op_threads=cpus + 1)
 
 
-def test_the_service_settings_refuse_more_threads_than_the_machine_has() -> None:
+def test_the_service_settings_refuse_more_threads_or_workers_than_the_machine_has() -> None:
     cpus = os.cpu_count() or 1
     assert ServiceSettings(intra_op_threads=cpus).threads_per_inference == cpus
     with pytest.raises(ValidationError, match=f"at most {cpus}"):
         ServiceSettings(intra_op_threads=cpus + 1)
+    assert ServiceSettings(max_concurrent=cpus).concurrency == cpus
+    with pytest.raises(ValidationError, match=f"max_concurrent\n.*at most {cpus}"):
+        ServiceSettings(max_concurrent=cpus + 1)
 
 
 def test_input_size_comes_from_the_metadata(predictor: LayoutPredictor) -> None:
