@@ -138,13 +138,12 @@ class _EffectiveOptions:
     def of(self, overrides: tuple[tuple[str, Any], ...]) -> tuple[LayoutOptions, str, str]:
         """Raises what ``LayoutOptions.replace`` raises for bad overrides (never cached)."""
         try:
-            return self._known[overrides]
-        except KeyError:
-            pass
+            known = self._known.get(overrides)
         except TypeError:  # an unhashable value (a list from a JSON manifest): not cached
             return self._work_out(overrides)
-        self._known[overrides] = self._work_out(overrides)
-        return self._known[overrides]
+        if known is None:
+            known = self._known[overrides] = self._work_out(overrides)
+        return known
 
     def _work_out(self, overrides: tuple[tuple[str, Any], ...]) -> tuple[LayoutOptions, str, str]:
         options = self.config.options.replace(**dict(overrides))

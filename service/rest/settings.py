@@ -65,7 +65,7 @@ class ServiceSettings(BaseSettings):
     """default of the `align` form field: `auto`, `on` or `off` (upright alignment)"""
     max_concurrent: Optional[int] = Field(default=None, ge=1)
     """inferences run at once (default: the CPUs the process may use: affinity mask and cgroup CPU quota; at most the
-    machine's logical CPUs: each inference is a worker process holding its own model)"""
+    machine's logical CPUs: each inference holds a model of its own, in a worker process by default)"""
     max_queue: Optional[int] = Field(default=None, ge=0)
     """admitted requests waiting for an inference (default: 3 per concurrent inference); beyond: 503 `overloaded`"""
     overload_queue: Optional[int] = Field(default=None, ge=0)
