@@ -19,8 +19,11 @@ from seg2reg.data.synth.lighting import Lighting, irradiance, sunlit
 from seg2reg.data.synth.openings import Opening
 
 _MARGIN_M = 0.3
+"""How far a plane's raster reaches beyond the room polygon's bounding box."""
 _SHADING_STEP_M = 0.1
+"""Spacing of the points where lamp light is evaluated before it is upsampled to texels."""
 _SUN_STEP_M = 0.03
+"""Spacing of the points where sunlight is evaluated: finer, for the patches' sharp edges."""
 
 
 @dataclass(frozen=True)
@@ -60,14 +63,26 @@ def _plane_points(origin: NDArray, step: float, shape: tuple[int, int], height_m
     return np.concatenate([grid, np.full(shape + (1,), height_m)], axis=-1).astype(np.float32)
 
 
+def _coarse_points(
+    origin: NDArray, shape: tuple[int, int], texel: float, spacing_m: float, height_m: float
+) -> tuple[NDArray[np.float32], tuple[int, int]]:
+    """(n, 3) points about ``spacing_m`` apart over an (h, w) = ``shape`` raster, and their grid's shape."""
+    coarse_shape = (max(2, int(shape[0] * texel / spacing_m)), max(2, int(shape[1] * texel / spacing_m)))
+    step = shape[0] * texel / coarse_shape[0]
+    return _plane_points(origin, step, coarse_shape, height_m).reshape(-1, 3), coarse_shape
+
+
+def _upsample(values: NDArray[np.float32], shape: tuple[int, int]) -> NDArray[np.float32]:
+    """(h', w'[, c]) values of a coarse grid → (h, w[, c]) = ``shape``, bilinear."""
+    return cv2.resize(values, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+
+
 def _coarse_irradiance(
     lighting: Lighting, origin: NDArray, shape: tuple[int, int], texel: float, height_m: float, normal_up: float
 ) -> NDArray[np.float32]:
-    coarse_shape = (max(2, int(shape[0] * texel / _SHADING_STEP_M)), max(2, int(shape[1] * texel / _SHADING_STEP_M)))
-    step = shape[0] * texel / coarse_shape[0]
-    points = _plane_points(origin, step, coarse_shape, height_m).reshape(-1, 3)
+    points, coarse_shape = _coarse_points(origin, shape, texel, _SHADING_STEP_M, height_m)
     light = irradiance(lighting, points, np.array([0.0, 0.0, normal_up], dtype=np.float32))
-    return cv2.resize(light.reshape(coarse_shape + (3,)), (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+    return _upsample(light.reshape(coarse_shape + (3,)), shape)
 
 
 def _polygon_mask(polygon_m: NDArray, origin: NDArray, texel: float, shape: tuple[int, int]) -> NDArray[np.uint8]:
@@ -103,11 +118,9 @@ def _sun_patches(
     lighting: Lighting, openings: Sequence[Opening], origin: NDArray, texel: float, shape: tuple[int, int]
 ) -> NDArray[np.float32]:
     """(h, w) sun irradiance factor on the floor (evaluated every 3 cm, then upsampled)."""
-    coarse_shape = (max(2, int(shape[0] * texel / _SUN_STEP_M)), max(2, int(shape[1] * texel / _SUN_STEP_M)))
-    step = shape[0] * texel / coarse_shape[0]
-    points = _plane_points(origin, step, coarse_shape, 0.0).reshape(-1, 3)
+    points, coarse_shape = _coarse_points(origin, shape, texel, _SUN_STEP_M, 0.0)
     lit = sunlit(lighting, openings, points, np.array([0.0, 0.0, 1.0])).reshape(coarse_shape)
-    return cv2.resize(lit, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+    return _upsample(lit, shape)
 
 
 def build_floor(
