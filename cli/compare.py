@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated, Optional
 
 import typer
 
-from seg2reg.cli.console import exit_on_error
+from seg2reg.cli.console import check_output_file, exit_on_error
 from seg2reg.service.core.files import write_atomically
 
 if TYPE_CHECKING:
@@ -34,6 +34,8 @@ def compare(
     on how many images B is better or worse."""
     from seg2reg.evaluation import compare as comparison
 
+    if json_out is not None:
+        check_output_file(json_out, inputs=(report_a, report_b))
     with exit_on_error():
         reports = comparison.load_report(report_a), comparison.load_report(report_b)
         result = comparison.compare_reports(
@@ -46,7 +48,8 @@ def compare(
         )
     typer.echo(format_comparison(result, reports[0].get("model"), reports[1].get("model"), report_a, report_b))
     if json_out is not None:
-        write_atomically(json_out, json.dumps(asdict(result), indent=2) + "\n")
+        with exit_on_error():
+            write_atomically(json_out, json.dumps(asdict(result), indent=2) + "\n")
 
 
 def format_comparison(

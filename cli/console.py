@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
-from typing import Iterator, Literal, get_args
+import tempfile
+from pathlib import Path
+from typing import Iterable, Iterator, Literal, get_args
 
 import typer
 
@@ -43,6 +46,26 @@ def exit_on_error() -> Iterator[None]:
         raise fail(str(exc)) from exc
     except OSError as exc:
         raise fail(f"{exc.filename or ''}: {exc.strerror or exc}") from exc
+
+
+def check_output_file(path: Path, inputs: Iterable[Path] = ()) -> None:
+    """Stop with exit 2 before any work when ``path`` could not take the command's output: a folder,
+    one of the command's ``inputs`` under any name, or a place where no file can be created."""
+    if path.is_dir():
+        raise fail(f"{path} is a folder; name the file to write")
+    if any(_same_file(path, source) for source in inputs):
+        raise fail(f"{path} is also an input of the command; name another output file")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=path.parent).close()
+    except OSError as exc:
+        raise fail(f"cannot write {path}: {exc.strerror or exc}") from exc
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    if a.exists() and b.exists():
+        return os.path.samefile(a, b)
+    return a.resolve() == b.resolve()
 
 
 Views = Literal[1, 2, 4]

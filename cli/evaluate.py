@@ -12,9 +12,9 @@ import typer
 from rich.console import Console
 from rich.progress import MofNCompleteColumn, Progress
 
-from seg2reg.cli.console import PLAN_SOURCE_HELP, VIEWS_HELP, Views, exit_on_error, fail
+from seg2reg.cli.console import PLAN_SOURCE_HELP, VIEWS_HELP, Views, check_output_file, exit_on_error, fail
 from seg2reg.data.registry import dataset_kind, list_datasets
-from seg2reg.service.core.files import write_atomically
+from seg2reg.service.core.files import staged_folder, write_atomically
 from seg2reg.service.core.options import DEFAULT_PLAN_SOURCE, PlanSource, PolygonKind
 
 if TYPE_CHECKING:
@@ -55,12 +55,16 @@ def evaluate(
 
     if not root.exists():
         raise fail(f"{root}: no such file or directory")
-    with exit_on_error():
+    if json_out is not None:
+        check_output_file(json_out, inputs=(root,))
+    if viz is not None and viz.exists() and not viz.is_dir():
+        raise fail(f"--viz {viz} is a file; name a folder")
+    with exit_on_error(), _pictures(viz) as pictures:
         predictor = LayoutPredictor(model, intra_op_threads=threads)
         options = evaluation.SCORING_OPTIONS.replace(plan_source=plan_source, test_time_views=views, polygon=polygon)
         samples = evaluation.load_dataset(dataset, root, zind_layout=zind_layout, zind_all_panos=zind_all_panos)
         with _progress(samples, limit) as advance:
-            on_sample = _visualiser(viz, advance)
+            on_sample = _visualiser(pictures, advance)
             results = evaluation.evaluate(predictor, samples, on_sample, limit=limit, options=options)
     if not results:
         raise fail(f"{root}: the dataset holds no samples")
@@ -75,7 +79,18 @@ def evaluate(
     report = evaluation.summarise(results, header)
     _print_report(report)
     if json_out is not None:
-        _write_json(json_out, report)
+        with exit_on_error():
+            _write_json(json_out, report)
+
+
+@contextlib.contextmanager
+def _pictures(viz: Optional[Path]) -> Iterator[Optional[Path]]:
+    """Where the pictures go while scoring: a staging folder that lands in ``viz`` only if every image is scored."""
+    if viz is None:
+        yield None
+        return
+    with staged_folder(viz) as staging:
+        yield staging
 
 
 @contextlib.contextmanager

@@ -18,13 +18,13 @@ is in the gravity-aligned frame, so the image is levelled with the same rotation
 Every label is validated when the folder is read, and the first bad one raises ``DatasetError``
 naming the file and the reason: a missing or unreadable image, an image that is not 2:1, a
 polygon that is not simple, one that runs clockwise (seg2reg's JSON is counter-clockwise),
-a camera outside the room, a ceiling below the camera.
+a camera outside the room, a ceiling below the camera, a camera height outside
+``CAMERA_HEIGHT_RANGE_M`` or a room higher than ``MAX_LAYOUT_HEIGHT_M`` (the editor's bounds).
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 from pathlib import Path
 from typing import Any, Optional, Union
@@ -41,6 +41,8 @@ from seg2reg.data.validation import as_float_polygon, check_floor_polygon, posit
 from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.core.geometry.equirect import CANONICAL_CAMERA_HEIGHT
 from seg2reg.service.core.geometry.rectify import rectify_panorama, tilt_to_rotation
+from seg2reg.service.core.json_text import parse_json
+from seg2reg.service.core.options import CAMERA_HEIGHT_RANGE_M, MAX_LAYOUT_HEIGHT_M
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp")
 EDITED_SUFFIX = ".edited.json"
@@ -60,7 +62,7 @@ def label_path_for(image_path: Path) -> Optional[Path]:
 
 def _read_json(path: Path) -> dict[str, Any]:
     try:
-        document = json.loads(path.read_text(encoding="utf-8"))
+        document = parse_json(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise DatasetError(path, f"not a readable JSON file ({exc})") from None
     if not isinstance(document, dict):
@@ -96,6 +98,11 @@ def layout_json_record(image_path: Path, label_path: Path) -> SampleRecord:
         raise DatasetError(
             label_path, "floor_polygon runs clockwise; seg2reg's layout JSON lists corners counter-clockwise"
         )
+    low, high = CAMERA_HEIGHT_RANGE_M
+    if not low <= camera_height_m <= high:
+        raise DatasetError(label_path, f"camera_height {camera_height_m} m is outside {low}–{high} m")
+    if layout_height_m > MAX_LAYOUT_HEIGHT_M:
+        raise DatasetError(label_path, f"layout_height {layout_height_m} m is over {MAX_LAYOUT_HEIGHT_M:g} m")
     if not layout_height_m > camera_height_m:
         raise DatasetError(
             label_path, f"layout_height {layout_height_m} m puts the ceiling below the camera ({camera_height_m} m)"

@@ -34,6 +34,7 @@ from seg2reg.data.validation import as_float_polygon, check_floor_polygon, posit
 from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.core.geometry import equirect
 from seg2reg.service.core.geometry.polygon import orient_counterclockwise
+from seg2reg.service.core.json_text import parse_json
 
 RESCALED_CAMERA_HEIGHT = 1.6
 """MatterportLayout's rescaled camera height: such files have no metric scale."""
@@ -86,7 +87,7 @@ def read_panoannotator_json(path: Union[str, Path]) -> tuple[NDArray[np.float64]
     """
     path = Path(path)
     try:
-        label = json.loads(path.read_text(encoding="utf-8"))
+        label = parse_json(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DatasetError(path, f"not readable JSON ({exc})") from None
     camera, layout = _heights(label, path)

@@ -20,6 +20,7 @@ from scipy import stats
 
 from seg2reg.evaluation.evaluate import MODES
 from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.json_text import parse_json
 
 HIGHER_IS_BETTER = {"iou_2d": True, "iou_3d": True, "height_abs_error": False}
 """The per-image metrics a comparison can pair, and which direction is better."""
@@ -27,6 +28,8 @@ HIGHER_IS_BETTER = {"iou_2d": True, "iou_3d": True, "height_abs_error": False}
 METRICS = tuple(HIGHER_IS_BETTER)
 DEFAULT_CONFIDENCE = 0.95
 DEFAULT_RESAMPLES = 10_000
+RESAMPLES_RANGE = (100, 1_000_000)
+"""Bootstrap draws allowed: fewer give no stable percentile; more hold gigabytes of means for nothing."""
 
 Report = Mapping[str, Any]
 
@@ -73,9 +76,11 @@ def load_report(path: Union[str, Path]) -> Report:
         InvalidParameterError: the file is not JSON or has no per-image ``samples``; the message names it.
     """
     try:
-        report = json.loads(Path(path).read_text())
+        report = parse_json(Path(path).read_text())
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InvalidParameterError(f"{path}: not a JSON report: {exc}") from exc
+    except RecursionError as exc:
+        raise InvalidParameterError(f"{path}: not a JSON report: nested too deeply") from exc
     if not isinstance(report, dict) or not isinstance(report.get("samples"), list):
         raise InvalidParameterError(f"{path}: not a `seg2reg evaluate --json` report (no per-image samples)")
     return report
@@ -85,7 +90,8 @@ def per_image(report: Report, metric: str, mode: str, label: str = "report") -> 
     """Image name → the metric's value (None where unknown) in ``mode``.
 
     Raises:
-        InvalidParameterError: a sample lacks the name, the mode or the metric, or a name repeats.
+        InvalidParameterError: a sample lacks the name, the mode or the metric, a name repeats, or a
+            value is neither null nor a finite number.
     """
     values: dict[str, Any] = {}
     for sample in report["samples"]:
@@ -93,10 +99,18 @@ def per_image(report: Report, metric: str, mode: str, label: str = "report") -> 
             name, value = sample["name"], sample[mode][metric]
         except (KeyError, TypeError) as exc:
             raise InvalidParameterError(f"{label}: a sample has no {mode} {metric}") from exc
+        if not isinstance(name, str):
+            raise InvalidParameterError(f"{label}: an image name is {name!r}, not a string")
         if name in values:
             raise InvalidParameterError(f"{label}: image {name!r} is scored twice")
+        if value is not None and not _is_finite_number(value):
+            raise InvalidParameterError(f"{label}: image {name!r}: {mode} {metric} is {value!r}, not a finite number")
         values[name] = value
     return values
+
+
+def _is_finite_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and bool(np.isfinite(value))
 
 
 def bootstrap_interval(
@@ -135,8 +149,8 @@ def compare_reports(
     """Pair the images of two reports and compare their ``metric`` in ``mode`` (B − A).
 
     Raises:
-        InvalidParameterError: unknown metric or mode, confidence outside (0, 1), fewer than one
-            resample, a malformed report, or no image with the metric known in both.
+        InvalidParameterError: unknown metric or mode, confidence outside (0, 1), resamples outside
+            ``RESAMPLES_RANGE``, a malformed report, or no image with the metric known in both.
     """
     _check_options(metric, mode, confidence, resamples)
     a = per_image(report_a, metric, mode, labels[0])
@@ -175,5 +189,6 @@ def _check_options(metric: str, mode: str, confidence: float, resamples: int) ->
         raise InvalidParameterError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     if not 0.0 < confidence < 1.0:
         raise InvalidParameterError(f"confidence must be in (0, 1), got {confidence}")
-    if resamples < 1:
-        raise InvalidParameterError(f"resamples must be ≥ 1, got {resamples}")
+    low, high = RESAMPLES_RANGE
+    if not low <= resamples <= high:
+        raise InvalidParameterError(f"resamples must be {low:,}–{high:,}, got {resamples:,}")

@@ -16,10 +16,13 @@ from typing import Any, Optional, Union
 import cv2
 import numpy as np
 
+from seg2reg.data.errors import DatasetError
 from seg2reg.data.sample import LayoutSample
 from seg2reg.data.synth.config import GENERATOR_VERSION, SynthConfig
+from seg2reg.data.validation import as_float_polygon, check_floor_polygon, positive_number, require_key
 from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.core.files import write_atomically
+from seg2reg.service.core.json_text import parse_json
 
 LABEL_FORMAT = "seg2reg-synth-label/1"
 _IMAGE_SUFFIXES = (".jpg", ".png")
@@ -61,20 +64,32 @@ def write_sample(
 
 
 def read_label(label_path: Union[str, Path]) -> dict[str, Any]:
-    """Parse and validate one label JSON; errors name the file and the problem."""
+    """Parse and validate one label JSON.
+
+    Raises:
+        DatasetError: not JSON, not a synthetic label, a key missing, an image name that is not a
+            plain file name, a polygon that is not a simple ring around the camera, or a height
+            that is not a positive number; the message names the file and the problem.
+    """
     path = Path(label_path)
     try:
-        label = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise InvalidParameterError(f"{path}: not valid JSON ({exc})") from exc
+        label = parse_json(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DatasetError(path, f"not valid JSON ({exc})") from exc
     if not isinstance(label, dict) or label.get("format") != LABEL_FORMAT:
-        raise InvalidParameterError(f"{path}: not a seg2reg synthetic label (format must be {LABEL_FORMAT!r})")
+        raise DatasetError(path, f"not a seg2reg synthetic label (format must be {LABEL_FORMAT!r})")
     for key in ("image", "floor_polygon", "layout_height", "camera_height_m", "extra", "config"):
-        if key not in label:
-            raise InvalidParameterError(f"{path}: missing key {key!r}")
-    polygon = np.asarray(label["floor_polygon"], dtype=np.float64)
-    if polygon.ndim != 2 or polygon.shape[1] != 2 or len(polygon) < 3:
-        raise InvalidParameterError(f"{path}: floor_polygon must be a list of ≥ 3 [x, y] pairs")
+        require_key(label, key, path, "label")
+    image = label["image"]
+    if not isinstance(image, str) or not image or Path(image).name != image:
+        raise DatasetError(path, f"image must be a file name beside the label, got {image!r}")
+    polygon = as_float_polygon(label["floor_polygon"], path, "floor_polygon")
+    check_floor_polygon(polygon, path, "floor_polygon", require_camera_inside=True)
+    positive_number(label["layout_height"], path, "layout_height")
+    if label["camera_height_m"] is not None:
+        positive_number(label["camera_height_m"], path, "camera_height_m")
+    if not isinstance(label["extra"], dict) or not isinstance(label["config"], dict):
+        raise DatasetError(path, "extra and config must be objects")
     return label
 
 
@@ -85,7 +100,7 @@ def load_sample(label_path: Union[str, Path]) -> LayoutSample:
     image_path = path.with_name(label["image"])
     image = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
     if image is None:
-        raise InvalidParameterError(f"{path}: image {image_path.name} is missing or unreadable")
+        raise DatasetError(path, f"image {image_path.name} is missing or unreadable")
     extra = dict(label["extra"])
     extra["config"] = label["config"]
     return LayoutSample(

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any, Iterable, Optional
 
 from seg2reg.service.core.errors import InvalidParameterError, MissingDependencyError
+from seg2reg.service.core.json_text import parse_json
 from seg2reg.service.runtime.image_formats import IMAGE_SUFFIXES
 
 MANIFEST_SUFFIXES = (".csv", ".jsonl", ".parquet")
@@ -179,7 +180,7 @@ def _lines(path: Path) -> Iterable[str]:
 
 def _json_row(line: str, path: Path, number: int) -> dict[str, Any]:
     try:
-        row = json.loads(line)
+        row = parse_json(line)
     except json.JSONDecodeError as exc:
         raise InvalidParameterError(f"{path}: line {number} is not JSON: {exc.msg}") from exc
     if not isinstance(row, dict):
@@ -203,7 +204,7 @@ def _manifest_input(row: dict[str, Any], column: str, manifest: Path, number: in
     options = row.get(OPTIONS_COLUMN)
     if isinstance(options, str) and options.strip():
         try:
-            options = json.loads(options)
+            options = parse_json(options)
         except json.JSONDecodeError as exc:
             raise InvalidParameterError(f"{where}: 'options' is not JSON: {exc.msg}") from exc
     if options in (None, ""):

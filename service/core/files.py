@@ -1,9 +1,11 @@
-"""Atomic file output: a reader sees the old file or the complete new one, never a half-written one."""
+"""Atomic file output: a reader sees the old file or the complete new one, never a half-written one;
+a folder of files appears whole or not at all (``staged_folder``)."""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Iterator, Union
@@ -43,3 +45,23 @@ def write_atomically(path: Union[str, "os.PathLike[str]"], data: Union[bytes, st
         stream.write(payload)
         stream.flush()
         os.fsync(stream.fileno())
+
+
+@contextlib.contextmanager
+def staged_folder(path: Union[str, "os.PathLike[str]"]) -> Iterator[Path]:
+    """Yield a temporary folder beside the folder ``path`` to write files into.
+
+    When the block ends normally its files move into ``path`` (created; a file of the same name is
+    replaced); when it raises they are deleted and ``path`` is untouched, so a failed run leaves
+    none of its files behind.
+    """
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    try:
+        yield staging
+        target.mkdir(exist_ok=True)
+        for written in sorted(staging.iterdir()):
+            os.replace(written, target / written.name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)

@@ -26,6 +26,7 @@ from typing import Any, Mapping
 from seg2reg.service.core.decoders import DECODERS
 from seg2reg.service.core.errors import InvalidModelError
 from seg2reg.service.core.geometry.equirect import CONVENTION_VERSION
+from seg2reg.service.core.json_text import parse_json
 
 INPUT_NAME = "image"
 INPUT_FORMATS = ("uint8_rgb_nhwc", "float32_rgb_nchw")
@@ -83,7 +84,7 @@ class ModelMetadata:
                 f"{source}: not a seg2reg model (no '{METADATA_KEY}' metadata); export it with `seg2reg export-onnx`"
             )
         try:
-            raw = json.loads(props[METADATA_KEY])
+            raw = parse_json(props[METADATA_KEY])
             meta = cls(**{**raw, "mean": tuple(raw["mean"]), "std": tuple(raw["std"])})
         except (ValueError, TypeError, KeyError) as exc:
             raise InvalidModelError(f"{source}: malformed seg2reg metadata: {exc}") from exc

@@ -50,6 +50,9 @@ DEFAULT_CAMERA_HEIGHT_M = CANONICAL_CAMERA_HEIGHT
 CAMERA_HEIGHT_RANGE_M = (0.2, 10.0)
 """Accepted camera heights, metres: from a camera on a low table to one on a tall pole."""
 
+MAX_LAYOUT_HEIGHT_M = 50.0
+"""Highest floor-to-ceiling height a layout label may give, metres (an atrium; not a unit mix-up)."""
+
 DEFAULT_SIMPLIFY_M = 0.05
 """Douglas–Peucker tolerance of the floor polygon by default, metres: it removes the rendered
 vertices that lie on straight walls (0 keeps all of them, as the paper evaluates)."""

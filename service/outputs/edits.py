@@ -22,7 +22,6 @@ network read this polygon) and no timings.
 
 from __future__ import annotations
 
-import json
 from typing import Any, Optional
 
 import numpy as np
@@ -34,15 +33,13 @@ from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.core.geometry.polygon import orient_counterclockwise
 from seg2reg.service.core.geometry.rectify import tilt_to_rotation
 from seg2reg.service.core.geometry.upright import Alignment
+from seg2reg.service.core.json_text import parse_json
 from seg2reg.service.core.layout import Layout
-from seg2reg.service.core.options import CAMERA_HEIGHT_RANGE_M, PlanSource
+from seg2reg.service.core.options import CAMERA_HEIGHT_RANGE_M, MAX_LAYOUT_HEIGHT_M, PlanSource
 from seg2reg.service.outputs.document import AlignmentInfo, LayoutResponse, ModelInfo
 
 MAX_CORNERS = 256
 """Most corners an edited floor polygon may have (the editor's rooms have tens)."""
-
-MAX_LAYOUT_HEIGHT_M = 50.0
-"""Highest accepted floor-to-ceiling height, metres."""
 
 MAX_DOCUMENT_BYTES = 1 << 20
 """Largest accepted layout document, bytes (256 corners take about 10 KB)."""
@@ -72,7 +69,7 @@ def parse_edited_layout(text: str) -> EditedLayout:
     if len(text.encode("utf-8")) > MAX_DOCUMENT_BYTES:
         raise InvalidLayoutError(f"the layout document exceeds {MAX_DOCUMENT_BYTES} bytes")
     try:
-        document = json.loads(text)
+        document = parse_json(text)
     except ValueError as exc:
         raise InvalidLayoutError(f"the layout is not JSON: {exc}") from None
     if not isinstance(document, dict):

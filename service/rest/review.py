@@ -23,16 +23,19 @@ the folder can be read or written (404 ``not_found`` for any other name).
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
 
 from fastapi import APIRouter, Depends, FastAPI, Request
 from fastapi.responses import FileResponse, JSONResponse
+from pydantic import ValidationError
 from starlette.exceptions import HTTPException
 
 from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.core.files import write_atomically
+from seg2reg.service.core.json_text import parse_json
 from seg2reg.service.outputs.document import ModelInfo
 from seg2reg.service.outputs.edits import MAX_DOCUMENT_BYTES, edited_document, edited_layout, parse_edited_layout
 from seg2reg.service.rest.api import require_api_key
@@ -60,19 +63,36 @@ class ReviewItem:
 
 def _read_layout(path: Path) -> tuple[Optional[dict[str, Any]], Optional[str]]:
     try:
-        document = json.loads(path.read_text(encoding="utf-8"))
+        document = parse_json(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         return None, f"unreadable layout JSON: {exc}"
     return (document, None) if isinstance(document, dict) else (None, "the layout JSON is not an object")
 
 
+def _number(document: Optional[dict[str, Any]], key: str) -> Optional[float]:
+    """``document[key]`` when it is a finite number, else None (a hand-edited file may hold anything)."""
+    value = None if document is None else document.get(key)
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+        return float(value)
+    return None
+
+
 def _score(document: Optional[dict[str, Any]]) -> float:
     """The sort key: confidence, else plane agreement, else 0 (an unknown is checked first)."""
     for key in ("confidence", "plane_agreement"):
-        value = None if document is None else document.get(key)
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
+        value = _number(document, key)
+        if value is not None:
+            return value
     return 0.0
+
+
+def _warning_codes(document: Optional[dict[str, Any]]) -> tuple[list[str], Optional[str]]:
+    """The codes of the layout's warnings, and a problem when they are not seg2reg's warning objects."""
+    warnings = [] if document is None else document.get("warnings", [])
+    if not isinstance(warnings, list):
+        return [], "the layout JSON's warnings are not a list"
+    codes = [w["code"] for w in warnings if isinstance(w, dict) and isinstance(w.get("code"), str)]
+    return codes, None if len(codes) == len(warnings) else "a warning of the layout JSON has no code"
 
 
 class ReviewFolder:
@@ -107,17 +127,19 @@ class ReviewFolder:
         rows = []
         for item in self.items().values():
             document, problem = _read_layout(item.layout)
+            codes, warnings_problem = _warning_codes(document)
+            corners = _number(document, "num_corners")
             rows.append(
                 {
                     "name": item.name,
-                    "confidence": None if document is None else document.get("confidence"),
-                    "plane_agreement": None if document is None else document.get("plane_agreement"),
+                    "confidence": _number(document, "confidence"),
+                    "plane_agreement": _number(document, "plane_agreement"),
                     "score": _score(document),
-                    "area_m2": None if document is None else document.get("area_m2"),
-                    "num_corners": None if document is None else document.get("num_corners"),
-                    "warnings": [] if document is None else [w.get("code") for w in document.get("warnings", [])],
+                    "area_m2": _number(document, "area_m2"),
+                    "num_corners": None if corners is None else int(corners),
+                    "warnings": codes,
                     "edited": item.edited.is_file(),
-                    "problem": problem,
+                    "problem": problem or warnings_problem,
                 }
             )
         return sorted(rows, key=lambda row: (row["score"], row["name"]))
@@ -131,7 +153,7 @@ class ReviewFolder:
         model = edit.model
         if model is None:
             predicted, _ = _read_layout(item.layout)
-            model = ModelInfo.model_validate(predicted["model"]) if predicted and "model" in predicted else None
+            model = _predicted_model(predicted)
         if model is None:
             raise InvalidParameterError("the edited layout names no model, nor does its prediction")
         document = edited_document(edited_layout(edit), model)
@@ -181,3 +203,11 @@ def add_review(app: FastAPI, root: Path) -> None:
     """Serve the review queue of folder ``root`` on ``app`` (``InvalidParameterError`` without it)."""
     app.state.review = ReviewFolder(root)
     app.include_router(router)
+
+
+def _predicted_model(predicted: Optional[dict[str, Any]]) -> Optional[ModelInfo]:
+    """The model the prediction names, None when it names none or not as seg2reg writes it."""
+    try:
+        return ModelInfo.model_validate(predicted["model"]) if predicted and "model" in predicted else None
+    except ValidationError:
+        return None

@@ -86,6 +86,8 @@ def test_label_cor_beside_the_image(tmp_path: Path) -> None:
         (lambda d: d.update(floor_polygon=d["floor_polygon"][::-1]), "clockwise"),
         (lambda d: d.update(layout_height=0.5), "below the camera"),
         (lambda d: d.pop("camera_height"), "camera_height"),
+        (lambda d: d.update(layout_height=1e300), "is over 50 m"),
+        (lambda d: d.update(camera_height=0.05, layout_height=3.0), "outside 0.2–10.0 m"),
     ],
 )
 def test_bad_label_names_the_file_and_reason(painted, damage, reason) -> None:
@@ -95,6 +97,15 @@ def test_bad_label_names_the_file_and_reason(painted, damage, reason) -> None:
     damage(document)
     path.write_text(json.dumps(document))
     with pytest.raises(DatasetError, match=reason) as raised:
+        load_labelled_dir(root)
+    assert raised.value.path == path
+
+
+def test_a_label_nested_too_deeply_names_the_file(painted) -> None:
+    root, _ = painted
+    path = root / "room3.json"
+    path.write_text("[" * 50_000 + "]" * 50_000)
+    with pytest.raises(DatasetError, match="nested too deeply") as raised:
         load_labelled_dir(root)
     assert raised.value.path == path
 

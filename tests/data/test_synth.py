@@ -12,6 +12,7 @@ import pytest
 from shapely.geometry import Point, Polygon
 from typer.testing import CliRunner
 
+from seg2reg.data.errors import DatasetError
 from seg2reg.data.synth import (
     GENERATOR_VERSION,
     SynthConfig,
@@ -178,7 +179,7 @@ def test_write_load_round_trip_and_rerender(tmp_path) -> None:
 def test_malformed_label_names_the_file(tmp_path) -> None:
     path = tmp_path / "bad.json"
     path.write_text(json.dumps({"format": "seg2reg-synth-label/1", "image": "x.png"}))
-    with pytest.raises(InvalidParameterError, match="bad.json"):
+    with pytest.raises(DatasetError, match="bad.json"):
         list(load_synthetic_dir(tmp_path))
 
 

@@ -114,12 +114,22 @@ def test_lower_height_error_is_better_and_unknown_heights_are_left_out() -> None
         ({"mode": "both"}, "mode must be one of"),
         ({"confidence": 1.0}, "confidence"),
         ({"resamples": 0}, "resamples"),
+        ({"resamples": 99}, "resamples must be 100–1,000,000"),
+        ({"resamples": 1_000_001}, "resamples must be 100–1,000,000"),
     ],
 )
 def test_bad_options_are_clear_errors(options: dict[str, object], message: str) -> None:
     report = _report({"r1": 0.5})
     with pytest.raises(InvalidParameterError, match=message):
         compare_reports(report, report, **options)
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), "0.5", True, [0.5]])
+def test_a_metric_that_is_not_a_finite_number_is_refused(value: object) -> None:
+    bad = _report({"r1": 0.5, "r2": 0.6})
+    bad["samples"][1]["secondary"]["iou_2d"] = value  # type: ignore[index]
+    with pytest.raises(InvalidParameterError, match="'r2': secondary iou_2d is .*, not a finite number"):
+        compare_reports(_report({"r1": 0.5, "r2": 0.6}), bad)
 
 
 def test_reports_without_a_common_image_or_with_a_repeated_one_are_refused() -> None:
@@ -157,6 +167,7 @@ def test_cli_prints_the_paired_difference_and_writes_json(tmp_path: Path) -> Non
         ("not json", "not a JSON report"),
         ('{"n": 3}', "no per-image samples"),
         ("[1, 2]", "no per-image samples"),
+        ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
     ],
 )
 def test_cli_refuses_a_file_that_is_not_a_report(tmp_path: Path, content: str, message: str) -> None:
@@ -173,3 +184,20 @@ def test_cli_names_a_missing_file(tmp_path: Path) -> None:
     good = _write(tmp_path / "good.json", _report({"r1": 0.5}))
     result = _run([str(good), str(tmp_path / "absent.json")])
     assert result.exit_code == 2 and "absent.json" in result.stderr
+
+
+def test_cli_refuses_to_write_the_comparison_over_an_input(tmp_path: Path) -> None:
+    a = _write(tmp_path / "a.json", _report({"r1": 0.5, "r2": 0.7}))
+    b = _write(tmp_path / "b.json", _report({"r1": 0.6, "r2": 0.7}))
+    before = a.read_bytes()
+    result = _run([str(a), str(b), "--json", str(tmp_path / "." / "a.json")])
+    assert result.exit_code == 2 and "is also an input" in result.stderr
+    assert a.read_bytes() == before
+
+
+def test_cli_says_when_the_comparison_cannot_be_written(tmp_path: Path) -> None:
+    a = _write(tmp_path / "a.json", _report({"r1": 0.5, "r2": 0.7}))
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    result = _run([str(a), str(a), "--json", str(blocker / "c.json")])
+    assert result.exit_code == 2 and "cannot write" in result.stderr and "Traceback" not in result.output

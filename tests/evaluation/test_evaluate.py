@@ -258,3 +258,48 @@ def test_evaluate_reports_missing_root(oracle_model_path: Path, tmp_path: Path) 
     )
     assert result.exit_code == 2
     assert "no such file" in result.output
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("layout_height", float("nan"), "layout_height must be a finite number > 0"),
+        ("layout_height", 0, "layout_height must be a finite number > 0"),
+        ("camera_height_m", -1, "camera_height_m must be a finite number > 0"),
+        ("floor_polygon", [[1, 1], [-1, -1], [1, -1], [-1, 1]], "polygon is not simple"),
+        ("floor_polygon", "abc", "floor_polygon"),
+        ("image", "../room1.png", "image must be a file name beside the label"),
+    ],
+)
+def test_a_bad_synthetic_label_stops_the_run_and_writes_nothing(
+    synthetic_dir: Path, oracle_model_path: Path, tmp_path: Path, field: str, value: object, message: str
+) -> None:
+    label_path = synthetic_dir / "room1.json"
+    label = json.loads(label_path.read_text())
+    label[field] = value
+    label_path.write_text(json.dumps(label))
+    report_path, viz = tmp_path / "report.json", tmp_path / "viz"
+    result = CliRunner().invoke(
+        app,
+        ["evaluate", "--dataset", "synthetic", "--root", str(synthetic_dir), "--model", str(oracle_model_path)]
+        + ["--json", str(report_path), "--viz", str(viz)],
+    )
+    assert result.exit_code == 2, result.output
+    assert "room1.json" in result.stderr and message in result.stderr and "Traceback" not in result.output
+    # room0 was scored and drawn before room1 failed: none of its pictures is left behind.
+    assert not report_path.exists() and not viz.exists()
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["synthetic"]
+
+
+def test_evaluate_says_when_its_report_cannot_be_written_before_scoring(
+    synthetic_dir: Path, oracle_model_path: Path, tmp_path: Path
+) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    result = CliRunner().invoke(
+        app,
+        ["evaluate", "--dataset", "synthetic", "--root", str(synthetic_dir), "--model", str(oracle_model_path)]
+        + ["--json", str(blocker / "report.json")],
+    )
+    assert result.exit_code == 2 and "cannot write" in result.stderr
+    assert "scoring" not in result.output and "2D IoU" not in result.output

@@ -155,6 +155,8 @@ def test_a_layout_that_is_not_a_room_is_a_clear_422(
 def test_not_json_missing_image_and_unknown_fields_are_422(client: TestClient, predicted: dict) -> None:
     response = _export(client, "{not json", "json")
     assert response.status_code == 422 and response.json()["error"]["code"] == "invalid_layout"
+    response = _export(client, "[" * 50_000 + "]" * 50_000, "json")
+    assert response.status_code == 422 and "nested too deeply" in response.json()["error"]["message"]
     response = _export(client, predicted, "overlay")
     assert response.status_code == 422 and "needs the panorama" in response.json()["error"]["message"]
     response = client.post("/layout/export", data={"layout": json.dumps(predicted), "colour": "red"})

@@ -117,6 +117,38 @@ def test_an_invalid_edit_is_422_and_writes_nothing(client: TestClient, folder: P
     assert not (folder / "bath.edited.json").exists()
 
 
+def test_a_layout_nested_too_deeply_is_422(client: TestClient, folder: Path) -> None:
+    deep = ("[" * 50_000 + "]" * 50_000).encode()
+    response = client.post("/review/api/items/bath.png/edited", content=deep)
+    assert response.status_code == 422 and response.json()["error"]["code"] == "invalid_layout"
+    assert "nested too deeply" in response.json()["error"]["message"]
+    assert not (folder / "bath.edited.json").exists()
+
+
+@pytest.mark.parametrize(
+    ("changes", "problem"),
+    [
+        ({"warnings": ["x"]}, "a warning of the layout JSON has no code"),
+        ({"warnings": "x"}, "the layout JSON's warnings are not a list"),
+        ({"confidence": "high", "plane_agreement": True, "area_m2": {"a": 1}, "num_corners": float("nan")}, None),
+    ],
+)
+def test_a_hand_edited_layout_is_listed_with_its_problem(
+    client: TestClient, folder: Path, predicted: dict, changes: dict, problem: object
+) -> None:
+    (folder / "hall.json").write_text(json.dumps({**predicted, **changes}))
+    response = client.get("/review/api/items")
+    assert response.status_code == 200
+    rows = {item["name"]: item for item in response.json()["items"]}
+    hall = rows["hall.png"]
+    codes = [] if "warnings" in changes else [warning["code"] for warning in predicted["warnings"]]
+    assert hall["problem"] == problem and hall["warnings"] == codes
+    if "confidence" in changes:  # values that are not finite numbers are shown as unknown, and sort first
+        assert (hall["confidence"], hall["area_m2"], hall["num_corners"]) == (None, None, None)
+        assert next(iter(rows)) == "hall.png"
+    assert set(rows) == {"hall.png", "bath.png", "kitchen.png"}
+
+
 def test_the_review_routes_are_off_unless_asked_for(oracle_model_path: Path) -> None:
     service = create_app(ServiceSettings(model_path=oracle_model_path, intra_op_threads=1, inference="threads"))
     with TestClient(service) as test_client:
