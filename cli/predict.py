@@ -61,7 +61,7 @@ from seg2reg.service.core.files import write_atomically
 from seg2reg.service.core.layout import Layout
 from seg2reg.service.core.options import LayoutOptions
 from seg2reg.service.core.quality import layout_warnings
-from seg2reg.service.outputs import OUTPUT_FORMATS, OutputFormat, OutputSource
+from seg2reg.service.outputs import OUTPUT_FORMATS, OutputFormat, OutputSource, is_written_picture
 from seg2reg.service.outputs.document import ModelInfo
 from seg2reg.service.outputs.record import Companion
 from seg2reg.service.runtime.image_formats import IMAGE_SUFFIXES
@@ -224,9 +224,14 @@ def _expand_folders(images: list[Path], recursive: bool = False) -> list[Path]:
 
 
 def _images_in(folder: Path, recursive: bool) -> list[Path]:
-    """The image files of ``folder`` (and of every folder below it if ``recursive``), sorted by path."""
+    """The image files of ``folder`` (and of every folder below it if ``recursive``), sorted by path;
+    not the overlays an earlier run drew beside them (``is_written_picture``)."""
     children = folder.rglob("*") if recursive else folder.iterdir()
-    return sorted(child for child in children if child.is_file() and child.suffix.lower() in IMAGE_SUFFIXES)
+    return sorted(child for child in children if child.is_file() and _is_panorama_name(child.name))
+
+
+def _is_panorama_name(name: str) -> bool:
+    return name.lower().endswith(IMAGE_SUFFIXES) and not is_written_picture(name)
 
 
 def _folders_with_images(folder: Path) -> list[Path]:

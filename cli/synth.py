@@ -22,7 +22,7 @@ def synth(
     workers: int = typer.Option(1, "--workers", min=1, help="Worker processes."),
     image_format: str = typer.Option("jpg", "--format", help="Image format: jpg or png."),
     contact_sheet: Optional[Path] = typer.Option(
-        None, "--contact-sheet", help="Also write a PNG grid of the first 16 samples here."
+        None, "--contact-sheet", help="Also write a PNG (or JPEG) grid of the first 16 samples here."
     ),
     config_path: Optional[Path] = typer.Option(
         None,
@@ -32,7 +32,7 @@ def synth(
     ),
 ) -> None:
     """Render N synthetic rooms (image + JSON label with seed, generator version and settings) into OUT."""
-    from seg2reg.data.synth.batch import parse_size, write_contact_sheet, write_dataset
+    from seg2reg.data.synth.batch import check_contact_sheet_path, parse_size, write_contact_sheet, write_dataset
     from seg2reg.data.synth.config import SynthConfig, load_synth_config
     from seg2reg.data.synth.storage import load_sample
 
@@ -41,6 +41,8 @@ def synth(
         config = load_synth_config(config_path) if config_path is not None else SynthConfig()
         if image_format not in ("jpg", "png"):
             raise fail(f"--format must be jpg or png, got {image_format!r}")
+        if contact_sheet is not None:
+            check_contact_sheet_path(contact_sheet)
         started = time.perf_counter()
         step = max(1, n // 20)
 

@@ -43,6 +43,7 @@ from seg2reg.service.core.geometry.equirect import CANONICAL_CAMERA_HEIGHT
 from seg2reg.service.core.geometry.rectify import rectify_panorama, tilt_to_rotation
 from seg2reg.service.core.json_text import parse_json
 from seg2reg.service.core.options import CAMERA_HEIGHT_RANGE_M, MAX_LAYOUT_HEIGHT_M
+from seg2reg.service.outputs import is_written_picture
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp")
 EDITED_SUFFIX = ".edited.json"
@@ -149,7 +150,8 @@ class LabelledSamples(LazySamples):
 def _images(root: Path) -> list[Path]:
     if not root.is_dir():
         raise DatasetError(root, "folder of labelled panoramas not found")
-    return sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+    found = (p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+    return sorted(p for p in found if not is_written_picture(p.name))  # not an earlier run's overlays
 
 
 def _record(image_path: Path, label_path: Path) -> SampleRecord:

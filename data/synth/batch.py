@@ -16,6 +16,7 @@ from seg2reg.data.synth.config import SynthConfig
 from seg2reg.data.synth.generator import generate_sample
 from seg2reg.data.synth.storage import write_sample
 from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.files import write_atomically
 from seg2reg.service.core.geometry.layout_maps import boundary_rows
 
 _SIZE_PATTERN = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
@@ -109,10 +110,21 @@ def contact_sheet(
     return np.vstack(rows)
 
 
+CONTACT_SHEET_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+def check_contact_sheet_path(path: Union[str, Path]) -> None:
+    """Raise ``InvalidParameterError`` unless ``path`` names a PNG or JPEG file (checked before rendering)."""
+    if Path(path).suffix.lower() not in CONTACT_SHEET_SUFFIXES:
+        raise InvalidParameterError(f"{path}: the contact sheet is a PNG or JPEG file; name it .png or .jpg")
+
+
 def write_contact_sheet(path: Union[str, Path], samples: Sequence[LayoutSample], draw_layout: bool = False) -> Path:
-    """Write ``contact_sheet(samples)`` as an image file (PNG recommended)."""
+    """Write ``contact_sheet(samples)`` to ``path`` (.png or .jpg), atomically."""
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(out), contact_sheet(samples, draw_layout=draw_layout)[..., ::-1]):
-        raise InvalidParameterError(f"{out}: could not write the contact sheet (unknown image extension?)")
+    check_contact_sheet_path(out)
+    ok, encoded = cv2.imencode(out.suffix.lower(), contact_sheet(samples, draw_layout=draw_layout)[..., ::-1])
+    if not ok:
+        raise InvalidParameterError(f"{out}: OpenCV could not encode the contact sheet")
+    write_atomically(out, encoded.tobytes())
     return out

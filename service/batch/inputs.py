@@ -20,10 +20,11 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Optional
+from typing import Any, Callable, Iterable, Optional
 
 from seg2reg.service.core.errors import InvalidParameterError, MissingDependencyError
 from seg2reg.service.core.json_text import parse_json
+from seg2reg.service.outputs import is_written_picture
 from seg2reg.service.runtime.image_formats import IMAGE_SUFFIXES
 
 MANIFEST_SUFFIXES = (".csv", ".jsonl", ".parquet")
@@ -105,8 +106,11 @@ def content_sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def discover_inputs(spec: str) -> list[BatchInput]:
+def discover_inputs(spec: str, exclude: Optional[Path] = None) -> list[BatchInput]:
     """The inputs of ``spec``: a folder, a glob, a manifest or one image (see the module docstring).
+
+    A folder's or a glob's files inside the folder ``exclude`` (the job's OUT, whose ``--write``
+    pictures are images too) are not inputs.
 
     Raises:
         InvalidParameterError: nothing found, a malformed manifest, or a missing path.
@@ -115,8 +119,11 @@ def discover_inputs(spec: str) -> list[BatchInput]:
     if is_uri(spec):
         return _named(_uri_inputs(spec), root=None)
     path = Path(spec).expanduser()
+    outside = _outside(exclude)
     if path.is_dir():
-        found = sorted(str(p.resolve()) for p in path.rglob("*") if p.is_file() and _is_image(p.name))
+        found = sorted(
+            filter(outside, (str(p.resolve()) for p in path.rglob("*") if p.is_file() and _is_image(p.name)))
+        )
         if not found:
             raise InvalidParameterError(f"{spec}: no {'/'.join(IMAGE_SUFFIXES)} images in this folder or below")
         return _named([BatchInput(uri) for uri in found], root=str(path.resolve()))
@@ -125,15 +132,25 @@ def discover_inputs(spec: str) -> list[BatchInput]:
     if path.is_file():
         return _named([BatchInput(str(path.resolve()))], root=str(path.resolve().parent))
     if _GLOB_CHARS & set(spec):
-        found = sorted({str(Path(p).resolve()) for p in glob.glob(str(path), recursive=True) if Path(p).is_file()})
+        matches = {str(Path(p).resolve()) for p in glob.glob(str(path), recursive=True) if Path(p).is_file()}
+        found = sorted(filter(outside, matches))
         if not found:
             raise InvalidParameterError(f"{spec}: the glob matches no file")
         return _named([BatchInput(uri) for uri in found], root=None)
     raise InvalidParameterError(f"{spec}: no such file, folder or glob")
 
 
+def _outside(folder: Optional[Path]) -> Callable[[str], bool]:
+    """Whether a resolved path lies outside ``folder`` (always, for None)."""
+    if folder is None:
+        return lambda _: True
+    inside = str(folder.expanduser().resolve()).rstrip(os.sep) + os.sep
+    return lambda resolved: not resolved.startswith(inside)
+
+
 def _is_image(name: str) -> bool:
-    return name.lower().endswith(IMAGE_SUFFIXES)
+    """An image file name, but not one of the pictures seg2reg draws (``is_written_picture``)."""
+    return name.lower().endswith(IMAGE_SUFFIXES) and not is_written_picture(name)
 
 
 def _uri_inputs(spec: str) -> list[BatchInput]:
@@ -156,26 +173,42 @@ def read_manifest(path: Path) -> list[BatchInput]:
     Raises:
         InvalidParameterError: no path column, an empty path, or a malformed ``options``.
     """
-    suffix = path.suffix.lower()
-    if suffix == ".csv":
-        with open(path, newline="", encoding="utf-8") as stream:
-            rows: list[dict[str, Any]] = list(csv.DictReader(stream))
-    elif suffix == ".jsonl":
-        rows = [_json_row(line, path, number) for number, line in enumerate(_lines(path), 1) if line.strip()]
-    else:
-        rows = _parquet_rows(path)
+    rows = _manifest_rows(path)
     if not rows:
         raise InvalidParameterError(f"{path}: the manifest has no rows")
     column = next((name for name in PATH_COLUMNS if name in rows[0]), None)
     if column is None:
         raise InvalidParameterError(f"{path}: a manifest needs a 'path' or 'uri' column, has {sorted(rows[0])}")
-    inputs = [_manifest_input(row, column, path, number) for number, row in enumerate(rows, 1)]
-    return list(dict.fromkeys(inputs))
+    return _unique([_manifest_input(row, column, path, number) for number, row in enumerate(rows, 1)])
+
+
+def _manifest_rows(path: Path) -> list[dict[str, Any]]:
+    """The rows of a manifest; text manifests are UTF-8, with or without a byte-order mark (Excel's)."""
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".csv":
+            with open(path, newline="", encoding="utf-8-sig") as stream:
+                return list(csv.DictReader(stream))
+        if suffix == ".jsonl":
+            return [_json_row(line, path, number) for number, line in enumerate(_lines(path), 1) if line.strip()]
+    except UnicodeDecodeError as exc:
+        raise InvalidParameterError(
+            f"{path}: the manifest is not UTF-8 text ({exc.reason} at byte {exc.start})"
+        ) from exc
+    except csv.Error as exc:
+        raise InvalidParameterError(f"{path}: not a readable CSV manifest: {exc}") from exc
+    return _parquet_rows(path)
 
 
 def _lines(path: Path) -> Iterable[str]:
-    with open(path, encoding="utf-8") as stream:
+    with open(path, encoding="utf-8-sig") as stream:
         yield from stream
+
+
+def _unique(inputs: list[BatchInput]) -> list[BatchInput]:
+    """``inputs`` without repeats, in order; by ``input_id``, which a row's list-valued option cannot break
+    (such a row is an error row of the plan, not a crash here)."""
+    return list({item.input_id: item for item in inputs}.values())
 
 
 def _json_row(line: str, path: Path, number: int) -> dict[str, Any]:
@@ -190,16 +223,22 @@ def _json_row(line: str, path: Path, number: int) -> dict[str, Any]:
 
 def _parquet_rows(path: Path) -> list[dict[str, Any]]:
     try:
+        import pyarrow as pa
         import pyarrow.parquet as pq
     except ModuleNotFoundError as exc:
         raise MissingDependencyError(f"a Parquet manifest needs pyarrow: {FSSPEC_HINT}") from exc
-    return pq.read_table(path).to_pylist()
+    try:
+        return pq.read_table(path).to_pylist()
+    except pa.ArrowException as exc:
+        raise InvalidParameterError(f"{path}: not a readable Parquet manifest: {exc}") from exc
 
 
 def _manifest_input(row: dict[str, Any], column: str, manifest: Path, number: int) -> BatchInput:
     where = f"{manifest}: row {number}"
     location = row.get(column)
-    if not isinstance(location, str) or not location.strip():
+    if location is not None and not isinstance(location, str):
+        raise InvalidParameterError(f"{where}: '{column}' must be a path or URI string, got {location!r}")
+    if not location or not location.strip():
         raise InvalidParameterError(f"{where}: empty '{column}'")
     options = row.get(OPTIONS_COLUMN)
     if isinstance(options, str) and options.strip():
@@ -212,6 +251,8 @@ def _manifest_input(row: dict[str, Any], column: str, manifest: Path, number: in
     if not isinstance(options, dict):
         raise InvalidParameterError(f"{where}: 'options' must be a JSON object of LayoutOptions fields")
     height = row.get(CAMERA_HEIGHT_COLUMN)
+    if isinstance(height, bool):
+        raise InvalidParameterError(f"{where}: camera_height {height!r} is not a number")
     if height not in (None, ""):
         try:
             options = {**options, "camera_height_m": float(height)}
@@ -225,7 +266,7 @@ def _manifest_input(row: dict[str, Any], column: str, manifest: Path, number: in
 
 def _named(inputs: list[BatchInput], root: Optional[str]) -> list[BatchInput]:
     """Each input with its ``--write`` name: its path under ``root`` without suffix, made unique."""
-    unique = list(dict.fromkeys(inputs))
+    unique = _unique(inputs)
     if root is None:
         parents = [os.path.dirname(_plain(i.uri)) for i in unique]
         root = os.path.commonpath(parents) if parents and all(p.startswith("/") for p in parents) else ""

@@ -113,11 +113,10 @@ def plan_tasks(
     for item in inputs:
         try:
             options, key, options_json = effective.of(item.overrides)
-        except (Seg2RegError, TypeError) as exc:
+        except Seg2RegError as exc:
             overrides = json.dumps(dict(item.overrides))
             context = RowContext(item.uri, item.input_id, "", overrides, model.name, model.sha256)
-            message = exc.message if isinstance(exc, Seg2RegError) else str(exc)
-            invalid.append(error_row(context, InvalidParameterError.code, f"{item.uri}: options: {message}"))
+            invalid.append(error_row(context, InvalidParameterError.code, f"{item.uri}: options: {exc.message}"))
             continue
         if _is_done(item, key, done.get(item.input_id), config.retry_failed, config.setup.limits.max_bytes):
             skipped += 1
@@ -191,7 +190,7 @@ def run_batch(config: BatchConfig, engine: Engine, progress: Optional[Progress] 
     """
     start = time.perf_counter()
     store = PartStore(config.out)
-    inputs = discover_inputs(config.source)
+    inputs = discover_inputs(config.source, exclude=config.out)
     model = model_identity(config.setup.model_path)
     store.lock()
     try:

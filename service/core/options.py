@@ -158,6 +158,10 @@ class LayoutOptions:
         return {
             f"camera_height must be {low}–{high} metres, got {self.camera_height_m}": _finite(self.camera_height_m)
             and low <= self.camera_height_m <= high,
+            f"secondary must be true or false, got {self.secondary!r}": isinstance(self.secondary, bool),
+            f"include_primary must be true or false, got {self.include_primary!r}": isinstance(
+                self.include_primary, bool
+            ),
             f"n_secondary must be ≥ 0, got {self.n_secondary}": _integer(self.n_secondary) and self.n_secondary >= 0,
             f"secondary_rays must be ≥ 3, got {self.secondary_rays}": _integer(self.secondary_rays)
             and self.secondary_rays >= 3,
@@ -179,13 +183,25 @@ class LayoutOptions:
             f"polygon must be one of {POLYGON_KINDS}, got {self.polygon!r}": self.polygon in POLYGON_KINDS,
             f"min_plane_agreement must be in [0, 1], got {self.min_plane_agreement}": _finite(self.min_plane_agreement)
             and 0 <= self.min_plane_agreement <= 1,
-            f"test_time_views must be one of {TEST_TIME_VIEWS}, got {self.test_time_views}": self.test_time_views
-            in TEST_TIME_VIEWS,
+            f"test_time_views must be one of {TEST_TIME_VIEWS}, got {self.test_time_views!r}": _integer(
+                self.test_time_views
+            )
+            and self.test_time_views in TEST_TIME_VIEWS,
             f"align must be one of {ALIGN_MODES}, got {self.align!r}": self.align in ALIGN_MODES,
         }
 
     def replace(self, **changes: object) -> "LayoutOptions":
-        """A copy with ``changes`` applied (validated again)."""
+        """A copy with ``changes`` applied (validated again).
+
+        Raises:
+            InvalidParameterError: a name that is no field, or a value its field refuses.
+        """
+        names = [field.name for field in dataclasses.fields(self)]
+        unknown = sorted(set(changes) - set(names))
+        if unknown:
+            raise InvalidParameterError(
+                f"unknown option {', '.join(map(repr, unknown))}; the options are {', '.join(names)}"
+            )
         return dataclasses.replace(self, **changes)
 
     @property

@@ -38,4 +38,15 @@ OUTPUT_FORMATS: Registry[OutputFormat] = Registry(
 )
 """The registry, in the order ``Accept`` breaks ties in (``negotiation``)."""
 
-__all__ = ["OUTPUT_FORMATS", "OutputFormat", "OutputSource"]
+_PICTURE_SUFFIXES = tuple(
+    output.suffix.lower() for output in OUTPUT_FORMATS.values() if output.media_type.startswith("image/")
+)
+
+
+def is_written_picture(name: str) -> bool:
+    """Whether a file name is one a picture format of the registry gives (``room.overlay.png``): an
+    image seg2reg drew, which folders of panoramas leave out on a second run."""
+    return name.lower().endswith(_PICTURE_SUFFIXES)
+
+
+__all__ = ["OUTPUT_FORMATS", "OutputFormat", "OutputSource", "is_written_picture"]

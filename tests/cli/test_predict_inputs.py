@@ -60,6 +60,20 @@ def test_images_beside_subfolders_are_taken_with_a_note(
     assert sorted(path.name for path in (tmp_path / "all").iterdir()) == ["hall.json", "study.json", "top.json"]
 
 
+def test_a_folder_predicted_again_leaves_out_the_overlays_drawn_beside_its_panoramas(
+    oracle_model_path: Path, tmp_path: Path, panorama_png: bytes
+) -> None:
+    folder = tmp_path / "labels"
+    folder.mkdir()
+    for stem in ("hall", "study"):
+        (folder / f"{stem}.png").write_bytes(panorama_png)
+    for run in range(2):
+        result = _predict(folder, "--out-dir", folder, "--overlay", folder, "-m", oracle_model_path)
+        assert result.exit_code == 0, (run, result.output)
+    names = sorted(path.name for path in folder.iterdir())
+    assert names == ["hall.json", "hall.overlay.png", "hall.png", "study.json", "study.overlay.png", "study.png"]
+
+
 @pytest.mark.parametrize("option", ["--out", "--overlay", "--plan"])
 def test_an_output_file_name_for_several_images_is_refused(
     oracle_model_path: Path, nested: Path, tmp_path: Path, option: str

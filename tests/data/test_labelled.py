@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import cv2
@@ -56,6 +57,12 @@ def test_layout_json_becomes_canonical_units(painted) -> None:
         assert loaded.layout_height == pytest.approx(room.layout_height)
         assert loaded.camera_height_m == CAMERA_M
         assert loaded.image.shape == (64, 128, 3)
+
+
+def test_an_overlay_drawn_beside_a_panorama_is_not_a_panorama(painted) -> None:
+    root, rooms = painted
+    shutil.copy(root / "room2.png", root / "room2.overlay.png")  # `seg2reg predict --overlay` into the folder
+    assert sorted(sample.name for sample in load_labelled_dir(root)) == [f"room{index}" for index in range(len(rooms))]
 
 
 def test_edited_label_wins_over_prediction(painted) -> None:

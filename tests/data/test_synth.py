@@ -237,6 +237,12 @@ def test_cli_writes_samples_with_two_workers(tmp_path) -> None:
     assert np.array_equal(loaded[0].floor_polygon, generate_sample(7, 32, 64).floor_polygon)
     bad = CliRunner().invoke(app, ["synth", "--out", str(out), "--n", "1", "--size", "32x60"])
     assert bad.exit_code == 2 and "H×2H" in bad.output
+    text_sheet = ["--contact-sheet", str(tmp_path / "sheet.txt")]
+    bad = CliRunner().invoke(
+        app, ["synth", "--out", str(tmp_path / "other"), "--n", "1", "--size", "32x64", *text_sheet]
+    )
+    assert bad.exit_code == 2 and "name it .png or .jpg" in bad.stderr
+    assert not (tmp_path / "other").exists() and not (tmp_path / "sheet.txt").exists()  # refused before rendering
 
 
 def test_cli_config_file_sets_generator_fields_and_bad_files_exit_2(tmp_path) -> None:

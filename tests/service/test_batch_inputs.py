@@ -25,6 +25,7 @@ def test_a_folder_is_searched_recursively_for_images_only(tmp_path: Path) -> Non
     wanted.append(_touch(tmp_path / "phone" / "p.HEIC"))
     _touch(tmp_path / "notes.txt")
     _touch(tmp_path / "layout.json")
+    _touch(tmp_path / "b.overlay.png")  # what `seg2reg predict --overlay` drew beside b.JPG
     found = discover_inputs(str(tmp_path))
     assert [item.uri for item in found] == sorted(str(path.resolve()) for path in wanted)
     assert {item.name for item in found} == {"b", "a/deep/c", "z", "phone/p"}
@@ -84,12 +85,54 @@ def test_jsonl_and_parquet_manifests_read_alike(tmp_path: Path) -> None:
         ('path,options\nx.jpg,"[1, 2]"\n', "must be a JSON object"),
         ("path,options\nx.jpg,{oops\n", "is not JSON"),
         ("path,camera_height\nx.jpg,tall\n", "is not a number"),
+        ("path\n\xff\xfe.jpg\n", "not UTF-8 text"),
     ],
 )
 def test_malformed_manifests_are_refused_with_the_reason(tmp_path: Path, text: str, expected: str) -> None:
-    (tmp_path / "m.csv").write_text(text)
+    (tmp_path / "m.csv").write_bytes(text.encode("latin-1"))
     with pytest.raises(InvalidParameterError, match=expected):
         discover_inputs(str(tmp_path / "m.csv"))
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "expected"),
+    [
+        ("m.jsonl", b'{"path": "\xff.jpg"}\n', "not UTF-8 text"),
+        ("m.parquet", b"not parquet", "not a readable Parquet manifest"),
+        ("m.jsonl", b'{"path": 5}\n', "'path' must be a path or URI string, got 5"),
+        ("m.jsonl", b'{"path": "a.jpg", "camera_height": true}\n', "camera_height True is not a number"),
+    ],
+)
+def test_a_manifest_of_the_wrong_bytes_or_types_is_refused(
+    tmp_path: Path, name: str, content: bytes, expected: str
+) -> None:
+    (tmp_path / name).write_bytes(content)
+    with pytest.raises(InvalidParameterError, match=expected):
+        discover_inputs(str(tmp_path / name))
+
+
+def test_a_csv_saved_by_excel_with_a_byte_order_mark_reads_its_path_column(tmp_path: Path) -> None:
+    _touch(tmp_path / "a.jpg")
+    (tmp_path / "m.csv").write_bytes("path,camera_height\na.jpg,1.5\n".encode("utf-8-sig"))
+    (found,) = discover_inputs(str(tmp_path / "m.csv"))
+    assert found.uri == str((tmp_path / "a.jpg").resolve()) and found.overrides == (("camera_height_m", 1.5),)
+
+
+def test_a_row_whose_option_is_a_list_is_kept_for_the_plan_to_refuse(tmp_path: Path) -> None:
+    rows = [{"path": "a.jpg", "options": {"simplify_m": [1]}}, {"path": "a.jpg", "options": {"polygon": {"a": 1}}}]
+    (tmp_path / "m.jsonl").write_text("\n".join(json.dumps(row) for row in rows * 2))
+    found = discover_inputs(str(tmp_path / "m.jsonl"))
+    assert [item.overrides for item in found] == [(("simplify_m", [1]),), (("polygon", {"a": 1}),)]
+
+
+def test_the_jobs_own_output_folder_is_no_input(tmp_path: Path) -> None:
+    _touch(tmp_path / "in" / "room.jpg")
+    _touch(tmp_path / "in" / "out" / "_files" / "room.overlay.png")
+    found = discover_inputs(str(tmp_path / "in"), exclude=tmp_path / "in" / "out")
+    assert [item.name for item in found] == ["room"]
+    with pytest.raises(InvalidParameterError, match="matches no file"):
+        discover_inputs(str(tmp_path / "in" / "**" / "*.png"), exclude=tmp_path / "in" / "out")
+    assert len(discover_inputs(str(tmp_path / "in" / "**" / "*.png"))) == 1
 
 
 def test_nothing_to_read_is_an_error(tmp_path: Path) -> None:

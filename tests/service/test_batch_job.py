@@ -119,6 +119,19 @@ def test_the_plan_gives_each_input_the_key_of_its_own_options(tmp_path: Path) ->
     assert all(row["error_code"] == "invalid_parameter" for row in invalid)
 
 
+def test_an_unknown_or_mistyped_option_is_an_error_row_naming_it(tmp_path: Path) -> None:
+    model = ModelIdentity("m", "0" * 64)
+    config = BatchConfig(str(tmp_path), tmp_path / "out", options=LayoutOptions(**FAST))
+    inputs = [BatchInput("/data/a.jpg", (("bogus", 1),)), BatchInput("/data/b.jpg", (("secondary", "false"),))]
+    tasks, invalid, _ = plan_tasks(config, inputs, model, {})
+    assert tasks == []
+    fields = ", ".join(LayoutOptions.__dataclass_fields__)
+    assert [row["error_message"] for row in invalid] == [
+        f"/data/a.jpg: options: unknown option 'bogus'; the options are {fields}",
+        "/data/b.jpg: options: secondary must be true or false, got 'false'",
+    ]
+
+
 def test_one_job_at_a_time_per_folder(tmp_path: Path) -> None:
     first, second = PartStore(tmp_path / "out"), PartStore(tmp_path / "out")
     first.lock()

@@ -43,6 +43,11 @@ from seg2reg.service.core.options import CAMERA_HEIGHT_RANGE_M, MAX_SIMPLIFY_M, 
         {"align": "yes"},
         {"align": None},
         {"seed": True},
+        {"secondary": "false"},
+        {"secondary": 1},
+        {"include_primary": "yes"},
+        {"test_time_views": True},
+        {"test_time_views": 2.0},
     ],
     ids=lambda changes: "-".join(f"{k}={v}" for k, v in changes.items()),
 )
@@ -70,6 +75,8 @@ def test_keyword_only_frozen_and_replace_validates_again() -> None:
     assert options.replace(secondary=False) == LayoutOptions(camera_height_m=1.5, secondary=False)
     with pytest.raises(InvalidParameterError, match="camera_height"):
         options.replace(camera_height_m=0.0)
+    with pytest.raises(InvalidParameterError, match="unknown option 'bogus', 'camera_height'; the options are cam"):
+        options.replace(camera_height=1.5, bogus=1)
 
 
 def test_simplify_is_metres_converted_to_canonical_units_by_the_camera_height() -> None:
