@@ -13,6 +13,7 @@ from typing import Annotated, Optional
 
 import typer
 from pydantic import ValidationError
+from pydantic_settings import SettingsError
 
 from seg2reg.cli.console import ALIGN_HELP, PLAN_SOURCE_HELP, VIEWS_HELP, Views, fail
 from seg2reg.service.core.options import AlignMode, PlanSource
@@ -77,8 +78,18 @@ def serve(
         ServiceSettings(**overrides)
     except ValidationError as exc:
         raise fail(f"invalid {ENV_PREFIX}* environment: {exc}") from exc
+    except SettingsError as exc:  # a value pydantic-settings cannot even parse (a list that is not JSON)
+        example = f"""{ENV_PREFIX}CORS_ORIGINS='["https://example.com"]'"""
+        raise fail(f"invalid {ENV_PREFIX}* environment: {exc} ({_cause(exc)}); a list is JSON: {example}") from exc
     if review is not None and workers != 1:
         raise fail("--review needs --workers 1 (one process owns the folder's edits)")
     if review is not None and not review.is_dir():
         raise fail(f"{review}: review folder not found")
     run_server(overrides, host=host, port=port, workers=workers, log_level=log_level, review=review)
+
+
+def _cause(exc: BaseException) -> str:
+    """The innermost reason behind ``exc`` (pydantic-settings wraps the JSON parser's error)."""
+    while exc.__cause__ is not None:
+        exc = exc.__cause__
+    return str(exc)

@@ -8,6 +8,7 @@ Each route gets what it needs through FastAPI dependencies, which tests replace 
 * ``layout_options`` → the request's ``LayoutOptions``, from the form fields, with the
   settings' defaults for those the client left out;
 * ``require_api_key`` → 401 unless ``X-API-Key`` matches ``SEG2REG_API_KEY`` (when it is set);
+* ``no_query_parameters`` → 422 for a query string (the options are form fields).
 * ``known_form_fields`` → 422 for a form field ``POST /layout`` does not know, or a second image.
 
 ``POST /layout`` passes admission (``seg2reg.service.rest.admission``) before anything heavy runs: the
@@ -100,6 +101,14 @@ def require_api_key(
     expected = settings.api_key.get_secret_value().encode()
     if x_api_key is None or not hmac.compare_digest(x_api_key.encode(), expected):
         raise UnauthorizedError("a valid X-API-Key header is required")
+
+
+def no_query_parameters(request: Request) -> None:
+    """422 for a query string: the options are form fields, and one ignored would answer a request
+    the client did not make (``?camera_height=2`` would be a layout at 1.6 m). Reads no body."""
+    if request.query_params:
+        names = ", ".join(sorted(set(request.query_params.keys())))
+        raise InvalidParameterError(f"options go in form fields, not the query string (got {names})")
 
 
 def check_form_fields(form: FormData, known: frozenset[str]) -> None:
@@ -217,7 +226,7 @@ def output_format(
     "/layout",
     response_model=LayoutResponse,
     responses={**ERROR_RESPONSES, **OUTPUT_RESPONSES},
-    dependencies=[Depends(require_api_key), Depends(known_form_fields)],
+    dependencies=[Depends(require_api_key), Depends(no_query_parameters), Depends(known_form_fields)],
 )
 async def post_layout(
     request: Request,

@@ -141,6 +141,7 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
         BodyLimits,
         max_body_bytes=settings.max_upload_bytes + MULTIPART_OVERHEAD_BYTES,
         timeout_s=settings.body_timeout_s,
+        allowance=f"an image of at most {settings.max_upload_bytes} bytes, {MULTIPART_OVERHEAD_BYTES} for the form",
     )
     if settings.api_key is not None:  # outside the body's limits and the load shedding: auth comes first
         app.add_middleware(ApiKey, key=settings.api_key.get_secret_value())

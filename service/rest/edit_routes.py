@@ -34,7 +34,13 @@ from seg2reg.service.outputs import OUTPUT_FORMATS
 from seg2reg.service.outputs.document import ModelInfo
 from seg2reg.service.outputs.edits import edited_document, edited_layout, parse_edited_layout
 from seg2reg.service.outputs.horizonnet_json import label_cor_text
-from seg2reg.service.rest.api import ERROR_RESPONSES, check_form_fields, get_settings_dependency, require_api_key
+from seg2reg.service.rest.api import (
+    ERROR_RESPONSES,
+    check_form_fields,
+    get_settings_dependency,
+    no_query_parameters,
+    require_api_key,
+)
 from seg2reg.service.rest.negotiation import render_output
 from seg2reg.service.rest.settings import ServiceSettings
 from seg2reg.service.runtime.image_formats import header_size
@@ -77,7 +83,7 @@ def render_export(name: str, layout: Layout, model: ModelInfo, image: Optional[b
     if name in NEEDS_IMAGE and image is None:
         raise InvalidParameterError(f"format {name} needs the panorama: post it as the image field")
     if name == "label_cor":
-        width, height = header_size(image)
+        width, height = header_size(image, formats=limits.formats)
         return label_cor_text(layout, width, height).encode()
     return render_output(OUTPUT_FORMATS[name], layout, image or b"", limits)
 
@@ -88,7 +94,7 @@ def render_export(name: str, layout: Layout, model: ModelInfo, image: Optional[b
         **ERROR_RESPONSES,
         200: {"description": "the edited layout in the asked format", "content": {t: {} for t in MEDIA_TYPES.values()}},
     },
-    dependencies=[Depends(require_api_key), Depends(known_export_fields)],
+    dependencies=[Depends(require_api_key), Depends(no_query_parameters), Depends(known_export_fields)],
 )
 async def export_layout(
     request: Request,
@@ -109,7 +115,8 @@ async def export_layout(
         if image.size is not None and image.size > settings.max_upload_bytes:
             raise ImageTooLargeError(f"upload of {image.size} bytes exceeds the limit of {settings.max_upload_bytes}")
         data = await image.read(settings.max_upload_bytes + 1)
-        cost = decoded_bytes(data, limits) if format in ("overlay", "mesh") else 0
+        decoding = decoded_bytes(data, limits)  # the service's formats, byte and pixel caps, for every format
+        cost = decoding if format in ("overlay", "mesh") else 0
     admission = request.app.state.admission
     async with admission.slot(cost):
         body = await admission.run(render_export, format, room, model, data, limits)

@@ -61,11 +61,16 @@ class RequestId:
 
 @dataclass
 class BodyLimits:
-    """413 above ``max_body_bytes``; 408 when the body takes longer than ``timeout_s`` to arrive."""
+    """413 above ``max_body_bytes``; 408 when the body takes longer than ``timeout_s`` to arrive.
+
+    ``allowance`` says in the 413's message what the limit is made of (the upload cap and the form
+    around it), so that a client is not left to reconcile it with the documented upload cap.
+    """
 
     app: ASGIApp
     max_body_bytes: int
     timeout_s: float
+    allowance: str = ""
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -95,7 +100,8 @@ class BodyLimits:
         await self.app(scope, receive_with_limits, send)
 
     def _message(self, size: int) -> str:
-        return f"request body of {size} bytes exceeds the limit of {self.max_body_bytes} bytes"
+        made_of = f" ({self.allowance})" if self.allowance else ""
+        return f"request body of {size} bytes exceeds the limit of {self.max_body_bytes} bytes{made_of}"
 
 
 @dataclass

@@ -14,21 +14,30 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Iterable, Mapping
 from http import HTTPStatus
 from typing import Any
 
 from python_multipart.multipart import DEFAULT_MAX_HEADER_SIZE
 from starlette.datastructures import FormData, UploadFile
+from starlette.requests import Request
 
 from seg2reg.service.core.errors import InvalidParameterError
 
 FILE_FIELDS = frozenset({"image"})
 """The form fields that must be file parts."""
 
+_FORM_LIMITS = inspect.signature(Request.form).parameters
+MAX_FORM_PARTS = int(_FORM_LIMITS["max_fields"].default)
+"""Parts a form may have: Starlette's ``Request.form`` default, which ``POST /layout`` parses with."""
+MAX_TEXT_FIELD_BYTES = int(_FORM_LIMITS["max_part_size"].default)
+"""Bytes a text form field may hold (Starlette's default, as ``MAX_FORM_PARTS``)."""
+
 MULTIPART_MESSAGE = (
     "the request body is not a well-formed multipart/form-data upload: every part needs a name, "
     f"each part header line (the filename included) at most {DEFAULT_MAX_HEADER_SIZE} bytes, "
+    f"at most {MAX_FORM_PARTS} parts, each text field at most {MAX_TEXT_FIELD_BYTES} bytes, "
     "and the body must end with its closing boundary"
 )
 

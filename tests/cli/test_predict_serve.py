@@ -370,6 +370,26 @@ def test_serve_refuses_a_missing_model(tmp_path: Path, service_environment: pyte
     assert result.exit_code == 2 and "model file not found" in result.stderr
 
 
+@pytest.mark.parametrize(
+    ("name", "value", "message"),
+    [
+        (
+            "SEG2REG_CORS_ORIGINS",
+            "https://a.example",
+            "a list is JSON: SEG2REG_CORS_ORIGINS='[\"https://example.com\"]'",
+        ),
+        ("SEG2REG_MAX_UPLOAD_BYTES", "-5", "max_upload_bytes"),
+    ],
+)
+def test_serve_refuses_an_environment_it_cannot_read(
+    service_environment: pytest.MonkeyPatch, name: str, value: str, message: str
+) -> None:
+    service_environment.setenv(name, value)
+    result = runner.invoke(app, ["serve"])
+    assert result.exit_code == 2 and "error: invalid SEG2REG_* environment" in result.stderr
+    assert message in result.stderr and "Traceback" not in result.output
+
+
 def test_serve_refuses_an_unknown_view_count(service_environment: pytest.MonkeyPatch) -> None:
     result = runner.invoke(app, ["serve", "--views", "0"])
     assert result.exit_code == 2 and "'0' is not one of '1', '2', '4'" in result.stderr

@@ -218,7 +218,9 @@ def test_an_upload_over_the_byte_limit_is_413(oracle_model_path: Path, panorama_
 def test_a_large_body_is_413_from_its_content_length(oracle_model_path: Path) -> None:
     with _client(model_path=oracle_model_path, max_upload_bytes=1000) as small:
         body = bytes(2000 + MULTIPART_OVERHEAD_BYTES)
-        _assert_error(_post(small, body), 413, "payload_too_large", "request body of")
+        limit = 1000 + MULTIPART_OVERHEAD_BYTES
+        allowance = f"limit of {limit} bytes (an image of at most 1000 bytes, {MULTIPART_OVERHEAD_BYTES} for the form)"
+        _assert_error(_post(small, body), 413, "payload_too_large", allowance)
 
 
 def test_a_streamed_body_is_refused_once_it_crosses_the_limit() -> None:

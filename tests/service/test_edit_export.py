@@ -163,3 +163,19 @@ def test_not_json_missing_image_and_unknown_fields_are_422(client: TestClient, p
     assert response.status_code == 422 and "colour" in response.json()["error"]["message"]
     response = _export(client, predicted, "pdf")
     assert response.status_code == 422 and response.json()["error"]["code"] == "invalid_request"
+
+
+@pytest.mark.parametrize("fmt", ["label_cor", "horizonnet"])
+def test_an_image_the_service_does_not_take_is_refused_for_every_export(
+    client: TestClient, predicted: dict, fmt: str
+) -> None:
+    ok, bmp = cv2.imencode(".bmp", np.zeros((64, 128, 3), np.uint8))
+    assert ok
+    direct = client.post("/layout", files={"image": ("pano.bmp", bmp.tobytes(), "image/bmp")})
+    exported = client.post(
+        "/layout/export",
+        data={"layout": json.dumps(predicted), "format": fmt},
+        files={"image": ("pano.bmp", bmp.tobytes(), "image/bmp")},
+    )
+    assert direct.status_code == exported.status_code and direct.status_code in (415, 422)
+    assert exported.json()["error"]["code"] == direct.json()["error"]["code"]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from fastapi.testclient import TestClient
 
-from seg2reg.service.rest.request_errors import MULTIPART_MESSAGE
+from seg2reg.service.rest.request_errors import MAX_FORM_PARTS, MAX_TEXT_FIELD_BYTES, MULTIPART_MESSAGE
 
 LIBRARY_WORDING = ("UploadFile", "<class", "Invalid multipart data", "Value error", "Maximum header size", "pydantic")
 
@@ -35,6 +35,17 @@ def test_a_whitespace_field_is_empty_too_and_a_filled_one_still_works(client: Te
     assert filled.status_code == 200 and filled.json()["camera_height"] == 1.5
 
 
+@pytest.mark.parametrize(
+    "path", ["/layout?camera_height=2.0", "/layout?camera_height=nan&x=1", "/layout/export?format=plan"]
+)
+def test_options_in_the_query_string_are_a_422_not_ignored(client: TestClient, panorama_png: bytes, path: str) -> None:
+    response = client.post(path, files={"image": ("pano.png", panorama_png, "image/png")})
+    status, code, message = _error(response)
+    assert (status, code) == (422, "invalid_parameter")
+    assert message.startswith("options go in form fields, not the query string (got ")
+    assert path.split("?")[1].split("=")[0] in message
+
+
 def test_an_image_sent_as_text_gets_our_code_and_message(client: TestClient) -> None:
     status, code, message = _error(client.post("/layout", data={"image": "notafile"}))
     assert (status, code) == (422, "invalid_parameter")
@@ -46,6 +57,18 @@ def test_a_5000_character_filename_gets_a_documented_code(client: TestClient, pa
     assert _error(response) == (400, "invalid_multipart", MULTIPART_MESSAGE)
     fine = client.post("/layout", files={"image": ("a" * 200 + ".png", panorama_png, "image/png")})
     assert fine.status_code == 200
+
+
+@pytest.mark.parametrize("what", ["parts", "text"])
+def test_a_form_over_the_parsers_limits_is_told_the_limit(client: TestClient, panorama_png: bytes, what: str) -> None:
+    files = {"image": ("pano.png", panorama_png, "image/png")}
+    if what == "parts":
+        data = {f"f{index}": "1" for index in range(MAX_FORM_PARTS + 1)}
+    else:
+        data = {"camera_height": "1" * (MAX_TEXT_FIELD_BYTES + 1)}
+    status, code, message = _error(client.post("/layout", files=files, data=data))
+    assert (status, code, message) == (400, "invalid_multipart", MULTIPART_MESSAGE)
+    assert f"at most {MAX_FORM_PARTS} parts, each text field at most {MAX_TEXT_FIELD_BYTES} bytes" in message
 
 
 def test_a_body_cut_before_its_closing_boundary_is_invalid_multipart(client: TestClient) -> None:
