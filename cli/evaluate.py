@@ -77,10 +77,10 @@ def evaluate(
         "polygon": polygon,
     }
     report = evaluation.summarise(results, header)
-    _print_report(report)
-    if json_out is not None:
+    if json_out is not None:  # before the tables: a reader that stops reading them early loses no report
         with exit_on_error():
             _write_json(json_out, report)
+    _print_report(report)
 
 
 @contextlib.contextmanager

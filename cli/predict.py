@@ -126,7 +126,8 @@ def predict(
         Optional[Path], typer.Option("--out", "-o", help="Layout JSON: a file (one image) or a folder (several).")
     ] = None,
     out_dir: Annotated[
-        Optional[Path], typer.Option("--out-dir", help="Folder for the layout JSON of every image, <stem>.json.")
+        Optional[Path],
+        typer.Option("--out-dir", help="Folder for the layout JSON of every image, <stem>.json (subfolders mirrored)."),
     ] = None,
     output_format: Annotated[
         str, typer.Option("--format", help=FORMAT_HELP, callback=_check_format)
@@ -134,16 +135,19 @@ def predict(
     model: ModelPath = None,
     threads: Annotated[Optional[int], typer.Option(min=1, help="onnxruntime intra-op threads.")] = None,
     recursive: Annotated[
-        bool, typer.Option("--recursive", "-r", help="A folder also stands for the images in its subfolders.")
+        bool,
+        typer.Option(
+            "--recursive", "-r", help="A folder also stands for the images in its subfolders; outputs mirror them."
+        ),
     ] = False,
     *,
     options: LayoutOptions,
     **files: Optional[Path],
 ) -> None:
     """Write the room layout (floor polygon and height, metres) of each panorama as JSON, overlay, plan or mesh."""
-    images = _expand_folders(images, recursive)
+    images, names = _expand_folders(images, recursive)
     document = DOCUMENTS[output_format]
-    targets = _all_targets(images, out, out_dir, files, document)
+    targets = _all_targets(images, names, out, out_dir, files, document)
     with exit_on_error():
         for name in targets[0]:
             OUTPUT_FORMATS[name].check_support()
@@ -200,16 +204,19 @@ def companion_path(path: Path, companion: Companion) -> Path:
     return path.parent / companion.folder / f"{path.stem}{companion.suffix}"
 
 
-def _expand_folders(images: list[Path], recursive: bool = False) -> list[Path]:
+def _expand_folders(images: list[Path], recursive: bool = False) -> tuple[list[Path], list[str]]:
     """Each folder replaced by its image files (sorted; also in subfolders if ``recursive``); files kept as given.
+    Returns the images and the name of each one's outputs: its path below the folder it was found in,
+    without suffix (``a/hall``: the outputs mirror the subfolders), or the stem of a file given as is.
 
     Without ``recursive``, a folder with no image of its own but images in subfolders is an error naming
     those subfolders; one with images of its own and more in subfolders gets a ``note:`` line on stderr.
     """
-    expanded = []
+    expanded, names = [], []
     for path in images:
         if not path.is_dir():
             expanded.append(path)
+            names.append(path.stem)
             continue
         found = _images_in(path, recursive)
         nested = [] if recursive else _folders_with_images(path)
@@ -220,7 +227,8 @@ def _expand_folders(images: list[Path], recursive: bool = False) -> list[Path]:
         if nested:
             print(f"note: {path}: skipping the images in {_listed(nested)} (give --recursive)", file=sys.stderr)
         expanded.extend(found)
-    return expanded
+        names.extend(image.relative_to(path).with_suffix("").as_posix() for image in found)
+    return expanded, names
 
 
 def _images_in(folder: Path, recursive: bool) -> list[Path]:
@@ -248,6 +256,7 @@ def _listed(folders: list[Path]) -> str:
 
 def _all_targets(
     images: list[Path],
+    names: list[str],
     out: Optional[Path],
     out_dir: Optional[Path],
     files: dict[str, Optional[Path]],
@@ -261,12 +270,12 @@ def _all_targets(
         raise fail(f"--out-dir {out_dir} is a file, not a folder")
     columns: dict[str, list[Path]] = {}
     if out_dir is not None:
-        columns[document.name] = _output_paths(images, out_dir, "--out-dir", document, always_folder=True)
+        columns[document.name] = _output_paths(names, out_dir, "--out-dir", document, always_folder=True)
     elif out is not None:
-        columns[document.name] = _output_paths(images, out, "--out", document)
+        columns[document.name] = _output_paths(names, out, "--out", document)
     for name, path in files.items():
         if path is not None:
-            columns[name] = _output_paths(images, path, f"--{name}", FILE_OUTPUTS[name], created=out_dir)
+            columns[name] = _output_paths(names, path, f"--{name}", FILE_OUTPUTS[name], created=out_dir)
     if not columns:
         flags = ", ".join(f"--{name}" for name in FILE_OUTPUTS)
         raise fail(f"nothing to write: give --out, --out-dir or one of {flags}")
@@ -284,36 +293,36 @@ def _all_targets(
 
 
 def _output_paths(
-    images: list[Path],
+    names: list[str],
     out: Path,
     option: str,
     output: OutputFormat,
     always_folder: bool = False,
     created: Optional[Path] = None,
 ) -> list[Path]:
-    """The path of ``output``'s file of each image; raises ``typer.Exit`` on an ambiguous path, or
-    on a file whose suffix is not the format's (``OutputFormat.check_path``).
+    """The path of ``output``'s file of each image, ``out/<name><suffix>`` by its output ``names``
+    (``_expand_folders``); raises ``typer.Exit`` on an ambiguous path, or on a file whose suffix is not
+    the format's (``OutputFormat.check_path``).
 
     For several images ``out`` must be an existing folder, or ``created`` (the ``--out-dir`` folder).
     """
-    stems = [image.stem for image in images]
-    if len(images) == 1 and not always_folder:
+    if len(names) == 1 and not always_folder:
         if out.is_dir():
-            return [out / f"{stems[0]}{output.suffix}"]
+            return [out / f"{names[0]}{output.suffix}"]
         with exit_on_error():
             output.check_path(out, option)
         return [out]
     if out.exists() and not out.is_dir():
-        raise fail(f"{option} {out} must be a directory when predicting {len(images)} images")
+        raise fail(f"{option} {out} must be a directory when predicting {len(names)} images")
     if not always_folder and not out.is_dir() and (created is None or out.resolve() != created.resolve()):
         raise fail(
-            f"{option} {out} must be an existing directory when predicting {len(images)} images "
+            f"{option} {out} must be an existing directory when predicting {len(names)} images "
             "(create it first, or give --out-dir DIR, which is created)"
         )
-    duplicates = sorted({stem for stem in stems if stems.count(stem) > 1})
+    duplicates = sorted({name for name, count in Counter(names).items() if count > 1})
     if duplicates:
         raise fail(f"several images would write the same file in {out}: {', '.join(duplicates)}")
-    return [out / f"{stem}{output.suffix}" for stem in stems]
+    return [out / f"{name}{output.suffix}" for name in names]
 
 
 def _print_warnings(image: Path, layout: Layout) -> None:

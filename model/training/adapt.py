@@ -10,18 +10,27 @@ parent seg2reg ONNX model (default: the bundled one) and, in ``run_dir``:
    backbone's BatchNorm statistics frozen (the restored BatchNorms carry the folded shifts);
 3. exports ``model.onnx`` at the training resolution, with the parity check; its metadata's
    ``training.train_config.provenance`` names the parent (name and SHA-256), the labelled set's
-   SHA-256, its size and the recipe;
-4. scores parent and child on the held-out groups (``--holdout-fraction``), when there are any.
+   SHA-256 (the whole folder, held-out part included), its size, the panoramas trained on and the
+   recipe;
+4. scores parent and child on the held-out groups (``--holdout-fraction``), when there are any, and
+   writes both reports (``holdout-parent.json``, ``holdout-finetuned.json``: ``seg2reg evaluate
+   --json``'s form, for ``seg2reg compare``).
+
+``run.json`` keeps what the run was started with (labels folder, parent, recipe), so that
+``seg2reg finetune … --resume`` continues it as it was, from any working directory.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
+import json
 import math
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Iterator, Optional
 
 import torch
 
@@ -34,12 +43,19 @@ from seg2reg.model.training import state
 from seg2reg.model.training.config import TrainConfig
 from seg2reg.model.training.trainer import TrainResult, train
 from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.files import write_atomically
 from seg2reg.service.runtime.predictor import BUNDLED_MODEL_PATH
 
 PARENT_CHECKPOINT = "parent.pt"
 MODEL_FILE = "model.onnx"
+RUN_FILE = "run.json"
+HOLDOUT_REPORTS = {"parent": "holdout-parent.json", "finetuned": "holdout-finetuned.json"}
 CHECKPOINT_STEPS = 25
-"""About how many steps pass between two checkpoints (``checkpoint_interval``)."""
+"""At most this many steps pass between two checkpoints (``checkpoint_interval``)."""
+MIN_LR_FRACTION = 0.05
+"""Where the cosine schedule ends, as a share of the peak learning rate (2e-4 → 1e-5)."""
+WARMUP_STEPS = 20
+"""Linear warm-up of a run of 200 steps or more; a shorter run warms up over a tenth of its steps."""
 SYNTHETIC_SEED = 7_000_000
 """First seed of the rendered rooms mixed in (apart from the bundled model's training seeds)."""
 
@@ -50,10 +66,13 @@ class AdaptRecipe:
     (``bench/finetune_kfold.py``, MODEL_CARD.md).
 
     Attributes:
-        steps: optimizer steps, the budget (time ≈ steps × batch_size / images per second); above
-            ``CHECKPOINT_STEPS`` rounded up to a multiple of it.
+        steps: optimizer steps, the budget (time ≈ steps × batch_size / images per second),
+            rounded up to whole checkpoints (``training_steps``: 300 stays 300, 30 stays 30, 37
+            becomes 38).
         batch_size: images per step.
-        lr: the head's peak learning rate (cosine to ``min_lr`` after ``warmup_steps``).
+        lr: the head's peak learning rate (> 0; cosine to ``min_lr`` after ``warmup_steps``).
+        min_lr: the schedule's end; None, the default: ``MIN_LR_FRACTION`` of ``lr``.
+        warmup_steps: linear warm-up; None, the default: ``WARMUP_STEPS``, or a tenth of a shorter run.
         backbone_lr_scale: the backbone's learning rate over the head's.
         frozen_stages: leading backbone stages kept fixed (``FinetuneConfig``).
         synthetic_fraction: share of each batch drawn from rendered rooms, against forgetting.
@@ -69,8 +88,8 @@ class AdaptRecipe:
     steps: int = 300
     batch_size: int = 4
     lr: float = 2e-4
-    min_lr: float = 1e-5
-    warmup_steps: int = 20
+    min_lr: Optional[float] = None
+    warmup_steps: Optional[int] = None
     backbone_lr_scale: float = 0.5
     frozen_stages: int = 0
     synthetic_fraction: float = 0.25
@@ -84,6 +103,26 @@ class AdaptRecipe:
             raise InvalidParameterError(f"steps and batch_size must be ≥ 1, got {self.steps}, {self.batch_size}")
         if not 0.0 <= self.synthetic_fraction < 1.0:
             raise InvalidParameterError(f"synthetic_fraction must be in [0, 1), got {self.synthetic_fraction}")
+        if not (math.isfinite(self.lr) and self.lr > 0):
+            raise InvalidParameterError(f"lr must be a number > 0, got {self.lr}")
+        if not 0.0 <= self.end_lr <= self.lr:
+            raise InvalidParameterError(f"min_lr must be in [0, lr = {self.lr}], got {self.min_lr}")
+
+    @property
+    def end_lr(self) -> float:
+        """The learning rate the cosine schedule ends at."""
+        return self.lr * MIN_LR_FRACTION if self.min_lr is None else self.min_lr
+
+    @property
+    def warmup(self) -> int:
+        """Warm-up steps: ``warmup_steps``, else ``WARMUP_STEPS`` capped at a tenth of the run (≥ 1)."""
+        return self.warmup_steps if self.warmup_steps is not None else max(1, min(WARMUP_STEPS, self.steps // 10))
+
+    @property
+    def training_steps(self) -> int:
+        """The steps the run trains: ``steps`` rounded up to whole ``checkpoint_interval``s."""
+        chunk = checkpoint_interval(self.steps)
+        return math.ceil(self.steps / chunk) * chunk
 
 
 @dataclass(frozen=True)
@@ -120,16 +159,17 @@ def _labelled_source(root: Path, recipe: AdaptRecipe, split: str) -> dict[str, A
 
 
 def checkpoint_interval(steps: int) -> int:
-    """Steps between two checkpoints (the trainer's epochs): ``CHECKPOINT_STEPS``, or ``steps``
-    when fewer; a run trains ⌈steps / interval⌉ of them, so a stopped run loses at most one."""
-    return min(steps, CHECKPOINT_STEPS)
+    """Steps between two checkpoints (the trainer's epochs): ``steps`` cut into the fewest equal
+    pieces of at most ``CHECKPOINT_STEPS``; a run trains ⌈steps / interval⌉ of them (so at most one
+    step per piece more than ``steps``), and a stopped run loses at most one piece."""
+    return math.ceil(steps / math.ceil(steps / CHECKPOINT_STEPS))
 
 
 def adapt_config(root: Path, recipe: AdaptRecipe, model: dict[str, Any], parent_checkpoint: Path) -> TrainConfig:
     """The ``TrainConfig`` of one fine-tuning run (``model``: the parent's ``DensityNetConfig.to_dict()``)."""
     height = recipe.image_height or model["input_height"]
     chunk = checkpoint_interval(recipe.steps)
-    images = math.ceil(recipe.steps / chunk) * chunk * recipe.batch_size
+    images = recipe.training_steps * recipe.batch_size
     synthetic = {"kind": "generator", "options": {"n": images + 1, "seed": SYNTHETIC_SEED + recipe.seed}}
     mixture = {
         "real": _labelled_source(root, recipe, "train"),
@@ -145,12 +185,12 @@ def adapt_config(root: Path, recipe: AdaptRecipe, model: dict[str, Any], parent_
             "optim": {
                 "lr": recipe.lr,
                 "backbone_lr_scale": recipe.backbone_lr_scale,
-                "warmup_steps": recipe.warmup_steps,
+                "warmup_steps": recipe.warmup,
                 "lr_schedule": "cosine",
-                "min_lr": recipe.min_lr,
+                "min_lr": recipe.end_lr,
             },
             "schedule": {
-                "epochs": math.ceil(recipe.steps / chunk),
+                "epochs": recipe.training_steps // chunk,
                 "iterations_per_epoch": chunk,
                 "batch_size": recipe.batch_size,
                 "swa_fraction": 0.0,
@@ -194,8 +234,11 @@ def write_parent_checkpoint(parent: Path, run_dir: Path) -> tuple[Path, dict[str
     return path, config, metadata.name
 
 
-def score_holdout(parent: Path, child: Path, root: Path, recipe: AdaptRecipe) -> Optional[dict[str, Any]]:
-    """Mean 2D/3D IoU of parent and child on the held-out groups (None when nothing is held out)."""
+def score_holdout(
+    parent: Path, child: Path, root: Path, recipe: AdaptRecipe, run_dir: Path
+) -> Optional[dict[str, Any]]:
+    """Parent and child on the held-out groups (None when nothing is held out): each one's
+    ``n``, mean 2D/3D IoU and height error, its full report written to ``HOLDOUT_REPORTS``."""
     if recipe.holdout_fraction <= 0:
         return None
     from seg2reg.evaluation.evaluate import evaluate, summarise
@@ -204,9 +247,71 @@ def score_holdout(parent: Path, child: Path, root: Path, recipe: AdaptRecipe) ->
     samples = load_labelled_dir(root, split="holdout", holdout_fraction=recipe.holdout_fraction, split_seed=recipe.seed)
     scores = {}
     for role, path in (("parent", parent), ("finetuned", child)):
-        report = summarise(evaluate(LayoutPredictor(path), samples), {"model": str(path)})
+        header = {"dataset": "labelled", "root": str(root), "split": "holdout", "model": str(path)}
+        report = summarise(evaluate(LayoutPredictor(path), samples), header)
+        write_atomically(run_dir / HOLDOUT_REPORTS[role], json.dumps(report, indent=2) + "\n")
         scores[role] = {key: report[key] for key in ("n", "iou_2d", "iou_3d", "height_abs_error")}
     return scores
+
+
+@dataclass(frozen=True)
+class SavedRun:
+    """What a run was started with (``RUN_FILE``): absolute paths, so that it resumes from anywhere."""
+
+    labels: Path
+    parent: Path
+    recipe: AdaptRecipe
+
+    def write(self, run_dir: Path) -> None:
+        document = {"labels": str(self.labels), "parent": str(self.parent), "recipe": dataclasses.asdict(self.recipe)}
+        write_atomically(run_dir / RUN_FILE, json.dumps(document, indent=2) + "\n")
+
+    @classmethod
+    def read(cls, run_dir: Path) -> Optional["SavedRun"]:
+        """The run in ``run_dir``, or None when it holds none (or one from before ``RUN_FILE``)."""
+        path = Path(run_dir) / RUN_FILE
+        if not path.is_file():
+            return None
+        document = json.loads(path.read_text())
+        return cls(Path(document["labels"]), Path(document["parent"]), AdaptRecipe(**document["recipe"]))
+
+
+def _start(run_dir: Path, parent: Path, resume: bool) -> tuple[Path, dict[str, Any], str]:
+    """The parent's checkpoint in ``run_dir`` (restored now unless a resumed run has it), its model
+    config and name."""
+    checkpoint = run_dir / PARENT_CHECKPOINT
+    if resume and checkpoint.exists():
+        return checkpoint, torch.load(checkpoint, weights_only=True)["model_config"], read_metadata(parent).name
+    if (run_dir / state.LAST_CHECKPOINT).exists():
+        raise InvalidParameterError(f"{run_dir} already holds a run; pass --resume or choose another --out")
+    return write_parent_checkpoint(parent, run_dir)
+
+
+def _export(run_dir: Path, config: TrainConfig, provenance: dict[str, Any], name: str) -> tuple[Path, ExportReport]:
+    """Export the run's last checkpoint with ``provenance`` in its metadata; the hint on failure."""
+    last, model_path = run_dir / state.LAST_CHECKPOINT, run_dir / MODEL_FILE
+    trained = load_checkpoint(last)
+    trained = dataclasses.replace(trained, train_config={**trained.train_config, "provenance": provenance})
+    try:
+        return model_path, export_onnx(trained, model_path, height=config.model.input_height, name=name)
+    except ExportError as exc:
+        hint = (
+            f"the trained weights are kept in {last}: `seg2reg export-onnx {last} --out model.onnx` "
+            "exports them, without the provenance"
+        )
+        raise ExportError(f"{exc.message}\n{hint}") from exc
+
+
+@contextlib.contextmanager
+def _removed_on_failure(run_dir: Path) -> Iterator[None]:
+    """A run folder this call creates is removed again when its set-up fails (nothing half-written)."""
+    created = not run_dir.exists()
+    try:
+        yield
+    except BaseException:
+        if created:
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise
 
 
 def adapt(
@@ -226,48 +331,30 @@ def adapt(
         InvalidParameterError: a bad recipe, or an existing run without ``resume``.
         TrainingInterrupted: SIGINT/SIGTERM (``resume`` continues).
     """
-    parent = Path(parent) if parent is not None else BUNDLED_MODEL_PATH
-    root, run_dir = Path(root), Path(run_dir)
-    training = load_labelled_dir(
-        root,
-        split="train" if recipe.holdout_fraction > 0 else "all",
-        holdout_fraction=recipe.holdout_fraction,
-        split_seed=recipe.seed,
-    )
-    labels_sha256 = labels_digest(training)
+    parent = (Path(parent) if parent is not None else BUNDLED_MODEL_PATH).resolve()
+    root, run_dir = Path(root).resolve(), Path(run_dir)
+    labelled = load_labelled_dir(root, split="all")
+    split = "train" if recipe.holdout_fraction > 0 else "all"
+    training = load_labelled_dir(root, split=split, holdout_fraction=recipe.holdout_fraction, split_seed=recipe.seed)
     if run_dir.exists() and not run_dir.is_dir():
         raise InvalidParameterError(f"{run_dir}: --out must be a folder for the run, and this is a file")
-    run_dir.mkdir(parents=True, exist_ok=True)
-    checkpoint = run_dir / PARENT_CHECKPOINT
-    if resume and checkpoint.exists():
-        model = torch.load(checkpoint, weights_only=True)["model_config"]
-        parent_name = read_metadata(parent).name
-    else:
-        if (run_dir / state.LAST_CHECKPOINT).exists():
-            raise InvalidParameterError(f"{run_dir} already holds a run; pass --resume or choose another --out")
-        checkpoint, model, parent_name = write_parent_checkpoint(parent, run_dir)
-    config = adapt_config(root, recipe, model, checkpoint)
+    with _removed_on_failure(run_dir):
+        run_dir.mkdir(parents=True, exist_ok=True)
+        checkpoint, model, parent_name = _start(run_dir, parent, resume)
+        config = adapt_config(root, recipe, model, checkpoint.resolve())
+        SavedRun(root, parent, recipe).write(run_dir)
     result = train(
         config, run_dir, resume=resume and (run_dir / state.LAST_CHECKPOINT).exists(), show_progress=show_progress
     )
-    model_path = run_dir / MODEL_FILE
+    labels_sha256 = labels_digest(labelled)
     provenance = {
         "parent_model": parent_name,
         "parent_sha256": file_sha256(parent),
         "labels_sha256": labels_sha256,
-        "n_labelled": len(training),
+        "n_labelled": len(labelled),
+        "n_trained": len(training),
         "recipe": dataclasses.asdict(recipe),
     }
-    last = run_dir / state.LAST_CHECKPOINT
-    trained = load_checkpoint(last)
-    trained = dataclasses.replace(trained, train_config={**trained.train_config, "provenance": provenance})
-    try:
-        report = export_onnx(trained, model_path, height=config.model.input_height, name=f"{parent_name}-finetuned")
-    except ExportError as exc:
-        hint = (
-            f"the trained weights are kept in {last}: `seg2reg export-onnx {last} --out model.onnx` "
-            "exports them, without the provenance"
-        )
-        raise ExportError(f"{exc.message}\n{hint}") from exc
-    holdout = score_holdout(parent, model_path, root, recipe)
+    model_path, report = _export(run_dir, config, provenance, f"{parent_name}-finetuned")
+    holdout = score_holdout(parent, model_path, root, recipe, run_dir)
     return AdaptResult(result, report, model_path, len(training), labels_sha256, holdout)

@@ -43,7 +43,22 @@ def test_recursive_takes_the_images_of_every_subfolder(oracle_model_path: Path, 
     out = tmp_path / "out"
     result = _predict(nested, "--recursive", "--out-dir", out, "-m", oracle_model_path, "--no-secondary")
     assert result.exit_code == 0, result.output
-    assert sorted(path.name for path in out.iterdir()) == ["hall.json", "study.json"]
+    # The outputs mirror the subfolders: a room group's labels stay in its folder.
+    assert sorted(path.relative_to(out).as_posix() for path in out.rglob("*.json")) == [
+        "a/hall.json",
+        "b/deep/study.json",
+    ]
+
+
+def test_a_grouped_folder_labelled_in_place_keeps_each_label_beside_its_panorama(
+    oracle_model_path: Path, nested: Path, panorama_png: bytes
+) -> None:
+    (nested / "a" / "study.png").write_bytes(panorama_png)  # a second "study" in another room group
+    result = _predict(nested, "-r", "--out-dir", nested, "--overlay", nested, "-m", oracle_model_path)
+    assert result.exit_code == 0, result.output
+    labels = sorted(path.relative_to(nested).as_posix() for path in nested.rglob("*.json"))
+    assert labels == ["a/hall.json", "a/study.json", "b/deep/study.json"]
+    assert (nested / "b" / "deep" / "study.overlay.png").is_file()
 
 
 def test_images_beside_subfolders_are_taken_with_a_note(
@@ -57,7 +72,8 @@ def test_images_beside_subfolders_are_taken_with_a_note(
     assert f"note: {nested}: skipping the images in a/, b/ (give --recursive)" in result.stderr
     recursive = _predict(nested, "-r", "--out-dir", tmp_path / "all", "-m", oracle_model_path, "--no-secondary")
     assert recursive.exit_code == 0 and "note:" not in recursive.stderr
-    assert sorted(path.name for path in (tmp_path / "all").iterdir()) == ["hall.json", "study.json", "top.json"]
+    written = sorted(path.relative_to(tmp_path / "all").as_posix() for path in (tmp_path / "all").rglob("*.json"))
+    assert written == ["a/hall.json", "b/deep/study.json", "top.json"]
 
 
 def test_a_folder_predicted_again_leaves_out_the_overlays_drawn_beside_its_panoramas(
@@ -93,8 +109,8 @@ def test_an_existing_folder_named_like_a_file_takes_several_images(
     target.mkdir()
     result = _predict(nested, "-r", "--out", target, "--plan", target, "-m", oracle_model_path, "--no-secondary")
     assert result.exit_code == 0, result.output
-    names = sorted(path.name for path in target.iterdir())
-    assert names == ["hall.json", "hall.plan.svg", "study.json", "study.plan.svg"]
+    names = sorted(path.relative_to(target).as_posix() for path in target.rglob("*") if path.is_file())
+    assert names == ["a/hall.json", "a/hall.plan.svg", "b/deep/study.json", "b/deep/study.plan.svg"]
 
 
 def _help_texts() -> dict[str, str]:

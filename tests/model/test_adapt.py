@@ -3,39 +3,25 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
-import cv2
 import pytest
 
 torch = pytest.importorskip("torch")
 
 from seg2reg.data.errors import DatasetError
 from seg2reg.data.labelled import labels_digest, load_labelled_dir
-from seg2reg.data.painted import PaintedRooms
 from seg2reg.model.onnx_restore import read_metadata
-from seg2reg.model.training.adapt import AdaptRecipe, adapt, file_sha256
+from seg2reg.model.training.adapt import CHECKPOINT_STEPS, AdaptRecipe, adapt, checkpoint_interval, file_sha256
+from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.runtime.predictor import BUNDLED_MODEL_PATH, LayoutPredictor
-
-
-def _labelled_folder(root: Path, n: int = 4) -> Path:
-    for index, sample in enumerate(PaintedRooms(n, seed=11, height=64)):
-        room = root / f"room{index}"
-        room.mkdir(parents=True)
-        cv2.imwrite(str(room / "pano.png"), sample.image[..., ::-1])
-        document = {
-            "floor_polygon": sample.floor_polygon.tolist(),
-            "layout_height": sample.layout_height,
-            "camera_height": 1.6,
-            "source": "edited",
-        }
-        (room / "pano.json").write_text(json.dumps(document))
-    return root
+from tests.labelled_folder import write_labelled_folder
 
 
 @pytest.mark.slow
 def test_finetune_exports_a_seg2reg_model_naming_its_parent_and_labels(tmp_path: Path) -> None:
-    labels = _labelled_folder(tmp_path / "labels")
+    labels = write_labelled_folder(tmp_path / "labels")
     recipe = AdaptRecipe(steps=2, batch_size=2, image_height=64, holdout_fraction=0.25, workers=0, warmup_steps=1)
     result = adapt(labels, tmp_path / "run", recipe, show_progress=False)
     assert result.n_train == 3 and result.train.step == 2
@@ -44,15 +30,21 @@ def test_finetune_exports_a_seg2reg_model_naming_its_parent_and_labels(tmp_path:
     provenance = metadata.training["train_config"]["provenance"]
     assert provenance["parent_model"] == read_metadata(BUNDLED_MODEL_PATH).name
     assert provenance["parent_sha256"] == file_sha256(BUNDLED_MODEL_PATH)
-    training = load_labelled_dir(labels, split="train", holdout_fraction=0.25)
-    assert provenance["labels_sha256"] == labels_digest(training) == result.labels_sha256
+    # The labelled set is the whole folder, the held-out room included: one identity whatever the split.
+    assert provenance["labels_sha256"] == labels_digest(load_labelled_dir(labels)) == result.labels_sha256
+    assert (provenance["n_labelled"], provenance["n_trained"]) == (4, 3)
     assert result.holdout["parent"]["n"] == result.holdout["finetuned"]["n"] == 1
     assert 0.0 <= result.holdout["finetuned"]["iou_2d"] <= 1.0
+    for role in ("parent", "finetuned"):  # the reports `seg2reg compare` pairs
+        report = json.loads((tmp_path / "run" / f"holdout-{role}.json").read_text())
+        assert report["n"] == 1 and report["iou_2d"] == pytest.approx(result.holdout[role]["iou_2d"])
+        held_out = load_labelled_dir(labels, split="holdout", holdout_fraction=0.25)
+        assert [sample["name"] for sample in report["samples"]] == [sample.name for sample in held_out]
     assert LayoutPredictor(result.model_path).metadata.name.endswith("-finetuned")
 
 
 def test_a_bad_label_stops_before_anything_is_written(tmp_path: Path) -> None:
-    labels = _labelled_folder(tmp_path / "labels", n=2)
+    labels = write_labelled_folder(tmp_path / "labels", n=2)
     label = labels / "room1" / "pano.json"
     document = json.loads(label.read_text())
     document["floor_polygon"] = document["floor_polygon"][::-1]
@@ -71,10 +63,28 @@ def test_a_failed_export_names_the_kept_weights(tmp_path: Path, monkeypatch: pyt
         raise ExportError("parity check failed, nothing written")
 
     monkeypatch.setattr(adapt_module, "export_onnx", failing_export)
-    labels = _labelled_folder(tmp_path / "labels", n=2)
+    labels = write_labelled_folder(tmp_path / "labels", n=2)
     recipe = AdaptRecipe(steps=1, batch_size=2, image_height=64, workers=0, warmup_steps=1)
     with pytest.raises(ExportError, match="parity check failed") as raised:
         adapt(labels, tmp_path / "run", recipe, show_progress=False)
     last = tmp_path / "run" / "last.pt"
     assert f"kept in {last}" in raised.value.message and last.is_file()
     assert not (tmp_path / "run" / "model.onnx").exists()
+
+
+@pytest.mark.parametrize(
+    ("steps", "interval", "trained"), [(1, 1, 1), (25, 25, 25), (30, 15, 30), (37, 19, 38), (300, 25, 300)]
+)
+def test_the_budget_is_cut_into_equal_checkpoints_of_at_most_25_steps(steps: int, interval: int, trained: int) -> None:
+    assert checkpoint_interval(steps) == interval
+    assert AdaptRecipe(steps=steps).training_steps == trained
+    assert trained - steps < math.ceil(steps / CHECKPOINT_STEPS)  # at most one step more per checkpoint
+
+
+def test_the_schedule_scales_with_the_learning_rate_and_the_budget() -> None:
+    assert AdaptRecipe().end_lr == pytest.approx(1e-5) and AdaptRecipe().warmup == 20  # the measured recipe
+    assert AdaptRecipe(lr=1e-6).end_lr == pytest.approx(5e-8)
+    assert AdaptRecipe(steps=10).warmup == 1 and AdaptRecipe(steps=150).warmup == 15
+    for bad in ({"lr": 0.0}, {"lr": float("nan")}, {"lr": 1e-4, "min_lr": 2e-4}):
+        with pytest.raises(InvalidParameterError, match="lr"):
+            AdaptRecipe(**bad)
