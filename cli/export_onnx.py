@@ -34,8 +34,12 @@ def export_onnx(
     ] = False,
 ) -> None:
     """Export a checkpoint to ONNX and print the torch/onnxruntime parity report."""
+    if checkpoint.is_dir():
+        raise fail(f"{checkpoint}: a folder, not a checkpoint file (a run folder holds last.pt)")
     if not checkpoint.is_file():
         raise fail(f"{checkpoint}: checkpoint not found")
+    if out.suffix.lower() != ".onnx" or out.is_dir():
+        raise fail(f"--out {out}: name the .onnx file to write")
     if height is not None and width is not None and width != 2 * height:
         raise fail(f"--width must be 2 × --height, got {height}×{width}")
     with exit_on_error():

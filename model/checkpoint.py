@@ -22,6 +22,7 @@ wrapping the net (``module.`` prefix, ``n_averaged`` counter): ``build_model`` s
 from __future__ import annotations
 
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Optional
@@ -124,13 +125,20 @@ def save_checkpoint(
 
 
 def _read_payload(path: Path) -> Mapping[str, Any]:
+    if path.is_dir():
+        raise InvalidCheckpointError(f"{path}: a folder, not a checkpoint file (a run folder holds last.pt)")
     if not path.is_file():
         raise InvalidCheckpointError(f"{path}: checkpoint not found")
+    if not zipfile.is_zipfile(path):
+        raise InvalidCheckpointError(
+            f"{path}: not a torch checkpoint (torch.save writes a zip archive; this is not one)"
+        )
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # UnpicklingError for pickled objects, RuntimeError/EOFError for damage
+        reason = (str(exc).strip().splitlines() or [""])[0]  # torch's advice about weights_only runs on for lines
         raise InvalidCheckpointError(
-            f"{path}: not a readable weights-only seg2reg checkpoint ({type(exc).__name__}: {exc})"
+            f"{path}: not a readable weights-only seg2reg checkpoint ({type(exc).__name__}: {reason})"
         ) from exc
     if not isinstance(payload, Mapping):
         raise InvalidCheckpointError(f"{path}: not a seg2reg checkpoint (top level is {type(payload).__name__})")

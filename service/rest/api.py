@@ -186,6 +186,7 @@ def layout_options(
     )
 
 
+@router.head("/healthz", include_in_schema=False)  # a load balancer's probe; the schema documents GET
 @router.get("/healthz", response_model=HealthResponse)
 def healthz(request: Request) -> HealthResponse:
     """Liveness: 200 while the process answers, with the model once one is ready."""
@@ -195,6 +196,7 @@ def healthz(request: Request) -> HealthResponse:
     return HealthResponse(status="ok", model=ModelInfo.from_metadata(predictor.metadata))
 
 
+@router.head("/readyz", include_in_schema=False)
 @router.get("/readyz", response_model=HealthResponse, responses={503: {"model": HealthResponse}})
 def readyz(request: Request) -> JSONResponse:
     """Readiness: 200 once the model passed its warm-up inference, 503 before that, without a

@@ -94,8 +94,14 @@ def _problem(error: Mapping[str, Any]) -> str:
         return "the value is not valid"
 
 
+MAX_ECHOED_PATH = 200
+"""Characters of a request's path a 404 or 405 message repeats (a 20 KB path is not sent back)."""
+
+
 def http_error(status: int, detail: object, method: str, path: str) -> tuple[str, str]:
     """(code, message) of an HTTP error; ours (``detail`` not the status's bare phrase) kept."""
+    if len(path) > MAX_ECHOED_PATH:
+        path = f"{path[:MAX_ECHOED_PATH]}… ({len(path)} characters)"
     if status == 400:
         return "invalid_multipart", MULTIPART_MESSAGE
     phrase = HTTPStatus(status).phrase if status in HTTPStatus._value2member_map_ else "Error"

@@ -251,7 +251,8 @@ def _read_bytes(source: ImageSource, max_bytes: int) -> tuple[bytes, str]:
         path = Path(source)
         name = str(path)
         if not path.is_file():
-            raise InvalidImageError(f"{name}: no such file")
+            what = "no such file" if not path.exists() else "not a regular file (a folder, a pipe or a device)"
+            raise InvalidImageError(f"{name}: {what}")
         if path.stat().st_size > max_bytes:
             raise ImageTooLargeError(f"{name}: file is larger than the limit of {max_bytes} bytes")
         data = path.read_bytes()

@@ -94,6 +94,15 @@ def test_foreign_files_are_refused_with_a_reason(tmp_path: Path, content, messag
         load_checkpoint(path)
 
 
+def test_a_damaged_archive_is_refused_in_one_line(tmp_path: Path) -> None:
+    path = _save(tmp_path / "ok.pt", DensityNet(CONFIG))
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2] + bytes(len(data) - len(data) // 2))
+    with pytest.raises(InvalidCheckpointError) as raised:
+        load_checkpoint(path)
+    assert "\n" not in raised.value.message and str(path) in raised.value.message
+
+
 def test_missing_file_and_bad_model_config_are_typed_errors(tmp_path: Path) -> None:
     with pytest.raises(InvalidCheckpointError, match="not found"):
         load_checkpoint(tmp_path / "absent.pt")

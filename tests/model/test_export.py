@@ -204,8 +204,13 @@ def test_cli_errors_go_to_stderr_with_non_zero_exit(exported: dict, tmp_path: Pa
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"not a checkpoint")
     bad = runner.invoke(app, ["export-onnx", str(garbage), "--out", str(tmp_path / "m.onnx")])
-    assert bad.exit_code == 2 and "weights-only" in bad.stderr
-    assert not (tmp_path / "m.onnx").exists()
+    assert bad.exit_code == 2 and "not a torch checkpoint (torch.save writes a zip archive" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1  # one line, not torch's advice on weights_only
+    folder = runner.invoke(app, ["export-onnx", str(tmp_path), "--out", str(tmp_path / "m.onnx")])
+    assert folder.exit_code == 2 and "a folder, not a checkpoint file" in folder.stderr
+    text = runner.invoke(app, ["export-onnx", str(exported["checkpoint"]), "--out", str(tmp_path / "m.txt")])
+    assert text.exit_code == 2 and "name the .onnx file to write" in text.stderr
+    assert not (tmp_path / "m.onnx").exists() and not (tmp_path / "m.txt").exists()
 
 
 def test_a_graph_with_one_weight_tensor_off_by_one_percent_is_refused(

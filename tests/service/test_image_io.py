@@ -186,6 +186,14 @@ def test_a_missing_file_is_an_invalid_image(tmp_path: Path) -> None:
         read_image(tmp_path / "absent.jpg")
 
 
+def test_a_pipe_or_a_folder_is_not_read_as_an_image(tmp_path: Path) -> None:
+    os.mkfifo(tmp_path / "pipe.jpg")  # reading it would wait for a writer forever
+    (tmp_path / "folder.jpg").mkdir()
+    for name in ("pipe.jpg", "folder.jpg"):
+        with pytest.raises(InvalidImageError, match="not a regular file"):
+            read_image(tmp_path / name)
+
+
 def test_output_is_rgb_in_the_stored_orientation() -> None:
     rgb = np.zeros((64, 128, 3), dtype=np.uint8)
     rgb[:, :64] = (255, 0, 0)  # left half red

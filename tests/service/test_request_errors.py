@@ -98,3 +98,13 @@ def test_validation_messages_are_our_templates(
 def test_unknown_route_and_wrong_method_say_what_was_asked(client: TestClient) -> None:
     assert _error(client.get("/nowhere")) == (404, "not_found", "Not Found: nothing is served at /nowhere")
     assert _error(client.put("/layout")) == (405, "method_not_allowed", "Method Not Allowed: /layout does not take PUT")
+    long = "/" + "x" * 20_000
+    status, code, message = _error(client.get(long))
+    assert (status, code) == (404, "not_found") and len(message) < 300
+    assert message == f"Not Found: nothing is served at {long[:200]}… (20001 characters)"
+
+
+def test_load_balancers_may_probe_with_head(client: TestClient) -> None:
+    for path in ("/healthz", "/readyz"):
+        head, get = client.head(path), client.get(path)
+        assert (head.status_code, head.content) == (get.status_code, b"")
