@@ -118,6 +118,8 @@ def _print_report(report: dict[str, Any]) -> None:
     from rich.table import Table
 
     polygon = report.get("polygon", "raw")
+    walls = polygon == "walls"  # the raw polygon's hundreds of rendered vertices are no corners to count
+    counted = "share" if walls else "with --polygon walls only"
     tables = [
         _mode_table(
             Table(title=f"{report['dataset']}: {report['n']} images, model {report['model']}, {polygon} polygon"),
@@ -132,14 +134,14 @@ def _print_report(report: dict[str, Any]) -> None:
                 str(s["n_invalid"]),
             ),
         ),
-        _mode_table(  # corner-count accuracy, and HorizonNet's corner and pixel errors
-            Table(title="corner count right (exact, ±1): share; corner and pixel error: %"),
+        _mode_table(  # corner-count accuracy (of straight walls only), and HorizonNet's corner and pixel errors
+            Table(title=f"corner count right (exact, ±1): {counted}; corner and pixel error: %"),
             report,
             ("corners", "n", "exact", "±1", "CE %", "PE %"),
             _by_corners,
             lambda s: (
-                _fmt(s["corners_exact"], 3),
-                _fmt(s["corners_within_1"], 3),
+                _fmt(s["corners_exact"] if walls else None, 3),
+                _fmt(s["corners_within_1"] if walls else None, 3),
                 _fmt(s["corner_error_pct"], 3),
                 _fmt(s["pixel_error_pct"], 3),
             ),

@@ -202,14 +202,17 @@ def test_evaluate_with_the_floor_plan(synthetic_dir: Path, oracle_model_path: Pa
 
 
 def test_evaluate_scores_the_wall_polygon(synthetic_dir: Path, oracle_model_path: Path, tmp_path: Path) -> None:
-    reports = {}
+    reports, printed = {}, {}
     for polygon in ("raw", "walls"):
         report_path = tmp_path / f"{polygon}.json"
         arguments = ["evaluate", "--dataset", "synthetic", "--root", str(synthetic_dir)]
         arguments += ["--model", str(oracle_model_path), "--json", str(report_path), "--polygon", polygon]
         result = CliRunner().invoke(app, arguments)
         assert result.exit_code == 0, result.output
-        reports[polygon] = json.loads(report_path.read_text())
+        reports[polygon], printed[polygon] = json.loads(report_path.read_text()), " ".join(result.output.split())
+    # The table counts corners of straight walls only: a raw polygon's rendered vertices are none.
+    assert "exact, ±1): with --polygon walls only" in printed["raw"]
+    assert "exact, ±1): share" in printed["walls"]
     raw, walls = reports["raw"], reports["walls"]
     assert raw["polygon"] == "raw" and walls["polygon"] == "walls"
     # The oracle pentagons come back with their 5 corners; the raw polygon keeps every rendered vertex.
