@@ -123,7 +123,14 @@ def check_form_fields(form: FormData, known: frozenset[str]) -> None:
 
 
 async def known_form_fields(request: Request) -> None:
-    """422 for an empty field, an image sent as text, an unknown field or a second ``image`` part."""
+    """422 for a body that is not a multipart form (its image could only be missing), an empty field,
+    an image sent as text, an unknown field or a second ``image`` part."""
+    content_type = request.headers.get("content-type", "")
+    if not content_type.lower().startswith(("multipart/form-data", "application/x-www-form-urlencoded")):
+        raise InvalidParameterError(
+            "POST /layout takes a multipart/form-data upload (curl -F image=@pano.jpg); "
+            f"this request's Content-Type is {content_type[:100] or 'missing'}"
+        )
     form = await request.form()
     check_form_values(form)
     check_form_fields(form, LAYOUT_FIELDS)

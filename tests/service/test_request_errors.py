@@ -46,6 +46,17 @@ def test_options_in_the_query_string_are_a_422_not_ignored(client: TestClient, p
     assert path.split("?")[1].split("=")[0] in message
 
 
+@pytest.mark.parametrize("content_type", ["image/jpeg", "application/json", None])
+def test_a_body_that_is_no_form_is_told_how_to_upload(
+    client: TestClient, panorama_png: bytes, content_type: object
+) -> None:
+    headers = {} if content_type is None else {"Content-Type": content_type}
+    status, code, message = _error(client.post("/layout", content=panorama_png, headers=headers))
+    assert (status, code) == (422, "invalid_parameter")
+    assert message.startswith("POST /layout takes a multipart/form-data upload (curl -F image=@pano.jpg)")
+    assert message.endswith(f"Content-Type is {content_type or 'missing'}")
+
+
 def test_an_image_sent_as_text_gets_our_code_and_message(client: TestClient) -> None:
     status, code, message = _error(client.post("/layout", data={"image": "notafile"}))
     assert (status, code) == (422, "invalid_parameter")
