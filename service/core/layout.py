@@ -61,7 +61,7 @@ from seg2reg.service.core.geometry.raymarch import FAR_CANONICAL
 from seg2reg.service.core.geometry.secondary import sample_secondary_cameras
 from seg2reg.service.core.geometry.upright import Alignment
 from seg2reg.service.core.geometry.walls import regularize_walls
-from seg2reg.service.core.options import LayoutOptions
+from seg2reg.service.core.options import LayoutOptions, checked_options
 
 MIN_HEIGHT = 16
 """Smallest accepted logit map height H (rows); the width must be 2H."""
@@ -76,7 +76,7 @@ _INTERIOR_MARGIN = 0.05
 """Secondary vertices deeper than this inside the primary polygon are not merged (canonical units)."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays have no single truth value: two layouts are equal only if one
 class Layout:
     """A reconstructed room layout (paper axes: x = r·sin u, y = r·cos u; camera at the origin).
 
@@ -322,7 +322,7 @@ def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None
     """
     retain_freed_memory()  # the marcher's arrays reuse freed heap (``seg2reg.service.core.allocator``)
     start = time.perf_counter()
-    options = LayoutOptions() if options is None else options
+    options = checked_options(options)
     logits = validate_logits(logits)
     timings: dict[str, float] = {}
 

@@ -86,9 +86,14 @@ class ModelMetadata:
         try:
             raw = parse_json(props[METADATA_KEY])
             meta = cls(**{**raw, "mean": tuple(raw["mean"]), "std": tuple(raw["std"])})
-        except (ValueError, TypeError, KeyError) as exc:
+        except KeyError as exc:
+            raise InvalidModelError(f"{source}: malformed seg2reg metadata: no {exc.args[0]!r}") from exc
+        except (ValueError, TypeError) as exc:
             raise InvalidModelError(f"{source}: malformed seg2reg metadata: {exc}") from exc
-        meta.validate(source)
+        try:
+            meta.validate(source)
+        except TypeError as exc:  # a field of the wrong type ("input_height": "256")
+            raise InvalidModelError(f"{source}: malformed seg2reg metadata: a field of the wrong type ({exc})") from exc
         return meta
 
     def validate(self, source: str) -> None:

@@ -5,7 +5,9 @@ one ``LayoutOptions`` and hand it down unchanged: ``LayoutPredictor.predict(imag
 → ``density_to_layout(logits, options)``. It is validated once, when built; lengths a user
 sets are metres (``camera_height_m``, ``simplify_m``). The engine's tuning lengths are in
 canonical units (camera 1.6 above the floor, ``seg2reg.service.core.geometry.equirect``), so
-that a layout scales exactly with the camera height; their names end in ``_canonical``.
+that a layout scales exactly with the camera height when ``simplify_m`` scales with it too; their
+names end in ``_canonical``. ``simplify_m`` itself is metric: a wall's 5 cm wobble is smoothed away at
+any camera height, so a plan read at a very different camera height may keep or drop a vertex.
 
 The paper's constants are named once: ``FAR_CANONICAL`` (the last sample of a ray) and
 ``PAPER_SECONDARY_SAMPLES`` in ``geometry.raymarch``, ``DEFAULT_N_SECONDARY`` here; training
@@ -22,8 +24,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Literal, get_args
+
+import numpy as np
 
 from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.core.geometry.equirect import CANONICAL_CAMERA_HEIGHT
@@ -149,6 +154,10 @@ class LayoutOptions:
     include_primary: bool = False
 
     def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):  # NumPy scalars become Python numbers (JSON, hashing, repr)
+            value = getattr(self, field.name)
+            if isinstance(value, np.generic) and not isinstance(value, np.bool_):
+                object.__setattr__(self, field.name, value.item())
         problems = [message for message, ok in self._checks().items() if not ok]
         if problems:
             raise InvalidParameterError("; ".join(problems))
@@ -156,32 +165,34 @@ class LayoutOptions:
     def _checks(self) -> dict[str, bool]:
         low, high = CAMERA_HEIGHT_RANGE_M
         return {
-            f"camera_height must be {low}–{high} metres, got {self.camera_height_m}": _finite(self.camera_height_m)
+            f"camera_height must be {low}–{high} metres, got {self.camera_height_m!r}": _finite(self.camera_height_m)
             and low <= self.camera_height_m <= high,
             f"secondary must be true or false, got {self.secondary!r}": isinstance(self.secondary, bool),
             f"include_primary must be true or false, got {self.include_primary!r}": isinstance(
                 self.include_primary, bool
             ),
-            f"n_secondary must be ≥ 0, got {self.n_secondary}": _integer(self.n_secondary) and self.n_secondary >= 0,
-            f"secondary_rays must be ≥ 3, got {self.secondary_rays}": _integer(self.secondary_rays)
+            f"n_secondary must be ≥ 0, got {self.n_secondary!r}": _integer(self.n_secondary) and self.n_secondary >= 0,
+            f"secondary_rays must be ≥ 3, got {self.secondary_rays!r}": _integer(self.secondary_rays)
             and self.secondary_rays >= 3,
-            f"secondary_samples must be ≥ 2, got {self.secondary_samples}": _integer(self.secondary_samples)
+            f"secondary_samples must be ≥ 2, got {self.secondary_samples!r}": _integer(self.secondary_samples)
             and self.secondary_samples >= 2,
             f"merge must be one of {MERGE_METHODS}, got {self.merge!r}": self.merge in MERGE_METHODS,
-            f"seed must be an integer, got {self.seed!r}": _integer(self.seed),
-            f"camera_shrink must be in (0, 1], got {self.camera_shrink}": _finite(self.camera_shrink)
+            f"seed must be an integer ≥ 0, got {self.seed!r}": _integer(self.seed) and self.seed >= 0,
+            f"camera_shrink must be in (0, 1], got {self.camera_shrink!r}": _finite(self.camera_shrink)
             and 0 < self.camera_shrink <= 1,
-            f"camera_lobe_radius_canonical must be ≥ 0, got {self.camera_lobe_radius_canonical}": _finite(
+            f"camera_lobe_radius_canonical must be ≥ 0, got {self.camera_lobe_radius_canonical!r}": _finite(
                 self.camera_lobe_radius_canonical
             )
             and self.camera_lobe_radius_canonical >= 0,
-            f"dedup_grid_canonical must be > 0, got {self.dedup_grid_canonical}": _finite(self.dedup_grid_canonical)
+            f"dedup_grid_canonical must be > 0, got {self.dedup_grid_canonical!r}": _finite(self.dedup_grid_canonical)
             and self.dedup_grid_canonical > 0,
-            f"simplify must be 0–{MAX_SIMPLIFY_M} metres, got {self.simplify_m}": _finite(self.simplify_m)
+            f"simplify must be 0–{MAX_SIMPLIFY_M} metres, got {self.simplify_m!r}": _finite(self.simplify_m)
             and 0 <= self.simplify_m <= MAX_SIMPLIFY_M,
             f"plan_source must be one of {PLAN_SOURCES}, got {self.plan_source!r}": self.plan_source in PLAN_SOURCES,
             f"polygon must be one of {POLYGON_KINDS}, got {self.polygon!r}": self.polygon in POLYGON_KINDS,
-            f"min_plane_agreement must be in [0, 1], got {self.min_plane_agreement}": _finite(self.min_plane_agreement)
+            f"min_plane_agreement must be in [0, 1], got {self.min_plane_agreement!r}": _finite(
+                self.min_plane_agreement
+            )
             and 0 <= self.min_plane_agreement <= 1,
             f"test_time_views must be one of {TEST_TIME_VIEWS}, got {self.test_time_views!r}": _integer(
                 self.test_time_views
@@ -215,9 +226,23 @@ class LayoutOptions:
         return self.simplify_m / self.metres_per_canonical
 
 
+def checked_options(options: object) -> "LayoutOptions":
+    """``options`` as given, or the defaults for None; ``InvalidParameterError`` for anything else
+    (a dict of options is not read: build ``LayoutOptions(**it)``)."""
+    if options is None:
+        return LayoutOptions()
+    if not isinstance(options, LayoutOptions):
+        raise InvalidParameterError(
+            f"options must be a LayoutOptions (LayoutOptions(**fields)), got {type(options).__name__}"
+        )
+    return options
+
+
 def _finite(value: object) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    """A finite real number: Python's or NumPy's (``np.float32(1.5)``), not a bool nor a string."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)) and math.isfinite(value)
 
 
 def _integer(value: object) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
+    """An integer: Python's or NumPy's (``np.int64(16)``), not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))

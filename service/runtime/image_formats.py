@@ -154,7 +154,8 @@ def open_lazily(data: Union[bytes, BinaryIO], formats: frozenset[str], name: str
     known = next((fmt for fmt in sorted(KNOWN_FORMATS - formats) if _signature(prefix, fmt)), None)
     if known is not None:
         raise InvalidImageError(
-            f"{name}: {known} images are not accepted here (accepted: {accepted}; SEG2REG_IMAGE_FORMATS lists them)"
+            f"{name}: {known} images are not accepted here (accepted: {accepted}; set by SEG2REG_IMAGE_FORMATS "
+            "for the service, LayoutPredictor(image_formats=...) in Python)"
         )
     raise InvalidImageError(f"{name}: unsupported image format (accepted: {accepted})")
 

@@ -25,6 +25,7 @@ with that said, and how to store it upright.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -94,12 +95,19 @@ class ImageLimits:
     formats: frozenset[str] = DEFAULT_FORMATS
 
     def __post_init__(self) -> None:
-        if self.max_bytes <= 0 or self.max_pixels <= 0 or not 0 <= self.aspect_tolerance < 1:
+        whole = all(
+            isinstance(v, numbers.Integral) and not isinstance(v, bool) for v in (self.max_bytes, self.max_pixels)
+        )
+        real = isinstance(self.aspect_tolerance, numbers.Real) and not isinstance(self.aspect_tolerance, bool)
+        if not (whole and real) or self.max_bytes <= 0 or self.max_pixels <= 0 or not 0 <= self.aspect_tolerance < 1:
             raise InvalidParameterError(
-                "image limits need max_bytes > 0, max_pixels > 0 and 0 ≤ aspect_tolerance < 1, "
-                f"got {self.max_bytes}, {self.max_pixels}, {self.aspect_tolerance}"
+                "image limits need whole numbers max_bytes > 0, max_pixels > 0 and 0 ≤ aspect_tolerance < 1, "
+                f"got {self.max_bytes!r}, {self.max_pixels!r}, {self.aspect_tolerance!r}"
             )
-        object.__setattr__(self, "formats", frozenset(self.formats))
+        try:
+            object.__setattr__(self, "formats", frozenset(self.formats))
+        except TypeError as exc:
+            raise InvalidParameterError(f"image formats must be a set of format names, got {self.formats!r}") from exc
         if not self.formats or not self.formats <= KNOWN_FORMATS:
             raise InvalidParameterError(
                 f"image formats must be some of {', '.join(sorted(KNOWN_FORMATS))}, got {sorted(self.formats)}"

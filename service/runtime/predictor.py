@@ -58,7 +58,7 @@ from seg2reg.service.core.geometry.rectify import rectify_panorama
 from seg2reg.service.core.geometry.upright import MIN_CONFIDENCE, Alignment, estimate_alignment
 from seg2reg.service.core.layout import Layout
 from seg2reg.service.core.model_metadata import INPUT_NAME, ModelMetadata
-from seg2reg.service.core.options import AlignMode, LayoutOptions
+from seg2reg.service.core.options import AlignMode, LayoutOptions, checked_options
 from seg2reg.service.runtime.blas import one_blas_thread
 from seg2reg.service.runtime.cpus import max_useful_threads
 from seg2reg.service.runtime.image_formats import DEFAULT_FORMATS
@@ -90,7 +90,7 @@ BUNDLED_MODEL_PATH = Path(__file__).resolve().parents[1] / "assets" / "seg2reg-d
 _ORT_ELEMENT_TYPES = {"uint8_rgb_nhwc": "tensor(uint8)", "float32_rgb_nchw": "tensor(float)"}
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)  # it holds arrays: equal only to itself
 class DensityPrediction:
     """The network output for one panorama.
 
@@ -109,7 +109,7 @@ class DensityPrediction:
     alignment_applied: bool = False
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class NetworkPrediction:
     """The network outputs for one panorama, whatever the decoder.
 
@@ -136,7 +136,8 @@ class LayoutPredictor:
             (one per physical core). The layout engine runs on the calling thread
             (``bench/bench_threads.py``: its NumPy steps are too small to gain from a second one).
         aspect_tolerance: accepted |W − 2H| / 2H of input images.
-        max_pixels: largest accepted input image H·W, checked before decoding.
+        max_pixels: largest accepted image file, H·W pixels, checked on its header before decoding
+            (what decoding it would allocate); an array is in memory already and is not checked.
         max_bytes: largest accepted encoded image, bytes.
         image_formats: accepted image formats (``image_formats.KNOWN_FORMATS``; default JPEG, PNG, WebP, HEIF).
 
@@ -156,6 +157,8 @@ class LayoutPredictor:
         image_formats: frozenset[str] = DEFAULT_FORMATS,
     ) -> None:
         retain_freed_memory()  # decoding, the network and the engine reuse freed heap (``allocator``)
+        if model_path is not None and not isinstance(model_path, (str, os.PathLike)):
+            raise InvalidParameterError(f"model_path must be a path, got {type(model_path).__name__}")
         self.model_path = BUNDLED_MODEL_PATH if model_path is None else Path(model_path)
         self.limits = ImageLimits(
             max_bytes=max_bytes, max_pixels=max_pixels, aspect_tolerance=aspect_tolerance, formats=image_formats
@@ -211,7 +214,7 @@ class LayoutPredictor:
             InvalidImageError, ImageTooLargeError: bad input image.
             InvalidModelError: the network returned an unexpected output.
         """
-        options = LayoutOptions() if options is None else options
+        options = checked_options(options)
         start = time.perf_counter()
         rgb = self._decode(image)
         decoded = time.perf_counter()
@@ -265,7 +268,7 @@ class LayoutPredictor:
             NoValidLayoutError: the network's outputs describe no room around the camera.
         """
         start = time.perf_counter()
-        options = LayoutOptions() if options is None else options
+        options = checked_options(options)
         density = self.predict_outputs(image, options)
         layout = self.layout_from_outputs(density.outputs, options)
         engine_stages = {stage: ms for stage, ms in layout.timings_ms.items() if stage != "total"}
@@ -297,8 +300,13 @@ class LayoutPredictor:
         return check_outputs(raw, self._outputs, self.metadata, str(self.model_path))
 
     def _decode(self, image: PredictorInput) -> NDArray[np.uint8]:
-        if not isinstance(image, np.ndarray):
+        if isinstance(image, (str, os.PathLike, bytes, bytearray, memoryview)):
             return read_image(image, self.limits, min_height=self.metadata.input_height)
+        if not isinstance(image, np.ndarray):
+            raise InvalidImageError(
+                "image must be a file path, the encoded bytes of a file, or an (H, W, 3) uint8 RGB array, "
+                f"got {type(image).__module__}.{type(image).__qualname__}"
+            )
         if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
             raise InvalidImageError(f"image array must be (H, W, 3) uint8 RGB, got {image.shape} {image.dtype}")
         check_aspect(image.shape[1], image.shape[0], self.limits.aspect_tolerance, "image array")
@@ -349,11 +357,15 @@ def _resize(rgb: NDArray[np.uint8], size: tuple[int, int]) -> NDArray[np.uint8]:
 def _open_session(path: Path, intra_op_threads: Optional[int], fuse_int8: bool = True) -> ort.InferenceSession:
     """A CPU session of ``path``; ``fuse_int8=False`` runs a QDQ model's int8 ops unfused
     (``seg2reg.service.runtime.int8_kernels``)."""
+    if path.is_dir():
+        raise InvalidModelError(f"{path}: a folder, not an ONNX model file")
     if not path.is_file():
         raise InvalidModelError(f"{path}: model file not found")
-    if intra_op_threads is not None and not 1 <= intra_op_threads <= max_useful_threads():
+    threads_ok = isinstance(intra_op_threads, int) and not isinstance(intra_op_threads, bool)
+    if intra_op_threads is not None and not (threads_ok and 1 <= intra_op_threads <= max_useful_threads()):
         raise InvalidParameterError(
-            f"intra_op_threads must be 1–{max_useful_threads()} (this machine's logical CPUs), got {intra_op_threads}"
+            f"intra_op_threads must be a whole number 1–{max_useful_threads()} (this machine's logical CPUs), "
+            f"got {intra_op_threads!r}"
         )
     options = ort.SessionOptions()
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -43,6 +44,8 @@ from seg2reg.service.core.options import CAMERA_HEIGHT_RANGE_M, MAX_SIMPLIFY_M, 
         {"align": "yes"},
         {"align": None},
         {"seed": True},
+        {"seed": -1},
+        {"camera_height_m": "1.5"},
         {"secondary": "false"},
         {"secondary": 1},
         {"include_primary": "yes"},
@@ -55,6 +58,15 @@ def test_out_of_range_values_are_refused_naming_the_field(changes: dict) -> None
     field = next(iter(changes)).removesuffix("_m")
     with pytest.raises(InvalidParameterError, match=field.split("_canonical")[0]):
         LayoutOptions(**changes)
+
+
+def test_numpy_numbers_are_taken_as_python_numbers() -> None:
+    options = LayoutOptions(camera_height_m=np.float32(1.5), n_secondary=np.int64(16), seed=np.uint8(3))
+    assert (options.camera_height_m, options.n_secondary, options.seed) == (1.5, 16, 3)
+    assert [type(value) for value in (options.camera_height_m, options.n_secondary, options.seed)] == [float, int, int]
+    assert json.loads(json.dumps(dataclasses.asdict(options)))["n_secondary"] == 16
+    with pytest.raises(InvalidParameterError, match="secondary must be true or false"):
+        LayoutOptions(secondary=np.bool_(True))
 
 
 def test_range_ends_are_accepted() -> None:

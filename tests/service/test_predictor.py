@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from seg2reg.service.core.errors import (
     NoValidLayoutError,
 )
 from seg2reg.service.core.layout import density_to_layout
-from seg2reg.service.core.model_metadata import ModelMetadata
+from seg2reg.service.core.model_metadata import METADATA_KEY, ModelMetadata
 from seg2reg.service.core.options import DEFAULT_SIMPLIFY_M, LayoutOptions
 from seg2reg.service.rest.settings import ServiceSettings
 from seg2reg.service.runtime.predictor import LayoutPredictor
@@ -238,6 +239,22 @@ def test_graphs_contradicting_their_metadata_are_refused(tmp_path: Path, options
         LayoutPredictor(path)
 
 
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"input_height": "256"}, "a field of the wrong type"),
+        ({"mean": None}, "no 'mean'"),
+        ({"std": 3}, "not iterable"),
+    ],
+)
+def test_metadata_of_the_wrong_shape_is_an_invalid_model(change: dict, message: str) -> None:
+    fields = json.loads(ModelMetadata(name="m", input_height=16, input_width=32).to_metadata_props()[METADATA_KEY])
+    fields.update(change)
+    fields = {key: value for key, value in fields.items() if value is not None}
+    with pytest.raises(InvalidModelError, match=f"m.onnx: malformed seg2reg metadata: .*{message}"):
+        ModelMetadata.from_metadata_props({METADATA_KEY: json.dumps(fields)}, "m.onnx")
+
+
 def test_a_wrong_runtime_output_is_an_invalid_model() -> None:
     # A graph with symbolic output dims passes the load-time check; its actual output is checked.
     good = np.zeros((1, 1, 16, 32), np.float32)
@@ -279,13 +296,40 @@ def test_bad_images_are_refused(oracle_model_path: Path) -> None:
         predictor.predict(np.zeros((64, 100, 3), np.uint8))
 
 
+def test_the_wrong_kind_of_argument_is_a_seg2reg_error_saying_what_was_expected(
+    predictor: LayoutPredictor, panorama_png: bytes, tmp_path: Path
+) -> None:
+    with pytest.raises(InvalidImageError, match="must be a file path, the encoded bytes .* got builtins.NoneType"):
+        predictor.predict(None)  # type: ignore[arg-type]
+    with pytest.raises(InvalidImageError, match="got builtins.list"):
+        predictor.predict([[0, 0, 0]])  # type: ignore[arg-type]
+    with pytest.raises(InvalidParameterError, match="options must be a LayoutOptions .* got dict"):
+        predictor.predict(panorama_png, {"camera_height_m": 1.5})  # type: ignore[arg-type]
+    with pytest.raises(InvalidParameterError, match="model_path must be a path, got int"):
+        LayoutPredictor(123)  # type: ignore[arg-type]
+    with pytest.raises(InvalidModelError, match="a folder, not an ONNX model file"):
+        LayoutPredictor(tmp_path)
+    for limits in ({"max_pixels": "x"}, {"max_bytes": None}, {"aspect_tolerance": "0.1"}, {"image_formats": None}):
+        with pytest.raises(InvalidParameterError, match="image"):
+            LayoutPredictor(**limits)  # type: ignore[arg-type]
+
+
+def test_two_layouts_compare_by_identity_not_by_their_arrays(predictor: LayoutPredictor, panorama_png: bytes) -> None:
+    first, second = predictor.predict(panorama_png), predictor.predict(panorama_png)
+    assert first == first and first != second and len({first, second}) == 2
+    np.testing.assert_array_equal(first.floor_polygon, second.floor_polygon)
+
+
 def test_thread_count_must_be_positive_and_at_most_the_machine_s_cpus(oracle_model_path: Path) -> None:
     with pytest.raises(InvalidParameterError, match="intra_op_threads"):
         LayoutPredictor(oracle_model_path, intra_op_threads=0)
     cpus = os.cpu_count() or 1
     assert LayoutPredictor(oracle_model_path, intra_op_threads=cpus).predict(encode_image(random_panorama(64)))
-    with pytest.raises(InvalidParameterError, match=f"must be 1–{cpus} .*got {cpus + 1}"):
+    with pytest.raises(InvalidParameterError, match=f"must be a whole number 1–{cpus} .*got {cpus + 1}"):
         LayoutPredictor(oracle_model_path, intra_op_threads=cpus + 1)
+    for wrong in ("2", 1.5, True):
+        with pytest.raises(InvalidParameterError, match=f"got {wrong!r}"):
+            LayoutPredictor(oracle_model_path, intra_op_threads=wrong)  # type: ignore[arg-type]
 
 
 def test_the_service_settings_refuse_more_threads_or_workers_than_the_machine_has() -> None:

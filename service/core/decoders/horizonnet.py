@@ -53,7 +53,7 @@ from seg2reg.service.core.errors import InvalidDensityError, NoValidLayoutError
 from seg2reg.service.core.geometry import equirect, raymarch
 from seg2reg.service.core.layout import Layout
 from seg2reg.service.core.metrics import iou_2d
-from seg2reg.service.core.options import LayoutOptions
+from seg2reg.service.core.options import LayoutOptions, checked_options
 
 NAME = "horizonnet"
 
@@ -205,7 +205,7 @@ def horizonnet_to_layout(boundaries: ArrayLike, corners: ArrayLike, options: Opt
         NoValidLayoutError: the boundaries enclose no room around the camera.
     """
     start = time.perf_counter()
-    options = LayoutOptions() if options is None else options
+    options = checked_options(options)
     latitudes = columns.check_columns(boundaries, 2, "boundaries")
     probability = columns.check_columns(corners, 0, "corners")
     if probability.shape[0] != latitudes.shape[1]:

@@ -34,7 +34,7 @@ from seg2reg.service.core.decoders.record import NetworkOutputs, OutputSpec, Run
 from seg2reg.service.core.errors import InvalidDensityError, NoValidLayoutError
 from seg2reg.service.core.geometry import equirect
 from seg2reg.service.core.layout import Layout
-from seg2reg.service.core.options import LayoutOptions
+from seg2reg.service.core.options import LayoutOptions, checked_options
 
 NAME = "led2"
 
@@ -56,7 +56,7 @@ def led2_to_layout(horizon_depth: ArrayLike, layout_height: float, options: Opti
             camera at or above the ceiling.
     """
     start = time.perf_counter()
-    options = LayoutOptions() if options is None else options
+    options = checked_options(options)
     depth = columns.checked_depths(columns.check_columns(horizon_depth, 0, "horizon_depth"))
     height = float(layout_height)
     if not np.isfinite(height):
