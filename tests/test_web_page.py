@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 from typing import Iterator
 
+import cv2
 import httpx
 import numpy as np
 import pytest
@@ -85,10 +86,13 @@ def service_url(review_dir: Path) -> Iterator[str]:
 
 @pytest.fixture()
 def page(chromium: "webdriver.Chrome") -> Iterator["webdriver.Chrome"]:
-    """The browser; after the test, no console error was logged."""
+    """The browser; after the test, no console error was logged. It then leaves the page, whose
+    unsaved edits ask before unloading (Chrome logs the blocked question: the next test's set-up
+    drops that line)."""
     chromium.get_log("browser")
     yield chromium
     errors = [entry for entry in chromium.get_log("browser") if entry["level"] == "SEVERE"]
+    chromium.get("about:blank")
     assert errors == [], errors
 
 
@@ -309,3 +313,67 @@ def test_the_review_queue_is_in_confidence_order_and_saves_a_label(
     assert label.extra["source"] == "edited"
     scale = 1.6 / saved["camera_height"]
     assert shapely.Polygon(label.floor_polygon).area == pytest.approx(saved["area_m2"] * scale**2, rel=1e-4)
+
+
+def test_a_ceiling_the_editor_cannot_take_is_named_beside_the_field_and_not_used(
+    page: "webdriver.Chrome", service_url: str
+) -> None:
+    layout = upload(page, service_url)
+    field, note = page.find_element(By.ID, "ceiling-height"), page.find_element(By.ID, "ceiling-note")
+    before = field.get_attribute("value")
+    assert before == f"{layout['layout_height']:.2f}" and not note.is_displayed()
+    for typed in ("0", "60", "-2"):
+        field.send_keys(Keys.CONTROL, "a")  # typed over, as a person does (clear() would fire a change first)
+        field.send_keys(typed, Keys.TAB)
+        assert note.is_displayed() and "at most 50 m" in note.text, typed
+        assert field.get_attribute("value") == before  # back to the height the editor keeps
+    field.send_keys(Keys.CONTROL, "a")
+    field.send_keys("3.1", Keys.TAB)
+    assert not note.is_displayed() and page.execute_script("return window.seg2reg.editor.state.ceiling;") == 3.1
+
+
+def test_a_failed_upload_leaves_the_editor_and_an_empty_camera_height_is_the_default(
+    page: "webdriver.Chrome", service_url: str, tmp_path: Path
+) -> None:
+    page.get(service_url + "/")
+    page.find_element(By.ID, "camera-height").clear()  # empty: the service's 1.6 m, not an empty field
+    page.find_element(By.ID, "file").send_keys(str(EXAMPLE_IMAGE))
+    status = (By.ID, "status")
+    WebDriverWait(page, PAGE_TIMEOUT_S).until(expected_conditions.text_to_be_present_in_element(status, "done"))
+    assert page.execute_script("return window.seg2reg.editor.source;")["camera_height"] == 1.6
+    photo = tmp_path / "photo.png"
+    ok, encoded = cv2.imencode(".png", np.full((256, 256, 3), 128, np.uint8))
+    photo.write_bytes(encoded.tobytes())
+    page.find_element(By.ID, "file").send_keys(str(photo))
+    WebDriverWait(page, PAGE_TIMEOUT_S).until(expected_conditions.text_to_be_present_in_element(status, "photo.png:"))
+    shown = page.find_element(*status).text
+    assert "not a 2:1" in shown and f"(the editor still shows {EXAMPLE_IMAGE.name})" in shown
+    assert page.find_element(By.ID, "results").is_displayed()
+    page.get_log("browser")  # the refused upload's 422 resource line: the status above is what a person reads
+
+
+def test_a_layout_the_editor_cannot_open_is_named_on_the_page(
+    page: "webdriver.Chrome", service_url: str, review_dir: Path
+) -> None:
+    shutil.copy(EXAMPLE_IMAGE, review_dir / "broken.jpg")
+    (review_dir / "broken.json").write_text('{"floor_polygon": "x", "layout_height": "3"}')
+    page.get(service_url + "/?review=broken.jpg")
+    status = (By.ID, "status")
+    WebDriverWait(page, PAGE_TIMEOUT_S).until(expected_conditions.text_to_be_present_in_element(status, "broken.json"))
+    assert "invalid_layout: broken.json is no layout the editor can open" in page.find_element(*status).text
+    assert not page.find_element(By.ID, "results").is_displayed()
+    page.get_log("browser")  # the page's own 422 resource line: the message above is what a person reads
+    for name in ("broken.jpg", "broken.json"):
+        (review_dir / name).unlink()
+
+
+def test_corner_handles_are_big_enough_for_a_finger_on_a_phone(page: "webdriver.Chrome", service_url: str) -> None:
+    size = page.get_window_size()
+    page.set_window_size(390, 844)
+    try:
+        upload(page, service_url)
+        for view in ("pano", "plan"):
+            handle = page.find_element(By.CSS_SELECTOR, f"#{view} circle.handle")
+            assert handle.rect["width"] >= 17, (view, handle.rect)  # 9 px radius, less the stroke's rounding
+    finally:
+        page.set_window_size(size["width"], size["height"])

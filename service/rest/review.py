@@ -10,7 +10,9 @@ or a link leading out of the folder. Routes (``add_review``):
 * ``GET /review/api/items``: the queue as JSON, sorted by the layout's ``confidence`` (its
   ``plane_agreement`` when the JSON has none; 0 when neither), lowest first.
 * ``GET /review/api/items/{name}/image`` and ``…/layout``: the panorama, and its layout (the saved
-  edit when there is one, else the prediction).
+  edit when there is one, else the prediction), checked as an edit is (422 ``invalid_layout`` naming
+  the file when the editor could not open it; the queue lists such an item with the problem).
+  None of the queue's answers may be cached: a reopened item shows the file as it is now.
 * ``POST /review/api/items/{name}/edited``: a layout JSON body, validated as ``POST /layout/export``
   validates it (``seg2reg.service.outputs.edits``), written atomically to ``<stem>.edited.json`` beside the
   image (the label ``seg2reg.data.labelled`` prefers). The prediction ``<stem>.json`` is never
@@ -29,7 +31,7 @@ from pathlib import Path
 from typing import Any, Optional
 
 from fastapi import APIRouter, Depends, FastAPI, Request
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, Response
 from pydantic import ValidationError
 from starlette.exceptions import HTTPException
 
@@ -37,7 +39,13 @@ from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.core.files import write_atomically
 from seg2reg.service.core.json_text import parse_json
 from seg2reg.service.outputs.document import ModelInfo
-from seg2reg.service.outputs.edits import MAX_DOCUMENT_BYTES, edited_document, edited_layout, parse_edited_layout
+from seg2reg.service.outputs.edits import (
+    MAX_DOCUMENT_BYTES,
+    InvalidLayoutError,
+    edited_document,
+    edited_layout,
+    parse_edited_layout,
+)
 from seg2reg.service.rest.api import require_api_key
 from seg2reg.service.runtime.image_formats import format_suffixes
 
@@ -122,6 +130,29 @@ class ReviewFolder:
             raise HTTPException(404, f"no panorama {name!r} in the review folder")
         return item
 
+    def current_layout(self, name: str) -> str:
+        """The text of the item's layout to open (``ReviewItem.current``), checked as an edit would be:
+        ``InvalidLayoutError`` (422) naming the file when it is no layout the editor can open."""
+        path = self.item(name).current()
+        try:
+            text = path.read_text(encoding="utf-8")
+            edited_layout(parse_edited_layout(text))
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InvalidLayoutError(f"{path.name} is unreadable: {exc}") from exc
+        except InvalidLayoutError as exc:
+            raise InvalidLayoutError(f"{path.name} is no layout the editor can open: {exc.message}") from exc
+        return text
+
+    def _edit_problem(self, item: ReviewItem) -> Optional[str]:
+        """Why the item's saved edit cannot be opened, or None (no edit, or a good one)."""
+        if not item.edited.is_file():
+            return None
+        try:
+            self.current_layout(item.name)
+        except InvalidLayoutError as exc:
+            return exc.message
+        return None
+
     def queue(self) -> list[dict[str, Any]]:
         """Every item's summary, lowest confidence first (ties by name)."""
         rows = []
@@ -139,7 +170,7 @@ class ReviewFolder:
                     "num_corners": None if corners is None else int(corners),
                     "warnings": codes,
                     "edited": item.edited.is_file(),
-                    "problem": problem or warnings_problem,
+                    "problem": problem or warnings_problem or self._edit_problem(item),
                 }
             )
         return sorted(rows, key=lambda row: (row["score"], row["name"]))
@@ -175,19 +206,23 @@ def review_page() -> FileResponse:
     return FileResponse(WEB_DIR / "review.html", media_type="text/html")
 
 
+NOT_CACHED = {"Cache-Control": "no-store"}
+"""The queue's files change under the page (a save, an edit by hand): a browser must never reuse one."""
+
+
 @router.get("/api/items", dependencies=KEYED)
 def review_items(folder: ReviewFolder = Depends(_folder)) -> JSONResponse:
-    return JSONResponse({"items": folder.queue()})
+    return JSONResponse({"items": folder.queue()}, headers=NOT_CACHED)
 
 
 @router.get("/api/items/{name}/image", dependencies=KEYED)
 def review_image(name: str, folder: ReviewFolder = Depends(_folder)) -> FileResponse:
-    return FileResponse(folder.item(name).image)
+    return FileResponse(folder.item(name).image, headers=NOT_CACHED)
 
 
 @router.get("/api/items/{name}/layout", dependencies=KEYED)
-def review_layout(name: str, folder: ReviewFolder = Depends(_folder)) -> FileResponse:
-    return FileResponse(folder.item(name).current(), media_type="application/json")
+def review_layout(name: str, folder: ReviewFolder = Depends(_folder)) -> Response:
+    return Response(folder.current_layout(name), media_type="application/json", headers=NOT_CACHED)
 
 
 @router.post("/api/items/{name}/edited", dependencies=KEYED)

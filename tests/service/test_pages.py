@@ -7,7 +7,9 @@ from html.parser import HTMLParser
 
 from fastapi.testclient import TestClient
 
+from seg2reg.service.core.options import MAX_LAYOUT_HEIGHT_M
 from seg2reg.service.rest.pages import WEB_DIR
+from seg2reg.service.runtime.image_formats import DEFAULT_FORMATS
 
 
 class _Assets(HTMLParser):
@@ -58,3 +60,12 @@ def test_the_web_page_and_its_assets_are_local(client: TestClient) -> None:
 def test_the_pages_are_not_part_of_the_api_schema(client: TestClient) -> None:
     paths = set(client.get("/openapi.json").json()["paths"])
     assert paths == {"/layout", "/layout/export", "/healthz", "/readyz"}
+
+
+def test_the_file_picker_offers_the_formats_the_service_takes_and_its_ceiling_field_its_bound() -> None:
+    html = (WEB_DIR / "index.html").read_text()
+    accept = re.search(r'id="file"[^>]* accept="([^"]+)"', html).group(1).split(",")
+    offered = {kind.split("/")[1].upper() for kind in accept if "/" in kind} - {"HEIC"}
+    assert offered == set(DEFAULT_FORMATS), offered  # HEIF as image/heif (and image/heic, .heic, .heif)
+    ceiling = re.search(r'id="ceiling-height"[^>]* max="([^"]+)"', html).group(1)
+    assert float(ceiling) == MAX_LAYOUT_HEIGHT_M  # the editor's cap is the server's

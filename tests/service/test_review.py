@@ -149,6 +149,28 @@ def test_a_hand_edited_layout_is_listed_with_its_problem(
     assert set(rows) == {"hall.png", "bath.png", "kitchen.png"}
 
 
+def test_no_answer_of_the_queue_may_be_cached(client: TestClient) -> None:
+    base = "/review/api/items"
+    for path in (base, f"{base}/hall.png/image", f"{base}/hall.png/layout"):
+        response = client.get(path)
+        assert response.status_code == 200 and response.headers["cache-control"] == "no-store", path
+
+
+@pytest.mark.parametrize("content", ['{"floor_polygon": [[1, 2],', "{}", '{"floor_polygon": "x", "layout_height": 3}'])
+def test_a_layout_the_editor_cannot_open_is_a_422_naming_the_file(
+    client: TestClient, folder: Path, predicted: dict, content: str
+) -> None:
+    (folder / "hall.json").write_text(content)
+    response = client.get("/review/api/items/hall.png/layout")
+    assert response.status_code == 422 and response.json()["error"]["code"] == "invalid_layout"
+    assert response.json()["error"]["message"].startswith("hall.json is no layout the editor can open: ")
+    (folder / "hall.json").write_text(json.dumps(predicted))
+    (folder / "hall.edited.json").write_text(content)  # a saved edit broken by hand: listed, and refused
+    rows = {item["name"]: item for item in client.get("/review/api/items").json()["items"]}
+    assert rows["hall.png"]["edited"] and rows["hall.png"]["problem"].startswith("hall.edited.json is no layout")
+    assert client.get("/review/api/items/hall.png/layout").status_code == 422
+
+
 def test_the_review_routes_are_off_unless_asked_for(oracle_model_path: Path) -> None:
     service = create_app(ServiceSettings(model_path=oracle_model_path, intra_op_threads=1, inference="threads"))
     with TestClient(service) as test_client:

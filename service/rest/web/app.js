@@ -14,8 +14,10 @@ const SUFFIXES = {
 };
 const KEY_STORE = "seg2reg-api-key"; // shared with review.js
 const review = new URLSearchParams(window.location.search).get("review");
-let image = null; // the panorama as a Blob, with .name
+let image = null; // the panorama as a Blob, with .name: the one the editor shows
 let editor = null;
+let savedState = null; // the editor's state when last loaded or saved: anything else is unsaved
+let pending = null; // the file chosen last, which "Reconstruct" sends again
 
 function setStatus(text, failed = false) {
   $("status").textContent = text;
@@ -72,8 +74,16 @@ function showEdit(current) {
   $("undo").disabled = !current.past.length;
   $("redo").disabled = !current.future.length;
   $("delete").disabled = current.selected === null || polygon.length <= 3;
-  document.querySelectorAll("#downloads button").forEach((button) => { button.disabled = problems.length > 0; });
+  const blocked = problems.length ? `Fix first: ${problems.join("; ")}` : "";
+  document.querySelectorAll("#downloads button").forEach((button) => {
+    button.disabled = problems.length > 0;
+    button.title = blocked;
+  });
+  $("blocked").textContent = blocked;
+  $("blocked").hidden = !blocked;
 }
+
+const unsaved = () => editor !== null && editor.state !== savedState;
 
 async function imageSize(url) {
   const probe = new Image();
@@ -82,32 +92,38 @@ async function imageSize(url) {
   return [probe.naturalWidth, probe.naturalHeight];
 }
 
-async function open(layout) {
-  const url = URL.createObjectURL(image);
+async function open(layout, panorama) {
+  const url = URL.createObjectURL(panorama);
   const [width, height] = await imageSize(url);
   editor = editor || new Editor($("pano"), $("plan"), showEdit);
   editor.snap = $("snap").checked;
+  editor.maxCeiling = Number($("ceiling-height").max);
+  image = panorama;
   showPrediction(layout);
+  $("results").hidden = false; // first: the handles take their size from the views on screen
   editor.load(layout, url, width, height);
-  $("results").hidden = false;
+  savedState = editor.state;
   window.seg2reg.editor = editor;
 }
 
-async function reconstruct(event) {
+// The chosen file (else the last one) through POST /layout into the editor. A failure leaves the
+// editor as it was, with the panorama it shows.
+async function reconstruct(event, file = null) {
   if (event) event.preventDefault();
-  if (!image) return;
+  const panorama = file || pending;
+  if (!panorama) return;
   $("run").disabled = true;
-  setStatus(`Reconstructing ${image.name} …`);
+  setStatus(`Reconstructing ${panorama.name} …`);
   try {
     const body = new FormData();
-    body.append("image", image, image.name);
-    body.append("camera_height", $("camera-height").value);
+    body.append("image", panorama, panorama.name);
+    const camera = $("camera-height").value.trim();
+    if (camera) body.append("camera_height", camera); // empty: the service's default, 1.6 m
     const response = await checked(await fetch("/layout", { method: "POST", body, headers: headers({ Accept: "application/json" }) }));
-    await open(await response.json());
-    setStatus(`${image.name}: done`);
+    await open(await response.json(), panorama);
+    setStatus(`${panorama.name}: done`);
   } catch (error) {
-    $("results").hidden = true;
-    setStatus(`${image.name}: ${error.message}`, true);
+    setStatus(`${panorama.name}: ${error.message}${editor && image ? ` (the editor still shows ${image.name})` : ""}`, true);
   } finally {
     $("run").disabled = false;
   }
@@ -132,7 +148,9 @@ async function exportAs(format) {
 
 async function download(format) {
   try {
+    const state = editor.state;
     saveBlob(await exportAs(format), stem() + SUFFIXES[format]);
+    if (format === "json") savedState = state; // the label is saved, as a download
     setStatus(`${image.name}: exported ${stem()}${SUFFIXES[format]}`);
   } catch (error) {
     setStatus(`${image.name}: ${error.message}`, true);
@@ -145,6 +163,7 @@ async function save() {
     const url = `/review/api/items/${encodeURIComponent(review)}/edited`;
     const init = { method: "POST", body: JSON.stringify(editor.document()), headers: headers({ "Content-Type": "application/json" }) };
     const saved = await (await checked(await fetch(url, init))).json();
+    savedState = editor.state;
     setStatus(`${image.name}: saved ${saved.saved}`);
   } catch (error) {
     setStatus(`${image.name}: ${error.message}`, true);
@@ -157,11 +176,12 @@ async function openReview(name) {
   setStatus(`Opening ${name} …`);
   try {
     const base = `/review/api/items/${encodeURIComponent(name)}`;
+    const fresh = { headers: headers(), cache: "no-store" }; // the file as it is now, never a cached copy
     const [picture, layout] = await Promise.all([
-      fetch(`${base}/image`, { headers: headers() }).then(checked), fetch(`${base}/layout`, { headers: headers() }).then(checked),
+      fetch(`${base}/image`, fresh).then(checked), fetch(`${base}/layout`, fresh).then(checked),
     ]);
-    image = new File([await picture.blob()], name, { type: picture.headers.get("content-type") });
-    await open(await layout.json());
+    const panorama = new File([await picture.blob()], name, { type: picture.headers.get("content-type") });
+    await open(await layout.json(), panorama);
     setStatus(`${name}: opened from the review queue`);
   } catch (error) {
     setStatus(`${name}: ${error.message}`, true);
@@ -169,9 +189,22 @@ async function openReview(name) {
 }
 
 function choose(file) {
-  image = file || null;
-  $("run").disabled = !image;
-  if (image) reconstruct(null);
+  if (!file) return;
+  if (unsaved() && !window.confirm(`Discard the unsaved changes to ${image.name}?`)) return;
+  pending = file;
+  $("run").disabled = false;
+  reconstruct(null, file);
+}
+
+// The ceiling field: a height the editor takes, else a note beside it and the field back to the editor's.
+function ceilingChanged() {
+  if (!editor) return;
+  const field = $("ceiling-height");
+  const metres = Number(field.value);
+  const ok = field.value.trim() !== "" && editor.setCeiling(metres);
+  $("ceiling-note").textContent = ok ? "" : `not used: the ceiling must be above the camera (${editor.camera.toFixed(2)} m) and at most ${editor.maxCeiling} m`;
+  $("ceiling-note").hidden = ok;
+  if (!ok) field.value = editor.state.ceiling.toFixed(2);
 }
 
 function onKey(event) {
@@ -185,8 +218,11 @@ function onKey(event) {
 }
 
 function wire() {
-  $("request").addEventListener("submit", reconstruct);
-  $("api-key").addEventListener("change", () => sessionStorage.setItem(KEY_STORE, $("api-key").value));
+  $("request").addEventListener("submit", (event) => reconstruct(event));
+  $("api-key").addEventListener("change", () => {
+    sessionStorage.setItem(KEY_STORE, $("api-key").value);
+    if (review && !editor) openReview(review); // it may have failed for the want of this key
+  });
   $("file").addEventListener("change", () => choose($("file").files[0]));
   const drop = $("drop");
   drop.addEventListener("dragover", (event) => { event.preventDefault(); drop.classList.add("over"); });
@@ -200,12 +236,16 @@ function wire() {
   $("redo").addEventListener("click", () => editor.redo());
   $("delete").addEventListener("click", () => editor.deleteSelected());
   $("snap").addEventListener("change", () => { if (editor) editor.snap = $("snap").checked; });
-  $("ceiling-height").addEventListener("change", () => editor.setCeiling(Number($("ceiling-height").value)));
+  $("ceiling-height").addEventListener("change", ceilingChanged);
   $("save").addEventListener("click", save);
   document.querySelectorAll("#downloads button[data-format]").forEach((button) => {
     button.addEventListener("click", () => download(button.dataset.format));
   });
   document.addEventListener("keydown", onKey);
+  window.addEventListener("resize", () => { if (editor) editor.render(); });
+  window.addEventListener("beforeunload", (event) => {
+    if (unsaved()) event.preventDefault(); // the browser asks before leaving unsaved edits
+  });
 }
 
 window.seg2reg = { geometry, editor: null, exportAs };

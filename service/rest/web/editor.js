@@ -11,6 +11,7 @@ const SAMPLES = 1024; // azimuth steps of the drawn boundaries
 const SNAP_DEG = 12; // a wall this close to the room's axes snaps onto them
 const DOUBTFUL = 0.5; // a wall confidence below this is marked
 const CLICK_PX = 3; // a press that moves less than this is a click
+const MIN_HANDLE_PX = 9; // a corner handle's radius on screen at least: a finger can take it on a phone
 
 function node(parent, tag, attributes = {}) {
   const element = document.createElementNS(SVG_NS, tag);
@@ -27,6 +28,7 @@ export class Editor {
     this.plan = plan;
     this.onChange = onChange;
     this.snap = true;
+    this.maxCeiling = Infinity; // the highest ceiling the server takes (app.js sets it from the page)
     this.past = [];
     this.future = [];
     this.drag = null;
@@ -68,6 +70,7 @@ export class Editor {
     if (!g.isSimple(this.state.polygon)) found.push("two walls cross: the floor plan is not a simple polygon");
     if (!g.containsOrigin(this.state.polygon)) found.push("the camera is outside the room");
     if (!(this.state.ceiling > this.camera)) found.push("the ceiling is below the camera");
+    if (this.state.ceiling > this.maxCeiling) found.push(`the ceiling is over ${this.maxCeiling} m`);
     return found;
   }
 
@@ -89,8 +92,11 @@ export class Editor {
     this.render();
   }
 
+  // A new ceiling height, metres: above the camera and at most maxCeiling, else refused (false).
   setCeiling(metres) {
-    if (isFinite(metres) && metres > 0) this.commit({ ...this.state, ceiling: metres });
+    if (!(Number.isFinite(metres) && metres > this.camera && metres <= this.maxCeiling)) return false;
+    this.commit({ ...this.state, ceiling: metres });
+    return true;
   }
 
   insertCorner(wall, point) {
@@ -186,13 +192,24 @@ export class Editor {
 
   // The ceiling height that puts the ceiling line through the pointer, where the pointer's azimuth
   // meets the walls.
+  // The pointer off the panorama (past its top edge the rows wrap round) or a ceiling above
+  // maxCeiling leaves the height where it was.
   dragCeiling(drag, [x, y]) {
+    if (!(y >= 0 && y <= this.height)) return;
     const d = g.pixelToDirection(y - 0.5, x - 0.5, this.rotation, this.height, this.width);
     const horizontal = Math.hypot(d[0], d[1]);
     const hit = g.rayHit(d[0] / horizontal, d[1] / horizontal, drag.start.polygon);
     if (!(d[2] < 0) || !isFinite(hit.distance)) return;
-    this.state = { ...drag.start, ceiling: this.camera - d[2] * hit.distance / horizontal };
+    const ceiling = this.camera - d[2] * hit.distance / horizontal;
+    if (!(ceiling <= this.maxCeiling)) return;
+    this.state = { ...drag.start, ceiling };
     this.render();
+  }
+
+  // A handle's radius in the view's own units: ``base``, or MIN_HANDLE_PX on screen when larger.
+  handleRadius(view, viewWidth, base) {
+    const onScreen = view.clientWidth || view.getBoundingClientRect().width;
+    return onScreen > 0 ? Math.max(base, MIN_HANDLE_PX * viewWidth / onScreen) : base;
   }
 
   clickWall(drag) {
@@ -245,6 +262,7 @@ export class Editor {
     layer.replaceChildren();
     const { polygon, ceiling } = this.state;
     const floorZ = this.camera, ceilingZ = this.camera - ceiling;
+    const radius = this.handleRadius(this.pano, this.width, this.width / 200);
     this.boundary(layer, ceilingZ, "ceiling");
     this.boundary(layer, floorZ, "floor");
     const project = (x, y, z) => {
@@ -258,7 +276,7 @@ export class Editor {
       const selected = index === this.selected ? " selected" : "";
       for (const [role, z] of [["ceiling-corner", ceilingZ], ["floor-corner", floorZ]]) {
         const [cx, cy] = project(x, y, z);
-        node(layer, "circle", { cx, cy, r: this.width / 200, class: `handle${selected}`, "data-role": role, "data-index": index });
+        node(layer, "circle", { cx, cy, r: radius, class: `handle${selected}`, "data-role": role, "data-index": index });
       }
     });
   }
@@ -297,9 +315,10 @@ export class Editor {
       label.textContent = `${lengths[i].toFixed(2)} m`;
     });
     node(svg, "circle", { cx: 0, cy: 0, r: unit * 0.8, class: "camera" });
+    const radius = this.handleRadius(svg, this.planBox[2], unit * 1.1);
     screen.forEach(([x, y], index) => {
       const selected = index === this.selected ? " selected" : "";
-      node(svg, "circle", { cx: x, cy: y, r: unit * 1.1, class: `handle${selected}`, "data-role": "plan-corner", "data-index": index });
+      node(svg, "circle", { cx: x, cy: y, r: radius, class: `handle${selected}`, "data-role": "plan-corner", "data-index": index });
     });
   }
 }
