@@ -39,13 +39,10 @@ from seg2reg.service.core.allocator import retain_freed_memory
 from seg2reg.service.core.decoders import DECODERS, decode_layout
 from seg2reg.service.core.decoders.outputs import (
     NetworkOutputs,
-    check_graph_outputs,
     check_outputs,
-    dims_match,
     mean_outputs,
     view_outputs,
 )
-from seg2reg.service.core.decoders.record import OutputSpec
 from seg2reg.service.core.decoders.seg2reg import OUTPUT_NAME
 from seg2reg.service.core.errors import (
     InvalidImageError,
@@ -60,7 +57,6 @@ from seg2reg.service.core.layout import Layout
 from seg2reg.service.core.model_metadata import INPUT_NAME, ModelMetadata
 from seg2reg.service.core.options import AlignMode, LayoutOptions, checked_options
 from seg2reg.service.runtime.blas import one_blas_thread
-from seg2reg.service.runtime.cpus import max_useful_threads
 from seg2reg.service.runtime.image_formats import DEFAULT_FORMATS
 from seg2reg.service.runtime.image_io import (
     DEFAULT_ASPECT_TOLERANCE,
@@ -73,7 +69,7 @@ from seg2reg.service.runtime.image_io import (
     read_image,
 )
 from seg2reg.service.runtime.int8_kernels import fused_int8_overflows
-from seg2reg.service.runtime.onnx_runtime import ort
+from seg2reg.service.runtime.onnx_runtime import check_graph, open_session
 
 PredictorInput = Union[ImageSource, NDArray[np.uint8]]
 """An image path, encoded image bytes, or a decoded (H, W, 3) uint8 RGB array."""
@@ -86,8 +82,6 @@ photographs, dark rooms included, are far above it (the darkest demo panorama: 3
 
 BUNDLED_MODEL_PATH = Path(__file__).resolve().parents[1] / "assets" / "seg2reg-default.onnx"
 """The default model shipped inside the package (see MODEL_CARD.md)."""
-
-_ORT_ELEMENT_TYPES = {"uint8_rgb_nhwc": "tensor(uint8)", "float32_rgb_nchw": "tensor(float)"}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)  # it holds arrays: equal only to itself
@@ -163,15 +157,15 @@ class LayoutPredictor:
         self.limits = ImageLimits(
             max_bytes=max_bytes, max_pixels=max_pixels, aspect_tolerance=aspect_tolerance, formats=image_formats
         )
-        self._session = _open_session(self.model_path, intra_op_threads)
+        self._session = open_session(self.model_path, intra_op_threads)
         source = str(self.model_path)
         self.metadata = ModelMetadata.from_metadata_props(
             self._session.get_modelmeta().custom_metadata_map, source=source
         )
         if fused_int8_overflows(str(self.metadata.training.get("quantization", ""))):
-            self._session = _open_session(self.model_path, intra_op_threads, fuse_int8=False)
+            self._session = open_session(self.model_path, intra_op_threads, fuse_int8=False)
         self._outputs = DECODERS.lookup(self.metadata.decoder).outputs
-        _check_graph(self._session, self.metadata, self._outputs, source)
+        check_graph(self._session, self.metadata, self._outputs, source)
         self._output_names = [spec.name for spec in self._outputs]
 
     @property
@@ -352,52 +346,3 @@ def _resize(rgb: NDArray[np.uint8], size: tuple[int, int]) -> NDArray[np.uint8]:
     if rgb.shape[:2] == (height, width):
         return rgb
     return cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
-
-
-def _open_session(path: Path, intra_op_threads: Optional[int], fuse_int8: bool = True) -> ort.InferenceSession:
-    """A CPU session of ``path``; ``fuse_int8=False`` runs a QDQ model's int8 ops unfused
-    (``seg2reg.service.runtime.int8_kernels``)."""
-    if path.is_dir():
-        raise InvalidModelError(f"{path}: a folder, not an ONNX model file")
-    if not path.is_file():
-        raise InvalidModelError(f"{path}: model file not found")
-    threads_ok = isinstance(intra_op_threads, int) and not isinstance(intra_op_threads, bool)
-    if intra_op_threads is not None and not (threads_ok and 1 <= intra_op_threads <= max_useful_threads()):
-        raise InvalidParameterError(
-            f"intra_op_threads must be a whole number 1–{max_useful_threads()} (this machine's logical CPUs), "
-            f"got {intra_op_threads!r}"
-        )
-    options = ort.SessionOptions()
-    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    options.inter_op_num_threads = 1
-    # Idle pool threads sleep instead of spinning after a run: spinning burnt the second core
-    # during the layout engine (bench/bench_threads.py).
-    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-    if not fuse_int8:
-        options.add_session_config_entry("session.disable_quant_qdq", "1")
-    if intra_op_threads is not None:
-        options.intra_op_num_threads = intra_op_threads
-    try:
-        return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
-    except Exception as exc:  # onnxruntime raises its own non-hierarchical exception types
-        raise InvalidModelError(f"{path}: not a loadable ONNX model: {exc}") from exc
-
-
-def _check_graph(
-    session: ort.InferenceSession, meta: ModelMetadata, outputs: tuple[OutputSpec, ...], source: str
-) -> None:
-    """The graph's ``image`` input and its decoder's outputs: names, types and static dims must honour ``meta``."""
-    inputs = session.get_inputs()
-    if [i.name for i in inputs] != [INPUT_NAME]:
-        raise InvalidModelError(
-            f"{source}: graph must have the single input '{INPUT_NAME}', has inputs {[i.name for i in inputs]}"
-        )
-    height, width = meta.input_height, meta.input_width
-    expected_shape = (1, height, width, 3) if meta.input_format == "uint8_rgb_nhwc" else (1, 3, height, width)
-    image = inputs[0]
-    if image.type != _ORT_ELEMENT_TYPES[meta.input_format] or not dims_match(image.shape, expected_shape):
-        raise InvalidModelError(
-            f"{source}: input '{INPUT_NAME}' is {image.type} {image.shape}, metadata declares "
-            f"{meta.input_format} {list(expected_shape)}"
-        )
-    check_graph_outputs(session.get_outputs(), outputs, meta, source)
