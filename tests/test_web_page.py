@@ -377,3 +377,26 @@ def test_corner_handles_are_big_enough_for_a_finger_on_a_phone(page: "webdriver.
             assert handle.rect["width"] >= 17, (view, handle.rect)  # 9 px radius, less the stroke's rounding
     finally:
         page.set_window_size(size["width"], size["height"])
+
+
+def test_a_room_in_a_subfolder_opens_from_the_queue_and_saves_beside_its_panorama(
+    page: "webdriver.Chrome", service_url: str, review_dir: Path
+) -> None:
+    predicted = httpx.post(
+        f"{service_url}/layout", files={"image": ("room.jpg", EXAMPLE_IMAGE.read_bytes())}, timeout=60
+    ).json()
+    room = review_dir / "kitchen"
+    room.mkdir(exist_ok=True)
+    shutil.copy(EXAMPLE_IMAGE, room / "pano.jpg")
+    (room / "pano.json").write_text(json.dumps({**predicted, "confidence": 0.05}))
+    page.get(service_url + "/review")
+    WebDriverWait(page, PAGE_TIMEOUT_S).until(
+        expected_conditions.presence_of_element_located((By.LINK_TEXT, "kitchen/pano.jpg"))
+    )
+    page.find_element(By.LINK_TEXT, "kitchen/pano.jpg").click()
+    status = (By.ID, "status")
+    WebDriverWait(page, PAGE_TIMEOUT_S).until(expected_conditions.text_to_be_present_in_element(status, "opened"))
+    page.find_element(By.ID, "save").click()
+    WebDriverWait(page, PAGE_TIMEOUT_S).until(expected_conditions.text_to_be_present_in_element(status, "saved"))
+    assert json.loads((room / "pano.edited.json").read_text())["source"] == "edited"
+    shutil.rmtree(room)

@@ -2,8 +2,10 @@
 them, served for correction (``seg2reg serve --review DIR``; off unless asked for).
 
 The folder holds ``<stem>.<jpg|jpeg|png|webp>`` with ``<stem>.json`` beside it (``predict DIR
---out-dir DIR``); a panorama without its layout JSON is not listed, nor is anything in a subfolder
-or a link leading out of the folder. Routes (``add_review``):
+--recursive --out-dir DIR``), at any depth: a subfolder per room, as ``seg2reg finetune`` groups
+them, is one queue, each panorama named by its path below the folder (``kitchen/pano.jpg``). A
+panorama without its layout JSON is not listed, nor is an overlay an earlier run drew
+(``<stem>.overlay.png``) or a link leading out of the folder. Routes (``add_review``):
 
 * ``GET /review``: the queue page (``web/review.html``), lowest confidence first; a row opens the
   editor at ``/?review=<image name>``.
@@ -18,8 +20,8 @@ or a link leading out of the folder. Routes (``add_review``):
   image (the label ``seg2reg.data.labelled`` prefers). The prediction ``<stem>.json`` is never
   written.
 
-``{name}`` is looked up among the listed image names, never joined to a path, so nothing outside
-the folder can be read or written (404 ``not_found`` for any other name).
+``{name}`` is looked up among the listed names, never joined to a path, so nothing outside the
+folder can be read or written (404 ``not_found`` for any other name).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from starlette.exceptions import HTTPException
 from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.core.files import write_atomically
 from seg2reg.service.core.json_text import parse_json
+from seg2reg.service.outputs import is_written_picture
 from seg2reg.service.outputs.document import ModelInfo
 from seg2reg.service.outputs.edits import (
     MAX_DOCUMENT_BYTES,
@@ -112,16 +115,20 @@ class ReviewFolder:
             raise InvalidParameterError(f"{root}: review folder not found")
 
     def items(self) -> dict[str, ReviewItem]:
-        """The listed panoramas by file name (module docstring)."""
+        """The listed panoramas by their path below the folder, ``room/pano.jpg`` (module docstring)."""
         found = {}
-        for image in sorted(self.root.iterdir()):
-            if image.suffix.lower() not in IMAGE_SUFFIXES or not image.is_file():
+        for image in sorted(self.root.rglob("*")):
+            if image.suffix.lower() not in IMAGE_SUFFIXES or is_written_picture(image.name) or not image.is_file():
                 continue
             layout, edited = image.with_suffix(".json"), image.with_name(image.stem + EDITED_SUFFIX)
-            inside = all(path.resolve().parent == self.root for path in (image, layout))
-            if inside and layout.is_file():
-                found[image.name] = ReviewItem(image.name, image, layout, edited)
+            if self._inside(image) and self._inside(layout) and layout.is_file():
+                name = image.relative_to(self.root).as_posix()
+                found[name] = ReviewItem(name, image, layout, edited)
         return found
+
+    def _inside(self, path: Path) -> bool:
+        """``path`` itself, its links followed, lies in the folder (a link leading out is not listed)."""
+        return path.resolve().is_relative_to(self.root) and path.resolve().parent == path.parent.resolve()
 
     def item(self, name: str) -> ReviewItem:
         """The listed panorama ``name``; 404 for any other name."""
@@ -215,17 +222,17 @@ def review_items(folder: ReviewFolder = Depends(_folder)) -> JSONResponse:
     return JSONResponse({"items": folder.queue()}, headers=NOT_CACHED)
 
 
-@router.get("/api/items/{name}/image", dependencies=KEYED)
+@router.get("/api/items/{name:path}/image", dependencies=KEYED)
 def review_image(name: str, folder: ReviewFolder = Depends(_folder)) -> FileResponse:
     return FileResponse(folder.item(name).image, headers=NOT_CACHED)
 
 
-@router.get("/api/items/{name}/layout", dependencies=KEYED)
+@router.get("/api/items/{name:path}/layout", dependencies=KEYED)
 def review_layout(name: str, folder: ReviewFolder = Depends(_folder)) -> Response:
     return Response(folder.current_layout(name), media_type="application/json", headers=NOT_CACHED)
 
 
-@router.post("/api/items/{name}/edited", dependencies=KEYED)
+@router.post("/api/items/{name:path}/edited", dependencies=KEYED)
 async def review_save(name: str, request: Request, folder: ReviewFolder = Depends(_folder)) -> JSONResponse:
     body = await request.body()
     if len(body) > MAX_DOCUMENT_BYTES:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from pathlib import Path
 from typing import Iterator
 
@@ -30,7 +31,7 @@ def predicted(oracle_model_path: Path, panorama_png: bytes) -> dict:
 
 @pytest.fixture()
 def folder(tmp_path: Path, predicted: dict, panorama_png: bytes) -> Path:
-    """Three reviewable rooms, a panorama without a layout, one in a subfolder and a link out of the folder."""
+    """Three reviewable rooms, a panorama without a layout, one in a subfolder, links out of the folder."""
     root = tmp_path / "queue"
     (root / "sub").mkdir(parents=True)
     for stem, confidence in CONFIDENCES.items():
@@ -38,12 +39,17 @@ def folder(tmp_path: Path, predicted: dict, panorama_png: bytes) -> Path:
         (root / f"{stem}.json").write_text(json.dumps({**predicted, "confidence": confidence}))
     (root / "orphan.png").write_bytes(panorama_png)
     (root / "sub" / "inner.png").write_bytes(panorama_png)
-    (root / "sub" / "inner.json").write_text(json.dumps(predicted))
+    (root / "sub" / "inner.json").write_text(json.dumps({**predicted, "confidence": 0.5}))
+    (root / "sub" / "inner.overlay.png").write_bytes(panorama_png)  # an overlay predict drew: no panorama
     outside = tmp_path / "secret.png"
     outside.write_bytes(b"not for the reviewer")
     (tmp_path / "secret.json").write_text(json.dumps(predicted))
     os.symlink(outside, root / "link.png")
     os.symlink(tmp_path / "secret.json", root / "link.json")
+    (tmp_path / "elsewhere").mkdir()
+    shutil.copy(outside, tmp_path / "elsewhere" / "far.png")
+    (tmp_path / "elsewhere" / "far.json").write_text(json.dumps(predicted))
+    os.symlink(tmp_path / "elsewhere", root / "linked")  # a folder link leading out: nothing in it listed
     return root
 
 
@@ -57,8 +63,8 @@ def client(folder: Path, oracle_model_path: Path) -> Iterator[TestClient]:
 
 def test_the_queue_lists_the_rooms_lowest_confidence_first(client: TestClient) -> None:
     items = client.get("/review/api/items").json()["items"]
-    assert [item["name"] for item in items] == ["hall.png", "bath.png", "kitchen.png"]
-    assert [item["confidence"] for item in items] == [0.3, 0.6, 0.9]
+    assert [item["name"] for item in items] == ["hall.png", "sub/inner.png", "bath.png", "kitchen.png"]
+    assert [item["confidence"] for item in items] == [0.3, 0.5, 0.6, 0.9]
     assert not any(item["edited"] for item in items)
     page = client.get("/review")
     assert page.status_code == 200 and "review.js" in page.text
@@ -71,7 +77,7 @@ def test_an_item_serves_its_image_and_layout(client: TestClient, folder: Path) -
 
 @pytest.mark.parametrize(
     "name",
-    ["..%2Fsecret.png", "%2E%2E%2Fsecret.png", "..", "sub%2Finner.png", "hall.json", "orphan.png", "link.png", "nope"],
+    ["..%2Fsecret.png", "%2E%2E%2Fsecret.png", "..", "hall.json", "orphan.png", "link.png", "linked%2Ffar.png", "nope"],
 )
 def test_no_name_reaches_outside_the_listed_panoramas(client: TestClient, name: str) -> None:
     for suffix in ("image", "layout"):
@@ -82,8 +88,19 @@ def test_no_name_reaches_outside_the_listed_panoramas(client: TestClient, name: 
 
 
 def test_traversal_in_the_raw_path_is_not_served(client: TestClient) -> None:
-    for path in ("/review/api/items/../../secret.png/image", "/review/api/items/sub/inner.png/image"):
+    for path in ("/review/api/items/../../secret.png/image", "/review/api/items/sub/../../secret.png/image"):
         assert client.get(path).status_code == 404, path
+
+
+def test_a_room_in_a_subfolder_is_served_and_saved_beside_its_panorama(
+    client: TestClient, folder: Path, predicted: dict
+) -> None:
+    base = "/review/api/items/sub%2Finner.png"  # as the queue page asks: the name URL-encoded
+    assert client.get(f"{base}/image").content == (folder / "sub" / "inner.png").read_bytes()
+    assert client.get(f"{base}/layout").json()["confidence"] == 0.5
+    response = client.post(f"{base}/edited", content=json.dumps(predicted).encode())
+    assert response.status_code == 200 and response.json()["saved"] == "inner.edited.json"
+    assert (folder / "sub" / "inner.edited.json").is_file() and not (folder / "inner.edited.json").exists()
 
 
 def test_a_saved_edit_is_beside_the_image_and_loads_as_the_label(
@@ -100,7 +117,7 @@ def test_a_saved_edit_is_beside_the_image_and_loads_as_the_label(
     assert on_disk["area_m2"] == pytest.approx(shapely.Polygon(edited["floor_polygon"]).area, abs=1e-3)
     assert not [p.name for p in folder.iterdir() if p.name.endswith(".tmp")]
     assert client.get("/review/api/items/hall.png/layout").json()["source"] == "edited"
-    assert [item["edited"] for item in client.get("/review/api/items").json()["items"]] == [True, False, False]
+    assert [item["edited"] for item in client.get("/review/api/items").json()["items"]] == [True, False, False, False]
     (folder / "link.png").unlink()
     (folder / "link.json").unlink()
     samples = load_labelled_dir(folder)
@@ -146,7 +163,7 @@ def test_a_hand_edited_layout_is_listed_with_its_problem(
     if "confidence" in changes:  # values that are not finite numbers are shown as unknown, and sort first
         assert (hall["confidence"], hall["area_m2"], hall["num_corners"]) == (None, None, None)
         assert next(iter(rows)) == "hall.png"
-    assert set(rows) == {"hall.png", "bath.png", "kitchen.png"}
+    assert set(rows) == {"hall.png", "sub/inner.png", "bath.png", "kitchen.png"}
 
 
 def test_no_answer_of_the_queue_may_be_cached(client: TestClient) -> None:

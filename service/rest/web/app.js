@@ -180,7 +180,8 @@ async function openReview(name) {
     const [picture, layout] = await Promise.all([
       fetch(`${base}/image`, fresh).then(checked), fetch(`${base}/layout`, fresh).then(checked),
     ]);
-    const panorama = new File([await picture.blob()], name, { type: picture.headers.get("content-type") });
+    const fileName = name.split("/").pop(); // a room's subfolder is in the queue's name, not the file's
+    const panorama = new File([await picture.blob()], fileName, { type: picture.headers.get("content-type") });
     await open(await layout.json(), panorama);
     setStatus(`${name}: opened from the review queue`);
   } catch (error) {
