@@ -45,7 +45,8 @@ def exit_on_error() -> Iterator[None]:
     except DatasetError as exc:
         raise fail(str(exc)) from exc
     except OSError as exc:
-        raise fail(f"{exc.filename or ''}: {exc.strerror or exc}") from exc
+        reason = exc.strerror or str(exc)
+        raise fail(f"{exc.filename}: {reason}" if exc.filename else reason) from exc
 
 
 def check_output_file(path: Path, inputs: Iterable[Path] = ()) -> None:

@@ -110,10 +110,14 @@ def plan_tasks(
     tasks, invalid, skipped = [], [], 0
     files_dir = str((config.out / FILES_DIR).resolve())
     effective = _EffectiveOptions(config, model)
+    owners = _file_owners(done)
     for item in inputs:
         try:
             options, key, options_json = effective.of(item.overrides)
         except Seg2RegError as exc:
+            if _refused_before(done.get(item.input_id), config.retry_failed):
+                skipped += 1
+                continue
             overrides = json.dumps(dict(item.overrides))
             context = RowContext(item.uri, item.input_id, "", overrides, model.name, model.sha256)
             invalid.append(error_row(context, InvalidParameterError.code, f"{item.uri}: options: {exc.message}"))
@@ -122,7 +126,10 @@ def plan_tasks(
             skipped += 1
             continue
         context = RowContext(item.uri, item.input_id, key, options_json, model.name, model.sha256)
-        tasks.append(BatchTask(context, options, item.name, config.writes, files_dir))
+        name = (
+            item.name if owners.get(item.name, item.input_id) == item.input_id else f"{item.name}-{item.input_id[:8]}"
+        )
+        tasks.append(BatchTask(context, options, name, config.writes, files_dir))
     return tasks, invalid, skipped
 
 
@@ -147,6 +154,25 @@ class _EffectiveOptions:
     def _work_out(self, overrides: tuple[tuple[str, Any], ...]) -> tuple[LayoutOptions, str, str]:
         options = self.config.options.replace(**dict(overrides))
         return (options, *options_key(options, self.model.sha256, self.config.writes))
+
+
+def _file_owners(done: dict[str, DoneRow]) -> dict[str, str]:
+    """The ``--write`` names already taken in OUT (``room`` of ``_files/room.json``), by the input that
+    owns them: another job's input of the same name writes beside them, not over them."""
+    owners = {}
+    suffixes = sorted(WRITE_SUFFIXES.values(), key=len, reverse=True)
+    for input_id, row in done.items():
+        for path in row.files:
+            relative = path.removeprefix(f"{FILES_DIR}/")
+            suffix = next((end for end in suffixes if relative.endswith(end)), "")
+            owners[relative[: len(relative) - len(suffix)]] = input_id
+    return owners
+
+
+def _refused_before(row: Optional[DoneRow], retry_failed: bool) -> bool:
+    """An input whose options were refused, and whose row says so already (its key is empty): the
+    same overrides are refused again, so it is done unless failed inputs are retried."""
+    return row is not None and not retry_failed and row.options_key == "" and row.status != OK
 
 
 def _is_done(item: BatchInput, key: str, row: Optional[DoneRow], retry_failed: bool, max_bytes: int) -> bool:

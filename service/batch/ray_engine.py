@@ -24,14 +24,36 @@ from __future__ import annotations
 import json
 import logging
 import pickle
+import socket
 from typing import Any, Iterator, Optional
 
 import numpy as np
 
 from seg2reg.service.batch.work import BatchTask, WorkerSetup, process_tasks
-from seg2reg.service.core.errors import MissingDependencyError
+from seg2reg.service.core.errors import InvalidParameterError, MissingDependencyError
 
 RAY_HINT = "pip install 'seg2reg[ray]'"
+RAY_CLIENT_HINT = "pip install 'ray[client]' (a ray:// address is Ray Client's; `ray start` addresses need no more)"
+CONNECT_TIMEOUT_S = 5.0
+"""How long ``--address`` may take to accept a connection before the job says it cannot reach it."""
+
+
+def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """``InvalidParameterError`` when ``address`` (``host:port`` or ``ray://host:port``) takes no TCP
+    connection within ``timeout_s``: Ray itself retries for ever. ``auto`` and ``local`` are Ray's own."""
+    if address in ("auto", "local"):
+        return
+    target = address.removeprefix("ray://")
+    host, _, port = target.rpartition(":")
+    if not host or not port.isdigit():
+        raise InvalidParameterError(f"--address {address}: give host:port, ray://host:port or auto")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise InvalidParameterError(
+            f"cannot reach the Ray cluster at {address} within {timeout_s:g} s: {reason}"
+        ) from exc
 
 
 def _import_ray() -> Any:
@@ -90,7 +112,16 @@ class RayEngine:
         settings["logging_level"] = logging.WARNING
         if self.address is None and self.workers is not None:
             settings["num_cpus"] = self.workers
-        self.ray.init(address=self.address, **settings)
+        if self.address is not None:
+            check_reachable(self.address)
+        try:
+            self.ray.init(address=self.address, **settings)
+        except ValueError as exc:  # Ray Client (ray://) without its package says so in a ValueError
+            if "ray[client]" not in str(exc):
+                raise
+            raise MissingDependencyError(f"--address {self.address} needs Ray Client: {RAY_CLIENT_HINT}") from exc
+        except ConnectionError as exc:  # "auto" with no cluster started here
+            raise InvalidParameterError(f"cannot join the Ray cluster at {self.address}: {exc}") from exc
 
     def _pool_size(self, count: int) -> int:
         cpus = int(self.ray.cluster_resources().get("CPU", 1))

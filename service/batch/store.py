@@ -20,7 +20,7 @@ import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Optional, Union
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -33,7 +33,7 @@ from seg2reg.service.core.files import atomic_path
 FILES_DIR = "_files"
 LOCK_NAME = "_batch.lock"
 _PART = re.compile(r"^part-(\d{8})\.parquet$")
-_INDEX_COLUMNS = ["input_id", "content_sha256", "source_stamp", "options_key", "status"]
+_INDEX_COLUMNS = ["input_id", "content_sha256", "source_stamp", "options_key", "status", "files"]
 
 
 @dataclass(frozen=True)
@@ -44,6 +44,8 @@ class DoneRow:
     source_stamp: Optional[str]
     options_key: str
     status: str
+    files: tuple[str, ...] = ()
+    """Its ``--write`` files, relative to OUT: whose names they are, for the inputs of later jobs."""
 
 
 class JobLockedError(InvalidParameterError, code="output_locked"):
@@ -77,6 +79,13 @@ class PartStore:
             handle.close()
             raise JobLockedError(f"{self.out}: another seg2reg batch job is writing this folder") from exc
         self._lock = handle
+        self._remove_leftovers()
+
+    def _remove_leftovers(self) -> None:
+        """The temporary files a killed job left (``.part-*.tmp`` and ``_files/**/.*.tmp``): with the
+        lock held no other job is writing them, and no committed file is one of them."""
+        for leftover in [*self.out.glob(".part-*.tmp"), *(self.out / FILES_DIR).glob("**/.*.tmp")]:
+            leftover.unlink(missing_ok=True)
 
     def unlock(self) -> None:
         if self._lock is not None:
@@ -110,7 +119,11 @@ class PartStore:
             table = pq.read_table(part, columns=_INDEX_COLUMNS)
             for row in table.to_pylist():
                 index[row["input_id"]] = DoneRow(
-                    row["content_sha256"], row["source_stamp"], row["options_key"], row["status"]
+                    row["content_sha256"],
+                    row["source_stamp"],
+                    row["options_key"],
+                    row["status"],
+                    tuple(row["files"] or ()),
                 )
         return index
 
@@ -137,13 +150,19 @@ class PartStore:
         return dropped
 
 
-def read_results(out: Path, input_ids: Optional[list[str]] = None) -> pa.Table:
+def read_results(out: Union[str, "os.PathLike[str]"], input_ids: Optional[list[str]] = None) -> pa.Table:
     """The job's table: the newest row of each input, sorted by ``input`` then ``input_id``.
 
     Args:
         out: the job's output folder.
         input_ids: only these inputs (default: every input of every job on ``out``).
+
+    Raises:
+        InvalidParameterError: ``out`` is no folder (a mistyped path is not an empty table).
     """
+    out = Path(out)
+    if not out.is_dir():
+        raise InvalidParameterError(f"{out}: no batch output folder here")
     parts = PartStore(out).parts()
     if not parts:
         return SCHEMA.empty_table()

@@ -1,4 +1,4 @@
-"""Commands that need the ``train`` extra say how to install it instead of a traceback."""
+"""How commands fail: the ``train`` extra named with how to install it, a file error with its file."""
 
 from __future__ import annotations
 
@@ -17,6 +17,24 @@ def test_a_missing_train_module_becomes_a_message(capsys: pytest.CaptureFixture[
         raise ModuleNotFoundError("No module named 'torch'", name="torch")
     assert stopped.value.exit_code == 2
     assert TRAIN_EXTRA_HINT in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("error", "line"),
+    [
+        (
+            OSError(28, "No space left on device", "out/part-1.parquet"),
+            "error: out/part-1.parquet: No space left on device",
+        ),
+        (OSError("Error writing bytes to file. [errno 28] No space left on device"), "error: Error writing bytes"),
+    ],
+)
+def test_a_file_error_names_the_file_when_it_has_one(
+    capsys: pytest.CaptureFixture[str], error: OSError, line: str
+) -> None:
+    with pytest.raises(typer.Exit), exit_on_error():
+        raise error
+    assert capsys.readouterr().err.startswith(line)  # never an empty ": " where a file name would be
 
 
 def test_other_missing_modules_are_bugs_and_propagate() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -14,7 +15,8 @@ from seg2reg.service.batch import BatchConfig, LocalEngine, WorkerSetup, read_re
 from seg2reg.service.batch.inputs import BatchInput
 from seg2reg.service.batch.job import ModelIdentity, options_key, plan_tasks
 from seg2reg.service.batch.rows import LAYOUT_FIELDS, SCHEMA
-from seg2reg.service.batch.store import JobLockedError, PartStore
+from seg2reg.service.batch.store import DoneRow, JobLockedError, PartStore
+from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.core.options import LayoutOptions
 from seg2reg.service.outputs.document import LayoutResponse, ModelInfo
 from seg2reg.service.runtime.predictor import LayoutPredictor
@@ -130,6 +132,40 @@ def test_an_unknown_or_mistyped_option_is_an_error_row_naming_it(tmp_path: Path)
         f"/data/a.jpg: options: unknown option 'bogus'; the options are {fields}",
         "/data/b.jpg: options: secondary must be true or false, got 'false'",
     ]
+    # A rerun finds those rows committed: they are done, not refused and committed again.
+    done = {row["input_id"]: DoneRow(None, None, row["options_key"], row["status"]) for row in invalid}
+    assert plan_tasks(config, inputs, model, done) == ([], [], 2)
+    retried = dataclasses.replace(config, retry_failed=True)
+    assert len(plan_tasks(retried, inputs, model, done)[1]) == 2  # --retry-failed: refused again, anew
+
+
+def test_a_name_another_job_s_input_owns_in_out_is_not_written_over(tmp_path: Path) -> None:
+    model = ModelIdentity("m", "0" * 64)
+    config = BatchConfig(str(tmp_path), tmp_path / "out", options=LayoutOptions(**FAST), writes=("json", "plan"))
+    mine, other = BatchInput("/b/room.jpg", name="room"), BatchInput("/a/room.jpg", name="room")
+    owned = DoneRow(None, None, "k", "ok", ("_files/room.json", "_files/room.plan.svg"))
+    (task,), _, _ = plan_tasks(config, [mine], model, {other.input_id: owned})
+    assert task.name == f"room-{mine.input_id[:8]}"  # beside the first job's room.json, not over it
+    (again,), _, _ = plan_tasks(config, [other], model, {other.input_id: dataclasses.replace(owned, options_key="old")})
+    assert again.name == "room"  # its own name, recomputed in place
+
+
+def test_the_job_that_takes_the_folder_removes_what_a_killed_one_left(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    (out / "_files" / "a").mkdir(parents=True)
+    (out / ".part-00000001.parquet.d3n1e39w.tmp").write_bytes(b"")
+    (out / "_files" / "a" / ".room.json.k2j4.tmp").write_text("{")
+    (out / "_files" / "a" / "room.json").write_text("{}")
+    store = PartStore(out)
+    store.lock()
+    store.unlock()
+    assert sorted(path.name for path in out.rglob("*") if path.is_file() and path.suffix != ".lock") == ["room.json"]
+
+
+def test_the_results_of_a_folder_named_by_a_string_and_of_none(tmp_path: Path) -> None:
+    assert read_results(str(tmp_path)).num_rows == 0  # a folder without parts: an empty table
+    with pytest.raises(InvalidParameterError, match="no batch output folder here"):
+        read_results(tmp_path / "typo")
 
 
 def test_one_job_at_a_time_per_folder(tmp_path: Path) -> None:

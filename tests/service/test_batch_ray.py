@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import signal
+import socket
+import time
 from pathlib import Path
 from typing import Iterator
 
@@ -13,7 +15,8 @@ ray = pytest.importorskip("ray", reason="the ray extra is not installed")
 pytest.importorskip("ray.data")
 
 from seg2reg.service.batch import BatchConfig, LocalEngine, WorkerSetup, read_results, run_batch
-from seg2reg.service.batch.ray_engine import RayEngine
+from seg2reg.service.batch.ray_engine import RayEngine, check_reachable
+from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.core.options import LayoutOptions
 from tests.service.batch_helpers import (
     FAST,
@@ -78,3 +81,22 @@ def test_an_actor_killed_mid_job_leaves_each_input_once(
     assert (report.computed, report.failed) == (COUNT, 0)
     # which actors wrote the rows depends on where the kill lands (the survivor may finish them all)
     assert_each_input_once(tmp_path / "out", tmp_path / "reference", COUNT)
+
+
+def test_an_address_that_answers_nothing_is_refused_within_the_timeout() -> None:
+    with socket.socket() as listening:
+        listening.bind(("127.0.0.1", 0))
+        listening.listen()
+        open_port = listening.getsockname()[1]
+        check_reachable(f"127.0.0.1:{open_port}", timeout_s=1.0)  # a listener: Ray may try it
+        check_reachable(f"ray://127.0.0.1:{open_port}", timeout_s=1.0)
+    start = time.monotonic()
+    with pytest.raises(
+        InvalidParameterError, match=f"cannot reach the Ray cluster at 127.0.0.1:{open_port} within 1 s"
+    ):
+        check_reachable(f"127.0.0.1:{open_port}", timeout_s=1.0)  # closed now: Ray would retry for ever
+    assert time.monotonic() - start < 5
+    for malformed in ("127.0.0.1", "host:port", ":6379"):
+        with pytest.raises(InvalidParameterError, match="give host:port"):
+            check_reachable(malformed)
+    check_reachable("auto")  # Ray's own: it finds the cluster `ray start` runs here
