@@ -29,15 +29,13 @@ from seg2reg.service.core.errors import ImageTooLargeError, Seg2RegError
 from seg2reg.service.core.files import write_atomically
 from seg2reg.service.core.layout import Layout
 from seg2reg.service.core.options import LayoutOptions
+from seg2reg.service.outputs import OUTPUT_FORMATS, OutputSource
 from seg2reg.service.outputs.document import LayoutResponse, ModelInfo
-from seg2reg.service.outputs.mesh import layout_mesh_glb
-from seg2reg.service.outputs.overlay import overlay_png
-from seg2reg.service.outputs.plan_svg import plan_svg
 from seg2reg.service.runtime.image_io import ImageLimits, read_image
 from seg2reg.service.runtime.predictor import LayoutPredictor
 
-WRITE_SUFFIXES = {"json": ".json", "overlay": ".overlay.png", "plan": ".plan.svg", "mesh": ".glb"}
-"""``--write`` names and the suffix of each file (``<name><suffix>`` under ``OUT/_files``)."""
+WRITE_SUFFIXES = {kind: OUTPUT_FORMATS[kind].suffix for kind in ("json", "overlay", "plan", "mesh")}
+"""``--write`` kinds, formats of the registry, and the suffix of each file (``<name><suffix>`` under ``OUT/_files``)."""
 
 UNREADABLE = "unreadable_input"
 WRITE_FAILED = "write_failed"
@@ -148,7 +146,7 @@ def _row(predictor: LayoutPredictor, task: BatchTask, loaded: Union[_Loaded, _Fa
         layout, ModelInfo.from_metadata(predictor.metadata), include_primary=task.options.include_primary
     )
     try:
-        files = _write_files(predictor, task, layout, document, loaded.data)
+        files = _write_files(predictor, task, layout, loaded.data)
     except (OSError, Seg2RegError) as exc:
         message = exc.message if isinstance(exc, Seg2RegError) else (exc.strerror or str(exc))
         return error_row(context, WRITE_FAILED, f"{task.context.input}: cannot write its files: {message}", worker)
@@ -164,24 +162,18 @@ def _with_decode_time(layout: Layout, decode_ms: float) -> Layout:
     return dataclasses.replace(layout, timings_ms=MappingProxyType(ordered))
 
 
-def _write_files(
-    predictor: LayoutPredictor, task: BatchTask, layout: Layout, document: LayoutResponse, data: bytes
-) -> list[str]:
-    """Write the task's ``--write`` files atomically; their paths relative to OUT."""
+def _write_files(predictor: LayoutPredictor, task: BatchTask, layout: Layout, data: bytes) -> list[str]:
+    """Write the task's ``--write`` files atomically, by the output formats' own writers (the bytes
+    ``seg2reg predict`` writes); their paths relative to OUT."""
     if not task.writes:
         return []
-    pixels = read_image(data, predictor.limits) if {"overlay", "mesh"} & set(task.writes) else None
+    formats = [OUTPUT_FORMATS[kind] for kind in task.writes]
+    pixels = read_image(data, predictor.limits) if any(output.needs_panorama for output in formats) else None
+    model = ModelInfo.from_metadata(predictor.metadata)
+    source = OutputSource(pixels, None, Path(task.context.input).name, model, task.options.include_primary)
     written = []
-    for kind in task.writes:
-        if kind == "json":
-            payload: Union[str, bytes] = document.model_dump_json() + "\n"
-        elif kind == "plan":
-            payload = plan_svg(layout, title=Path(task.context.input).name)
-        elif kind == "overlay":
-            payload = overlay_png(layout, pixels)  # type: ignore[arg-type]
-        else:
-            payload = layout_mesh_glb(layout, pixels)  # type: ignore[arg-type]
-        relative = f"{task.name}{WRITE_SUFFIXES[kind]}"
-        write_atomically(Path(task.files_dir) / relative, payload)
+    for output in formats:
+        relative = f"{task.name}{output.suffix}"
+        write_atomically(Path(task.files_dir) / relative, output.render(layout, source))
         written.append(f"{Path(task.files_dir).name}/{relative}")
     return written
