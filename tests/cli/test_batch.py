@@ -78,6 +78,10 @@ def test_the_command_writes_files_and_reports(tmp_path: Path, oracle_model_path:
     ]  # fmt: skip
     again = CliRunner().invoke(app, [*args, "--align", "off", "--write", "json,plan", "--no-progress"])
     assert "2 already done, 0 computed" in again.output
+    image, plan = tmp_path / "in" / "room-000.png", tmp_path / "predicted.plan.svg"
+    single = ["predict", str(image), "--plan", str(plan), "--model", str(oracle_model_path), "--align", "off"]
+    assert CliRunner().invoke(app, single).exit_code == 0
+    assert (tmp_path / "out" / "_files" / "room-000.plan.svg").read_bytes() == plan.read_bytes()  # one writer
 
 
 @pytest.mark.parametrize(
