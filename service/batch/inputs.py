@@ -14,6 +14,7 @@ result is still current is judged by its content hash (``content_sha256``) and t
 from __future__ import annotations
 
 import csv
+import functools
 import glob
 import hashlib
 import json
@@ -49,9 +50,10 @@ class BatchInput:
     overrides: tuple[tuple[str, Any], ...] = ()
     name: str = ""
 
-    @property
+    @functools.cached_property
     def input_id(self) -> str:
-        """Stable identity: sha256 of the location and the per-row options (hex, 32 characters)."""
+        """Stable identity: sha256 of the location and the per-row options (hex, 32 characters;
+        worked out once per input)."""
         key = json.dumps([self.uri, [list(pair) for pair in self.overrides]], sort_keys=True)
         return hashlib.sha256(key.encode("utf-8")).hexdigest()[:32]
 

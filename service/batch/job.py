@@ -220,7 +220,7 @@ def run_batch(config: BatchConfig, engine: Engine, progress: Optional[Progress] 
     model = model_identity(config.setup.model_path)
     store.lock()
     try:
-        tasks, invalid, skipped = plan_tasks(config, inputs, model, store.done())
+        tasks, invalid, skipped = plan_tasks(config, inputs, model, store.done(with_files=bool(config.writes)))
         report = BatchReport(inputs=len(inputs), skipped=skipped)
         total = len(tasks) + len(invalid)
         buffer: list[dict[str, Any]] = list(invalid)
