@@ -106,6 +106,11 @@ def upload(browser: "webdriver.Chrome", url: str) -> dict:
     return browser.execute_script("return window.seg2reg.editor.source;")
 
 
+def predict_example(url: str) -> dict:
+    """The service's layout JSON of the example room, as the review queue's predictions are."""
+    return httpx.post(f"{url}/layout", files={"image": ("room.jpg", EXAMPLE_IMAGE.read_bytes())}, timeout=60).json()
+
+
 def set_snapping(browser: "webdriver.Chrome", on: bool) -> None:
     box = browser.find_element(By.ID, "snap")
     if box.is_selected() != on:
@@ -281,9 +286,7 @@ def test_the_edited_layout_exports_as_json_and_files(page: "webdriver.Chrome", s
 def test_the_review_queue_is_in_confidence_order_and_saves_a_label(
     page: "webdriver.Chrome", service_url: str, review_dir: Path
 ) -> None:
-    predicted = httpx.post(
-        f"{service_url}/layout", files={"image": ("room.jpg", EXAMPLE_IMAGE.read_bytes())}, timeout=60
-    ).json()
+    predicted = predict_example(service_url)
     confidences = {"kitchen": 0.82, "hall": 0.31, "bath": 0.55}
     for stem, confidence in confidences.items():
         shutil.copy(EXAMPLE_IMAGE, review_dir / f"{stem}.jpg")
@@ -382,9 +385,7 @@ def test_corner_handles_are_big_enough_for_a_finger_on_a_phone(page: "webdriver.
 def test_a_room_in_a_subfolder_opens_from_the_queue_and_saves_beside_its_panorama(
     page: "webdriver.Chrome", service_url: str, review_dir: Path
 ) -> None:
-    predicted = httpx.post(
-        f"{service_url}/layout", files={"image": ("room.jpg", EXAMPLE_IMAGE.read_bytes())}, timeout=60
-    ).json()
+    predicted = predict_example(service_url)
     room = review_dir / "kitchen"
     room.mkdir(exist_ok=True)
     shutil.copy(EXAMPLE_IMAGE, room / "pano.jpg")
