@@ -306,15 +306,16 @@ def _output_paths(
 
     For several images ``out`` must be an existing folder, or ``created`` (the ``--out-dir`` folder).
     """
+    into_created = created is not None and out.resolve() == created.resolve()  # the --out-dir, made soon
     if len(names) == 1 and not always_folder:
-        if out.is_dir():
+        if out.is_dir() or into_created:
             return [out / f"{names[0]}{output.suffix}"]
         with exit_on_error():
             output.check_path(out, option)
         return [out]
     if out.exists() and not out.is_dir():
         raise fail(f"{option} {out} must be a directory when predicting {len(names)} images")
-    if not always_folder and not out.is_dir() and (created is None or out.resolve() != created.resolve()):
+    if not always_folder and not out.is_dir() and not into_created:
         raise fail(
             f"{option} {out} must be an existing directory when predicting {len(names)} images "
             "(create it first, or give --out-dir DIR, which is created)"

@@ -90,6 +90,16 @@ def test_a_folder_predicted_again_leaves_out_the_overlays_drawn_beside_its_panor
     assert names == ["hall.json", "hall.overlay.png", "hall.png", "study.json", "study.overlay.png", "study.png"]
 
 
+def test_files_of_one_image_go_into_the_out_dir_that_is_about_to_be_made(
+    oracle_model_path: Path, tmp_path: Path, panorama_png: bytes
+) -> None:
+    image, out = tmp_path / "hall.png", tmp_path / "new"
+    image.write_bytes(panorama_png)
+    result = _predict(image, "--out-dir", out, "--overlay", out, "--plan", out, "-m", oracle_model_path)
+    assert result.exit_code == 0, result.output
+    assert sorted(path.name for path in out.iterdir()) == ["hall.json", "hall.overlay.png", "hall.plan.svg"]
+
+
 @pytest.mark.parametrize("option", ["--out", "--overlay", "--plan"])
 def test_an_output_file_name_for_several_images_is_refused(
     oracle_model_path: Path, nested: Path, tmp_path: Path, option: str
