@@ -138,9 +138,9 @@ class Layout:
         for name in ("floor_polygon", "primary_polygon", "ceiling_polygon", "secondary_cameras", "wall_confidence"):
             if getattr(self, name) is None:
                 continue
-            array = np.array(getattr(self, name), dtype=np.float64)
-            array.flags.writeable = False
-            object.__setattr__(self, name, array)
+            owner = np.array(getattr(self, name), dtype=np.float64)  # a private copy, read-only
+            owner.flags.writeable = False
+            object.__setattr__(self, name, owner.view())  # a view of it: its flag cannot be set back
         if self.alignment_applied and self.alignment is None:
             raise ValueError("alignment_applied needs the alignment that was applied")
 

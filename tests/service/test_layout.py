@@ -199,3 +199,16 @@ def test_raw_polygon_is_the_merged_polygon_with_its_edge_lengths(maps: dict[str,
     walls = density_to_layout(maps["L"], options.replace(polygon="walls"))
     np.testing.assert_array_equal(raw.primary_polygon, walls.primary_polygon)
     assert walls.n_vertices == 6 and _canonical_iou(walls, OCCLUDED["L"]) >= _canonical_iou(raw, OCCLUDED["L"]) - 0.005
+
+
+def test_a_layout_s_arrays_cannot_be_changed_even_by_resetting_their_flag(maps: dict[str, np.ndarray]) -> None:
+    given = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    layout = dataclasses.replace(density_to_layout(maps["cuboid"]), floor_polygon=given)
+    given[0, 0] = 5.0  # the caller's array is copied
+    assert layout.floor_polygon[0, 0] == -1.0
+    for name in ("floor_polygon", "primary_polygon", "ceiling_polygon", "secondary_cameras"):
+        array = getattr(layout, name)
+        with pytest.raises(ValueError):
+            array[0, 0] = 0.0
+        with pytest.raises(ValueError, match="WRITEABLE"):
+            array.setflags(write=True)
