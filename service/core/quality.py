@@ -10,12 +10,21 @@ and what ``POST /layout`` returns in its ``warnings`` list, so both say the same
 * ``alignment_uncertain``: the upright alignment was asked for (``LayoutOptions.align`` "auto" or
   "on") but found no reliable vertical lines (``Layout.alignment.confidence`` below
   ``MIN_CONFIDENCE``), so the panorama could be neither checked for tilt nor levelled.
+* ``beyond_reach``: a corner of the floor plan lies farther from the camera than the secondary rays
+  reach (``FAR_CANONICAL`` canonical units: 16 m at a 1.6 m camera), so no wall was seen there and
+  the floor line ran out towards the horizon: a featureless or tilted panorama, or a view through
+  an opening onto far space. The room's size is not to be trusted (a line-free gradient image gave
+  27,743 m² with no other warning).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from seg2reg.service.core.geometry.equirect import CANONICAL_CAMERA_HEIGHT
+from seg2reg.service.core.geometry.raymarch import FAR_CANONICAL
 from seg2reg.service.core.geometry.upright import MIN_CONFIDENCE
 from seg2reg.service.core.layout import Layout
 from seg2reg.service.core.options import DEFAULT_MIN_PLANE_AGREEMENT
@@ -48,6 +57,17 @@ def layout_warnings(layout: Layout) -> tuple[LayoutWarning, ...]:
                 f"no reliable vertical lines (alignment confidence {layout.alignment.confidence:.2f} < "
                 f"{MIN_CONFIDENCE}): the panorama could not be checked for tilt nor levelled; if it is "
                 "not upright, the layout may be wrong",
+            )
+        )
+    reach_m = FAR_CANONICAL * layout.camera_height / CANONICAL_CAMERA_HEIGHT
+    farthest_m = float(np.hypot(layout.floor_polygon[:, 0], layout.floor_polygon[:, 1]).max())
+    if farthest_m > reach_m:
+        found.append(
+            LayoutWarning(
+                "beyond_reach",
+                f"a corner lies {farthest_m:.1f} m from the camera, beyond the {reach_m:.1f} m its rays reach: "
+                "no wall was seen there, so the room's size is not to be trusted (a featureless or tilted "
+                "panorama, or a view onto far space?)",
             )
         )
     return tuple(found)

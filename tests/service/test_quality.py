@@ -65,3 +65,14 @@ def test_an_alignment_without_trust_gives_a_warning() -> None:
         _layout(0.93, _alignment(0.0)), ModelInfo(name="m", input_height=64, input_width=128)
     )
     assert [w.code for w in document.warnings] == ["alignment_uncertain"]
+
+
+def test_a_corner_beyond_the_rays_reach_gives_a_warning_at_any_camera_height() -> None:
+    # The reach is FAR_CANONICAL = 16 canonical units: 16 m at a 1.6 m camera, 8 m at 0.8 m.
+    for camera_m, inside_m, outside_m in ((1.6, 15.9, 16.1), (0.8, 7.9, 8.1)):
+        near = np.array([[inside_m, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+        far = near * (outside_m / inside_m)
+        assert layout_warnings(dataclasses.replace(_layout(0.93), floor_polygon=near, camera_height=camera_m)) == ()
+        (warning,) = layout_warnings(dataclasses.replace(_layout(0.93), floor_polygon=far, camera_height=camera_m))
+        assert warning.code == "beyond_reach"
+        assert f"{outside_m:.1f} m from the camera, beyond the {2 * 8 * camera_m / 1.6:.1f} m" in warning.message
