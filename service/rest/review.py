@@ -80,6 +80,18 @@ def _read_layout(path: Path) -> tuple[Optional[dict[str, Any]], Optional[str]]:
     return (document, None) if isinstance(document, dict) else (None, "the layout JSON is not an object")
 
 
+def _openable_layout(path: Path) -> str:
+    """The text of the layout file ``path``, checked as an edit is; ``InvalidLayoutError`` naming it."""
+    try:
+        text = path.read_text(encoding="utf-8")
+        edited_layout(parse_edited_layout(text))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InvalidLayoutError(f"{path.name} is unreadable: {exc}") from exc
+    except InvalidLayoutError as exc:
+        raise InvalidLayoutError(f"{path.name} is no layout the editor can open: {exc.message}") from exc
+    return text
+
+
 def _number(document: Optional[dict[str, Any]], key: str) -> Optional[float]:
     """``document[key]`` when it is a finite number, else None (a hand-edited file may hold anything)."""
     value = None if document is None else document.get(key)
@@ -140,22 +152,15 @@ class ReviewFolder:
     def current_layout(self, name: str) -> str:
         """The text of the item's layout to open (``ReviewItem.current``), checked as an edit would be:
         ``InvalidLayoutError`` (422) naming the file when it is no layout the editor can open."""
-        path = self.item(name).current()
-        try:
-            text = path.read_text(encoding="utf-8")
-            edited_layout(parse_edited_layout(text))
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InvalidLayoutError(f"{path.name} is unreadable: {exc}") from exc
-        except InvalidLayoutError as exc:
-            raise InvalidLayoutError(f"{path.name} is no layout the editor can open: {exc.message}") from exc
-        return text
+        return _openable_layout(self.item(name).current())
 
-    def _edit_problem(self, item: ReviewItem) -> Optional[str]:
+    @staticmethod
+    def _edit_problem(item: ReviewItem) -> Optional[str]:
         """Why the item's saved edit cannot be opened, or None (no edit, or a good one)."""
         if not item.edited.is_file():
             return None
         try:
-            self.current_layout(item.name)
+            _openable_layout(item.edited)
         except InvalidLayoutError as exc:
             return exc.message
         return None
