@@ -56,9 +56,13 @@ def check_output_file(path: Path, inputs: Iterable[Path] = ()) -> None:
         raise fail(f"{path} is a folder; name the file to write")
     if any(_same_file(path, source) for source in inputs):
         raise fail(f"{path} is also an input of the command; name another output file")
+    existing = path.absolute().parent
+    while not existing.exists():  # the folders the write will make: the nearest one there must take a file
+        existing = existing.parent
+    if not existing.is_dir():
+        raise fail(f"cannot write {path}: {existing} is a file, not a folder")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tempfile.TemporaryFile(dir=path.parent).close()
+        tempfile.TemporaryFile(dir=existing).close()  # created and gone: nothing is left before the work
     except OSError as exc:
         raise fail(f"cannot write {path}: {exc.strerror or exc}") from exc
 
