@@ -194,9 +194,7 @@ def _manifest_rows(path: Path) -> list[dict[str, Any]]:
         if suffix == ".jsonl":
             return [_json_row(line, path, number) for number, line in enumerate(_lines(path), 1) if line.strip()]
     except UnicodeDecodeError as exc:
-        raise InvalidParameterError(
-            f"{path}: the manifest is not UTF-8 text ({exc.reason} at byte {exc.start})"
-        ) from exc
+        raise InvalidParameterError(f"{path}: the manifest is not UTF-8 text ({exc.reason})") from exc
     except csv.Error as exc:
         raise InvalidParameterError(f"{path}: not a readable CSV manifest: {exc}") from exc
     return _parquet_rows(path)
