@@ -188,16 +188,17 @@ def test_lines_carried_over_by_take_and_join_equal_lines_fitted_afresh() -> None
     """``Runs.take`` and the join of two walls carry the per-wall lines over instead of fitting them
     again: they must equal a fresh fit of the walls they keep (a line that depended on another
     wall would differ)."""
+    from seg2reg.service.core.geometry import wall_lines
     from seg2reg.service.core.geometry import walls as w
     from seg2reg.service.core.geometry.wall_runs import Runs, runs_between, split_breaks
 
     ring = dense_ring(L_ROOM, seed=3, spikes=((4, 1.0, 0.9, 0.4),))
     runs = runs_between(ring, split_breaks(ring, w.DEFAULT_TOLERANCE))
-    frame = w._Frame(0.0, True, w.DEFAULT_TOLERANCE)
-    w._lines(runs, frame)
+    frame = wall_lines.WallFrame(0.0, True, w.DEFAULT_TOLERANCE)
+    wall_lines.wall_lines(runs, frame)
     kept, joined = runs.take(np.array([0, 2, 3, 5])), w._join(runs, 1, 4, keep_between=False)
     for carried in (kept, joined):
-        fresh = w._fit_lines(Runs(*carried.arrays()), frame)
+        fresh = wall_lines._fit_lines(Runs(*carried.arrays()), frame)
         assert len(carried) < len(runs)
         for a, b in zip(carried.memo[frame], fresh):
             np.testing.assert_array_equal(a, b)
@@ -207,15 +208,16 @@ def test_corners_without_a_wall_and_batched_collinearity_equal_their_direct_comp
     """The excursion search takes the corners of the walls less one wall from the walls' own corners
     and tests every spike width in one batch: both must equal computing each case afresh (the same
     arithmetic per corner, so exactly)."""
+    from seg2reg.service.core.geometry import wall_lines
     from seg2reg.service.core.geometry import walls as w
     from seg2reg.service.core.geometry.wall_runs import runs_between, split_breaks
 
     ring = dense_ring(L_ROOM, seed=5, spikes=((4, 1.0, 0.9, 0.4), (1, 0.5, 0.6, 0.3)))
     runs = runs_between(ring, split_breaks(ring, w.DEFAULT_TOLERANCE))
-    frame = w._Frame(0.0, True, w.DEFAULT_TOLERANCE)
+    frame = wall_lines.WallFrame(0.0, True, w.DEFAULT_TOLERANCE)
     removed = np.arange(len(runs))
-    for wall, corners in zip(removed, w._corners_without(runs, frame, removed)):
-        expected = w._corners(runs.take(np.delete(np.arange(len(runs)), wall)), frame)[0]
+    for wall, corners in zip(removed, wall_lines.corners_without(runs, frame, removed)):
+        expected = wall_lines.wall_corners(runs.take(np.delete(np.arange(len(runs)), wall)), frame)[0]
         np.testing.assert_array_equal(corners, expected)
     shifts = np.array([1, 2, 3, 4])
     batched = w._collinear_shifts(runs, frame, shifts)

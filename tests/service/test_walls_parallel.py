@@ -6,14 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from seg2reg.service.core.geometry.walls import (
-    MANHATTAN_ROOM_FRACTION,
-    MAX_EXTENSION,
-    MIN_RUN,
-    SNAP_ANGLE_DEG,
-    WallPolygon,
-    regularize_walls,
-)
+from seg2reg.service.core.geometry.wall_lines import MAX_EXTENSION
+from seg2reg.service.core.geometry.wall_runs import SNAP_ANGLE_DEG
+from seg2reg.service.core.geometry.walls import MANHATTAN_ROOM_FRACTION, MIN_RUN, WallPolygon, regularize_walls
 from tests.service.test_walls import ATLANTA, RECTANGLE, assert_same_corners, dense_ring
 
 
