@@ -2,8 +2,11 @@
 
 Stages (each timed in ``Layout.timings_ms``):
 
-1. **primary** — floor and ceiling depths from the camera, one ray per image column
-   (``raymarch.render_primary``); each primary polygon has one vertex per column.
+1. **primary** — floor and ceiling depths from the camera, one ray per image column, each given
+   that the ray met a wall (``raymarch.primary_wall_depths``: the weight a column lets past the
+   horizon row is not a wall 260 units away); a column that met none is put on the chord between
+   its neighbours that did (``polygon.fill_star_gaps``), as a secondary ray that met no wall is
+   left out. Each primary polygon has one vertex per column.
 2. **height** — the plan's source plane and the floor-to-ceiling height. The ceiling
    boundary, seen on the temporary plane z = −1, is the floor plan scaled by 1/s (s: the
    ceiling's distance above the camera); s is the median per-ray ratio of floor to ceiling
@@ -56,7 +59,13 @@ from seg2reg.service.core.confidence import ConfidenceSignals, confidence_signal
 from seg2reg.service.core.errors import InvalidDensityError, NoValidLayoutError
 from seg2reg.service.core.geometry import equirect, raymarch
 from seg2reg.service.core.geometry.merge import merge_mst, merge_union, simplify_polygon
-from seg2reg.service.core.geometry.polygon import edge_lengths, orient_counterclockwise, signed_area, star_polygon_iou
+from seg2reg.service.core.geometry.polygon import (
+    edge_lengths,
+    fill_star_gaps,
+    orient_counterclockwise,
+    signed_area,
+    star_polygon_iou,
+)
 from seg2reg.service.core.geometry.raymarch import FAR_CANONICAL
 from seg2reg.service.core.geometry.secondary import sample_secondary_cameras
 from seg2reg.service.core.geometry.upright import Alignment
@@ -67,7 +76,7 @@ MIN_HEIGHT = 16
 """Smallest accepted logit map height H (rows); the width must be 2H."""
 
 _MAX_OPEN_FRACTION = 0.5
-"""The room is rejected when more columns than this see no wall (residual transmittance > ½)."""
+"""The room is rejected when more floor columns than this see no wall (``raymarch.OPEN_RESIDUAL``)."""
 
 _MIN_MEDIAN_DEPTH = 0.05
 """The room is rejected when its median primary depth is below this (canonical units)."""
@@ -212,11 +221,17 @@ class _Plan:
     agreement: float
 
 
+def _primary_depths(logits: NDArray[np.floating], plane_z: float) -> tuple[NDArray[np.float64], float]:
+    """Primary depths (W,) canonical on one plane, each given that its ray met a wall, the columns
+    that met none put on the chord between their neighbours that did; and the share of those."""
+    depth, open_column = raymarch.primary_wall_depths(logits, plane_z)
+    return fill_star_gaps(raymarch.ray_directions(len(depth)), depth, open_column), float(np.mean(open_column))
+
+
 def _floor_depths(logits: NDArray[np.floating]) -> NDArray[np.float64]:
-    """Primary floor depths (W,), canonical; rejects non-rooms."""
-    depth, residual = raymarch.render_primary(logits, equirect.CANONICAL_CAMERA_HEIGHT)
-    depth = depth.astype(np.float64)
-    if np.mean(residual > 0.5) > _MAX_OPEN_FRACTION:
+    """Primary floor depths (W,), canonical (``_primary_depths``); rejects non-rooms."""
+    depth, open_fraction = _primary_depths(logits, equirect.CANONICAL_CAMERA_HEIGHT)
+    if open_fraction > _MAX_OPEN_FRACTION:
         raise NoValidLayoutError("the density map does not enclose the camera (most columns see no wall)")
     if np.median(depth) < _MIN_MEDIAN_DEPTH:
         raise NoValidLayoutError("the density map puts the camera outside the room (no floor around it)")
@@ -327,7 +342,7 @@ def density_to_layout(logits: ArrayLike, options: Optional[LayoutOptions] = None
     timings: dict[str, float] = {}
 
     floor_depth = _floor_depths(logits)
-    ceiling_depth = raymarch.render_ceiling_primary(logits).astype(np.float64)
+    ceiling_depth = _primary_depths(logits, equirect.TEMPORARY_CEILING_Z)[0]
     timings["primary"] = _elapsed_ms(start)
     mark = time.perf_counter()
     plan = _choose_plan(floor_depth, ceiling_depth, options)

@@ -11,10 +11,11 @@ and what ``POST /layout`` returns in its ``warnings`` list, so both say the same
   "on") but found no reliable vertical lines (``Layout.alignment.confidence`` below
   ``MIN_CONFIDENCE``), so the panorama could be neither checked for tilt nor levelled.
 * ``beyond_reach``: a corner of the floor plan lies farther from the camera than the secondary rays
-  reach (``FAR_CANONICAL`` canonical units: 16 m at a 1.6 m camera), so no wall was seen there and
-  the floor line ran out towards the horizon: a featureless or tilted panorama, or a view through
-  an opening onto far space. The room's size is not to be trusted (a line-free gradient image gave
-  27,743 m² with no other warning).
+  reach (``FAR_CANONICAL`` canonical units: 16 m at a 1.6 m camera). Only the camera's own rays
+  place it, and a wall that far is within a few pixel rows of the horizon, where one row spans
+  metres ((r² + z²) / z · π / H): a featureless or tilted panorama, a view through an opening onto
+  far space, or a hall that large. The room's size is not to be trusted (a line-free gradient
+  image gave 27,743 m² with no other warning).
 """
 
 from __future__ import annotations
@@ -62,11 +63,15 @@ def layout_warnings(layout: Layout) -> tuple[LayoutWarning, ...]:
     reach_m = FAR_CANONICAL * layout.camera_height / CANONICAL_CAMERA_HEIGHT
     farthest_m = float(np.hypot(layout.floor_polygon[:, 0], layout.floor_polygon[:, 1]).max())
     if farthest_m > reach_m:
+        row_m = (
+            (farthest_m**2 + layout.camera_height**2) / layout.camera_height * np.pi / (len(layout.primary_polygon) / 2)
+        )
         found.append(
             LayoutWarning(
                 "beyond_reach",
-                f"a corner lies {farthest_m:.1f} m from the camera, beyond the {reach_m:.1f} m its rays reach: "
-                "no wall was seen there, so the room's size is not to be trusted (a featureless or tilted "
+                f"a corner lies {farthest_m:.1f} m from the camera, beyond the {reach_m:.1f} m the secondary "
+                f"cameras' rays reach: only the camera's view near the horizon places it, where one pixel row "
+                f"spans {row_m:.1f} m, so the room's size is not to be trusted (a featureless or tilted "
                 "panorama, or a view onto far space?)",
             )
         )

@@ -212,3 +212,23 @@ def test_a_layout_s_arrays_cannot_be_changed_even_by_resetting_their_flag(maps: 
             array[0, 0] = 0.0
         with pytest.raises(ValueError, match="WRITEABLE"):
             array.setflags(write=True)
+
+
+@pytest.mark.parametrize("halves", ["floor", "floor and ceiling"])
+def test_columns_that_meet_no_wall_are_left_out_of_the_room(maps: dict[str, np.ndarray], halves: str) -> None:
+    """A few columns with no density at all (a dark doorway, glass) rendered to the horizon row,
+    260 units away: two such floor columns gave a 958 m² room at IoU 0 on the floor fall-back. They
+    are put on the chord between their neighbours, so the room is the one with every column."""
+    whole = density_to_layout(maps["cuboid"], LayoutOptions(secondary=False))
+    for columns in ([300], [300, 301], [100, 101, 102, 103], [50, 300, 600, 900]):
+        logits = maps["cuboid"].copy()
+        logits[H // 2 :, columns] = -12.0
+        if halves != "floor":
+            logits[: H // 2, columns] = -12.0
+        layout = density_to_layout(logits, LayoutOptions(secondary=False))
+        assert layout.plan_source == whole.plan_source == "ceiling"
+        assert layout.plane_agreement == pytest.approx(whole.plane_agreement, abs=0.01)
+        assert _canonical_iou(layout, CONVEX["cuboid"]) == pytest.approx(
+            _canonical_iou(whole, CONVEX["cuboid"]), abs=0.005
+        )
+        assert layout.layout_height == pytest.approx(whole.layout_height, rel=1e-3)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import shapely
 
-from seg2reg.service.core.geometry.polygon import star_polygon_iou
+from seg2reg.service.core.geometry.polygon import fill_star_gaps, star_polygon_iou
 from seg2reg.service.core.geometry.raymarch import ray_directions
 
 
@@ -36,3 +36,36 @@ def test_star_polygon_iou_matches_shapely(n_rays: int) -> None:
         shape_a, shape_b = shapely.Polygon(directions * a[:, None]), shapely.Polygon(directions * b[:, None])
         expected = shape_a.intersection(shape_b).area / shape_a.union(shape_b).area
         assert star_polygon_iou(directions, a, b) == pytest.approx(expected, abs=1e-12)
+
+
+def _square_radii(directions: np.ndarray, half_side: float) -> np.ndarray:
+    """Distance from the centre to a square's boundary along each direction, by hand."""
+    return half_side / np.max(np.abs(directions), axis=1)
+
+
+def test_missing_rays_of_a_square_land_on_its_walls() -> None:
+    """Gaps within one wall are put back on that wall exactly; a gap across a corner on the chord
+    between its ends, inside the square by the corner's triangle."""
+    directions = ray_directions(512)
+    square = _square_radii(directions, 2.0)
+    within = np.zeros(512, bool)
+    within[[3, 4, 5, 200, 300]] = True
+    filled = fill_star_gaps(directions, np.where(within, 260.0, square), within)
+    np.testing.assert_allclose(filled, square, rtol=1e-12)
+    corner = (np.arange(512) >= 56) & (np.arange(512) < 72)  # columns 56-71 lie about the corner at 45°
+    filled = fill_star_gaps(directions, np.where(corner, 260.0, square), corner)
+    np.testing.assert_array_equal(filled[~corner], square[~corner])
+    chord_start, chord_end = directions[55] * square[55], directions[72] * square[72]
+    on_chord = filled[corner, None] * directions[corner] - chord_start
+    cross = on_chord[:, 0] * (chord_end - chord_start)[1] - on_chord[:, 1] * (chord_end - chord_start)[0]
+    np.testing.assert_allclose(cross, 0.0, atol=1e-12)
+    assert np.all(filled[corner] < square[corner] + 1e-12) and filled[corner].min() < square[corner].min()
+
+
+def test_a_gap_of_half_a_turn_or_none_keeps_the_radii() -> None:
+    directions = ray_directions(64)
+    radii = _square_radii(directions, 1.0)
+    half = np.arange(64) < 33
+    np.testing.assert_array_equal(fill_star_gaps(directions, np.where(half, 9.0, radii), half)[half], 9.0)
+    np.testing.assert_array_equal(fill_star_gaps(directions, radii, np.zeros(64, bool)), radii)
+    np.testing.assert_array_equal(fill_star_gaps(directions, radii, np.ones(64, bool)), radii)

@@ -68,11 +68,16 @@ def test_an_alignment_without_trust_gives_a_warning() -> None:
 
 
 def test_a_corner_beyond_the_rays_reach_gives_a_warning_at_any_camera_height() -> None:
-    # The reach is FAR_CANONICAL = 16 canonical units: 16 m at a 1.6 m camera, 8 m at 0.8 m.
-    for camera_m, inside_m, outside_m in ((1.6, 15.9, 16.1), (0.8, 7.9, 8.1)):
+    # The reach is FAR_CANONICAL = 16 canonical units: 16 m at a 1.6 m camera, 8 m at 0.8 m. At a
+    # 256-row map one row spans (r² + z²) / z · π / 256 there: (16.1² + 1.6²) / 1.6 · π / 256 = 2.0 m,
+    # (8.1² + 0.8²) / 0.8 · π / 256 = 1.0 m.
+    columns = np.zeros((512, 2))
+    for camera_m, inside_m, outside_m, row_m in ((1.6, 15.9, 16.1, "2.0"), (0.8, 7.9, 8.1, "1.0")):
         near = np.array([[inside_m, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
         far = near * (outside_m / inside_m)
-        assert layout_warnings(dataclasses.replace(_layout(0.93), floor_polygon=near, camera_height=camera_m)) == ()
-        (warning,) = layout_warnings(dataclasses.replace(_layout(0.93), floor_polygon=far, camera_height=camera_m))
+        layout = dataclasses.replace(_layout(0.93), primary_polygon=columns, camera_height=camera_m)
+        assert layout_warnings(dataclasses.replace(layout, floor_polygon=near)) == ()
+        (warning,) = layout_warnings(dataclasses.replace(layout, floor_polygon=far))
         assert warning.code == "beyond_reach"
         assert f"{outside_m:.1f} m from the camera, beyond the {2 * 8 * camera_m / 1.6:.1f} m" in warning.message
+        assert f"one pixel row spans {row_m} m" in warning.message

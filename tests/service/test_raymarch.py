@@ -89,6 +89,24 @@ def test_transparent_map_puts_remainder_at_last_sample() -> None:
     np.testing.assert_allclose(rays, 6.0)
 
 
+def test_the_depth_given_a_wall_leaves_out_the_weight_past_the_horizon_row() -> None:
+    """A column whose wall stops 98 % of the ray renders 0.98 t_k + 0.02 t_K (t_K: 260 units at the
+    horizon row); given a wall its depth is t_k. A transparent column met no wall."""
+    height, k = 64, 9
+    logits = np.full((height, 2 * height), -60.0)
+    logits[height - 1 - k, :3] = np.log(0.98 / 0.02)  # floor sample k: α = 0.98
+    logits[height - 1 - k, 3:] = 60.0
+    logits[height // 2 :, 5] = -60.0  # column 5: nothing on the floor
+    t = raymarch.primary_sample_distances(height, 1.6)
+    rendered, residual = raymarch.render_primary(logits, 1.6)
+    np.testing.assert_allclose(rendered[:3], 0.98 * t[k] + 0.02 * t[-1])
+    np.testing.assert_allclose(residual[:3], 0.02)
+    depth, open_column = raymarch.primary_wall_depths(logits, 1.6)
+    np.testing.assert_allclose(np.delete(depth, 5), t[k], rtol=1e-12)
+    assert depth.dtype == np.float64 and depth[5] == pytest.approx(t[-1])
+    assert np.flatnonzero(open_column).tolist() == [5]
+
+
 def test_render_rays_constant_logit_matches_explicit_sphere_geometry() -> None:
     height, logit, n_samples, far = 64, -3.0, 48, 5.0
     logits = np.full((height, 2 * height), logit)

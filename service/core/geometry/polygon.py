@@ -149,3 +149,39 @@ def star_polygon_iou(directions: ArrayLike, radii_a: ArrayLike, radii_b: ArrayLi
     intersection = float(np.dot(half_sine, wedge))
     union = float(np.dot(half_sine, a * a_next + b * b_next)) - intersection
     return intersection / union
+
+
+def fill_star_gaps(directions: ArrayLike, radii: ArrayLike, missing: ArrayLike) -> NDArray[np.float64]:
+    """Radii of a star-shaped polygon with its missing rays put on the chord between the nearest
+    rays on either side that are not missing (cyclic): the polygon of the other rays, one vertex per
+    ray kept. A gap of half a turn or more has no chord in front of the centre: its rays keep their
+    radii.
+
+    Args:
+        directions: (N, 2) unit ray directions, in cyclic order.
+        radii: (N,) distances along them.
+        missing: (N,) bool, the rays to replace.
+
+    Returns:
+        (N,) float64 radii; a copy of ``radii`` when none or all are missing.
+    """
+    directions, radii = np.asarray(directions, np.float64), np.array(radii, np.float64)
+    missing = np.asarray(missing, bool)
+    kept = np.flatnonzero(~missing)
+    gaps = np.flatnonzero(missing)
+    if len(gaps) == 0 or len(kept) == 0:
+        return radii
+    after = np.searchsorted(kept, gaps) % len(kept)
+    start = directions[kept[after - 1]] * radii[kept[after - 1], None]
+    chord = directions[kept[after]] * radii[kept[after], None] - start
+    ray = directions[gaps]
+    across = _cross(ray, chord)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        distance, along = _cross(start, chord) / across, _cross(start, ray) / across
+    on_chord = np.isfinite(distance) & (distance > 0) & (along >= 0) & (along <= 1)
+    radii[gaps] = np.where(on_chord, distance, radii[gaps])
+    return radii
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    return a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]

@@ -155,6 +155,34 @@ def render_primary(logits: ArrayLike, plane_z: float) -> tuple[FloatArray, Float
     return t[0] + transmittance.sum(axis=0), residual
 
 
+OPEN_RESIDUAL = 0.5
+"""A primary ray whose residual transmittance T_{K+1} is above this met no wall (an open column)."""
+
+
+def primary_wall_depths(logits: ArrayLike, plane_z: float) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Primary depths given that the ray met a wall, and which columns met none.
+
+    ``render_primary`` puts the residual T_{K+1} at the horizon row's distance t_K (260 canonical
+    units at H = 256), so a column that lets 1 % of its weight through renders 2.6 units too far.
+    The depth given a wall renormalises the weights that met one: (depth − T_{K+1} t_K) / (1 − T_{K+1}),
+    = Σ_k T_k α_k t_k / Σ_k T_k α_k. Where T_{K+1} > ``OPEN_RESIDUAL`` the column met no wall and its
+    depth is t_K, as rendered (the caller leaves it out: ``polygon.fill_star_gaps``).
+
+    Args:
+        logits: (H, W) density logits.
+        plane_z: > 0 renders the floor half, < 0 the ceiling half.
+
+    Returns:
+        depth (W,) float64 canonical units, and open (W,) bool.
+    """
+    depth, residual = render_primary(logits, plane_z)
+    depth, residual = depth.astype(np.float64), residual.astype(np.float64)
+    far = primary_sample_distances(np.shape(logits)[0], plane_z)[-1]
+    open_column = residual > OPEN_RESIDUAL
+    met = np.where(open_column, 0.0, residual)
+    return np.where(open_column, far, (depth - met * far) / (1.0 - met)), open_column
+
+
 def render_floor_primary(logits: ArrayLike) -> FloatArray:
     """Primary floor depths: camera at (0, 0), one ray per column, samples = its floor rows.
 
