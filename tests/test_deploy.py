@@ -13,6 +13,7 @@ import typer
 
 from seg2reg.cli.main import app
 from seg2reg.service.rest.api import router
+from seg2reg.service.rest.settings import ServiceSettings
 
 ROOT = Path(__file__).resolve().parents[1]
 K8S = ROOT / "deploy" / "k8s"
@@ -52,6 +53,12 @@ def test_the_deployment_is_readiness_gated_on_the_service_routes() -> None:
     assert requests["cpu"] == limits["cpu"]  # a whole, fixed CPU quota per replica
     env = {item["name"]: item["value"] for item in container["env"]}
     assert int(env["SEG2REG_MAX_CONCURRENT"]) == int(requests["cpu"])
+    # SIGTERM after preStop's delay; the requests in progress get the shutdown timeout, all within the grace
+    pre_stop = container["lifecycle"]["preStop"]["exec"]["command"]
+    assert pre_stop[0] == "sleep"
+    shutdown_s = float(env.get("SEG2REG_SHUTDOWN_TIMEOUT_S", ServiceSettings().shutdown_timeout_s))
+    grace_s = docs["Deployment"]["spec"]["template"]["spec"]["terminationGracePeriodSeconds"]
+    assert float(pre_stop[1]) + shutdown_s < grace_s
 
 
 def test_the_hpa_scales_that_deployment_on_cpu() -> None:

@@ -21,7 +21,7 @@ spec:
       labels:
         app.kubernetes.io/name: seg2reg
     spec:
-      terminationGracePeriodSeconds: 30
+      terminationGracePeriodSeconds: 30   # > preStop's 5 s + SEG2REG_SHUTDOWN_TIMEOUT_S (20 s)
       containers:
         - name: seg2reg
           image: seg2reg:0.1.0   # built from the repository's Dockerfile
@@ -50,6 +50,10 @@ spec:
             periodSeconds: 5
             timeoutSeconds: 4
             failureThreshold: 2
+          lifecycle:
+            preStop:               # leave the Service's endpoints before uvicorn stops listening
+              exec:
+                command: ["sleep", "5"]
           livenessProbe:           # restarted only when the process itself stops answering
             httpGet:
               path: /healthz

@@ -12,21 +12,29 @@ has not started within ``queue_timeout_s`` is refused the same way.
 
 **The queue shortens under overload.** A refusal means requests arrive faster than they are
 served; a long queue then only makes every admitted request wait longer (and the clients behind
-a full queue are refused anyway). So for ``overload_window_s`` after any refusal the queue holds
-``overload_queue`` places instead of ``max_queue``. Load that the service keeps up with, such as
-clients that wait for each answer, never meets a refusal and keeps the full queue for its
-bursts; sustained overload keeps the short one, which bounds an admitted request's wait to about
+a full queue are refused anyway). So for ``overload_window_s`` after a refusal of a request that
+not even the full queue had a place for (or one that waited out ``queue_timeout_s``, or
+passed the memory budget) the queue holds ``overload_queue`` places instead of ``max_queue``.
+The refusals the short queue itself causes do not prolong it: after a burst the full queue comes
+back, so load that the service keeps up with, such as clients that wait for each answer, keeps
+the full queue for its bursts; sustained overload fills the full queue again within moments and
+shortens it again, which bounds an admitted request's wait to about
 ``overload_queue / max_concurrent`` inference times (``bench/bench_service.py`` overload). When
 the queue shortens, the requests that joined it last and still wait beyond its new length are
 refused too (they would wait longest; nothing has run for them). CoDel-style load shedding:
 the queue's length follows whether it drains, not a fixed depth. The checks run on the event
-loop, so a refusal costs no thread and no decoding. While the service is ``full()``,
-``middleware.LoadShedding`` refuses ``POST /layout`` before its body is even read, so that a flood
-of refused requests costs the admitted ones as little CPU as possible.
+loop, so a refusal costs no thread and no decoding.
+
+A request holds its place from its headers: ``middleware.LoadShedding`` counts the requests
+whose bodies are still arriving (``arriving``) with the admitted ones and refuses ``POST /layout``
+before reading its body when they fill every place (``crowded()``), so that a flood of refused
+requests costs the admitted ones as little CPU as possible, and at most
+``max_concurrent + max_queue`` upload bodies are held in memory at once.
 
 The decoded size of a request is known before decoding, from the image header
-(``image_io.decoded_bytes``), so the budget bounds the service's peak memory: about the model and
-its sessions, plus ``memory_budget_bytes``.
+(``image_io.decoded_bytes``), so the service's peak memory is about the model and its sessions,
+plus ``memory_budget_bytes`` of decoded images, plus the bodies of the requests with a place
+(each at most the upload cap).
 """
 
 from __future__ import annotations
@@ -79,6 +87,7 @@ class Admission:
         self.retry_after_s = retry_after_s
         self.limiter = anyio.CapacityLimiter(max_concurrent)
         self.admitted = 0
+        self.arriving = 0
         self.bytes_in_flight = 0
         self._clock = clock
         self._last_refusal = -math.inf
@@ -94,14 +103,25 @@ class Admission:
         """Whether a request would be refused now for want of a running or queued place."""
         return self.admitted >= self.max_concurrent + self.queue_limit()
 
-    def refusal(self) -> OverloadedError:
-        """The error a request refused for want of a place gets (and the queue shortens)."""
-        return self._refuse(f"{self.max_concurrent} running and {self.queue_limit()} queued")
+    def crowded(self) -> bool:
+        """Whether a request arriving now finds every place held, by the admitted requests or by
+        those whose bodies are still arriving (``arriving``, kept by ``middleware.LoadShedding``)."""
+        return max(self.admitted, self.arriving) >= self.max_concurrent + self.queue_limit()
 
-    def _refuse(self, why: str) -> OverloadedError:
-        self._last_refusal = self._clock()
-        for scope in list(self._waiting.values())[self.overload_queue :]:
-            scope.cancel()  # the newest waiters beyond the short queue
+    def refusal(self) -> OverloadedError:
+        """The error a request refused for want of a place gets; the queue shortens when not even
+        the full queue had a place for it."""
+        held = max(self.admitted, self.arriving)
+        return self._refuse(
+            f"{self.max_concurrent} running and {self.queue_limit()} queued",
+            shorten=held >= self.max_concurrent + self.max_queue,
+        )
+
+    def _refuse(self, why: str, shorten: bool = True) -> OverloadedError:
+        if shorten:
+            self._last_refusal = self._clock()
+            for scope in list(self._waiting.values())[self.overload_queue :]:
+                scope.cancel()  # the newest waiters beyond the short queue
         return OverloadedError(
             f"the service is overloaded ({why}); retry in {self.retry_after_s} s", self.retry_after_s
         )
@@ -136,7 +156,7 @@ class Admission:
         finally:
             del self._waiting[ticket]
         if scope.cancelled_caught:
-            raise self._refuse("the queue shortened under overload")
+            raise self._refuse("the queue shortened under overload", shorten=False)
         try:
             return await anyio.to_thread.run_sync(function, *args, limiter=_UNLIMITED)
         finally:

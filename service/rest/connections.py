@@ -9,10 +9,12 @@ once a request's headers are complete, so it does not cap them either.
 
 ``GuardedHttpTools``:
 
-* from the moment a connection opens, and again after each response, the next request's headers
-  must be complete within ``header_timeout_s`` (``SEG2REG_HEADER_TIMEOUT_S``, 10 s), else the
-  connection gets 408 ``request_timeout`` and is closed; once the headers are in, the body's own
-  deadline is ``BodyLimits``' (``SEG2REG_BODY_TIMEOUT_S``);
+* from the moment a connection opens, and from the first byte of each later request, the
+  request's headers must be complete within ``header_timeout_s`` (``SEG2REG_HEADER_TIMEOUT_S``,
+  10 s), else the connection gets 408 ``request_timeout`` and is closed; once the headers are in,
+  the body's own deadline is ``BodyLimits``'. Between requests an idle connection is uvicorn's
+  keep-alive (``SEG2REG_KEEP_ALIVE_S``), closed without an answer, however long it is set
+  (a load balancer's idle timeout wants the backend's keep-alive longer than its own);
 * a connection beyond ``max_connections`` open ones (``SEG2REG_MAX_CONNECTIONS``, 1000) gets
   503 ``overloaded`` with ``Retry-After: 1`` and is closed at once, before anything is read.
 
@@ -57,6 +59,7 @@ class GuardedHttpTools(HttpToolsProtocol):
             type(self).header_timeout_s = settings.header_timeout_s
             type(self).max_connections = settings.max_connections
         self._header_timer: Optional[asyncio.TimerHandle] = None
+        self._between_requests = False
 
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
         super().connection_made(transport)
@@ -77,8 +80,13 @@ class GuardedHttpTools(HttpToolsProtocol):
 
     def on_response_complete(self) -> None:
         super().on_response_complete()
-        if not self.transport.is_closing():
+        self._between_requests = True  # idle until the next request's first byte: keep-alive's time
+
+    def data_received(self, data: bytes) -> None:
+        if self._between_requests and not self.transport.is_closing():
+            self._between_requests = False
             self._arm_header_timer()
+        super().data_received(data)
 
     def _arm_header_timer(self) -> None:
         self._cancel_header_timer()

@@ -35,7 +35,11 @@ def run_server(
     """Serve until stopped. ``overrides``: ``ServiceSettings`` fields over the ``SEG2REG_*`` environment
     (already validated by the caller); ``review``: a folder served at ``/review`` (one process only)."""
     settings = ServiceSettings(**overrides)
-    limits = {"http": guarded_protocol(settings), "timeout_keep_alive": settings.keep_alive_s}
+    limits = {
+        "http": guarded_protocol(settings),
+        "timeout_keep_alive": settings.keep_alive_s,
+        "timeout_graceful_shutdown": settings.shutdown_timeout_s,
+    }
     if workers == 1:
         app = create_app(settings)
         if review is not None:

@@ -79,10 +79,14 @@ class ServiceSettings(BaseSettings):
     body_timeout_s: float = Field(default=30.0, gt=0, allow_inf_nan=False)
     """longest time to receive a request body, seconds: 408 `request_timeout`"""
     header_timeout_s: float = Field(default=10.0, gt=0, allow_inf_nan=False)
-    """longest time to receive a request line and headers after a connection opens or its last answer, seconds: 408,
-    connection closed"""
+    """longest time to receive a request line and headers after a connection opens or a request's first byte, seconds:
+    408, connection closed"""
     keep_alive_s: int = Field(default=5, ge=1)
-    """an idle keep-alive connection is closed after this many seconds"""
+    """an idle keep-alive connection is closed after this many seconds, without an answer (behind a load balancer: longer
+    than its idle timeout)"""
+    shutdown_timeout_s: float = Field(default=20.0, gt=0, allow_inf_nan=False)
+    """on SIGTERM, the longest wait for the requests in progress, seconds; those left are cut off (keep it, and a
+    `preStop` delay, below Kubernetes' `terminationGracePeriodSeconds`)"""
     max_connections: int = Field(default=1000, ge=1)
     """open connections per server process; beyond: 503 `overloaded`, closed at once"""
     api_key: Optional[SecretStr] = None

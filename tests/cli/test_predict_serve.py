@@ -333,7 +333,13 @@ def test_serve_hands_its_settings_to_the_app_it_runs(
     ((args, kwargs),) = _serve(service_environment, oracle_model_path)
     # the header-read timeout and connection cap (service.connections), a class made for the settings
     assert kwargs.pop("http").__name__ == GuardedHttpTools.__name__
-    assert kwargs == {"host": "127.0.0.1", "port": 8123, "log_level": "info", "timeout_keep_alive": 5}
+    assert kwargs == {
+        "host": "127.0.0.1",
+        "port": 8123,
+        "log_level": "info",
+        "timeout_keep_alive": 5,
+        "timeout_graceful_shutdown": 20.0,
+    }
     settings = args[0].state.settings
     assert (settings.model_path, settings.intra_op_threads) == (oracle_model_path.resolve(), 1)
     assert (settings.test_time_views, settings.plan_source, settings.align) == (2, "floor", "off")
@@ -355,6 +361,7 @@ def test_serve_with_several_workers_passes_its_options_through_the_environment(
                 "log_level": "info",
                 "http": "seg2reg.service.rest.connections:GuardedHttpTools",
                 "timeout_keep_alive": 5,
+                "timeout_graceful_shutdown": 20.0,
             },
         )
     ]

@@ -121,3 +121,81 @@ def test_connections_beyond_the_cap_are_refused_at_once(server: tuple[str, int])
             sock.close()
     time.sleep(0.2)
     assert httpx.get(f"http://{server[0]}:{server[1]}/healthz", timeout=5).status_code == 200
+
+
+def _one_answer(sock: socket.socket, limit_s: float) -> bytes:
+    """One whole response (headers and a ``content-length`` body) from a kept-alive connection."""
+    sock.settimeout(limit_s)
+    received = b""
+    while b"\r\n\r\n" not in received:
+        received += sock.recv(65536)
+    head, _, body = received.partition(b"\r\n\r\n")
+    lengths = [line.split(b":")[1] for line in head.split(b"\r\n") if line.lower().startswith(b"content-length")]
+    length = int(lengths[0])
+    while len(body) < length:
+        body += sock.recv(65536)
+    return head + b"\r\n\r\n" + body
+
+
+def test_an_idle_kept_alive_connection_is_not_cut_off_by_the_header_timeout(server: tuple[str, int]) -> None:
+    """Between requests the connection is keep-alive's (30 s here), not the 1 s header timeout's:
+    an unsolicited 408 there is read by a pooled client as the answer to its next request."""
+    request = b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"
+    with socket.create_connection(server) as sock:
+        sock.sendall(request)
+        assert _one_answer(sock, 5).startswith(b"HTTP/1.1 200")
+        sock.settimeout(HEADER_TIMEOUT_S + SLACK_S + 0.5)
+        with pytest.raises((TimeoutError, socket.timeout)):
+            sock.recv(65536)  # nothing comes while the connection is idle
+        sock.sendall(request)
+        assert _one_answer(sock, 5).startswith(b"HTTP/1.1 200")
+
+
+def test_a_request_refused_on_its_headers_is_answered_once_and_closed(server: tuple[str, int]) -> None:
+    """A declared body over the limit gets its 413 and the connection closes at once: the server
+    used to keep reading the body it had refused and, once the header timer ran out, write a
+    second answer, a 408, on the same connection."""
+    head = b"POST /layout HTTP/1.1\r\nHost: x\r\nContent-Type: multipart/form-data; boundary=b\r\n"
+    with socket.create_connection(server) as sock:
+        sock.sendall(head + b"Content-Length: 50000000000\r\n\r\n" + b"x" * 65536)
+        answer, took = _answer_and_close(sock, HEADER_TIMEOUT_S + 5)
+    assert took < HEADER_TIMEOUT_S and answer.count(b"HTTP/1.1 ") == 1, (took, answer[:300])
+    assert _error_code(answer) == (413, "payload_too_large") and b"connection: close" in answer.lower()
+
+
+def test_sigterm_waits_for_a_stalled_upload_no_longer_than_the_shutdown_timeout(oracle_model_path: Path) -> None:
+    """uvicorn waited out the 30 s body timeout of a stalled upload, past Kubernetes' 30 s grace
+    period; ``SEG2REG_SHUTDOWN_TIMEOUT_S`` bounds the wait (1 s here)."""
+    port = _free_port()
+    env = {
+        **{key: value for key, value in os.environ.items() if not key.startswith("SEG2REG_")},
+        "SEG2REG_INFERENCE": "threads",
+        "SEG2REG_SHUTDOWN_TIMEOUT_S": "1",
+    }
+    command = [sys.executable, "-c", "from seg2reg.cli.main import main; main()", "serve", "--model"]
+    process = subprocess.Popen(
+        [*command, str(oracle_model_path), "--port", str(port), "--threads", "1", "--log-level", "warning"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                stalled = socket.create_connection(("127.0.0.1", port))
+                break
+            except ConnectionRefusedError:
+                assert process.poll() is None and time.monotonic() < deadline, "the server did not start"
+                time.sleep(0.2)
+        with stalled:
+            stalled.sendall(b"POST /layout HTTP/1.1\r\nHost: x\r\nContent-Length: 1000\r\n\r\nabc")
+            time.sleep(0.3)
+            start = time.monotonic()
+            process.terminate()
+            process.wait(timeout=15)
+            assert time.monotonic() - start < 1 + 3 * SLACK_S + 1
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()

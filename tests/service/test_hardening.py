@@ -186,8 +186,10 @@ def test_admission_bounds_running_queued_and_decoded_bytes() -> None:
     assert "decoding budget of 1000 bytes in use" in anyio.run(budget)
 
 
-def test_the_queue_shortens_for_a_window_after_each_refusal() -> None:
-    """3 queue places normally, 1 for 2 s after a refusal (a fake clock), places already taken kept."""
+def test_the_queue_shortens_for_a_window_after_a_refusal_the_full_queue_had_no_place_for() -> None:
+    """3 queue places normally, 1 for 2 s after a refusal with all 4 places held (a fake clock),
+    places already taken kept. The refusals the short queue itself causes do not prolong it: after a
+    burst, clients that wait for each answer get the full queue back (they were refused for good)."""
     now = [100.0]
     admission = Admission(1, 3, 1000, 1.0, overload_queue=1, overload_window_s=2.0, clock=lambda: now[0])
 
@@ -206,9 +208,9 @@ def test_the_queue_shortens_for_a_window_after_each_refusal() -> None:
             with pytest.raises(OverloadedError, match="1 running and 1 queued"):
                 async with admission.slot(1):
                     pass
-            now[0] += 1.9  # 1.9 s after the last refusal: still short
+            now[0] += 0.4  # 1.9 s after the refusal that shortened it: still short
             seen.append(admission.queue_limit())
-            now[0] += 0.2
+            now[0] += 0.2  # 2.1 s: the short queue's own refusal 0.6 s ago did not prolong it
             seen += [admission.queue_limit(), admission.full()]
         return seen
 
@@ -236,6 +238,7 @@ def test_when_the_queue_shortens_its_newest_waiters_are_refused() -> None:
                 await anyio.sleep(0.02)
                 tasks.start_soon(request, name, 0.0)
             await anyio.sleep(0.05)
+            admission.arriving = 4  # the four, past the load shedding: a fifth finds every place held
             admission.refusal()
 
     anyio.run(scenario)
