@@ -55,15 +55,12 @@ from seg2reg.service.rest.pages import add_pages
 from seg2reg.service.rest.request_errors import http_error as http_error_answer
 from seg2reg.service.rest.request_errors import validation_message
 from seg2reg.service.rest.schemas import ErrorResponse
-from seg2reg.service.rest.settings import ServiceSettings, get_settings
+from seg2reg.service.rest.settings import MULTIPART_OVERHEAD_BYTES, ServiceSettings, get_settings
 from seg2reg.service.rest.workers import WorkerConfig, WorkerPool, compute_answer
 from seg2reg.service.runtime.blas import limit_blas_threads
 from seg2reg.service.runtime.predictor import LayoutPredictor
 
 logger = logging.getLogger(__name__)
-
-MULTIPART_OVERHEAD_BYTES = 64 * 1024
-"""Allowance for multipart boundaries, part headers and the small form fields."""
 
 HTTP_STATUS: dict[type[errors.Seg2RegError], int] = {
     errors.InvalidImageError: 422,
@@ -139,7 +136,7 @@ def create_app(settings: Optional[ServiceSettings] = None) -> FastAPI:
     app.add_middleware(LoadShedding, admission=app.state.admission, path="/layout")
     app.add_middleware(
         BodyLimits,
-        max_body_bytes=settings.max_upload_bytes + MULTIPART_OVERHEAD_BYTES,
+        max_body_bytes=settings.max_body_bytes,
         timeout_s=settings.body_timeout_s,
         allowance=f"an image of at most {settings.max_upload_bytes} bytes, {MULTIPART_OVERHEAD_BYTES} for the form",
     )

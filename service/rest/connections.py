@@ -16,7 +16,15 @@ once a request's headers are complete, so it does not cap them either.
   keep-alive (``SEG2REG_KEEP_ALIVE_S``), closed without an answer, however long it is set
   (a load balancer's idle timeout wants the backend's keep-alive longer than its own);
 * a connection beyond ``max_connections`` open ones (``SEG2REG_MAX_CONNECTIONS``, 1000) gets
-  503 ``overloaded`` with ``Retry-After: 1`` and is closed at once, before anything is read.
+  503 ``overloaded`` with ``Retry-After: 1`` and is closed at once, before anything is read;
+* a request answered before its body has arrived (a 401, 413 or 503 from the headers) has the rest
+  of its body drained within the limits an admitted body has, ``body_timeout_s``
+  (``SEG2REG_BODY_TIMEOUT_S``, 30 s) and the largest body (``max_body_bytes``): a client that sends
+  it within those reads its answer and keeps its connection, one that goes on is cut off without
+  a second answer. uvicorn read and discarded such a body for as long as it came (a
+  client streaming after its 401 cost the server 7.6 CPU-seconds a connection, then got a bogus
+  408 from the header timer); closing at once instead would reset the connection under a client
+  still sending, which then never reads its answer.
 
 ``guarded_protocol(settings)`` gives the class with a server's settings (``seg2reg serve``);
 ``GuardedHttpTools`` itself, which uvicorn's worker processes import by name, reads them from the
@@ -51,6 +59,8 @@ class GuardedHttpTools(HttpToolsProtocol):
 
     header_timeout_s: ClassVar[Optional[float]] = None
     max_connections: ClassVar[Optional[int]] = None
+    max_body_bytes: ClassVar[Optional[int]] = None
+    body_timeout_s: ClassVar[Optional[float]] = None
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -58,8 +68,13 @@ class GuardedHttpTools(HttpToolsProtocol):
             settings = get_settings()
             type(self).header_timeout_s = settings.header_timeout_s
             type(self).max_connections = settings.max_connections
+            type(self).max_body_bytes = settings.max_body_bytes
+            type(self).body_timeout_s = settings.body_timeout_s
         self._header_timer: Optional[asyncio.TimerHandle] = None
         self._between_requests = False
+        self._body_pending = False
+        self._drain_left: Optional[int] = None  # bytes of an answered request's body still accepted
+        self._drain_timer: Optional[asyncio.TimerHandle] = None
 
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
         super().connection_made(transport)
@@ -72,21 +87,49 @@ class GuardedHttpTools(HttpToolsProtocol):
 
     def connection_lost(self, exc: Optional[Exception]) -> None:
         self._cancel_header_timer()
+        self._stop_draining()
         super().connection_lost(exc)
 
     def on_headers_complete(self) -> None:
         self._cancel_header_timer()
+        self._body_pending = True
         super().on_headers_complete()
+
+    def on_message_complete(self) -> None:
+        self._body_pending = False
+        super().on_message_complete()
+        if self._drain_left is not None:  # the answered request's body is all in: the connection is kept
+            self._stop_draining()
+            self._between_requests = True
+            keep_alive = self.loop.call_later(self.timeout_keep_alive, self.timeout_keep_alive_handler)
+            self.timeout_keep_alive_task = keep_alive
 
     def on_response_complete(self) -> None:
         super().on_response_complete()
-        self._between_requests = True  # idle until the next request's first byte: keep-alive's time
+        if self.transport.is_closing():
+            return
+        if self._body_pending:  # answered before its body arrived: drain the rest, within bounds
+            self._drain_left = self.max_body_bytes or 0
+            self._drain_timer = self.loop.call_later(self.body_timeout_s or 0.0, self.transport.close)
+        else:
+            self._between_requests = True  # idle until the next request's first byte: keep-alive's time
 
     def data_received(self, data: bytes) -> None:
-        if self._between_requests and not self.transport.is_closing():
+        if self._drain_left is not None:
+            self._drain_left -= len(data)
+            if self._drain_left < 0:
+                self.transport.close()
+                return
+        elif self._between_requests and not self.transport.is_closing():
             self._between_requests = False
             self._arm_header_timer()
         super().data_received(data)
+
+    def _stop_draining(self) -> None:
+        if self._drain_timer is not None:
+            self._drain_timer.cancel()
+            self._drain_timer = None
+        self._drain_left = None
 
     def _arm_header_timer(self) -> None:
         self._cancel_header_timer()
@@ -113,5 +156,10 @@ def guarded_protocol(settings: ServiceSettings) -> type[GuardedHttpTools]:
     return type(
         "GuardedHttpTools",
         (GuardedHttpTools,),
-        {"header_timeout_s": settings.header_timeout_s, "max_connections": settings.max_connections},
+        {
+            "header_timeout_s": settings.header_timeout_s,
+            "max_connections": settings.max_connections,
+            "max_body_bytes": settings.max_body_bytes,
+            "body_timeout_s": settings.body_timeout_s,
+        },
     )

@@ -8,9 +8,8 @@
   within ``timeout_s``. The declared ``Content-Length`` is checked before anything is read; a
   streamed body is counted chunk by chunk and refused as soon as it crosses the limit; a client
   that stalls is cut off at the deadline instead of holding a connection and a buffer forever.
-  Any answer sent before the body has arrived closes the connection (``Connection: close``), as
-  do the refusals below: uvicorn would otherwise read and discard the rest of the body (a client
-  streaming gigabytes after its 401 cost the server 7.6 CPU-seconds per connection).
+  What becomes of a body an early answer leaves unread is the connection's business
+  (``connections``: it is drained within bounds, then the connection is closed).
 * ``ApiKey``: with an API key configured, a ``POST`` without the key in ``X-API-Key`` gets 401
   ``unauthorized`` from its headers alone, before a byte of its body is read: an unauthenticated
   upload costs no disk, no parse and no wait for its body. The comparison is constant-time.
@@ -82,17 +81,15 @@ class BodyLimits:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        headers = Headers(scope=scope)
-        declared = headers.get("content-length", "")
+        declared = Headers(scope=scope).get("content-length", "")
         if declared.isdigit() and int(declared) > self.max_body_bytes:
             await _refuse(scope, receive, send, 413, "payload_too_large", self._message(int(declared)))
             return
         received = 0
-        complete = declared in ("", "0") and "transfer-encoding" not in headers  # no body to wait for
         deadline = time.monotonic() + self.timeout_s
 
         async def receive_with_limits() -> Message:
-            nonlocal received, complete
+            nonlocal received
             try:
                 with anyio.fail_after(max(deadline - time.monotonic(), 0.0)):
                     message = await receive()
@@ -101,17 +98,11 @@ class BodyLimits:
                     408, detail=f"the request body did not arrive within {self.timeout_s:g} s"
                 ) from exc
             received += len(message.get("body", b""))
-            complete = message["type"] != "http.request" or not message.get("more_body", False)
             if received > self.max_body_bytes:
                 raise StarletteHTTPException(413, detail=self._message(received))
             return message
 
-        async def send_closing_early(message: Message) -> None:
-            if message["type"] == "http.response.start" and not complete:
-                MutableHeaders(scope=message)["Connection"] = "close"
-            await send(message)
-
-        await self.app(scope, receive_with_limits, send_closing_early)
+        await self.app(scope, receive_with_limits, send)
 
     def _message(self, size: int) -> str:
         made_of = f" ({self.allowance})" if self.allowance else ""
@@ -170,9 +161,6 @@ def _is_post(scope: Scope) -> bool:
 async def _refuse(
     scope: Scope, receive: Receive, send: Send, status: int, code: str, message: str, headers: Optional[dict] = None
 ) -> None:
-    """Answer with the service's JSON error body (``ErrorResponse``) without reading the request body,
-    and close the connection: the unread body is not worth receiving (``Connection: close``)."""
+    """Answer with the service's JSON error body (``ErrorResponse``) without reading the request body."""
     body = ErrorResponse.of(code, message).model_dump()
-    await JSONResponse(body, status_code=status, headers={**(headers or {}), "Connection": "close"})(
-        scope, receive, send
-    )
+    await JSONResponse(body, status_code=status, headers=headers)(scope, receive, send)

@@ -23,6 +23,9 @@ from seg2reg.service.runtime.image_io import DEFAULT_ASPECT_TOLERANCE, DEFAULT_M
 ENV_PREFIX = "SEG2REG_"
 FORMAT_ALIASES = {"JPG": "JPEG", "HEIC": "HEIF", "TIF": "TIFF"}
 """Other names of a format a deployment may write in ``SEG2REG_IMAGE_FORMATS`` (the file suffixes)."""
+MULTIPART_OVERHEAD_BYTES = 64 * 1024
+"""Allowance for multipart boundaries, part headers and the small form fields."""
+
 QUEUE_PER_INFERENCE = 3
 """Default queue places per concurrent inference: 4 clients per core that wait for their answers
 are never refused."""
@@ -82,8 +85,8 @@ class ServiceSettings(BaseSettings):
     """longest time to receive a request line and headers after a connection opens or a request's first byte, seconds:
     408, connection closed"""
     keep_alive_s: int = Field(default=5, ge=1)
-    """an idle keep-alive connection is closed after this many seconds, without an answer (behind a load balancer: longer
-    than its idle timeout)"""
+    """an idle keep-alive connection is closed after this many seconds, without an answer (behind a load balancer:
+    longer than its idle timeout)"""
     shutdown_timeout_s: float = Field(default=20.0, gt=0, allow_inf_nan=False)
     """on SIGTERM, the longest wait for the requests in progress, seconds; those left are cut off (keep it, and a
     `preStop` delay, below Kubernetes' `terminationGracePeriodSeconds`)"""
@@ -101,6 +104,11 @@ class ServiceSettings(BaseSettings):
     again"""
     inference: Literal["processes", "threads"] = "processes"
     """`processes`: each inference in a worker process of its own; `threads`: on threads of the server process"""
+
+    @property
+    def max_body_bytes(self) -> int:
+        """The largest request body: the upload cap and ``MULTIPART_OVERHEAD_BYTES`` for the form around it."""
+        return self.max_upload_bytes + MULTIPART_OVERHEAD_BYTES
 
     @property
     def concurrency(self) -> int:

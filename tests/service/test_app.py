@@ -17,9 +17,9 @@ from seg2reg.service.core.layout import density_to_layout
 from seg2reg.service.core.options import DEFAULT_SIMPLIFY_M, LayoutOptions
 from seg2reg.service.outputs.document import SCHEMA_VERSION, LayoutResponse
 from seg2reg.service.rest.api import get_predictor, layout_options
-from seg2reg.service.rest.app import MULTIPART_OVERHEAD_BYTES, create_app, http_status
+from seg2reg.service.rest.app import create_app, http_status
 from seg2reg.service.rest.middleware import BodyLimits
-from seg2reg.service.rest.settings import ServiceSettings
+from seg2reg.service.rest.settings import MULTIPART_OVERHEAD_BYTES, ServiceSettings
 from tests.bundled import BUNDLED_MODEL_NAME
 from tests.service.oracle_model import encode_image, oracle_logits, write_oracle_model
 

@@ -1,5 +1,6 @@
 """Issue 35, item 4: a header-read timeout and a cap on open connections, as settings, under
-``seg2reg serve``'s real uvicorn (``service/rest/connections.py``), driven by raw sockets."""
+``seg2reg serve``'s real uvicorn (``service/rest/connections.py``), driven by raw sockets; the
+body of a request refused from its headers drained within bounds; idle keep-alive; SIGTERM."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import os
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,10 +17,19 @@ from pathlib import Path
 import httpx
 import pytest
 
+from seg2reg.service.rest.settings import ServiceSettings
+
 HEADER_TIMEOUT_S = 1.0
 MAX_CONNECTIONS = 4
 SLACK_S = 0.75
 """How late past the setting the server may close (event-loop timer and scheduling on 2 busy cores)."""
+API_KEY = "k3y"
+BODY_TIMEOUT_S = 2.0
+MAX_UPLOAD_BYTES = 1_000_000
+MAX_BODY_BYTES = ServiceSettings(max_upload_bytes=MAX_UPLOAD_BYTES).max_body_bytes
+UNAUTHORIZED_UPLOAD = (
+    b"POST /layout HTTP/1.1\r\nHost: x\r\nX-API-Key: wrong\r\nContent-Type: multipart/form-data; boundary=b\r\n"
+)
 
 
 def _free_port() -> int:
@@ -36,6 +47,9 @@ def server(oracle_model_path: Path) -> Iterator[tuple[str, int]]:
         "SEG2REG_HEADER_TIMEOUT_S": str(HEADER_TIMEOUT_S),
         "SEG2REG_MAX_CONNECTIONS": str(MAX_CONNECTIONS),
         "SEG2REG_KEEP_ALIVE_S": "30",
+        "SEG2REG_API_KEY": API_KEY,
+        "SEG2REG_BODY_TIMEOUT_S": str(BODY_TIMEOUT_S),
+        "SEG2REG_MAX_UPLOAD_BYTES": str(MAX_UPLOAD_BYTES),
     }
     command = [
         sys.executable,
@@ -151,16 +165,53 @@ def test_an_idle_kept_alive_connection_is_not_cut_off_by_the_header_timeout(serv
         assert _one_answer(sock, 5).startswith(b"HTTP/1.1 200")
 
 
-def test_a_request_refused_on_its_headers_is_answered_once_and_closed(server: tuple[str, int]) -> None:
-    """A declared body over the limit gets its 413 and the connection closes at once: the server
-    used to keep reading the body it had refused and, once the header timer ran out, write a
-    second answer, a 408, on the same connection."""
-    head = b"POST /layout HTTP/1.1\r\nHost: x\r\nContent-Type: multipart/form-data; boundary=b\r\n"
+def test_a_body_streamed_on_after_its_refusal_is_cut_off_at_the_largest_body(server: tuple[str, int]) -> None:
+    """A 401 from the headers, then an endless body: the server drains at most the largest body it
+    accepts and closes, with one answer. It used to read whatever came (17–25 GB in 10 s, 7.6
+    CPU-seconds) and then write a second answer, a 408, from the header timer."""
+    sent = [0]
+
+    def stream(sock: socket.socket) -> None:
+        chunk = b"z" * 65536
+        try:
+            while sent[0] < 100 * MAX_BODY_BYTES:
+                sock.sendall(chunk)
+                sent[0] += len(chunk)
+        except OSError:
+            pass
+
     with socket.create_connection(server) as sock:
-        sock.sendall(head + b"Content-Length: 50000000000\r\n\r\n" + b"x" * 65536)
-        answer, took = _answer_and_close(sock, HEADER_TIMEOUT_S + 5)
-    assert took < HEADER_TIMEOUT_S and answer.count(b"HTTP/1.1 ") == 1, (took, answer[:300])
-    assert _error_code(answer) == (413, "payload_too_large") and b"connection: close" in answer.lower()
+        sock.sendall(UNAUTHORIZED_UPLOAD + b"Content-Length: 50000000000\r\n\r\n")
+        writer = threading.Thread(target=stream, args=(sock,))
+        writer.start()
+        answer, took = _answer_and_close(sock, BODY_TIMEOUT_S + 5)
+        writer.join(timeout=10)
+    assert took < BODY_TIMEOUT_S and answer.count(b"HTTP/1.1 ") == 1, (took, answer[:300])
+    assert _error_code(answer) == (401, "unauthorized")
+    assert sent[0] < MAX_BODY_BYTES + 16 * 2**20  # the largest body and the sockets' buffers
+
+
+def test_a_refused_upload_that_ends_its_body_reads_its_answer_and_keeps_its_connection(
+    server: tuple[str, int],
+) -> None:
+    """Closing at once would reset the connection under a client still sending its body, which then
+    never reads its 401 (an httpx upload refused with 503 got ReadError)."""
+    body = b"x" * (MAX_UPLOAD_BYTES // 2)
+    with socket.create_connection(server) as sock:
+        sock.sendall(UNAUTHORIZED_UPLOAD + b"Content-Length: %d\r\n\r\n" % len(body) + body[:1000])
+        time.sleep(0.3)
+        sock.sendall(body[1000:])
+        assert _error_code(_one_answer(sock, 5)) == (401, "unauthorized")
+        sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
+        assert _one_answer(sock, 5).startswith(b"HTTP/1.1 200")
+
+
+def test_a_refused_upload_that_stalls_is_closed_at_the_body_timeout_with_one_answer(server: tuple[str, int]) -> None:
+    with socket.create_connection(server) as sock:
+        sock.sendall(UNAUTHORIZED_UPLOAD + b"Content-Length: 5000\r\n\r\nabc")
+        answer, took = _answer_and_close(sock, BODY_TIMEOUT_S + 5)
+    assert BODY_TIMEOUT_S - 0.05 <= took <= BODY_TIMEOUT_S + SLACK_S and answer.count(b"HTTP/1.1 ") == 1
+    assert _error_code(answer) == (401, "unauthorized")
 
 
 def test_sigterm_waits_for_a_stalled_upload_no_longer_than_the_shutdown_timeout(oracle_model_path: Path) -> None:

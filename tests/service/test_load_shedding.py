@@ -1,20 +1,19 @@
 """A request holds its admission place from its headers (``LoadShedding``, ``Admission.arriving``),
-and an answer sent before the request's body has arrived closes the connection (``BodyLimits``,
-the refusals): driven through the ASGI middleware directly."""
+and only a refusal the full queue had no place for shortens the queue: driven through the ASGI
+middleware and ``Admission`` directly."""
 
 from __future__ import annotations
 
 import anyio
-import pytest
 
 from seg2reg.service.rest.admission import Admission
-from seg2reg.service.rest.middleware import ApiKey, BodyLimits, LoadShedding
+from seg2reg.service.rest.middleware import LoadShedding
 
 Message = dict
 
 
-def _scope(method: str = "POST", path: str = "/layout", headers: list | None = None) -> dict:
-    return {"type": "http", "method": method, "path": path, "headers": headers or []}
+def _scope() -> dict:
+    return {"type": "http", "method": "POST", "path": "/layout", "headers": []}
 
 
 class _Sent(list):
@@ -26,10 +25,6 @@ class _Sent(list):
 
 def _response_start(sent: list[Message]) -> Message:
     return next(m for m in sent if m["type"] == "http.response.start")
-
-
-def _closes(start: Message) -> bool:
-    return (b"connection", b"close") in start["headers"]
 
 
 def test_uploads_still_arriving_hold_their_places_so_no_more_bodies_are_read() -> None:
@@ -63,7 +58,7 @@ def test_uploads_still_arriving_hold_their_places_so_no_more_bodies_are_read() -
     anyio.run(scenario)
     assert entered == [1, 2]
     start = _response_start(refused)
-    assert start["status"] == 503 and _closes(start)
+    assert start["status"] == 503 and (b"retry-after", b"1") in start["headers"]
     assert b'"overloaded"' in b"".join(m.get("body", b"") for m in refused)
 
 
@@ -83,52 +78,3 @@ def test_refusals_while_the_queue_is_short_do_not_keep_it_short() -> None:
         admission.refusal()
     now[0] = 2.1
     assert admission.queue_limit() == 6 and not admission.crowded()
-
-
-@pytest.mark.parametrize(
-    ("headers", "read_body", "closes"),
-    [
-        ([(b"content-length", b"20")], False, True),
-        ([(b"transfer-encoding", b"chunked")], False, True),
-        ([(b"content-length", b"20")], True, False),
-        ([], False, False),  # no body: nothing left unread (a GET), the connection stays
-    ],
-)
-def test_an_answer_before_the_body_has_arrived_closes_the_connection(
-    headers: list, read_body: bool, closes: bool
-) -> None:
-    """uvicorn reads and discards the rest of a body the app did not read, and then keeps the
-    connection: a client streaming gigabytes after its answer cost 7.6 CPU-seconds a connection."""
-    chunks = iter([b"a" * 10, b"b" * 10])
-
-    async def receive() -> Message:
-        body = next(chunks)
-        return {"type": "http.request", "body": body, "more_body": body.startswith(b"a")}
-
-    async def answer(scope, receive, send) -> None:  # type: ignore[no-untyped-def]
-        if read_body:
-            while (await receive()).get("more_body"):
-                pass
-        await send({"type": "http.response.start", "status": 200, "headers": []})
-        await send({"type": "http.response.body", "body": b"{}"})
-
-    sent = _Sent()
-    anyio.run(BodyLimits(answer, max_body_bytes=100, timeout_s=5.0), _scope(headers=headers), receive, sent)
-    assert _closes(_response_start(sent)) is closes
-
-
-def test_a_request_refused_on_its_headers_closes_the_connection() -> None:
-    async def app(scope, receive, send) -> None:  # type: ignore[no-untyped-def]
-        raise AssertionError("a refused request reached the app")
-
-    async def receive() -> Message:
-        raise AssertionError("a refused request's body was read")
-
-    for guard, headers in (
-        (ApiKey(app, key="s3cret"), [(b"x-api-key", b"wrong")]),
-        (BodyLimits(app, max_body_bytes=10, timeout_s=5.0), [(b"content-length", b"50000000000")]),
-    ):
-        sent = _Sent()
-        anyio.run(guard, _scope(headers=headers), receive, sent)
-        start = _response_start(sent)
-        assert start["status"] in (401, 413) and _closes(start)
