@@ -40,6 +40,8 @@ def export_onnx(
         raise fail(f"{checkpoint}: checkpoint not found")
     if out.suffix.lower() != ".onnx" or out.is_dir():
         raise fail(f"--out {out}: name the .onnx file to write")
+    if int8_out is not None and int8 is None:
+        raise fail("--int8-out names where the int8 model goes: give --int8 CALIBRATION_DIR too")
     if height is not None and width is not None and width != 2 * height:
         raise fail(f"--width must be 2 × --height, got {height}×{width}")
     with exit_on_error():

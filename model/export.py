@@ -331,9 +331,11 @@ def export_onnx(
             baseline.
         ExportError: export failed or the parity check failed (nothing is written).
     """
+    out_path = Path(out_path)
+    int8_path = Path(int8_out_path) if int8_out_path else out_path.with_suffix(".int8.onnx")
+    _check_int8_path(int8_path, out_path, checkpoint_or_model, int8_calibration_dir is not None)
     network, training = _resolve_model(checkpoint_or_model, prefer_swa)
     height, width = _input_size(network, height, width)
-    out_path = Path(out_path)
     if int8_calibration_dir is not None and not DECODERS.lookup(network.config.decoder).int8_export:
         quantisable = ", ".join(name for name, decoder in DECODERS.items() if decoder.int8_export)
         raise InvalidParameterError(
@@ -348,6 +350,19 @@ def export_onnx(
     report = _write_checked(UInt8DensityModel(network).eval(), out_path, metadata)
     if calibration is None:
         return report
-    int8_path = Path(int8_out_path) if int8_out_path else out_path.with_suffix(".int8.onnx")
     int8 = quantize_int8(out_path, int8_path, calibration, metadata)
     return dataclasses.replace(report, int8=int8)
+
+
+def _check_int8_path(int8_path: Path, out_path: Path, source: ModelSource, asked: bool) -> None:
+    """The int8 model's path is a ``.onnx`` file apart from the fp32 model and the checkpoint (it
+    replaced either without a word), and names nothing when no int8 model is asked for."""
+    if not asked:
+        return
+    if int8_path.suffix.lower() != ".onnx" or int8_path.is_dir():
+        raise InvalidParameterError(f"the int8 model's path {int8_path}: name the .onnx file to write")
+    taken = [out_path] + ([Path(source)] if isinstance(source, (str, os.PathLike)) else [])
+    if any(int8_path.resolve() == path.resolve() for path in taken):
+        raise InvalidParameterError(
+            f"the int8 model's path {int8_path} is the fp32 model's or the checkpoint's: it would overwrite it"
+        )

@@ -319,3 +319,26 @@ def _fused_convolutions(model: Path, scratch: Path) -> int:
     options.optimized_model_filepath = str(scratch / f"optimised-{model.name}")
     ort.InferenceSession(str(model), sess_options=options, providers=["CPUExecutionProvider"])
     return sum(node.op_type == "QLinearConv" for node in onnx.load(options.optimized_model_filepath).graph.node)
+
+
+def test_the_int8_path_may_not_overwrite_the_checkpoint_or_the_fp32_model(exported: dict, tmp_path: Path) -> None:
+    """``--int8-out ck.pt`` replaced the 179 MB checkpoint with the int8 model, ``--int8-out`` equal to
+    ``--out`` the fp32 model; ``--int8-out q.txt`` was accepted and ``--int8-out`` alone ignored."""
+    runner = CliRunner()
+    checkpoint = tmp_path / "ck.onnx"  # a checkpoint of any name: the suffix alone would not catch it
+    checkpoint.write_bytes(exported["checkpoint"].read_bytes())
+    before = checkpoint.read_bytes()
+    out = tmp_path / "m.onnx"
+    calibration = str(exported["root"] / "calibration")
+    base = ["export-onnx", str(checkpoint), "--out", str(out)]
+    for int8_out, message in (
+        (checkpoint, "is the fp32 model's or the checkpoint's"),
+        (out, "is the fp32 model's or the checkpoint's"),
+        (tmp_path / "q.txt", "name the .onnx file to write"),
+    ):
+        result = runner.invoke(app, [*base, "--int8", calibration, "--int8-out", str(int8_out)])
+        assert result.exit_code == 2 and message in result.stderr, result.output
+    alone = runner.invoke(app, [*base, "--int8-out", str(tmp_path / "q.onnx")])
+    assert alone.exit_code == 2 and "give --int8 CALIBRATION_DIR too" in alone.stderr
+    assert checkpoint.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ck.onnx"]
