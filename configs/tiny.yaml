@@ -1,4 +1,4 @@
-# A tiny CPU run (< 1 min on 2 cores): painted rooms at 64×128, resnet18, 2 short epochs with SWA.
+# A tiny CPU run (< 1 min on 2 cores): painted rooms at 64×128, resnet18, 3 short epochs with SWA.
 #   seg2reg train --config configs/tiny.yaml --out runs/tiny
 model:
   backbone: resnet18

@@ -1,6 +1,6 @@
 """The training configuration: typed frozen dataclasses read from YAML and saved beside every checkpoint.
 
-Example ``configs/tiny.yaml``::
+A small example (``configs/tiny.yaml`` is a complete one)::
 
     model: {backbone: resnet18, input_height: 64, input_width: 128}
     data:
@@ -185,6 +185,19 @@ class TrainConfig:
         return _build(cls, data, "config")
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.safe_load``, but a key given twice in one mapping is an error (the last one won)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        keys = [self.construct_object(key, deep=deep) for key, _ in node.value]
+        repeated = sorted({str(key) for key in keys if keys.count(key) > 1})
+        if repeated:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"key {', '.join(repeated)} given twice in one mapping", node.start_mark
+            )
+        return super().construct_mapping(node, deep=deep)
+
+
 def load_config(path: Union[str, Path]) -> TrainConfig:
     """Read a YAML training config.
 
@@ -192,9 +205,12 @@ def load_config(path: Union[str, Path]) -> TrainConfig:
         InvalidParameterError: unreadable YAML, unknown keys or invalid values.
         OSError: the file cannot be read.
     """
-    text = Path(path).read_text()
     try:
-        data = yaml.safe_load(text)
+        text = Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise InvalidParameterError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)
     except yaml.YAMLError as exc:
         raise InvalidParameterError(f"{path}: not valid YAML: {exc}") from exc
     if data is None:
@@ -219,17 +235,23 @@ def _validate(config: TrainConfig) -> None:
         "optim.min_lr must be in [0, optim.lr]": 0 <= config.optim.min_lr <= config.optim.lr,
         "optim.backbone_lr_scale must be ≥ 0": config.optim.backbone_lr_scale >= 0,
         "optim.warmup_steps must be ≥ 0": config.optim.warmup_steps >= 0,
+        "optim.betas must be two numbers in [0, 1)": len(config.optim.betas) == 2
+        and all(0 <= beta < 1 for beta in config.optim.betas),
+        "optim.weight_decay must be ≥ 0": config.optim.weight_decay >= 0,
+        "seed must be ≥ 0": config.seed >= 0,
         "finetune.frozen_stages must be in 0–5": 0 <= config.finetune.frozen_stages <= 5,
         "backbone_weights and init_checkpoint exclude each other": config.backbone_weights is None
         or config.init_checkpoint is None,
         "schedule.epochs must be ≥ 1": config.schedule.epochs >= 1,
         "schedule.batch_size must be ≥ 1": config.schedule.batch_size >= 1,
-        "schedule.iterations_per_epoch must be ≥ 1": (config.schedule.iterations_per_epoch or 1) >= 1,
+        "schedule.iterations_per_epoch must be ≥ 1": config.schedule.iterations_per_epoch is None
+        or config.schedule.iterations_per_epoch >= 1,
         "schedule.swa_fraction must be in [0, 1)": 0 <= config.schedule.swa_fraction < 1,
         "schedule.log_every must be ≥ 1": config.schedule.log_every >= 1,
         "schedule.keep_checkpoints must be ≥ 1": config.schedule.keep_checkpoints >= 1,
         "rendering.n_secondary must be ≥ 0": config.rendering.n_secondary >= 0,
-        "rendering.secondary_rays must be ≥ 1": (config.rendering.secondary_rays or 1) >= 1,
+        "rendering.secondary_rays must be ≥ 1": config.rendering.secondary_rays is None
+        or config.rendering.secondary_rays >= 1,
         "rendering.n_samples must be ≥ 2": config.rendering.n_samples >= 2,
         "rendering.far must be > 0": config.rendering.far > 0,
         "rendering.ray_groups must be ≥ 1": config.rendering.ray_groups >= 1,
@@ -239,9 +261,24 @@ def _validate(config: TrainConfig) -> None:
         "device must be auto, cpu, cuda or cuda:N": config.device in ("auto", "cpu", "cuda")
         or config.device.startswith("cuda:"),
     }
-    failed = [message for message, ok in checks.items() if not ok] + _normalisation_mismatch(config)
+    failed = [f"{name} must be finite" for name in _non_finite(config)]
+    failed += [message for message, ok in checks.items() if not ok] + _normalisation_mismatch(config)
     if failed:
         raise InvalidParameterError("invalid training config: " + "; ".join(failed))
+
+
+def _non_finite(value: Any, where: str = "") -> list[str]:
+    """The dotted names of the config's numbers that are inf or NaN (each comparison above lets one
+    through: inf > 0, and NaN fails every test the other way round)."""
+    if dataclasses.is_dataclass(value):
+        prefix = f"{where}." if where else ""
+        fields = dataclasses.fields(value)
+        return [name for f in fields for name in _non_finite(getattr(value, f.name), prefix + f.name)]
+    if isinstance(value, (list, tuple)):
+        return sorted({name for item in value for name in _non_finite(item, where)})
+    if isinstance(value, float) and not math.isfinite(value):
+        return [where]
+    return []
 
 
 def _normalisation_mismatch(config: TrainConfig) -> list[str]:

@@ -221,6 +221,7 @@ class _Trainer:
                 _load_initial_weights(self.model, self.config)
             if self.context.is_main:
                 save_config(self.config, self.run_dir / state.CONFIG_FILE)
+                (self.run_dir / state.LOG_FILE).unlink(missing_ok=True)  # a new run, not a failed one's tail
             self.log.write(
                 "start",
                 world_size=self.context.world_size,
@@ -285,6 +286,11 @@ class _Trainer:
         logits = forward_logits(self.network, images, self.config.precision)
         targets = batch.targets.to(self.device)
         result = decoders.decoder_losses(self.config.model.decoder, logits, targets, self.config.loss, self.settings)
+        if not torch.isfinite(result.total):
+            raise InvalidParameterError(
+                f"training diverged at step {step}: the loss is {float(result.total)} (optim.lr "
+                f"{learning_rate:g} too high?); the last checkpoint, if any, is {self.run_dir / state.LAST_CHECKPOINT}"
+            )
         self.optimizer.zero_grad(set_to_none=True)
         result.total.backward()
         self.optimizer.step()

@@ -68,12 +68,30 @@ def test_tiny_config_round_trips_through_yaml(tmp_path: Path) -> None:
         ("optim: {lr: 0.001, min_lr: 0.01}", "min_lr"),
         ("{backbone_weights: a.pth, init_checkpoint: b.pt}", "exclude each other"),
         ("precision: fp16", "fp32 or bf16"),
+        ("seed: -1", "seed must be ≥ 0"),
+        ("optim: {betas: [2.0, -1]}", "betas must be two numbers"),
+        ("optim: {betas: [0.9]}", "betas must be two numbers"),
+        ("optim: {weight_decay: -1.0}", "weight_decay must be ≥ 0"),
+        ("optim: {lr: .inf}", "optim.lr must be finite"),
+        ("rendering: {far: .inf}", "rendering.far must be finite"),
+        ("loss: {primary: .inf}", "loss.primary must be finite"),
+        ("model: {std: [.nan, .nan, .nan]}", "model.std must be finite"),
+        ("schedule: {iterations_per_epoch: 0}", "iterations_per_epoch must be ≥ 1"),
+        ("rendering: {secondary_rays: 0}", "secondary_rays must be ≥ 1"),
+        ("seed: 1\nseed: 2", "key seed given twice"),
     ],
 )
 def test_bad_configs_raise_invalid_parameter(tmp_path: Path, text: str, message: str) -> None:
     path = tmp_path / "bad.yaml"
     path.write_text(text)
     with pytest.raises(InvalidParameterError, match=message):
+        load_config(path)
+
+
+def test_a_config_that_is_not_utf8_text_says_so(tmp_path: Path) -> None:
+    path = tmp_path / "binary.yaml"
+    path.write_bytes(b"\xff\xfe\x80")
+    with pytest.raises(InvalidParameterError, match="not UTF-8 text"):
         load_config(path)
 
 
@@ -254,6 +272,19 @@ def test_cli_trains_and_refuses_to_overwrite(tmp_path: Path) -> None:
     assert "trained 1 epochs (1 steps)" in first.output
     second = runner.invoke(app, arguments)
     assert second.exit_code == 2 and "already holds a run" in second.output
+
+
+def test_a_diverging_run_stops_at_its_first_non_finite_loss_and_a_rerun_starts_a_fresh_log(tmp_path: Path) -> None:
+    """lr 1e30 logged NaN losses and died at validation on "density logits contain NaN"; a rerun
+    into the same folder appended to the failed run's log."""
+    config = _config(optim={"lr": 1e30}, schedule={"epochs": 1, "iterations_per_epoch": 3, "batch_size": 1})
+    with pytest.raises(InvalidParameterError, match=r"training diverged at step \d: the loss is nan"):
+        trainer.train(config, tmp_path / "run", show_progress=False)
+    assert not (tmp_path / "run" / state.LAST_CHECKPOINT).exists()
+    with pytest.raises(InvalidParameterError, match="training diverged"):
+        trainer.train(config, tmp_path / "run", show_progress=False)
+    events = [json.loads(line)["event"] for line in (tmp_path / "run" / state.LOG_FILE).read_text().splitlines()]
+    assert events.count("start") == 1
 
 
 def test_cosine_schedule_by_hand_and_in_the_log(tmp_path: Path) -> None:
