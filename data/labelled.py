@@ -186,7 +186,8 @@ def holdout_groups(groups: list[str], fraction: float, seed: int) -> set[str]:
     if fraction <= 0.0:
         return set()
     keyed = sorted(unique, key=lambda g: hashlib.sha256(f"{seed}/{g}".encode()).hexdigest())
-    return set(keyed[: max(1, math.ceil(fraction * len(unique)))])
+    held = math.ceil(round(fraction * len(unique), 9))  # 0.28 · 25 is 7.000000000000001 in floating point
+    return set(keyed[: max(1, held)])
 
 
 def _split(records: list[SampleRecord], root: Path, split: str, fraction: float, seed: int) -> list[SampleRecord]:

@@ -32,8 +32,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Optional
 
-import torch
-
 from seg2reg.data.labelled import labels_digest, load_labelled_dir
 from seg2reg.model.checkpoint import load_checkpoint, save_checkpoint
 from seg2reg.model.export import ExportReport, export_onnx
@@ -44,6 +42,7 @@ from seg2reg.model.training.config import TrainConfig
 from seg2reg.model.training.trainer import TrainResult, train
 from seg2reg.service.core.errors import InvalidParameterError
 from seg2reg.service.core.files import write_atomically
+from seg2reg.service.core.json_text import parse_json
 from seg2reg.service.runtime.predictor import BUNDLED_MODEL_PATH
 
 PARENT_CHECKPOINT = "parent.pt"
@@ -272,8 +271,13 @@ class SavedRun:
         path = Path(run_dir) / RUN_FILE
         if not path.is_file():
             return None
-        document = json.loads(path.read_text())
-        return cls(Path(document["labels"]), Path(document["parent"]), AdaptRecipe(**document["recipe"]))
+        try:
+            document = parse_json(path.read_text(encoding="utf-8"))
+            return cls(Path(document["labels"]), Path(document["parent"]), AdaptRecipe(**document["recipe"]))
+        except (ValueError, KeyError, TypeError) as exc:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+            raise InvalidParameterError(
+                f"{path}: not the run file finetune wrote ({exc}); start a new run with another --out"
+            ) from exc
 
 
 def _start(run_dir: Path, parent: Path, resume: bool) -> tuple[Path, dict[str, Any], str]:
@@ -281,7 +285,7 @@ def _start(run_dir: Path, parent: Path, resume: bool) -> tuple[Path, dict[str, A
     config and name."""
     checkpoint = run_dir / PARENT_CHECKPOINT
     if resume and checkpoint.exists():
-        return checkpoint, torch.load(checkpoint, weights_only=True)["model_config"], read_metadata(parent).name
+        return checkpoint, load_checkpoint(checkpoint).model_config.to_dict(), read_metadata(parent).name
     if (run_dir / state.LAST_CHECKPOINT).exists():
         raise InvalidParameterError(f"{run_dir} already holds a run; pass --resume or choose another --out")
     return write_parent_checkpoint(parent, run_dir)

@@ -13,7 +13,7 @@ import shapely
 
 from seg2reg.data.errors import DatasetError
 from seg2reg.data.horizonnet_folders import write_label_cor
-from seg2reg.data.labelled import load_labelled_dir, room_group
+from seg2reg.data.labelled import holdout_groups, load_labelled_dir, room_group
 from seg2reg.data.painted import PaintedRooms
 from seg2reg.data.registry import build_dataset
 from seg2reg.service.core.geometry.rectify import gravity_to_rotation, tilt_to_rotation
@@ -147,3 +147,11 @@ def test_alignment_rotation_rebuilds_the_levelling_rotation() -> None:
     gravity[2] = np.sqrt(1 - gravity[0] ** 2 - gravity[1] ** 2)
     pitch, roll = np.degrees(np.arcsin(-gravity[1])), np.degrees(np.arcsin(-gravity[0]))
     np.testing.assert_allclose(tilt_to_rotation(pitch, roll), gravity_to_rotation(gravity), atol=1e-12)
+
+
+def test_the_held_out_share_is_the_exact_ceiling_of_its_fraction() -> None:
+    """⌈0.28 · 25⌉ = 7 and ⌈0.14 · 50⌉ = 7 (both products are 7.000000000000001 in floating point,
+    which held out 8); ⌈0.3 · 25⌉ = 8; at least one group."""
+    for fraction, count, expected in ((0.28, 25, 7), (0.14, 50, 7), (0.3, 25, 8), (0.01, 10, 1), (0.0, 10, 0)):
+        groups = [f"room{i:02d}" for i in range(count)]
+        assert len(holdout_groups(groups, fraction, seed=3)) == expected

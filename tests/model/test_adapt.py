@@ -88,3 +88,20 @@ def test_the_schedule_scales_with_the_learning_rate_and_the_budget() -> None:
     for bad in ({"lr": 0.0}, {"lr": float("nan")}, {"lr": 1e-4, "min_lr": 2e-4}):
         with pytest.raises(InvalidParameterError, match="lr"):
             AdaptRecipe(**bad)
+
+
+def test_a_damaged_run_file_or_parent_checkpoint_is_an_error_not_a_traceback(tmp_path: Path) -> None:
+    """``--resume`` read run.json with a bare json.loads and parent.pt with a raw torch.load: a damaged
+    file was a JSONDecodeError or a PytorchStreamReader traceback."""
+    from seg2reg.model.checkpoint import InvalidCheckpointError
+    from seg2reg.model.training.adapt import PARENT_CHECKPOINT, RUN_FILE, SavedRun, _start
+
+    (tmp_path / RUN_FILE).write_text('{"labels": "x", "par')
+    with pytest.raises(InvalidParameterError, match="not the run file finetune wrote"):
+        SavedRun.read(tmp_path)
+    (tmp_path / RUN_FILE).write_text('{"labels": "x"}')
+    with pytest.raises(InvalidParameterError, match="not the run file finetune wrote"):
+        SavedRun.read(tmp_path)
+    (tmp_path / PARENT_CHECKPOINT).write_bytes(b"PK\x03\x04 truncated")
+    with pytest.raises(InvalidCheckpointError):
+        _start(tmp_path, BUNDLED_MODEL_PATH, resume=True)
