@@ -106,6 +106,8 @@ class AdaptRecipe:
             raise InvalidParameterError(f"lr must be a number > 0, got {self.lr}")
         if not 0.0 <= self.end_lr <= self.lr:
             raise InvalidParameterError(f"min_lr must be in [0, lr = {self.lr}], got {self.min_lr}")
+        if self.seed < 0:
+            raise InvalidParameterError(f"seed must be ≥ 0, got {self.seed}")
 
     @property
     def end_lr(self) -> float:

@@ -88,6 +88,8 @@ def test_the_schedule_scales_with_the_learning_rate_and_the_budget() -> None:
     for bad in ({"lr": 0.0}, {"lr": float("nan")}, {"lr": 1e-4, "min_lr": 2e-4}):
         with pytest.raises(InvalidParameterError, match="lr"):
             AdaptRecipe(**bad)
+    with pytest.raises(InvalidParameterError, match="seed must be ≥ 0"):  # it was a traceback in the loader
+        AdaptRecipe(seed=-1)
 
 
 def test_a_damaged_run_file_or_parent_checkpoint_is_an_error_not_a_traceback(tmp_path: Path) -> None:
