@@ -29,11 +29,14 @@ Other loaders add themselves with ``register_dataset(DatasetKind(...))``.
 
 from __future__ import annotations
 
+import collections.abc
 import inspect
+import os
+import typing
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping, Optional
+from typing import Any, Callable, Literal, Mapping, Optional, Union
 
 from seg2reg.data.horizonnet_folders import load_horizonnet_dir
 from seg2reg.data.labelled import load_labelled_dir
@@ -67,10 +70,38 @@ class DatasetKind:
     description: str
 
 
+def _fits(value: Any, hint: Any) -> bool:
+    """Whether ``value`` is of the annotated type ``hint`` (bool apart from int, an int a float, a
+    str or path a ``Path``; Optional, Union and Literal looked into; other hints taken on trust)."""
+    origin = typing.get_origin(hint)
+    if origin is Literal:
+        return value in typing.get_args(hint)
+    if origin is Union:
+        return any(_fits(value, arg) for arg in typing.get_args(hint))
+    if hint is bool or hint is type(None):
+        return isinstance(value, hint)
+    if hint in (int, float):
+        return isinstance(value, (int, hint)) and not isinstance(value, bool)
+    if hint is Path:
+        return isinstance(value, (str, os.PathLike))
+    return not isinstance(hint, type) or isinstance(value, hint)
+
+
+def _checked(kind: str, name: str, value: Any, hint: Any) -> None:
+    if not _fits(value, hint):
+        wanted = str(hint).replace("typing.", "").replace("pathlib.", "") if typing.get_origin(hint) else hint.__name__
+        raise InvalidParameterError(f"dataset {kind!r}: option {name!r} must be {wanted}, got {value!r}")
+
+
 def _options(options: Mapping[str, Any], kind: str, allowed: Mapping[str, Any]) -> dict[str, Any]:
+    """``allowed``'s defaults overridden by ``options``, each of its default's type (if not None)."""
     unknown = sorted(set(options) - set(allowed))
     if unknown:
         raise InvalidParameterError(f"dataset {kind!r}: unknown options {unknown}; valid: {sorted(allowed)}")
+    for name, value in options.items():
+        default = allowed[name]
+        if default is not None:
+            _checked(kind, name, value, collections.abc.Mapping if isinstance(default, Mapping) else type(default))
     return {**allowed, **options}
 
 
@@ -105,6 +136,7 @@ def _source(value: Any, kind: str, which: str) -> tuple[str, Mapping[str, Any]]:
 
 def _mixture(options: Mapping[str, Any], image_height: Optional[int]) -> Sequence[LayoutSample]:
     chosen = _options(options, "mixture", {"real": None, "synthetic": None, "synthetic_fraction": 0.25, "n": None})
+    _checked("mixture", "n", chosen["n"], Optional[int])
     real = build_dataset(*_source(chosen["real"], "mixture", "real"), image_height)
     synthetic = build_dataset(*_source(chosen["synthetic"], "mixture", "synthetic"), image_height)
     return MixedSamples(real, synthetic, float(chosen["synthetic_fraction"]), chosen["n"])
@@ -116,18 +148,21 @@ def directory_factory(kind: str, loader: Callable[..., Sequence[LayoutSample]]) 
     The options are checked against ``loader``'s signature first, so an unknown or missing one
     is reported as a bad option, and an error inside the loader is never mistaken for one.
     """
-    signature = inspect.signature(loader)
+    signature, hints = inspect.signature(loader), typing.get_type_hints(loader)
 
     def factory(options: Mapping[str, Any], image_height: Optional[int]) -> Sequence[LayoutSample]:
         if "root" not in options:
             raise InvalidParameterError(f"dataset {kind!r} needs the option 'root'")
         chosen = dict(options)
-        root = Path(chosen.pop("root"))
+        others = {name: value for name, value in chosen.items() if name != "root"}
         try:
-            signature.bind(root, image_height=image_height, **chosen)
+            signature.bind(chosen["root"], image_height=image_height, **others)
         except TypeError as exc:
             valid = sorted(name for name in signature.parameters if name not in ("root", "image_height"))
             raise InvalidParameterError(f"dataset {kind!r}: {exc}; valid options: root, {', '.join(valid)}") from exc
+        for name, value in chosen.items():
+            _checked(kind, name, value, hints.get(name, Any))
+        root = Path(chosen.pop("root"))
         return loader(root, image_height=image_height, **chosen)
 
     return factory
