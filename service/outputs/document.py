@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
+from seg2reg.service.core.decoders import DECODERS
 from seg2reg.service.core.layout import Layout
 from seg2reg.service.core.model_metadata import DEFAULT_DECODER, ModelMetadata
 from seg2reg.service.core.options import PlanSource
@@ -64,7 +65,8 @@ class ModelInfo(BaseModel):
     input_width: int = Field(description="network input width, pixels")
     decoder: str = Field(
         default=DEFAULT_DECODER,
-        description="the network's decoder: seg2reg (density + volume rendering), or a baseline: horizonnet, led2",
+        description=f"the network's decoder, one of {', '.join(DECODERS)} ({DEFAULT_DECODER}: density and volume "
+        "rendering; the others are baselines)",
     )
 
     @classmethod
