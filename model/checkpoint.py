@@ -25,7 +25,7 @@ import os
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Optional
+from typing import Any, Callable, Mapping, Optional
 
 import torch
 
@@ -131,7 +131,7 @@ def _read_payload(path: Path) -> Mapping[str, Any]:
         raise InvalidCheckpointError(f"{path}: checkpoint not found")
     if not zipfile.is_zipfile(path):
         raise InvalidCheckpointError(
-            f"{path}: not a torch checkpoint (torch.save writes a zip archive; this is not one)"
+            f"{path}: not a torch checkpoint (torch.save writes a zip archive; this is not one, or one cut short)"
         )
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
@@ -149,7 +149,25 @@ def _read_payload(path: Path) -> Mapping[str, Any]:
     missing = [k for k in _REQUIRED_KEYS if k not in payload]
     if missing:
         raise InvalidCheckpointError(f"{path}: checkpoint lacks keys: {', '.join(missing)}")
+    wrong = [key for key, fits in _FIELD_CHECKS.items() if key in payload and not fits(payload[key])]
+    if wrong:
+        raise InvalidCheckpointError(f"{path}: checkpoint fields of the wrong kind: {', '.join(wrong)}")
     return payload
+
+
+def _tensors(value: Any) -> bool:
+    return isinstance(value, Mapping) and all(isinstance(v, torch.Tensor) for v in value.values())
+
+
+_FIELD_CHECKS: dict[str, Callable[[Any], bool]] = {
+    "state_dict": _tensors,
+    "swa_state_dict": lambda value: value is None or _tensors(value),
+    "train_config": lambda value: isinstance(value, Mapping),
+    "metrics": lambda value: isinstance(value, Mapping),
+    "epoch": lambda value: isinstance(value, int) and not isinstance(value, bool),
+    "step": lambda value: isinstance(value, int) and not isinstance(value, bool),
+}
+"""What each field must be, so that a hand-edited checkpoint fails here, not inside the model build."""
 
 
 def load_checkpoint(path: str | Path) -> Checkpoint:

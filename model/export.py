@@ -151,6 +151,18 @@ def _plain(value: Any) -> Any:
     return json.loads(json.dumps(value, default=lambda v: v.tolist() if hasattr(v, "tolist") else str(v)))
 
 
+def _without_folders(value: Any) -> Any:
+    """``value`` with each absolute path reduced to its last part: a model is shared, the folders it
+    was trained from on one machine (a user's home, a scratch folder) are not its business."""
+    if isinstance(value, dict):
+        return {key: _without_folders(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_without_folders(item) for item in value]
+    if isinstance(value, str) and os.path.isabs(value):
+        return Path(value).name
+    return value
+
+
 def _resolve_model(source: ModelSource, prefer_swa: bool) -> tuple[DensityNet, dict[str, Any]]:
     """The network in eval mode and the training summary recorded in the metadata."""
     if isinstance(source, DensityNet):
@@ -163,7 +175,7 @@ def _resolve_model(source: ModelSource, prefer_swa: bool) -> tuple[DensityNet, d
         "step": checkpoint.step,
         "weights": "swa" if used_swa else "final",
         "metrics": _plain(dict(checkpoint.metrics)),
-        "train_config": _plain(dict(checkpoint.train_config)),
+        "train_config": _without_folders(_plain(dict(checkpoint.train_config))),
     }
     return checkpoint.build_model(prefer_swa=prefer_swa), summary
 

@@ -28,6 +28,8 @@ def test_finetune_exports_a_seg2reg_model_naming_its_parent_and_labels(tmp_path:
     metadata = read_metadata(result.model_path)
     assert (metadata.input_height, metadata.backbone) == (64, "efficientnet_lite2")
     provenance = metadata.training["train_config"]["provenance"]
+    assert str(tmp_path) not in json.dumps(metadata.training)  # no local folder travels with the model
+    assert metadata.training["train_config"]["init_checkpoint"] == "parent.pt"
     assert provenance["parent_model"] == read_metadata(BUNDLED_MODEL_PATH).name
     assert provenance["parent_sha256"] == file_sha256(BUNDLED_MODEL_PATH)
     # The labelled set is the whole folder, the held-out room included: one identity whatever the split.

@@ -115,6 +115,20 @@ def test_missing_file_and_bad_model_config_are_typed_errors(tmp_path: Path) -> N
         load_checkpoint(path)
 
 
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("epoch", "x"), ("step", True), ("state_dict", None), ("state_dict", {"w": 1.0}), ("metrics", [1])],
+)
+def test_a_hand_edited_field_of_the_wrong_kind_is_refused_by_name(tmp_path: Path, field: str, value: object) -> None:
+    """``epoch: 'x'`` was a ValueError from int(), ``state_dict: None`` a TypeError in the model build."""
+    path = _save(tmp_path / "ok.pt", DensityNet(CONFIG))
+    payload = torch.load(path, weights_only=True)
+    payload[field] = value
+    torch.save(payload, path)
+    with pytest.raises(InvalidCheckpointError, match=f"fields of the wrong kind: {field}$"):
+        load_checkpoint(path)
+
+
 def test_weights_not_matching_the_config_are_reported(tmp_path: Path) -> None:
     model = DensityNet(CONFIG)
     state = model.state_dict()
