@@ -19,8 +19,7 @@ from typing import Any, Mapping, Optional
 import torch
 from torch import nn
 
-from seg2reg.model.backbones import create_backbone, list_backbones
-from seg2reg.model.backbones.weights import load_backbone_weights
+from seg2reg.model.backbones import create_backbone, list_backbones, load_weights
 from seg2reg.model.decoders import DECODERS, build_head
 from seg2reg.model.head import HEAD_STRIDES
 
@@ -140,5 +139,5 @@ def build_network(config: DensityNetConfig, weights_path: Optional[str | Path] =
     """A fresh ``DensityNet``; ``weights_path`` loads pretrained backbone weights (timm/torchvision names)."""
     network = DensityNet(config)
     if weights_path is not None:
-        load_backbone_weights(network.backbone, config.backbone, weights_path)
+        load_weights(network.backbone, config.backbone, weights_path)
     return network

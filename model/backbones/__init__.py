@@ -18,6 +18,7 @@ Parameter names follow torchvision (ResNets), timm (HRNet, ConvNeXt, Swin) or th
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
 
@@ -29,28 +30,60 @@ from seg2reg.model.backbones.features import FeatureInfo, FeatureLevel
 from seg2reg.model.backbones.hrnet import hrnet_w18, hrnet_w32
 from seg2reg.model.backbones.resnet import resnet18, resnet34, resnet50
 from seg2reg.model.backbones.swin import swin_tiny
-from seg2reg.model.backbones.weights import load_backbone_weights
+from seg2reg.model.backbones.weights import (
+    CONVNEXT_WEIGHTS,
+    EFFICIENTNET_LITE_WEIGHTS,
+    HRNET_WEIGHTS,
+    RESNET_WEIGHTS,
+    SWIN_WEIGHTS,
+    WeightMapping,
+    load_backbone_weights,
+)
 from seg2reg.service.core.errors import InvalidParameterError
+from seg2reg.service.core.registry import Registry
 
-_FACTORIES: dict[str, Callable[[], nn.Module]] = {
-    "resnet18": resnet18,
-    "resnet34": resnet34,
-    "resnet50": resnet50,
-    "hrnet_w18": hrnet_w18,
-    "hrnet_w32": hrnet_w32,
-    "convnext_tiny": convnext_tiny,
-    "swin_tiny": swin_tiny,
-    "efficientnet_lite0": efficientnet_lite0,
-    "efficientnet_lite1": efficientnet_lite1,
-    "efficientnet_lite2": efficientnet_lite2,
-}
 
-__all__ = ["FeatureInfo", "FeatureLevel", "create_backbone", "list_backbones"]
+@dataclass(frozen=True)
+class BackboneEntry:
+    """One registered backbone: its name, the factory of the module, and how a reference weights
+    file of its family maps onto it (``weights.WeightMapping``)."""
+
+    name: str
+    factory: Callable[[], nn.Module]
+    weights: WeightMapping
+
+
+BACKBONES: Registry[BackboneEntry] = Registry(
+    "backbone",
+    (
+        BackboneEntry("resnet18", resnet18, RESNET_WEIGHTS),
+        BackboneEntry("resnet34", resnet34, RESNET_WEIGHTS),
+        BackboneEntry("resnet50", resnet50, RESNET_WEIGHTS),
+        BackboneEntry("hrnet_w18", hrnet_w18, HRNET_WEIGHTS),
+        BackboneEntry("hrnet_w32", hrnet_w32, HRNET_WEIGHTS),
+        BackboneEntry("convnext_tiny", convnext_tiny, CONVNEXT_WEIGHTS),
+        BackboneEntry("swin_tiny", swin_tiny, SWIN_WEIGHTS),
+        BackboneEntry("efficientnet_lite0", efficientnet_lite0, EFFICIENTNET_LITE_WEIGHTS),
+        BackboneEntry("efficientnet_lite1", efficientnet_lite1, EFFICIENTNET_LITE_WEIGHTS),
+        BackboneEntry("efficientnet_lite2", efficientnet_lite2, EFFICIENTNET_LITE_WEIGHTS),
+    ),
+    InvalidParameterError,
+)
+
+__all__ = [
+    "BACKBONES",
+    "BackboneEntry",
+    "FeatureInfo",
+    "FeatureLevel",
+    "create_backbone",
+    "list_backbones",
+    "load_weights",
+]
 
 
 def list_backbones() -> list[str]:
     """The registered backbone names, sorted."""
-    return sorted(_FACTORIES)
+    return sorted(BACKBONES)
 
 
 def create_backbone(name: str, weights_path: Optional[str | Path] = None) -> nn.Module:
@@ -66,9 +99,13 @@ def create_backbone(name: str, weights_path: Optional[str | Path] = None) -> nn.
         InvalidParameterError: unknown ``name`` (the message lists the valid names).
         seg2reg.model.backbones.weights.BackboneWeightsError: the file does not match.
     """
-    if name not in _FACTORIES:
-        raise InvalidParameterError(f"unknown backbone {name!r}; valid names: {', '.join(list_backbones())}")
-    backbone = _FACTORIES[name]()
+    backbone = BACKBONES.lookup(name).factory()
     if weights_path is not None:
-        load_backbone_weights(backbone, name, weights_path)
+        load_weights(backbone, name, weights_path)
     return backbone
+
+
+def load_weights(backbone: nn.Module, name: str, weights_path: str | Path) -> None:
+    """Load a reference weights file (or ``"imagenet"``) into ``backbone``, registered as ``name``,
+    through its record's ``WeightMapping`` (``weights.load_backbone_weights``)."""
+    load_backbone_weights(backbone, name, BACKBONES.lookup(name).weights, weights_path)

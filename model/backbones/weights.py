@@ -53,21 +53,57 @@ import importlib.util
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
+from typing import Callable, Mapping
 
 import torch
 from torch import nn
 
 from seg2reg.model.backbones.efficientnet_lite import LITE_MEAN, LITE_STD
-from seg2reg.service.core.errors import InvalidModelError, InvalidParameterError
+from seg2reg.service.core.errors import InvalidModelError
 
-_DROPPED_PATTERNS: dict[str, tuple[str, ...]] = {
-    "resnet": (r"fc\.",),
-    "hrnet": (r"incre_modules\.", r"downsamp_modules\.", r"final_layer\.", r"classifier\."),
-    "convnext": (r"head\.",),
-    "swin": (r"head\.", r"norm\.", r".*\.relative_position_index$", r".*\.attn_mask$"),
-    "efficientnet_lite": (r"_conv_head\.", r"_bn1\.", r"_fc\."),
-}
+StateDict = dict[str, torch.Tensor]
+
+
+def _unchanged(state_dict: StateDict) -> StateDict:
+    return state_dict
+
+
+def _rename_legacy_swin(state_dict: StateDict) -> StateDict:
+    """timm < 0.9 Swin (merging at the end of stages 0–2): ``layers.i.downsample`` → ``layers.(i+1)``."""
+    if not any(k.startswith("layers.0.downsample.") for k in state_dict):
+        return state_dict
+    pattern = re.compile(r"^layers\.(\d+)\.downsample\.")
+    return {pattern.sub(lambda m: f"layers.{int(m.group(1)) + 1}.downsample.", k): v for k, v in state_dict.items()}
+
+
+@dataclass(frozen=True)
+class WeightMapping:
+    """How a reference weights file of one backbone family maps onto the seg2reg backbone (the
+    table above); each backbone's registry record (``seg2reg.model.backbones.BACKBONES``) holds one.
+
+    Attributes:
+        dropped: regular expressions of the keys such a file holds beyond the backbone (its
+            classifier, buffers seg2reg recomputes), matched from the key's start.
+        rename: an older layout's keys → the current ones (the identity for most families).
+    """
+
+    dropped: tuple[str, ...]
+    rename: Callable[[StateDict], StateDict] = _unchanged
+
+    def map(self, state_dict: Mapping[str, torch.Tensor]) -> StateDict:
+        """Reference keys → seg2reg backbone keys: renamed, the dropped ones left out; any unknown
+        key stays, for ``load_backbone_weights`` to report."""
+        dropped = re.compile("|".join(f"(?:{p})" for p in self.dropped))
+        return {k: v for k, v in self.rename(dict(state_dict)).items() if not dropped.match(k)}
+
+
+RESNET_WEIGHTS = WeightMapping((r"fc\.",))
+HRNET_WEIGHTS = WeightMapping((r"incre_modules\.", r"downsamp_modules\.", r"final_layer\.", r"classifier\."))
+CONVNEXT_WEIGHTS = WeightMapping((r"head\.",))
+SWIN_WEIGHTS = WeightMapping(
+    (r"head\.", r"norm\.", r".*\.relative_position_index$", r".*\.attn_mask$"), _rename_legacy_swin
+)
+EFFICIENTNET_LITE_WEIGHTS = WeightMapping((r"_conv_head\.", r"_bn1\.", r"_fc\."))
 IMAGENET = "imagenet"
 """The name that stands for a backbone's packaged ImageNet weights."""
 
@@ -143,15 +179,6 @@ def resolve_weights(name: str, weights: str | Path) -> Path:
     return path
 
 
-def _family(name: str) -> str:
-    for family in _DROPPED_PATTERNS:
-        if name.startswith(family):
-            return family
-    raise InvalidParameterError(
-        f"no weight mapping for backbone {name!r}; mapped families: {', '.join(_DROPPED_PATTERNS)}"
-    )
-
-
 def _listed(keys: list[str]) -> str:
     shown = ", ".join(keys[:_MAX_LISTED_KEYS])
     more = len(keys) - _MAX_LISTED_KEYS
@@ -174,45 +201,16 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     return {str(k).removeprefix("module."): v for k, v in loaded.items()}
 
 
-def _rename_legacy_swin(state_dict: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """timm < 0.9 Swin (merging at the end of stages 0–2): ``layers.i.downsample`` → ``layers.(i+1)``."""
-    if not any(k.startswith("layers.0.downsample.") for k in state_dict):
-        return state_dict
-    pattern = re.compile(r"^layers\.(\d+)\.downsample\.")
-    return {pattern.sub(lambda m: f"layers.{int(m.group(1)) + 1}.downsample.", k): v for k, v in state_dict.items()}
-
-
-def map_reference_state_dict(name: str, state_dict: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """Reference (torchvision/timm) keys → seg2reg backbone keys: drop classifier and buffers.
-
-    Args:
-        name: backbone registry name.
-        state_dict: the reference ``state_dict``.
-
-    Returns:
-        The entries the seg2reg backbone should hold, plus any unknown keys (left for
-        ``load_backbone_weights`` to report).
-
-    Raises:
-        InvalidParameterError: ``name`` is of no mapped backbone family.
-    """
-    family = _family(name)
-    mapped = dict(state_dict)
-    if family == "swin":
-        mapped = _rename_legacy_swin(mapped)
-    dropped = re.compile("|".join(f"(?:{p})" for p in _DROPPED_PATTERNS[family]))
-    return {k: v for k, v in mapped.items() if not dropped.match(k)}
-
-
-def load_backbone_weights(backbone: nn.Module, name: str, path: str | Path) -> None:
-    """Load a reference-named weights file (or ``"imagenet"``, see ``resolve_weights``) into ``backbone`` strictly.
+def load_backbone_weights(backbone: nn.Module, name: str, mapping: WeightMapping, path: str | Path) -> None:
+    """Load a reference-named weights file (or ``"imagenet"``, see ``resolve_weights``) into ``backbone``
+    (registered as ``name``, its family's ``mapping``) strictly.
 
     Raises:
         BackboneWeightsError: unreadable file, missing or unexpected keys, or shape
             mismatches; the message names the offending keys.
     """
     path = resolve_weights(name, path)
-    mapped = map_reference_state_dict(name, read_state_dict(path))
+    mapped = mapping.map(read_state_dict(path))
     expected = backbone.state_dict()
     missing = [k for k in expected if k not in mapped and not k.endswith(_OPTIONAL_SUFFIX)]
     unexpected = [k for k in mapped if k not in expected]

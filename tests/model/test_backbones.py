@@ -9,9 +9,9 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from seg2reg.model.backbones import create_backbone, list_backbones  # noqa: E402
+from seg2reg.model.backbones import BACKBONES, create_backbone, list_backbones  # noqa: E402
 from seg2reg.model.backbones.swin import SwinBlock, window_attention_mask  # noqa: E402
-from seg2reg.model.backbones.weights import BackboneWeightsError, map_reference_state_dict  # noqa: E402
+from seg2reg.model.backbones.weights import BackboneWeightsError  # noqa: E402
 from seg2reg.service.core.errors import InvalidParameterError  # noqa: E402
 
 pytestmark = pytest.mark.torch
@@ -103,8 +103,8 @@ def test_registry_lists_all_and_rejects_unknown_names() -> None:
     with pytest.raises(InvalidParameterError, match="unknown backbone 'vgg16'.*convnext_tiny.*swin_tiny") as caught:
         create_backbone("vgg16")
     assert not isinstance(caught.value, ValueError) and caught.value.code == "invalid_parameter"
-    with pytest.raises(InvalidParameterError, match="no weight mapping for backbone 'vgg16'.*resnet"):
-        map_reference_state_dict("vgg16", {"conv1.weight": torch.zeros(1)})
+    with pytest.raises(InvalidParameterError, match="unknown backbone 'vgg16'"):
+        BACKBONES.lookup("vgg16")
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED_CHANNELS))
@@ -131,7 +131,7 @@ def test_reference_parameter_names_and_shapes(backbones: dict, name: str) -> Non
     for key, shape in REFERENCE_KEYS[name]:
         if shape is None:
             assert key not in state
-            assert map_reference_state_dict(name, {key: torch.zeros(1)}) == {}
+            assert BACKBONES[name].weights.map({key: torch.zeros(1)}) == {}
         else:
             assert tuple(state[key].shape) == shape, key
 
