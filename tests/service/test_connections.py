@@ -38,12 +38,27 @@ def _free_port() -> int:
         return int(probe.getsockname()[1])
 
 
-@pytest.fixture(scope="module")
-def server(oracle_model_path: Path) -> Iterator[tuple[str, int]]:
+def _start_server(model: Path, settings: dict[str, str]) -> tuple[subprocess.Popen, int]:
+    """``seg2reg serve`` of ``model`` on a free port, inference on threads, with ``settings`` (``SEG2REG_*``)."""
     port = _free_port()
     env = {
         **{key: value for key, value in os.environ.items() if not key.startswith("SEG2REG_")},
         "SEG2REG_INFERENCE": "threads",
+        **settings,
+    }
+    command = [sys.executable, "-c", "from seg2reg.cli.main import main; main()", "serve", "--model", str(model)]
+    process = subprocess.Popen(
+        [*command, "--port", str(port), "--threads", "1", "--log-level", "warning"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    return process, port
+
+
+@pytest.fixture(scope="module")
+def server(oracle_model_path: Path) -> Iterator[tuple[str, int]]:
+    settings = {
         "SEG2REG_HEADER_TIMEOUT_S": str(HEADER_TIMEOUT_S),
         "SEG2REG_MAX_CONNECTIONS": str(MAX_CONNECTIONS),
         "SEG2REG_KEEP_ALIVE_S": "30",
@@ -51,20 +66,7 @@ def server(oracle_model_path: Path) -> Iterator[tuple[str, int]]:
         "SEG2REG_BODY_TIMEOUT_S": str(BODY_TIMEOUT_S),
         "SEG2REG_MAX_UPLOAD_BYTES": str(MAX_UPLOAD_BYTES),
     }
-    command = [
-        sys.executable,
-        "-c",
-        "from seg2reg.cli.main import main; main()",
-        "serve",
-        "--model",
-        str(oracle_model_path),
-    ]
-    process = subprocess.Popen(
-        [*command, "--port", str(port), "--threads", "1", "--log-level", "warning"],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-    )
+    process, port = _start_server(oracle_model_path, settings)
     try:
         deadline = time.monotonic() + 60
         while True:
@@ -217,19 +219,7 @@ def test_a_refused_upload_that_stalls_is_closed_at_the_body_timeout_with_one_ans
 def test_sigterm_waits_for_a_stalled_upload_no_longer_than_the_shutdown_timeout(oracle_model_path: Path) -> None:
     """uvicorn waited out the 30 s body timeout of a stalled upload, past Kubernetes' 30 s grace
     period; ``SEG2REG_SHUTDOWN_TIMEOUT_S`` bounds the wait (1 s here)."""
-    port = _free_port()
-    env = {
-        **{key: value for key, value in os.environ.items() if not key.startswith("SEG2REG_")},
-        "SEG2REG_INFERENCE": "threads",
-        "SEG2REG_SHUTDOWN_TIMEOUT_S": "1",
-    }
-    command = [sys.executable, "-c", "from seg2reg.cli.main import main; main()", "serve", "--model"]
-    process = subprocess.Popen(
-        [*command, str(oracle_model_path), "--port", str(port), "--threads", "1", "--log-level", "warning"],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    process, port = _start_server(oracle_model_path, {"SEG2REG_SHUTDOWN_TIMEOUT_S": "1"})
     try:
         deadline = time.monotonic() + 60
         while True:
