@@ -74,7 +74,7 @@ class ServiceSettings(BaseSettings):
     overload_queue: Optional[int] = Field(default=None, ge=0)
     """queue places while refusals go on (default: 1 per concurrent inference)"""
     overload_window_s: float = Field(default=2.0, ge=0, allow_inf_nan=False)
-    """how long after a refusal the queue stays short, seconds"""
+    """how long the queue stays short after a refusal that the full queue had no place for, seconds"""
     queue_timeout_s: float = Field(default=10.0, gt=0, allow_inf_nan=False)
     """longest wait for an inference, seconds: 503 `overloaded` after it"""
     memory_budget_bytes: int = Field(default=256 * 1024 * 1024, gt=0)
