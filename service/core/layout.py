@@ -12,10 +12,7 @@ Stages (each timed in ``Layout.timings_ms``):
    ceiling's distance above the camera); s is the median per-ray ratio of floor to ceiling
    depth (``raymarch.median_ceiling_scale``). With ``plan_source="ceiling"`` (default) the
    plan is traced from the ceiling, scaled by s, and the height is 1.6 + s: the ceiling line
-   is rarely hidden, while furniture stands in front of the floor line. Where the floor line
-   agrees with it, within about a pixel footprint, the two are averaged by their precision
-   (``raymarch.fuse_plan_depths``: with the camera near the ceiling, the ceiling line is the
-   less precise read of a far wall). When the two primary
+   is rarely hidden, while furniture stands in front of the floor line. When the two primary
    polygons disagree (their IoU, ``Layout.plane_agreement``, is below
    ``min_plane_agreement``), or with ``plan_source="floor"``, the plan comes from the floor as
    in the paper and the height from the least-squares scale of eq. 7.
@@ -242,16 +239,15 @@ def _floor_depths(logits: NDArray[np.floating]) -> NDArray[np.float64]:
 
 
 def _choose_plan(floor_depth: NDArray[np.float64], ceiling_depth: NDArray[np.float64], options: LayoutOptions) -> _Plan:
-    """The ceiling plan, fused with the floor's read where they agree, when asked for and consistent
-    with the floor; else the floor plan (paper)."""
+    """The ceiling plan when asked for and consistent with the floor, else the floor plan (paper)."""
     directions = raymarch.ray_directions(len(floor_depth))
     floor_primary = directions * floor_depth[:, None]
     scale = raymarch.median_ceiling_scale(floor_depth, ceiling_depth)
+    ceiling_primary = directions * (scale * ceiling_depth)[:, None]
     agreement = star_polygon_iou(directions, floor_depth, scale * ceiling_depth)
     if options.plan_source == "ceiling" and agreement >= options.min_plane_agreement:
         height = raymarch.height_from_ceiling_scale(scale)
-        fused = raymarch.fuse_plan_depths(floor_depth, scale * ceiling_depth, scale, len(floor_depth) // 2)
-        return _Plan("ceiling", equirect.TEMPORARY_CEILING_Z, scale, directions * fused[:, None], height, agreement)
+        return _Plan("ceiling", equirect.TEMPORARY_CEILING_Z, scale, ceiling_primary, height, agreement)
     height = raymarch.layout_height_from_depths(floor_depth, ceiling_depth)
     return _Plan("floor", equirect.CANONICAL_CAMERA_HEIGHT, 1.0, floor_primary, height, agreement)
 

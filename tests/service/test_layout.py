@@ -17,7 +17,6 @@ import shapely
 from seg2reg.service.core.errors import InvalidDensityError, NoValidLayoutError
 from seg2reg.service.core.geometry.layout_maps import density_logits_from_layout
 from seg2reg.service.core.geometry.polygon import points_in_polygon, signed_area
-from seg2reg.service.core.geometry.wall_runs import DEFAULT_TOLERANCE, tolerances
 from seg2reg.service.core.layout import Layout, density_to_layout
 from seg2reg.service.core.metrics import corner_count, iou_2d
 from seg2reg.service.core.options import DEFAULT_SECONDARY_SAMPLES, LayoutOptions
@@ -182,15 +181,9 @@ def test_wall_polygons_have_the_rooms_corners(maps: dict[str, np.ndarray], name:
     walls = density_to_layout(maps[name], LayoutOptions(camera_height_m=2.4))
     assert walls.n_vertices == corners == corner_count(walls.floor_polygon)
     assert shapely.Polygon(walls.floor_polygon).is_valid and signed_area(walls.floor_polygon) > 0
-    # Every true corner within the wall fit's tolerance at its distance of a fitted one (the oracle's
-    # walls land ≈ ½ pixel out): 8 canonical cm within 2 units of the camera, growing as the squared
-    # distance to 16 cm. A wall may snap onto the room's dominant direction when its ends move by no
-    # more (``walls``), and the skewed room's walls lie within 3° of one frame (8–11° off the axes).
+    # Every true corner within 6 canonical cm of a fitted one (the oracle's walls land ≈ ½ pixel out).
     fitted = walls.floor_polygon * (1.6 / 2.4)
-    errors = np.hypot(*(fitted[None] - truth[:, None]).transpose(2, 0, 1)).min(axis=1)
-    assert np.all(errors <= tolerances(truth, DEFAULT_TOLERANCE)), errors
-    if name != "skewed":  # Manhattan rooms: their walls fit without a snap, to within 6 cm
-        assert errors.max() < 0.06
+    assert np.hypot(*(fitted[None] - truth[:, None]).transpose(2, 0, 1)).min(axis=1).max() < 0.06
     edges = np.hypot(*(np.roll(walls.floor_polygon, -1, axis=0) - walls.floor_polygon).T)
     np.testing.assert_allclose(walls.wall_lengths_m, edges, rtol=1e-12)
     assert walls.timings_ms["walls"] > 0 and _canonical_iou(walls, truth) >= 0.97

@@ -75,16 +75,13 @@ def test_prediction_is_the_engine_on_the_oracle_map(
     assert layout.layout_height == expected.layout_height
     # and the room itself: camera 1.6 m high, so canonical units are metres. The binary oracle puts
     # each wall half a pixel too far; traced from the ceiling, 1.3 above the camera against the
-    # floor's 1.6 below, that half pixel is a longer distance. The ceiling plan averages the two
-    # reads where they agree (``raymarch.fuse_plan_depths``): primary 0.930 → 0.939, towards the
-    # floor plan's 0.946. The secondary rays still read the ceiling alone, so the merge mixes
-    # fused primary vertices with ceiling ones half a pixel out: 0.954 → 0.949.
+    # floor's 1.6 below, that half pixel is a longer distance.
     # The secondary cameras are a seeded random draw, whose IoU moves by ±0.015 from seed to seed:
     # the room is judged by the median over four draws.
     assert layout.plan_source == "ceiling"
     draws = [LayoutOptions(simplify_m=0.0, camera_height_m=1.6, secondary=secondary, seed=seed) for seed in range(4)]
     ious = [_iou(density_to_layout(oracle_logits(), options).floor_polygon, ORACLE_ROOM) for options in draws]
-    assert np.median(ious) > (0.945 if secondary else 0.935)
+    assert np.median(ious) > (0.95 if secondary else 0.925)
     assert layout.layout_height == pytest.approx(ORACLE_LAYOUT_HEIGHT, rel=0.01)
     from_floor = predictor.predict(
         panorama_png, LayoutOptions(secondary=secondary, simplify_m=0.0, plan_source="floor")

@@ -310,16 +310,3 @@ def test_render_rays_rejects_bad_arguments(kwargs: dict) -> None:
 def test_render_rays_rejects_a_non_map() -> None:
     with pytest.raises(InvalidDensityError):
         raymarch.render_rays(np.zeros(32), [[0.0, 0.0]], [[1.0, 0.0]])
-
-
-def test_the_plan_depth_averages_the_two_reads_by_their_precision_where_they_agree() -> None:
-    """Camera 1.6 above the floor and s = 0.8 below the ceiling, H = 256 (a row is π/256 = 0.0122718).
-    At 3 m the floor's footprint is (9 + 2.56) / 1.6 · 0.0122718 = 0.088665 (weight 127.203), the
-    ceiling's at 3.02 m (9.1204 + 0.64) / 0.8 · 0.0122718 = 0.149725 (44.608); their gap 0.02 is
-    0.11494 of hypot(0.088665, 0.149725) = 0.174008, so the floor keeps exp(−0.0066054) = 0.99342
-    of its weight: (126.365 · 3 + 44.608 · 3.02) / 170.973 = 3.00522. At 3.5 m the ceiling's is
-    0.197730 (25.577) and the gap 0.5 is 2.30732 footprints: the floor keeps exp(−2.66187) =
-    0.069822, (8.8815 · 3 + 25.577 · 3.5) / 34.459 = 3.37113. At 2 m it is 8.8 footprints away: the
-    ceiling's read stands (furniture before the floor line)."""
-    fused = raymarch.fuse_plan_depths([3.0, 3.0, 3.0], [3.02, 3.5, 2.0], 0.8, 256)
-    np.testing.assert_allclose(fused, [3.00522, 3.37113, 2.0], atol=2e-5)

@@ -254,46 +254,6 @@ def height_from_ceiling_scale(
     return floor_z - ceiling_z * scale
 
 
-GAP_FOOTPRINTS = 1.0
-"""σ of the floor read's trust, in the two reads' pixel footprints added in quadrature: its weight
-falls as exp(−½ (gap / σ)²) of the gap between the floor and ceiling reads (a gap of two
-footprints keeps 14 % of it, of four 0.03 %: furniture before the floor line)."""
-
-
-def fuse_plan_depths(
-    floor_depths: ArrayLike, ceiling_depths: ArrayLike, ceiling_distance: float, height: int
-) -> NDArray[np.float64]:
-    """The floor plan's depth per column from both reads, each weighted by its precision.
-
-    One pixel row of the boundary moves a depth r seen on a plane at distance z from the camera by
-    its footprint (r² + z²) / z · π / H (z = 1.6 for the floor, s for the ceiling scaled onto the
-    floor plan), so with the camera near the ceiling the ceiling line is the less precise read of
-    a far wall. The depth is the two reads' inverse-variance mean, the floor's weight cut down by
-    how far it lies from the ceiling's (``GAP_FOOTPRINTS``): where furniture hides the floor line
-    the ceiling's read stands. The weight falls smoothly, so a wall partly hidden gets no step
-    where a hard cut would switch from one read to the other.
-
-    Args:
-        floor_depths: (W,) primary floor depths, canonical.
-        ceiling_depths: (W,) ceiling depths scaled onto the floor plan (× s), canonical.
-        ceiling_distance: s > 0, the ceiling's distance above the camera, canonical.
-        height: H, the map's rows.
-
-    Returns:
-        (W,) float64 depths, canonical.
-    """
-    floor = np.asarray(floor_depths, dtype=np.float64)
-    ceiling = np.asarray(ceiling_depths, dtype=np.float64)
-    row = np.pi / height
-    floor_z = equirect.CANONICAL_CAMERA_HEIGHT
-    floor_footprint = (floor**2 + floor_z**2) / floor_z * row
-    ceiling_footprint = (ceiling**2 + ceiling_distance**2) / ceiling_distance * row
-    gap = np.abs(floor - ceiling) / (GAP_FOOTPRINTS * np.hypot(floor_footprint, ceiling_footprint))
-    floor_weight = np.exp(-0.5 * gap**2) / floor_footprint**2
-    ceiling_weight = 1.0 / ceiling_footprint**2
-    return (floor_weight * floor + ceiling_weight * ceiling) / (floor_weight + ceiling_weight)
-
-
 def render_rays(
     logits: ArrayLike,
     origins: ArrayLike,
