@@ -175,13 +175,14 @@ def fill_star_gaps(directions: ArrayLike, radii: ArrayLike, missing: ArrayLike) 
     start = directions[kept[after - 1]] * radii[kept[after - 1], None]
     chord = directions[kept[after]] * radii[kept[after], None] - start
     ray = directions[gaps]
-    across = _cross(ray, chord)
+    across = cross_z(ray, chord)
     with np.errstate(divide="ignore", invalid="ignore"):
-        distance, along = _cross(start, chord) / across, _cross(start, ray) / across
+        distance, along = cross_z(start, chord) / across, cross_z(start, ray) / across
     on_chord = np.isfinite(distance) & (distance > 0) & (along >= 0) & (along <= 1)
     radii[gaps] = np.where(on_chord, distance, radii[gaps])
     return radii
 
 
-def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    return a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+def cross_z(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(…) the z component of a × b for (…, 2) vectors."""
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from seg2reg.service.core.geometry.polygon import cross_z
 from seg2reg.service.core.geometry.wall_runs import (
     SNAP_ANGLE_DEG,
     Runs,
@@ -72,11 +73,6 @@ def _fit_lines(walls: Runs, frame: WallFrame) -> tuple[NDArray, NDArray, NDArray
     return point, np.column_stack([np.cos(angle), np.sin(angle)]), ratio, use
 
 
-def cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(…) the z component of a × b for (…, 2) vectors."""
-    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-
-
 def wall_corners(walls: Runs, frame: WallFrame) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """Corners (K, 2) of consecutive wall lines, and (K,) the wall of edge k → k + 1 (−1: connector)."""
     following = shift_rows(np.arange(len(walls)))
@@ -95,18 +91,18 @@ def pair_corners(
     point, direction, _, _ = wall_lines(walls, frame)
     point, direction, next_point, next_direction = point[first], direction[first], point[second], direction[second]
     meet = 0.5 * (walls.ends[first] + walls.starts[second])
-    denominator = cross(direction, next_direction)
+    denominator = cross_z(direction, next_direction)
     parallel = np.abs(denominator) < np.sin(np.deg2rad(PARALLEL_ANGLE_DEG))
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = cross(next_point - point, next_direction) / denominator
+        t = cross_z(next_point - point, next_direction) / denominator
     crossing = point + t[:, None] * direction
     on_this = point + np.einsum("ij,ij->i", meet - point, direction)[:, None] * direction
     on_next = next_point + np.einsum("ij,ij->i", meet - next_point, next_direction)[:, None] * next_direction
     # A connector along either wall (its other end within the tolerance of that wall's line) is
     # that wall continued: the walls meet at their crossing instead, with no corner on one line.
     allowed = tolerances(meet, frame.tolerance)
-    along = (np.abs(cross(direction, on_next - point)) <= allowed) | (
-        np.abs(cross(next_direction, on_this - next_point)) <= allowed
+    along = (np.abs(cross_z(direction, on_next - point)) <= allowed) | (
+        np.abs(cross_z(next_direction, on_this - next_point)) <= allowed
     )
     connector = parallel | ~((np.hypot(*(crossing - meet).T) <= MAX_EXTENSION) | along)
     return np.stack([np.where(connector[:, None], on_this, crossing), on_next], axis=1), connector
@@ -136,5 +132,5 @@ def drop_straight(corners: NDArray[np.float64]) -> NDArray[np.float64]:
     """The corners without repeated points and without vertices that do not turn."""
     corners = corners[np.hypot(*(corners - shift_rows(corners, -1)).T) > 1e-9]
     incoming, outgoing = corners - shift_rows(corners, -1), shift_rows(corners) - corners
-    turn = np.arctan2(cross(incoming, outgoing), np.einsum("ij,ij->i", incoming, outgoing))
+    turn = np.arctan2(cross_z(incoming, outgoing), np.einsum("ij,ij->i", incoming, outgoing))
     return corners[np.abs(turn) > _STRAIGHT_TURN_RAD]
