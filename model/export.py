@@ -368,7 +368,7 @@ def export_onnx(
 
 def _check_int8_path(int8_path: Path, out_path: Path, source: ModelSource, asked: bool) -> None:
     """The int8 model's path is a ``.onnx`` file apart from the fp32 model and the checkpoint (it
-    replaced either without a word), and names nothing when no int8 model is asked for."""
+    replaced either without a word); checked only when an int8 model is asked for (``asked``)."""
     if not asked:
         return
     if int8_path.suffix.lower() != ".onnx" or int8_path.is_dir():

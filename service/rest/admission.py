@@ -106,15 +106,18 @@ class Admission:
     def crowded(self) -> bool:
         """Whether a request arriving now finds every place held, by the admitted requests or by
         those whose bodies are still arriving (``arriving``, kept by ``middleware.LoadShedding``)."""
-        return max(self.admitted, self.arriving) >= self.max_concurrent + self.queue_limit()
+        return self._held() >= self.max_concurrent + self.queue_limit()
+
+    def _held(self) -> int:
+        """Places held: by the admitted requests, or by those still arriving (which include them)."""
+        return max(self.admitted, self.arriving)
 
     def refusal(self) -> OverloadedError:
         """The error a request refused for want of a place gets; the queue shortens when not even
         the full queue had a place for it."""
-        held = max(self.admitted, self.arriving)
         return self._refuse(
             f"{self.max_concurrent} running and {self.queue_limit()} queued",
-            shorten=held >= self.max_concurrent + self.max_queue,
+            shorten=self._held() >= self.max_concurrent + self.max_queue,
         )
 
     def _refuse(self, why: str, shorten: bool = True) -> OverloadedError:
